@@ -1,0 +1,19 @@
+//! The world's vocabulary: components and resources users touch (DESIGN 3).
+//!
+//! Components stay the source of truth; pipelines extract flat batches from them.
+
+pub mod camera;
+pub mod framebuffer;
+pub mod light;
+pub mod material;
+pub mod mesh;
+pub mod settings;
+pub mod transform;
+
+pub use camera::{Camera, Projection};
+pub use framebuffer::Framebuffer;
+pub use light::{AreaLight, Attenuation, DirectionalLight, Flaps, PointLight, WarnLight};
+pub use material::{Material, SpecularModel, TransparencyMode};
+pub use mesh::{Mesh, MeshData};
+pub use settings::{Ambient, DepthCue, Overflow, OverflowMode, RenderSettings};
+pub use transform::{GlobalTransform, Transform, propagate_transforms};
