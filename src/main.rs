@@ -1,1 +1,133 @@
-fn main(){}
+//! The `foley` command line (DESIGN 7).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use foley::engine::io::image_io;
+use foley::pipelines::PipelineName;
+use foley::{FoleyError, RenderOptions, render};
+
+#[derive(Parser)]
+#[command(
+    name = "foley",
+    version,
+    about = "The illumination-and-shading chapter of Foley, van Dam, Feiner & Hughes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene with one pipeline.
+    Render(RenderArgs),
+}
+
+#[derive(Parser)]
+struct RenderArgs {
+    /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights).
+    #[arg(default_value = "cornell-box")]
+    scene: String,
+    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong (bsp-phong, radiosity, raytrace to come).
+    #[arg(long, default_value = "zbuffer-phong")]
+    pipeline: String,
+    /// Output image: .png (sRGB after overflow control) or .exr (linear radiance).
+    #[arg(short, long, default_value = "out.png")]
+    output: PathBuf,
+    /// Image width in pixels (default: the camera's, 512).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels (default: from the camera's aspect).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Samples per pixel (stratified jitter when > 1).
+    #[arg(long, default_value_t = 1)]
+    spp: u32,
+    /// Seed of the per-pixel jitter.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write the report JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Linear EXR (or PFM) reference: the report gets RMSE, relative L2 and PSNR.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// Pipeline settings, KEY=VALUE (z-buffer pipelines: area_samples).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Interpolate affinely in screen space (shows the perspective-distortion artefact).
+    #[arg(long)]
+    affine: bool,
+}
+
+fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
+    let pipeline: PipelineName = args.pipeline.parse()?;
+    let mut settings = BTreeMap::new();
+    for kv in &args.set {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| FoleyError::Usage(format!("--set {kv}: expected KEY=VALUE")))?;
+        settings.insert(k.trim().to_owned(), v.trim().to_owned());
+    }
+    let opts = RenderOptions {
+        width: args.width,
+        height: args.height,
+        spp: args.spp,
+        seed: args.seed,
+        threads: args.threads,
+        affine: args.affine,
+        reference: args.reference.clone(),
+        settings,
+        ..RenderOptions::new(&args.scene, pipeline)
+    };
+    let progress = indicatif::ProgressBar::new_spinner();
+    progress.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    progress.set_message(format!("rendering {} with {}", args.scene, pipeline));
+    progress.enable_steady_tick(std::time::Duration::from_millis(100));
+    let out = render(&opts);
+    progress.finish_and_clear();
+    let out = out?;
+    for w in &out.report.warnings {
+        eprintln!("warning: {w}");
+    }
+    image_io::write_image(&args.output, out.framebuffer())?;
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&out.report).expect("report serialises");
+        std::fs::write(path, json).map_err(|e| {
+            FoleyError::Image(foley::engine::error::ImageError::Write {
+                path: path.clone(),
+                message: e.to_string(),
+            })
+        })?;
+    }
+    eprintln!(
+        "{}: {} {}x{} in {:.1} ms -> {}",
+        out.report.scene,
+        out.report.pipeline,
+        out.report.width,
+        out.report.height,
+        out.report.seconds * 1e3,
+        args.output.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(args) => run_render(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

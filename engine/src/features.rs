@@ -1,1 +1,87 @@
-//! TODO
+//! What a scene needs (DESIGN 4): computed from the world before a schedule is built, so the
+//! schedule holds only the systems the scene calls for.
+
+use bevy_ecs::prelude::*;
+use serde::Serialize;
+
+use crate::scene::{
+    AreaLight, Camera, DepthCue, DirectionalLight, Material, PointLight, TransparencyMode,
+    WarnLight,
+};
+
+/// The features of a scene that decide which systems a pipeline needs.
+#[derive(Resource, Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct SceneFeatures {
+    /// Number of point lights.
+    pub point_lights: usize,
+    /// Number of directional lights.
+    pub directional_lights: usize,
+    /// Number of Warn (and glTF spot) lights.
+    pub warn_lights: usize,
+    /// Number of emissive surfaces sampled as area lights.
+    pub area_lights: usize,
+    /// Any material emits (seen directly).
+    pub emissive: bool,
+    /// Any material has a specular term (k_s > 0).
+    pub specular: bool,
+    /// Any material is textured.
+    pub textured: bool,
+    /// Any material is bump-mapped.
+    pub bump_mapped: bool,
+    /// Any material transmits (k_t > 0).
+    pub transparent: bool,
+    /// Any transmitting material refracts.
+    pub refractive: bool,
+    /// Any material has a mirror ray (k_r > 0).
+    pub reflective: bool,
+    /// Any light asks for shadows.
+    pub shadows: bool,
+    /// The scene has a depth cue.
+    pub depth_cue: bool,
+    /// Any surface is double-sided.
+    pub double_sided: bool,
+    /// Any camera is orthographic.
+    pub orthographic: bool,
+}
+
+impl SceneFeatures {
+    /// Number of punctual lights (point, directional, Warn).
+    #[must_use]
+    pub fn punctual_lights(&self) -> usize {
+        self.point_lights + self.directional_lights + self.warn_lights
+    }
+}
+
+/// Reads the features off the world.
+pub fn scene_features(world: &mut World) -> SceneFeatures {
+    let mut f = SceneFeatures {
+        point_lights: world.query::<&PointLight>().iter(world).count(),
+        directional_lights: world.query::<&DirectionalLight>().iter(world).count(),
+        warn_lights: world.query::<&WarnLight>().iter(world).count(),
+        depth_cue: world.contains_resource::<DepthCue>(),
+        ..SceneFeatures::default()
+    };
+    f.shadows = world.query::<&PointLight>().iter(world).any(|l| l.shadows)
+        || world
+            .query::<&DirectionalLight>()
+            .iter(world)
+            .any(|l| l.shadows)
+        || world.query::<&WarnLight>().iter(world).any(|l| l.shadows);
+    for (material, area) in world.query::<(&Material, Option<&AreaLight>)>().iter(world) {
+        f.emissive |= material.is_emissive();
+        if material.is_emissive() && area.is_some_and(|a| a.samples > 0) {
+            f.area_lights += 1;
+            f.shadows |= area.is_some_and(|a| a.shadows);
+        }
+        f.specular |= material.ks > 0.0;
+        f.transparent |= material.kt > 0.0;
+        f.refractive |= material.kt > 0.0 && material.transparency == TransparencyMode::Refractive;
+        f.reflective |= material.kr > 0.0;
+        f.double_sided |= material.double_sided;
+    }
+    f.orthographic = world
+        .query::<&Camera>()
+        .iter(world)
+        .any(Camera::is_orthographic);
+    f
+}

@@ -5,14 +5,18 @@
 //! illumination equation lives once in [`lighting`]; the z-buffer rasterizer in [`raster`];
 //! overflow control and image encoding in [`display`]; glTF and built-in scenes in [`io`].
 
+pub mod batch;
 pub mod display;
 pub mod error;
 pub mod features;
 pub mod io;
 pub mod lighting;
+pub mod metrics;
 pub mod raster;
+pub mod recipe;
 pub mod report;
 pub mod scene;
+pub mod shading;
 pub mod stage;
 
 pub use glam;

@@ -1,1 +1,87 @@
-//! TODO
+//! The render report (DESIGN 7): timings per stage, the systems in and left out, counts,
+//! convergence history and error metrics, written as JSON by `--report`.
+
+use std::collections::BTreeMap;
+
+use bevy_ecs::prelude::*;
+use serde::Serialize;
+
+use crate::features::SceneFeatures;
+use crate::metrics::ErrorMetrics;
+use crate::recipe::LeftOut;
+
+/// Seconds spent in one stage.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StageTime {
+    /// Stage name (`StageSystems::name`).
+    pub name: String,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+/// One point of a convergence history (progressive refinement, iterative solvers).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConvergencePoint {
+    /// Wall seconds since the render started.
+    pub seconds: f64,
+    /// Iteration (or refinement step).
+    pub iteration: u64,
+    /// Relative residual, where it applies.
+    pub residual: Option<f64>,
+    /// Unshot energy fraction, where it applies.
+    pub unshot: Option<f64>,
+    /// Error against the reference, where one is given.
+    pub error: Option<f64>,
+}
+
+/// Counters systems add to during a run (triangles in/clipped/drawn, samples, rays...).
+#[derive(Resource, Clone, Debug, Default, PartialEq, Eq)]
+pub struct RenderCounts(pub BTreeMap<&'static str, u64>);
+
+impl RenderCounts {
+    /// Sets a counter.
+    pub fn set(&mut self, name: &'static str, value: u64) {
+        self.0.insert(name, value);
+    }
+
+    /// A counter's value (0 if never set).
+    #[must_use]
+    pub fn get(&self, name: &str) -> u64 {
+        self.0.get(name).copied().unwrap_or(0)
+    }
+}
+
+/// Everything `--report` writes.
+#[derive(Clone, Debug, Serialize)]
+pub struct RenderReport {
+    /// Pipeline CLI name.
+    pub pipeline: String,
+    /// Scene name or path.
+    pub scene: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Worker threads.
+    pub threads: usize,
+    /// Wall seconds from the scene loaded to the image ready, both passes included.
+    pub seconds: f64,
+    /// Seconds per stage, summing to `seconds`.
+    pub stages: Vec<StageTime>,
+    /// Systems in the schedule, in order.
+    pub systems: Vec<String>,
+    /// Systems left out, with reasons.
+    pub left_out: Vec<LeftOut>,
+    /// Counters.
+    pub counts: BTreeMap<String, u64>,
+    /// Convergence history (empty where it does not apply).
+    pub convergence: Vec<ConvergencePoint>,
+    /// Error against `--reference`.
+    pub error: Option<ErrorMetrics>,
+    /// What the scene needs.
+    pub features: SceneFeatures,
+    /// Loader warnings (unsupported features).
+    pub warnings: Vec<String>,
+}

@@ -1,1 +1,115 @@
-//! x
+//! foley_pipelines: the pipelines of the chapter (FvDFH 16.13), each a `bevy_ecs::Schedule`
+//! assembled from the stages of [`foley_engine::stage`] and only the systems a scene needs.
+
+pub mod zbuffer;
+
+use std::fmt;
+use std::str::FromStr;
+
+use bevy_ecs::prelude::*;
+use foley_engine::batch::WorldBatch;
+use foley_engine::features::SceneFeatures;
+use foley_engine::lighting::SceneLights;
+use foley_engine::raster::stages::ViewBatch;
+use foley_engine::recipe::{Recipe, StageClock};
+use foley_engine::report::RenderCounts;
+use foley_engine::scene::{Ambient, Overflow, RenderSettings, View};
+use foley_engine::shading::phong::PHONG_ATTRIBUTES;
+
+/// The pipelines, by their CLI names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PipelineName {
+    /// `zbuffer-flat`: lighting once per polygon, z-buffer.
+    ZBufferFlat,
+    /// `zbuffer-gouraud`: lighting at vertices, z-buffer, colour interpolation.
+    ZBufferGouraud,
+    /// `zbuffer-phong`: z-buffer, normal interpolation, lighting per pixel.
+    ZBufferPhong,
+    /// `bsp-phong`: BSP list priority with Phong shading.
+    BspPhong,
+    /// `radiosity`: two-pass radiosity.
+    Radiosity,
+    /// `raytrace`: Whitted ray tracing.
+    RayTrace,
+}
+
+impl PipelineName {
+    /// Every pipeline.
+    pub const ALL: [Self; 6] = [
+        Self::ZBufferFlat,
+        Self::ZBufferGouraud,
+        Self::ZBufferPhong,
+        Self::BspPhong,
+        Self::Radiosity,
+        Self::RayTrace,
+    ];
+
+    /// The CLI name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ZBufferFlat => "zbuffer-flat",
+            Self::ZBufferGouraud => "zbuffer-gouraud",
+            Self::ZBufferPhong => "zbuffer-phong",
+            Self::BspPhong => "bsp-phong",
+            Self::Radiosity => "radiosity",
+            Self::RayTrace => "raytrace",
+        }
+    }
+}
+
+impl fmt::Display for PipelineName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown or not yet available pipeline.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// Not a pipeline name.
+    #[error(
+        "unknown pipeline {0:?} (known: zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong, radiosity, raytrace)"
+    )]
+    Unknown(String),
+    /// Named in the design but not built yet.
+    #[error("pipeline {0} is not implemented yet")]
+    NotImplemented(PipelineName),
+}
+
+impl FromStr for PipelineName {
+    type Err = PipelineError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| PipelineError::Unknown(s.to_owned()))
+    }
+}
+
+/// Inserts the resources every pipeline reads, keeping those already present.
+pub fn prepare_world(world: &mut World) {
+    world.init_resource::<View>();
+    world.init_resource::<WorldBatch>();
+    world.init_resource::<SceneLights>();
+    world.init_resource::<RenderCounts>();
+    world.init_resource::<StageClock>();
+    world.init_resource::<RenderSettings>();
+    world.init_resource::<Ambient>();
+    world.init_resource::<Overflow>();
+    world.init_resource::<ViewBatch<3>>();
+    world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
+}
+
+/// The schedule of `pipeline` for a scene with `features`.
+pub fn build_recipe(
+    pipeline: PipelineName,
+    features: &SceneFeatures,
+) -> Result<Recipe, PipelineError> {
+    match pipeline {
+        PipelineName::ZBufferFlat => Ok(zbuffer::recipe(zbuffer::Shading::Flat, features)),
+        PipelineName::ZBufferGouraud => Ok(zbuffer::recipe(zbuffer::Shading::Gouraud, features)),
+        PipelineName::ZBufferPhong => Ok(zbuffer::recipe(zbuffer::Shading::Phong, features)),
+        other => Err(PipelineError::NotImplemented(other)),
+    }
+}

@@ -9,6 +9,7 @@ pub mod material;
 pub mod mesh;
 pub mod settings;
 pub mod transform;
+pub mod view;
 
 pub use camera::{Camera, Projection};
 pub use framebuffer::Framebuffer;
@@ -17,3 +18,4 @@ pub use material::{Material, SpecularModel, TransparencyMode};
 pub use mesh::{Mesh, MeshData};
 pub use settings::{Ambient, DepthCue, Overflow, OverflowMode, RenderSettings};
 pub use transform::{GlobalTransform, Transform, propagate_transforms};
+pub use view::{ActiveCamera, View, select_view};

@@ -54,7 +54,10 @@ impl Transform {
     #[must_use]
     pub fn looking_at(eye: Vec3, target: Vec3, up: Vec3) -> Self {
         let forward = (target - eye).normalize();
-        let right = forward.cross(up).try_normalize().unwrap_or_else(|| forward.any_orthonormal_vector());
+        let right = forward
+            .cross(up)
+            .try_normalize()
+            .unwrap_or_else(|| forward.any_orthonormal_vector());
         let up = right.cross(forward);
         let rotation = Quat::from_mat3(&glam::Mat3::from_cols(right, up, -forward));
         Self {

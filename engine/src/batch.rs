@@ -1,0 +1,162 @@
+//! The modeling transform's output: every mesh instance in world space, flattened into one
+//! structure-of-arrays batch the per-view stages read. Rebuilt only when a mesh, material or
+//! mesh transform changed (a camera move does not touch it).
+
+use std::ops::Range;
+
+use bevy_ecs::prelude::*;
+use glam::{Mat3, Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::lighting::LocalModel;
+use crate::report::RenderCounts;
+use crate::scene::{GlobalTransform, Material, Mesh};
+
+/// One mesh instance inside the batch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchObject {
+    /// The entity.
+    pub entity: Entity,
+    /// Index into [`WorldBatch::materials`].
+    pub material: u32,
+    /// Its vertices in the batch.
+    pub vertices: Range<u32>,
+    /// Its triangles in the batch.
+    pub triangles: Range<u32>,
+    /// World-space bounds (min, max).
+    pub bounds: (Vec3, Vec3),
+}
+
+/// World-space geometry of the whole scene.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct WorldBatch {
+    /// Positions, world space.
+    pub positions: Vec<Vec3>,
+    /// Unit normals, world space.
+    pub normals: Vec<Vec3>,
+    /// Texture coordinates (zero where the mesh has none).
+    pub uvs: Vec<Vec2>,
+    /// Triangles as batch vertex indices, counter-clockwise from the front.
+    pub triangles: Vec<[u32; 3]>,
+    /// Object of each triangle.
+    pub triangle_object: Vec<u32>,
+    /// Mesh instances.
+    pub objects: Vec<BatchObject>,
+    /// Folded materials, one per object.
+    pub materials: Vec<LocalModel>,
+    /// The source materials, one per object.
+    pub source_materials: Vec<Material>,
+    /// Incremented on every rebuild (caches downstream compare it).
+    pub generation: u64,
+}
+
+impl WorldBatch {
+    /// The folded material of triangle `t`.
+    #[must_use]
+    #[inline]
+    pub fn triangle_material(&self, t: u32) -> &LocalModel {
+        let object = &self.objects[self.triangle_object[t as usize] as usize];
+        &self.materials[object.material as usize]
+    }
+
+    /// Geometric (face) normal of triangle `t`, unnormalised (length = twice the area).
+    #[must_use]
+    #[inline]
+    pub fn face_normal(&self, t: u32) -> Vec3 {
+        let [a, b, c] = self.triangles[t as usize].map(|i| self.positions[i as usize]);
+        (b - a).cross(c - a)
+    }
+}
+
+/// Modeling transform: (re)builds [`WorldBatch`] when geometry changed.
+#[allow(clippy::type_complexity)]
+pub fn transform_to_world(
+    mut batch: ResMut<WorldBatch>,
+    mut counts: ResMut<RenderCounts>,
+    meshes: Query<(Entity, &Mesh, &Material, &GlobalTransform)>,
+    changed: Query<
+        (),
+        (
+            With<Mesh>,
+            Or<(Changed<Mesh>, Changed<GlobalTransform>, Changed<Material>)>,
+        ),
+    >,
+    mut removed: RemovedComponents<Mesh>,
+) {
+    let removed_any = removed.read().count() > 0;
+    let stale = batch.generation == 0
+        || removed_any
+        || !changed.is_empty()
+        || meshes.iter().len() != batch.objects.len();
+    counts.set("world_batch_rebuilt", stale as u64);
+    if !stale {
+        return;
+    }
+    let b = &mut *batch;
+    b.positions.clear();
+    b.normals.clear();
+    b.uvs.clear();
+    b.triangles.clear();
+    b.triangle_object.clear();
+    b.objects.clear();
+    b.materials.clear();
+    b.source_materials.clear();
+    // Entity order, so the batch (and so every image) does not depend on query order.
+    let mut instances: Vec<_> = meshes.iter().collect();
+    instances.sort_by_key(|(e, ..)| *e);
+    for (entity, mesh, material, global) in instances {
+        let data = &mesh.0;
+        let base = b.positions.len() as u32;
+        let tri_base = b.triangles.len() as u32;
+        let world_from_local = global.0;
+        let normal_matrix = Mat3::from(world_from_local.matrix3).inverse().transpose();
+        // A mirroring transform turns counter-clockwise into clockwise: swap to keep fronts.
+        let mirrored = Mat3::from(world_from_local.matrix3).determinant() < 0.0;
+        b.positions.par_extend(
+            data.positions
+                .par_iter()
+                .map(|p| world_from_local.transform_point3(*p)),
+        );
+        b.normals.par_extend(
+            data.normals
+                .par_iter()
+                .map(|n| (normal_matrix * *n).normalize_or_zero()),
+        );
+        if data.uvs.len() == data.positions.len() {
+            b.uvs.extend_from_slice(&data.uvs);
+        } else {
+            b.uvs.resize(b.positions.len(), Vec2::ZERO);
+        }
+        b.triangles
+            .par_extend(data.indices.par_chunks_exact(3).map(|t| {
+                if mirrored {
+                    [base + t[0], base + t[2], base + t[1]]
+                } else {
+                    [base + t[0], base + t[1], base + t[2]]
+                }
+            }));
+        let object = b.objects.len() as u32;
+        b.triangle_object.resize(b.triangles.len(), object);
+        let positions = &b.positions[base as usize..];
+        let bounds = positions
+            .par_iter()
+            .fold(
+                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+            )
+            .reduce(
+                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
+                |a, c| (a.0.min(c.0), a.1.max(c.1)),
+            );
+        b.materials.push(LocalModel::from_material(material));
+        b.source_materials.push(material.clone());
+        b.objects.push(BatchObject {
+            entity,
+            material: object,
+            vertices: base..b.positions.len() as u32,
+            triangles: tri_base..b.triangles.len() as u32,
+            bounds,
+        });
+    }
+    b.generation += 1;
+}

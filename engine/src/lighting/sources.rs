@@ -1,0 +1,331 @@
+//! Light sources flattened for the hot loops: every light kind, and area lights as sets of
+//! one-sided Warn samples (DESIGN 5), in world space.
+
+use bevy_ecs::prelude::*;
+use glam::{Mat3, Vec3};
+
+use super::warn::warn_factor;
+use crate::scene::{
+    AreaLight, Attenuation, DirectionalLight, Flaps, GlobalTransform, Material, Mesh, PointLight,
+    WarnLight,
+};
+
+/// Which equation a [`LightSource`] follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LightKind {
+    /// Isotropic point light.
+    Point,
+    /// Light at infinity.
+    Directional,
+    /// Warn light (also every area-light sample).
+    Warn,
+}
+
+/// A light in world space, ready to evaluate at any point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSource {
+    /// Kind.
+    pub kind: LightKind,
+    /// Position, world space (unused for directional).
+    pub position: Vec3,
+    /// Light frame: columns x, y and z = beam (Warn) or direction of travel (directional).
+    pub frame: Mat3,
+    /// I_p: W/sr (point, Warn) or W/m^2 (directional).
+    pub intensity: Vec3,
+    /// f_att (point, Warn).
+    pub attenuation: Attenuation,
+    /// Warn exponent p.
+    pub p: f32,
+    /// cos(delta) of the Warn cone.
+    pub cos_cone: Option<f32>,
+    /// glTF spot falloff (cos inner, cos outer).
+    pub smooth: Option<(f32, f32)>,
+    /// Warn flaps (light frame).
+    pub flaps: Flaps,
+    /// No light behind the frame's z = 0 plane.
+    pub one_sided: bool,
+    /// Whether shadows are computed for this light.
+    pub shadows: bool,
+    /// The emitter entity, for area-light samples (so its own surface is not an occluder).
+    pub emitter: Option<Entity>,
+}
+
+/// What a light delivers at a point: direction, distance and `f_att I_p` times Warn's factor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Incident {
+    /// Unit vector from the point towards the light, L.
+    pub to_light: Vec3,
+    /// Distance to the light (infinite for directional), metres.
+    pub distance: f32,
+    /// `f_att I_p warn(gamma)` per channel.
+    pub radiance: Vec3,
+}
+
+impl LightSource {
+    /// What this light delivers at `point`, or `None` if nothing (outside cone or flaps, behind a
+    /// one-sided emitter, or at the light's own position).
+    #[must_use]
+    #[inline]
+    pub fn incident(&self, point: Vec3) -> Option<Incident> {
+        match self.kind {
+            LightKind::Directional => Some(Incident {
+                to_light: -self.frame.z_axis,
+                distance: f32::INFINITY,
+                radiance: self.intensity,
+            }),
+            LightKind::Point => {
+                let offset = self.position - point;
+                let distance = offset.length();
+                let to_light = offset.try_normalize()?;
+                Some(Incident {
+                    to_light,
+                    distance,
+                    radiance: self.intensity * self.attenuation.factor(distance),
+                })
+            }
+            LightKind::Warn => {
+                let offset = self.position - point;
+                let distance = offset.length();
+                let to_light = offset.try_normalize()?;
+                // The point in the light's frame: +z along the beam.
+                let p_light = self.frame.transpose() * (-offset);
+                let w = warn_factor(
+                    p_light,
+                    self.p,
+                    self.cos_cone,
+                    self.smooth,
+                    &self.flaps,
+                    self.one_sided,
+                );
+                (w > 0.0).then(|| Incident {
+                    to_light,
+                    distance,
+                    radiance: self.intensity * (w * self.attenuation.factor(distance)),
+                })
+            }
+        }
+    }
+}
+
+/// Every light of the scene in world space, rebuilt each frame (lights are few).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SceneLights {
+    /// Point, directional and Warn lights.
+    pub punctual: Vec<LightSource>,
+    /// Area-light samples.
+    pub area: Vec<LightSource>,
+}
+
+impl SceneLights {
+    /// All light sources.
+    pub fn iter(&self) -> impl Iterator<Item = &LightSource> + Clone {
+        self.punctual.iter().chain(self.area.iter())
+    }
+
+    /// Number of light sources.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.punctual.len() + self.area.len()
+    }
+
+    /// Whether there is no light at all.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A rotation-only frame from a transform: columns x, y and the local -Z (beam).
+fn beam_frame(global: &GlobalTransform) -> Mat3 {
+    let m = Mat3::from(global.0.matrix3);
+    let x = m.x_axis.normalize_or_zero();
+    let y = m.y_axis.normalize_or_zero();
+    let z = (-m.z_axis).normalize_or_zero();
+    Mat3::from_cols(x, y, z)
+}
+
+/// Traverse database (lights): the point, directional and Warn lights in world space.
+pub fn collect_lights(
+    mut lights: ResMut<SceneLights>,
+    points: Query<(&PointLight, &GlobalTransform)>,
+    directionals: Query<(&DirectionalLight, &GlobalTransform)>,
+    warns: Query<(&WarnLight, &GlobalTransform)>,
+) {
+    let out = &mut lights.punctual;
+    out.clear();
+    let base = LightSource {
+        kind: LightKind::Point,
+        position: Vec3::ZERO,
+        frame: Mat3::IDENTITY,
+        intensity: Vec3::ZERO,
+        attenuation: Attenuation::InverseSquare,
+        p: 0.0,
+        cos_cone: None,
+        smooth: None,
+        flaps: Flaps::default(),
+        one_sided: false,
+        shadows: false,
+        emitter: None,
+    };
+    for (light, global) in &points {
+        out.push(LightSource {
+            position: global.translation(),
+            intensity: light.intensity,
+            attenuation: light.attenuation,
+            shadows: light.shadows,
+            ..base
+        });
+    }
+    for (light, global) in &directionals {
+        out.push(LightSource {
+            kind: LightKind::Directional,
+            frame: beam_frame(global),
+            intensity: light.irradiance,
+            shadows: light.shadows,
+            ..base
+        });
+    }
+    for (light, global) in &warns {
+        out.push(LightSource {
+            kind: LightKind::Warn,
+            position: global.translation(),
+            frame: beam_frame(global),
+            intensity: light.intensity,
+            attenuation: light.attenuation,
+            p: light.p,
+            cos_cone: light.cone.map(f32::cos),
+            smooth: light.smooth_cone.map(|(i, o)| (i.cos(), o.cos())),
+            flaps: light.flaps,
+            one_sided: light.one_sided,
+            shadows: light.shadows,
+            ..base
+        });
+    }
+}
+
+/// Traverse database (area lights): each emissive surface becomes `samples` one-sided Warn
+/// lights with p = 1, `I_p = L_e A_k` and `f_att = 1/d^2`, stratified over its area (both
+/// sides for a double-sided emitter).
+pub fn sample_area_lights(
+    mut lights: ResMut<SceneLights>,
+    emitters: Query<(Entity, &Mesh, &Material, &GlobalTransform, &AreaLight)>,
+) {
+    let out = &mut lights.area;
+    out.clear();
+    for (entity, mesh, material, global, area_light) in &emitters {
+        if !material.is_emissive() || area_light.samples == 0 {
+            continue;
+        }
+        let triangles: Vec<[Vec3; 3]> = (0..mesh.0.triangle_count())
+            .map(|t| mesh.0.triangle(t).map(|p| global.0.transform_point3(p)))
+            .collect();
+        let samples = area_samples(&triangles, area_light.samples);
+        let total_area: f32 = triangles.iter().map(|t| triangle_area(t)).sum();
+        if total_area <= 0.0 || !total_area.is_finite() {
+            continue;
+        }
+        let share = total_area / samples.len() as f32;
+        let sides: &[f32] = if material.double_sided {
+            &[1.0, -1.0]
+        } else {
+            &[1.0]
+        };
+        for &(position, normal) in &samples {
+            for &side in sides {
+                let beam = normal * side;
+                let x = beam.any_orthonormal_vector();
+                out.push(LightSource {
+                    kind: LightKind::Warn,
+                    position,
+                    frame: Mat3::from_cols(x, beam.cross(x), beam),
+                    intensity: material.emission * share,
+                    attenuation: Attenuation::InverseSquare,
+                    p: 1.0,
+                    cos_cone: None,
+                    smooth: None,
+                    flaps: Flaps::default(),
+                    one_sided: true,
+                    shadows: area_light.shadows,
+                    emitter: Some(entity),
+                });
+            }
+        }
+    }
+}
+
+fn triangle_area(t: &[Vec3; 3]) -> f32 {
+    0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()
+}
+
+/// `count` points with their face normals, stratified by area over `triangles`: sample k sits in
+/// the k-th equal-area slot of the cumulative area, at a golden-ratio offset across it.
+#[must_use]
+pub fn area_samples(triangles: &[[Vec3; 3]], count: u32) -> Vec<(Vec3, Vec3)> {
+    let areas: Vec<f32> = triangles.iter().map(triangle_area).collect();
+    let total: f32 = areas.iter().sum();
+    if total <= 0.0 || !total.is_finite() || count == 0 {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(count as usize);
+    let mut tri = 0usize;
+    let mut below = 0.0f32;
+    for k in 0..count {
+        let target = (k as f32 + 0.5) / count as f32 * total;
+        while tri + 1 < triangles.len() && below + areas[tri] < target {
+            below += areas[tri];
+            tri += 1;
+        }
+        let t = &triangles[tri];
+        let s = ((target - below) / areas[tri].max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
+        let u = (0.5 + k as f32 * 0.618_034).fract();
+        // Uniform map of the unit square onto the triangle.
+        let r = s.sqrt();
+        let position = t[0] * (1.0 - r) + t[1] * (r * (1.0 - u)) + t[2] * (r * u);
+        let normal = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+        out.push((position, normal));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_light_inverse_square() {
+        let light = LightSource {
+            kind: LightKind::Point,
+            position: Vec3::new(0.0, 2.0, 0.0),
+            frame: Mat3::IDENTITY,
+            intensity: Vec3::splat(8.0),
+            attenuation: Attenuation::InverseSquare,
+            p: 0.0,
+            cos_cone: None,
+            smooth: None,
+            flaps: Flaps::default(),
+            one_sided: false,
+            shadows: false,
+            emitter: None,
+        };
+        let inc = light.incident(Vec3::ZERO).unwrap();
+        assert!((inc.radiance - Vec3::splat(2.0)).length() < 1e-6);
+        assert!((inc.to_light - Vec3::Y).length() < 1e-6);
+        // At the light itself: no direction, no light (not NaN).
+        assert!(light.incident(light.position).is_none());
+    }
+
+    #[test]
+    fn area_samples_cover_the_emitter() {
+        let quad = [
+            [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 0.0, 1.0)],
+            [Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0), Vec3::Z],
+        ];
+        let samples = area_samples(&quad, 64);
+        assert_eq!(samples.len(), 64);
+        let mean: Vec3 = samples.iter().map(|s| s.0).sum::<Vec3>() / 64.0;
+        assert!((mean - Vec3::new(0.5, 0.0, 0.5)).length() < 0.05, "{mean}");
+        for (p, _) in &samples {
+            assert!(p.x >= 0.0 && p.x <= 1.0 && p.z >= 0.0 && p.z <= 1.0);
+        }
+    }
+}

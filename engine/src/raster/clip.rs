@@ -1,0 +1,247 @@
+//! Clipping in homogeneous coordinates against the six planes of the view volume
+//! (Sutherland-Hodgman; FvDFH 6.5.4), with attributes interpolated at the new vertices.
+//!
+//! The volume is `-w <= x <= w`, `-w <= y <= w`, `0 <= z <= w` (reversed depth: z = w is the
+//! near plane, which also cuts away everything at or behind the eye).
+
+use glam::Vec4;
+use rayon::prelude::*;
+
+/// A triangle on its way through the view pipeline: indices of its corners' clip positions and
+/// attributes, the world triangle it came from, and which side the eye sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ViewTriangle {
+    /// Indices into [`ClipBatch::clip`].
+    pub v: [u32; 3],
+    /// Indices into [`ClipBatch::attrs`].
+    pub a: [u32; 3],
+    /// The source triangle (index into the pipeline's world triangle list).
+    pub source: u32,
+    /// The eye sees the back side.
+    pub back: bool,
+}
+
+/// Clip-space vertices and attributes; clipping appends the vertices it makes.
+#[derive(Clone, Debug, Default)]
+pub struct ClipBatch<const N: usize> {
+    /// Clip-space positions.
+    pub clip: Vec<Vec4>,
+    /// Attribute sets.
+    pub attrs: Vec<[f32; N]>,
+    /// The triangles accepted so far.
+    pub triangles: Vec<ViewTriangle>,
+}
+
+/// What the clip stage did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClipCounts {
+    /// Triangles entirely inside (passed through).
+    pub inside: u64,
+    /// Triangles entirely outside one plane (rejected).
+    pub rejected: u64,
+    /// Triangles cut by at least one plane.
+    pub clipped: u64,
+    /// Triangles that reach the rasterizer.
+    pub emitted: u64,
+}
+
+/// Bit i set when `p` is outside plane i (x >= -w, x <= w, y >= -w, y <= w, z >= 0, z <= w).
+#[must_use]
+#[inline]
+pub fn outcode(p: Vec4) -> u8 {
+    let mut code = 0u8;
+    for (i, d) in plane_distances(p).iter().enumerate() {
+        if *d < 0.0 {
+            code |= 1 << i;
+        }
+    }
+    code
+}
+
+#[inline]
+fn plane_distances(p: Vec4) -> [f32; 6] {
+    [p.w + p.x, p.w - p.x, p.w + p.y, p.w - p.y, p.z, p.w - p.z]
+}
+
+const MAX_POLY: usize = 9;
+
+#[derive(Clone, Copy)]
+struct PolyVertex<const N: usize> {
+    clip: Vec4,
+    attrs: [f32; N],
+}
+
+/// Clips one triangle; returns the polygon's vertices (up to 9), or an empty polygon.
+fn clip_polygon<const N: usize>(
+    tri: [PolyVertex<N>; 3],
+    codes: u8,
+) -> ([PolyVertex<N>; MAX_POLY], usize) {
+    let mut a = [tri[0]; MAX_POLY];
+    let mut b = [tri[0]; MAX_POLY];
+    a[..3].copy_from_slice(&tri);
+    let mut len = 3;
+    for plane in 0..6 {
+        if codes & (1 << plane) == 0 {
+            continue;
+        }
+        let mut out = 0;
+        for i in 0..len {
+            let cur = a[i];
+            let next = a[(i + 1) % len];
+            let dc = plane_distances(cur.clip)[plane];
+            let dn = plane_distances(next.clip)[plane];
+            if dc >= 0.0 {
+                b[out] = cur;
+                out += 1;
+            }
+            if (dc >= 0.0) != (dn >= 0.0) {
+                // The new vertex: clip position and every attribute at the same parameter, so
+                // perspective-correct interpolation stays continuous across the cut.
+                let t = dc / (dc - dn);
+                let mut attrs = cur.attrs;
+                for k in 0..N {
+                    attrs[k] += t * (next.attrs[k] - cur.attrs[k]);
+                }
+                b[out] = PolyVertex {
+                    clip: cur.clip + t * (next.clip - cur.clip),
+                    attrs,
+                };
+                out += 1;
+            }
+            if out >= MAX_POLY {
+                break;
+            }
+        }
+        len = out;
+        std::mem::swap(&mut a, &mut b);
+        if len < 3 {
+            return (a, 0);
+        }
+    }
+    (a, len)
+}
+
+/// Clips every triangle of `batch.triangles` against the view volume. Triangles inside pass
+/// unchanged; cut ones become fans over new vertices appended to `batch.clip` and
+/// `batch.attrs`. The result replaces `batch.triangles`, in the input order (deterministic).
+pub fn clip_triangles_in_batch<const N: usize>(
+    batch: &mut ClipBatch<N>,
+    scratch: &mut Vec<ViewTriangle>,
+) -> ClipCounts {
+    let mut counts = ClipCounts::default();
+    let clip = &batch.clip;
+    // Classify in parallel: the common case (all inside) needs no new vertices.
+    let codes: Vec<(u8, u8)> = batch
+        .triangles
+        .par_iter()
+        .map(|t| {
+            let c = t.v.map(|i| outcode(clip[i as usize]));
+            (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
+        })
+        .collect();
+    scratch.clear();
+    scratch.reserve(batch.triangles.len());
+    for (tri, &(any, all)) in batch.triangles.iter().zip(&codes) {
+        if all != 0 {
+            counts.rejected += 1;
+            continue;
+        }
+        if any == 0 {
+            counts.inside += 1;
+            scratch.push(*tri);
+            continue;
+        }
+        counts.clipped += 1;
+        let corners = [0, 1, 2].map(|k| PolyVertex {
+            clip: batch.clip[tri.v[k] as usize],
+            attrs: batch.attrs[tri.a[k] as usize],
+        });
+        let (poly, len) = clip_polygon(corners, any);
+        if len < 3 {
+            continue;
+        }
+        let base_v = batch.clip.len() as u32;
+        let base_a = batch.attrs.len() as u32;
+        for p in &poly[..len] {
+            batch.clip.push(p.clip);
+            batch.attrs.push(p.attrs);
+        }
+        for k in 1..len as u32 - 1 {
+            scratch.push(ViewTriangle {
+                v: [base_v, base_v + k, base_v + k + 1],
+                a: [base_a, base_a + k, base_a + k + 1],
+                source: tri.source,
+                back: tri.back,
+            });
+        }
+    }
+    counts.emitted = scratch.len() as u64;
+    std::mem::swap(&mut batch.triangles, scratch);
+    counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(points: [Vec4; 3]) -> ClipBatch<1> {
+        ClipBatch {
+            clip: points.to_vec(),
+            attrs: vec![[0.0], [1.0], [2.0]],
+            triangles: vec![ViewTriangle {
+                v: [0, 1, 2],
+                a: [0, 1, 2],
+                source: 0,
+                back: false,
+            }],
+        }
+    }
+
+    #[test]
+    fn inside_triangle_passes_unchanged() {
+        let mut b = batch([
+            Vec4::new(0.0, 0.0, 0.5, 1.0),
+            Vec4::new(0.5, 0.0, 0.5, 1.0),
+            Vec4::new(0.0, 0.5, 0.5, 1.0),
+        ]);
+        let counts = clip_triangles_in_batch(&mut b, &mut Vec::new());
+        assert_eq!(counts.inside, 1);
+        assert_eq!(b.triangles.len(), 1);
+        assert_eq!(b.clip.len(), 3);
+    }
+
+    #[test]
+    fn triangle_behind_the_eye_is_cut_at_the_near_plane() {
+        // One vertex behind the eye (w < 0): the near plane z <= w cuts it off.
+        let mut b = batch([
+            Vec4::new(0.0, 0.0, 0.1, 1.0),
+            Vec4::new(0.5, 0.0, 0.1, 1.0),
+            Vec4::new(0.0, 0.0, 0.1, -1.0),
+        ]);
+        let counts = clip_triangles_in_batch(&mut b, &mut Vec::new());
+        assert_eq!(counts.clipped, 1);
+        for t in &b.triangles {
+            for &v in &t.v {
+                let p = b.clip[v as usize];
+                assert!(p.w > 0.0, "{p}");
+                assert!(plane_distances(p).iter().all(|d| *d >= -1e-6), "{p}");
+            }
+        }
+        // The attribute is continuous: new vertices lie between the old values.
+        for a in &b.attrs {
+            assert!((0.0..=2.0).contains(&a[0]));
+        }
+    }
+
+    #[test]
+    fn outside_one_plane_is_rejected() {
+        let mut b = batch([
+            Vec4::new(2.0, 0.0, 0.5, 1.0),
+            Vec4::new(3.0, 0.0, 0.5, 1.0),
+            Vec4::new(2.0, 0.5, 0.5, 1.0),
+        ]);
+        let counts = clip_triangles_in_batch(&mut b, &mut Vec::new());
+        assert_eq!(counts.rejected, 1);
+        assert!(b.triangles.is_empty());
+    }
+}

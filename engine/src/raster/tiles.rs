@@ -1,0 +1,488 @@
+//! Rasterization, z-buffer and resolve, fused per tile and run over tiles in parallel.
+//!
+//! Per tile: every triangle binned to it (in submission order, so output is identical for any
+//! thread count) is scan-converted against the tile's samples with exact edge functions, and
+//! the nearest survives in a per-sample visibility buffer (depth, triangle, barycentrics). Then
+//! each covered sample is shaded exactly once, depth cued, and the samples of a pixel averaged
+//! (box filter): the z-buffer algorithm with deferred shading, so overdraw costs no lighting.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::clip::ViewTriangle;
+use super::sampling::sample_offsets;
+use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
+use super::viewport::ScreenVertex;
+use crate::lighting::apply_depth_cue;
+use crate::scene::DepthCue;
+
+/// Tile edge, pixels.
+pub const TILE: u32 = 32;
+const NONE: u32 = u32::MAX;
+
+/// How to rasterize.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RasterParams {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Jitter seed.
+    pub seed: u64,
+    /// Interpolate affinely in screen space (the chapter's perspective-distortion artefact).
+    pub affine: bool,
+    /// Depth cue applied per sample, when the scene has one.
+    pub depth_cue: Option<DepthCue>,
+    /// Also give each fragment its attributes' screen-space derivatives.
+    pub derivatives: bool,
+}
+
+/// One covered sample, as the shading function sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Fragment<const N: usize> {
+    /// Interpolated attributes.
+    pub attrs: [f32; N],
+    /// d(attrs)/dx per pixel (zero unless `RasterParams::derivatives`).
+    pub ddx: [f32; N],
+    /// d(attrs)/dy per pixel (zero unless `RasterParams::derivatives`).
+    pub ddy: [f32; N],
+    /// The source triangle ([`ViewTriangle::source`]).
+    pub source: u32,
+    /// The eye sees the back side.
+    pub back: bool,
+    /// Distance from the eye along the view axis.
+    pub view_depth: f32,
+    /// Pixel column.
+    pub x: u32,
+    /// Pixel row.
+    pub y: u32,
+}
+
+/// What rasterization did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RasterCounts {
+    /// Triangles given.
+    pub triangles: u64,
+    /// Triangles with no area on the sub-pixel grid or outside the image.
+    pub degenerate: u64,
+    /// (triangle, sample) coverage events before the depth test.
+    pub samples_covered: u64,
+    /// Samples shaded (one per covered sample after the depth test).
+    pub samples_shaded: u64,
+}
+
+impl std::ops::AddAssign for RasterCounts {
+    fn add_assign(&mut self, o: Self) {
+        self.triangles += o.triangles;
+        self.degenerate += o.degenerate;
+        self.samples_covered += o.samples_covered;
+        self.samples_shaded += o.samples_shaded;
+    }
+}
+
+/// Scan-converts `triangles` (corners index `vertices` and `attrs`) into `color`
+/// (`width * height`, row-major from the top), calling `shade` once per visible sample.
+pub fn rasterize<const N: usize, F>(
+    vertices: &[ScreenVertex],
+    attrs: &[[f32; N]],
+    triangles: &[ViewTriangle],
+    params: &RasterParams,
+    shade: F,
+    color: &mut [Vec3],
+) -> RasterCounts
+where
+    F: Fn(&Fragment<N>) -> Vec3 + Sync,
+{
+    let (w, h) = (params.width, params.height);
+    debug_assert_eq!(color.len(), w as usize * h as usize);
+    let tiles_x = w.div_ceil(TILE);
+    let tiles_y = h.div_ceil(TILE);
+    let (bins, bin_start, degenerate) = bin_triangles(vertices, triangles, w, h, tiles_x, tiles_y);
+    let mut counts = RasterCounts {
+        triangles: triangles.len() as u64,
+        degenerate,
+        ..RasterCounts::default()
+    };
+    let results: Vec<(Vec<Vec3>, RasterCounts)> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|tile| {
+            let bin =
+                &bins[bin_start[tile as usize] as usize..bin_start[tile as usize + 1] as usize];
+            let tx = (tile % tiles_x) * TILE;
+            let ty = (tile / tiles_x) * TILE;
+            raster_tile(vertices, attrs, triangles, bin, params, &shade, [tx, ty])
+        })
+        .collect();
+    for (tile, (pixels, tile_counts)) in results.into_iter().enumerate() {
+        counts += tile_counts;
+        let tx = (tile as u32 % tiles_x) * TILE;
+        let ty = (tile as u32 / tiles_x) * TILE;
+        let tw = TILE.min(w - tx) as usize;
+        for (row, chunk) in pixels.chunks(tw).enumerate() {
+            let start = (ty as usize + row) * w as usize + tx as usize;
+            color[start..start + tw].copy_from_slice(chunk);
+        }
+    }
+    counts
+}
+
+/// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
+/// also returns how many triangles cover no sample area (degenerate or off-image).
+fn bin_triangles(
+    vertices: &[ScreenVertex],
+    triangles: &[ViewTriangle],
+    w: u32,
+    h: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+) -> (Vec<u32>, Vec<u32>, u64) {
+    const CHUNK: usize = 8192;
+    let pairs: Vec<Vec<(u32, u32)>> = triangles
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut out = Vec::with_capacity(chunk.len());
+            for (k, t) in chunk.iter().enumerate() {
+                let Some(setup) = EdgeSetup::new(t.v.map(|i| &vertices[i as usize]), w, h) else {
+                    continue;
+                };
+                let [bx0, by0, bx1, by1] = setup.bbox.map(|b| b as u32);
+                let (x0, x1) = (bx0 / TILE, ((bx1 - 1) / TILE).min(tiles_x - 1));
+                let (y0, y1) = (by0 / TILE, ((by1 - 1) / TILE).min(tiles_y - 1));
+                let index = (c * CHUNK + k) as u32;
+                for ty in y0..=y1 {
+                    for tx in x0..=x1 {
+                        out.push((ty * tiles_x + tx, index));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let ntiles = (tiles_x * tiles_y) as usize;
+    let binned: u64 = pairs
+        .iter()
+        .map(|c| {
+            let mut last = u32::MAX;
+            c.iter()
+                .filter(|&&(_, t)| std::mem::replace(&mut last, t) != t)
+                .count() as u64
+        })
+        .sum();
+    let mut start = vec![0u32; ntiles + 1];
+    for chunk in &pairs {
+        for &(tile, _) in chunk {
+            start[tile as usize + 1] += 1;
+        }
+    }
+    for i in 0..ntiles {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut bins = vec![0u32; start[ntiles] as usize];
+    for chunk in &pairs {
+        for &(tile, tri) in chunk {
+            bins[fill[tile as usize] as usize] = tri;
+            fill[tile as usize] += 1;
+        }
+    }
+    (bins, start, triangles.len() as u64 - binned)
+}
+
+fn raster_tile<const N: usize, F>(
+    vertices: &[ScreenVertex],
+    attrs: &[[f32; N]],
+    triangles: &[ViewTriangle],
+    bin: &[u32],
+    params: &RasterParams,
+    shade: &F,
+    [tx, ty]: [u32; 2],
+) -> (Vec<Vec3>, RasterCounts)
+where
+    F: Fn(&Fragment<N>) -> Vec3 + Sync,
+{
+    let (w, h) = (params.width, params.height);
+    let tw = TILE.min(w - tx);
+    let th = TILE.min(h - ty);
+    let spp = params.spp.max(1) as usize;
+    let n = (tw * th) as usize * spp;
+    let mut counts = RasterCounts::default();
+    // Sample positions of the tile, fixed point.
+    let mut samples: Vec<(i64, i64)> = Vec::with_capacity(n);
+    let mut offsets = Vec::with_capacity(spp);
+    for y in ty..ty + th {
+        for x in tx..tx + tw {
+            sample_offsets(params.spp, params.seed, x, y, &mut offsets);
+            samples.extend(
+                offsets
+                    .iter()
+                    .map(|&(dx, dy)| (sample_fixed(x, dx), sample_fixed(y, dy))),
+            );
+        }
+    }
+    let mut depth = vec![f32::NEG_INFINITY; n];
+    let mut visible = vec![NONE; n];
+    let mut bary = vec![[0.0f32; 2]; n];
+
+    // Scan conversion and depth test.
+    for &t in bin {
+        let tri = &triangles[t as usize];
+        let v = tri.v.map(|i| &vertices[i as usize]);
+        let Some(setup) = EdgeSetup::new(v, w, h) else {
+            continue;
+        };
+        let x0 = setup.bbox[0].max(tx as i32) as u32;
+        let x1 = setup.bbox[2].min((tx + tw) as i32) as u32;
+        let y0 = setup.bbox[1].max(ty as i32) as u32;
+        let y1 = setup.bbox[3].min((ty + th) as i32) as u32;
+        let z = [v[0].z, v[1].z, v[2].z];
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let base = (((y - ty) * tw + (x - tx)) as usize) * spp;
+                for s in base..base + spp {
+                    let (px, py) = samples[s];
+                    let e = setup.edges(px, py);
+                    if (e[0] | e[1] | e[2]) < 0 {
+                        continue;
+                    }
+                    counts.samples_covered += 1;
+                    let l = setup.barycentric(px, py);
+                    let zs = l[0] * z[0] + l[1] * z[1] + l[2] * z[2];
+                    if zs > depth[s] {
+                        depth[s] = zs;
+                        visible[s] = t;
+                        bary[s] = [l[0], l[1]];
+                    }
+                }
+            }
+        }
+    }
+
+    // Resolve: shade each visible sample once, then box-filter the pixel.
+    let mut pixels = vec![Vec3::ZERO; (tw * th) as usize];
+    let inv_spp = 1.0 / spp as f32;
+    let step = (1i64 << SUBPIXEL_BITS) as f32;
+    for (p, pixel) in pixels.iter_mut().enumerate() {
+        let (x, y) = (tx + p as u32 % tw, ty + p as u32 / tw);
+        let mut sum = Vec3::ZERO;
+        for s in p * spp..(p + 1) * spp {
+            let t = visible[s];
+            if t == NONE {
+                continue;
+            }
+            counts.samples_shaded += 1;
+            let tri = &triangles[t as usize];
+            let v = tri.v.map(|i| &vertices[i as usize]);
+            let a = tri.a.map(|i| &attrs[i as usize]);
+            let [l0, l1] = bary[s];
+            let l = [l0, l1, 1.0 - l0 - l1];
+            let (attrs_at, view_depth) = interpolate(&v, &a, l, params.affine);
+            let mut fragment = Fragment {
+                attrs: attrs_at,
+                ddx: [0.0; N],
+                ddy: [0.0; N],
+                source: tri.source,
+                back: tri.back,
+                view_depth,
+                x,
+                y,
+            };
+            if params.derivatives
+                && let Some(setup) = EdgeSetup::new(v, w, h)
+            {
+                // Barycentrics are linear in screen space: step one pixel along x and y.
+                let (px, py) = samples[s];
+                let lx = setup.barycentric(px + step as i64, py);
+                let ly = setup.barycentric(px, py + step as i64);
+                let (ax, _) = interpolate(&v, &a, lx, params.affine);
+                let (ay, _) = interpolate(&v, &a, ly, params.affine);
+                for k in 0..N {
+                    fragment.ddx[k] = ax[k] - attrs_at[k];
+                    fragment.ddy[k] = ay[k] - attrs_at[k];
+                }
+            }
+            let mut c = shade(&fragment);
+            if let Some(cue) = &params.depth_cue {
+                c = apply_depth_cue(cue, c, view_depth);
+            }
+            sum += c;
+        }
+        *pixel = sum * inv_spp;
+    }
+    (pixels, counts)
+}
+
+/// Attributes and view depth at barycentrics `l`: perspective-correct (weights `l_i / w_i`,
+/// normalised) unless `affine`.
+#[inline]
+fn interpolate<const N: usize>(
+    v: &[&ScreenVertex; 3],
+    a: &[&[f32; N]; 3],
+    l: [f32; 3],
+    affine: bool,
+) -> ([f32; N], f32) {
+    let weights = if affine {
+        l
+    } else {
+        let q = [l[0] * v[0].inv_w, l[1] * v[1].inv_w, l[2] * v[2].inv_w];
+        let sum = q[0] + q[1] + q[2];
+        if sum != 0.0 && sum.is_finite() {
+            let inv = 1.0 / sum;
+            [q[0] * inv, q[1] * inv, q[2] * inv]
+        } else {
+            l
+        }
+    };
+    let mut out = [0.0f32; N];
+    for k in 0..N {
+        out[k] = weights[0] * a[0][k] + weights[1] * a[1][k] + weights[2] * a[2][k];
+    }
+    let depth =
+        weights[0] * v[0].view_depth + weights[1] * v[1].view_depth + weights[2] * v[2].view_depth;
+    (out, depth)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(w: u32, h: u32, spp: u32) -> RasterParams {
+        RasterParams {
+            width: w,
+            height: h,
+            spp,
+            seed: 1,
+            affine: false,
+            depth_cue: None,
+            derivatives: false,
+        }
+    }
+
+    fn vertex(x: f32, y: f32, z: f32) -> ScreenVertex {
+        ScreenVertex {
+            x,
+            y,
+            z,
+            inv_w: 1.0,
+            view_depth: 1.0,
+        }
+    }
+
+    /// A jittered grid of triangles covering [0, 100]^2 exactly, both diagonals, both windings.
+    fn jittered_mesh() -> (Vec<ScreenVertex>, Vec<ViewTriangle>) {
+        let n = 13u32;
+        let mut verts = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                let jitter = |k: u32| {
+                    if k == 0 || k == n {
+                        0.0
+                    } else {
+                        ((k * 7919 + i * 31 + j * 17) % 97) as f32 / 97.0 - 0.5
+                    }
+                };
+                let x = i as f32 * 100.0 / n as f32 + jitter(i) * 3.0;
+                let y = j as f32 * 100.0 / n as f32 + jitter(j) * 3.0;
+                verts.push(vertex(x, y, 0.5));
+            }
+        }
+        let mut tris = Vec::new();
+        let id = |i: u32, j: u32| j * (n + 1) + i;
+        for j in 0..n {
+            for i in 0..n {
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                let quads = if (i + j) % 2 == 0 {
+                    [[a, b, c], [a, c, d]]
+                } else {
+                    [[a, b, d], [b, c, d]]
+                };
+                for (k, q) in quads.into_iter().enumerate() {
+                    let v = if k == 0 { q } else { [q[0], q[2], q[1]] };
+                    tris.push(ViewTriangle {
+                        v,
+                        a: [0, 0, 0],
+                        source: tris.len() as u32,
+                        back: false,
+                    });
+                }
+            }
+        }
+        (verts, tris)
+    }
+
+    #[test]
+    fn closed_mesh_has_no_cracks_and_no_double_coverage() {
+        let (verts, tris) = jittered_mesh();
+        for spp in [1, 4] {
+            let p = params(100, 100, spp);
+            let mut color = vec![Vec3::ZERO; 100 * 100];
+            let counts = rasterize(&verts, &[[0.0f32; 0]], &tris, &p, |_| Vec3::ONE, &mut color);
+            assert_eq!(
+                counts.samples_covered,
+                100 * 100 * spp as u64,
+                "each sample exactly once"
+            );
+            assert!(color.iter().all(|c| *c == Vec3::ONE), "no cracks");
+        }
+    }
+
+    #[test]
+    fn nearer_triangle_wins_regardless_of_order() {
+        let near = [
+            vertex(0.0, 0.0, 0.9),
+            vertex(20.0, 0.0, 0.9),
+            vertex(0.0, 20.0, 0.9),
+        ];
+        let far = [
+            vertex(0.0, 0.0, 0.1),
+            vertex(20.0, 0.0, 0.1),
+            vertex(0.0, 20.0, 0.1),
+        ];
+        let verts: Vec<ScreenVertex> = far.iter().chain(near.iter()).copied().collect();
+        let tri = |o: u32, s: u32| ViewTriangle {
+            v: [o, o + 1, o + 2],
+            a: [s; 3],
+            source: s,
+            back: false,
+        };
+        let attrs = [[0.0f32], [1.0f32]];
+        for order in [[tri(0, 0), tri(3, 1)], [tri(3, 1), tri(0, 0)]] {
+            let mut color = vec![Vec3::ZERO; 400];
+            rasterize(
+                &verts,
+                &attrs,
+                &order,
+                &params(20, 20, 1),
+                |f| Vec3::splat(f.attrs[0]),
+                &mut color,
+            );
+            assert_eq!(color[0], Vec3::ONE);
+        }
+    }
+
+    #[test]
+    fn same_output_for_any_thread_count() {
+        let (verts, tris) = jittered_mesh();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut color = vec![Vec3::ZERO; 100 * 100];
+                rasterize(
+                    &verts,
+                    &[[0.0f32; 0]],
+                    &tris,
+                    &params(100, 100, 4),
+                    |f| Vec3::splat(f.source as f32 + f.x as f32 * 1e-3),
+                    &mut color,
+                );
+                color
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
+}

@@ -1,0 +1,173 @@
+//! Triangle setup: fixed-point edge functions with the top-left fill rule (Pineda 1988), so
+//! triangles sharing an edge cover every sample on it exactly once, and barycentric weights.
+
+use super::viewport::ScreenVertex;
+
+/// Sub-pixel precision of vertex positions: 1/256 pixel.
+pub const SUBPIXEL_BITS: u32 = 8;
+const ONE: f32 = (1u32 << SUBPIXEL_BITS) as f32;
+
+/// Edge functions of a triangle, oriented so the interior is positive.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeSetup {
+    /// Per edge i (opposite vertex i): `E_i(p) = a_i px + b_i py + c_i`, fixed point.
+    pub a: [i64; 3],
+    /// See `a`.
+    pub b: [i64; 3],
+    /// See `a`.
+    pub c: [i64; 3],
+    /// Bias: 0 for top-left edges (E = 0 is inside), -1 otherwise.
+    pub bias: [i64; 3],
+    /// Twice the signed area in fixed point (> 0).
+    pub area2: i64,
+    /// The vertices were reordered (screen winding was clockwise in the image): the triangle
+    /// faces away from the eye in screen space.
+    pub flipped: bool,
+    /// Pixel bounding box, inclusive min, exclusive max.
+    pub bbox: [i32; 4],
+    /// Vertex order used (a permutation of 0, 1, 2).
+    pub order: [usize; 3],
+}
+
+/// Snaps to the sub-pixel grid.
+#[inline]
+fn snap(v: f32) -> i64 {
+    (v * ONE).round() as i64
+}
+
+impl EdgeSetup {
+    /// Sets up the triangle; `None` if it covers no area (degenerate or sliver below the grid).
+    #[must_use]
+    #[inline]
+    pub fn new(v: [&ScreenVertex; 3], width: u32, height: u32) -> Option<Self> {
+        let mut p = v.map(|s| (snap(s.x), snap(s.y)));
+        let mut order = [0, 1, 2];
+        // With y down, a triangle is positive (interior E > 0) when its image winding is clockwise.
+        let mut area2 =
+            (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
+        let flipped = area2 < 0;
+        if flipped {
+            p.swap(1, 2);
+            order.swap(1, 2);
+            area2 = -area2;
+        }
+        if area2 == 0 {
+            return None;
+        }
+        let mut a = [0; 3];
+        let mut b = [0; 3];
+        let mut c = [0; 3];
+        let mut bias = [0; 3];
+        for i in 0..3 {
+            let (s, e) = (p[(i + 1) % 3], p[(i + 2) % 3]);
+            // E(p) = (e.x - s.x)(p.y - s.y) - (e.y - s.y)(p.x - s.x), positive on the interior.
+            a[i] = s.1 - e.1;
+            b[i] = e.0 - s.0;
+            c[i] = -(a[i] * s.0 + b[i] * s.1);
+            let top_left = a[i] > 0 || (a[i] == 0 && b[i] > 0);
+            bias[i] = if top_left { 0 } else { -1 };
+        }
+        let min_x = p.iter().map(|q| q.0).min().unwrap_or(0);
+        let max_x = p.iter().map(|q| q.0).max().unwrap_or(0);
+        let min_y = p.iter().map(|q| q.1).min().unwrap_or(0);
+        let max_y = p.iter().map(|q| q.1).max().unwrap_or(0);
+        let to_px = |f: i64| (f >> SUBPIXEL_BITS) as i32;
+        let bbox = [
+            to_px(min_x).clamp(0, width as i32),
+            to_px(min_y).clamp(0, height as i32),
+            (to_px(max_x) + 1).clamp(0, width as i32),
+            (to_px(max_y) + 1).clamp(0, height as i32),
+        ];
+        if bbox[0] >= bbox[2] || bbox[1] >= bbox[3] {
+            return None;
+        }
+        Some(Self {
+            a,
+            b,
+            c,
+            bias,
+            area2,
+            flipped,
+            bbox,
+            order,
+        })
+    }
+
+    /// The three edge values at fixed-point sample position `(px, py)`; the sample is covered
+    /// when all are >= 0 (bias included).
+    #[must_use]
+    #[inline]
+    pub fn edges(&self, px: i64, py: i64) -> [i64; 3] {
+        [0, 1, 2].map(|i| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i])
+    }
+
+    /// Barycentric weights (in original vertex order) at a fixed-point sample.
+    #[must_use]
+    #[inline]
+    pub fn barycentric(&self, px: i64, py: i64) -> [f32; 3] {
+        let inv = 1.0 / self.area2 as f64;
+        let mut l = [0.0f32; 3];
+        for i in 0..3 {
+            let e = self.a[i] * px + self.b[i] * py + self.c[i];
+            l[self.order[i]] = (e as f64 * inv) as f32;
+        }
+        l
+    }
+}
+
+/// Fixed-point coordinate of a sample at pixel `x` plus offset `dx` in [0, 1).
+#[must_use]
+#[inline]
+pub fn sample_fixed(x: u32, dx: f32) -> i64 {
+    ((x as i64) << SUBPIXEL_BITS) + (dx * ONE) as i64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sv(x: f32, y: f32) -> ScreenVertex {
+        ScreenVertex {
+            x,
+            y,
+            z: 0.5,
+            inv_w: 1.0,
+            view_depth: 1.0,
+        }
+    }
+
+    #[test]
+    fn shared_edge_samples_are_covered_once() {
+        // A square split along its diagonal, with samples exactly on the diagonal and edges.
+        let (a, b, c, d) = (sv(0.5, 0.5), sv(4.5, 0.5), sv(4.5, 4.5), sv(0.5, 4.5));
+        let t1 = EdgeSetup::new([&a, &b, &c], 8, 8).unwrap();
+        let t2 = EdgeSetup::new([&a, &c, &d], 8, 8).unwrap();
+        for y in 0..8u32 {
+            for x in 0..8u32 {
+                let (px, py) = (sample_fixed(x, 0.5), sample_fixed(y, 0.5));
+                let hit1 = t1.edges(px, py).iter().all(|e| *e >= 0);
+                let hit2 = t2.edges(px, py).iter().all(|e| *e >= 0);
+                assert!(!(hit1 && hit2), "pixel {x},{y} drawn twice");
+            }
+        }
+    }
+
+    #[test]
+    fn barycentrics_sum_to_one_in_either_winding() {
+        let (a, b, c) = (sv(0.0, 0.0), sv(4.0, 0.0), sv(0.0, 4.0));
+        for tri in [[&a, &b, &c], [&a, &c, &b]] {
+            let s = EdgeSetup::new(tri, 8, 8).unwrap();
+            let l = s.barycentric(sample_fixed(1, 0.0), sample_fixed(1, 0.0));
+            assert!((l.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+            // Original order is kept: the weight of vertex `a` is 1 - 1/4 - 1/4.
+            assert!((l[0] - 0.5).abs() < 1e-6, "{l:?}");
+        }
+    }
+
+    #[test]
+    fn degenerate_triangles_are_dropped() {
+        let (a, b) = (sv(0.0, 0.0), sv(4.0, 4.0));
+        assert!(EdgeSetup::new([&a, &b, &sv(2.0, 2.0)], 8, 8).is_none());
+        assert!(EdgeSetup::new([&a, &a, &a], 8, 8).is_none());
+    }
+}

@@ -1,0 +1,72 @@
+//! Gouraud shading (Gouraud 1971; FvDFH 16.2.4): the illumination equation at the vertices, in
+//! world coordinates, then colours interpolated across the polygon.
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::batch::WorldBatch;
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::raster::stages::ViewBatch;
+use crate::report::RenderCounts;
+use crate::scene::{Ambient, View};
+
+/// Lighting (Gouraud): a colour per vertex of the accepted objects; for double-sided surfaces
+/// seen from the back, a second colour with the normal flipped (attributes `n + v`).
+pub fn light_vertices(
+    view: Res<View>,
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    mut batch: ResMut<ViewBatch<3>>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let b = &mut *batch;
+    let (view, world, lights) = (&*view, &*world, &*lights);
+    let n = world.positions.len();
+    b.clip.attrs.clear();
+    b.clip.attrs.resize(2 * n, [0.0; 3]);
+    let (front, back) = b.clip.attrs.split_at_mut(n);
+    let mut lit = 0u64;
+    // Double-sided objects with a back-facing triangle need the flipped colours too.
+    let mut needs_back = vec![false; world.objects.len()];
+    for tri in &b.clip.triangles {
+        if tri.back {
+            let o = world.triangle_object[tri.source as usize] as usize;
+            needs_back[o] |= world.materials[world.objects[o].material as usize].double_sided;
+        }
+    }
+    for &o in &b.visible_objects {
+        let object = &world.objects[o as usize];
+        let model = &world.materials[object.material as usize];
+        let r = object.vertices.start as usize..object.vertices.end as usize;
+        let shade = |i: usize, side: f32| {
+            let p = world.positions[i];
+            let point = SurfacePoint {
+                position: p,
+                normal: side * world.normals[i],
+                to_eye: view.to_eye(p),
+            };
+            illuminate_unshadowed(model, &point, ambient, lights.iter()).to_array()
+        };
+        front[r.clone()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, c)| *c = shade(r.start + k, 1.0));
+        lit += r.len() as u64;
+        if needs_back[o as usize] {
+            back[r.clone()]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(k, c)| *c = shade(r.start + k, -1.0));
+            lit += r.len() as u64;
+        }
+    }
+    for tri in &mut b.clip.triangles {
+        if tri.back && world.triangle_material(tri.source).double_sided {
+            tri.a = tri.v.map(|v| v + n as u32);
+        }
+    }
+    counts.set("vertices_lit", lit);
+}

@@ -1,0 +1,79 @@
+//! Phong shading (Phong 1975; FvDFH 16.2.5): normals (and world positions) interpolated across
+//! the polygon, the illumination equation evaluated per pixel in world coordinates.
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::rasterize::{raster_params, record_raster_counts};
+use crate::batch::WorldBatch;
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::raster::rasterize;
+use crate::raster::stages::ViewBatch;
+use crate::report::RenderCounts;
+use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
+
+/// Payload of Phong shading: world position (3) and normal (3).
+pub const PHONG_ATTRIBUTES: usize = 6;
+
+/// Viewing transform (Phong): attaches world position and normal to every vertex, the
+/// attributes interpolated in place of colours (the chapter's "inverse mapping" to world space).
+pub fn attach_normals(world: Res<WorldBatch>, mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>) {
+    let b = &mut *batch;
+    b.clip.attrs.clear();
+    b.clip.attrs.par_extend(
+        world
+            .positions
+            .par_iter()
+            .zip(&world.normals)
+            .map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z]),
+    );
+}
+
+/// Rasterize (Phong): z-buffer, perspective-correct interpolation of position and normal, the
+/// illumination equation per visible sample.
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_phong<const DEPTH_CUE: bool>(
+    view: Res<View>,
+    settings: Res<RenderSettings>,
+    cue: Option<Res<DepthCue>>,
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut counts: ResMut<RenderCounts>,
+    mut framebuffers: Query<&mut Framebuffer>,
+) {
+    let Some(camera) = view.camera else { return };
+    let Ok(mut fb) = framebuffers.get_mut(camera) else {
+        return;
+    };
+    let params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let (view, world, lights) = (&*view, &*world, &*lights);
+    let c = rasterize(
+        &batch.screen,
+        &batch.clip.attrs,
+        &batch.clip.triangles,
+        &params,
+        |f| {
+            let model = world.triangle_material(f.source);
+            if f.back && !model.double_sided {
+                return Vec3::ZERO;
+            }
+            let a = f.attrs;
+            let position = Vec3::new(a[0], a[1], a[2]);
+            let normal = Vec3::new(a[3], a[4], a[5])
+                .try_normalize()
+                .unwrap_or_else(|| world.face_normal(f.source).normalize_or_zero());
+            let point = SurfacePoint {
+                position,
+                normal: if f.back { -normal } else { normal },
+                to_eye: view.to_eye(position),
+            };
+            illuminate_unshadowed(model, &point, ambient, lights.iter())
+        },
+        &mut fb.color,
+    );
+    record_raster_counts(&mut counts, c);
+}

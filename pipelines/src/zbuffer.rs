@@ -1,0 +1,179 @@
+//! The z-buffer pipelines (FvDFH 16.13): flat, Gouraud and Phong shading over one stage list.
+//!
+//! 1. traverse database, 2. modeling transform, 3. trivial accept/reject, 4. lighting (flat:
+//! per polygon; Gouraud: per vertex in world coordinates; Phong: none here), 5. viewing
+//! transform, 6. clip, 7. divide by w and map to the viewport, 8. rasterize (z-buffer,
+//! interpolation, Phong's per-pixel lighting, depth cue), 9. display.
+
+use bevy_ecs::schedule::ScheduleLabel;
+use foley_engine::batch::transform_to_world;
+use foley_engine::display::overflow::apply_overflow_control;
+use foley_engine::features::SceneFeatures;
+use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
+use foley_engine::raster::stages::{
+    clip_triangles, divide_and_map_to_viewport, reject_outside_view_volume, transform_to_clip,
+};
+use foley_engine::recipe::Recipe;
+use foley_engine::scene::{propagate_transforms, select_view};
+use foley_engine::shading::flat::light_polygons;
+use foley_engine::shading::gouraud::light_vertices;
+use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
+use foley_engine::shading::rasterize_colors;
+use foley_engine::stage::StageSystems::*;
+
+/// Shading frequency of a z-buffer pipeline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shading {
+    /// Once per polygon.
+    Flat,
+    /// At vertices, colours interpolated.
+    Gouraud,
+    /// Normals interpolated, lighting per pixel.
+    Phong,
+}
+
+/// Schedule label of `zbuffer-flat`.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ZBufferFlat;
+/// Schedule label of `zbuffer-gouraud`.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ZBufferGouraud;
+/// Schedule label of `zbuffer-phong`.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ZBufferPhong;
+
+/// The recipe of a z-buffer pipeline for a scene with `features`.
+#[must_use]
+pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
+    let mut r = match shading {
+        Shading::Flat => Recipe::new(ZBufferFlat),
+        Shading::Gouraud => Recipe::new(ZBufferGouraud),
+        Shading::Phong => Recipe::new(ZBufferPhong),
+    };
+    // 1. Traverse database: walk the hierarchy (composite transforms), then the view and lights.
+    r.add(
+        TraverseDatabase,
+        "propagate_transforms",
+        propagate_transforms,
+    );
+    r.add(TraverseDatabase, "select_view", select_view);
+    r.add_if(
+        features.punctual_lights() > 0,
+        TraverseDatabase,
+        "collect_lights",
+        collect_lights,
+        "no point, directional or Warn light in the scene",
+    );
+    r.add_if(
+        features.area_lights > 0,
+        TraverseDatabase,
+        "sample_area_lights",
+        sample_area_lights,
+        "no emissive surface to sample as an area light",
+    );
+    // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
+    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    match shading {
+        Shading::Flat | Shading::Gouraud => {
+            // 3. Trivial accept/reject, before lighting is spent.
+            r.add(
+                TrivialAcceptReject,
+                "reject_outside_view_volume",
+                reject_outside_view_volume::<3>,
+            );
+            // 4. Lighting in world coordinates.
+            if shading == Shading::Flat {
+                r.add(Lighting, "light_polygons", light_polygons);
+                r.leave_out("light_vertices", "flat shading lights once per polygon");
+            } else {
+                r.add(Lighting, "light_vertices", light_vertices);
+                r.leave_out("light_polygons", "Gouraud shading lights at vertices");
+            }
+            // 5-7. Viewing transform, clip, divide by w.
+            r.add(
+                ViewingTransform,
+                "transform_to_clip",
+                transform_to_clip::<3>,
+            );
+            r.add(Clip, "clip_triangles", clip_triangles::<3>);
+            r.add(
+                DivideAndViewport,
+                "divide_and_map_to_viewport",
+                divide_and_map_to_viewport::<3>,
+            );
+            // 8. Rasterize: z-buffer and colour interpolation.
+            add_depth_cued(
+                &mut r,
+                features,
+                "rasterize_colors",
+                rasterize_colors::<false>,
+                rasterize_colors::<true>,
+            );
+        }
+        Shading::Phong => {
+            const N: usize = PHONG_ATTRIBUTES;
+            r.add(
+                TrivialAcceptReject,
+                "reject_outside_view_volume",
+                reject_outside_view_volume::<N>,
+            );
+            r.leave_out(
+                "light_vertices",
+                "Phong shading lights per pixel in rasterize",
+            );
+            r.add(ViewingTransform, "attach_normals", attach_normals);
+            r.add(
+                ViewingTransform,
+                "transform_to_clip",
+                transform_to_clip::<N>,
+            );
+            r.add(Clip, "clip_triangles", clip_triangles::<N>);
+            r.add(
+                DivideAndViewport,
+                "divide_and_map_to_viewport",
+                divide_and_map_to_viewport::<N>,
+            );
+            // 8. Rasterize: z-buffer, normal interpolation, the equation per pixel.
+            add_depth_cued(
+                &mut r,
+                features,
+                "rasterize_phong",
+                rasterize_phong::<false>,
+                rasterize_phong::<true>,
+            );
+        }
+    }
+    if features.shadows {
+        r.leave_out(
+            "shadow_volumes",
+            "the z-buffer pipelines do not compute S_i yet (S_i = 1): shadows are a later issue",
+        );
+    }
+    // 9. Display: overflow control.
+    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r
+}
+
+/// Adds the plain or the depth-cued variant of a rasterize system, as the scene needs.
+fn add_depth_cued<M1, M2>(
+    r: &mut Recipe,
+    features: &SceneFeatures,
+    name: &'static str,
+    plain: impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M1>,
+    cued: impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M2>,
+) {
+    let cued_name: &'static str = match name {
+        "rasterize_colors" => "rasterize_colors_depth_cued",
+        _ => "rasterize_phong_depth_cued",
+    };
+    if features.depth_cue {
+        r.add(Rasterize, cued_name, cued);
+        r.leave_out(
+            name,
+            "the scene has a depth cue: the depth-cued variant runs",
+        );
+    } else {
+        r.add(Rasterize, name, plain);
+        r.leave_out(cued_name, "no depth_cue in the scene");
+    }
+}

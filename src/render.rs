@@ -1,0 +1,263 @@
+//! One render from options to image and report (DESIGN 7): load, size the cameras, compute the
+//! scene's features, assemble the pipeline's schedule, run it, measure it.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use foley_engine::error::{ImageError, SceneError};
+use foley_engine::features::{SceneFeatures, scene_features};
+use foley_engine::io::{LoadedScene, image_io, load_scene};
+use foley_engine::metrics::compare;
+use foley_engine::recipe::StageClock;
+use foley_engine::report::{RenderCounts, RenderReport, StageTime};
+use foley_engine::scene::{AreaLight, Camera, Framebuffer, RenderSettings, View};
+use foley_pipelines::{PipelineError, PipelineName, build_recipe, prepare_world};
+
+/// Largest accepted image side, pixels.
+pub const MAX_SIDE: u32 = 16384;
+/// Largest accepted samples per pixel.
+pub const MAX_SPP: u32 = 4096;
+
+/// Everything that can end a render.
+#[derive(Debug, thiserror::Error)]
+pub enum FoleyError {
+    /// The scene could not be loaded.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// An image could not be read or written.
+    #[error(transparent)]
+    Image(#[from] ImageError),
+    /// Unknown or unavailable pipeline.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// An option is out of range.
+    #[error("{0}")]
+    Usage(String),
+}
+
+/// What to render and how.
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    /// A `.gltf`/`.glb` path or a built-in scene name.
+    pub scene: String,
+    /// The pipeline.
+    pub pipeline: PipelineName,
+    /// Image width (else the camera's).
+    pub width: Option<u32>,
+    /// Image height (else the camera's).
+    pub height: Option<u32>,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Jitter seed.
+    pub seed: u64,
+    /// Worker threads (else all cores).
+    pub threads: Option<usize>,
+    /// Affine (not perspective-correct) interpolation.
+    pub affine: bool,
+    /// A linear EXR/PFM reference for error metrics.
+    pub reference: Option<PathBuf>,
+    /// Pipeline settings (`--set KEY=VALUE`).
+    pub settings: BTreeMap<String, String>,
+}
+
+impl RenderOptions {
+    /// Defaults: the built-in Cornell box with `zbuffer-phong`, 1 spp.
+    #[must_use]
+    pub fn new(scene: &str, pipeline: PipelineName) -> Self {
+        Self {
+            scene: scene.to_owned(),
+            pipeline,
+            width: None,
+            height: None,
+            spp: 1,
+            seed: 0,
+            threads: None,
+            affine: false,
+            reference: None,
+            settings: BTreeMap::new(),
+        }
+    }
+}
+
+/// A finished render: the world (holding the framebuffer) and the report.
+pub struct RenderOutput {
+    /// The world after the render.
+    pub world: World,
+    /// The camera rendered.
+    pub camera: Entity,
+    /// The report.
+    pub report: RenderReport,
+}
+
+impl RenderOutput {
+    /// The rendered framebuffer.
+    #[must_use]
+    pub fn framebuffer(&self) -> &Framebuffer {
+        self.world
+            .get::<Framebuffer>(self.camera)
+            .expect("a rendered camera has a framebuffer")
+    }
+}
+
+/// Settings keys every pipeline understands.
+const COMMON_KEYS: &[&str] = &["area_samples"];
+
+fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
+    for (flag, v) in [("--width", opts.width), ("--height", opts.height)] {
+        if let Some(v) = v
+            && !(1..=MAX_SIDE).contains(&v)
+        {
+            return Err(FoleyError::Usage(format!(
+                "{flag} {v}: must be between 1 and {MAX_SIDE}"
+            )));
+        }
+    }
+    if !(1..=MAX_SPP).contains(&opts.spp) {
+        return Err(FoleyError::Usage(format!(
+            "--spp {}: must be between 1 and {MAX_SPP}",
+            opts.spp
+        )));
+    }
+    if opts.threads == Some(0) {
+        return Err(FoleyError::Usage("--threads 0: must be at least 1".into()));
+    }
+    for key in opts.settings.keys() {
+        if !COMMON_KEYS.contains(&key.as_str()) {
+            return Err(FoleyError::Usage(format!(
+                "--set {key}: unknown setting for {} (known: {})",
+                opts.pipeline,
+                COMMON_KEYS.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Loads `opts.scene` and renders it.
+pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
+    validate(opts)?;
+    let mut world = World::new();
+    let loaded = load_scene(&mut world, &opts.scene)?;
+    render_world(world, &loaded, opts)
+}
+
+/// Renders a world already holding a scene (loaded by [`load_scene`] or built by hand).
+pub fn render_world(
+    mut world: World,
+    loaded: &LoadedScene,
+    opts: &RenderOptions,
+) -> Result<RenderOutput, FoleyError> {
+    validate(opts)?;
+    apply_options(&mut world, opts)?;
+    let features = scene_features(&mut world);
+    let mut recipe = build_recipe(opts.pipeline, &features)?;
+    prepare_world(&mut world);
+    recipe
+        .schedule
+        .initialize(&mut world)
+        .map_err(|e| FoleyError::Usage(format!("schedule of {}: {e}", opts.pipeline)))?;
+
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| FoleyError::Usage(format!("--threads: {e}")))?;
+    let threads = pool.current_num_threads();
+    let start = Instant::now();
+    pool.install(|| recipe.run(&mut world));
+    let seconds = start.elapsed().as_secs_f64();
+
+    let camera = world
+        .resource::<View>()
+        .camera
+        .ok_or_else(|| FoleyError::Usage(format!("{}: the scene has no camera", opts.scene)))?;
+    let stages = world
+        .resource::<StageClock>()
+        .stage_seconds()
+        .into_iter()
+        .map(|(s, t)| StageTime {
+            name: s.name().to_owned(),
+            seconds: t,
+        })
+        .collect();
+    let counts = world
+        .resource::<RenderCounts>()
+        .0
+        .iter()
+        .map(|(k, v)| ((*k).to_owned(), *v))
+        .collect();
+    let fb = world
+        .get::<Framebuffer>(camera)
+        .expect("rendered camera has a framebuffer");
+    let error = match &opts.reference {
+        Some(path) => {
+            let reference = image_io::read_reference(path, fb.width, fb.height)?;
+            Some(compare(&fb.color, &reference))
+        }
+        None => None,
+    };
+    let report = RenderReport {
+        pipeline: opts.pipeline.name().to_owned(),
+        scene: loaded.name.clone(),
+        width: fb.width,
+        height: fb.height,
+        spp: opts.spp,
+        threads,
+        seconds,
+        stages,
+        systems: recipe.system_names(),
+        left_out: recipe.left_out.clone(),
+        counts,
+        convergence: Vec::new(),
+        error,
+        features: features.clone(),
+        warnings: loaded.warnings.clone(),
+    };
+    Ok(RenderOutput {
+        world,
+        camera,
+        report,
+    })
+}
+
+/// Sizes the cameras and inserts the render settings.
+fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyError> {
+    for mut camera in world.query::<&mut Camera>().iter_mut(world) {
+        let aspect = camera.aspect();
+        match (opts.width, opts.height) {
+            (Some(w), Some(h)) => (camera.width, camera.height) = (w, h),
+            (Some(w), None) => {
+                (camera.width, camera.height) =
+                    (w, ((w as f32 / aspect).round() as u32).clamp(1, MAX_SIDE))
+            }
+            (None, Some(h)) => {
+                (camera.width, camera.height) =
+                    (((h as f32 * aspect).round() as u32).clamp(1, MAX_SIDE), h)
+            }
+            (None, None) => {}
+        }
+    }
+    if let Some(v) = opts.settings.get("area_samples") {
+        let n: u32 = v.parse().ok().filter(|n| *n <= 65536).ok_or_else(|| {
+            FoleyError::Usage(format!(
+                "--set area_samples={v}: expected an integer in 0..=65536"
+            ))
+        })?;
+        for mut area in world.query::<&mut AreaLight>().iter_mut(world) {
+            area.samples = n;
+        }
+    }
+    world.insert_resource(RenderSettings {
+        spp: opts.spp,
+        seed: opts.seed,
+        affine: opts.affine,
+        extra: opts.settings.clone(),
+    });
+    Ok(())
+}
+
+/// The features a render would see (for tools that inspect a scene).
+pub fn features_of(world: &mut World) -> SceneFeatures {
+    scene_features(world)
+}
