@@ -1,6 +1,11 @@
 //! The modeling transform's output: every mesh instance in world space, flattened into one
 //! structure-of-arrays batch the per-view stages read. Rebuilt only when a mesh, material or
 //! mesh transform changed (a camera move does not touch it).
+//!
+//! World coordinates inside the pipelines are relative to [`WorldOrigin`], a point at the
+//! centre of the scene: f32 keeps 24 bits, so a scene 10^6 m from the origin would otherwise be
+//! quantised to 6 cm. The rebase subtracts two nearby translations (exact), never a large
+//! coordinate from a small one.
 
 use std::ops::Range;
 
@@ -11,6 +16,59 @@ use rayon::prelude::*;
 use crate::lighting::LocalModel;
 use crate::report::RenderCounts;
 use crate::scene::{GlobalTransform, Material, Mesh};
+
+/// The point every pipeline-internal world position is relative to (see the module docs).
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct WorldOrigin(pub Vec3);
+
+impl WorldOrigin {
+    /// `point` relative to the origin.
+    #[must_use]
+    #[inline]
+    pub fn relative(&self, point: Vec3) -> Vec3 {
+        point - self.0
+    }
+
+    /// `local` through `world_from_local`, relative to the origin, without forming the large
+    /// absolute coordinate first.
+    #[must_use]
+    #[inline]
+    pub fn transform_point(&self, world_from_local: &GlobalTransform, local: Vec3) -> Vec3 {
+        let m = &world_from_local.0;
+        let offset = glam::Vec3A::from(Vec3::from(m.translation) - self.0);
+        (m.matrix3 * glam::Vec3A::from(local) + offset).into()
+    }
+}
+
+/// Traverse database: re-centres [`WorldOrigin`] on the mesh instances when they moved, were
+/// added or removed (so it is stable while only the camera moves).
+#[allow(clippy::type_complexity)]
+pub fn choose_world_origin(
+    mut origin: ResMut<WorldOrigin>,
+    meshes: Query<&GlobalTransform, With<Mesh>>,
+    changed: Query<(), (With<Mesh>, Or<(Changed<GlobalTransform>, Added<Mesh>)>)>,
+    mut removed: RemovedComponents<Mesh>,
+) {
+    if changed.is_empty() && removed.read().count() == 0 {
+        return;
+    }
+    let (lo, hi) = meshes
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), g| {
+            let t = g.translation();
+            (lo.min(t), hi.max(t))
+        });
+    let centre = if lo.x <= hi.x {
+        0.5 * lo + 0.5 * hi
+    } else {
+        Vec3::ZERO
+    };
+    origin.set_if_neq(WorldOrigin(if centre.is_finite() {
+        centre
+    } else {
+        Vec3::ZERO
+    }));
+}
 
 /// One mesh instance inside the batch.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,6 +129,7 @@ impl WorldBatch {
 /// Modeling transform: (re)builds [`WorldBatch`] when geometry changed.
 #[allow(clippy::type_complexity)]
 pub fn transform_to_world(
+    origin: Res<WorldOrigin>,
     mut batch: ResMut<WorldBatch>,
     mut counts: ResMut<RenderCounts>,
     meshes: Query<(Entity, &Mesh, &Material, &GlobalTransform)>,
@@ -108,14 +167,15 @@ pub fn transform_to_world(
         let data = &mesh.0;
         let base = b.positions.len() as u32;
         let tri_base = b.triangles.len() as u32;
-        let world_from_local = global.0;
-        let normal_matrix = Mat3::from(world_from_local.matrix3).inverse().transpose();
+        let linear = Mat3::from(global.0.matrix3);
+        let normal_matrix = linear.inverse().transpose();
         // A mirroring transform turns counter-clockwise into clockwise: swap to keep fronts.
-        let mirrored = Mat3::from(world_from_local.matrix3).determinant() < 0.0;
+        let mirrored = linear.determinant() < 0.0;
+        let origin = *origin;
         b.positions.par_extend(
             data.positions
                 .par_iter()
-                .map(|p| world_from_local.transform_point3(*p)),
+                .map(|p| origin.transform_point(global, *p)),
         );
         b.normals.par_extend(
             data.normals

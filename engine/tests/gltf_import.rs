@@ -28,7 +28,8 @@ fn cornell_asset() -> PathBuf {
 
 /// A file of the shared test scenes, or `None` (with a message) if that folder is absent.
 fn shared_scene(name: &str) -> Option<PathBuf> {
-    let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/scenes")).join(name);
+    let path =
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/scenes")).join(name);
     if path.exists() {
         Some(path)
     } else {
@@ -77,14 +78,18 @@ fn meshes(world: &mut World) -> Vec<(String, Arc<foley_engine::scene::MeshData>,
         .collect();
     rows.into_iter()
         .map(|(parent, mesh, material)| {
-            let name = world.get::<Name>(parent).expect("node has a Name").as_str().to_owned();
+            let name = world
+                .get::<Name>(parent)
+                .expect("node has a Name")
+                .as_str()
+                .to_owned();
             (name, mesh, material)
         })
         .collect()
 }
 
-fn entity_count(world: &World) -> usize {
-    world.entities().len() as usize
+fn entity_count(world: &World) -> u32 {
+    world.entities().count_spawned()
 }
 
 fn close(a: Vec3, b: Vec3, tolerance: f32) -> bool {
@@ -96,7 +101,11 @@ const BASE64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz
 fn base64_encode(bytes: &[u8]) -> String {
     let mut out = String::new();
     for chunk in bytes.chunks(3) {
-        let b = [chunk[0], *chunk.get(1).unwrap_or(&0), *chunk.get(2).unwrap_or(&0)];
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
         let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
         for k in 0..4 {
             if k <= chunk.len() {
@@ -162,7 +171,8 @@ impl Bin {
         while self.data.len() % 4 != 0 {
             self.data.push(0);
         }
-        self.views.push(json!({"buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len()}));
+        self.views
+            .push(json!({"buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len()}));
         self.data.extend_from_slice(bytes);
         let mut accessor = accessor;
         accessor["bufferView"] = json!(self.views.len() - 1);
@@ -171,18 +181,35 @@ impl Bin {
     }
 
     fn vec3(&mut self, values: &[[f32; 3]]) -> usize {
-        let bytes: Vec<u8> = values.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
-        self.push(&bytes, json!({"componentType": 5126, "count": values.len(), "type": "VEC3"}))
+        let bytes: Vec<u8> = values
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.push(
+            &bytes,
+            json!({"componentType": 5126, "count": values.len(), "type": "VEC3"}),
+        )
     }
 
     fn vec2(&mut self, values: &[[f32; 2]]) -> usize {
-        let bytes: Vec<u8> = values.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
-        self.push(&bytes, json!({"componentType": 5126, "count": values.len(), "type": "VEC2"}))
+        let bytes: Vec<u8> = values
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.push(
+            &bytes,
+            json!({"componentType": 5126, "count": values.len(), "type": "VEC2"}),
+        )
     }
 
     fn indices(&mut self, values: &[u16]) -> usize {
         let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
-        self.push(&bytes, json!({"componentType": 5123, "count": values.len(), "type": "SCALAR"}))
+        self.push(
+            &bytes,
+            json!({"componentType": 5123, "count": values.len(), "type": "SCALAR"}),
+        )
     }
 
     /// `root` with this buffer: as a GLB BIN chunk (`embed = false`) or a base64 data URI.
@@ -240,13 +267,17 @@ fn quad_scene(root: Value) -> Vec<u8> {
 /// The error of a load that must fail, with its message; the world must stay empty.
 fn load_error(bytes: &[u8]) -> (SceneError, String) {
     let mut world = World::new();
+    let before = entity_count(&world);
     let error = match load_gltf_slice(&mut world, bytes, "bad.gltf", None) {
         Ok(_) => panic!("loaded a bad file"),
         Err(e) => e,
     };
-    assert_eq!(entity_count(&world), 0, "a failed load spawns nothing");
+    assert_eq!(entity_count(&world), before, "a failed load spawns nothing");
     let message = error.to_string();
-    assert!(message.starts_with("bad.gltf: "), "names the file: {message}");
+    assert!(
+        message.starts_with("bad.gltf: "),
+        "names the file: {message}"
+    );
     (error, message)
 }
 
@@ -264,7 +295,10 @@ fn check_cornell(world: &mut World, loaded: &LoadedScene) {
     assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
     let rows = meshes(world);
     assert_eq!(rows.len(), 8);
-    let mut triangles: Vec<(String, usize)> = rows.iter().map(|(n, m, _)| (n.clone(), m.triangle_count())).collect();
+    let mut triangles: Vec<(String, usize)> = rows
+        .iter()
+        .map(|(n, m, _)| (n.clone(), m.triangle_count()))
+        .collect();
     triangles.sort();
     let expected = [
         ("back", 2),
@@ -276,7 +310,8 @@ fn check_cornell(world: &mut World, loaded: &LoadedScene) {
         ("red-wall", 2),
         ("small-box", 12),
     ];
-    let expected: Vec<(String, usize)> = expected.iter().map(|(n, t)| (n.to_string(), *t)).collect();
+    let expected: Vec<(String, usize)> =
+        expected.iter().map(|(n, t)| (n.to_string(), *t)).collect();
     assert_eq!(triangles, expected);
 
     for (name, mesh, material) in &rows {
@@ -292,8 +327,15 @@ fn check_cornell(world: &mut World, loaded: &LoadedScene) {
         assert_eq!(material.name, expected_material);
     }
     let (_, _, white) = rows.iter().find(|(n, _, _)| n == "floor").unwrap();
-    assert!(close(white.od, Vec3::new(0.885809, 0.698859, 0.666422), 1e-6));
-    assert_eq!((white.ka, white.ks, white.n, white.kr, white.kt), (1.0, 0.0, 1.0, 0.0, 0.0));
+    assert!(close(
+        white.od,
+        Vec3::new(0.885809, 0.698859, 0.666422),
+        1e-6
+    ));
+    assert_eq!(
+        (white.ka, white.ks, white.n, white.kr, white.kt),
+        (1.0, 0.0, 1.0, 0.0, 0.0)
+    );
     assert_eq!(white.os, Vec3::ONE);
     assert_eq!(white.ot, Vec3::ONE);
     assert_eq!(white.eta, 1.5);
@@ -302,10 +344,26 @@ fn check_cornell(world: &mut World, loaded: &LoadedScene) {
     assert_eq!(white.emission, Vec3::ZERO);
 
     let (_, _, light) = rows.iter().find(|(n, _, _)| n == "light").unwrap();
-    assert!(close(light.emission, Vec3::new(18.387, 13.9873, 6.75357), 1e-3), "{}", light.emission);
+    assert!(
+        close(light.emission, Vec3::new(18.387, 13.9873, 6.75357), 1e-3),
+        "{}",
+        light.emission
+    );
     let mut area = world.query::<(&AreaLight, &Material)>();
-    let areas: Vec<_> = area.iter(world).map(|(a, m)| (*a, m.name.clone())).collect();
-    assert_eq!(areas, vec![(AreaLight { samples: 16, shadows: true }, "light".to_owned())]);
+    let areas: Vec<_> = area
+        .iter(world)
+        .map(|(a, m)| (*a, m.name.clone()))
+        .collect();
+    assert_eq!(
+        areas,
+        vec![(
+            AreaLight {
+                samples: 16,
+                shadows: true
+            },
+            "light".to_owned()
+        )]
+    );
 
     // The floor is flat: its normals are +y.
     let (_, floor, _) = rows.iter().find(|(n, _, _)| n == "floor").unwrap();
@@ -362,8 +420,16 @@ fn box_with_zero_byte_stride() {
     assert!(mesh.uvs.is_empty());
     assert!(close(material.od, Vec3::new(0.8, 0.0, 0.0), 1e-6));
     // Positions are the +-0.5 cube, normals unit and axis-aligned.
-    assert!(mesh.positions.iter().all(|p| close(p.abs(), Vec3::splat(0.5), 1e-6)));
-    assert!(mesh.normals.iter().all(|n| (n.abs().max_element() - 1.0).abs() < 1e-6));
+    assert!(
+        mesh.positions
+            .iter()
+            .all(|p| close(p.abs(), Vec3::splat(0.5), 1e-6))
+    );
+    assert!(
+        mesh.normals
+            .iter()
+            .all(|n| (n.abs().max_element() - 1.0).abs() < 1e-6)
+    );
     // Front faces face outwards.
     for t in 0..mesh.triangle_count() {
         let [a, b, c] = mesh.triangle(t);
@@ -374,7 +440,13 @@ fn box_with_zero_byte_stride() {
     let root: Vec<Transform> = roots.iter(&world).copied().collect();
     assert_eq!(root.len(), 1);
     let expected = Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
-    assert!(root[0].rotation.angle_between(expected) < 1e-5, "{:?}", root[0]);
+    for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+        assert!(
+            close(root[0].rotation * axis, expected * axis, 1e-6),
+            "{:?}",
+            root[0]
+        );
+    }
 }
 
 #[test]
@@ -384,7 +456,11 @@ fn box_textured_warns_once() {
     };
     let (mut world, loaded) = load(&path);
     assert_eq!(loaded.warnings.len(), 1, "{:?}", loaded.warnings);
-    assert!(loaded.warnings[0].contains("baseColorTexture"), "{:?}", loaded.warnings);
+    assert!(
+        loaded.warnings[0].contains("baseColorTexture"),
+        "{:?}",
+        loaded.warnings
+    );
     let rows = meshes(&mut world);
     assert_eq!(rows.len(), 1);
     assert_eq!(rows[0].1.uvs.len(), 24);
@@ -398,7 +474,14 @@ fn duck_scale_and_camera() {
         return;
     };
     let (mut world, loaded) = load(&path);
-    assert!(loaded.warnings.iter().any(|w| w.contains("baseColorTexture")), "{:?}", loaded.warnings);
+    assert!(
+        loaded
+            .warnings
+            .iter()
+            .any(|w| w.contains("baseColorTexture")),
+        "{:?}",
+        loaded.warnings
+    );
     assert_eq!(loaded.warnings.len(), 1, "{:?}", loaded.warnings);
     let mut roots = world.query_filtered::<&Transform, (With<Name>, Without<ChildOf>)>();
     let root: Vec<Transform> = roots.iter(&world).copied().collect();
@@ -430,7 +513,10 @@ fn cornell_split() -> (Value, Vec<u8>) {
     let mut root: Value = serde_json::from_str(&text).unwrap();
     let uri = root["buffers"][0]["uri"].as_str().unwrap().to_owned();
     let bin = base64_decode(uri.split_once(',').unwrap().1);
-    assert_eq!(bin.len(), root["buffers"][0]["byteLength"].as_u64().unwrap() as usize);
+    assert_eq!(
+        bin.len(),
+        root["buffers"][0]["byteLength"].as_u64().unwrap() as usize
+    );
     root["buffers"][0].as_object_mut().unwrap().remove("uri");
     (root, bin)
 }
@@ -471,17 +557,21 @@ fn external_buffer_relative_to_the_file() {
     assert_eq!(meshes(&mut world).len(), 8);
     let (error, message) = load_error(&bytes);
     assert!(matches!(error, SceneError::Malformed { .. }), "{message}");
-    assert!(message.contains("buffers[0]") && message.contains("cornell data.bin"), "{message}");
+    assert!(
+        message.contains("buffers[0]") && message.contains("cornell data.bin"),
+        "{message}"
+    );
 
     // A missing external buffer is an I/O error naming the buffer file.
     let missing = dir.join("missing.gltf");
     root["buffers"][0]["uri"] = json!("nowhere.bin");
     std::fs::write(&missing, serde_json::to_vec(&root).unwrap()).unwrap();
     let mut world = World::new();
+    let before = entity_count(&world);
     let error = load_gltf_file(&mut world, &missing).unwrap_err();
     assert!(matches!(error, SceneError::Io { .. }));
     assert!(error.to_string().contains("nowhere.bin"), "{error}");
-    assert_eq!(entity_count(&world), 0);
+    assert_eq!(entity_count(&world), before);
 }
 
 #[test]
@@ -497,10 +587,17 @@ fn instanced_mesh_is_shared() {
     let (mut world, _) = load_bytes(&bytes, "instanced.gltf").unwrap();
     let rows = meshes(&mut world);
     assert_eq!(rows.len(), 2);
-    assert!(Arc::ptr_eq(&rows[0].1, &rows[1].1), "one MeshData for both instances");
+    assert!(
+        Arc::ptr_eq(&rows[0].1, &rows[1].1),
+        "one MeshData for both instances"
+    );
     propagate(&mut world);
     let b = named(&mut world, "b");
-    assert!(close(world.get::<GlobalTransform>(b).unwrap().translation(), Vec3::new(4.0, 0.0, 0.0), 1e-6));
+    assert!(close(
+        world.get::<GlobalTransform>(b).unwrap().translation(),
+        Vec3::new(4.0, 0.0, 0.0),
+        1e-6
+    ));
     let group = named(&mut world, "group");
     assert_eq!(world.get::<ChildOf>(b).unwrap().parent(), group);
     // Computed normals of a CCW quad in the xy plane face +z.
@@ -511,7 +608,12 @@ fn instanced_mesh_is_shared() {
 fn strips_fans_and_non_indexed() {
     let mut bin = Bin::default();
     // A strip zig-zagging up: (0,0) (1,0) (0,1) (1,1).
-    let strip = bin.vec3(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]]);
+    let strip = bin.vec3(&[
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+    ]);
     let fan = bin.vec3(&QUAD);
     let list = bin.vec3(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
     let line = bin.vec3(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]);
@@ -531,12 +633,18 @@ fn strips_fans_and_non_indexed() {
     assert!(loaded.warnings[0].contains("line"), "{:?}", loaded.warnings);
     let mut rows: Vec<_> = meshes(&mut world).into_iter().map(|(_, m, _)| m).collect();
     rows.sort_by_key(|m| m.triangle_count());
-    assert_eq!(rows.iter().map(|m| m.triangle_count()).collect::<Vec<_>>(), vec![1, 2, 2]);
+    assert_eq!(
+        rows.iter().map(|m| m.triangle_count()).collect::<Vec<_>>(),
+        vec![1, 2, 2]
+    );
     assert_eq!(rows[0].indices, vec![0, 1, 2]);
     for mesh in &rows {
         for t in 0..mesh.triangle_count() {
             let [a, b, c] = mesh.triangle(t);
-            assert!((b - a).cross(c - a).z > 0.0, "counter-clockwise seen from +z");
+            assert!(
+                (b - a).cross(c - a).z > 0.0,
+                "counter-clockwise seen from +z"
+            );
         }
         assert!(mesh.normals.iter().all(|n| close(*n, Vec3::Z, 1e-6)));
     }
@@ -548,7 +656,12 @@ fn strips_fans_and_non_indexed() {
 fn zero_normals_are_recomputed_and_uvs_read() {
     let mut bin = Bin::default();
     let position = bin.vec3(&QUAD);
-    let normal = bin.vec3(&[[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 3.0], [0.0, 0.0, 0.0]]);
+    let normal = bin.vec3(&[
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0],
+        [0.0, 0.0, 3.0],
+        [0.0, 0.0, 0.0],
+    ]);
     let uv = bin.vec2(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]);
     let indices = bin.indices(&[0, 1, 2, 0, 2, 3]);
     let bytes = bin.glb(json!({
@@ -654,10 +767,23 @@ fn foley_extras_map_every_key() {
 
     // Materials.
     let rows = meshes(&mut world);
-    let material = |name: &str| rows.iter().find(|(_, _, m)| m.name == name).unwrap().2.clone();
+    let material = |name: &str| {
+        rows.iter()
+            .find(|(_, _, m)| m.name == name)
+            .unwrap()
+            .2
+            .clone()
+    };
     let chapter = material("chapter");
-    assert_eq!(chapter.od, Vec3::new(0.9, 0.8, 0.7), "od replaces baseColorFactor");
-    assert_eq!((chapter.kd, chapter.ka, chapter.ks, chapter.n), (0.6, 0.3, 0.5, 40.0));
+    assert_eq!(
+        chapter.od,
+        Vec3::new(0.9, 0.8, 0.7),
+        "od replaces baseColorFactor"
+    );
+    assert_eq!(
+        (chapter.kd, chapter.ka, chapter.ks, chapter.n),
+        (0.6, 0.3, 0.5, 40.0)
+    );
     assert_eq!(chapter.os, Vec3::new(1.0, 0.9, 0.8));
     assert_eq!(chapter.specular, SpecularModel::Halfway);
     assert_eq!((chapter.kr, chapter.kt, chapter.eta), (0.25, 0.1, 1.2));
@@ -674,7 +800,11 @@ fn foley_extras_map_every_key() {
     assert_eq!((glass.kt, glass.eta), (0.9, 1.33));
     assert_eq!(glass.ot, Vec3::ONE);
     assert_eq!(glass.specular, SpecularModel::Phong);
-    assert_eq!(glass.transparency, TransparencyMode::Refractive, "volume thickness > 0");
+    assert_eq!(
+        glass.transparency,
+        TransparencyMode::Refractive,
+        "volume thickness > 0"
+    );
     assert_eq!(glass.emission, Vec3::ZERO);
     assert!(!glass.double_sided);
 
@@ -694,14 +824,21 @@ fn foley_extras_map_every_key() {
         *world.get::<PointLight>(bulb).unwrap(),
         PointLight {
             intensity: Vec3::new(4.0, 2.0, 1.0),
-            attenuation: Attenuation::Chapter { c1: 1.0, c2: 0.1, c3: 0.01 },
+            attenuation: Attenuation::Chapter {
+                c1: 1.0,
+                c2: 0.1,
+                c3: 0.01
+            },
             shadows: false,
         }
     );
     let sun = named(&mut world, "sun");
     assert_eq!(
         *world.get::<DirectionalLight>(sun).unwrap(),
-        DirectionalLight { irradiance: Vec3::splat(3.0), shadows: true }
+        DirectionalLight {
+            irradiance: Vec3::splat(3.0),
+            shadows: true
+        }
     );
     let spot = named(&mut world, "spot");
     assert_eq!(
@@ -725,7 +862,11 @@ fn foley_extras_map_every_key() {
     assert_eq!(warn.smooth_cone, None);
     assert_eq!(
         warn.flaps,
-        Flaps { x: Some([-1.0, 1.0]), y: Some([-2.0, 0.5]), z: Some([0.1, 8.0]) }
+        Flaps {
+            x: Some([-1.0, 1.0]),
+            y: Some([-2.0, 0.5]),
+            z: Some([0.1, 8.0])
+        }
     );
     assert_eq!(warn.attenuation, Attenuation::InverseSquare);
     assert!(warn.shadows && !warn.one_sided);
@@ -735,7 +876,11 @@ fn foley_extras_map_every_key() {
     assert_eq!(
         *world.get::<Camera>(persp).unwrap(),
         Camera {
-            projection: Projection::Perspective { yfov: 1.0, znear: 0.1, zfar: None },
+            projection: Projection::Perspective {
+                yfov: 1.0,
+                znear: 0.1,
+                zfar: None
+            },
             width: 512,
             height: 512,
             order: 0,
@@ -745,7 +890,12 @@ fn foley_extras_map_every_key() {
     assert_eq!(
         *world.get::<Camera>(ortho).unwrap(),
         Camera {
-            projection: Projection::Orthographic { xmag: 2.0, ymag: 1.0, znear: 0.0, zfar: 50.0 },
+            projection: Projection::Orthographic {
+                xmag: 2.0,
+                ymag: 1.0,
+                znear: 0.0,
+                zfar: 50.0
+            },
             width: 512,
             height: 256,
             order: 1,
@@ -756,25 +906,47 @@ fn foley_extras_map_every_key() {
     assert_eq!(world.resource::<Ambient>().0, Vec3::new(0.1, 0.2, 0.3));
     assert_eq!(
         *world.resource::<Overflow>(),
-        Overflow { mode: OverflowMode::Tonemap, exposure: 1.5 }
+        Overflow {
+            mode: OverflowMode::Tonemap,
+            exposure: 1.5
+        }
     );
     assert_eq!(
         *world.resource::<DepthCue>(),
-        DepthCue { zf: 1.0, zb: 20.0, sf: 0.95, sb: 0.2, color: Vec3::new(0.1, 0.1, 0.2) }
+        DepthCue {
+            zf: 1.0,
+            zb: 20.0,
+            sf: 0.95,
+            sb: 0.2,
+            color: Vec3::new(0.1, 0.1, 0.2)
+        }
     );
 
     // Warnings: the unknown key, the light range, the unsupported extension; each once.
     let w = &loaded.warnings;
     assert_eq!(w.len(), 3, "{w:?}");
-    assert!(w.iter().any(|w| w.contains("\"shininess\"") && w.contains("materials[1] \"glass\"")), "{w:?}");
+    assert!(
+        w.iter()
+            .any(|w| w.contains("\"shininess\"") && w.contains("materials[1] \"glass\"")),
+        "{w:?}"
+    );
     assert!(w.iter().any(|w| w.contains("range")), "{w:?}");
-    assert!(w.iter().any(|w| w.contains("KHR_materials_clearcoat")), "{w:?}");
+    assert!(
+        w.iter().any(|w| w.contains("KHR_materials_clearcoat")),
+        "{w:?}"
+    );
 }
 
 #[test]
 fn scene_without_depth_cue_removes_an_old_one() {
     let mut world = World::new();
-    world.insert_resource(DepthCue { zf: 1.0, zb: 2.0, sf: 1.0, sb: 0.0, color: Vec3::ZERO });
+    world.insert_resource(DepthCue {
+        zf: 1.0,
+        zb: 2.0,
+        sf: 1.0,
+        sb: 0.0,
+        color: Vec3::ZERO,
+    });
     load_gltf_slice(&mut world, &quad_scene(json!({})), "quad.gltf", None).unwrap();
     assert!(!world.contains_resource::<DepthCue>());
     assert_eq!(world.resource::<Ambient>().0, Vec3::ZERO);
@@ -789,13 +961,22 @@ fn missing_file_is_io() {
     let path = Path::new("/definitely/not/here.gltf");
     let error = load_gltf_file(&mut world, path).unwrap_err();
     assert!(matches!(error, SceneError::Io { .. }), "{error:?}");
-    assert!(error.to_string().contains("/definitely/not/here.gltf"), "{error}");
+    assert!(
+        error.to_string().contains("/definitely/not/here.gltf"),
+        "{error}"
+    );
 }
 
 #[test]
 fn truncated_and_garbage_json_are_malformed() {
     let text = std::fs::read(cornell_asset()).unwrap();
-    for bytes in [&text[..text.len() / 2], &text[..1], b"", b"not json at all", b"[1, 2, 3]"] {
+    for bytes in [
+        &text[..text.len() / 2],
+        &text[..1],
+        b"",
+        b"not json at all",
+        b"[1, 2, 3]",
+    ] {
         let (error, message) = load_error(bytes);
         assert!(matches!(error, SceneError::Malformed { .. }), "{message}");
     }
@@ -816,7 +997,10 @@ fn buffer_shorter_than_the_accessor() {
     bin.accessors[position]["count"] = json!(5);
     root = bin.document(root, true);
     let (element, message) = invalid_element(&serde_json::to_vec(&root).unwrap());
-    assert!(element.contains("meshes[0] \"Short\" primitives[0] POSITION"), "{message}");
+    assert!(
+        element.contains("meshes[0] \"Short\" primitives[0] POSITION"),
+        "{message}"
+    );
     assert!(message.contains("bufferViews[0]"), "{message}");
 
     // A view past the end of its buffer.
@@ -844,7 +1028,10 @@ fn index_out_of_range() {
         "scenes": [{"nodes": [0]}],
     }));
     let (element, message) = invalid_element(&bytes);
-    assert_eq!(element, "meshes[0] \"Cube\" primitives[0] indices[5]", "{message}");
+    assert_eq!(
+        element, "meshes[0] \"Cube\" primitives[0] indices[5]",
+        "{message}"
+    );
     assert!(message.contains('7') && message.contains('4'), "{message}");
 }
 
@@ -860,7 +1047,10 @@ fn nan_position() {
         "scenes": [{"nodes": [0]}],
     }));
     let (element, message) = invalid_element(&bytes);
-    assert_eq!(element, "meshes[0] \"Cube\" primitives[0] POSITION[2]", "{message}");
+    assert_eq!(
+        element, "meshes[0] \"Cube\" primitives[0] POSITION[2]",
+        "{message}"
+    );
     assert!(message.contains("NaN"), "{message}");
 }
 
@@ -869,7 +1059,12 @@ fn bad_normals_and_uvs() {
     let mut bin = Bin::default();
     let position = bin.vec3(&QUAD);
     let short_normals = bin.vec3(&[[0.0, 0.0, 1.0]; 3]);
-    let inf_normals = bin.vec3(&[[0.0, 0.0, 1.0], [0.0, f32::INFINITY, 1.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]);
+    let inf_normals = bin.vec3(&[
+        [0.0, 0.0, 1.0],
+        [0.0, f32::INFINITY, 1.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, 1.0],
+    ]);
     let nan_uv = bin.vec2(&[[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [f32::NAN, 0.0]]);
     let scene = |attributes: Value| {
         bin.gltf(json!({
@@ -878,16 +1073,35 @@ fn bad_normals_and_uvs() {
             "scenes": [{"nodes": [0]}],
         }))
     };
-    let (element, message) = invalid_element(&scene(json!({"POSITION": position, "NORMAL": short_normals})));
+    let (element, message) = invalid_element(&scene(
+        json!({"POSITION": position, "NORMAL": short_normals}),
+    ));
     assert_eq!(element, "meshes[0] \"M\" primitives[0] NORMAL", "{message}");
     assert!(message.contains('3') && message.contains('4'), "{message}");
-    let (element, _) = invalid_element(&scene(json!({"POSITION": position, "NORMAL": inf_normals})));
+    let (element, _) =
+        invalid_element(&scene(json!({"POSITION": position, "NORMAL": inf_normals})));
     assert_eq!(element, "meshes[0] \"M\" primitives[0] NORMAL[1]");
     let (element, _) = invalid_element(&scene(json!({"POSITION": position, "TEXCOORD_0": nan_uv})));
     assert_eq!(element, "meshes[0] \"M\" primitives[0] TEXCOORD_0[3]");
-    // An index accessor of floats, a VEC2 position.
+    // A VEC2 position.
     let (element, message) = invalid_element(&scene(json!({"POSITION": nan_uv})));
-    assert!(element.contains("POSITION") && message.contains("Vec3"), "{message}");
+    assert!(
+        element.contains("POSITION") && message.contains("must be VEC3, got VEC2"),
+        "{message}"
+    );
+    // Float indices.
+    let bytes = bin.gltf(json!({
+        "meshes": [{"name": "M", "primitives": [
+            {"attributes": {"POSITION": position}, "indices": position}]}],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+    }));
+    let (element, message) = invalid_element(&bytes);
+    assert!(
+        element.starts_with("meshes[0] \"M\" primitives[0] indices")
+            && message.contains("VEC3 FLOAT"),
+        "{element}: {message}"
+    );
 }
 
 #[test]
@@ -898,7 +1112,10 @@ fn invalid_extras_value() {
     }));
     let (element, message) = invalid_element(&bytes);
     assert_eq!(element, "materials[0] \"glass\" extras.foley.eta");
-    assert_eq!(message, "bad.gltf: materials[0] \"glass\" extras.foley.eta: must be > 0, got -1");
+    assert_eq!(
+        message,
+        "bad.gltf: materials[0] \"glass\" extras.foley.eta: must be > 0, got -1"
+    );
 
     let bytes = quad_scene(json!({
         "scenes": [{"nodes": [0], "extras": {"foley": {"ambient": "grey"}}}],
@@ -914,7 +1131,10 @@ fn invalid_extras_value() {
         "scenes": [{"nodes": [0, 1]}],
     }));
     let (element, _) = invalid_element(&bytes);
-    assert_eq!(element, "extensions.KHR_lights_punctual.lights[0] \"l\" extras.foley.shadows");
+    assert_eq!(
+        element,
+        "extensions.KHR_lights_punctual.lights[0] \"l\" extras.foley.shadows"
+    );
 }
 
 #[test]
@@ -946,7 +1166,10 @@ fn bad_cameras_lights_and_transforms() {
                    "nodes": [{"mesh": 0, "extensions": {"KHR_lights_punctual": {"light": 0}}}]}),
             "extensions.KHR_lights_punctual.lights[0] spot",
         ),
-        (json!({"nodes": [{"name": "n", "mesh": 0, "rotation": [0, 0, 0, 0]}]}), "nodes[0] \"n\" rotation"),
+        (
+            json!({"nodes": [{"name": "n", "mesh": 0, "rotation": [0, 0, 0, 0]}]}),
+            "nodes[0] \"n\" rotation",
+        ),
         (
             json!({"nodes": [{"mesh": 0, "matrix": [0,0,0,0, 0,0,0,0, 0,0,0,0, 0,0,0,1]}]}),
             "nodes[0] matrix",
@@ -971,10 +1194,16 @@ fn structural_errors_are_malformed_not_panics() {
         json!({"nodes": [{"mesh": 0, "camera": 2}]}),
         json!({"meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 9}]}]}),
         json!({"extensionsRequired": ["KHR_draco_mesh_compression"]}),
+        // A camera whose type names a member it does not have (the gltf crate would unwrap it).
+        json!({"cameras": [{"type": "orthographic", "perspective": {"yfov": 1, "znear": 0.1}}],
+               "nodes": [{"mesh": 0, "camera": 0}]}),
     ];
     for root in cases {
         let (error, message) = load_error(&quad_scene(root.clone()));
-        assert!(matches!(error, SceneError::Malformed { .. }), "{root}: {message}");
+        assert!(
+            matches!(error, SceneError::Malformed { .. }),
+            "{root}: {message}"
+        );
     }
 }
 
@@ -982,9 +1211,18 @@ fn structural_errors_are_malformed_not_panics() {
 fn sparse_accessors_are_checked_and_applied() {
     let mut bin = Bin::default();
     let position = bin.vec3(&QUAD);
-    let sparse_indices = bin.push(&[2u8, 0, 0, 0], json!({"componentType": 5121, "count": 1, "type": "SCALAR"}));
-    let values: Vec<u8> = [0.0f32, 2.0, 0.0].iter().flat_map(|x| x.to_le_bytes()).collect();
-    let sparse_values = bin.push(&values, json!({"componentType": 5126, "count": 1, "type": "VEC3"}));
+    let sparse_indices = bin.push(
+        &[2u8, 0, 0, 0],
+        json!({"componentType": 5121, "count": 1, "type": "SCALAR"}),
+    );
+    let values: Vec<u8> = [0.0f32, 2.0, 0.0]
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    let sparse_values = bin.push(
+        &values,
+        json!({"componentType": 5126, "count": 1, "type": "VEC3"}),
+    );
     let index_view = bin.accessors[sparse_indices]["bufferView"].clone();
     let value_view = bin.accessors[sparse_values]["bufferView"].clone();
     bin.accessors[position]["sparse"] = json!({
@@ -1004,9 +1242,14 @@ fn sparse_accessors_are_checked_and_applied() {
     assert_eq!(rows[0].1.positions[2], Vec3::new(0.0, 2.0, 0.0));
 
     // A sparse index past the accessor's count.
-    bin.data[bin.views[index_view.as_u64().unwrap() as usize]["byteOffset"].as_u64().unwrap() as usize] = 9;
+    bin.data[bin.views[index_view.as_u64().unwrap() as usize]["byteOffset"]
+        .as_u64()
+        .unwrap() as usize] = 9;
     let (element, message) = invalid_element(&scene(&bin));
-    assert!(element.ends_with("sparse.indices[0]"), "{element}: {message}");
+    assert!(
+        element.ends_with("sparse.indices[0]"),
+        "{element}: {message}"
+    );
 }
 
 #[test]

@@ -7,7 +7,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use bevy_ecs::prelude::*;
-use foley_engine::batch::WorldBatch;
+use foley_engine::batch::{WorldBatch, WorldOrigin};
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::SceneLights;
 use foley_engine::raster::stages::ViewBatch;
@@ -91,6 +91,7 @@ impl FromStr for PipelineName {
 pub fn prepare_world(world: &mut World) {
     world.init_resource::<View>();
     world.init_resource::<WorldBatch>();
+    world.init_resource::<WorldOrigin>();
     world.init_resource::<SceneLights>();
     world.init_resource::<RenderCounts>();
     world.init_resource::<StageClock>();

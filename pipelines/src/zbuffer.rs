@@ -6,7 +6,7 @@
 //! interpolation, Phong's per-pixel lighting, depth cue), 9. display.
 
 use bevy_ecs::schedule::ScheduleLabel;
-use foley_engine::batch::transform_to_world;
+use foley_engine::batch::{choose_world_origin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::{collect_lights, sources::sample_area_lights};

@@ -222,6 +222,28 @@ fn parse_document<'b>(
         }
     }
 
+    // The gltf crate unwraps the projection named by a camera's `type`.
+    for (c, camera) in root.cameras.iter().enumerate() {
+        let present = match camera.type_ {
+            json::validation::Checked::Valid(json::camera::Type::Perspective) => {
+                camera.perspective.is_some()
+            }
+            json::validation::Checked::Valid(json::camera::Type::Orthographic) => {
+                camera.orthographic.is_some()
+            }
+            json::validation::Checked::Invalid => true, // reported by validation
+        };
+        if !present {
+            return Err(malformed(
+                source,
+                format!(
+                    "cameras[{c}]: has no member for its type {:?}",
+                    camera.type_
+                ),
+            ));
+        }
+    }
+
     let mut errors = Vec::new();
     {
         use json::validation::Validate;
@@ -1405,7 +1427,11 @@ impl<'d> Importer<'d> {
         if dimensions != expected {
             return Err(self.invalid(
                 format!("{element} (accessors[{}])", accessor.index()),
-                format!("must be {expected:?}, got {dimensions:?}"),
+                format!(
+                    "must be {}, got {}",
+                    type_name(expected),
+                    type_name(dimensions)
+                ),
             ));
         }
         let ty = accessor.data_type();
@@ -1433,8 +1459,10 @@ impl<'d> Importer<'d> {
             return Err(self.invalid(
                 format!("{element} (accessors[{}])", accessor.index()),
                 format!(
-                    "indices must be SCALAR unsigned byte, short or int, got {:?} {ty:?}",
-                    accessor.dimensions()
+                    "indices must be SCALAR UNSIGNED_BYTE, UNSIGNED_SHORT or UNSIGNED_INT, got \
+                     {} {}",
+                    type_name(accessor.dimensions()),
+                    component_name(ty)
                 ),
             ));
         }
@@ -1474,6 +1502,31 @@ fn component(b: &[u8], ty: DataType, normalized: bool) -> f32 {
             let x = u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32;
             if normalized { x / u32::MAX as f32 } else { x }
         }
+    }
+}
+
+/// glTF's name of an accessor type.
+fn type_name(dimensions: Dimensions) -> &'static str {
+    match dimensions {
+        Dimensions::Scalar => "SCALAR",
+        Dimensions::Vec2 => "VEC2",
+        Dimensions::Vec3 => "VEC3",
+        Dimensions::Vec4 => "VEC4",
+        Dimensions::Mat2 => "MAT2",
+        Dimensions::Mat3 => "MAT3",
+        Dimensions::Mat4 => "MAT4",
+    }
+}
+
+/// glTF's name of a component type.
+fn component_name(ty: DataType) -> &'static str {
+    match ty {
+        DataType::I8 => "BYTE",
+        DataType::U8 => "UNSIGNED_BYTE",
+        DataType::I16 => "SHORT",
+        DataType::U16 => "UNSIGNED_SHORT",
+        DataType::U32 => "UNSIGNED_INT",
+        DataType::F32 => "FLOAT",
     }
 }
 

@@ -5,6 +5,7 @@ use bevy_ecs::prelude::*;
 use glam::{Mat3, Vec3};
 
 use super::warn::warn_factor;
+use crate::batch::WorldOrigin;
 use crate::scene::{
     AreaLight, Attenuation, DirectionalLight, Flaps, GlobalTransform, Material, Mesh, PointLight,
     WarnLight,
@@ -107,7 +108,8 @@ impl LightSource {
     }
 }
 
-/// Every light of the scene in world space, rebuilt each frame (lights are few).
+/// Every light of the scene in world space (relative to [`WorldOrigin`]), rebuilt each frame
+/// (lights are few).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct SceneLights {
     /// Point, directional and Warn lights.
@@ -146,6 +148,7 @@ fn beam_frame(global: &GlobalTransform) -> Mat3 {
 
 /// Traverse database (lights): the point, directional and Warn lights in world space.
 pub fn collect_lights(
+    origin: Res<WorldOrigin>,
     mut lights: ResMut<SceneLights>,
     points: Query<(&PointLight, &GlobalTransform)>,
     directionals: Query<(&DirectionalLight, &GlobalTransform)>,
@@ -169,7 +172,7 @@ pub fn collect_lights(
     };
     for (light, global) in &points {
         out.push(LightSource {
-            position: global.translation(),
+            position: origin.relative(global.translation()),
             intensity: light.intensity,
             attenuation: light.attenuation,
             shadows: light.shadows,
@@ -188,7 +191,7 @@ pub fn collect_lights(
     for (light, global) in &warns {
         out.push(LightSource {
             kind: LightKind::Warn,
-            position: global.translation(),
+            position: origin.relative(global.translation()),
             frame: beam_frame(global),
             intensity: light.intensity,
             attenuation: light.attenuation,
@@ -207,6 +210,7 @@ pub fn collect_lights(
 /// lights with p = 1, `I_p = L_e A_k` and `f_att = 1/d^2`, stratified over its area (both
 /// sides for a double-sided emitter).
 pub fn sample_area_lights(
+    origin: Res<WorldOrigin>,
     mut lights: ResMut<SceneLights>,
     emitters: Query<(Entity, &Mesh, &Material, &GlobalTransform, &AreaLight)>,
 ) {
@@ -217,7 +221,11 @@ pub fn sample_area_lights(
             continue;
         }
         let triangles: Vec<[Vec3; 3]> = (0..mesh.0.triangle_count())
-            .map(|t| mesh.0.triangle(t).map(|p| global.0.transform_point3(p)))
+            .map(|t| {
+                mesh.0
+                    .triangle(t)
+                    .map(|p| origin.transform_point(global, p))
+            })
             .collect();
         let samples = area_samples(&triangles, area_light.samples);
         let total_area: f32 = triangles.iter().map(|t| triangle_area(t)).sum();

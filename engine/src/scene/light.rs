@@ -24,7 +24,7 @@ pub enum Attenuation {
 impl Attenuation {
     /// Smallest distance used by [`Attenuation::InverseSquare`], metres. Fixed (not scene
     /// relative) so an image does not change with the scene's extent.
-    pub const MIN_DISTANCE: f32 = 1e-4;
+    pub const MIN_DISTANCE: f32 = 1e-6;
 }
 
 /// An isotropic point source of intensity I_p (W/sr).

@@ -4,13 +4,15 @@ use bevy_ecs::prelude::*;
 use glam::{Affine3A, Mat4, Vec3};
 
 use super::{Camera, Framebuffer, GlobalTransform, Projection};
+use crate::batch::WorldOrigin;
 use crate::raster::DepthFromClip;
 
 /// Renders this camera (else the camera with the lowest `order`).
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ActiveCamera(pub Entity);
 
-/// The view of this frame, written by [`select_view`].
+/// The view of this frame, written by [`select_view`]. Positions are relative to
+/// [`WorldOrigin`].
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct View {
     /// The camera entity; `None` when the world has no camera (nothing is drawn).
@@ -79,6 +81,7 @@ pub fn select_view(
     mut commands: Commands,
     active: Option<Res<ActiveCamera>>,
     cameras: Query<(Entity, &Camera, &GlobalTransform, Option<&Framebuffer>)>,
+    origin: Res<WorldOrigin>,
     mut view: ResMut<View>,
 ) {
     let chosen = active
@@ -90,6 +93,8 @@ pub fn select_view(
     };
     // The camera's rigid frame: scale on a camera node must not distort the view.
     let (_, rotation, translation) = global.0.to_scale_rotation_translation();
+    // Relative to the world origin (see `WorldOrigin`): the eye's offset is formed first.
+    let translation = origin.relative(translation);
     let world_from_view = Affine3A::from_rotation_translation(rotation, translation);
     let view_from_world = Mat4::from(world_from_view.inverse());
     let (orthographic, depth_from_clip) = match camera.projection {
