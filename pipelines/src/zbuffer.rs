@@ -56,6 +56,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
         "propagate_transforms",
         propagate_transforms,
     );
+    r.add(TraverseDatabase, "choose_world_origin", choose_world_origin);
     r.add(TraverseDatabase, "select_view", select_view);
     r.add_if(
         features.punctual_lights() > 0,
