@@ -3,8 +3,12 @@
 
 use super::viewport::ScreenVertex;
 
-/// Sub-pixel precision of vertex positions: 1/256 pixel.
-pub const SUBPIXEL_BITS: u32 = 8;
+/// Sub-pixel precision of vertex positions: 1/4096 pixel. With images up to 16384 px the edge
+/// functions stay below 2^55, well inside i64.
+pub const SUBPIXEL_BITS: u32 = 12;
+/// Vertices farther than this outside the image (pixels) are refused; clipping keeps real
+/// vertices inside, so only corrupt input gets here.
+const MAX_COORDINATE: f32 = 65536.0;
 const ONE: f32 = (1u32 << SUBPIXEL_BITS) as f32;
 
 /// Edge functions of a triangle, oriented so the interior is positive.
@@ -40,6 +44,13 @@ impl EdgeSetup {
     #[must_use]
     #[inline]
     pub fn new(v: [&ScreenVertex; 3], width: u32, height: u32) -> Option<Self> {
+        // NaN fails the comparison too.
+        if !v
+            .iter()
+            .all(|s| s.x.abs() <= MAX_COORDINATE && s.y.abs() <= MAX_COORDINATE)
+        {
+            return None;
+        }
         let mut p = v.map(|s| (snap(s.x), snap(s.y)));
         let mut order = [0, 1, 2];
         // With y down, a triangle is positive (interior E > 0) when its image winding is clockwise.
