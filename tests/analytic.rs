@@ -276,12 +276,11 @@ fn phong_spheres_error_falls_with_tessellation_phong_below_gouraud_below_flat() 
             row[0].0, row[0].1, row[1].0, row[1].1, row[2].0, row[2].1
         );
     }
-    for k in 0..3 {
+    for (k, pipeline) in LOCAL.iter().enumerate() {
         for pair in table.windows(2) {
             assert!(
                 pair[1].1[k].0 < pair[0].1[k].0,
-                "{}: error must fall with tessellation",
-                LOCAL[k]
+                "{pipeline}: error must fall with tessellation"
             );
         }
     }

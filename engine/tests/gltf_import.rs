@@ -137,11 +137,11 @@ fn base64_decode(text: &str) -> Vec<u8> {
 /// A GLB container around `json` and `bin`.
 fn glb(json: &Value, bin: &[u8]) -> Vec<u8> {
     let mut json_bytes = serde_json::to_vec(json).unwrap();
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let mut bin = bin.to_vec();
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
@@ -168,7 +168,7 @@ struct Bin {
 
 impl Bin {
     fn push(&mut self, bytes: &[u8], accessor: Value) -> usize {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         self.views
@@ -752,7 +752,7 @@ fn extras_scene() -> Vec<u8> {
             {"name": "warn", "extensions": {"KHR_lights_punctual": {"light": 3}}},
             {"name": "persp", "camera": 0},
             {"name": "ortho", "camera": 1,
-             "rotation": [0, 0.7071068, 0, 0.7071068]},
+             "rotation": [0, 0.6, 0, 0.8]},
         ],
         "scene": 0,
         "scenes": [{"name": "lab", "nodes": [0, 1, 2, 3, 4, 5, 6], "extras": {"foley": {
@@ -1265,6 +1265,52 @@ fn cut_and_corrupted_files_never_panic() {
     for cut in (0..bytes.len()).step_by(13) {
         let mut world = World::new();
         let _ = load_gltf_slice(&mut world, &bytes[..cut], "cut.glb", None);
+    }
+    // GLB header and chunk lengths that lie.
+    let json_length = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let n = bytes.len() as u32;
+    for field in [8, 12, 20 + json_length] {
+        for value in [
+            0,
+            1,
+            4,
+            11,
+            12,
+            13,
+            19,
+            20,
+            21,
+            n - 9,
+            n - 1,
+            n,
+            n + 1,
+            u32::MAX,
+        ] {
+            let mut lying = bytes.clone();
+            lying[field..field + 4].copy_from_slice(&value.to_le_bytes());
+            let mut world = World::new();
+            let _ = load_gltf_slice(&mut world, &lying, "lying.glb", None);
+        }
+    }
+    // Numbers in the JSON changed at random (offsets, counts, indices, factors).
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let digits: Vec<usize> = (0..text.len())
+        .filter(|&i| text[i].is_ascii_digit())
+        .collect();
+    for _ in 0..400 {
+        let mut mutated = text.clone();
+        for _ in 0..3 {
+            let at = digits[(next() % digits.len() as u64) as usize];
+            mutated[at] = b"0123456789"[(next() % 10) as usize];
+        }
+        let mut world = World::new();
+        let _ = load_gltf_slice(&mut world, &mutated, "mutated.gltf", None);
     }
     // Corrupt the binary chunk: NaNs and huge indices must be errors or loads, never panics.
     let bin_start = bytes.len() - bin.len().next_multiple_of(4);

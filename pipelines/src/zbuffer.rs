@@ -1,9 +1,14 @@
 //! The z-buffer pipelines (FvDFH 16.13): flat, Gouraud and Phong shading over one stage list.
 //!
-//! 1. traverse database, 2. modeling transform, 3. trivial accept/reject, 4. lighting (flat:
-//! per polygon; Gouraud: per vertex in world coordinates; Phong: none here), 5. viewing
-//! transform, 6. clip, 7. divide by w and map to the viewport, 8. rasterize (z-buffer,
-//! interpolation, Phong's per-pixel lighting, depth cue), 9. display.
+//! 1. Traverse database.
+//! 2. Modeling transform.
+//! 3. Trivial accept/reject.
+//! 4. Lighting (flat: per polygon; Gouraud: per vertex in world coordinates; Phong: none here).
+//! 5. Viewing transform.
+//! 6. Clip.
+//! 7. Divide by w and map to the viewport.
+//! 8. Rasterize (z-buffer, interpolation, Phong's per-pixel lighting, depth cue).
+//! 9. Display.
 
 use bevy_ecs::schedule::ScheduleLabel;
 use foley_engine::batch::{choose_world_origin, transform_to_world};

@@ -134,11 +134,11 @@ fn named(kind: &str, index: usize, name: Option<&str>) -> String {
 
 /// Splits a GLB container into its JSON and optional BIN chunks, checking every length.
 fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
-    let word = |at: usize| -> Option<u32> {
-        let b = bytes.get(at..at + 4)?;
+    fn word(bytes: &[u8], at: usize) -> Option<u32> {
+        let b = bytes.get(at..at.checked_add(4)?)?;
         Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    };
-    let (Some(version), Some(length)) = (word(4), word(8)) else {
+    }
+    let (Some(version), Some(length)) = (word(bytes, 4), word(bytes, 8)) else {
         return Err(format!("GLB header truncated ({} bytes)", bytes.len()));
     };
     if version != 2 {
@@ -156,7 +156,7 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
     let mut bin = None;
     let mut at = 12;
     while at < length {
-        let (Some(chunk_length), Some(kind)) = (word(at), word(at + 4)) else {
+        let (Some(chunk_length), Some(kind)) = (word(bytes, at), word(bytes, at + 4)) else {
             return Err(format!("GLB chunk header at byte {at} truncated"));
         };
         let start = at + 8;
@@ -166,7 +166,7 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
             .ok_or_else(|| {
                 format!(
                     "GLB chunk at byte {at} says {chunk_length} bytes, only {} remain",
-                    length - start
+                    length.saturating_sub(start)
                 )
             })?;
         let data = &bytes[start..end];
@@ -409,8 +409,11 @@ fn percent_decode(s: &str) -> Option<String> {
     let mut i = 0;
     while i < bytes.len() {
         if bytes[i] == b'%' {
-            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
+            let hex = bytes.get(i + 1..i + 3)?;
+            if !hex.iter().all(u8::is_ascii_hexdigit) {
+                return None;
+            }
+            out.push(u8::from_str_radix(std::str::from_utf8(hex).ok()?, 16).ok()?);
             i += 3;
         } else {
             out.push(bytes[i]);
@@ -1210,7 +1213,7 @@ impl<'d> Importer<'d> {
         };
         let indices = match mode {
             Mode::Triangles => {
-                if corners.len() % 3 != 0 {
+                if !corners.len().is_multiple_of(3) {
                     return Err(self.invalid(
                         format!("{element} indices"),
                         format!("{} indices do not make whole triangles", corners.len()),
@@ -1583,6 +1586,7 @@ mod tests {
         assert_eq!(percent_decode("bad%2"), None);
         assert_eq!(percent_decode("bad%zz"), None);
         assert_eq!(percent_decode("%FF"), None);
+        assert_eq!(percent_decode("%+f"), None);
     }
 
     #[test]

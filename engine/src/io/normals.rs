@@ -19,6 +19,12 @@ pub const DEFAULT_CREASE_ANGLE: f32 = std::f32::consts::FRAC_PI_3;
 /// Slack on the crease test so that coplanar faces always smooth together despite rounding.
 const CREASE_SLACK: f32 = 1e-6;
 
+/// Corners at a position shared by more faces than this reuse results by face normal.
+const SHARE_DEGREE: usize = 32;
+
+/// Corners at a position shared by more faces than this keep their own face's normal.
+const MAX_SMOOTH_DEGREE: usize = 1024;
+
 /// Fills `mesh.normals` from the faces with crease angle `crease_angle` (radians, in [0, pi]).
 ///
 /// Each triangle corner gets the normalised sum of the area-weighted normals of every triangle
@@ -89,12 +95,25 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
         }
     }
 
-    // Average, per corner, the faces within the crease angle of the corner's face.
+    // Average, per corner, the faces within the crease angle of the corner's face. Where many
+    // faces meet, corners with the same face normal share one result, and past
+    // MAX_SMOOTH_DEGREE faces a corner keeps its face normal: the pairwise test is quadratic in
+    // the number of faces at a position and must not stall on a pathological fan.
     let cos_crease = crease_angle.clamp(0.0, std::f32::consts::PI).cos() - CREASE_SLACK;
-    let corner_normal = |t: usize, vertex: u32| -> Vec3 {
+    let mut shared: HashMap<(u32, [u32; 3]), Vec3> = HashMap::new();
+    let mut corner_normal = |t: usize, vertex: u32| -> Vec3 {
         let g = group[vertex as usize] as usize;
         let faces = &incident[start[g] as usize..start[g + 1] as usize];
         let own = unit[t];
+        if faces.len() > MAX_SMOOTH_DEGREE && own != Vec3::ZERO {
+            return own;
+        }
+        let key = (g as u32, own.to_array().map(f32::to_bits));
+        if faces.len() > SHARE_DEGREE
+            && let Some(&n) = shared.get(&key)
+        {
+            return n;
+        }
         let mut sum = Vec3::ZERO;
         for &f in faces {
             let f = f as usize;
@@ -103,9 +122,14 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
                 sum += weighted[f];
             }
         }
-        sum.try_normalize()
+        let n = sum
+            .try_normalize()
             .or_else(|| own.try_normalize())
-            .unwrap_or(Vec3::Z)
+            .unwrap_or(Vec3::Z);
+        if faces.len() > SHARE_DEGREE {
+            shared.insert(key, n);
+        }
+        n
     };
 
     // Assign normals; a vertex keeps its slot for its first normal and is copied for others.
@@ -324,6 +348,28 @@ mod tests {
         }
         let i = mesh.indices[0] as usize;
         assert!((mesh.normals[i] - Vec3::Z).length() < 1e-6);
+    }
+
+    #[test]
+    fn pathological_fans_finish() {
+        // 200k triangles collapsed onto one point, and a 100k-slice cone around one apex.
+        let n = 100_000u32;
+        let mut mesh = MeshData::default();
+        mesh.positions.push(Vec3::ZERO);
+        mesh.indices = vec![0; 3 * 2 * n as usize];
+        for i in 0..n {
+            let a = std::f32::consts::TAU * i as f32 / n as f32;
+            mesh.positions.push(Vec3::new(a.cos(), a.sin(), -1.0));
+        }
+        mesh.positions.push(Vec3::Z);
+        let apex = n + 1;
+        for i in 0..n {
+            mesh.indices.extend([apex, 1 + i, 1 + (i + 1) % n]);
+        }
+        let start = std::time::Instant::now();
+        compute_vertex_normals(&mut mesh, DEFAULT_CREASE_ANGLE);
+        assert!(start.elapsed().as_secs() < 20, "took {:?}", start.elapsed());
+        assert!(mesh.normals.iter().all(|n| n.is_finite()));
     }
 
     #[test]

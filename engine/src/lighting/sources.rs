@@ -228,7 +228,7 @@ pub fn sample_area_lights(
             })
             .collect();
         let samples = area_samples(&triangles, area_light.samples);
-        let total_area: f32 = triangles.iter().map(|t| triangle_area(t)).sum();
+        let total_area: f32 = triangles.iter().map(triangle_area).sum();
         if total_area <= 0.0 || !total_area.is_finite() {
             continue;
         }

@@ -99,8 +99,8 @@ fn clip_polygon<const N: usize>(
                 // perspective-correct interpolation stays continuous across the cut.
                 let t = dc / (dc - dn);
                 let mut attrs = cur.attrs;
-                for k in 0..N {
-                    attrs[k] += t * (next.attrs[k] - cur.attrs[k]);
+                for (a, n) in attrs.iter_mut().zip(&next.attrs) {
+                    *a += t * (n - *a);
                 }
                 b[out] = PolyVertex {
                     clip: cur.clip + t * (next.clip - cur.clip),
