@@ -12,7 +12,7 @@ use foley_engine::io::{LoadedScene, image_io, load_scene};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{RenderCounts, RenderReport, StageTime};
-use foley_engine::scene::{AreaLight, Camera, Framebuffer, RenderSettings, View};
+use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
 use foley_pipelines::{PipelineError, PipelineName, build_recipe, prepare_world};
 
 /// Largest accepted image side, pixels.
@@ -152,6 +152,16 @@ pub fn render_world(
     validate(opts)?;
     apply_options(&mut world, opts)?;
     let features = scene_features(&mut world);
+    let mut warnings = loaded.warnings.clone();
+    let ambient = world
+        .get_resource::<Ambient>()
+        .map_or(0.0, |a| a.0.max_element());
+    if features.punctual_lights() == 0 && !features.emissive && ambient <= 0.0 {
+        warnings.push(format!(
+            "{}: no light (no KHR_lights_punctual light, no emissive surface, ambient 0): the image is black",
+            loaded.name
+        ));
+    }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
     prepare_world(&mut world);
     recipe
@@ -212,7 +222,7 @@ pub fn render_world(
         convergence: Vec::new(),
         error,
         features: features.clone(),
-        warnings: loaded.warnings.clone(),
+        warnings,
     };
     Ok(RenderOutput {
         world,

@@ -463,6 +463,41 @@ mod tests {
     }
 
     #[test]
+    fn derivatives_are_the_screen_space_gradient() {
+        // u = x / 40 and v = y / 20 across a screen-aligned triangle with w = 1.
+        let verts = [
+            vertex(0.0, 0.0, 0.5),
+            vertex(40.0, 0.0, 0.5),
+            vertex(0.0, 40.0, 0.5),
+        ];
+        let attrs = [[0.0f32, 0.0], [1.0, 0.0], [0.0, 2.0]];
+        let tri = [ViewTriangle {
+            v: [0, 1, 2],
+            a: [0, 1, 2],
+            source: 0,
+            back: false,
+        }];
+        let p = RasterParams {
+            derivatives: true,
+            ..params(40, 40, 1)
+        };
+        let mut color = vec![Vec3::ZERO; 1600];
+        rasterize(
+            &verts,
+            &attrs,
+            &tri,
+            &p,
+            |f| Vec3::new(f.ddx[0], f.ddy[1], f.ddx[1] + f.ddy[0]),
+            &mut color,
+        );
+        let c = color[(5 * 40 + 5) as usize];
+        assert!(
+            (c.x - 1.0 / 40.0).abs() < 1e-5 && (c.y - 2.0 / 40.0).abs() < 1e-5 && c.z.abs() < 1e-6,
+            "{c}"
+        );
+    }
+
+    #[test]
     fn same_output_for_any_thread_count() {
         let (verts, tris) = jittered_mesh();
         let run = |threads: usize| {
