@@ -339,6 +339,40 @@ fn load_buffers(
     Ok(buffers)
 }
 
+/// Standard base64 (RFC 4648, `=` padding optional, whitespace ignored); `None` if malformed.
+fn decode_base64(text: &str) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(text.len() / 4 * 3);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    let mut padding = false;
+    for c in text.bytes() {
+        let value = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            b'=' => {
+                padding = true;
+                continue;
+            }
+            b' ' | b'\n' | b'\r' | b'\t' => continue,
+            _ => return None,
+        };
+        if padding {
+            return None;
+        }
+        acc = (acc << 6) | u32::from(value);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    // Leftover bits must be zero padding of the last byte (at most 4 bits).
+    (bits < 6 && acc == 0).then_some(out)
+}
+
 /// Reads a buffer URI: `data:` (base64), `file:`, or a path relative to `base_dir`.
 fn read_uri(
     uri: &str,
@@ -358,10 +392,15 @@ fn read_uri(
                 format!("{element}: data URI {shown:?} is not base64"),
             ));
         }
-        // The gltf crate decodes data URIs without panicking (it only panics on relative ones).
-        return gltf::buffer::Data::from_source(gltf::buffer::Source::Uri(uri), None)
-            .map(|data| data.0)
-            .map_err(|e| malformed(source, format!("{element}: data URI: {e}")));
+        // Decoded here, not by the gltf crate: it pads to a multiple of 4, which would hide a
+        // buffer up to 3 bytes shorter than its byteLength.
+        let payload = &uri[uri.find(";base64,").map_or(0, |i| i + 8)..];
+        return decode_base64(payload).ok_or_else(|| {
+            malformed(
+                source,
+                format!("{element}: data URI {shown:?} is not valid base64"),
+            )
+        });
     }
     let file = if let Some(path) = uri
         .strip_prefix("file://")
@@ -1550,6 +1589,17 @@ fn raw(extras: &json::Extras) -> Option<&str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn base64_decodes_exact_lengths() {
+        assert_eq!(decode_base64("TWFu").unwrap(), b"Man");
+        assert_eq!(decode_base64("TWE=").unwrap(), b"Ma");
+        assert_eq!(decode_base64("TQ==").unwrap(), b"M");
+        assert_eq!(decode_base64("TQ").unwrap(), b"M");
+        assert_eq!(decode_base64("").unwrap(), b"");
+        assert!(decode_base64("T*==").is_none());
+        assert!(decode_base64("TR==").is_none(), "non-zero padding bits");
+    }
 
     fn glb(length: u32, chunk_length: u32) -> Vec<u8> {
         let mut glb = Vec::new();

@@ -50,6 +50,34 @@ impl Camera {
         self.width as f32 / self.height as f32
     }
 
+    /// The camera with every distance of its projection multiplied by `s` (a scaled camera
+    /// node): near, far and the orthographic half-extents; angles are unchanged.
+    #[must_use]
+    pub fn scaled(&self, s: f32) -> Self {
+        let projection = match self.projection {
+            Projection::Perspective { yfov, znear, zfar } => Projection::Perspective {
+                yfov,
+                znear: znear * s,
+                zfar: zfar.map(|f| f * s),
+            },
+            Projection::Orthographic {
+                xmag,
+                ymag,
+                znear,
+                zfar,
+            } => Projection::Orthographic {
+                xmag: xmag * s,
+                ymag: ymag * s,
+                znear: znear * s,
+                zfar: zfar * s,
+            },
+        };
+        Self {
+            projection,
+            ..*self
+        }
+    }
+
     /// Whether the projection is orthographic (V is the same everywhere).
     #[must_use]
     pub fn is_orthographic(&self) -> bool {

@@ -91,8 +91,14 @@ pub fn select_view(
         *view = View::default();
         return;
     };
-    // The camera's rigid frame: scale on a camera node must not distort the view.
-    let (_, rotation, translation) = global.0.to_scale_rotation_translation();
+    // The camera's rigid frame: scale on a camera node must not distort the view, but a
+    // uniformly scaled scene (camera included) must look the same, so distances in the
+    // projection (near, far, orthographic extents) scale with the node.
+    let (scale, rotation, translation) = global.0.to_scale_rotation_translation();
+    let s = (scale.x * scale.y * scale.z).abs().cbrt();
+    let s = if s.is_finite() && s > 0.0 { s } else { 1.0 };
+    let camera = camera.scaled(s);
+    let camera = &camera;
     // Relative to the world origin (see `WorldOrigin`): the eye's offset is formed first.
     let translation = origin.relative(translation);
     let world_from_view = Affine3A::from_rotation_translation(rotation, translation);
