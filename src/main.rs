@@ -68,6 +68,7 @@ struct RenderArgs {
 
 fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
     let pipeline: PipelineName = args.pipeline.parse()?;
+    image_io::check_output_format(&args.output)?;
     let mut settings = BTreeMap::new();
     for kv in &args.set {
         let (k, v) = kv

@@ -120,8 +120,12 @@ fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
             opts.spp
         )));
     }
-    if opts.threads == Some(0) {
-        return Err(FoleyError::Usage("--threads 0: must be at least 1".into()));
+    if let Some(t) = opts.threads
+        && !(1..=1024).contains(&t)
+    {
+        return Err(FoleyError::Usage(format!(
+            "--threads {t}: must be between 1 and 1024"
+        )));
     }
     for key in opts.settings.keys() {
         if !COMMON_KEYS.contains(&key.as_str()) {
@@ -169,6 +173,12 @@ pub fn render_world(
         .initialize(&mut world)
         .map_err(|e| FoleyError::Usage(format!("schedule of {}: {e}", opts.pipeline)))?;
 
+    // Read the reference first: a bad one should not cost a render.
+    let reference = opts
+        .reference
+        .as_deref()
+        .map(image_io::read_exr)
+        .transpose()?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads.unwrap_or(0))
         .build()
@@ -200,12 +210,19 @@ pub fn render_world(
     let fb = world
         .get::<Framebuffer>(camera)
         .expect("rendered camera has a framebuffer");
-    let error = match &opts.reference {
-        Some(path) => {
-            let reference = image_io::read_reference(path, fb.width, fb.height)?;
-            Some(compare(&fb.color, &reference))
+    let error = match (reference, &opts.reference) {
+        (Some((w, h, pixels)), Some(path)) => {
+            if (w, h) != (fb.width, fb.height) {
+                return Err(ImageError::SizeMismatch {
+                    path: path.clone(),
+                    expected: format!("{}x{}", fb.width, fb.height),
+                    found: format!("{w}x{h}"),
+                }
+                .into());
+            }
+            Some(compare(&fb.color, &pixels))
         }
-        None => None,
+        _ => None,
     };
     let report = RenderReport {
         pipeline: opts.pipeline.name().to_owned(),

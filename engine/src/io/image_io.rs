@@ -168,6 +168,16 @@ pub fn write_image(path: &Path, fb: &Framebuffer) -> Result<(), ImageError> {
     }
 }
 
+/// Checks that [`write_image`] can write `path`'s format, before any work is spent rendering.
+///
+/// # Errors
+/// [`ImageError::Write`] naming `path` and its extension.
+pub fn check_output_format(path: &Path) -> Result<(), ImageError> {
+    format_of(path)
+        .map(|_| ())
+        .map_err(|message| write_error(path, message))
+}
+
 /// Reads a float reference image: OpenEXR (`.exr`, its R, G, B channels, half or float) or
 /// PFM (`.pfm`, see [`read_pfm`]), by extension. Returns `(width, height, pixels)` with the
 /// pixels linear RGB, row-major from the top (as [`Framebuffer::color`]).
