@@ -1,0 +1,349 @@
+//! Where a z-buffer frame's time goes: renders the 998,284-triangle UV sphere (and the Cornell
+//! box) with each z-buffer pipeline, frame after frame as a game would, and prints a Markdown
+//! table of the median frame time, triangles/s, pixels/s and the per-stage split read from the
+//! `StageClock` (FvDFH 16.13's stage list).
+//!
+//! The cases and the two variants are those of `benches/zbuffer.rs` (keep them in step):
+//! `static` renders with nothing moved (the modeling transform keeps its cached `WorldBatch`),
+//! `moving` rotates one mesh by a tiny angle every frame (the batch is rebuilt each frame).
+//!
+//! ```text
+//! cargo run --release --example sphere_bench [-- [--frames N] [--only TEXT]]
+//! ```
+//!
+//! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
+//! profile one case under `perf record`).
+
+use std::f32::consts::PI;
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use foley_engine::features::scene_features;
+use foley_engine::io::load_scene;
+use foley_engine::io::primitives::uv_sphere;
+use foley_engine::recipe::{Recipe, StageClock};
+use foley_engine::report::RenderCounts;
+use foley_engine::scene::{
+    Ambient, Camera, DirectionalLight, Framebuffer, Material, Mesh, Overflow, Projection,
+    RenderSettings, Transform,
+};
+use foley_engine::stage::StageSystems;
+use foley_pipelines::{PipelineName, build_recipe, prepare_world};
+use glam::{Quat, Vec3};
+
+const SPHERE_STACKS: u32 = 708;
+const SPHERE_SLICES: u32 = 706;
+const SPHERE_TRIANGLES: usize = 998_284;
+const NUDGE: f32 = 1e-4;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SceneKind {
+    CornellBox,
+    Sphere,
+}
+
+/// One row of the table: a scene, a pipeline, an image size.
+struct Case {
+    scene: SceneKind,
+    pipeline: PipelineName,
+    width: u32,
+    height: u32,
+}
+
+impl Case {
+    /// `scene WxH pipeline`.
+    fn label(&self) -> String {
+        let scene = match self.scene {
+            SceneKind::CornellBox => "cornell-box",
+            SceneKind::Sphere => "sphere-1M",
+        };
+        format!("{scene} {}x{} {}", self.width, self.height, self.pipeline)
+    }
+}
+
+/// Median of one variant's frames.
+struct Measured {
+    seconds: f64,
+    stages: Vec<(StageSystems, f64)>,
+    rebuilt: u64,
+    /// Median over frames of the time this process's threads waited for a CPU, seconds.
+    waited: f64,
+}
+
+/// Nanoseconds the threads of this process have waited on a run queue so far, from Linux's
+/// `/proc/self/task/*/schedstat` (0 where that is not available): on a shared machine, a sign
+/// that other processes took part of a frame (the main thread and rayon's workers also queue
+/// behind each other when there are more of them than cores).
+fn runqueue_wait_ns() -> u64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    tasks
+        .filter_map(Result::ok)
+        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
+        .sum()
+}
+
+fn spawn_sphere(world: &mut World, sphere: &Mesh) {
+    world.spawn((
+        Transform::IDENTITY,
+        sphere.clone(),
+        Material {
+            name: "sphere".into(),
+            od: Vec3::splat(0.8),
+            ks: 0.3,
+            n: 32.0,
+            ..Material::default()
+        },
+    ));
+    let to_light = Vec3::new(1.0, 1.0, 2.0).normalize();
+    world.spawn((
+        Transform::looking_at(to_light, Vec3::ZERO, Vec3::Y),
+        DirectionalLight {
+            irradiance: Vec3::splat(3.0),
+            shadows: false,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 45.0 * PI / 180.0,
+                znear: 0.1,
+                zfar: Some(100.0),
+            },
+            width: 1,
+            height: 1,
+            order: 0,
+        },
+    ));
+    world.insert_resource(Ambient(Vec3::splat(0.05)));
+    world.insert_resource(Overflow::default());
+}
+
+/// The world and recipe of `case`, built and initialised (nothing rendered), the mesh the
+/// `moving` variant rotates, its rest pose, and the scene's triangle count.
+fn build(case: &Case, sphere: &Mesh) -> (World, Recipe, Entity, Transform, usize) {
+    let mut world = World::new();
+    match case.scene {
+        SceneKind::CornellBox => {
+            load_scene(&mut world, "cornell-box").expect("the built-in Cornell box loads");
+        }
+        SceneKind::Sphere => spawn_sphere(&mut world, sphere),
+    }
+    for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
+        (camera.width, camera.height) = (case.width, case.height);
+    }
+    world.insert_resource(RenderSettings::default());
+    let features = scene_features(&mut world);
+    let mut recipe = build_recipe(case.pipeline, &features).expect("z-buffer pipelines exist");
+    prepare_world(&mut world);
+    recipe
+        .schedule
+        .initialize(&mut world)
+        .expect("the schedule builds without ambiguities");
+    let (moved, rest) = world
+        .query::<(Entity, &Transform, &Material, &Mesh)>()
+        .iter(&world)
+        .filter(|(.., m, _)| !m.is_emissive())
+        .map(|(e, t, ..)| (e, *t))
+        .min_by_key(|(e, _)| *e)
+        .expect("the scene has a non-emissive mesh");
+    let triangles = world
+        .query::<&Mesh>()
+        .iter(&world)
+        .map(|m| m.0.triangle_count())
+        .sum();
+    (world, recipe, moved, rest, triangles)
+}
+
+/// `x` with an SI prefix, 3 significant digits.
+fn si(x: f64) -> String {
+    let (scale, prefix) = [(1e9, "G"), (1e6, "M"), (1e3, "k")]
+        .into_iter()
+        .find(|(s, _)| x >= *s)
+        .unwrap_or((1.0, ""));
+    let v = x / scale;
+    let digits = if v >= 100.0 {
+        0
+    } else if v >= 10.0 {
+        1
+    } else {
+        2
+    };
+    format!("{v:.digits$} {prefix}")
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Renders `frames` frames (after two to warm up), moving the mesh each frame when `moving`.
+fn measure(
+    world: &mut World,
+    recipe: &mut Recipe,
+    moved: Entity,
+    rest: Transform,
+    frames: usize,
+    moving: bool,
+) -> Measured {
+    let mut totals = Vec::with_capacity(frames);
+    let mut waits = Vec::with_capacity(frames);
+    let mut per_stage: Vec<(StageSystems, Vec<f64>)> = StageSystems::ORDER
+        .iter()
+        .map(|s| (*s, Vec::with_capacity(frames)))
+        .collect();
+    let mut rebuilt = 0;
+    for frame in 0..frames + 2 {
+        if moving {
+            let angle = if frame % 2 == 0 { NUDGE } else { 0.0 };
+            world
+                .get_mut::<Transform>(moved)
+                .expect("the moved mesh has a Transform")
+                .rotation = rest.rotation * Quat::from_rotation_y(angle);
+        }
+        let waited_before = runqueue_wait_ns();
+        let start = Instant::now();
+        recipe.run(world);
+        let seconds = start.elapsed().as_secs_f64();
+        let waited = 1e-9 * runqueue_wait_ns().saturating_sub(waited_before) as f64;
+        if frame < 2 {
+            continue;
+        }
+        totals.push(seconds);
+        waits.push(waited);
+        rebuilt += world.resource::<RenderCounts>().get("world_batch_rebuilt");
+        for (stage, t) in world.resource::<StageClock>().stage_seconds() {
+            if let Some((_, v)) = per_stage.iter_mut().find(|(s, _)| *s == stage) {
+                v.push(t);
+            }
+        }
+    }
+    Measured {
+        seconds: median(totals),
+        stages: per_stage
+            .into_iter()
+            .map(|(s, v)| (s, if v.is_empty() { 0.0 } else { median(v) }))
+            .collect(),
+        rebuilt,
+        waited: median(waits),
+    }
+}
+
+fn main() {
+    let mut frames = 7;
+    let mut only: Option<String> = None;
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--frames" => {
+                frames = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .filter(|n| *n > 0)
+                    .expect("--frames N: a positive integer");
+            }
+            "--only" => only = Some(args.next().expect("--only TEXT: a case label filter")),
+            "--bench" => {}
+            other => panic!("unknown argument {other:?} (known: --frames N, --only TEXT)"),
+        }
+    }
+
+    use PipelineName::*;
+    let mut cases = Vec::new();
+    for pipeline in [ZBufferFlat, ZBufferGouraud, ZBufferPhong] {
+        cases.push(Case {
+            scene: SceneKind::CornellBox,
+            pipeline,
+            width: 512,
+            height: 512,
+        });
+    }
+    for pipeline in [ZBufferFlat, ZBufferGouraud, ZBufferPhong] {
+        cases.push(Case {
+            scene: SceneKind::Sphere,
+            pipeline,
+            width: 1920,
+            height: 1080,
+        });
+    }
+    cases.push(Case {
+        scene: SceneKind::Sphere,
+        pipeline: ZBufferGouraud,
+        width: 1024,
+        height: 1024,
+    });
+    for pipeline in [ZBufferGouraud, ZBufferPhong] {
+        cases.push(Case {
+            scene: SceneKind::CornellBox,
+            pipeline,
+            width: 1024,
+            height: 1024,
+        });
+    }
+    cases.retain(|case| {
+        only.as_deref()
+            .is_none_or(|text| case.label().contains(text))
+    });
+
+    let sphere = Mesh::new(uv_sphere(1.0, SPHERE_STACKS, SPHERE_SLICES));
+    assert_eq!(sphere.0.triangle_count(), SPHERE_TRIANGLES);
+    println!(
+        "{} rayon threads, median of {frames} frames (after 2 warm-up frames), times in ms; \
+         CPU wait: run-queue wait summed over this process's threads per frame (other \
+         processes, and the main thread sharing the cores with rayon's workers)\n",
+        rayon::current_num_threads()
+    );
+    print!("| case | variant | frame | tri/s | pixel/s |");
+    for stage in StageSystems::ORDER {
+        print!(" {} |", stage.name());
+    }
+    println!(" dominant | CPU wait |");
+    println!("|---|---|---:|---:|---:|{}---|---:|", "---:|".repeat(9));
+    for case in &cases {
+        let (mut world, mut recipe, moved, rest, triangles) = build(case, &sphere);
+        let scene = match case.scene {
+            SceneKind::CornellBox => "cornell-box",
+            SceneKind::Sphere => "sphere-1M",
+        };
+        let label = format!("{scene} {}x{} {}", case.width, case.height, case.pipeline);
+        for moving in [false, true] {
+            let m = measure(&mut world, &mut recipe, moved, rest, frames, moving);
+            // Static frames must reuse the batch, moving frames must rebuild it.
+            let expected_rebuilds = if moving { frames as u64 } else { 0 };
+            assert_eq!(
+                m.rebuilt, expected_rebuilds,
+                "{label}: world batch rebuilds"
+            );
+            let fb = world
+                .query::<&Framebuffer>()
+                .iter(&world)
+                .next()
+                .expect("a rendered camera has a framebuffer");
+            assert!(
+                fb.color.iter().any(|c| c.max_element() > 0.0),
+                "{label}: black image"
+            );
+            let pixels = f64::from(case.width) * f64::from(case.height);
+            print!(
+                "| {label} | {} | {:.2} | {} | {} |",
+                if moving { "moving" } else { "static" },
+                1e3 * m.seconds,
+                si(triangles as f64 / m.seconds),
+                si(pixels / m.seconds),
+            );
+            for (_, t) in &m.stages {
+                print!(" {:.2} |", 1e3 * t);
+            }
+            let (dominant, t) = m
+                .stages
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("nine stages");
+            let share = 100.0 * t / m.stages.iter().map(|(_, t)| t).sum::<f64>();
+            println!(" {} {share:.0}% | {:.2} |", dominant.name(), 1e3 * m.waited);
+        }
+    }
+}
