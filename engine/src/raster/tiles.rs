@@ -209,51 +209,84 @@ where
     let spp = params.spp.max(1) as usize;
     let n = (tw * th) as usize * spp;
     let mut counts = RasterCounts::default();
-    // Sample positions of the tile, fixed point.
-    let mut samples: Vec<(i64, i64)> = Vec::with_capacity(n);
-    let mut offsets = Vec::with_capacity(spp);
-    for y in ty..ty + th {
-        for x in tx..tx + tw {
-            sample_offsets(params.spp, params.seed, x, y, &mut offsets);
-            samples.extend(
-                offsets
-                    .iter()
-                    .map(|&(dx, dy)| (sample_fixed(x, dx), sample_fixed(y, dy))),
-            );
+    let one = 1i64 << SUBPIXEL_BITS;
+    // Sample positions of the tile, fixed point (at 1 spp, every pixel's centre: implicit).
+    let mut samples: Vec<(i64, i64)> = Vec::new();
+    if spp > 1 {
+        samples.reserve(n);
+        let mut offsets = Vec::with_capacity(spp);
+        for y in ty..ty + th {
+            for x in tx..tx + tw {
+                sample_offsets(params.spp, params.seed, x, y, &mut offsets);
+                samples.extend(
+                    offsets
+                        .iter()
+                        .map(|&(dx, dy)| (sample_fixed(x, dx), sample_fixed(y, dy))),
+                );
+            }
         }
     }
+    let origin = ((tx as i64) << SUBPIXEL_BITS, (ty as i64) << SUBPIXEL_BITS);
     let mut depth = vec![f32::NEG_INFINITY; n];
+    // Per sample, the winning triangle as an index into `setups` (the tile's bin).
     let mut visible = vec![NONE; n];
-    let mut bary = vec![[0.0f32; 2]; n];
+    let mut setups: Vec<Option<EdgeSetup>> = Vec::with_capacity(bin.len());
 
     // Scan conversion and depth test.
-    for &t in bin {
+    for (k, &t) in bin.iter().enumerate() {
         let tri = &triangles[t as usize];
         let v = tri.v.map(|i| &vertices[i as usize]);
-        let Some(setup) = EdgeSetup::new(v, w, h) else {
+        let setup = EdgeSetup::new(v, w, h);
+        setups.push(setup);
+        let Some(setup) = setup else {
             continue;
         };
+        let k = k as u32;
         let x0 = setup.bbox[0].max(tx as i32) as u32;
         let x1 = setup.bbox[2].min((tx + tw) as i32) as u32;
         let y0 = setup.bbox[1].max(ty as i32) as u32;
         let y1 = setup.bbox[3].min((ty + th) as i32) as u32;
-        let z = [v[0].z, v[1].z, v[2].z];
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let base = (((y - ty) * tw + (x - tx)) as usize) * spp;
-                for s in base..base + spp {
-                    let (px, py) = samples[s];
-                    let e = setup.edges(px, py);
-                    if (e[0] | e[1] | e[2]) < 0 {
-                        continue;
+        // Depth is affine in screen space: z = z_o + zx (px - ox) + zy (py - oy), fixed-point px.
+        let (z_o, zx, zy) = setup.depth_plane([v[0].z, v[1].z, v[2].z], origin);
+        if spp == 1 {
+            // Pixel centres: step the edge functions and depth along the row.
+            let step_x = one as f32 * zx;
+            for y in y0..y1 {
+                let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
+                let px = ((x0 as i64) << SUBPIXEL_BITS) + one / 2;
+                let mut e = setup.edges(px, py);
+                let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
+                let mut z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
+                let row = ((y - ty) * tw) as usize;
+                for x in x0..x1 {
+                    if (e[0] | e[1] | e[2]) >= 0 {
+                        counts.samples_covered += 1;
+                        let s = row + (x - tx) as usize;
+                        if z > depth[s] {
+                            depth[s] = z;
+                            visible[s] = k;
+                        }
                     }
-                    counts.samples_covered += 1;
-                    let l = setup.barycentric(px, py);
-                    let zs = l[0] * z[0] + l[1] * z[1] + l[2] * z[2];
-                    if zs > depth[s] {
-                        depth[s] = zs;
-                        visible[s] = t;
-                        bary[s] = [l[0], l[1]];
+                    e = [e[0] + da[0], e[1] + da[1], e[2] + da[2]];
+                    z += step_x;
+                }
+            }
+        } else {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let base = (((y - ty) * tw + (x - tx)) as usize) * spp;
+                    for s in base..base + spp {
+                        let (px, py) = samples[s];
+                        let e = setup.edges(px, py);
+                        if (e[0] | e[1] | e[2]) < 0 {
+                            continue;
+                        }
+                        counts.samples_covered += 1;
+                        let z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
+                        if z > depth[s] {
+                            depth[s] = z;
+                            visible[s] = k;
+                        }
                     }
                 }
             }
@@ -263,21 +296,30 @@ where
     // Resolve: shade each visible sample once, then box-filter the pixel.
     let mut pixels = vec![Vec3::ZERO; (tw * th) as usize];
     let inv_spp = 1.0 / spp as f32;
-    let step = (1i64 << SUBPIXEL_BITS) as f32;
     for (p, pixel) in pixels.iter_mut().enumerate() {
         let (x, y) = (tx + p as u32 % tw, ty + p as u32 / tw);
         let mut sum = Vec3::ZERO;
         for s in p * spp..(p + 1) * spp {
-            let t = visible[s];
-            if t == NONE {
+            let k = visible[s];
+            if k == NONE {
                 continue;
             }
             counts.samples_shaded += 1;
-            let tri = &triangles[t as usize];
+            let tri = &triangles[bin[k as usize] as usize];
+            let setup = setups[k as usize]
+                .as_ref()
+                .expect("a visible triangle has a setup");
             let v = tri.v.map(|i| &vertices[i as usize]);
             let a = tri.a.map(|i| &attrs[i as usize]);
-            let [l0, l1] = bary[s];
-            let l = [l0, l1, 1.0 - l0 - l1];
+            let (px, py) = if spp == 1 {
+                (
+                    ((x as i64) << SUBPIXEL_BITS) + one / 2,
+                    ((y as i64) << SUBPIXEL_BITS) + one / 2,
+                )
+            } else {
+                samples[s]
+            };
+            let l = setup.barycentric(px, py);
             let (attrs_at, view_depth) = interpolate(&v, &a, l, params.affine);
             let mut fragment = Fragment {
                 attrs: attrs_at,
@@ -289,13 +331,10 @@ where
                 x,
                 y,
             };
-            if params.derivatives
-                && let Some(setup) = EdgeSetup::new(v, w, h)
-            {
+            if params.derivatives {
                 // Barycentrics are linear in screen space: step one pixel along x and y.
-                let (px, py) = samples[s];
-                let lx = setup.barycentric(px + step as i64, py);
-                let ly = setup.barycentric(px, py + step as i64);
+                let lx = setup.barycentric(px + one, py);
+                let ly = setup.barycentric(px, py + one);
                 let (ax, _) = interpolate(&v, &a, lx, params.affine);
                 let (ay, _) = interpolate(&v, &a, ly, params.affine);
                 for k in 0..N {
@@ -335,12 +374,17 @@ fn interpolate<const N: usize>(
             l
         }
     };
+    // A convex combination, bounded by the corner values so rounding can neither leave the
+    // corners' range (no negative radiance) nor disturb a constant attribute.
     let mut out = [0.0f32; N];
-    for k in 0..N {
-        out[k] = weights[0] * a[0][k] + weights[1] * a[1][k] + weights[2] * a[2][k];
+    for (k, o) in out.iter_mut().enumerate() {
+        let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
+        let value = a0 + weights[1] * (a1 - a0) + weights[2] * (a2 - a0);
+        *o = value.clamp(a0.min(a1).min(a2), a0.max(a1).max(a2));
     }
-    let depth =
-        weights[0] * v[0].view_depth + weights[1] * v[1].view_depth + weights[2] * v[2].view_depth;
+    let depth = v[0].view_depth
+        + weights[1] * (v[1].view_depth - v[0].view_depth)
+        + weights[2] * (v[2].view_depth - v[0].view_depth);
     (out, depth)
 }
 

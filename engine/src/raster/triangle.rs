@@ -36,7 +36,21 @@ pub struct EdgeSetup {
 /// Snaps to the sub-pixel grid.
 #[inline]
 fn snap(v: f32) -> i64 {
-    (v * ONE).round() as i64
+    // Round half up by truncation (not `f32::round`, a libm call without SSE4.1). Any fixed
+    // function of the float keeps shared vertices shared, which is all watertightness needs.
+    (v * ONE + 0.5).floor_fast()
+}
+
+trait FloorFast {
+    fn floor_fast(self) -> i64;
+}
+
+impl FloorFast for f32 {
+    #[inline]
+    fn floor_fast(self) -> i64 {
+        let t = self as i64;
+        if (t as f32) > self { t - 1 } else { t }
+    }
 }
 
 impl EdgeSetup {
@@ -112,16 +126,34 @@ impl EdgeSetup {
         [0, 1, 2].map(|i| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i])
     }
 
+    /// The depth plane through the vertices' depths `z` (original order), relative to the
+    /// fixed-point point `origin`: `z(p) = z_o + zx (p.x - origin.x) + zy (p.y - origin.y)`.
+    #[must_use]
+    #[inline]
+    pub fn depth_plane(&self, z: [f32; 3], origin: (i64, i64)) -> (f32, f32, f32) {
+        let inv = 1.0 / self.area2 as f64;
+        let (mut zx, mut zy, mut zo) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..3 {
+            let zi = z[self.order[i]] as f64 * inv;
+            zx += zi * self.a[i] as f64;
+            zy += zi * self.b[i] as f64;
+            zo += zi * (self.a[i] * origin.0 + self.b[i] * origin.1 + self.c[i]) as f64;
+        }
+        (zo as f32, zx as f32, zy as f32)
+    }
+
     /// Barycentric weights (in original vertex order) at a fixed-point sample.
     #[must_use]
     #[inline]
     pub fn barycentric(&self, px: i64, py: i64) -> [f32; 3] {
         let inv = 1.0 / self.area2 as f64;
+        let e = |i: usize| (self.a[i] * px + self.b[i] * py + self.c[i]) as f64 * inv;
+        let (l0, l1) = (e(0), e(1));
         let mut l = [0.0f32; 3];
-        for i in 0..3 {
-            let e = self.a[i] * px + self.b[i] * py + self.c[i];
-            l[self.order[i]] = (e as f64 * inv) as f32;
-        }
+        l[self.order[0]] = l0 as f32;
+        l[self.order[1]] = l1 as f32;
+        // The third from the other two, so the weights sum to 1 exactly.
+        l[self.order[2]] = (1.0 - l0 - l1) as f32;
         l
     }
 }
