@@ -247,7 +247,7 @@ where
         let y0 = setup.bbox[1].max(ty as i32) as u32;
         let y1 = setup.bbox[3].min((ty + th) as i32) as u32;
         // Depth is affine in screen space: z = z_o + zx (px - ox) + zy (py - oy), fixed-point px.
-        let (z_o, zx, zy) = setup.depth_plane([v[0].z, v[1].z, v[2].z], origin);
+        let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
         if spp == 1 {
             // Pixel centres: step the edge functions and depth along the row.
             let step_x = one as f32 * zx;
@@ -293,7 +293,9 @@ where
         }
     }
 
-    // Resolve: shade each visible sample once, then box-filter the pixel.
+    // Resolve: shade each visible sample once, then box-filter the pixel. Attributes come from
+    // screen-space planes of a/w and 1/w (affine in screen space), set up once per triangle.
+    let mut planes: Vec<Option<Planes<N>>> = vec![None; bin.len()];
     let mut pixels = vec![Vec3::ZERO; (tw * th) as usize];
     let inv_spp = 1.0 / spp as f32;
     for (p, pixel) in pixels.iter_mut().enumerate() {
@@ -306,11 +308,14 @@ where
             }
             counts.samples_shaded += 1;
             let tri = &triangles[bin[k as usize] as usize];
-            let setup = setups[k as usize]
-                .as_ref()
-                .expect("a visible triangle has a setup");
-            let v = tri.v.map(|i| &vertices[i as usize]);
-            let a = tri.a.map(|i| &attrs[i as usize]);
+            let plane = planes[k as usize].get_or_insert_with(|| {
+                let setup = setups[k as usize]
+                    .as_ref()
+                    .expect("a visible triangle has a setup");
+                let v = tri.v.map(|i| &vertices[i as usize]);
+                let a = tri.a.map(|i| &attrs[i as usize]);
+                Planes::new(setup, &v, &a, origin, params.affine)
+            });
             let (px, py) = if spp == 1 {
                 (
                     ((x as i64) << SUBPIXEL_BITS) + one / 2,
@@ -319,8 +324,8 @@ where
             } else {
                 samples[s]
             };
-            let l = setup.barycentric(px, py);
-            let (attrs_at, view_depth) = interpolate(&v, &a, l, params.affine);
+            let (dx, dy) = ((px - origin.0) as f32, (py - origin.1) as f32);
+            let (attrs_at, view_depth) = plane.at(dx, dy);
             let mut fragment = Fragment {
                 attrs: attrs_at,
                 ddx: [0.0; N],
@@ -332,11 +337,9 @@ where
                 y,
             };
             if params.derivatives {
-                // Barycentrics are linear in screen space: step one pixel along x and y.
-                let lx = setup.barycentric(px + one, py);
-                let ly = setup.barycentric(px, py + one);
-                let (ax, _) = interpolate(&v, &a, lx, params.affine);
-                let (ay, _) = interpolate(&v, &a, ly, params.affine);
+                // One pixel along x and along y on the same planes.
+                let (ax, _) = plane.at(dx + one as f32, dy);
+                let (ay, _) = plane.at(dx, dy + one as f32);
                 for k in 0..N {
                     fragment.ddx[k] = ax[k] - attrs_at[k];
                     fragment.ddy[k] = ay[k] - attrs_at[k];
@@ -353,39 +356,67 @@ where
     (pixels, counts)
 }
 
-/// Attributes and view depth at barycentrics `l`: perspective-correct (weights `l_i / w_i`,
-/// normalised) unless `affine`.
-#[inline]
-fn interpolate<const N: usize>(
-    v: &[&ScreenVertex; 3],
-    a: &[&[f32; N]; 3],
-    l: [f32; 3],
-    affine: bool,
-) -> ([f32; N], f32) {
-    let weights = if affine {
-        l
-    } else {
-        let q = [l[0] * v[0].inv_w, l[1] * v[1].inv_w, l[2] * v[2].inv_w];
-        let sum = q[0] + q[1] + q[2];
-        if sum != 0.0 && sum.is_finite() {
-            let inv = 1.0 / sum;
-            [q[0] * inv, q[1] * inv, q[2] * inv]
+/// A triangle's interpolation in screen space: planes of `a/w`, `view_depth/w` and `1/w`
+/// (perspective-correct: divide by the interpolated 1/w), or of `a` and `view_depth` directly
+/// (affine), plus each attribute's range over the corners.
+#[derive(Clone, Copy, Debug)]
+struct Planes<const N: usize> {
+    attrs: [(f32, f32, f32); N],
+    depth: (f32, f32, f32),
+    inv_w: (f32, f32, f32),
+    lo: [f32; N],
+    hi: [f32; N],
+}
+
+impl<const N: usize> Planes<N> {
+    fn new(
+        setup: &EdgeSetup,
+        v: &[&ScreenVertex; 3],
+        a: &[&[f32; N]; 3],
+        origin: (i64, i64),
+        affine: bool,
+    ) -> Self {
+        let inv_w = if affine {
+            [1.0; 3]
         } else {
-            l
+            [v[0].inv_w, v[1].inv_w, v[2].inv_w]
+        };
+        let mut attrs = [(0.0, 0.0, 0.0); N];
+        let (mut lo, mut hi) = ([0.0; N], [0.0; N]);
+        for k in 0..N {
+            let values = [a[0][k], a[1][k], a[2][k]];
+            attrs[k] = setup.plane([0, 1, 2].map(|i| values[i] * inv_w[i]), origin);
+            lo[k] = values[0].min(values[1]).min(values[2]);
+            hi[k] = values[0].max(values[1]).max(values[2]);
         }
-    };
-    // A convex combination, bounded by the corner values so rounding can neither leave the
-    // corners' range (no negative radiance) nor disturb a constant attribute.
-    let mut out = [0.0f32; N];
-    for (k, o) in out.iter_mut().enumerate() {
-        let (a0, a1, a2) = (a[0][k], a[1][k], a[2][k]);
-        let value = a0 + weights[1] * (a1 - a0) + weights[2] * (a2 - a0);
-        *o = value.clamp(a0.min(a1).min(a2), a0.max(a1).max(a2));
+        let depth = setup.plane([0, 1, 2].map(|i| v[i].view_depth * inv_w[i]), origin);
+        Self {
+            attrs,
+            depth,
+            inv_w: setup.plane(inv_w, origin),
+            lo,
+            hi,
+        }
     }
-    let depth = v[0].view_depth
-        + weights[1] * (v[1].view_depth - v[0].view_depth)
-        + weights[2] * (v[2].view_depth - v[0].view_depth);
-    (out, depth)
+
+    /// Attributes and view depth at offset (dx, dy) from the tile origin, fixed-point units.
+    /// Attributes are clamped to the corners' range: rounding can neither leave it (no negative
+    /// radiance) nor disturb a constant attribute.
+    #[inline]
+    fn at(&self, dx: f32, dy: f32) -> ([f32; N], f32) {
+        let eval = |p: (f32, f32, f32)| p.0 + p.1 * dx + p.2 * dy;
+        let w = eval(self.inv_w);
+        let r = if w > 0.0 && w.is_finite() {
+            1.0 / w
+        } else {
+            0.0
+        };
+        let mut out = [0.0f32; N];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (eval(self.attrs[k]) * r).clamp(self.lo[k], self.hi[k]);
+        }
+        (out, eval(self.depth) * r)
+    }
 }
 
 #[cfg(test)]

@@ -126,11 +126,12 @@ impl EdgeSetup {
         [0, 1, 2].map(|i| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i])
     }
 
-    /// The depth plane through the vertices' depths `z` (original order), relative to the
-    /// fixed-point point `origin`: `z(p) = z_o + zx (p.x - origin.x) + zy (p.y - origin.y)`.
+    /// The screen-space plane through per-vertex values `z` (original order), relative to the
+    /// fixed-point point `origin`: `z(p) = z_o + zx (p.x - origin.x) + zy (p.y - origin.y)`,
+    /// p in fixed point. Depth, 1/w and attribute/w are all such planes.
     #[must_use]
     #[inline]
-    pub fn depth_plane(&self, z: [f32; 3], origin: (i64, i64)) -> (f32, f32, f32) {
+    pub fn plane(&self, z: [f32; 3], origin: (i64, i64)) -> (f32, f32, f32) {
         let inv = 1.0 / self.area2 as f64;
         let (mut zx, mut zy, mut zo) = (0.0f64, 0.0f64, 0.0f64);
         for i in 0..3 {
