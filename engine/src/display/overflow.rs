@@ -107,8 +107,11 @@ pub fn tonemap(c: Vec3, exposure_stops: f32) -> Vec3 {
 /// (resized to `color.len()`, its allocation reused), by `overflow.mode`. Every value written
 /// is in [0, 1]; the result is the same for any number of threads.
 pub fn apply_overflow(color: &[Vec3], overflow: &Overflow, out: &mut Vec<Vec3>) {
-    out.clear();
-    out.resize(color.len(), Vec3::ZERO);
+    // Every element is overwritten below: only a size change needs the fill.
+    if out.len() != color.len() {
+        out.clear();
+        out.resize(color.len(), Vec3::ZERO);
+    }
     let pixels = color.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK));
     match overflow.mode {
         OverflowMode::Clamp => pixels.for_each(|(src, dst)| {

@@ -88,16 +88,37 @@ impl LightSource {
                 let offset = self.position - point;
                 let distance = offset.length();
                 let to_light = offset.try_normalize()?;
-                // The point in the light's frame: +z along the beam.
-                let p_light = self.frame.transpose() * (-offset);
-                let w = warn_factor(
-                    p_light,
-                    self.p,
-                    self.cos_cone,
-                    self.smooth,
-                    &self.flaps,
-                    self.one_sided,
-                );
+                let plain = self.cos_cone.is_none()
+                    && self.smooth.is_none()
+                    && self.flaps == Flaps::default();
+                let w = if plain {
+                    // Only cos^p(gamma) (every area-light sample): no frame change needed.
+                    let cos_gamma = -to_light.dot(self.frame.z_axis);
+                    if self.p == 0.0 {
+                        if self.one_sided && cos_gamma <= 0.0 {
+                            0.0
+                        } else {
+                            1.0
+                        }
+                    } else if cos_gamma <= 0.0 {
+                        0.0
+                    } else if self.p == 1.0 {
+                        cos_gamma.min(1.0)
+                    } else {
+                        cos_gamma.min(1.0).powf(self.p)
+                    }
+                } else {
+                    // The point in the light's frame: +z along the beam.
+                    let p_light = self.frame.transpose() * (-offset);
+                    warn_factor(
+                        p_light,
+                        self.p,
+                        self.cos_cone,
+                        self.smooth,
+                        &self.flaps,
+                        self.one_sided,
+                    )
+                };
                 (w > 0.0).then(|| Incident {
                     to_light,
                     distance,
@@ -320,6 +341,53 @@ mod tests {
         assert!((inc.to_light - Vec3::Y).length() < 1e-6);
         // At the light itself: no direction, no light (not NaN).
         assert!(light.incident(light.position).is_none());
+    }
+
+    #[test]
+    fn plain_warn_fast_path_equals_the_general_form() {
+        let beam = Vec3::new(0.3, -1.0, 0.2).normalize();
+        let x = beam.any_orthonormal_vector();
+        let plain = LightSource {
+            kind: LightKind::Warn,
+            position: Vec3::new(0.5, 2.0, -0.3),
+            frame: Mat3::from_cols(x, beam.cross(x), beam),
+            intensity: Vec3::splat(3.0),
+            attenuation: Attenuation::InverseSquare,
+            p: 1.0,
+            cos_cone: None,
+            smooth: None,
+            flaps: Flaps::default(),
+            one_sided: true,
+            shadows: false,
+            emitter: None,
+        };
+        // Flaps that cut nothing force the general path.
+        let wide = Some([-1e9, 1e9]);
+        for p in [0.0, 1.0, 7.5] {
+            let a = LightSource { p, ..plain };
+            let b = LightSource {
+                flaps: Flaps {
+                    x: wide,
+                    y: wide,
+                    z: wide,
+                },
+                ..a
+            };
+            for point in [
+                Vec3::ZERO,
+                Vec3::new(3.0, 1.0, 2.0),
+                Vec3::new(0.5, 5.0, -0.3),
+            ] {
+                let (ia, ib) = (a.incident(point), b.incident(point));
+                match (ia, ib) {
+                    (Some(ia), Some(ib)) => {
+                        assert!((ia.radiance - ib.radiance).length() < 1e-5 * ib.radiance.length())
+                    }
+                    (None, None) => {}
+                    other => panic!("p = {p} at {point}: {other:?}"),
+                }
+            }
+        }
     }
 
     #[test]

@@ -123,32 +123,37 @@ fn clip_polygon<const N: usize>(
 
 /// Clips every triangle of `batch.triangles` against the view volume. Triangles inside pass
 /// unchanged; cut ones become fans over new vertices appended to `batch.clip` and
-/// `batch.attrs`. The result replaces `batch.triangles`, in the input order (deterministic).
+/// `batch.attrs`. The result replaces `batch.triangles`: the inside ones in input order, then
+/// the fans of the cut ones in input order (deterministic for any thread count).
 pub fn clip_triangles_in_batch<const N: usize>(
     batch: &mut ClipBatch<N>,
     scratch: &mut Vec<ViewTriangle>,
 ) -> ClipCounts {
     let mut counts = ClipCounts::default();
-    let clip = &batch.clip;
-    // Classify in parallel: the common case (all inside) needs no new vertices.
-    let codes: Vec<(u8, u8)> = batch
-        .triangles
-        .par_iter()
-        .map(|t| {
-            let c = t.v.map(|i| outcode(clip[i as usize]));
-            (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
-        })
-        .collect();
+    // Outcodes once per vertex, then per triangle their OR (cut by) and AND (outside of).
+    let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
+    let triangle_codes = |t: &ViewTriangle| {
+        let c = t.v.map(|i| vertex_codes[i as usize]);
+        (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
+    };
+    // The common case, wholly inside, passes through in parallel and in order.
     scratch.clear();
-    scratch.reserve(batch.triangles.len());
-    for (tri, &(any, all)) in batch.triangles.iter().zip(&codes) {
-        if all != 0 {
-            counts.rejected += 1;
+    scratch.par_extend(
+        batch
+            .triangles
+            .par_iter()
+            .filter(|t| triangle_codes(t).0 == 0)
+            .copied(),
+    );
+    counts.inside = scratch.len() as u64;
+    // Then the cut ones, in order, appending the vertices clipping makes.
+    for tri in &batch.triangles {
+        let (any, all) = triangle_codes(tri);
+        if any == 0 {
             continue;
         }
-        if any == 0 {
-            counts.inside += 1;
-            scratch.push(*tri);
+        if all != 0 {
+            counts.rejected += 1;
             continue;
         }
         counts.clipped += 1;

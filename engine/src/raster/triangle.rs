@@ -24,6 +24,8 @@ pub struct EdgeSetup {
     pub bias: [i64; 3],
     /// Twice the signed area in fixed point (> 0).
     pub area2: i64,
+    /// 1 / area2.
+    pub inv_area2: f64,
     /// The vertices were reordered (screen winding was clockwise in the image): the triangle
     /// faces away from the eye in screen space.
     pub flipped: bool,
@@ -36,21 +38,12 @@ pub struct EdgeSetup {
 /// Snaps to the sub-pixel grid.
 #[inline]
 fn snap(v: f32) -> i64 {
-    // Round half up by truncation (not `f32::round`, a libm call without SSE4.1). Any fixed
-    // function of the float keeps shared vertices shared, which is all watertightness needs.
-    (v * ONE + 0.5).floor_fast()
-}
-
-trait FloorFast {
-    fn floor_fast(self) -> i64;
-}
-
-impl FloorFast for f32 {
-    #[inline]
-    fn floor_fast(self) -> i64 {
-        let t = self as i64;
-        if (t as f32) > self { t - 1 } else { t }
-    }
+    // Round to nearest by the f64 magic-number trick: exact for |x| < 2^51 (callers bound |v|),
+    // branch-free, no libm call. Any fixed function of the float keeps shared vertices shared,
+    // which is all watertightness needs.
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    let x = v as f64 * ONE as f64 + MAGIC;
+    x.to_bits() as i64 - MAGIC.to_bits() as i64
 }
 
 impl EdgeSetup {
@@ -112,6 +105,7 @@ impl EdgeSetup {
             c,
             bias,
             area2,
+            inv_area2: 1.0 / area2 as f64,
             flipped,
             bbox,
             order,
@@ -132,7 +126,7 @@ impl EdgeSetup {
     #[must_use]
     #[inline]
     pub fn plane(&self, z: [f32; 3], origin: (i64, i64)) -> (f32, f32, f32) {
-        let inv = 1.0 / self.area2 as f64;
+        let inv = self.inv_area2;
         let (mut zx, mut zy, mut zo) = (0.0f64, 0.0f64, 0.0f64);
         for i in 0..3 {
             let zi = z[self.order[i]] as f64 * inv;
@@ -147,7 +141,7 @@ impl EdgeSetup {
     #[must_use]
     #[inline]
     pub fn barycentric(&self, px: i64, py: i64) -> [f32; 3] {
-        let inv = 1.0 / self.area2 as f64;
+        let inv = self.inv_area2;
         let e = |i: usize| (self.a[i] * px + self.b[i] * py + self.c[i]) as f64 * inv;
         let (l0, l1) = (e(0), e(1));
         let mut l = [0.0f32; 3];

@@ -30,11 +30,13 @@ pub fn light_vertices(
     let (front, back) = b.clip.attrs.split_at_mut(n);
     let mut lit = 0u64;
     // Double-sided objects with a back-facing triangle need the flipped colours too.
+    let double_sided = |o: usize| world.materials[world.objects[o].material as usize].double_sided;
+    let any_double_sided = b.visible_objects.iter().any(|&o| double_sided(o as usize));
     let mut needs_back = vec![false; world.objects.len()];
-    for tri in &b.clip.triangles {
-        if tri.back {
+    if any_double_sided {
+        for tri in b.clip.triangles.iter().filter(|t| t.back) {
             let o = world.triangle_object[tri.source as usize] as usize;
-            needs_back[o] |= world.materials[world.objects[o].material as usize].double_sided;
+            needs_back[o] |= double_sided(o);
         }
     }
     for &o in &b.visible_objects {
@@ -63,10 +65,12 @@ pub fn light_vertices(
             lit += r.len() as u64;
         }
     }
-    for tri in &mut b.clip.triangles {
-        if tri.back && world.triangle_material(tri.source).double_sided {
-            tri.a = tri.v.map(|v| v + n as u32);
-        }
+    if any_double_sided {
+        b.clip.triangles.par_iter_mut().for_each(|tri| {
+            if tri.back && world.triangle_material(tri.source).double_sided {
+                tri.a = tri.v.map(|v| v + n as u32);
+            }
+        });
     }
     counts.set("vertices_lit", lit);
 }
