@@ -186,7 +186,8 @@ pub fn render_world(
     let threads = pool.current_num_threads();
     let start = Instant::now();
     pool.install(|| recipe.run(&mut world));
-    let seconds = start.elapsed().as_secs_f64();
+    let finish = Instant::now();
+    let seconds = finish.duration_since(start).as_secs_f64();
 
     let camera = world
         .resource::<View>()
@@ -194,7 +195,7 @@ pub fn render_world(
         .ok_or_else(|| FoleyError::Usage(format!("{}: the scene has no camera", opts.scene)))?;
     let stages = world
         .resource::<StageClock>()
-        .stage_seconds()
+        .stage_seconds_within(start, finish)
         .into_iter()
         .map(|(s, t)| StageTime {
             name: s.name().to_owned(),

@@ -523,7 +523,7 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
     // DESIGN 7: the stages sum to `seconds`.
     let sum: f64 = stages.iter().map(|s| s["seconds"].as_f64().unwrap()).sum();
     assert!(
-        (sum - seconds).abs() <= 0.05 * seconds + 1e-3,
+        (sum - seconds).abs() <= 1e-9,
         "stages sum to {sum} s, seconds is {seconds} s"
     );
     let systems: Vec<&str> = json["systems"]

@@ -39,15 +39,33 @@ impl StageClock {
     /// Seconds per stage of the last run (stages with no systems included, ~0).
     #[must_use]
     pub fn stage_seconds(&self) -> Vec<(StageSystems, f64)> {
-        let Some(end) = self.end else {
-            return Vec::new();
-        };
+        match (self.marks.first(), self.end) {
+            (Some(first), Some(end)) => self.stage_seconds_within(first.1, end),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Seconds per stage of the last run, where the run is timed from `start` to `finish` by
+    /// its caller: the executor's time before the first stage counts to the first stage and
+    /// after the last to the last, so the stages sum to `finish - start` exactly.
+    #[must_use]
+    pub fn stage_seconds_within(
+        &self,
+        start: Instant,
+        finish: Instant,
+    ) -> Vec<(StageSystems, f64)> {
+        let n = self.marks.len();
         self.marks
             .iter()
             .enumerate()
-            .map(|(i, &(stage, start))| {
-                let next = self.marks.get(i + 1).map_or(end, |m| m.1);
-                (stage, next.duration_since(start).as_secs_f64())
+            .map(|(i, &(stage, begin))| {
+                let from = if i == 0 { start } else { begin };
+                let to = if i + 1 == n {
+                    finish
+                } else {
+                    self.marks[i + 1].1
+                };
+                (stage, to.saturating_duration_since(from).as_secs_f64())
             })
             .collect()
     }

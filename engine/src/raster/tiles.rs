@@ -258,6 +258,24 @@ where
                 let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
                 let mut z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
                 let row = ((y - ty) * tw) as usize;
+                if x1 - x0 > 8 {
+                    // Wide rows: solve each edge for the covered span exactly (integer
+                    // division keeps the fill rule), then fill it without edge tests.
+                    let Some((k0, k1)) = covered_span(e, da, x1 - x0) else {
+                        continue;
+                    };
+                    z += step_x * k0 as f32;
+                    for x in x0 + k0..x0 + k1 {
+                        let s = row + (x - tx) as usize;
+                        if z > depth[s] {
+                            depth[s] = z;
+                            visible[s] = k;
+                        }
+                        z += step_x;
+                    }
+                    counts.samples_covered += u64::from(k1 - k0);
+                    continue;
+                }
                 for x in x0..x1 {
                     if (e[0] | e[1] | e[2]) >= 0 {
                         counts.samples_covered += 1;
@@ -354,6 +372,29 @@ where
         *pixel = sum * inv_spp;
     }
     (pixels, counts)
+}
+
+/// The pixels `k0..k1` (of `0..n`) along a row where all three edge values `e + k da` are
+/// >= 0, exactly as stepping would find them; `None` if none.
+#[inline]
+fn covered_span(e: [i64; 3], da: [i64; 3], n: u32) -> Option<(u32, u32)> {
+    let (mut lo, mut hi) = (0i64, n as i64);
+    for i in 0..3 {
+        match da[i].cmp(&0) {
+            // Increasing: covered from the first k with e + k da >= 0.
+            std::cmp::Ordering::Greater => {
+                lo = lo.max((-e[i]).div_euclid(da[i]) + i64::from((-e[i]).rem_euclid(da[i]) != 0))
+            }
+            // Decreasing: covered up to the last k with e + k da >= 0.
+            std::cmp::Ordering::Less => hi = hi.min(e[i].div_euclid(-da[i]) + 1),
+            std::cmp::Ordering::Equal => {
+                if e[i] < 0 {
+                    return None;
+                }
+            }
+        }
+    }
+    (lo < hi).then_some((lo as u32, hi as u32))
 }
 
 /// A triangle's interpolation in screen space: planes of `a/w`, `view_depth/w` and `1/w`
@@ -570,6 +611,27 @@ mod tests {
             (c.x - 1.0 / 40.0).abs() < 1e-5 && (c.y - 2.0 / 40.0).abs() < 1e-5 && c.z.abs() < 1e-6,
             "{c}"
         );
+    }
+
+    #[test]
+    fn covered_span_matches_stepping() {
+        let mut rng = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng % 20_001) as i64 - 10_000
+        };
+        for _ in 0..20_000 {
+            let e = [next() * 50, next() * 50, next() * 50];
+            let da = [next(), next(), next() / 7];
+            let n = 32;
+            let stepped: Vec<u32> = (0..n)
+                .filter(|&k| (0..3).all(|i| e[i] + k as i64 * da[i] >= 0))
+                .collect();
+            let span = covered_span(e, da, n).map_or(Vec::new(), |(a, b)| (a..b).collect());
+            assert_eq!(stepped, span, "e {e:?} da {da:?}");
+        }
     }
 
     #[test]
