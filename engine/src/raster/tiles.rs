@@ -37,6 +37,19 @@ pub struct RasterParams {
     pub depth_cue: Option<DepthCue>,
     /// Also give each fragment its attributes' screen-space derivatives.
     pub derivatives: bool,
+    /// Visibility: the z-buffer, or list priority (the painter's algorithm: triangles arrive back
+    /// to front and each covered sample takes the latest one, no depth compared).
+    pub visibility: Visibility,
+}
+
+/// How the rasterizer decides which triangle a sample shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Visibility {
+    /// Nearest depth wins (reversed depth: greater z/w is nearer); ties keep the first drawn.
+    #[default]
+    ZBuffer,
+    /// The last triangle drawn wins (callers submit back to front).
+    ListPriority,
 }
 
 /// One covered sample, as the shading function sees it.
@@ -231,6 +244,7 @@ where
     // Per sample, the winning triangle as an index into `setups` (the tile's bin).
     let mut visible = vec![NONE; n];
     let mut setups: Vec<Option<EdgeSetup>> = Vec::with_capacity(bin.len());
+    let painter = params.visibility == Visibility::ListPriority;
 
     // Scan conversion and depth test.
     for (k, &t) in bin.iter().enumerate() {
@@ -267,7 +281,7 @@ where
                     z += step_x * k0 as f32;
                     for x in x0 + k0..x0 + k1 {
                         let s = row + (x - tx) as usize;
-                        if z > depth[s] {
+                        if painter || z > depth[s] {
                             depth[s] = z;
                             visible[s] = k;
                         }
@@ -280,7 +294,7 @@ where
                     if (e[0] | e[1] | e[2]) >= 0 {
                         counts.samples_covered += 1;
                         let s = row + (x - tx) as usize;
-                        if z > depth[s] {
+                        if painter || z > depth[s] {
                             depth[s] = z;
                             visible[s] = k;
                         }
@@ -301,7 +315,7 @@ where
                         }
                         counts.samples_covered += 1;
                         let z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
-                        if z > depth[s] {
+                        if painter || z > depth[s] {
                             depth[s] = z;
                             visible[s] = k;
                         }
@@ -473,6 +487,7 @@ mod tests {
             affine: false,
             depth_cue: None,
             derivatives: false,
+            visibility: Visibility::ZBuffer,
         }
     }
 

@@ -5,7 +5,7 @@ use glam::Vec3;
 
 use crate::batch::WorldBatch;
 use crate::raster::stages::ViewBatch;
-use crate::raster::{RasterParams, rasterize};
+use crate::raster::{RasterParams, Visibility, rasterize};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, RenderSettings, View};
 
@@ -25,6 +25,7 @@ pub fn raster_params<const DEPTH_CUE: bool>(
         affine: settings.affine,
         depth_cue: if DEPTH_CUE { cue.copied() } else { None },
         derivatives: false,
+        visibility: Visibility::ZBuffer,
     }
 }
 
