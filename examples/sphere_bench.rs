@@ -11,6 +11,7 @@
 //! cargo run --release --example sphere_bench [-- [--frames N] [--only TEXT]]
 //! ```
 //!
+//! `--area-samples N` samples the Cornell box's area light N times (16 by default).
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
 
@@ -24,8 +25,8 @@ use foley_engine::io::primitives::uv_sphere;
 use foley_engine::recipe::{Recipe, StageClock};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{
-    Ambient, Camera, DirectionalLight, Framebuffer, Material, Mesh, Overflow, Projection,
-    RenderSettings, Transform,
+    Ambient, AreaLight, Camera, DirectionalLight, Framebuffer, Material, Mesh, Overflow,
+    Projection, RenderSettings, Transform,
 };
 use foley_engine::stage::StageSystems;
 use foley_pipelines::{PipelineName, build_recipe, prepare_world};
@@ -124,11 +125,20 @@ fn spawn_sphere(world: &mut World, sphere: &Mesh) {
 
 /// The world and recipe of `case`, built and initialised (nothing rendered), the mesh the
 /// `moving` variant rotates, its rest pose, and the scene's triangle count.
-fn build(case: &Case, sphere: &Mesh) -> (World, Recipe, Entity, Transform, usize) {
+fn build(
+    case: &Case,
+    sphere: &Mesh,
+    area_samples: Option<u32>,
+) -> (World, Recipe, Entity, Transform, usize) {
     let mut world = World::new();
     match case.scene {
         SceneKind::CornellBox => {
             load_scene(&mut world, "cornell-box").expect("the built-in Cornell box loads");
+            if let Some(n) = area_samples {
+                for mut area in world.query::<&mut AreaLight>().iter_mut(&mut world) {
+                    area.samples = n;
+                }
+            }
         }
         SceneKind::Sphere => spawn_sphere(&mut world, sphere),
     }
@@ -235,6 +245,7 @@ fn measure(
 fn main() {
     let mut frames = 7;
     let mut only: Option<String> = None;
+    let mut area_samples: Option<u32> = None;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -246,8 +257,14 @@ fn main() {
                     .expect("--frames N: a positive integer");
             }
             "--only" => only = Some(args.next().expect("--only TEXT: a case label filter")),
+            "--area-samples" => {
+                area_samples = args.next().and_then(|v| v.parse().ok());
+                assert!(area_samples.is_some(), "--area-samples N: an integer");
+            }
             "--bench" => {}
-            other => panic!("unknown argument {other:?} (known: --frames N, --only TEXT)"),
+            other => panic!(
+                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N)"
+            ),
         }
     }
 
@@ -303,7 +320,7 @@ fn main() {
     println!(" dominant | CPU wait |");
     println!("|---|---|---:|---:|---:|{}---|---:|", "---:|".repeat(9));
     for case in &cases {
-        let (mut world, mut recipe, moved, rest, triangles) = build(case, &sphere);
+        let (mut world, mut recipe, moved, rest, triangles) = build(case, &sphere, area_samples);
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",

@@ -24,6 +24,8 @@ pub struct LocalModel {
     pub specular: SpecularModel,
     /// Whether the back side is lit (normal flipped) rather than black.
     pub double_sided: bool,
+    /// Whether k_s O_s is non-zero (the specular term is skipped otherwise).
+    pub has_specular: bool,
 }
 
 impl LocalModel {
@@ -38,13 +40,8 @@ impl LocalModel {
             n: m.n,
             specular: m.specular,
             double_sided: m.double_sided,
+            has_specular: (m.ks * m.os).max_element() > 0.0,
         }
-    }
-
-    /// Whether the specular term can be non-zero.
-    #[must_use]
-    pub fn has_specular(&self) -> bool {
-        self.ks_os.max_element() > 0.0
     }
 }
 
@@ -74,7 +71,7 @@ pub fn illuminate<'a>(
     mut shadow: impl FnMut(&LightSource, &Incident) -> Vec3,
 ) -> Vec3 {
     let mut intensity = model.emission + ambient * model.ka_od;
-    let has_specular = model.has_specular();
+    let has_specular = model.has_specular;
     for light in lights {
         let Some(incident) = light.incident(point.position) else {
             continue;

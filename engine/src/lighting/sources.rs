@@ -75,9 +75,7 @@ impl LightSource {
                 radiance: self.intensity,
             }),
             LightKind::Point => {
-                let offset = self.position - point;
-                let distance = offset.length();
-                let to_light = offset.try_normalize()?;
+                let (to_light, distance) = direction_and_distance(self.position - point)?;
                 Some(Incident {
                     to_light,
                     distance,
@@ -86,8 +84,7 @@ impl LightSource {
             }
             LightKind::Warn => {
                 let offset = self.position - point;
-                let distance = offset.length();
-                let to_light = offset.try_normalize()?;
+                let (to_light, distance) = direction_and_distance(offset)?;
                 let plain = self.cos_cone.is_none()
                     && self.smooth.is_none()
                     && self.flaps == Flaps::default();
@@ -127,6 +124,13 @@ impl LightSource {
             }
         }
     }
+}
+
+/// The unit vector along `offset` and its length (one square root), `None` at zero length.
+#[inline]
+fn direction_and_distance(offset: Vec3) -> Option<(Vec3, f32)> {
+    let distance = offset.length();
+    (distance > 0.0 && distance.is_finite()).then(|| (offset * (1.0 / distance), distance))
 }
 
 /// Every light of the scene in world space (relative to [`WorldOrigin`]), rebuilt each frame

@@ -185,6 +185,57 @@ pub fn clip_triangles_in_batch<const N: usize>(
     counts
 }
 
+/// Clips every triangle of `batch.triangles` like [`clip_triangles_in_batch`], but keeps the
+/// input order exactly (a cut triangle's fan takes its place): the list-priority pipelines
+/// paint in submission order, so the clip stage must not reorder them.
+pub fn clip_triangles_in_order<const N: usize>(
+    batch: &mut ClipBatch<N>,
+    scratch: &mut Vec<ViewTriangle>,
+) -> ClipCounts {
+    let mut counts = ClipCounts::default();
+    let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
+    scratch.clear();
+    for tri in &batch.triangles {
+        let c = tri.v.map(|i| vertex_codes[i as usize]);
+        let (any, all) = (c[0] | c[1] | c[2], c[0] & c[1] & c[2]);
+        if any == 0 {
+            counts.inside += 1;
+            scratch.push(*tri);
+            continue;
+        }
+        if all != 0 {
+            counts.rejected += 1;
+            continue;
+        }
+        counts.clipped += 1;
+        let corners = [0, 1, 2].map(|k| PolyVertex {
+            clip: batch.clip[tri.v[k] as usize],
+            attrs: batch.attrs[tri.a[k] as usize],
+        });
+        let (poly, len) = clip_polygon(corners, any);
+        if len < 3 {
+            continue;
+        }
+        let base_v = batch.clip.len() as u32;
+        let base_a = batch.attrs.len() as u32;
+        for p in &poly[..len] {
+            batch.clip.push(p.clip);
+            batch.attrs.push(p.attrs);
+        }
+        for k in 1..len as u32 - 1 {
+            scratch.push(ViewTriangle {
+                v: [base_v, base_v + k, base_v + k + 1],
+                a: [base_a, base_a + k, base_a + k + 1],
+                source: tri.source,
+                back: tri.back,
+            });
+        }
+    }
+    counts.emitted = scratch.len() as u64;
+    std::mem::swap(&mut batch.triangles, scratch);
+    counts
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,6 +251,39 @@ mod tests {
                 back: false,
             }],
         }
+    }
+
+    #[test]
+    fn ordered_clip_keeps_submission_order() {
+        // Triangle 0 is cut by x <= w, triangle 1 is inside: the cut one's fan stays first.
+        let mut b = ClipBatch::<1> {
+            clip: vec![
+                Vec4::new(0.0, 0.0, 0.5, 1.0),
+                Vec4::new(2.0, 0.0, 0.5, 1.0),
+                Vec4::new(0.0, 0.5, 0.5, 1.0),
+                Vec4::new(0.5, 0.5, 0.5, 1.0),
+            ],
+            attrs: vec![[0.0], [1.0], [2.0], [3.0]],
+            triangles: vec![
+                ViewTriangle {
+                    v: [0, 1, 2],
+                    a: [0, 1, 2],
+                    source: 7,
+                    back: false,
+                },
+                ViewTriangle {
+                    v: [0, 3, 2],
+                    a: [0, 3, 2],
+                    source: 8,
+                    back: false,
+                },
+            ],
+        };
+        let counts = clip_triangles_in_order(&mut b, &mut Vec::new());
+        assert_eq!((counts.inside, counts.clipped), (1, 1));
+        let sources: Vec<u32> = b.triangles.iter().map(|t| t.source).collect();
+        assert_eq!(sources.last(), Some(&8));
+        assert!(sources[..sources.len() - 1].iter().all(|&s| s == 7));
     }
 
     #[test]

@@ -5,7 +5,9 @@ use bevy_ecs::prelude::*;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::clip::{ClipBatch, ViewTriangle, clip_triangles_in_batch, outcode};
+use super::clip::{
+    ClipBatch, ViewTriangle, clip_triangles_in_batch, clip_triangles_in_order, outcode,
+};
 use super::viewport::{ScreenVertex, map_to_viewport};
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
@@ -117,6 +119,20 @@ pub fn clip_triangles<const N: usize>(
 ) {
     let b = &mut *batch;
     let c = clip_triangles_in_batch(&mut b.clip, &mut b.scratch);
+    counts.set("triangles_inside", c.inside);
+    counts.set("triangles_clipped", c.clipped);
+    counts.set("triangles_clip_rejected", c.rejected);
+    counts.set("triangles_drawn", c.emitted);
+}
+
+/// Clip (list priority): like [`clip_triangles`], keeping the submission order, which is the
+/// painting order of a list-priority pipeline.
+pub fn clip_triangles_in_painter_order<const N: usize>(
+    mut batch: ResMut<ViewBatch<N>>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let b = &mut *batch;
+    let c = clip_triangles_in_order(&mut b.clip, &mut b.scratch);
     counts.set("triangles_inside", c.inside);
     counts.set("triangles_clipped", c.clipped);
     counts.set("triangles_clip_rejected", c.rejected);

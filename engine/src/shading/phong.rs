@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use super::rasterize::{raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
-use crate::raster::rasterize;
+use crate::raster::{Visibility, rasterize};
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
@@ -41,6 +41,59 @@ pub fn rasterize_phong<const DEPTH_CUE: bool>(
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
     batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
+    counts: ResMut<RenderCounts>,
+    framebuffers: Query<&mut Framebuffer>,
+) {
+    rasterize_phong_with::<DEPTH_CUE, false>(
+        view,
+        settings,
+        cue,
+        world,
+        lights,
+        ambient,
+        batch,
+        counts,
+        framebuffers,
+    );
+}
+
+/// Rasterize (Phong, list priority): no depth test, later triangles overwrite earlier ones, so
+/// triangles submitted back to front (a BSP traversal) paint correctly; otherwise as
+/// [`rasterize_phong`].
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_phong_list_priority<const DEPTH_CUE: bool>(
+    view: Res<View>,
+    settings: Res<RenderSettings>,
+    cue: Option<Res<DepthCue>>,
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
+    counts: ResMut<RenderCounts>,
+    framebuffers: Query<&mut Framebuffer>,
+) {
+    rasterize_phong_with::<DEPTH_CUE, true>(
+        view,
+        settings,
+        cue,
+        world,
+        lights,
+        ambient,
+        batch,
+        counts,
+        framebuffers,
+    );
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(
+    view: Res<View>,
+    settings: Res<RenderSettings>,
+    cue: Option<Res<DepthCue>>,
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
     mut framebuffers: Query<&mut Framebuffer>,
 ) {
@@ -48,7 +101,10 @@ pub fn rasterize_phong<const DEPTH_CUE: bool>(
     let Ok(mut fb) = framebuffers.get_mut(camera) else {
         return;
     };
-    let params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    if LIST_PRIORITY {
+        params.visibility = Visibility::ListPriority;
+    }
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
     let (view, world, lights) = (&*view, &*world, &*lights);
     let c = rasterize(
