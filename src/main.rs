@@ -1,6 +1,7 @@
 //! The `foley` command line (DESIGN 7).
 
 use std::collections::BTreeMap;
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -31,7 +32,7 @@ struct RenderArgs {
     /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights).
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong (bsp-phong, radiosity, raytrace to come).
+    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong (radiosity, raytrace to come).
     #[arg(long, default_value = "zbuffer-phong")]
     pipeline: String,
     /// Output image: .png (sRGB after overflow control) or .exr (linear radiance).
@@ -101,21 +102,21 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
     if let Some(path) = &args.report {
         let json = serde_json::to_string_pretty(&out.report).expect("report serialises");
         std::fs::write(path, json).map_err(|e| {
-            FoleyError::Image(foley::engine::error::ImageError::Write {
-                path: path.clone(),
-                message: e.to_string(),
-            })
+            FoleyError::Usage(format!("{}: cannot write the report: {e}", path.display()))
         })?;
     }
-    eprintln!(
-        "{}: {} {}x{} in {:.1} ms -> {}",
-        out.report.scene,
-        out.report.pipeline,
-        out.report.width,
-        out.report.height,
-        out.report.seconds * 1e3,
-        args.output.display()
-    );
+    // A status line for people at a terminal; scripts read the report instead.
+    if std::io::stderr().is_terminal() {
+        eprintln!(
+            "{}: {} {}x{} in {:.1} ms -> {}",
+            out.report.scene,
+            out.report.pipeline,
+            out.report.width,
+            out.report.height,
+            out.report.seconds * 1e3,
+            args.output.display()
+        );
+    }
     Ok(())
 }
 

@@ -154,6 +154,8 @@ pub fn render_world(
     opts: &RenderOptions,
 ) -> Result<RenderOutput, FoleyError> {
     validate(opts)?;
+    // DESIGN 7: `seconds` runs from the scene loaded to the image ready.
+    let loaded_at = Instant::now();
     apply_options(&mut world, opts)?;
     let features = scene_features(&mut world);
     let mut warnings = loaded.warnings.clone();
@@ -164,6 +166,16 @@ pub fn render_world(
         warnings.push(format!(
             "{}: no light (no KHR_lights_punctual light, no emissive surface, ambient 0): the image is black",
             loaded.name
+        ));
+    }
+    let local = matches!(
+        opts.pipeline,
+        PipelineName::ZBufferFlat | PipelineName::ZBufferGouraud | PipelineName::ZBufferPhong
+    );
+    if features.shadows && local {
+        warnings.push(format!(
+            "{}: lights ask for shadows, but {} computes none yet (S_i = 1)",
+            loaded.name, opts.pipeline
         ));
     }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
@@ -187,21 +199,27 @@ pub fn render_world(
     let start = Instant::now();
     pool.install(|| recipe.run(&mut world));
     let finish = Instant::now();
-    let seconds = finish.duration_since(start).as_secs_f64();
+    let seconds = finish.duration_since(loaded_at).as_secs_f64();
 
     let camera = world
         .resource::<View>()
         .camera
         .ok_or_else(|| FoleyError::Usage(format!("{}: the scene has no camera", opts.scene)))?;
-    let stages = world
-        .resource::<StageClock>()
-        .stage_seconds_within(start, finish)
-        .into_iter()
-        .map(|(s, t)| StageTime {
-            name: s.name().to_owned(),
-            seconds: t,
-        })
-        .collect();
+    // Reading the features and assembling the schedule, then the chapter's stages.
+    let mut stages = vec![StageTime {
+        name: "build_schedule".to_owned(),
+        seconds: start.duration_since(loaded_at).as_secs_f64(),
+    }];
+    stages.extend(
+        world
+            .resource::<StageClock>()
+            .stage_seconds_within(start, finish)
+            .into_iter()
+            .map(|(s, t)| StageTime {
+                name: s.name().to_owned(),
+                seconds: t,
+            }),
+    );
     let counts = world
         .resource::<RenderCounts>()
         .0

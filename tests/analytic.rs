@@ -11,8 +11,8 @@ use foley::engine::io::builtin::{
 };
 use foley::engine::io::primitives::grid_plane;
 use foley::engine::scene::{
-    Ambient, Attenuation, Camera, DirectionalLight, GlobalTransform, Material, Mesh, PointLight,
-    Projection, Transform,
+    Ambient, Attenuation, Camera, DepthCue, DirectionalLight, GlobalTransform, Material, Mesh,
+    PointLight, Projection, Transform,
 };
 use foley::pipelines::PipelineName;
 use foley::{RenderOptions, render_world};
@@ -317,4 +317,116 @@ fn ortho_pixel_helper_maps_back_onto_the_floor() {
     let g = *world.get::<GlobalTransform>(cam).unwrap();
     let p = ortho_pixel_on_floor(&g, 1.0, 2, 1, 1);
     assert!((p - Vec3::new(0.5, 0.0, 0.5)).length() < 1e-6, "{p}");
+}
+
+#[test]
+fn depth_cue_blends_by_distance_along_the_view_axis() {
+    // Ambient only (I = I_a k_a O_d = 0.5 everywhere) on a receding floor: every pixel is
+    // s_o I + (1 - s_o) I_dc with s_o from the hit's distance along the view axis (not the
+    // Euclidean distance), for perspective and orthographic cameras.
+    let cue = DepthCue {
+        zf: 2.0,
+        zb: 8.0,
+        sf: 1.0,
+        sb: 0.2,
+        color: Vec3::new(0.0, 0.0, 1.0),
+    };
+    let size = 48u32;
+    for orthographic in [false, true] {
+        for pipeline in LOCAL {
+            let mut world = World::new();
+            world.spawn((
+                Transform::IDENTITY,
+                Mesh::new(grid_plane(40.0, 40.0, 4, 4)),
+                Material {
+                    ka: 1.0,
+                    ..Material::lambertian(Vec3::ONE)
+                },
+            ));
+            world.insert_resource(Ambient(Vec3::splat(0.5)));
+            world.insert_resource(cue);
+            let eye = Vec3::new(0.0, 1.5, 0.0);
+            let target = Vec3::new(0.0, 0.0, -4.0);
+            let projection = if orthographic {
+                Projection::Orthographic {
+                    xmag: 2.0,
+                    ymag: 2.0,
+                    znear: 0.01,
+                    zfar: 100.0,
+                }
+            } else {
+                Projection::Perspective {
+                    yfov: 1.0,
+                    znear: 0.01,
+                    zfar: None,
+                }
+            };
+            let cam = world
+                .spawn((
+                    Transform::looking_at(eye, target, Vec3::Y),
+                    Camera {
+                        projection,
+                        width: size,
+                        height: size,
+                        order: 0,
+                    },
+                ))
+                .id();
+            let out = render(world, pipeline);
+            assert!(
+                out.report
+                    .systems
+                    .iter()
+                    .any(|s| s.ends_with("_depth_cued")),
+                "{pipeline}: the depth-cued rasterizer runs"
+            );
+            let g = *out.world.get::<GlobalTransform>(cam).unwrap();
+            let (right, up, forward) = (
+                g.0.transform_vector3(Vec3::X),
+                g.0.transform_vector3(Vec3::Y),
+                g.0.transform_vector3(Vec3::NEG_Z),
+            );
+            let fb = out.framebuffer();
+            let mut checked = 0;
+            for j in 0..size {
+                for i in 0..size {
+                    let x = 2.0 * (i as f32 + 0.5) / size as f32 - 1.0;
+                    let y = 1.0 - 2.0 * (j as f32 + 0.5) / size as f32;
+                    let (origin, dir) = if orthographic {
+                        (eye + 2.0 * x * right + 2.0 * y * up, forward)
+                    } else {
+                        let t = 0.5f32.tan();
+                        (eye, (forward + x * t * right + y * t * up).normalize())
+                    };
+                    if dir.y >= -1e-3 {
+                        continue;
+                    }
+                    let hit = origin + dir * (-origin.y / dir.y);
+                    if hit.x.abs() > 19.0 || hit.z.abs() > 19.0 {
+                        continue;
+                    }
+                    let d = (hit - eye).dot(forward);
+                    if d < 0.02 {
+                        // In front of the near plane: clipped away.
+                        continue;
+                    }
+                    let s = if d <= cue.zf {
+                        cue.sf
+                    } else if d >= cue.zb {
+                        cue.sb
+                    } else {
+                        cue.sb + (d - cue.zb) * (cue.sf - cue.sb) / (cue.zf - cue.zb)
+                    };
+                    let expected = s * Vec3::splat(0.5) + (1.0 - s) * cue.color;
+                    let got = fb.pixel(i, j);
+                    assert!(
+                        (got - expected).abs().max_element() < 2e-3,
+                        "{pipeline} ortho={orthographic} pixel {i},{j}: {got} vs {expected} (d = {d})"
+                    );
+                    checked += 1;
+                }
+            }
+            assert!(checked > 500, "{checked} pixels checked");
+        }
+    }
 }

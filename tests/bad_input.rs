@@ -509,6 +509,7 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
     assert_eq!(
         names,
         [
+            "build_schedule",
             "traverse_database",
             "modeling_transform",
             "trivial_accept_reject",

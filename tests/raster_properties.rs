@@ -259,3 +259,77 @@ fn edge_distance(dir: Vec3, tri: [Vec3; 3]) -> f32 {
     let w = 1.0 - u - v;
     -(u.min(v).min(w))
 }
+
+#[test]
+fn a_fine_grid_cut_by_the_near_plane_and_the_sides_has_no_cracks() {
+    // A jittered 60x60 grid floor passing under and behind the eye and out of the image sides:
+    // every shared edge the clipper cuts must give both neighbours the same new vertex, so
+    // each covered pixel is covered exactly once and none inside the floor is left out.
+    use bevy_ecs::prelude::*;
+    use foley::engine::io::LoadedScene;
+    use foley::engine::io::primitives::grid_plane;
+    use foley::engine::scene::{Ambient, Material, Mesh, Transform};
+    use foley::pipelines::PipelineName;
+    let mut mesh = grid_plane(30.0, 30.0, 60, 60);
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    for p in &mut mesh.positions {
+        if p.x.abs() < 14.9 && p.z.abs() < 14.9 {
+            // At most 0.14 m on a 0.5 m grid: no triangle folds over.
+            p.x += rng.range(-0.1, 0.1);
+            p.z += rng.range(-0.1, 0.1);
+        }
+    }
+    let mesh = Mesh::new(mesh);
+    for pose in 0..8 {
+        let a = pose as f32 * 0.7;
+        let eye = Vec3::new(0.3 * a.cos(), 0.5 + 0.1 * pose as f32, 2.0 * a.sin());
+        let mut world = World::new();
+        world.spawn((
+            Transform::IDENTITY,
+            mesh.clone(),
+            Material {
+                ka: 1.0,
+                ..Material::lambertian(Vec3::ONE)
+            },
+        ));
+        world.insert_resource(Ambient(Vec3::ONE));
+        world.spawn((
+            Transform::looking_at(eye, Vec3::new(a.sin(), 0.0, -3.0), Vec3::Y),
+            Camera {
+                projection: Projection::Perspective {
+                    yfov: 1.2,
+                    znear: 0.05,
+                    zfar: None,
+                },
+                width: 640,
+                height: 360,
+                order: 0,
+            },
+        ));
+        let opts = foley::RenderOptions::new("grid", PipelineName::ZBufferGouraud);
+        let out = foley::render_world(world, &LoadedScene::default(), &opts).unwrap();
+        let fb = out.framebuffer();
+        let covered = fb.color.iter().filter(|c| c.x > 0.0).count() as u64;
+        let counts = &out.report.counts;
+        assert!(
+            counts["triangles_clipped"] > 50,
+            "pose {pose}: the near plane and the sides cut triangles"
+        );
+        assert_eq!(
+            counts["samples_covered"], covered,
+            "pose {pose}: no pixel covered twice"
+        );
+        // No holes: every pixel below the first fully covered row is covered.
+        let first = (0..fb.height)
+            .find(|&y| (0..fb.width).all(|x| fb.pixel(x, y).x > 0.0))
+            .unwrap();
+        for y in first..fb.height {
+            for x in 0..fb.width {
+                assert!(
+                    fb.pixel(x, y).x > 0.0,
+                    "pose {pose}: crack at pixel {x},{y}"
+                );
+            }
+        }
+    }
+}

@@ -111,10 +111,11 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             add_depth_cued(
                 &mut r,
                 features,
-                "rasterize_colors",
-                rasterize_colors::<false>,
-                rasterize_colors::<true>,
+                ("rasterize_colors", rasterize_colors::<false>),
+                ("rasterize_colors_depth_cued", rasterize_colors::<true>),
             );
+            r.leave_out("attach_normals", "only Phong shading interpolates normals");
+            r.leave_out("rasterize_phong", "lighting is done before rasterization");
         }
         Shading::Phong => {
             const N: usize = PHONG_ATTRIBUTES;
@@ -143,35 +144,38 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             add_depth_cued(
                 &mut r,
                 features,
-                "rasterize_phong",
-                rasterize_phong::<false>,
-                rasterize_phong::<true>,
+                ("rasterize_phong", rasterize_phong::<false>),
+                ("rasterize_phong_depth_cued", rasterize_phong::<true>),
+            );
+            r.leave_out(
+                "light_polygons",
+                "Phong shading lights per pixel in rasterize",
+            );
+            r.leave_out(
+                "rasterize_colors",
+                "Phong shading interpolates normals, not colours",
             );
         }
-    }
-    if features.shadows {
-        r.leave_out(
-            "shadow_volumes",
-            "the z-buffer pipelines do not compute S_i yet (S_i = 1): shadows are a later issue",
-        );
     }
     // 9. Display: overflow control.
     r.add(Display, "apply_overflow_control", apply_overflow_control);
     r
 }
 
-/// Adds the plain or the depth-cued variant of a rasterize system, as the scene needs.
+/// Adds the plain or the depth-cued variant of a rasterize system, as the scene needs; each is
+/// given with its stable (function) name.
 fn add_depth_cued<M1, M2>(
     r: &mut Recipe,
     features: &SceneFeatures,
-    name: &'static str,
-    plain: impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M1>,
-    cued: impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M2>,
+    (name, plain): (
+        &'static str,
+        impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M1>,
+    ),
+    (cued_name, cued): (
+        &'static str,
+        impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M2>,
+    ),
 ) {
-    let cued_name: &'static str = match name {
-        "rasterize_colors" => "rasterize_colors_depth_cued",
-        _ => "rasterize_phong_depth_cued",
-    };
     if features.depth_cue {
         r.add(Rasterize, cued_name, cued);
         r.leave_out(

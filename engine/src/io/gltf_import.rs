@@ -989,13 +989,22 @@ impl<'d> Importer<'d> {
                 }
                 warn_light(0.0, None, Some((inner, outer)), Flaps::default())
             }
-            // Warn's controls replace glTF's cone (and make a point light a Warn light).
-            (_, Some(warn)) => warn_light(
-                warn.p.unwrap_or(0.0),
-                warn.cone_deg.map(f32::to_radians),
-                None,
-                warn.flaps,
-            ),
+            // Warn's controls replace glTF's cone (and make a point light a Warn light); a
+            // spot without `cone_deg` keeps its outer cone as Warn's cone.
+            (kind, Some(warn)) => {
+                let spot_cone = match kind {
+                    gltf::khr_lights_punctual::Kind::Spot {
+                        outer_cone_angle, ..
+                    } => Some(outer_cone_angle),
+                    _ => None,
+                };
+                warn_light(
+                    warn.p.unwrap_or(0.0),
+                    warn.cone_deg.map(f32::to_radians).or(spot_cone),
+                    None,
+                    warn.flaps,
+                )
+            }
         };
         self.lights.insert(light.index(), plan);
         Ok(plan)

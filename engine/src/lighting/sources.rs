@@ -252,6 +252,8 @@ pub fn sample_area_lights(
                     .map(|p| origin.transform_point(global, p))
             })
             .collect();
+        // A mirroring transform turns the winding, and with it the face normal, around.
+        let mirrored = glam::Mat3::from(global.0.matrix3).determinant() < 0.0;
         let samples = area_samples(&triangles, area_light.samples);
         let total_area: f32 = triangles.iter().map(triangle_area).sum();
         if total_area <= 0.0 || !total_area.is_finite() {
@@ -264,6 +266,7 @@ pub fn sample_area_lights(
             &[1.0]
         };
         for &(position, normal) in &samples {
+            let normal = if mirrored { -normal } else { normal };
             for &side in sides {
                 let beam = normal * side;
                 let x = beam.any_orthonormal_vector();

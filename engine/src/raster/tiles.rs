@@ -369,13 +369,7 @@ where
                 y,
             };
             if params.derivatives {
-                // One pixel along x and along y on the same planes.
-                let (ax, _) = plane.at(dx + one as f32, dy);
-                let (ay, _) = plane.at(dx, dy + one as f32);
-                for k in 0..N {
-                    fragment.ddx[k] = ax[k] - attrs_at[k];
-                    fragment.ddy[k] = ay[k] - attrs_at[k];
-                }
+                (fragment.ddx, fragment.ddy) = plane.derivatives(dx, dy, one as f32);
             }
             let mut c = shade(&fragment);
             if let Some(cue) = &params.depth_cue {
@@ -471,6 +465,27 @@ impl<const N: usize> Planes<N> {
             *o = (eval(self.attrs[k]) * r).clamp(self.lo[k], self.hi[k]);
         }
         (out, eval(self.depth) * r)
+    }
+
+    /// Screen-space derivatives per pixel of the (unclamped) attributes at (dx, dy): the
+    /// quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so they stay right at
+    /// edge pixels where a finite difference would step outside the triangle.
+    #[inline]
+    fn derivatives(&self, dx: f32, dy: f32, pixel: f32) -> ([f32; N], [f32; N]) {
+        let eval = |p: (f32, f32, f32)| p.0 + p.1 * dx + p.2 * dy;
+        let w = eval(self.inv_w);
+        let r = if w > 0.0 && w.is_finite() {
+            1.0 / w
+        } else {
+            0.0
+        };
+        let (mut ddx, mut ddy) = ([0.0f32; N], [0.0f32; N]);
+        for k in 0..N {
+            let a = eval(self.attrs[k]) * r;
+            ddx[k] = (self.attrs[k].1 - a * self.inv_w.1) * r * pixel;
+            ddy[k] = (self.attrs[k].2 - a * self.inv_w.2) * r * pixel;
+        }
+        (ddx, ddy)
     }
 }
 
@@ -626,6 +641,53 @@ mod tests {
             (c.x - 1.0 / 40.0).abs() < 1e-5 && (c.y - 2.0 / 40.0).abs() < 1e-5 && c.z.abs() < 1e-6,
             "{c}"
         );
+    }
+
+    #[test]
+    fn derivatives_hold_at_edge_pixels_under_perspective() {
+        // u = x / 40 on a triangle whose far corner has w = 4: u/w and 1/w are planes, so
+        // du/dx = (A_x - u W_x) / W everywhere, edge pixels included.
+        let mut far = vertex(40.0, 0.0, 0.5);
+        far.inv_w = 0.25;
+        let verts = [vertex(0.0, 0.0, 0.5), far, vertex(0.0, 40.0, 0.5)];
+        let attrs = [[0.0f32], [1.0], [0.0]];
+        let tri = [ViewTriangle {
+            v: [0, 1, 2],
+            a: [0, 1, 2],
+            source: 0,
+            back: false,
+        }];
+        let p = RasterParams {
+            derivatives: true,
+            ..params(40, 40, 1)
+        };
+        let mut color = vec![Vec3::ZERO; 1600];
+        rasterize(
+            &verts,
+            &attrs,
+            &tri,
+            &p,
+            |f| Vec3::new(f.attrs[0], f.ddx[0], 1.0),
+            &mut color,
+        );
+        // Exact u at pixel centre x (y fixed): perspective-correct along the row.
+        let u_at = |x: f32, y: f32| {
+            let (l1, l2) = (x / 40.0, y / 40.0);
+            let l0 = 1.0 - l1 - l2;
+            let q = l1 * 0.25;
+            q / (l0 + q + l2)
+        };
+        for (x, y) in [(5u32, 5u32), (30, 8), (38, 0)] {
+            let c = color[(y * 40 + x) as usize];
+            assert_eq!(c.z, 1.0, "pixel {x},{y} covered");
+            let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+            let exact = (u_at(cx + 1e-2, cy) - u_at(cx - 1e-2, cy)) / 2e-2;
+            assert!(
+                (c.y - exact).abs() < 1e-3 * exact.abs().max(1e-3),
+                "pixel {x},{y}: {} vs {exact}",
+                c.y
+            );
+        }
     }
 
     #[test]
