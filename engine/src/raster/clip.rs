@@ -97,13 +97,20 @@ fn clip_polygon<const N: usize>(
             if (dc >= 0.0) != (dn >= 0.0) {
                 // The new vertex: clip position and every attribute at the same parameter, so
                 // perspective-correct interpolation stays continuous across the cut.
-                let t = dc / (dc - dn);
-                let mut attrs = cur.attrs;
-                for (a, n) in attrs.iter_mut().zip(&next.attrs) {
+                // Always from the inside end to the outside end: the two triangles sharing
+                // this edge walk it in opposite directions, and must make the same point.
+                let (from, to, d_from, d_to) = if dc >= 0.0 {
+                    (&cur, &next, dc, dn)
+                } else {
+                    (&next, &cur, dn, dc)
+                };
+                let t = d_from / (d_from - d_to);
+                let mut attrs = from.attrs;
+                for (a, n) in attrs.iter_mut().zip(&to.attrs) {
                     *a += t * (n - *a);
                 }
                 b[out] = PolyVertex {
-                    clip: cur.clip + t * (next.clip - cur.clip),
+                    clip: from.clip + t * (to.clip - from.clip),
                     attrs,
                 };
                 out += 1;
