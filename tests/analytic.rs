@@ -84,7 +84,7 @@ fn lambertian_plane_under_a_point_light() {
         for (pipeline, cells, tolerance) in [
             (PipelineName::ZBufferPhong, 1, 2e-4),
             (PipelineName::ZBufferGouraud, 64, 0.02),
-            (PipelineName::ZBufferFlat, 64, 0.05),
+            (PipelineName::ZBufferFlat, 64, 1e-5),
         ] {
             let mut world = World::new();
             world.spawn((
@@ -114,7 +114,12 @@ fn lambertian_plane_under_a_point_light() {
             let mut worst = 0.0f32;
             for j in 0..48 {
                 for i in 0..48 {
-                    let p = ortho_pixel_on_floor(&global, 1.5, 48, i, j);
+                    let mut p = ortho_pixel_on_floor(&global, 1.5, 48, i, j);
+                    if pipeline == PipelineName::ZBufferFlat {
+                        // Flat shading lights the polygon (the whole plane) once, at its
+                        // centroid: the same value everywhere.
+                        p = Vec3::ZERO;
+                    }
                     let d = (light - p).length();
                     let cos = (light.y - p.y) / d;
                     let expected = rho / std::f32::consts::PI * ip * cos * attenuation.factor(d);

@@ -88,23 +88,20 @@ fn flat_values_at_origin(
     intensity: Vec3,
     attenuation: Attenuation,
 ) -> Vec<Vec3> {
-    let origin = plane
-        .positions
-        .iter()
-        .position(|p| *p == Vec3::ZERO)
-        .expect("a vertex at the origin") as u32;
-    plane
-        .indices
-        .chunks_exact(3)
-        .filter(|t| t.contains(&origin))
-        .map(|t| {
-            let centroid = t.iter().map(|&i| plane.positions[i as usize]).sum::<Vec3>() / 3.0;
-            let to_light = light - centroid;
-            let d = to_light.length();
-            let cos = (to_light.y / d).max(0.0);
-            FRAC_1_PI * PLANE_OD * intensity * cos * attenuation.factor(d)
-        })
-        .collect()
+    // The plane is one polygon (its triangles are coplanar and edge-connected): flat shading
+    // lights it once, at its area-weighted centroid.
+    let (mut weighted, mut area) = (Vec3::ZERO, 0.0f32);
+    for t in plane.indices.chunks_exact(3) {
+        let [a, b, c] = [0, 1, 2].map(|k| plane.positions[t[k] as usize]);
+        let w = 0.5 * (b - a).cross(c - a).length();
+        weighted += w * (a + b + c) / 3.0;
+        area += w;
+    }
+    let centroid = weighted / area;
+    let to_light = light - centroid;
+    let d = to_light.length();
+    let cos = (to_light.y / d).max(0.0);
+    vec![FRAC_1_PI * PLANE_OD * intensity * cos * attenuation.factor(d)]
 }
 
 /// Checks the pixel under a light at height `h` above the origin for every pipeline.

@@ -23,6 +23,7 @@ use foley_engine::scene::{propagate_transforms, select_view};
 use foley_engine::shading::flat::light_polygons;
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
+use foley_engine::shading::polygons::merge_coplanar_triangles;
 use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::*;
 
@@ -89,6 +90,11 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             );
             // 4. Lighting in world coordinates.
             if shading == Shading::Flat {
+                r.add(
+                    Lighting,
+                    "merge_coplanar_triangles",
+                    merge_coplanar_triangles,
+                );
                 r.add(Lighting, "light_polygons", light_polygons);
                 r.leave_out("light_vertices", "flat shading lights once per polygon");
             } else {

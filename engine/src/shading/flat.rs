@@ -1,22 +1,25 @@
 //! Flat (constant) shading: the illumination equation once per polygon, at its centroid with its
-//! true (geometric) normal (FvDFH 16.2.1).
+//! true (geometric) normal (FvDFH 16.2.1). Polygons are the coplanar triangle groups of
+//! [`super::polygons`].
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::polygons::Polygons;
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
 
-/// Lighting (flat): one colour per accepted triangle.
+/// Lighting (flat): one colour per polygon, attached to each of its accepted triangles.
 pub fn light_polygons(
     view: Res<View>,
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
+    polygons: Res<Polygons>,
     mut batch: ResMut<ViewBatch<3>>,
     mut counts: ResMut<RenderCounts>,
 ) {
@@ -31,9 +34,9 @@ pub fn light_polygons(
             if tri.back && !model.double_sided {
                 return [0.0; 3];
             }
-            let [p0, p1, p2] = tri.v.map(|i| world.positions[i as usize]);
-            let centroid = (p0 + p1 + p2) / 3.0;
-            let n = world.face_normal(tri.source).normalize_or_zero();
+            // The polygon's centroid and normal: every triangle of it gets the same colour.
+            let polygon = polygons.of_triangle[tri.source as usize] as usize;
+            let (centroid, n) = (polygons.centroid[polygon], polygons.normal[polygon]);
             let normal = if tri.back { -n } else { n };
             let point = SurfacePoint {
                 position: centroid,
@@ -45,5 +48,13 @@ pub fn light_polygons(
     for (k, tri) in b.clip.triangles.iter_mut().enumerate() {
         tri.a = [k as u32; 3];
     }
-    counts.set("polygons_lit", b.clip.triangles.len() as u64);
+    let mut lit: Vec<u32> = b
+        .clip
+        .triangles
+        .iter()
+        .map(|t| polygons.of_triangle[t.source as usize])
+        .collect();
+    lit.sort_unstable();
+    lit.dedup();
+    counts.set("polygons_lit", lit.len() as u64);
 }

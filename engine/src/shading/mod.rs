@@ -5,6 +5,7 @@
 pub mod flat;
 pub mod gouraud;
 pub mod phong;
+pub mod polygons;
 pub mod rasterize;
 
 pub use rasterize::{raster_params, rasterize_colors};
