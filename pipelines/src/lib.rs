@@ -99,6 +99,7 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<Ambient>();
     world.init_resource::<Overflow>();
     world.init_resource::<ViewBatch<3>>();
+    world.init_resource::<foley_engine::shading::polygons::Polygons>();
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
 }
 
