@@ -1,6 +1,7 @@
 //! foley_pipelines: the pipelines of the chapter (FvDFH 16.13), each a `bevy_ecs::Schedule`
 //! assembled from the stages of [`foley_engine::stage`] and only the systems a scene needs.
 
+pub mod bsp;
 pub mod zbuffer;
 
 use std::fmt;
@@ -101,6 +102,7 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<ViewBatch<3>>();
     world.init_resource::<foley_engine::shading::polygons::Polygons>();
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
+    world.init_resource::<bsp::BspTree>();
 }
 
 /// The schedule of `pipeline` for a scene with `features`.
@@ -112,6 +114,7 @@ pub fn build_recipe(
         PipelineName::ZBufferFlat => Ok(zbuffer::recipe(zbuffer::Shading::Flat, features)),
         PipelineName::ZBufferGouraud => Ok(zbuffer::recipe(zbuffer::Shading::Gouraud, features)),
         PipelineName::ZBufferPhong => Ok(zbuffer::recipe(zbuffer::Shading::Phong, features)),
+        PipelineName::BspPhong => Ok(bsp::recipe::recipe(features)),
         other => Err(PipelineError::NotImplemented(other)),
     }
 }

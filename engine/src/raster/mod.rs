@@ -7,6 +7,7 @@
 //! normal for Phong, radiosity for its display), as euc is over its weighted-sum trait.
 
 pub mod clip;
+pub mod painter;
 pub mod sampling;
 pub mod stages;
 pub mod tiles;

@@ -8,10 +8,11 @@ use rayon::prelude::*;
 use super::rasterize::{raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
-use crate::raster::{Visibility, rasterize};
+use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
+use crate::raster::{Fragment, Visibility, rasterize};
 use crate::report::RenderCounts;
-use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
+use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, TransparencyMode, View};
 
 /// Payload of Phong shading: world position (3) and normal (3).
 pub const PHONG_ATTRIBUTES: usize = 6;
@@ -112,22 +113,86 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(
         &batch.clip.attrs,
         &batch.clip.triangles,
         &params,
+        |f| shade_phong(f, view, world, lights, ambient),
+        &mut fb.color,
+    );
+    record_raster_counts(&mut counts, c);
+}
+
+/// The illumination equation at a Phong fragment (black on the back of a one-sided surface).
+#[inline]
+fn shade_phong(
+    f: &Fragment<PHONG_ATTRIBUTES>,
+    view: &View,
+    world: &WorldBatch,
+    lights: &SceneLights,
+    ambient: Vec3,
+) -> Vec3 {
+    let model = world.triangle_material(f.source);
+    if f.back && !model.double_sided {
+        return Vec3::ZERO;
+    }
+    let a = f.attrs;
+    let position = Vec3::new(a[0], a[1], a[2]);
+    let normal = Vec3::new(a[3], a[4], a[5])
+        .try_normalize()
+        .unwrap_or_else(|| world.face_normal(f.source).normalize_or_zero());
+    let point = SurfacePoint {
+        position,
+        normal: if f.back { -normal } else { normal },
+        to_eye: view.to_eye(position),
+    };
+    illuminate_unshadowed(model, &point, ambient, lights.iter())
+}
+
+/// How the source material of triangle `t` composites: opaque without transmission, else by
+/// its `transparency` (interpolated or filtered; screen-door and refractive paint opaque here).
+#[must_use]
+pub fn triangle_coverage(world: &WorldBatch, t: u32) -> Coverage {
+    let object = &world.objects[world.triangle_object[t as usize] as usize];
+    let m = &world.source_materials[object.material as usize];
+    if m.kt <= 0.0 {
+        return Coverage::Opaque;
+    }
+    match m.transparency {
+        TransparencyMode::Interpolated => Coverage::Interpolated { kt: m.kt.min(1.0) },
+        TransparencyMode::Filtered => Coverage::Filtered { kt: m.kt, ot: m.ot },
+        TransparencyMode::ScreenDoor | TransparencyMode::Refractive => Coverage::Opaque,
+    }
+}
+
+/// Rasterize (Phong, list priority, transparent): triangles painted back to front, each
+/// sample composited with the surfaces over it by their [`triangle_coverage`] (FvDFH 16.5.1).
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(
+    view: Res<View>,
+    settings: Res<RenderSettings>,
+    cue: Option<Res<DepthCue>>,
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut counts: ResMut<RenderCounts>,
+    mut framebuffers: Query<&mut Framebuffer>,
+) {
+    let Some(camera) = view.camera else { return };
+    let Ok(mut fb) = framebuffers.get_mut(camera) else {
+        return;
+    };
+    let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    params.visibility = Visibility::ListPriority;
+    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let (view, world, lights) = (&*view, &*world, &*lights);
+    let c = rasterize_composited(
+        &batch.screen,
+        &batch.clip.attrs,
+        &batch.clip.triangles,
+        &params,
         |f| {
-            let model = world.triangle_material(f.source);
-            if f.back && !model.double_sided {
-                return Vec3::ZERO;
-            }
-            let a = f.attrs;
-            let position = Vec3::new(a[0], a[1], a[2]);
-            let normal = Vec3::new(a[3], a[4], a[5])
-                .try_normalize()
-                .unwrap_or_else(|| world.face_normal(f.source).normalize_or_zero());
-            let point = SurfacePoint {
-                position,
-                normal: if f.back { -normal } else { normal },
-                to_eye: view.to_eye(position),
-            };
-            illuminate_unshadowed(model, &point, ambient, lights.iter())
+            (
+                shade_phong(f, view, world, lights, ambient),
+                triangle_coverage(world, f.source),
+            )
         },
         &mut fb.color,
     );
