@@ -128,6 +128,38 @@ fn clip_polygon<const N: usize>(
     (a, len)
 }
 
+/// Clips one triangle cut by the planes in `any` (its corners' OR-ed outcodes), appending the
+/// new vertices to `batch` and the fan to `out`.
+fn cut_triangle<const N: usize>(
+    batch: &mut ClipBatch<N>,
+    tri: &ViewTriangle,
+    any: u8,
+    out: &mut Vec<ViewTriangle>,
+) {
+    let corners = [0, 1, 2].map(|k| PolyVertex {
+        clip: batch.clip[tri.v[k] as usize],
+        attrs: batch.attrs[tri.a[k] as usize],
+    });
+    let (poly, len) = clip_polygon(corners, any);
+    if len < 3 {
+        return;
+    }
+    let base_v = batch.clip.len() as u32;
+    let base_a = batch.attrs.len() as u32;
+    for p in &poly[..len] {
+        batch.clip.push(p.clip);
+        batch.attrs.push(p.attrs);
+    }
+    for k in 1..len as u32 - 1 {
+        out.push(ViewTriangle {
+            v: [base_v, base_v + k, base_v + k + 1],
+            a: [base_a, base_a + k, base_a + k + 1],
+            source: tri.source,
+            back: tri.back,
+        });
+    }
+}
+
 /// Clips every triangle of `batch.triangles` against the view volume. Triangles inside pass
 /// unchanged; cut ones become fans over new vertices appended to `batch.clip` and
 /// `batch.attrs`. The result replaces `batch.triangles`: the inside ones in input order, then
@@ -154,7 +186,9 @@ pub fn clip_triangles_in_batch<const N: usize>(
     );
     counts.inside = scratch.len() as u64;
     // Then the cut ones, in order, appending the vertices clipping makes.
-    for tri in &batch.triangles {
+    // Taken out while clipping appends to the batch; the allocation returns as scratch.
+    let triangles = std::mem::take(&mut batch.triangles);
+    for tri in &triangles {
         let (any, all) = triangle_codes(tri);
         if any == 0 {
             continue;
@@ -164,31 +198,10 @@ pub fn clip_triangles_in_batch<const N: usize>(
             continue;
         }
         counts.clipped += 1;
-        let corners = [0, 1, 2].map(|k| PolyVertex {
-            clip: batch.clip[tri.v[k] as usize],
-            attrs: batch.attrs[tri.a[k] as usize],
-        });
-        let (poly, len) = clip_polygon(corners, any);
-        if len < 3 {
-            continue;
-        }
-        let base_v = batch.clip.len() as u32;
-        let base_a = batch.attrs.len() as u32;
-        for p in &poly[..len] {
-            batch.clip.push(p.clip);
-            batch.attrs.push(p.attrs);
-        }
-        for k in 1..len as u32 - 1 {
-            scratch.push(ViewTriangle {
-                v: [base_v, base_v + k, base_v + k + 1],
-                a: [base_a, base_a + k, base_a + k + 1],
-                source: tri.source,
-                back: tri.back,
-            });
-        }
+        cut_triangle(batch, tri, any, scratch);
     }
     counts.emitted = scratch.len() as u64;
-    std::mem::swap(&mut batch.triangles, scratch);
+    batch.triangles = std::mem::replace(scratch, triangles);
     counts
 }
 
@@ -202,7 +215,9 @@ pub fn clip_triangles_in_order<const N: usize>(
     let mut counts = ClipCounts::default();
     let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
     scratch.clear();
-    for tri in &batch.triangles {
+    // Taken out while clipping appends to the batch; the allocation returns as scratch.
+    let triangles = std::mem::take(&mut batch.triangles);
+    for tri in &triangles {
         let c = tri.v.map(|i| vertex_codes[i as usize]);
         let (any, all) = (c[0] | c[1] | c[2], c[0] & c[1] & c[2]);
         if any == 0 {
@@ -215,31 +230,10 @@ pub fn clip_triangles_in_order<const N: usize>(
             continue;
         }
         counts.clipped += 1;
-        let corners = [0, 1, 2].map(|k| PolyVertex {
-            clip: batch.clip[tri.v[k] as usize],
-            attrs: batch.attrs[tri.a[k] as usize],
-        });
-        let (poly, len) = clip_polygon(corners, any);
-        if len < 3 {
-            continue;
-        }
-        let base_v = batch.clip.len() as u32;
-        let base_a = batch.attrs.len() as u32;
-        for p in &poly[..len] {
-            batch.clip.push(p.clip);
-            batch.attrs.push(p.attrs);
-        }
-        for k in 1..len as u32 - 1 {
-            scratch.push(ViewTriangle {
-                v: [base_v, base_v + k, base_v + k + 1],
-                a: [base_a, base_a + k, base_a + k + 1],
-                source: tri.source,
-                back: tri.back,
-            });
-        }
+        cut_triangle(batch, tri, any, scratch);
     }
     counts.emitted = scratch.len() as u64;
-    std::mem::swap(&mut batch.triangles, scratch);
+    batch.triangles = std::mem::replace(scratch, triangles);
     counts
 }
 
