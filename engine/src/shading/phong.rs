@@ -2,6 +2,7 @@
 //! the polygon, the illumination equation evaluated per pixel in world coordinates.
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemParam;
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -31,83 +32,52 @@ pub fn attach_normals(world: Res<WorldBatch>, mut batch: ResMut<ViewBatch<PHONG_
     );
 }
 
+/// What the Phong rasterize systems read and write.
+#[derive(SystemParam)]
+pub struct PhongInputs<'w, 's> {
+    view: Res<'w, View>,
+    settings: Res<'w, RenderSettings>,
+    cue: Option<Res<'w, DepthCue>>,
+    world: Res<'w, WorldBatch>,
+    lights: Res<'w, SceneLights>,
+    ambient: Option<Res<'w, Ambient>>,
+    batch: Res<'w, ViewBatch<PHONG_ATTRIBUTES>>,
+    counts: ResMut<'w, RenderCounts>,
+    framebuffers: Query<'w, 's, &'static mut Framebuffer>,
+}
+
 /// Rasterize (Phong): z-buffer, perspective-correct interpolation of position and normal, the
 /// illumination equation per visible sample.
-#[allow(clippy::too_many_arguments)]
-pub fn rasterize_phong<const DEPTH_CUE: bool>(
-    view: Res<View>,
-    settings: Res<RenderSettings>,
-    cue: Option<Res<DepthCue>>,
-    world: Res<WorldBatch>,
-    lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
-    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
-    counts: ResMut<RenderCounts>,
-    framebuffers: Query<&mut Framebuffer>,
-) {
-    rasterize_phong_with::<DEPTH_CUE, false>(
-        view,
-        settings,
-        cue,
-        world,
-        lights,
-        ambient,
-        batch,
-        counts,
-        framebuffers,
-    );
+pub fn rasterize_phong<const DEPTH_CUE: bool>(inputs: PhongInputs) {
+    rasterize_phong_with::<DEPTH_CUE, false>(inputs);
 }
 
 /// Rasterize (Phong, list priority): no depth test, later triangles overwrite earlier ones, so
 /// triangles submitted back to front (a BSP traversal) paint correctly; otherwise as
 /// [`rasterize_phong`].
-#[allow(clippy::too_many_arguments)]
-pub fn rasterize_phong_list_priority<const DEPTH_CUE: bool>(
-    view: Res<View>,
-    settings: Res<RenderSettings>,
-    cue: Option<Res<DepthCue>>,
-    world: Res<WorldBatch>,
-    lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
-    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
-    counts: ResMut<RenderCounts>,
-    framebuffers: Query<&mut Framebuffer>,
-) {
-    rasterize_phong_with::<DEPTH_CUE, true>(
-        view,
-        settings,
-        cue,
-        world,
-        lights,
-        ambient,
-        batch,
-        counts,
-        framebuffers,
-    );
+pub fn rasterize_phong_list_priority<const DEPTH_CUE: bool>(inputs: PhongInputs) {
+    rasterize_phong_with::<DEPTH_CUE, true>(inputs);
 }
 
-#[allow(clippy::too_many_arguments)]
-fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(
-    view: Res<View>,
-    settings: Res<RenderSettings>,
-    cue: Option<Res<DepthCue>>,
-    world: Res<WorldBatch>,
-    lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
-    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
-    mut counts: ResMut<RenderCounts>,
-    mut framebuffers: Query<&mut Framebuffer>,
-) {
-    let Some(camera) = view.camera else { return };
-    let Ok(mut fb) = framebuffers.get_mut(camera) else {
+fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut inputs: PhongInputs) {
+    let Some(camera) = inputs.view.camera else {
         return;
     };
-    let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
+        return;
+    };
+    let mut params =
+        raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     if LIST_PRIORITY {
         params.visibility = Visibility::ListPriority;
     }
-    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
-    let (view, world, lights) = (&*view, &*world, &*lights);
+    let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
+    let (view, world, lights, batch) = (
+        &*inputs.view,
+        &*inputs.world,
+        &*inputs.lights,
+        &*inputs.batch,
+    );
     let c = rasterize(
         &batch.screen,
         &batch.clip.attrs,
@@ -116,7 +86,7 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(
         |f| shade_phong(f, view, world, lights, ambient),
         &mut fb.color,
     );
-    record_raster_counts(&mut counts, c);
+    record_raster_counts(&mut inputs.counts, c);
 }
 
 /// The illumination equation at a Phong fragment (black on the back of a one-sided surface).
@@ -163,26 +133,23 @@ pub fn triangle_coverage(world: &WorldBatch, t: u32) -> Coverage {
 
 /// Rasterize (Phong, list priority, transparent): triangles painted back to front, each
 /// sample composited with the surfaces over it by their [`triangle_coverage`] (FvDFH 16.5.1).
-#[allow(clippy::too_many_arguments)]
-pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(
-    view: Res<View>,
-    settings: Res<RenderSettings>,
-    cue: Option<Res<DepthCue>>,
-    world: Res<WorldBatch>,
-    lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
-    batch: Res<ViewBatch<PHONG_ATTRIBUTES>>,
-    mut counts: ResMut<RenderCounts>,
-    mut framebuffers: Query<&mut Framebuffer>,
-) {
-    let Some(camera) = view.camera else { return };
-    let Ok(mut fb) = framebuffers.get_mut(camera) else {
+pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs) {
+    let Some(camera) = inputs.view.camera else {
         return;
     };
-    let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
+        return;
+    };
+    let mut params =
+        raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = Visibility::ListPriority;
-    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
-    let (view, world, lights) = (&*view, &*world, &*lights);
+    let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
+    let (view, world, lights, batch) = (
+        &*inputs.view,
+        &*inputs.world,
+        &*inputs.lights,
+        &*inputs.batch,
+    );
     let c = rasterize_composited(
         &batch.screen,
         &batch.clip.attrs,
@@ -196,5 +163,5 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(
         },
         &mut fb.color,
     );
-    record_raster_counts(&mut counts, c);
+    record_raster_counts(&mut inputs.counts, c);
 }
