@@ -91,6 +91,11 @@ fn one_and_two_threads_give_identical_files_phong() {
 }
 
 #[test]
+fn one_and_two_threads_give_identical_files_bsp_phong() {
+    threads_give_identical_files(PipelineName::BspPhong);
+}
+
+#[test]
 fn same_seed_twice_gives_identical_files_and_different_seeds_do_not() {
     let dir = tempfile::tempdir().expect("temp dir");
     for pipeline in ZBUFFER {
