@@ -48,13 +48,9 @@ pub fn light_polygons(
     for (k, tri) in b.clip.triangles.iter_mut().enumerate() {
         tri.a = [k as u32; 3];
     }
-    let mut lit: Vec<u32> = b
-        .clip
-        .triangles
-        .iter()
-        .map(|t| polygons.of_triangle[t.source as usize])
-        .collect();
-    lit.sort_unstable();
-    lit.dedup();
-    counts.set("polygons_lit", lit.len() as u64);
+    let mut lit = vec![false; polygons.centroid.len()];
+    for t in &b.clip.triangles {
+        lit[polygons.of_triangle[t.source as usize] as usize] = true;
+    }
+    counts.set("polygons_lit", lit.iter().filter(|l| **l).count() as u64);
 }

@@ -7,8 +7,11 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use std::sync::Arc;
+
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
+use crate::scene::{Mesh, MeshData};
 
 /// Polygon of every triangle of the [`WorldBatch`], with each polygon's area-weighted centroid
 /// and unit normal.
@@ -22,6 +25,8 @@ pub struct Polygons {
     pub centroid: Vec<Vec3>,
     /// Unit normal of each polygon.
     pub normal: Vec<Vec3>,
+    /// Each live mesh's grouping (polygon of each local triangle, polygon count).
+    pub by_mesh: Vec<(Arc<MeshData>, Arc<(Vec<u32>, u32)>)>,
 }
 
 /// Cosine above which two face normals count as the same plane's.
@@ -36,18 +41,22 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
-/// Groups `world`'s triangles into polygons: triangles of the same object that share an edge
-/// (by vertex index) and whose planes agree.
+/// Groups a mesh's triangles into polygons: triangles that share an edge (by vertex index)
+/// and whose planes agree. Returns the polygon of each triangle (numbered from 0 in order of
+/// first appearance) and the polygon count. Planarity survives any affine transform, so this
+/// depends on the mesh alone and is cached per mesh.
 #[must_use]
-pub fn merge_coplanar(world: &WorldBatch) -> Polygons {
-    let n = world.triangles.len();
-    let unit: Vec<Vec3> = (0..n as u32)
-        .into_par_iter()
-        .map(|t| world.face_normal(t).normalize_or_zero())
+pub fn coplanar_groups(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<u32>, u32) {
+    let n = triangles.len();
+    let unit: Vec<Vec3> = triangles
+        .par_iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            (b - a).cross(c - a).normalize_or_zero()
+        })
         .collect();
     // Every edge as (lo, hi) vertex indices, sorted so the triangles sharing it meet.
-    let mut edges: Vec<(u64, u32)> = world
-        .triangles
+    let mut edges: Vec<(u64, u32)> = triangles
         .par_iter()
         .enumerate()
         .flat_map_iter(|(t, v)| {
@@ -61,75 +70,128 @@ pub fn merge_coplanar(world: &WorldBatch) -> Polygons {
     let mut parent: Vec<u32> = (0..n as u32).collect();
     for pair in edges.windows(2) {
         let ((ka, ta), (kb, tb)) = (pair[0], pair[1]);
-        if ka != kb || world.triangle_object[ta as usize] != world.triangle_object[tb as usize] {
-            continue;
-        }
-        let (na, nb) = (unit[ta as usize], unit[tb as usize]);
         // Same plane: parallel normals and a shared edge (so the planes coincide).
-        if na.dot(nb) > COPLANAR_COS {
+        if ka == kb && unit[ta as usize].dot(unit[tb as usize]) > COPLANAR_COS {
             let (ra, rb) = (find(&mut parent, ta), find(&mut parent, tb));
             // The smaller root wins, so the grouping does not depend on the sort's order.
             let (lo, hi) = (ra.min(rb), ra.max(rb));
             parent[hi as usize] = lo;
         }
     }
-    let mut of_triangle = vec![0u32; n];
+    let mut group = vec![0u32; n];
     let mut index_of_root = vec![u32::MAX; n];
-    let (mut weighted, mut normal_sum, mut area) = (Vec::new(), Vec::new(), Vec::new());
+    let mut count = 0u32;
     for t in 0..n as u32 {
         let root = find(&mut parent, t) as usize;
         if index_of_root[root] == u32::MAX {
-            index_of_root[root] = weighted.len() as u32;
-            weighted.push(Vec3::ZERO);
-            normal_sum.push(Vec3::ZERO);
-            area.push(0.0f32);
+            index_of_root[root] = count;
+            count += 1;
         }
-        let p = index_of_root[root];
-        of_triangle[t as usize] = p;
-        let [a, b, c] = world.triangles[t as usize].map(|i| world.positions[i as usize]);
-        let face = world.face_normal(t);
-        let w = 0.5 * face.length();
-        weighted[p as usize] += w * (a + b + c) / 3.0;
-        normal_sum[p as usize] += face;
-        area[p as usize] += w;
+        group[t as usize] = index_of_root[root];
     }
-    let centroid = weighted
-        .iter()
-        .zip(&area)
-        .zip(&of_triangle_first(&of_triangle, world, weighted.len()))
-        .map(|((&s, &a), &fallback)| if a > 0.0 { s / a } else { fallback })
+    (group, count)
+}
+
+/// The polygons of the whole batch from each object's (cached) mesh grouping: area-weighted
+/// centroids and normals in world space.
+fn assemble(world: &WorldBatch, groups: &[(&[u32], u32)]) -> Polygons {
+    let mut of_triangle = Vec::with_capacity(world.triangles.len());
+    let mut total = 0u32;
+    for (object, &(group, count)) in world.objects.iter().zip(groups) {
+        debug_assert_eq!(group.len(), object.triangles.len());
+        of_triangle.extend(group.iter().map(|g| g + total));
+        total += count;
+    }
+    let (mut weighted, mut normal_sum, mut area) = (
+        vec![Vec3::ZERO; total as usize],
+        vec![Vec3::ZERO; total as usize],
+        vec![0.0f32; total as usize],
+    );
+    let mut first = vec![None; total as usize];
+    for (t, &p) in of_triangle.iter().enumerate() {
+        let [a, b, c] = world.triangles[t].map(|i| world.positions[i as usize]);
+        let face = world.face_normal(t as u32);
+        let w = 0.5 * face.length();
+        let p = p as usize;
+        weighted[p] += w * (a + b + c) / 3.0;
+        normal_sum[p] += face;
+        area[p] += w;
+        first[p].get_or_insert((a + b + c) / 3.0);
+    }
+    let centroid = (0..total as usize)
+        .map(|p| {
+            if area[p] > 0.0 {
+                weighted[p] / area[p]
+            } else {
+                first[p].unwrap_or(Vec3::ZERO)
+            }
+        })
         .collect();
     Polygons {
         generation: world.generation,
         of_triangle,
         centroid,
         normal: normal_sum.iter().map(|n| n.normalize_or_zero()).collect(),
+        by_mesh: Vec::new(),
     }
 }
 
-/// The centroid of each polygon's first triangle (for zero-area polygons).
-fn of_triangle_first(of_triangle: &[u32], world: &WorldBatch, count: usize) -> Vec<Vec3> {
-    let mut out = vec![None; count];
-    for (t, &p) in of_triangle.iter().enumerate() {
-        if out[p as usize].is_none() {
-            let [a, b, c] = world.triangles[t].map(|i| world.positions[i as usize]);
-            out[p as usize] = Some((a + b + c) / 3.0);
-        }
-    }
-    out.into_iter().map(|c| c.unwrap_or(Vec3::ZERO)).collect()
+/// Groups `world`'s triangles into polygons (uncached; see [`merge_coplanar_triangles`]).
+#[must_use]
+pub fn merge_coplanar(world: &WorldBatch) -> Polygons {
+    let groups: Vec<(Vec<u32>, u32)> = world
+        .objects
+        .iter()
+        .map(|o| {
+            let tris: Vec<[u32; 3]> =
+                world.triangles[o.triangles.start as usize..o.triangles.end as usize].to_vec();
+            coplanar_groups(&world.positions, &tris)
+        })
+        .collect();
+    let refs: Vec<(&[u32], u32)> = groups.iter().map(|(g, c)| (g.as_slice(), *c)).collect();
+    assemble(world, &refs)
 }
 
 /// Modeling transform (flat shading): regroups triangles into polygons when the world batch
-/// was rebuilt.
+/// was rebuilt; each mesh's grouping is computed once and kept while the mesh lives.
 pub fn merge_coplanar_triangles(
     world: Res<WorldBatch>,
+    meshes: Query<&Mesh>,
     mut polygons: ResMut<Polygons>,
     mut counts: ResMut<RenderCounts>,
 ) {
     if polygons.generation != world.generation
         || polygons.of_triangle.len() != world.triangles.len()
     {
-        *polygons = merge_coplanar(&world);
+        let mut cache = std::mem::take(&mut polygons.by_mesh);
+        // Drop groupings of meshes no longer held by anyone but the cache.
+        cache.retain(|(mesh, _)| Arc::strong_count(mesh) > 1);
+        let mut groups: Vec<Arc<(Vec<u32>, u32)>> = Vec::with_capacity(world.objects.len());
+        for object in &world.objects {
+            let Ok(mesh) = meshes.get(object.entity) else {
+                groups.push(Arc::new((vec![0; object.triangles.len()], 1)));
+                continue;
+            };
+            let hit = cache
+                .iter()
+                .find(|(m, _)| Arc::ptr_eq(m, &mesh.0))
+                .map(|(_, g)| g.clone());
+            let group = hit.unwrap_or_else(|| {
+                let tris: Vec<[u32; 3]> = mesh
+                    .0
+                    .indices
+                    .chunks_exact(3)
+                    .map(|t| [t[0], t[1], t[2]])
+                    .collect();
+                let g = Arc::new(coplanar_groups(&mesh.0.positions, &tris));
+                cache.push((mesh.0.clone(), g.clone()));
+                g
+            });
+            groups.push(group);
+        }
+        let refs: Vec<(&[u32], u32)> = groups.iter().map(|g| (g.0.as_slice(), g.1)).collect();
+        *polygons = assemble(&world, &refs);
+        polygons.by_mesh = cache;
     }
     counts.set("polygons", polygons.centroid.len() as u64);
 }
@@ -142,7 +204,15 @@ mod tests {
 
     fn batch(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> WorldBatch {
         let n = triangles.len();
+        let object = crate::batch::BatchObject {
+            entity: Entity::PLACEHOLDER,
+            material: 0,
+            vertices: 0..positions.len() as u32,
+            triangles: 0..n as u32,
+            bounds: (Vec3::ZERO, Vec3::ONE),
+        };
         WorldBatch {
+            objects: vec![object],
             normals: vec![Vec3::Y; positions.len()],
             positions,
             triangles,
