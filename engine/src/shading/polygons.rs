@@ -26,8 +26,11 @@ pub struct Polygons {
     /// Unit normal of each polygon.
     pub normal: Vec<Vec3>,
     /// Each live mesh's grouping (polygon of each local triangle, polygon count).
-    pub by_mesh: Vec<(Arc<MeshData>, Arc<(Vec<u32>, u32)>)>,
+    pub by_mesh: Vec<(Arc<MeshData>, Arc<Grouping>)>,
 }
+
+/// A mesh's grouping: the polygon of each triangle, and the polygon count.
+pub type Grouping = (Vec<u32>, u32);
 
 /// Cosine above which two face normals count as the same plane's.
 const COPLANAR_COS: f32 = 1.0 - 1e-5;
@@ -166,7 +169,7 @@ pub fn merge_coplanar_triangles(
         let mut cache = std::mem::take(&mut polygons.by_mesh);
         // Drop groupings of meshes no longer held by anyone but the cache.
         cache.retain(|(mesh, _)| Arc::strong_count(mesh) > 1);
-        let mut groups: Vec<Arc<(Vec<u32>, u32)>> = Vec::with_capacity(world.objects.len());
+        let mut groups: Vec<Arc<Grouping>> = Vec::with_capacity(world.objects.len());
         for object in &world.objects {
             let Ok(mesh) = meshes.get(object.entity) else {
                 groups.push(Arc::new((vec![0; object.triangles.len()], 1)));
