@@ -117,6 +117,14 @@ impl WorldBatch {
         &self.materials[object.material as usize]
     }
 
+    /// Screen-door level of triangle `t`'s material (see [`crate::raster::clip::screen_door_level`]).
+    #[must_use]
+    #[inline]
+    pub fn triangle_door(&self, t: u32) -> u8 {
+        let object = &self.objects[self.triangle_object[t as usize] as usize];
+        crate::raster::clip::screen_door_level(&self.source_materials[object.material as usize])
+    }
+
     /// Geometric (face) normal of triangle `t`, unnormalised (length = twice the area).
     #[must_use]
     #[inline]

@@ -19,6 +19,20 @@ pub struct ViewTriangle {
     pub source: u32,
     /// The eye sees the back side.
     pub back: bool,
+    /// Screen-door transparency: this many sixteenths of the samples let what is behind show
+    /// through (0 is opaque); see [`screen_door_level`].
+    pub door: u8,
+}
+
+/// The screen-door level of a material: its k_t in sixteenths when its transparency is
+/// screen-door (FvDFH 16.5.1: a mask draws only some pixels of the transparent surface), else 0.
+#[must_use]
+pub fn screen_door_level(material: &crate::scene::Material) -> u8 {
+    if material.transparency == crate::scene::TransparencyMode::ScreenDoor && material.kt > 0.0 {
+        (material.kt.min(1.0) * 16.0).round() as u8
+    } else {
+        0
+    }
 }
 
 /// Clip-space vertices and attributes; clipping appends the vertices it makes.
@@ -152,6 +166,7 @@ fn cut_triangle<const N: usize>(
     }
     for k in 1..len as u32 - 1 {
         out.push(ViewTriangle {
+            door: tri.door,
             v: [base_v, base_v + k, base_v + k + 1],
             a: [base_a, base_a + k, base_a + k + 1],
             source: tri.source,
@@ -246,6 +261,7 @@ mod tests {
             clip: points.to_vec(),
             attrs: vec![[0.0], [1.0], [2.0]],
             triangles: vec![ViewTriangle {
+                door: 0,
                 v: [0, 1, 2],
                 a: [0, 1, 2],
                 source: 0,
@@ -267,12 +283,14 @@ mod tests {
             attrs: vec![[0.0], [1.0], [2.0], [3.0]],
             triangles: vec![
                 ViewTriangle {
+                    door: 0,
                     v: [0, 1, 2],
                     a: [0, 1, 2],
                     source: 7,
                     back: false,
                 },
                 ViewTriangle {
+                    door: 0,
                     v: [0, 3, 2],
                     a: [0, 3, 2],
                     source: 8,

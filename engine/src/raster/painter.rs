@@ -125,7 +125,9 @@ where
                         for s in base..base + spp {
                             let (px, py) = samples[s];
                             let e = setup.edges(px, py);
-                            if (e[0] | e[1] | e[2]) < 0 {
+                            if (e[0] | e[1] | e[2]) < 0
+                                || super::tiles::screened(tri.door, x, y, s - base)
+                            {
                                 continue;
                             }
                             counts.samples_covered += 1;

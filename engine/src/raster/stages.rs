@@ -83,6 +83,7 @@ pub fn reject_outside_view_volume<const N: usize>(
             let v = world.triangles[t as usize];
             let back = !view.sees_front(world.positions[v[0] as usize], world.face_normal(t));
             ViewTriangle {
+                door: world.triangle_door(t),
                 v,
                 a: v,
                 source: t,

@@ -256,6 +256,7 @@ where
             continue;
         };
         let k = k as u32;
+        let door = tri.door;
         let x0 = setup.bbox[0].max(tx as i32) as u32;
         let x1 = setup.bbox[2].min((tx + tw) as i32) as u32;
         let y0 = setup.bbox[1].max(ty as i32) as u32;
@@ -281,17 +282,19 @@ where
                     z += step_x * k0 as f32;
                     for x in x0 + k0..x0 + k1 {
                         let s = row + (x - tx) as usize;
-                        if painter || z > depth[s] {
-                            depth[s] = z;
-                            visible[s] = k;
+                        if !screened(door, x, y, 0) {
+                            counts.samples_covered += 1;
+                            if painter || z > depth[s] {
+                                depth[s] = z;
+                                visible[s] = k;
+                            }
                         }
                         z += step_x;
                     }
-                    counts.samples_covered += u64::from(k1 - k0);
                     continue;
                 }
                 for x in x0..x1 {
-                    if (e[0] | e[1] | e[2]) >= 0 {
+                    if (e[0] | e[1] | e[2]) >= 0 && !screened(door, x, y, 0) {
                         counts.samples_covered += 1;
                         let s = row + (x - tx) as usize;
                         if painter || z > depth[s] {
@@ -310,7 +313,7 @@ where
                     for s in base..base + spp {
                         let (px, py) = samples[s];
                         let e = setup.edges(px, py);
-                        if (e[0] | e[1] | e[2]) < 0 {
+                        if (e[0] | e[1] | e[2]) < 0 || screened(door, x, y, s - base) {
                             continue;
                         }
                         counts.samples_covered += 1;
@@ -380,6 +383,19 @@ where
         *pixel = sum * inv_spp;
     }
     (pixels, counts)
+}
+
+/// A 4x4 ordered-dither (Bayer) matrix: thresholds 0..15 spread evenly over every 2x2 and 4x4.
+const BAYER: [[u8; 4]; 4] = [[0, 8, 2, 10], [12, 4, 14, 6], [3, 11, 1, 9], [15, 7, 13, 5]];
+
+/// Whether screen-door transparency at `door` sixteenths lets this sample of pixel (x, y) show
+/// what is behind (the surface does not cover it). Exactly `door` of every 16 pixels of a 4x4
+/// block are open; further samples of a pixel take shifted thresholds.
+#[must_use]
+#[inline]
+pub fn screened(door: u8, x: u32, y: u32, sample: usize) -> bool {
+    door > 0
+        && (BAYER[(y & 3) as usize][(x & 3) as usize] as usize + 7 * sample) % 16 < door as usize
 }
 
 /// The pixels `k0..k1` (of `0..n`) along a row where all three edge values `e + k da` are
@@ -547,6 +563,7 @@ mod tests {
                 for (k, q) in quads.into_iter().enumerate() {
                     let v = if k == 0 { q } else { [q[0], q[2], q[1]] };
                     tris.push(ViewTriangle {
+                        door: 0,
                         v,
                         a: [0, 0, 0],
                         source: tris.len() as u32,
@@ -588,6 +605,7 @@ mod tests {
         ];
         let verts: Vec<ScreenVertex> = far.iter().chain(near.iter()).copied().collect();
         let tri = |o: u32, s: u32| ViewTriangle {
+            door: 0,
             v: [o, o + 1, o + 2],
             a: [s; 3],
             source: s,
@@ -618,6 +636,7 @@ mod tests {
         ];
         let attrs = [[0.0f32, 0.0], [1.0, 0.0], [0.0, 2.0]];
         let tri = [ViewTriangle {
+            door: 0,
             v: [0, 1, 2],
             a: [0, 1, 2],
             source: 0,
@@ -652,6 +671,7 @@ mod tests {
         let verts = [vertex(0.0, 0.0, 0.5), far, vertex(0.0, 40.0, 0.5)];
         let attrs = [[0.0f32], [1.0], [0.0]];
         let tri = [ViewTriangle {
+            door: 0,
             v: [0, 1, 2],
             a: [0, 1, 2],
             source: 0,

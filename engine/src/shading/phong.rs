@@ -116,7 +116,8 @@ fn shade_phong(
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by
-/// its `transparency` (interpolated or filtered; screen-door and refractive paint opaque here).
+/// its `transparency` (interpolated or filtered; screen-door surfaces paint opaque where their
+/// mask covers, the mask itself is applied in the visibility pass; refractive paint opaque).
 #[must_use]
 pub fn triangle_coverage(world: &WorldBatch, t: u32) -> Coverage {
     let object = &world.objects[world.triangle_object[t as usize] as usize];

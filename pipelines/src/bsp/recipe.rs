@@ -79,6 +79,9 @@ pub fn order_back_to_front(
         return;
     }
     let c = order_polygons(&tree, &view, &mut b.clip.triangles);
+    for t in &mut b.clip.triangles {
+        t.door = world.triangle_door(t.source);
+    }
     counts.set("bsp_nodes_visited", c.nodes_visited);
     counts.set("bsp_subtrees_rejected", c.subtrees_rejected);
     counts.set("triangles_accepted", b.clip.triangles.len() as u64);

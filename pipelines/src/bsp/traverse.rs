@@ -112,6 +112,7 @@ pub fn order_polygons(tree: &BspTree, view: &View, out: &mut Vec<ViewTriangle>) 
                     for k in 1..corners.len() - 1 {
                         let v = [corners[0], corners[k], corners[k + 1]];
                         out.push(ViewTriangle {
+                            door: 0,
                             v,
                             a: v,
                             source: p.source,
