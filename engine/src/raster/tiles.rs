@@ -280,6 +280,19 @@ where
                         continue;
                     };
                     z += step_x * k0 as f32;
+                    let span = row + (x0 + k0 - tx) as usize..row + (x0 + k1 - tx) as usize;
+                    if door == 0 {
+                        // The common case: a plain depth-tested (or painted) span.
+                        counts.samples_covered += u64::from(k1 - k0);
+                        for (d, vis) in depth[span.clone()].iter_mut().zip(&mut visible[span]) {
+                            if painter || z > *d {
+                                *d = z;
+                                *vis = k;
+                            }
+                            z += step_x;
+                        }
+                        continue;
+                    }
                     for x in x0 + k0..x0 + k1 {
                         let s = row + (x - tx) as usize;
                         if !screened(door, x, y, 0) {
