@@ -56,28 +56,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
         Shading::Gouraud => Recipe::new(ZBufferGouraud),
         Shading::Phong => Recipe::new(ZBufferPhong),
     };
-    // 1. Traverse database: walk the hierarchy (composite transforms), then the view and lights.
-    r.add(
-        TraverseDatabase,
-        "propagate_transforms",
-        propagate_transforms,
-    );
-    r.add(TraverseDatabase, "choose_world_origin", choose_world_origin);
-    r.add(TraverseDatabase, "select_view", select_view);
-    r.add_if(
-        features.punctual_lights() > 0,
-        TraverseDatabase,
-        "collect_lights",
-        collect_lights,
-        "no point, directional or Warn light in the scene",
-    );
-    r.add_if(
-        features.area_lights > 0,
-        TraverseDatabase,
-        "sample_area_lights",
-        sample_area_lights,
-        "no emissive surface to sample as an area light",
-    );
+    add_traverse_database(&mut r, features);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, "transform_to_world", transform_to_world);
     match shading {
@@ -166,6 +145,32 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     // 9. Display: overflow control.
     r.add(Display, "apply_overflow_control", apply_overflow_control);
     r
+}
+
+/// Stage 1, traverse database, shared by every local pipeline: walk the hierarchy (composite
+/// transforms), centre the world origin, then the view and the lights the scene has.
+pub fn add_traverse_database(r: &mut Recipe, features: &SceneFeatures) {
+    r.add(
+        TraverseDatabase,
+        "propagate_transforms",
+        propagate_transforms,
+    );
+    r.add(TraverseDatabase, "choose_world_origin", choose_world_origin);
+    r.add(TraverseDatabase, "select_view", select_view);
+    r.add_if(
+        features.punctual_lights() > 0,
+        TraverseDatabase,
+        "collect_lights",
+        collect_lights,
+        "no point, directional or Warn light in the scene",
+    );
+    r.add_if(
+        features.area_lights > 0,
+        TraverseDatabase,
+        "sample_area_lights",
+        sample_area_lights,
+        "no emissive surface to sample as an area light",
+    );
 }
 
 /// Adds the plain or the depth-cued variant of a rasterize system, as the scene needs; each is

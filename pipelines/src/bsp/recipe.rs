@@ -15,16 +15,15 @@
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
-use foley_engine::batch::{WorldBatch, choose_world_origin, transform_to_world};
+use foley_engine::batch::{WorldBatch, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
-use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
 use foley_engine::raster::stages::{
     ViewBatch, clip_triangles_in_painter_order, divide_and_map_to_viewport,
 };
 use foley_engine::recipe::Recipe;
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::{View, propagate_transforms, select_view};
+use foley_engine::scene::View;
 use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, rasterize_phong_composited, rasterize_phong_list_priority,
 };
@@ -122,28 +121,8 @@ pub fn transform_tree_to_clip(
 pub fn recipe(features: &SceneFeatures) -> Recipe {
     const N: usize = PHONG_ATTRIBUTES;
     let mut r = Recipe::new(BspPhong);
-    // 1. Traverse database: walk the hierarchy (composite transforms), then the view and lights.
-    r.add(
-        TraverseDatabase,
-        "propagate_transforms",
-        propagate_transforms,
-    );
-    r.add(TraverseDatabase, "choose_world_origin", choose_world_origin);
-    r.add(TraverseDatabase, "select_view", select_view);
-    r.add_if(
-        features.punctual_lights() > 0,
-        TraverseDatabase,
-        "collect_lights",
-        collect_lights,
-        "no point, directional or Warn light in the scene",
-    );
-    r.add_if(
-        features.area_lights > 0,
-        TraverseDatabase,
-        "sample_area_lights",
-        sample_area_lights,
-        "no emissive surface to sample as an area light",
-    );
+    // 1. Traverse database, as in the z-buffer pipelines.
+    crate::zbuffer::add_traverse_database(&mut r, features);
     // 2. Modeling transform, then the first pass: the tree over the world-space polygons.
     r.add(ModelingTransform, "transform_to_world", transform_to_world);
     r.add(ModelingTransform, "build_bsp_tree", build_bsp_tree);
