@@ -96,7 +96,7 @@ pub fn illuminate<'a>(
         } else {
             Vec3::ONE
         };
-        intensity += s * incident.radiance * reflected;
+        intensity += s * incident.attenuated_intensity * reflected;
     }
     intensity
 }

@@ -58,8 +58,9 @@ pub struct Incident {
     pub to_light: Vec3,
     /// Distance to the light (infinite for directional), metres.
     pub distance: f32,
-    /// `f_att I_p warn(gamma)` per channel.
-    pub radiance: Vec3,
+    /// What the equation multiplies the reflection terms by: `f_att I_p warn(gamma)` per
+    /// channel (irradiance on a surface facing the light: W/m^2).
+    pub attenuated_intensity: Vec3,
 }
 
 impl LightSource {
@@ -72,14 +73,14 @@ impl LightSource {
             LightKind::Directional => Some(Incident {
                 to_light: -self.frame.z_axis,
                 distance: f32::INFINITY,
-                radiance: self.intensity,
+                attenuated_intensity: self.intensity,
             }),
             LightKind::Point => {
                 let (to_light, distance) = direction_and_distance(self.position - point)?;
                 Some(Incident {
                     to_light,
                     distance,
-                    radiance: self.intensity * self.attenuation.factor(distance),
+                    attenuated_intensity: self.intensity * self.attenuation.factor(distance),
                 })
             }
             LightKind::Warn => {
@@ -119,7 +120,7 @@ impl LightSource {
                 (w > 0.0).then(|| Incident {
                     to_light,
                     distance,
-                    radiance: self.intensity * (w * self.attenuation.factor(distance)),
+                    attenuated_intensity: self.intensity * (w * self.attenuation.factor(distance)),
                 })
             }
         }
@@ -344,7 +345,7 @@ mod tests {
             emitter: None,
         };
         let inc = light.incident(Vec3::ZERO).unwrap();
-        assert!((inc.radiance - Vec3::splat(2.0)).length() < 1e-6);
+        assert!((inc.attenuated_intensity - Vec3::splat(2.0)).length() < 1e-6);
         assert!((inc.to_light - Vec3::Y).length() < 1e-6);
         // At the light itself: no direction, no light (not NaN).
         assert!(light.incident(light.position).is_none());
@@ -388,7 +389,10 @@ mod tests {
                 let (ia, ib) = (a.incident(point), b.incident(point));
                 match (ia, ib) {
                     (Some(ia), Some(ib)) => {
-                        assert!((ia.radiance - ib.radiance).length() < 1e-5 * ib.radiance.length())
+                        assert!(
+                            (ia.attenuated_intensity - ib.attenuated_intensity).length()
+                                < 1e-5 * ib.attenuated_intensity.length()
+                        )
                     }
                     (None, None) => {}
                     other => panic!("p = {p} at {point}: {other:?}"),
