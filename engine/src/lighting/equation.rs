@@ -3,7 +3,7 @@
 use glam::Vec3;
 
 use super::diffuse::lambert;
-use super::sources::{Incident, LightSource};
+use super::sources::{Incident, LightSource, SceneLights};
 use super::specular::specular_term;
 use crate::scene::{Material, SpecularModel};
 
@@ -111,6 +111,25 @@ pub fn illuminate_unshadowed<'a>(
     lights: impl Iterator<Item = &'a LightSource>,
 ) -> Vec3 {
     illuminate(model, point, ambient, lights, |_, _| Vec3::ONE)
+}
+
+/// [`illuminate_unshadowed`] over every light of the scene, the area-light samples through their
+/// batched form when the material has no specular term (the sum is the same equation).
+#[must_use]
+#[inline]
+pub fn illuminate_scene(
+    model: &LocalModel,
+    point: &SurfacePoint,
+    ambient: Vec3,
+    lights: &SceneLights,
+) -> Vec3 {
+    match &lights.area_batch {
+        Some(batch) if !model.has_specular => {
+            illuminate_unshadowed(model, point, ambient, lights.punctual.iter())
+                + model.kd_od * batch.diffuse_sum(point.position, point.normal)
+        }
+        _ => illuminate_unshadowed(model, point, ambient, lights.iter()),
+    }
 }
 
 #[cfg(test)]

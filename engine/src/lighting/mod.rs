@@ -5,6 +5,7 @@
 //! This module is the shading *model* (what light leaves a point); where it is evaluated
 //! (flat, Gouraud, Phong) is the pipelines' business.
 
+pub mod area_batch;
 pub mod attenuation;
 pub mod depth_cue;
 pub mod diffuse;
@@ -15,7 +16,7 @@ pub mod warn;
 
 pub use depth_cue::{apply_depth_cue, depth_cue_scale};
 pub use diffuse::lambert;
-pub use equation::{LocalModel, SurfacePoint, illuminate, illuminate_unshadowed};
+pub use equation::{LocalModel, SurfacePoint, illuminate, illuminate_scene, illuminate_unshadowed};
 pub use sources::{Incident, LightKind, LightSource, SceneLights, collect_lights};
 pub use specular::{halfway_specular, phong_specular, specular_term};
 pub use warn::warn_factor;

@@ -142,6 +142,8 @@ pub struct SceneLights {
     pub punctual: Vec<LightSource>,
     /// Area-light samples.
     pub area: Vec<LightSource>,
+    /// The same samples in structure-of-arrays form, when they all have the plain form.
+    pub area_batch: Option<super::area_batch::AreaBatch>,
 }
 
 impl SceneLights {
@@ -288,6 +290,8 @@ pub fn sample_area_lights(
             }
         }
     }
+    lights.area_batch =
+        super::area_batch::AreaBatch::from_samples(&lights.area).filter(|b| !b.is_empty());
 }
 
 fn triangle_area(t: &[Vec3; 3]) -> f32 {

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::polygons::Polygons;
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
@@ -43,7 +43,7 @@ pub fn light_polygons(
                 normal,
                 to_eye: view.to_eye(centroid),
             };
-            illuminate_unshadowed(model, &point, ambient, lights.iter()).to_array()
+            illuminate_scene(model, &point, ambient, lights).to_array()
         }));
     for (k, tri) in b.clip.triangles.iter_mut().enumerate() {
         tri.a = [k as u32; 3];

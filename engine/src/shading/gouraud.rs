@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
@@ -50,7 +50,7 @@ pub fn light_vertices(
                 normal: side * world.normals[i],
                 to_eye: view.to_eye(p),
             };
-            illuminate_unshadowed(model, &point, ambient, lights.iter()).to_array()
+            illuminate_scene(model, &point, ambient, lights).to_array()
         };
         front[r.clone()]
             .par_iter_mut()

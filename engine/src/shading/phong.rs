@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::rasterize::{raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
 use crate::raster::{Fragment, Visibility, rasterize};
@@ -112,7 +112,7 @@ fn shade_phong(
         normal: if f.back { -normal } else { normal },
         to_eye: view.to_eye(position),
     };
-    illuminate_unshadowed(model, &point, ambient, lights.iter())
+    illuminate_scene(model, &point, ambient, lights)
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by

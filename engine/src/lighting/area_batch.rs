@@ -1,0 +1,152 @@
+//! Area-light samples laid out for the hot loop: structure-of-arrays, one lane per sample, so
+//! the diffuse sum over a Cornell-box emitter's samples compiles to straight-line SIMD-friendly
+//! arithmetic instead of a match per light.
+
+use glam::Vec3;
+
+use super::sources::{LightKind, LightSource};
+use crate::scene::{Attenuation, Flaps};
+
+/// The area-light samples of a scene that are plain one-sided Warn lights with p = 1 and
+/// `f_att = 1/d^2` (every sample `sample_area_lights` makes), in arrays.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AreaBatch {
+    px: Vec<f32>,
+    py: Vec<f32>,
+    pz: Vec<f32>,
+    bx: Vec<f32>,
+    by: Vec<f32>,
+    bz: Vec<f32>,
+    ir: Vec<f32>,
+    ig: Vec<f32>,
+    ib: Vec<f32>,
+    /// Any sample casts shadows (then callers needing S_i use the general path).
+    pub shadows: bool,
+}
+
+impl AreaBatch {
+    /// The batch of `samples`, or `None` if any is not of the batched form.
+    #[must_use]
+    pub fn from_samples(samples: &[LightSource]) -> Option<Self> {
+        let plain = |l: &LightSource| {
+            l.kind == LightKind::Warn
+                && l.p == 1.0
+                && l.one_sided
+                && l.cos_cone.is_none()
+                && l.smooth.is_none()
+                && l.flaps == Flaps::default()
+                && l.attenuation == Attenuation::InverseSquare
+        };
+        if !samples.iter().all(plain) {
+            return None;
+        }
+        let mut b = Self::default();
+        for l in samples {
+            let beam = l.frame.z_axis;
+            b.px.push(l.position.x);
+            b.py.push(l.position.y);
+            b.pz.push(l.position.z);
+            b.bx.push(beam.x);
+            b.by.push(beam.y);
+            b.bz.push(beam.z);
+            b.ir.push(l.intensity.x);
+            b.ig.push(l.intensity.y);
+            b.ib.push(l.intensity.z);
+            b.shadows |= l.shadows;
+        }
+        Some(b)
+    }
+
+    /// Number of samples.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.px.len()
+    }
+
+    /// Whether there is no sample.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.px.is_empty()
+    }
+
+    /// `sum_i f_att,i I_p,i cos(gamma_i) max(N.L_i, 0)` at `point` with unit `normal`: the
+    /// diffuse sum of the equation before `k_d O_d` (S_i = 1).
+    #[must_use]
+    #[inline]
+    pub fn diffuse_sum(&self, point: Vec3, normal: Vec3) -> Vec3 {
+        let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
+        let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
+        for k in 0..self.px.len() {
+            let (dx, dy, dz) = (
+                self.px[k] - point.x,
+                self.py[k] - point.y,
+                self.pz[k] - point.z,
+            );
+            let d2 = dx * dx + dy * dy + dz * dz;
+            let inv_d = if d2 > 0.0 { 1.0 / d2.sqrt() } else { 0.0 };
+            let n_dot_l = ((normal.x * dx + normal.y * dy + normal.z * dz) * inv_d).max(0.0);
+            // cos(gamma): the beam against the direction from the sample to the point.
+            let cos_gamma =
+                (-(self.bx[k] * dx + self.by[k] * dy + self.bz[k] * dz) * inv_d).clamp(0.0, 1.0);
+            let w = n_dot_l * cos_gamma / d2.max(min_d2);
+            r += self.ir[k] * w;
+            g += self.ig[k] * w;
+            b += self.ib[k] * w;
+        }
+        Vec3::new(r, g, b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lighting::equation::{LocalModel, SurfacePoint, illuminate_unshadowed};
+    use crate::scene::Material;
+    use glam::Mat3;
+
+    #[test]
+    fn batched_sum_equals_the_general_equation() {
+        let samples: Vec<LightSource> = (0..16)
+            .map(|k| {
+                let beam = Vec3::new(0.1 * k as f32 - 0.8, -1.0, 0.05 * k as f32).normalize();
+                let x = beam.any_orthonormal_vector();
+                LightSource {
+                    kind: LightKind::Warn,
+                    position: Vec3::new(0.2 * k as f32 - 1.5, 2.0, 0.1 * k as f32),
+                    frame: Mat3::from_cols(x, beam.cross(x), beam),
+                    intensity: Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32),
+                    attenuation: Attenuation::InverseSquare,
+                    p: 1.0,
+                    cos_cone: None,
+                    smooth: None,
+                    flaps: Flaps::default(),
+                    one_sided: true,
+                    shadows: false,
+                    emitter: None,
+                }
+            })
+            .collect();
+        let batch = AreaBatch::from_samples(&samples).expect("plain samples");
+        let model = LocalModel::from_material(&Material::lambertian(Vec3::new(0.7, 0.6, 0.5)));
+        for (p, n) in [
+            (Vec3::ZERO, Vec3::Y),
+            (
+                Vec3::new(1.0, 0.5, -0.3),
+                Vec3::new(0.3, 1.0, 0.2).normalize(),
+            ),
+            (Vec3::new(-2.0, 1.9, 0.4), Vec3::X),
+        ] {
+            let point = SurfacePoint {
+                position: p,
+                normal: n,
+                to_eye: Vec3::Z,
+            };
+            let general = illuminate_unshadowed(&model, &point, Vec3::ZERO, samples.iter());
+            let batched = model.kd_od * batch.diffuse_sum(p, n);
+            assert!(
+                (general - batched).length() <= 1e-5 * general.length().max(1e-6),
+                "{general} vs {batched}"
+            );
+        }
+    }
+}
