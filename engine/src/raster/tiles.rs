@@ -346,8 +346,9 @@ where
     let mut planes: Vec<Option<Planes<N>>> = vec![None; bin.len()];
     let mut pixels = vec![Vec3::ZERO; (tw * th) as usize];
     let inv_spp = 1.0 / spp as f32;
-    for (p, pixel) in pixels.iter_mut().enumerate() {
-        let (x, y) = (tx + p as u32 % tw, ty + p as u32 / tw);
+    // Pixel coordinates by stepping, not by division per pixel.
+    let coords = (ty..ty + th).flat_map(|y| (tx..tx + tw).map(move |x| (x, y)));
+    for ((p, pixel), (x, y)) in pixels.iter_mut().enumerate().zip(coords) {
         let mut sum = Vec3::ZERO;
         for s in p * spp..(p + 1) * spp {
             let k = visible[s];
