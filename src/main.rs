@@ -25,6 +25,55 @@ struct Cli {
 enum Command {
     /// Render a scene with one pipeline.
     Render(RenderArgs),
+    /// Render a scene with every pipeline at several quality levels: images, a side-by-side
+    /// sheet, report.json and an error-against-run-time plot (error_vs_time.svg).
+    Compare(CompareArgs),
+}
+
+#[derive(Parser)]
+struct CompareArgs {
+    /// A .gltf/.glb file or a built-in scene.
+    #[arg(default_value = "cornell-box")]
+    scene: String,
+    /// Linear EXR (or PFM) reference (default: zbuffer-phong at 64 spp).
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "compare")]
+    out: PathBuf,
+    /// Image width in pixels.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels.
+    #[arg(long)]
+    height: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+fn run_compare(args: CompareArgs) -> Result<(), FoleyError> {
+    let report = foley::compare::compare(&foley::compare::CompareOptions {
+        scene: args.scene,
+        reference: args.reference,
+        out: args.out.clone(),
+        width: args.width,
+        height: args.height,
+        threads: args.threads,
+    })?;
+    if std::io::stderr().is_terminal() {
+        for e in &report.entries {
+            eprintln!(
+                "{:>16} spp {:>2}: {:8.1} ms  rmse {:.5}",
+                e.pipeline,
+                e.spp,
+                e.seconds * 1e3,
+                e.error.rmse
+            );
+        }
+        eprintln!("-> {}", args.out.display());
+    }
+    Ok(())
 }
 
 #[derive(Parser)]
@@ -124,6 +173,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => run_render(args),
+        Command::Compare(args) => run_compare(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
