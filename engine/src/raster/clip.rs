@@ -183,41 +183,7 @@ pub fn clip_triangles_in_batch<const N: usize>(
     batch: &mut ClipBatch<N>,
     scratch: &mut Vec<ViewTriangle>,
 ) -> ClipCounts {
-    let mut counts = ClipCounts::default();
-    // Outcodes once per vertex, then per triangle their OR (cut by) and AND (outside of).
-    let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
-    let triangle_codes = |t: &ViewTriangle| {
-        let c = t.v.map(|i| vertex_codes[i as usize]);
-        (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
-    };
-    // The common case, wholly inside, passes through in parallel and in order.
-    scratch.clear();
-    scratch.par_extend(
-        batch
-            .triangles
-            .par_iter()
-            .filter(|t| triangle_codes(t).0 == 0)
-            .copied(),
-    );
-    counts.inside = scratch.len() as u64;
-    // Then the cut ones, in order, appending the vertices clipping makes.
-    // Taken out while clipping appends to the batch; the allocation returns as scratch.
-    let triangles = std::mem::take(&mut batch.triangles);
-    for tri in &triangles {
-        let (any, all) = triangle_codes(tri);
-        if any == 0 {
-            continue;
-        }
-        if all != 0 {
-            counts.rejected += 1;
-            continue;
-        }
-        counts.clipped += 1;
-        cut_triangle(batch, tri, any, scratch);
-    }
-    counts.emitted = scratch.len() as u64;
-    batch.triangles = std::mem::replace(scratch, triangles);
-    counts
+    clip_triangles(batch, scratch, false)
 }
 
 /// Clips every triangle of `batch.triangles` like [`clip_triangles_in_batch`], but keeps the
@@ -227,17 +193,43 @@ pub fn clip_triangles_in_order<const N: usize>(
     batch: &mut ClipBatch<N>,
     scratch: &mut Vec<ViewTriangle>,
 ) -> ClipCounts {
+    clip_triangles(batch, scratch, true)
+}
+
+fn clip_triangles<const N: usize>(
+    batch: &mut ClipBatch<N>,
+    scratch: &mut Vec<ViewTriangle>,
+    keep_order: bool,
+) -> ClipCounts {
     let mut counts = ClipCounts::default();
+    // Outcodes once per vertex, then per triangle their OR (cut by) and AND (outside of).
     let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
+    let triangle_codes = |t: &ViewTriangle| {
+        let c = t.v.map(|i| vertex_codes[i as usize]);
+        (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
+    };
     scratch.clear();
+    if !keep_order {
+        // The common case, wholly inside, passes through in parallel and in order.
+        scratch.par_extend(
+            batch
+                .triangles
+                .par_iter()
+                .filter(|t| triangle_codes(t).0 == 0)
+                .copied(),
+        );
+        counts.inside = scratch.len() as u64;
+    }
+    // Then (or, keeping order, among them) the cut ones, appending the vertices clipping makes.
     // Taken out while clipping appends to the batch; the allocation returns as scratch.
     let triangles = std::mem::take(&mut batch.triangles);
     for tri in &triangles {
-        let c = tri.v.map(|i| vertex_codes[i as usize]);
-        let (any, all) = (c[0] | c[1] | c[2], c[0] & c[1] & c[2]);
+        let (any, all) = triangle_codes(tri);
         if any == 0 {
-            counts.inside += 1;
-            scratch.push(*tri);
+            if keep_order {
+                counts.inside += 1;
+                scratch.push(*tri);
+            }
             continue;
         }
         if all != 0 {

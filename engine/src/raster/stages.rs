@@ -25,6 +25,22 @@ pub struct ViewBatch<const N: usize> {
     scratch: Vec<ViewTriangle>,
 }
 
+impl<const N: usize> ViewBatch<N> {
+    /// Starts a view's triangle list: empties it, counts the triangles in, and says whether
+    /// there is a camera to draw for.
+    pub fn begin_view(
+        &mut self,
+        view: &View,
+        world: &WorldBatch,
+        counts: &mut RenderCounts,
+    ) -> bool {
+        self.visible_objects.clear();
+        self.clip.triangles.clear();
+        counts.set("triangles_in", world.triangles.len() as u64);
+        view.camera.is_some()
+    }
+}
+
 impl<const N: usize> Default for ViewBatch<N> {
     fn default() -> Self {
         Self {
@@ -60,10 +76,7 @@ pub fn reject_outside_view_volume<const N: usize>(
     mut counts: ResMut<RenderCounts>,
 ) {
     let b = &mut *batch;
-    b.visible_objects.clear();
-    b.clip.triangles.clear();
-    counts.set("triangles_in", world.triangles.len() as u64);
-    if view.camera.is_none() {
+    if !b.begin_view(&view, &world, &mut counts) {
         return;
     }
     for (i, object) in world.objects.iter().enumerate() {

@@ -71,10 +71,7 @@ pub fn order_back_to_front(
     mut counts: ResMut<RenderCounts>,
 ) {
     let b = &mut *batch;
-    b.visible_objects.clear();
-    b.clip.triangles.clear();
-    counts.set("triangles_in", world.triangles.len() as u64);
-    if view.camera.is_none() {
+    if !b.begin_view(&view, &world, &mut counts) {
         return;
     }
     let c = order_polygons(&tree, &view, &mut b.clip.triangles);
