@@ -81,7 +81,7 @@ struct RenderArgs {
     /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights).
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong (radiosity, raytrace to come).
+    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong, radiosity, raytrace.
     #[arg(long, default_value = "zbuffer-phong")]
     pipeline: String,
     /// Output image: .png (sRGB after overflow control) or .exr (linear radiance).
@@ -114,6 +114,13 @@ struct RenderArgs {
     /// Interpolate affinely in screen space (shows the perspective-distortion artefact).
     #[arg(long)]
     affine: bool,
+    /// Progressive refinement: coarse images first, each step recorded in the report's
+    /// convergence list (raytrace, radiosity).
+    #[arg(long)]
+    progressive: bool,
+    /// Stop refining after this many seconds and keep the image reached (progressive).
+    #[arg(long, value_name = "SECONDS")]
+    time_budget: Option<f64>,
 }
 
 fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
@@ -133,6 +140,8 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
         seed: args.seed,
         threads: args.threads,
         affine: args.affine,
+        progressive: args.progressive || args.time_budget.is_some(),
+        time_budget: args.time_budget,
         reference: args.reference.clone(),
         settings,
         ..RenderOptions::new(&args.scene, pipeline)

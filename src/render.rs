@@ -11,9 +11,9 @@ use foley_engine::features::{SceneFeatures, scene_features};
 use foley_engine::io::{LoadedScene, image_io, load_scene};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
-use foley_engine::report::{RenderCounts, RenderReport, StageTime};
+use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
-use foley_pipelines::{PipelineError, PipelineName, build_recipe, prepare_world};
+use foley_pipelines::{PipelineError, PipelineName, build_recipe, configure, prepare_world};
 
 /// Largest accepted image side, pixels.
 pub const MAX_SIDE: u32 = 16384;
@@ -60,6 +60,10 @@ pub struct RenderOptions {
     pub reference: Option<PathBuf>,
     /// Pipeline settings (`--set KEY=VALUE`).
     pub settings: BTreeMap<String, String>,
+    /// Progressive refinement (coarse images first, each step in the convergence list).
+    pub progressive: bool,
+    /// Wall-seconds budget for progressive pipelines.
+    pub time_budget: Option<f64>,
 }
 
 impl RenderOptions {
@@ -77,6 +81,8 @@ impl RenderOptions {
             affine: false,
             reference: None,
             settings: BTreeMap::new(),
+            progressive: false,
+            time_budget: None,
         }
     }
 }
@@ -127,12 +133,24 @@ fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
             "--threads {t}: must be between 1 and 1024"
         )));
     }
+    if let Some(t) = opts.time_budget
+        && !(t.is_finite() && t > 0.0 && t <= 86_400.0)
+    {
+        return Err(FoleyError::Usage(format!(
+            "--time-budget {t}: must be a number of seconds in (0, 86400]"
+        )));
+    }
+    let known: Vec<&str> = COMMON_KEYS
+        .iter()
+        .chain(opts.pipeline.setting_keys())
+        .copied()
+        .collect();
     for key in opts.settings.keys() {
-        if !COMMON_KEYS.contains(&key.as_str()) {
+        if !known.contains(&key.as_str()) {
             return Err(FoleyError::Usage(format!(
                 "--set {key}: unknown setting for {} (known: {})",
                 opts.pipeline,
-                COMMON_KEYS.join(", ")
+                known.join(", ")
             )));
         }
     }
@@ -180,6 +198,7 @@ pub fn render_world(
     }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
     prepare_world(&mut world);
+    configure(opts.pipeline, &mut world)?;
     recipe
         .schedule
         .initialize(&mut world)
@@ -191,6 +210,17 @@ pub fn render_world(
         .as_deref()
         .map(image_io::read_exr)
         .transpose()?;
+    if let Some((width, height, pixels)) = &reference {
+        world.insert_resource(Reference {
+            width: *width,
+            height: *height,
+            pixels: pixels.clone(),
+        });
+    }
+    world.insert_resource(Convergence {
+        started: loaded_at,
+        points: Vec::new(),
+    });
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads.unwrap_or(0))
         .build()
@@ -255,7 +285,7 @@ pub fn render_world(
         systems: recipe.system_names(),
         left_out: recipe.left_out.clone(),
         counts,
-        convergence: Vec::new(),
+        convergence: world.resource::<Convergence>().points.clone(),
         error,
         features: features.clone(),
         warnings,
@@ -299,6 +329,8 @@ fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyErr
         seed: opts.seed,
         affine: opts.affine,
         extra: opts.settings.clone(),
+        progressive: opts.progressive,
+        time_budget: opts.time_budget,
     });
     Ok(())
 }

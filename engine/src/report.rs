@@ -2,6 +2,7 @@
 //! convergence history and error metrics, written as JSON by `--report`.
 
 use std::collections::BTreeMap;
+use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use serde::Serialize;
@@ -32,6 +33,72 @@ pub struct ConvergencePoint {
     pub unshot: Option<f64>,
     /// Error against the reference, where one is given.
     pub error: Option<f64>,
+}
+
+/// The convergence history systems record during a run, timed from `started` (the scene
+/// loaded, as the report's `seconds`).
+#[derive(Resource, Clone, Debug)]
+pub struct Convergence {
+    /// When the render started.
+    pub started: Instant,
+    /// The points, in order.
+    pub points: Vec<ConvergencePoint>,
+}
+
+impl Default for Convergence {
+    fn default() -> Self {
+        Self {
+            started: Instant::now(),
+            points: Vec::new(),
+        }
+    }
+}
+
+impl Convergence {
+    /// Seconds since the render started.
+    #[must_use]
+    pub fn elapsed(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// Records a point at the current time.
+    pub fn record(
+        &mut self,
+        iteration: u64,
+        residual: Option<f64>,
+        unshot: Option<f64>,
+        error: Option<f64>,
+    ) {
+        let seconds = self.elapsed();
+        self.points.push(ConvergencePoint {
+            seconds,
+            iteration,
+            residual,
+            unshot,
+            error,
+        });
+    }
+}
+
+/// The `--reference` image (linear radiance, row-major from the top), for pipelines that
+/// report their error per refinement step.
+#[derive(Resource, Clone, Debug)]
+pub struct Reference {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Pixels.
+    pub pixels: Vec<glam::Vec3>,
+}
+
+impl Reference {
+    /// Relative L2 error of `image` against the reference, if the sizes agree.
+    #[must_use]
+    pub fn rel_l2(&self, width: u32, height: u32, image: &[glam::Vec3]) -> Option<f64> {
+        ((width, height) == (self.width, self.height) && image.len() == self.pixels.len())
+            .then(|| crate::metrics::compare(image, &self.pixels).rel_l2)
+    }
 }
 
 /// Counters systems add to during a run (triangles in/clipped/drawn, samples, rays...).

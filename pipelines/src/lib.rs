@@ -2,6 +2,8 @@
 //! assembled from the stages of [`foley_engine::stage`] and only the systems a scene needs.
 
 pub mod bsp;
+pub mod radiosity;
+pub mod ray_trace;
 pub mod zbuffer;
 
 use std::fmt;
@@ -76,6 +78,49 @@ pub enum PipelineError {
     /// Named in the design but not built yet.
     #[error("pipeline {0} is not implemented yet")]
     NotImplemented(PipelineName),
+    /// A `--set KEY=VALUE` the pipeline does not accept.
+    #[error("--set {key}={value}: {reason}")]
+    Setting {
+        /// The key.
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is wrong, with the accepted range.
+        reason: String,
+    },
+}
+
+impl PipelineError {
+    /// A rejected setting.
+    #[must_use]
+    pub fn setting(key: &str, value: &str, reason: impl Into<String>) -> Self {
+        Self::Setting {
+            key: key.to_owned(),
+            value: value.to_owned(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Parses `--set key=value` into a `T` within `valid`, or the pipeline's clear error.
+pub fn parse_setting<T>(
+    settings: &std::collections::BTreeMap<String, String>,
+    key: &str,
+    default: T,
+    valid: impl Fn(&T) -> bool,
+    expected: &str,
+) -> Result<T, PipelineError>
+where
+    T: FromStr,
+{
+    match settings.get(key) {
+        None => Ok(default),
+        Some(v) => v
+            .parse::<T>()
+            .ok()
+            .filter(|x| valid(x))
+            .ok_or_else(|| PipelineError::setting(key, v, format!("expected {expected}"))),
+    }
 }
 
 impl FromStr for PipelineName {
@@ -85,6 +130,32 @@ impl FromStr for PipelineName {
             .into_iter()
             .find(|p| p.name() == s)
             .ok_or_else(|| PipelineError::Unknown(s.to_owned()))
+    }
+}
+
+impl PipelineName {
+    /// The `--set` keys this pipeline reads (besides the common `area_samples`).
+    #[must_use]
+    pub fn setting_keys(self) -> &'static [&'static str] {
+        match self {
+            Self::Radiosity => radiosity::SETTING_KEYS,
+            Self::RayTrace => ray_trace::SETTING_KEYS,
+            _ => &[],
+        }
+    }
+}
+
+/// Reads the pipeline's own `--set` keys into its settings resource; a bad value is an error
+/// naming the key and the accepted range.
+pub fn configure(pipeline: PipelineName, world: &mut World) -> Result<(), PipelineError> {
+    let extra = world
+        .get_resource::<RenderSettings>()
+        .map(|s| s.extra.clone())
+        .unwrap_or_default();
+    match pipeline {
+        PipelineName::Radiosity => radiosity::configure(world, &extra),
+        PipelineName::RayTrace => ray_trace::configure(world, &extra),
+        _ => Ok(()),
     }
 }
 
@@ -103,6 +174,9 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<foley_engine::shading::polygons::Polygons>();
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
     world.init_resource::<bsp::BspTree>();
+    world.init_resource::<foley_engine::report::Convergence>();
+    radiosity::prepare_world(world);
+    ray_trace::prepare_world(world);
 }
 
 /// The schedule of `pipeline` for a scene with `features`.
@@ -115,6 +189,7 @@ pub fn build_recipe(
         PipelineName::ZBufferGouraud => Ok(zbuffer::recipe(zbuffer::Shading::Gouraud, features)),
         PipelineName::ZBufferPhong => Ok(zbuffer::recipe(zbuffer::Shading::Phong, features)),
         PipelineName::BspPhong => Ok(bsp::recipe::recipe(features)),
-        other => Err(PipelineError::NotImplemented(other)),
+        PipelineName::Radiosity => radiosity::recipe(features),
+        PipelineName::RayTrace => ray_trace::recipe(features),
     }
 }

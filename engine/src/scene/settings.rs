@@ -56,6 +56,10 @@ pub struct RenderSettings {
     pub affine: bool,
     /// Pipeline-specific settings by name.
     pub extra: BTreeMap<String, String>,
+    /// Progressive refinement: coarse images first, each step recorded in the convergence list.
+    pub progressive: bool,
+    /// Stop refining after this many wall seconds (progressive pipelines).
+    pub time_budget: Option<f64>,
 }
 
 impl Default for RenderSettings {
@@ -65,6 +69,8 @@ impl Default for RenderSettings {
             seed: 0,
             affine: false,
             extra: BTreeMap::new(),
+            progressive: false,
+            time_budget: None,
         }
     }
 }
