@@ -240,16 +240,21 @@ pub fn render_world(
         name: "build_schedule".to_owned(),
         seconds: start.duration_since(loaded_at).as_secs_f64(),
     }];
-    stages.extend(
-        world
-            .resource::<StageClock>()
-            .stage_seconds_within(start, finish)
-            .into_iter()
-            .map(|(s, t)| StageTime {
-                name: s.name().to_owned(),
+    // Only the stages this pipeline has systems in; an empty stage's few nanoseconds go to the
+    // stage before it, so the sum stays `seconds`.
+    for (stage, t) in world
+        .resource::<StageClock>()
+        .stage_seconds_within(start, finish)
+    {
+        if recipe.systems.iter().any(|(s, _)| *s == stage) {
+            stages.push(StageTime {
+                name: stage.name().to_owned(),
                 seconds: t,
-            }),
-    );
+            });
+        } else if let Some(last) = stages.last_mut() {
+            last.seconds += t;
+        }
+    }
     let counts = world
         .resource::<RenderCounts>()
         .0

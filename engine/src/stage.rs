@@ -13,6 +13,10 @@ pub enum StageSystems {
     /// After this set, every `GlobalTransform` is current and the world-space geometry batch
     /// (positions, normals, triangles, bounds) matches the world.
     ModelingTransform,
+    /// First pass of `radiosity` (view-independent): after this set the surfaces are meshed into
+    /// patches, the form factors are known, the system is solved and the vertex radiosities
+    /// are the new database the display pass reads.
+    Radiosity,
     /// After this set, objects wholly outside the view volume are dropped (before any lighting
     /// is spent on them) and every remaining triangle knows which side the eye sees.
     TrivialAcceptReject,
@@ -29,21 +33,26 @@ pub enum StageSystems {
     /// After this set, the camera's framebuffer holds linear radiance: scan conversion, z-buffer,
     /// interpolation, per-pixel lighting (Phong) and depth cue, fused per tile.
     Rasterize,
+    /// Ray tracing (`raytrace`): after this set, the camera's framebuffer holds the linear
+    /// radiance of the rays traced through each pixel (primary, shadow, reflected, refracted).
+    RayTrace,
     /// After this set, the framebuffer's display image is displayable (overflow control).
     Display,
 }
 
 impl StageSystems {
     /// Every stage, in pipeline order.
-    pub const ORDER: [Self; 9] = [
+    pub const ORDER: [Self; 11] = [
         Self::TraverseDatabase,
         Self::ModelingTransform,
+        Self::Radiosity,
         Self::TrivialAcceptReject,
         Self::Lighting,
         Self::ViewingTransform,
         Self::Clip,
         Self::DivideAndViewport,
         Self::Rasterize,
+        Self::RayTrace,
         Self::Display,
     ];
 
@@ -59,6 +68,8 @@ impl StageSystems {
             Self::Clip => "clip",
             Self::DivideAndViewport => "divide_and_viewport",
             Self::Rasterize => "rasterize",
+            Self::RayTrace => "ray_trace",
+            Self::Radiosity => "radiosity",
             Self::Display => "display",
         }
     }
