@@ -78,6 +78,9 @@ pub enum PipelineError {
     /// Named in the design but not built yet.
     #[error("pipeline {0} is not implemented yet")]
     NotImplemented(PipelineName),
+    /// The scene holds a value the pipeline cannot render (named in the message).
+    #[error("{0}")]
+    Scene(String),
     /// A `--set KEY=VALUE` the pipeline does not accept.
     #[error("--set {key}={value}: {reason}")]
     Setting {

@@ -142,6 +142,15 @@ fn clip_polygon<const N: usize>(
     (a, len)
 }
 
+/// Clips one clip-space triangle against the planes in `codes` (its corners' OR-ed outcodes):
+/// the convex polygon left, up to 9 corners (`len < 3` when nothing is). For callers that
+/// rasterize positions only, such as the radiosity hemicube's patch-id buffers.
+#[must_use]
+pub fn clip_triangle_positions(corners: [Vec4; 3], codes: u8) -> ([Vec4; 9], usize) {
+    let (poly, len) = clip_polygon::<0>(corners.map(|clip| PolyVertex { clip, attrs: [] }), codes);
+    (poly.map(|p| p.clip), len)
+}
+
 /// Clips one triangle cut by the planes in `any` (its corners' OR-ed outcodes), appending the
 /// new vertices to `batch` and the fan to `out`.
 fn cut_triangle<const N: usize>(

@@ -1,29 +1,402 @@
 //! The two-pass radiosity pipeline (FvDFH 16.13, Cohen and Greenberg 1985, Cohen et al. 1988):
 //! meshing, form factors, solve (view-independent), then z-buffer + Gouraud display.
+//!
+//! First pass, rerun only when geometry, a material, a punctual light or a setting changed:
+//! [`meshing`] cuts the surfaces into patches and elements, [`hemicube`] or [`ray_cast`] fills
+//! the element-to-patch form factors ([`matrix`] checks their rows), [`punctual`] shoots the
+//! punctual lights onto the patches, [`solve`] solves `B = E + rho F B` (Jacobi, Gauss-Seidel or
+//! progressive refinement) and [`vertex_radiosity`] makes Gouraud's vertex values. Second pass,
+//! per view ([`display`]): the elements' triangles through the z-buffer with the radiance
+//! `L = B / pi` interpolated, no lighting stage. [`recipe`] assembles both.
+
+pub mod display;
+pub mod form_factor;
+pub mod hemicube;
+pub mod matrix;
+pub mod meshing;
+pub mod punctual;
+pub mod ray_cast;
+pub mod recipe;
+pub mod solve;
+pub mod vertex_radiosity;
+pub mod visibility;
 
 use std::collections::BTreeMap;
 
 use bevy_ecs::prelude::*;
 use foley_engine::features::SceneFeatures;
+use foley_engine::lighting::LightSource;
 use foley_engine::recipe::Recipe;
+use foley_engine::scene::{GlobalTransform, Material, Mesh, RenderSettings};
+use glam::Vec3;
 
-use crate::{PipelineError, PipelineName};
+use crate::{PipelineError, parse_setting};
+
+use self::matrix::{FormFactorMatrix, RowChecks};
+use self::meshing::PatchMesh;
+use self::solve::Solution;
+use self::vertex_radiosity::VertexNeighbourhood;
 
 /// The `--set` keys of `radiosity`.
-pub const SETTING_KEYS: &[&str] = &[];
+pub const SETTING_KEYS: &[&str] = &[
+    "patch_size",
+    "element_size",
+    "form_factor",
+    "hemicube_resolution",
+    "ray_samples",
+    "solver",
+    "tolerance",
+    "max_iterations",
+    "ambient",
+    "crease_angle",
+];
 
-/// Reads the `--set` keys of `radiosity`.
+/// Most patches (and elements) a scene may be cut into: the dense form factors of 40,000 take
+/// 6.4 GB.
+pub const MAX_PATCHES: usize = 40_000;
+
+/// How form factors are computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormFactorMethod {
+    /// `hemicube`: patch ids z-buffered onto a hemicube at each element.
+    Hemicube,
+    /// `raycast`: the analytic point-to-polygon factor with ray-cast visibility.
+    RayCast,
+}
+
+/// Which solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// `jacobi`.
+    Jacobi,
+    /// `gauss-seidel`.
+    GaussSeidel,
+    /// `progressive`: shooting, with the ambient term for intermediate images.
+    Progressive,
+}
+
+impl SolverKind {
+    /// The `--set solver=` name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Jacobi => "jacobi",
+            Self::GaussSeidel => "gauss-seidel",
+            Self::Progressive => "progressive",
+        }
+    }
+}
+
+/// The settings of `radiosity` (`--set KEY=VALUE`; README lists them).
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct RadiositySettings {
+    /// `patch_size`: longest patch edge, metres (> 0). Default 0.2.
+    pub patch_size: f32,
+    /// `element_size`: longest element edge, metres; at most the patch size. Default: the
+    /// patch size (one element per patch).
+    pub element_size: Option<f32>,
+    /// `form_factor`: `hemicube` (default) or `raycast`.
+    pub form_factor: FormFactorMethod,
+    /// `hemicube_resolution`: cells across the top face, even, 8..=1024. Default 64.
+    pub hemicube_resolution: u32,
+    /// `ray_samples`: points per receiving element for `raycast`, 1..=1024. Default 4.
+    pub ray_samples: u32,
+    /// `solver`: `gauss-seidel` (default; `progressive` with `--progressive`), `jacobi`,
+    /// `progressive`.
+    pub solver: SolverKind,
+    /// `tolerance`: relative residual to stop at, (0, 1). Default 1e-3.
+    pub tolerance: f64,
+    /// `max_iterations`: sweeps (shots for progressive). Default 1000 sweeps, or 100 shots per
+    /// patch.
+    pub max_iterations: Option<u64>,
+    /// `ambient`: `on`/`off`, progressive refinement's ambient term in intermediate images.
+    pub ambient: bool,
+    /// `crease_angle`: degrees; vertex radiosities are never averaged across a sharper turn.
+    /// Default 30.
+    pub crease_angle_deg: f32,
+}
+
+impl Default for RadiositySettings {
+    fn default() -> Self {
+        Self {
+            patch_size: 0.2,
+            element_size: None,
+            form_factor: FormFactorMethod::Hemicube,
+            hemicube_resolution: 64,
+            ray_samples: 4,
+            solver: SolverKind::GaussSeidel,
+            tolerance: 1e-3,
+            max_iterations: None,
+            ambient: true,
+            crease_angle_deg: 30.0,
+        }
+    }
+}
+
+impl RadiositySettings {
+    /// The element size in effect.
+    #[must_use]
+    pub fn element_size(&self) -> f32 {
+        self.element_size
+            .unwrap_or(self.patch_size)
+            .min(self.patch_size)
+    }
+
+    /// The iteration cap for `patches` patches.
+    #[must_use]
+    pub fn iteration_cap(&self, patches: usize) -> u64 {
+        self.max_iterations.unwrap_or(match self.solver {
+            SolverKind::Progressive => 100 * patches.max(1) as u64,
+            _ => 1000,
+        })
+    }
+
+    /// Reads the `--set` keys (absent keys keep their defaults; `progressive` picks the
+    /// progressive solver unless `solver` is given).
+    pub fn from_settings(
+        settings: &BTreeMap<String, String>,
+        progressive: bool,
+    ) -> Result<Self, PipelineError> {
+        let d = Self::default();
+        let positive = |x: &f32| x.is_finite() && *x > 0.0 && *x < 1e6;
+        let patch_size = parse_setting(
+            settings,
+            "patch_size",
+            d.patch_size,
+            positive,
+            "a size in metres, > 0",
+        )?;
+        let element_size = match settings.get("element_size") {
+            None => None,
+            Some(_) => Some(parse_setting(
+                settings,
+                "element_size",
+                patch_size,
+                |x: &f32| positive(x) && *x <= patch_size,
+                "a size in metres, > 0 and at most patch_size",
+            )?),
+        };
+        let form_factor = match settings.get("form_factor").map(String::as_str) {
+            None | Some("hemicube") => FormFactorMethod::Hemicube,
+            Some("raycast" | "ray-cast") => FormFactorMethod::RayCast,
+            Some(v) => {
+                return Err(PipelineError::setting(
+                    "form_factor",
+                    v,
+                    "expected hemicube or raycast",
+                ));
+            }
+        };
+        let hemicube_resolution = parse_setting(
+            settings,
+            "hemicube_resolution",
+            d.hemicube_resolution,
+            |r: &u32| (8..=1024).contains(r) && r % 2 == 0,
+            "an even number of cells in 8..=1024",
+        )?;
+        let ray_samples = parse_setting(
+            settings,
+            "ray_samples",
+            d.ray_samples,
+            |s: &u32| (1..=1024).contains(s),
+            "a number of samples in 1..=1024",
+        )?;
+        let solver = match settings.get("solver").map(String::as_str) {
+            None if progressive => SolverKind::Progressive,
+            None | Some("gauss-seidel" | "gauss_seidel" | "gs") => SolverKind::GaussSeidel,
+            Some("jacobi") => SolverKind::Jacobi,
+            Some("progressive") => SolverKind::Progressive,
+            Some(v) => {
+                return Err(PipelineError::setting(
+                    "solver",
+                    v,
+                    "expected jacobi, gauss-seidel or progressive",
+                ));
+            }
+        };
+        let tolerance = parse_setting(
+            settings,
+            "tolerance",
+            d.tolerance,
+            |t: &f64| t.is_finite() && *t > 0.0 && *t < 1.0,
+            "a relative residual in (0, 1)",
+        )?;
+        let max_iterations = match settings.get("max_iterations") {
+            None => None,
+            Some(_) => Some(parse_setting(
+                settings,
+                "max_iterations",
+                0u64,
+                |n: &u64| (1..=100_000_000).contains(n),
+                "a count in 1..=100000000",
+            )?),
+        };
+        let ambient = match settings.get("ambient").map(String::as_str) {
+            None | Some("on" | "true" | "1") => true,
+            Some("off" | "false" | "0") => false,
+            Some(v) => return Err(PipelineError::setting("ambient", v, "expected on or off")),
+        };
+        let crease_angle_deg = parse_setting(
+            settings,
+            "crease_angle",
+            d.crease_angle_deg,
+            |a: &f32| a.is_finite() && (0.0..=180.0).contains(a),
+            "degrees in [0, 180]",
+        )?;
+        Ok(Self {
+            patch_size,
+            element_size,
+            form_factor,
+            hemicube_resolution,
+            ray_samples,
+            solver,
+            tolerance,
+            max_iterations,
+            ambient,
+            crease_angle_deg,
+        })
+    }
+}
+
+/// What the first pass depends on: it reruns when any of it changes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FirstPassKey {
+    /// `WorldBatch::generation` (geometry and materials).
+    pub generation: u64,
+    /// The settings.
+    pub settings: RadiositySettings,
+    /// The punctual lights, in world space.
+    pub lights: Vec<LightSource>,
+}
+
+/// Seconds spent in each step of the last first pass.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FirstPassSeconds {
+    /// Meshing.
+    pub meshing: f64,
+    /// Form factors (and their checks).
+    pub form_factors: f64,
+    /// Punctual lights.
+    pub lights: f64,
+    /// Solve.
+    pub solve: f64,
+}
+
+/// The radiosity solution, the first pass's cache (DESIGN 3: `RadiositySolution`).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct RadiositySolution {
+    /// What the cached solution was made from; `None` before the first run.
+    pub key: Option<FirstPassKey>,
+    /// The first pass is running this frame (set by meshing, cleared when patches are out).
+    pub stale: bool,
+    /// First passes run so far.
+    pub runs: u64,
+    /// Patches and elements.
+    pub mesh: PatchMesh,
+    /// Vertex-to-element incidence for the vertex radiosities.
+    pub around: VertexNeighbourhood,
+    /// Element-to-patch form factors `F_ej`.
+    pub element_form_factors: FormFactorMatrix,
+    /// Patch-to-patch form factors, when elements are finer than patches (else the element
+    /// matrix is the patch matrix).
+    pub patch_form_factors: Option<FormFactorMatrix>,
+    /// The row checks of the patch matrix.
+    pub checks: RowChecks,
+    /// rho per patch.
+    pub patch_reflectance: Vec<Vec3>,
+    /// E per element (with the punctual lights' reflected direct light).
+    pub element_emission: Vec<Vec3>,
+    /// E per patch (area-weighted from its elements).
+    pub patch_emission: Vec<Vec3>,
+    /// The patch solution.
+    pub solution: Option<Solution>,
+    /// B per element (gathered from the patch solution).
+    pub element_radiosity: Vec<Vec3>,
+    /// Radiance `L = B / pi` at every display vertex.
+    pub vertex_radiance: Vec<Vec3>,
+    /// Timings.
+    pub seconds: FirstPassSeconds,
+}
+
+impl RadiositySolution {
+    /// The patch-to-patch matrix.
+    #[must_use]
+    pub fn patch_matrix(&self) -> &FormFactorMatrix {
+        self.patch_form_factors
+            .as_ref()
+            .unwrap_or(&self.element_form_factors)
+    }
+}
+
+/// Reads the `--set` keys of `radiosity` into [`RadiositySettings`], and refuses what the
+/// first pass cannot solve: a material with `rho = pi k_d O_d >= 1` (it would create energy),
+/// or a patch size that makes more than [`MAX_PATCHES`] patches.
 pub fn configure(
-    _world: &mut World,
-    _settings: &BTreeMap<String, String>,
+    world: &mut World,
+    settings: &BTreeMap<String, String>,
 ) -> Result<(), PipelineError> {
+    let progressive = world
+        .get_resource::<RenderSettings>()
+        .is_some_and(|s| s.progressive);
+    let s = RadiositySettings::from_settings(settings, progressive)?;
+    // rho < 1 in every channel, with the material named.
+    let mut query = world.query::<&Material>();
+    for material in query.iter(world) {
+        let rho = material.reflectance();
+        if !(rho.is_finite() && rho.max_element() < 1.0 && rho.min_element() >= 0.0) {
+            let name = if material.name.is_empty() {
+                "(unnamed)"
+            } else {
+                material.name.as_str()
+            };
+            return Err(PipelineError::Scene(format!(
+                "material {name:?}: rho = pi k_d O_d = ({:.4}, {:.4}, {:.4}); radiosity needs \
+                 0 <= rho < 1 in every channel (rho >= 1 would create energy)",
+                rho.x, rho.y, rho.z
+            )));
+        }
+    }
+    // The patch count, estimated from the surface area.
+    let mut query = world.query::<(&Mesh, &GlobalTransform)>();
+    let area: f64 = query
+        .iter(world)
+        .map(|(mesh, global)| {
+            let m = glam::Mat3::from(global.0.matrix3);
+            (0..mesh.0.triangle_count())
+                .map(|t| {
+                    let [a, b, c] = mesh.0.triangle(t).map(|p| m * p);
+                    f64::from(0.5 * (b - a).cross(c - a).length())
+                })
+                .sum::<f64>()
+        })
+        .sum();
+    let estimate = area / f64::from(s.element_size()).powi(2);
+    if estimate.is_finite() && estimate > MAX_PATCHES as f64 {
+        let key = if s.element_size.is_some() {
+            "element_size"
+        } else {
+            "patch_size"
+        };
+        return Err(PipelineError::setting(
+            key,
+            &s.element_size().to_string(),
+            format!(
+                "the scene's {area:.3} m^2 would make about {estimate:.0} elements; at most \
+                 {MAX_PATCHES} (a dense form-factor matrix of n^2 floats): use a larger size"
+            ),
+        ));
+    }
+    world.insert_resource(s);
     Ok(())
 }
 
 /// Inserts the resources of `radiosity`.
-pub fn prepare_world(_world: &mut World) {}
+pub fn prepare_world(world: &mut World) {
+    world.init_resource::<RadiositySettings>();
+    world.init_resource::<RadiositySolution>();
+}
 
 /// The schedule of `radiosity`.
-pub fn recipe(_features: &SceneFeatures) -> Result<Recipe, PipelineError> {
-    Err(PipelineError::NotImplemented(PipelineName::Radiosity))
+pub fn recipe(features: &SceneFeatures) -> Result<Recipe, PipelineError> {
+    Ok(recipe::recipe(features))
 }

@@ -1,0 +1,372 @@
+//! The hemicube (Cohen and Greenberg 1985; FvDFH 16.13.2): the scene is z-buffered onto the
+//! five faces of a half cube over a receiving point, recording patch ids instead of colours,
+//! and each cell adds its precomputed delta form factor to the form factor of the patch it
+//! shows.
+//!
+//! The faces go through the project's rasterizer pieces: homogeneous clipping
+//! (`clip_triangle_positions`, the same Sutherland-Hodgman the views use) and the fixed-point
+//! top-left triangle setup (`EdgeSetup`), so patches that share an edge cover every cell once.
+//! Only the fill is specialised: a depth and an id per cell, no attributes, no shading.
+
+use foley_engine::raster::clip::clip_triangle_positions;
+use foley_engine::raster::{EdgeSetup, SUBPIXEL_BITS, ScreenVertex, outcode};
+use glam::{Vec3, Vec4};
+
+use rayon::prelude::*;
+
+use super::matrix::FormFactorMatrix;
+use super::meshing::PatchMesh;
+
+/// A cell showing nothing.
+const NONE: u32 = u32::MAX;
+/// A cell showing the back of a one-sided surface: it hides what is behind but sends nothing.
+const OCCLUDER: u32 = u32::MAX - 1;
+
+/// Delta form factors of a hemicube of `resolution` cells across the top face, normalised so
+/// that all five faces sum to exactly 1 (in f64; the f32 table to within rounding).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeltaFormFactors {
+    /// Cells across the top face (even).
+    pub resolution: u32,
+    /// Top face, `resolution^2`, row-major: `dA / (pi (x^2 + y^2 + 1)^2)`.
+    pub top: Vec<f32>,
+    /// One side face, `resolution x resolution / 2` (row 0 at the top edge, z = 1):
+    /// `z dA / (pi (x^2 + z^2 + 1)^2)`.
+    pub side: Vec<f32>,
+}
+
+impl DeltaFormFactors {
+    /// The table for `resolution` (even, >= 2).
+    #[must_use]
+    pub fn new(resolution: u32) -> Self {
+        let r = resolution.max(2) & !1;
+        let cell = 2.0 / f64::from(r);
+        let da = cell * cell;
+        let pi = std::f64::consts::PI;
+        let at = |k: u32| -1.0 + (f64::from(k) + 0.5) * cell;
+        let mut top = Vec::with_capacity((r * r) as usize);
+        for j in 0..r {
+            for i in 0..r {
+                let (x, y) = (at(i), at(j));
+                top.push(da / (pi * (x * x + y * y + 1.0).powi(2)));
+            }
+        }
+        let mut side = Vec::with_capacity((r * r / 2) as usize);
+        for j in 0..r / 2 {
+            let z = 1.0 - (f64::from(j) + 0.5) * cell;
+            for i in 0..r {
+                let x = at(i);
+                side.push(z * da / (pi * (x * x + z * z + 1.0).powi(2)));
+            }
+        }
+        // Normalise: the discrete cells miss the exact integral by O(1/r^2).
+        let total: f64 = top.iter().sum::<f64>() + 4.0 * side.iter().sum::<f64>();
+        Self {
+            resolution: r,
+            top: top.iter().map(|d| (d / total) as f32).collect(),
+            side: side.iter().map(|d| (d / total) as f32).collect(),
+        }
+    }
+
+    /// The sum over the five faces (1 to within f32 rounding).
+    #[must_use]
+    pub fn sum(&self) -> f64 {
+        self.top.iter().map(|&d| f64::from(d)).sum::<f64>()
+            + 4.0 * self.side.iter().map(|&d| f64::from(d)).sum::<f64>()
+    }
+}
+
+/// What the hemicube renders: the display triangles of a [`PatchMesh`], each with its patch
+/// and unit front normal.
+#[derive(Clone, Debug)]
+pub struct HemicubeScene<'a> {
+    /// Vertex positions.
+    pub positions: &'a [Vec3],
+    /// Triangles (counter-clockwise from the front).
+    pub triangles: &'a [[u32; 3]],
+    /// Patch of each triangle.
+    pub triangle_patch: Vec<u32>,
+    /// Unit front normal of each triangle.
+    pub triangle_normal: Vec<Vec3>,
+    /// Number of patches (the length of a row).
+    pub patches: usize,
+    /// Near plane distance (metres): a small fraction of the scene.
+    pub near: f32,
+}
+
+impl<'a> HemicubeScene<'a> {
+    /// The scene of `mesh`, with a near plane at `near` metres.
+    #[must_use]
+    pub fn new(mesh: &'a PatchMesh, near: f32) -> Self {
+        let triangle_patch = mesh
+            .triangle_element
+            .iter()
+            .map(|&e| mesh.element_patch[e as usize])
+            .collect();
+        let triangle_normal = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+                (b - a).cross(c - a).normalize_or_zero()
+            })
+            .collect();
+        Self {
+            positions: &mesh.positions,
+            triangles: &mesh.triangles,
+            triangle_patch,
+            triangle_normal,
+            patches: mesh.patch_count(),
+            near,
+        }
+    }
+}
+
+/// Per-worker buffers, reused from one hemicube to the next.
+#[derive(Clone, Debug, Default)]
+pub struct HemicubeScratch {
+    local: Vec<Vec3>,
+    clip: Vec<Vec4>,
+    codes: Vec<u8>,
+    depth: Vec<f32>,
+    ids: Vec<u32>,
+    /// Per triangle: 0 skipped, 1 front, 2 back.
+    side: Vec<u8>,
+}
+
+/// The five faces: which local axis is the view direction, which are x and up, with signs.
+/// Local frame: (t, b, n), n the receiving normal.
+#[derive(Clone, Copy)]
+enum Face {
+    Top,
+    Side {
+        depth: usize,
+        depth_sign: f32,
+        x: usize,
+        x_sign: f32,
+    },
+}
+
+const FACES: [Face; 5] = [
+    Face::Top,
+    Face::Side {
+        depth: 0,
+        depth_sign: 1.0,
+        x: 1,
+        x_sign: 1.0,
+    },
+    Face::Side {
+        depth: 0,
+        depth_sign: -1.0,
+        x: 1,
+        x_sign: -1.0,
+    },
+    Face::Side {
+        depth: 1,
+        depth_sign: 1.0,
+        x: 0,
+        x_sign: -1.0,
+    },
+    Face::Side {
+        depth: 1,
+        depth_sign: -1.0,
+        x: 0,
+        x_sign: 1.0,
+    },
+];
+
+/// Adds to `row` (one entry per patch, zeroed by the caller) the form factors from the
+/// differential area at `centre` with unit `normal` to every patch, by a hemicube of
+/// `deltas.resolution`; the triangles of `own_patch` are not drawn (F_ii = 0 for a plane).
+pub fn hemicube_row(
+    scene: &HemicubeScene,
+    deltas: &DeltaFormFactors,
+    centre: Vec3,
+    normal: Vec3,
+    own_patch: u32,
+    scratch: &mut HemicubeScratch,
+    row: &mut [f32],
+) {
+    debug_assert_eq!(row.len(), scene.patches);
+    let (t, b) = normal.any_orthonormal_pair();
+    let near = scene.near;
+    let s = scratch;
+    // The scene in the hemicube's frame.
+    s.local.clear();
+    s.local.extend(scene.positions.iter().map(|p| {
+        let d = *p - centre;
+        Vec3::new(d.dot(t), d.dot(b), d.dot(normal))
+    }));
+    // Which triangles can be seen at all, and from which side.
+    s.side.clear();
+    s.side
+        .extend(scene.triangles.iter().enumerate().map(|(k, tri)| {
+            if scene.triangle_patch[k] == own_patch {
+                return 0;
+            }
+            let l = tri.map(|i| s.local[i as usize]);
+            // Wholly in or below the tangent plane: outside the hemicube.
+            if l[0].z <= near && l[1].z <= near && l[2].z <= near {
+                return 0;
+            }
+            let p0 = scene.positions[tri[0] as usize];
+            if scene.triangle_normal[k].dot(centre - p0) > 0.0 {
+                1
+            } else {
+                2
+            }
+        }));
+    let r = deltas.resolution;
+    for face in FACES {
+        let (w, h, table) = match face {
+            Face::Top => (r, r, &deltas.top),
+            Face::Side { .. } => (r, r / 2, &deltas.side),
+        };
+        // Viewing transform into the face's clip space: a 90 degree frustum, reversed depth
+        // z/w = near / distance; a side face keeps only its upper half (y' = 2y - w).
+        s.clip.clear();
+        s.clip.extend(s.local.iter().map(|l| match face {
+            Face::Top => Vec4::new(l.x, l.y, near, l.z),
+            Face::Side {
+                depth,
+                depth_sign,
+                x,
+                x_sign,
+            } => {
+                let d = depth_sign * l[depth];
+                Vec4::new(x_sign * l[x], 2.0 * l.z - d, near, d)
+            }
+        }));
+        s.codes.clear();
+        s.codes.extend(s.clip.iter().map(|c| outcode(*c)));
+        let cells = (w * h) as usize;
+        s.depth.clear();
+        s.depth.resize(cells, f32::NEG_INFINITY);
+        s.ids.clear();
+        s.ids.resize(cells, NONE);
+        for (k, tri) in scene.triangles.iter().enumerate() {
+            let side = s.side[k];
+            if side == 0 {
+                continue;
+            }
+            let codes = tri.map(|i| s.codes[i as usize]);
+            if codes[0] & codes[1] & codes[2] != 0 {
+                continue;
+            }
+            let id = if side == 1 {
+                scene.triangle_patch[k]
+            } else {
+                OCCLUDER
+            };
+            let corners = tri.map(|i| s.clip[i as usize]);
+            let any = codes[0] | codes[1] | codes[2];
+            if any == 0 {
+                fill(corners, w, h, id, &mut s.depth, &mut s.ids);
+            } else {
+                let (poly, len) = clip_triangle_positions(corners, any);
+                for j in 1..len.saturating_sub(1) {
+                    fill(
+                        [poly[0], poly[j], poly[j + 1]],
+                        w,
+                        h,
+                        id,
+                        &mut s.depth,
+                        &mut s.ids,
+                    );
+                }
+            }
+        }
+        // Each cell adds its delta form factor to the patch it shows.
+        for (&id, &d) in s.ids.iter().zip(table) {
+            if id < OCCLUDER {
+                row[id as usize] += d;
+            }
+        }
+    }
+}
+
+/// The element-to-patch form factors `F_ej` of `mesh` by a hemicube of `resolution` at every
+/// element's centre, rows in parallel (each row alone, so the matrix is the same for any thread
+/// count). `near` is the near plane distance.
+#[must_use]
+pub fn hemicube_form_factors(mesh: &PatchMesh, resolution: u32, near: f32) -> FormFactorMatrix {
+    let scene = HemicubeScene::new(mesh, near);
+    let deltas = DeltaFormFactors::new(resolution);
+    let mut f = FormFactorMatrix::zeros(mesh.element_count(), mesh.patch_count());
+    let cols = f.cols.max(1);
+    f.data.par_chunks_mut(cols).enumerate().for_each_init(
+        HemicubeScratch::default,
+        |scratch, (e, row)| {
+            hemicube_row(
+                &scene,
+                &deltas,
+                mesh.element_centre[e],
+                mesh.element_normal(e),
+                mesh.element_patch[e],
+                scratch,
+                row,
+            );
+        },
+    );
+    f
+}
+
+/// Divide by w and map to the face's cells.
+#[inline]
+fn to_screen(c: Vec4, w: u32, h: u32) -> ScreenVertex {
+    let inv_w = 1.0 / c.w;
+    ScreenVertex {
+        x: (c.x * inv_w + 1.0) * 0.5 * w as f32,
+        y: (1.0 - c.y * inv_w) * 0.5 * h as f32,
+        z: c.z * inv_w,
+        inv_w,
+        view_depth: c.w,
+    }
+}
+
+/// Z-buffers one clipped triangle's id into the face.
+#[inline]
+fn fill(corners: [Vec4; 3], w: u32, h: u32, id: u32, depth: &mut [f32], ids: &mut [u32]) {
+    let v = corners.map(|c| to_screen(c, w, h));
+    let Some(setup) = EdgeSetup::new([&v[0], &v[1], &v[2]], w, h) else {
+        return;
+    };
+    let one = 1i64 << SUBPIXEL_BITS;
+    let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], (0, 0));
+    let da = setup.a.map(|a| a * one);
+    let step = zx * one as f32;
+    let [x0, y0, x1, y1] = setup.bbox;
+    for y in y0..y1 {
+        let py = (i64::from(y) << SUBPIXEL_BITS) + one / 2;
+        let px = (i64::from(x0) << SUBPIXEL_BITS) + one / 2;
+        let mut e = setup.edges(px, py);
+        let mut z = z_o + zx * px as f32 + zy * py as f32;
+        let row = (y as u32 * w) as usize;
+        for x in x0..x1 {
+            if (e[0] | e[1] | e[2]) >= 0 {
+                let s = row + x as usize;
+                if z > depth[s] {
+                    depth[s] = z;
+                    ids[s] = id;
+                }
+            }
+            e = [e[0] + da[0], e[1] + da[1], e[2] + da[2]];
+            z += step;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delta_form_factors_sum_to_one() {
+        for r in [8, 32, 64, 128] {
+            let d = DeltaFormFactors::new(r);
+            assert!((d.sum() - 1.0).abs() < 1e-6, "{r}: {}", d.sum());
+            assert_eq!(d.top.len() as u32, r * r);
+            assert_eq!(d.side.len() as u32, r * r / 2);
+        }
+    }
+}

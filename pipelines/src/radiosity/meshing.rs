@@ -1,0 +1,787 @@
+//! Meshing (FvDFH 16.13.1, 16.13.4): every surface cut into patches of a target size, and each
+//! patch into elements (Cohen et al. 1986's substructuring: patches shoot and gather, elements
+//! receive), with no T-vertex cracks where surfaces share an edge.
+//!
+//! The world's triangles are first merged back into the polygons they were cut from (two
+//! coplanar triangles forming a convex quad become a quad). A quad is cut into a `nu x nv` grid
+//! of elements, a triangle into `n^2` similar triangles. The counts are chosen per *edge
+//! class*: a quad's opposite edges must share a count, a triangle's three edges too, and an edge
+//! two polygons share is one edge; a union-find over those constraints gives each class the
+//! count its longest member needs. So both sides of every shared edge are cut at the same
+//! points, and those points are computed from the edge's canonical end, bit for bit equal on
+//! both sides (no cracks in the display, no T-vertices).
+
+use std::collections::HashMap;
+
+use foley_engine::batch::WorldBatch;
+use glam::Vec3;
+
+/// Marks an absent fourth corner (triangular elements and patches).
+pub const NO_CORNER: u32 = u32::MAX;
+
+/// Most segments along one edge (guards against absurd settings).
+pub const MAX_SEGMENTS: u32 = 4096;
+
+/// Two triangles are one polygon's when their unit normals' dot product is above this.
+const COPLANAR_COS: f32 = 1.0 - 1e-5;
+
+/// How a polygon was cut.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Grid {
+    /// A convex quad `c0 c1 c2 c3` (counter-clockwise) cut into `nu` (along c0 -> c1) by `nv`
+    /// (along c0 -> c3) elements; `mu x mv` elements per patch.
+    Quad {
+        /// Elements along u.
+        nu: u32,
+        /// Elements along v.
+        nv: u32,
+        /// Elements per patch along u.
+        mu: u32,
+        /// Elements per patch along v.
+        mv: u32,
+    },
+    /// A triangle cut into `n^2` triangles, `m^2` per patch.
+    Triangle {
+        /// Segments per edge.
+        n: u32,
+        /// Element segments per patch segment.
+        m: u32,
+    },
+}
+
+/// A polygon of the scene (before subdivision) and where its pieces are.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Polygon {
+    /// The `WorldBatch` object it belongs to.
+    pub object: u32,
+    /// A world triangle of it (material, sidedness).
+    pub source: u32,
+    /// Unit normal.
+    pub normal: Vec3,
+    /// The cut.
+    pub grid: Grid,
+    /// Its first display vertex (its vertex grid is contiguous from there).
+    pub first_vertex: u32,
+    /// Its first element.
+    pub first_element: u32,
+}
+
+/// The meshed scene in structure-of-arrays form: display vertices and triangles, elements and
+/// patches. Positions are relative to `WorldOrigin`, like the world batch's.
+#[derive(Clone, Debug, Default)]
+pub struct PatchMesh {
+    /// Display vertex positions.
+    pub positions: Vec<Vec3>,
+    /// Polygon of each display vertex.
+    pub vertex_polygon: Vec<u32>,
+    /// Display triangles (counter-clockwise from the front), two per quad element, one per
+    /// triangular element.
+    pub triangles: Vec<[u32; 3]>,
+    /// Element of each display triangle.
+    pub triangle_element: Vec<u32>,
+    /// Element area A_e, m^2.
+    pub element_area: Vec<f32>,
+    /// Element centroid.
+    pub element_centre: Vec<Vec3>,
+    /// Element corners (display vertices; the fourth is [`NO_CORNER`] for triangles).
+    pub element_corners: Vec<[u32; 4]>,
+    /// Patch of each element.
+    pub element_patch: Vec<u32>,
+    /// Patch area A_i, m^2 (the sum of its elements').
+    pub patch_area: Vec<f32>,
+    /// Patch centroid.
+    pub patch_centre: Vec<Vec3>,
+    /// Patch unit normal.
+    pub patch_normal: Vec<Vec3>,
+    /// Patch outline, counter-clockwise (three or four corners; a triangle repeats none).
+    pub patch_corners: Vec<[Vec3; 4]>,
+    /// Corners in `patch_corners` (3 or 4).
+    pub patch_corner_count: Vec<u8>,
+    /// Polygon of each patch.
+    pub patch_polygon: Vec<u32>,
+    /// The polygons.
+    pub polygons: Vec<Polygon>,
+    /// World triangles dropped as degenerate (no area).
+    pub degenerate: u64,
+}
+
+impl PatchMesh {
+    /// Number of patches.
+    #[must_use]
+    pub fn patch_count(&self) -> usize {
+        self.patch_area.len()
+    }
+
+    /// Number of elements.
+    #[must_use]
+    pub fn element_count(&self) -> usize {
+        self.element_area.len()
+    }
+
+    /// The unit normal of element `e` (its polygon's).
+    #[must_use]
+    #[inline]
+    pub fn element_normal(&self, e: usize) -> Vec3 {
+        self.patch_normal[self.element_patch[e] as usize]
+    }
+
+    /// The object (index into `WorldBatch::objects`) of patch `p`.
+    #[must_use]
+    #[inline]
+    pub fn patch_object(&self, p: usize) -> u32 {
+        self.polygons[self.patch_polygon[p] as usize].object
+    }
+
+    /// Checks the mesh's invariants: indices in range, areas positive and finite, patch areas the
+    /// sums of their elements'. For tests.
+    pub fn validate(&self) -> Result<(), String> {
+        let nv = self.positions.len() as u32;
+        if self.triangles.iter().flatten().any(|&v| v >= nv) {
+            return Err("display triangle vertex out of range".into());
+        }
+        let np = self.patch_count() as u32;
+        if self.element_patch.iter().any(|&p| p >= np) {
+            return Err("element patch out of range".into());
+        }
+        if !self.element_area.iter().all(|a| *a > 0.0 && a.is_finite()) {
+            return Err("element area not positive".into());
+        }
+        let mut sum = vec![0.0f64; self.patch_count()];
+        for (e, &p) in self.element_patch.iter().enumerate() {
+            sum[p as usize] += f64::from(self.element_area[e]);
+        }
+        for (p, s) in sum.iter().enumerate() {
+            let a = f64::from(self.patch_area[p]);
+            if (a - s).abs() > 1e-4 * a.max(1e-30) {
+                return Err(format!("patch {p}: area {a} but its elements sum to {s}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Quantised position: shared corners are found by it.
+type Key = [i64; 3];
+
+struct Quantiser {
+    inv: f64,
+}
+
+impl Quantiser {
+    fn key(&self, p: Vec3) -> Key {
+        [p.x, p.y, p.z].map(|c| (f64::from(c) * self.inv).round() as i64)
+    }
+}
+
+/// Canonical points and the union-find over edge classes.
+struct Edges {
+    quantiser: Quantiser,
+    /// First-seen position of each quantised point (shared corners snap to it).
+    points: HashMap<Key, Vec3>,
+    /// Edge id by its two corner keys (smaller first).
+    ids: HashMap<(Key, Key), u32>,
+    parent: Vec<u32>,
+    /// Longest length in each class (valid at roots).
+    length: Vec<f32>,
+}
+
+impl Edges {
+    fn point(&mut self, p: Vec3) -> (Key, Vec3) {
+        let k = self.quantiser.key(p);
+        (k, *self.points.entry(k).or_insert(p))
+    }
+
+    fn edge(&mut self, a: Key, b: Key, length: f32) -> u32 {
+        let key = if a <= b { (a, b) } else { (b, a) };
+        let next = self.parent.len() as u32;
+        let id = *self.ids.entry(key).or_insert(next);
+        if id == next {
+            self.parent.push(id);
+            self.length.push(length);
+        }
+        let r = self.find(id);
+        self.length[r as usize] = self.length[r as usize].max(length);
+        id
+    }
+
+    fn find(&mut self, mut i: u32) -> u32 {
+        while self.parent[i as usize] != i {
+            let p = self.parent[self.parent[i as usize] as usize];
+            self.parent[i as usize] = p;
+            i = p;
+        }
+        i
+    }
+
+    fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            self.parent[hi as usize] = lo;
+            self.length[lo as usize] = self.length[lo as usize].max(self.length[hi as usize]);
+        }
+    }
+}
+
+/// The point `k` of `n` along the edge from `a` to `b`, computed from the edge's canonical
+/// (smaller-key) end so both polygons sharing it get the same bits.
+fn edge_point(a: (Key, Vec3), b: (Key, Vec3), k: u32, n: u32) -> Vec3 {
+    let (from, to, k) = if a.0 <= b.0 { (a, b, k) } else { (b, a, n - k) };
+    if k == 0 {
+        return from.1;
+    }
+    if k == n {
+        return to.1;
+    }
+    from.1 + (to.1 - from.1) * (k as f32 / n as f32)
+}
+
+/// A polygon before subdivision: corner points and its edges' ids.
+struct RawPolygon {
+    object: u32,
+    source: u32,
+    normal: Vec3,
+    corners: Vec<(Key, Vec3)>,
+    edges: Vec<u32>,
+}
+
+/// Segments for an edge class of longest length `length` cut to `size`, within range.
+fn segments(length: f32, size: f32) -> u32 {
+    let s = (length / size).ceil();
+    if s.is_finite() {
+        (s as u32).clamp(1, MAX_SEGMENTS)
+    } else {
+        1
+    }
+}
+
+/// Cuts every surface of `world` into patches of at most `patch_size` metres along an edge,
+/// and each patch into elements of at most `element_size` (>= patch_size means one element
+/// per patch). Degenerate triangles are dropped (counted in `degenerate`).
+#[must_use]
+pub fn mesh_surfaces(world: &WorldBatch, patch_size: f32, element_size: f32) -> PatchMesh {
+    let (lo, hi) = world
+        .positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    let extent = if lo.x <= hi.x {
+        (hi - lo).max_element().max(1e-30)
+    } else {
+        1.0
+    };
+    // Corners closer than a millionth of the scene are one corner.
+    let quantum = f64::from(extent) * 1e-6;
+    let mut edges = Edges {
+        quantiser: Quantiser { inv: 1.0 / quantum },
+        points: HashMap::new(),
+        ids: HashMap::new(),
+        parent: Vec::new(),
+        length: Vec::new(),
+    };
+    let mut mesh = PatchMesh::default();
+    let raw = merge_polygons(world, &mut edges, extent, &mut mesh.degenerate);
+    // Opposite edges of a quad, and all edges of a triangle, share a count.
+    for p in &raw {
+        if p.edges.len() == 4 {
+            edges.union(p.edges[0], p.edges[2]);
+            edges.union(p.edges[1], p.edges[3]);
+        } else {
+            edges.union(p.edges[0], p.edges[1]);
+            edges.union(p.edges[0], p.edges[2]);
+        }
+    }
+    let element_size = element_size.min(patch_size);
+    let counts = |edges: &mut Edges, e: u32| {
+        let r = edges.find(e);
+        let length = edges.length[r as usize];
+        let patches = segments(length, patch_size);
+        let per_patch = segments(length / patches as f32, element_size);
+        (patches * per_patch, per_patch)
+    };
+    for p in &raw {
+        if p.corners.len() == 4 {
+            let (nu, mu) = counts(&mut edges, p.edges[0]);
+            let (nv, mv) = counts(&mut edges, p.edges[1]);
+            cut_quad(&mut mesh, p, Grid::Quad { nu, nv, mu, mv });
+        } else {
+            let (n, m) = counts(&mut edges, p.edges[0]);
+            cut_triangle(&mut mesh, p, n, m);
+        }
+    }
+    mesh
+}
+
+/// Merges the world's triangles into polygons: a triangle and its coplanar neighbour across
+/// its longest edge (same object) become one quad when the quad is convex.
+fn merge_polygons(
+    world: &WorldBatch,
+    edges: &mut Edges,
+    extent: f32,
+    degenerate: &mut u64,
+) -> Vec<RawPolygon> {
+    let mut out = Vec::new();
+    let min_area2 = (extent * 1e-6).powi(2);
+    for (o, object) in world.objects.iter().enumerate() {
+        let tris: Vec<u32> = object.triangles.clone().collect();
+        let corners: Vec<[(Key, Vec3); 3]> = tris
+            .iter()
+            .map(|&t| world.triangles[t as usize].map(|v| edges.point(world.positions[v as usize])))
+            .collect();
+        let normals: Vec<Vec3> = corners
+            .iter()
+            .map(|c| (c[1].1 - c[0].1).cross(c[2].1 - c[0].1))
+            .collect();
+        // Twice the area below (a millionth of the scene)^2 is no area.
+        let alive: Vec<bool> = normals
+            .iter()
+            .zip(&corners)
+            .map(|(n, c)| {
+                n.is_finite()
+                    && n.length() > min_area2
+                    && c[0].0 != c[1].0
+                    && c[1].0 != c[2].0
+                    && c[2].0 != c[0].0
+            })
+            .collect();
+        *degenerate += alive.iter().filter(|a| !**a).count() as u64;
+        // Directed edge (a, b) -> local triangle.
+        let mut directed: HashMap<(Key, Key), usize> = HashMap::new();
+        for (k, c) in corners.iter().enumerate() {
+            if alive[k] {
+                for i in 0..3 {
+                    directed.insert((c[i].0, c[(i + 1) % 3].0), k);
+                }
+            }
+        }
+        let mut used = vec![false; tris.len()];
+        for k in 0..tris.len() {
+            if used[k] || !alive[k] {
+                continue;
+            }
+            used[k] = true;
+            let c = corners[k];
+            let n = normals[k].normalize();
+            // The longest edge is the diagonal a neighbour would share.
+            let i = (0..3)
+                .max_by(|&a, &b| {
+                    let la = (c[(a + 1) % 3].1 - c[a].1).length_squared();
+                    let lb = (c[(b + 1) % 3].1 - c[b].1).length_squared();
+                    la.total_cmp(&lb).then(b.cmp(&a))
+                })
+                .unwrap_or(0);
+            let (a, b) = (c[i], c[(i + 1) % 3]);
+            let partner = directed
+                .get(&(b.0, a.0))
+                .copied()
+                .filter(|&j| !used[j] && normals[j].normalize().dot(n) > COPLANAR_COS);
+            let quad = partner.and_then(|j| {
+                let q = *corners[j].iter().find(|p| p.0 != a.0 && p.0 != b.0)?;
+                let quad = [b, c[(i + 2) % 3], a, q];
+                convex(&quad.map(|p| p.1), n).then_some((j, quad))
+            });
+            let polygon_corners: Vec<(Key, Vec3)> = match quad {
+                Some((j, quad)) => {
+                    used[j] = true;
+                    quad.to_vec()
+                }
+                None => c.to_vec(),
+            };
+            let m = polygon_corners.len();
+            let ids = (0..m)
+                .map(|i| {
+                    let (p, q) = (polygon_corners[i], polygon_corners[(i + 1) % m]);
+                    edges.edge(p.0, q.0, (q.1 - p.1).length())
+                })
+                .collect();
+            out.push(RawPolygon {
+                object: o as u32,
+                source: tris[k],
+                normal: n,
+                corners: polygon_corners,
+                edges: ids,
+            });
+        }
+    }
+    out
+}
+
+/// Whether a quad is strictly convex, counter-clockwise about `n`.
+fn convex(q: &[Vec3; 4], n: Vec3) -> bool {
+    (0..4).all(|i| {
+        let (a, b, c) = (q[i], q[(i + 1) % 4], q[(i + 2) % 4]);
+        (b - a).cross(c - b).dot(n) > 0.0
+    })
+}
+
+fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+    0.5 * (b - a).cross(c - a).length()
+}
+
+/// Adds an element (a quad as two display triangles, or one triangle) of patch `patch`.
+fn push_element(mesh: &mut PatchMesh, corners: [u32; 4], patch: u32) {
+    let e = mesh.element_area.len() as u32;
+    let p = |i: u32| mesh.positions[i as usize];
+    let (area, centre, tris): (f32, Vec3, &[[u32; 3]]) = if corners[3] == NO_CORNER {
+        let [a, b, c, _] = corners;
+        (
+            triangle_area(p(a), p(b), p(c)),
+            (p(a) + p(b) + p(c)) / 3.0,
+            &[[a, b, c]],
+        )
+    } else {
+        let [a, b, c, d] = corners;
+        let (a1, a2) = (
+            triangle_area(p(a), p(b), p(c)),
+            triangle_area(p(a), p(c), p(d)),
+        );
+        let c1 = (p(a) + p(b) + p(c)) / 3.0;
+        let c2 = (p(a) + p(c) + p(d)) / 3.0;
+        let centre = if a1 + a2 > 0.0 {
+            (c1 * a1 + c2 * a2) / (a1 + a2)
+        } else {
+            c1
+        };
+        (a1 + a2, centre, &[[a, b, c], [a, c, d]])
+    };
+    for t in tris {
+        mesh.triangles.push(*t);
+        mesh.triangle_element.push(e);
+    }
+    mesh.element_area.push(area);
+    mesh.element_centre.push(centre);
+    mesh.element_corners.push(corners);
+    mesh.element_patch.push(patch);
+    // Patch area and centroid accumulate; the centroid is divided at the end.
+    mesh.patch_area[patch as usize] += area;
+    mesh.patch_centre[patch as usize] += centre * area;
+}
+
+fn push_patch(mesh: &mut PatchMesh, polygon: u32, normal: Vec3, corners: &[Vec3]) -> u32 {
+    let mut c = [Vec3::ZERO; 4];
+    c[..corners.len()].copy_from_slice(corners);
+    mesh.patch_area.push(0.0);
+    mesh.patch_centre.push(Vec3::ZERO);
+    mesh.patch_normal.push(normal);
+    mesh.patch_corners.push(c);
+    mesh.patch_corner_count.push(corners.len() as u8);
+    mesh.patch_polygon.push(polygon);
+    mesh.patch_area.len() as u32 - 1
+}
+
+fn finish_patches(mesh: &mut PatchMesh, first: usize) {
+    for p in first..mesh.patch_area.len() {
+        let a = mesh.patch_area[p];
+        mesh.patch_centre[p] = if a > 0.0 {
+            mesh.patch_centre[p] / a
+        } else {
+            Vec3::ZERO
+        };
+    }
+}
+
+fn start_polygon(mesh: &mut PatchMesh, p: &RawPolygon, grid: Grid) -> u32 {
+    let index = mesh.polygons.len() as u32;
+    mesh.polygons.push(Polygon {
+        object: p.object,
+        source: p.source,
+        normal: p.normal,
+        grid,
+        first_vertex: mesh.positions.len() as u32,
+        first_element: mesh.element_area.len() as u32,
+    });
+    index
+}
+
+/// A quad into an `nu x nv` grid of elements, `mu x mv` per patch.
+fn cut_quad(mesh: &mut PatchMesh, p: &RawPolygon, grid: Grid) {
+    let Grid::Quad { nu, nv, mu, mv } = grid else {
+        return;
+    };
+    let polygon = start_polygon(mesh, p, grid);
+    let base = mesh.positions.len() as u32;
+    let c = &p.corners;
+    let bilinear = |u: f32, v: f32| {
+        let bottom = c[0].1 + (c[1].1 - c[0].1) * u;
+        let top = c[3].1 + (c[2].1 - c[3].1) * u;
+        bottom + (top - bottom) * v
+    };
+    for j in 0..=nv {
+        for i in 0..=nu {
+            // Boundary points from their edge (shared bits), interior ones bilinear.
+            let point = if j == 0 {
+                edge_point(c[0], c[1], i, nu)
+            } else if i == nu {
+                edge_point(c[1], c[2], j, nv)
+            } else if j == nv {
+                edge_point(c[2], c[3], nu - i, nu)
+            } else if i == 0 {
+                edge_point(c[3], c[0], nv - j, nv)
+            } else {
+                bilinear(i as f32 / nu as f32, j as f32 / nv as f32)
+            };
+            mesh.positions.push(point);
+            mesh.vertex_polygon.push(polygon);
+        }
+    }
+    let vertex = |i: u32, j: u32| base + j * (nu + 1) + i;
+    let first_patch = mesh.patch_area.len();
+    let (pu, pv) = (nu / mu, nv / mv);
+    for pj in 0..pv {
+        for pi in 0..pu {
+            let corners = [
+                vertex(pi * mu, pj * mv),
+                vertex((pi + 1) * mu, pj * mv),
+                vertex((pi + 1) * mu, (pj + 1) * mv),
+                vertex(pi * mu, (pj + 1) * mv),
+            ]
+            .map(|v| mesh.positions[v as usize]);
+            push_patch(mesh, polygon, p.normal, &corners);
+        }
+    }
+    for j in 0..nv {
+        for i in 0..nu {
+            let patch = first_patch as u32 + (j / mv) * pu + i / mu;
+            let corners = [
+                vertex(i, j),
+                vertex(i + 1, j),
+                vertex(i + 1, j + 1),
+                vertex(i, j + 1),
+            ];
+            push_element(mesh, corners, patch);
+        }
+    }
+    finish_patches(mesh, first_patch);
+}
+
+/// Index of vertex (i, j), `i + j <= n`, in a triangle's vertex grid (rows of constant j).
+#[must_use]
+#[inline]
+pub fn triangle_vertex(n: u32, i: u32, j: u32) -> u32 {
+    j * (n + 1) - j * j.saturating_sub(1) / 2 + i
+}
+
+/// A triangle into `n^2` similar triangles, `m^2` per patch.
+fn cut_triangle(mesh: &mut PatchMesh, p: &RawPolygon, n: u32, m: u32) {
+    let polygon = start_polygon(mesh, p, Grid::Triangle { n, m });
+    let base = mesh.positions.len() as u32;
+    let c = &p.corners;
+    for j in 0..=n {
+        for i in 0..=n - j {
+            let point = if j == 0 {
+                edge_point(c[0], c[1], i, n)
+            } else if i + j == n {
+                edge_point(c[1], c[2], j, n)
+            } else if i == 0 {
+                edge_point(c[2], c[0], n - j, n)
+            } else {
+                c[0].1
+                    + (c[1].1 - c[0].1) * (i as f32 / n as f32)
+                    + (c[2].1 - c[0].1) * (j as f32 / n as f32)
+            };
+            mesh.positions.push(point);
+            mesh.vertex_polygon.push(polygon);
+        }
+    }
+    let vertex = |i: u32, j: u32| base + triangle_vertex(n, i, j);
+    let np = n / m;
+    let first_patch = mesh.patch_area.len() as u32;
+    // Coarse triangles: upward (I, J) for I + J <= np - 1, downward for I + J <= np - 2.
+    let mut up = vec![u32::MAX; (np * np) as usize];
+    let mut down = vec![u32::MAX; (np * np) as usize];
+    for cj in 0..np {
+        for ci in 0..np - cj {
+            let corners = [
+                vertex(ci * m, cj * m),
+                vertex((ci + 1) * m, cj * m),
+                vertex(ci * m, (cj + 1) * m),
+            ]
+            .map(|v| mesh.positions[v as usize]);
+            up[(cj * np + ci) as usize] = push_patch(mesh, polygon, p.normal, &corners);
+            if ci + cj + 2 <= np {
+                let corners = [
+                    vertex((ci + 1) * m, cj * m),
+                    vertex((ci + 1) * m, (cj + 1) * m),
+                    vertex(ci * m, (cj + 1) * m),
+                ]
+                .map(|v| mesh.positions[v as usize]);
+                down[(cj * np + ci) as usize] = push_patch(mesh, polygon, p.normal, &corners);
+            }
+        }
+    }
+    for j in 0..n {
+        for i in 0..n - j {
+            let (ci, cj, a, b) = (i / m, j / m, i % m, j % m);
+            let cell = (cj * np + ci) as usize;
+            // An element's patch is the coarse triangle holding its centroid.
+            let up_patch = if a + b < m { up[cell] } else { down[cell] };
+            push_element(
+                mesh,
+                [vertex(i, j), vertex(i + 1, j), vertex(i, j + 1), NO_CORNER],
+                up_patch,
+            );
+            if i + j + 2 <= n {
+                let down_patch = if a + b + 2 <= m { up[cell] } else { down[cell] };
+                push_element(
+                    mesh,
+                    [
+                        vertex(i + 1, j),
+                        vertex(i + 1, j + 1),
+                        vertex(i, j + 1),
+                        NO_CORNER,
+                    ],
+                    down_patch,
+                );
+            }
+        }
+    }
+    finish_patches(mesh, first_patch as usize);
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use foley_engine::batch::BatchObject;
+    use foley_engine::lighting::LocalModel;
+    use foley_engine::scene::Material;
+
+    /// A world batch of loose triangles, one object per entry of `objects` (triangle lists).
+    pub(crate) fn batch(objects: &[Vec<[Vec3; 3]>]) -> WorldBatch {
+        let mut b = WorldBatch::default();
+        for (o, tris) in objects.iter().enumerate() {
+            let v0 = b.positions.len() as u32;
+            let t0 = b.triangles.len() as u32;
+            for t in tris {
+                let base = b.positions.len() as u32;
+                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                for p in t {
+                    b.positions.push(*p);
+                    b.normals.push(n);
+                    b.uvs.push(glam::Vec2::ZERO);
+                }
+                b.triangles.push([base, base + 1, base + 2]);
+                b.triangle_object.push(o as u32);
+            }
+            let m = Material::default();
+            b.materials.push(LocalModel::from_material(&m));
+            b.source_materials.push(m);
+            b.objects.push(BatchObject {
+                entity: bevy_ecs::entity::Entity::PLACEHOLDER,
+                material: o as u32,
+                vertices: v0..b.positions.len() as u32,
+                triangles: t0..b.triangles.len() as u32,
+                bounds: (Vec3::splat(-10.0), Vec3::splat(10.0)),
+            });
+        }
+        b.generation = 1;
+        b
+    }
+
+    fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3) -> Vec<[Vec3; 3]> {
+        vec![[a, b, c], [a, c, d]]
+    }
+
+    #[test]
+    fn quads_become_grids_with_areas_summing() {
+        let w = batch(&[quad(
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        )]);
+        let m = mesh_surfaces(&w, 0.5, 0.25);
+        m.validate().unwrap();
+        assert_eq!(m.polygons.len(), 1);
+        assert_eq!(m.patch_count(), 4 * 2);
+        assert_eq!(m.element_count(), 8 * 4);
+        let total: f32 = m.patch_area.iter().sum();
+        assert!((total - 2.0).abs() < 1e-5);
+        assert!(m.patch_normal.iter().all(|n| (n.z - 1.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn triangles_cut_into_similar_triangles() {
+        let w = batch(&[vec![[Vec3::ZERO, Vec3::X, Vec3::Y]]]);
+        let m = mesh_surfaces(&w, 0.5, 0.25);
+        m.validate().unwrap();
+        // Longest edge sqrt(2) -> 3 patch segments, 2 elements each: 9 patches, 36 elements.
+        assert_eq!(m.patch_count(), 9);
+        assert_eq!(m.element_count(), 36);
+        let total: f32 = m.patch_area.iter().sum();
+        assert!((total - 0.5).abs() < 1e-5);
+        for p in 0..9 {
+            assert!((m.patch_area[p] - 0.5 / 9.0).abs() < 1e-5, "{p}");
+        }
+    }
+
+    #[test]
+    fn shared_edges_are_cut_at_the_same_points() {
+        // An L: a 2 x 1 floor and a 1 x 1 wall sharing the edge x in [0, 1]... and a triangle
+        // sharing the floor's far edge: every point on a shared edge must exist on both sides.
+        let floor = quad(
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, -2.0),
+            Vec3::new(0.0, 0.0, -2.0),
+        );
+        let wall = quad(
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, -2.0),
+            Vec3::new(0.0, 1.0, -2.0),
+        );
+        let tri = vec![[
+            Vec3::new(1.0, 0.0, -2.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(3.0, 0.0, -1.0),
+        ]];
+        let w = batch(&[floor, wall, tri]);
+        let m = mesh_surfaces(&w, 0.3, 0.3);
+        m.validate().unwrap();
+        // Every display vertex lying on another polygon's edge is one of its vertices.
+        let on_segment = |p: Vec3, a: Vec3, b: Vec3| {
+            let t = (p - a).dot(b - a) / (b - a).length_squared();
+            t > 1e-6 && t < 1.0 - 1e-6 && (a + (b - a) * t - p).length() < 1e-6
+        };
+        for (t, tri) in m.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (
+                    m.positions[tri[k] as usize],
+                    m.positions[tri[(k + 1) % 3] as usize],
+                );
+                for (v, p) in m.positions.iter().enumerate() {
+                    assert!(
+                        !on_segment(*p, a, b),
+                        "T-vertex: vertex {v} at {p} inside edge of triangle {t}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_triangles_are_dropped() {
+        let w = batch(&[vec![
+            [Vec3::ZERO, Vec3::X, Vec3::X * 2.0],
+            [Vec3::ZERO, Vec3::ZERO, Vec3::Y],
+            [Vec3::ZERO, Vec3::X, Vec3::Y],
+        ]]);
+        let m = mesh_surfaces(&w, 1.0, 1.0);
+        assert_eq!(m.degenerate, 2);
+        assert_eq!(m.patch_count(), 2 * 2);
+        m.validate().unwrap();
+    }
+
+    #[test]
+    fn triangle_vertex_index_counts_rows() {
+        let n = 4;
+        let mut k = 0;
+        for j in 0..=n {
+            for i in 0..=n - j {
+                assert_eq!(triangle_vertex(n, i, j), k);
+                k += 1;
+            }
+        }
+    }
+}

@@ -1,0 +1,55 @@
+//! Punctual lights in a radiosity scene (DESIGN 6): their energy is shot onto the patches
+//! first. Each element receives the irradiance `H = sum_l f_att I_p max(N.L, 0) S_l` of every
+//! point, directional and Warn light (the same `LightSource::incident` the local pipelines use),
+//! and reflects `rho H`, which then joins its emission as radiosity still to be distributed.
+
+use foley_engine::lighting::sources::{LightKind, LightSource};
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::meshing::PatchMesh;
+
+/// The radiosity `rho_e H_e` each element reflects of the punctual lights' direct light.
+/// `unoccluded(a, b)` is the shadow test for lights that cast shadows; ends are lifted off the
+/// surface by `offset`; a directional light is tested towards a point `far` metres away.
+#[must_use]
+pub fn reflected_direct_light<V>(
+    mesh: &PatchMesh,
+    reflectance: &[Vec3],
+    lights: &[LightSource],
+    offset: f32,
+    far: f32,
+    unoccluded: &V,
+) -> Vec<Vec3>
+where
+    V: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    (0..mesh.element_count())
+        .into_par_iter()
+        .map(|e| {
+            let p = mesh.element_centre[e];
+            let n = mesh.element_normal(e);
+            let mut h = Vec3::ZERO;
+            for light in lights {
+                let Some(inc) = light.incident(p) else {
+                    continue;
+                };
+                let cos = n.dot(inc.to_light);
+                if cos <= 0.0 {
+                    continue;
+                }
+                if light.shadows {
+                    let target = match light.kind {
+                        LightKind::Directional => p + inc.to_light * far,
+                        _ => light.position,
+                    };
+                    if !unoccluded(p + n * offset, target) {
+                        continue;
+                    }
+                }
+                h += inc.attenuated_intensity * cos;
+            }
+            reflectance[mesh.element_patch[e] as usize] * h
+        })
+        .collect()
+}

@@ -1,0 +1,498 @@
+//! The recipe of `radiosity` (FvDFH 16.13): the chapter's stage list with the view-independent
+//! first pass after the modeling transform.
+//!
+//! 1. Traverse database (the punctual lights, when there are any).
+//! 2. Modeling transform, then the first pass, skipped unless geometry, a material, a punctual
+//!    light or a setting changed: mesh into patches, form factors, shoot the punctual lights,
+//!    solve, vertex radiosities, publish the `Patch` components.
+//! 3. Trivial accept/reject: the elements of objects inside the view volume.
+//! 4. Lighting: none (the radiosities are the shading).
+//! 5. Viewing transform: display vertices to clip space, radiance attached.
+//! 6. Clip. 7. Divide by w and map to the viewport.
+//! 8. Rasterize: z-buffer, radiance interpolated (Gouraud).
+//! 9. Display.
+
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::ScheduleLabel;
+use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
+use foley_engine::display::overflow::apply_overflow_control;
+use foley_engine::features::SceneFeatures;
+use foley_engine::lighting::SceneLights;
+use foley_engine::raster::stages::{clip_triangles, divide_and_map_to_viewport};
+use foley_engine::recipe::Recipe;
+use foley_engine::report::{Convergence, Reference, RenderCounts};
+use foley_engine::scene::{Patch, RenderSettings, View};
+use foley_engine::shading::rasterize_colors;
+use foley_engine::stage::StageSystems::*;
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::display::{list_elements_in_view, preview_image, transform_elements_to_clip};
+use super::hemicube::hemicube_form_factors;
+use super::matrix::{check_rows, patch_form_factors};
+use super::meshing::{PatchMesh, mesh_surfaces};
+use super::punctual::reflected_direct_light;
+use super::ray_cast::ray_cast_form_factors;
+use super::solve::progressive::ambient_term;
+use super::solve::{
+    RadiosityEquation, Solution, Status, Step, Stopping, dot_row, solve_gauss_seidel, solve_jacobi,
+    solve_progressive,
+};
+use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
+use super::visibility::SegmentBvh;
+use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
+
+/// Schedule label of `radiosity`.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Radiosity;
+
+/// The scene's extent (largest side of the mesh's bounds), metres; 1 for an empty mesh.
+fn extent(mesh: &PatchMesh) -> f32 {
+    let (lo, hi) = mesh
+        .positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    if lo.x <= hi.x {
+        (hi - lo).max_element().max(1e-6)
+    } else {
+        1.0
+    }
+}
+
+/// First pass, step 1: decides whether the first pass runs (what it depends on changed), and
+/// if so cuts the surfaces into patches and elements with their rho and E. Reports
+/// `radiosity_first_pass` (0 or 1) and `radiosity_first_pass_runs` (so far).
+pub fn mesh_into_patches(
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    settings: Res<RadiositySettings>,
+    mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let key = FirstPassKey {
+        generation: world.generation,
+        settings: settings.clone(),
+        lights: lights.punctual.clone(),
+    };
+    let s = &mut *solution;
+    s.stale = s.key.as_ref() != Some(&key);
+    counts.set("radiosity_first_pass", u64::from(s.stale));
+    if s.stale {
+        s.runs += 1;
+        let start = Instant::now();
+        s.mesh = mesh_surfaces(&world, settings.patch_size, settings.element_size());
+        s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
+        let mesh = &s.mesh;
+        s.patch_reflectance = (0..mesh.patch_count())
+            .map(|p| {
+                world.source_materials
+                    [world.objects[mesh.patch_object(p) as usize].material as usize]
+                    .reflectance()
+            })
+            .collect();
+        // A patch emits E = pi L_e (one-sided, from its front).
+        s.element_emission = mesh
+            .element_patch
+            .iter()
+            .map(|&p| {
+                let o = &world.objects[mesh.patch_object(p as usize) as usize];
+                std::f32::consts::PI * world.source_materials[o.material as usize].emission
+            })
+            .collect();
+        s.key = Some(key);
+        s.seconds.meshing = start.elapsed().as_secs_f64();
+    }
+    counts.set("radiosity_first_pass_runs", s.runs);
+    counts.set("patches", s.mesh.patch_count() as u64);
+    counts.set("elements", s.mesh.element_count() as u64);
+    counts.set("patches_degenerate", s.mesh.degenerate);
+}
+
+/// The visibility test of the ray-cast form factors and the lights' shadows.
+fn visibility_of(mesh: &PatchMesh) -> SegmentBvh {
+    SegmentBvh::new(&mesh.positions, &mesh.triangles)
+}
+
+/// First pass, step 2: the element-to-patch form factors (hemicube or ray cast), the patch
+/// matrix, and the row checks, reported in millionths: `form_factor_self_max_ppm` (F_ii),
+/// `form_factor_row_sum_min_ppm`/`_max_ppm`/`_mean_ppm`, `form_factor_reciprocity_ppm`,
+/// `form_factor_invalid`.
+pub fn compute_form_factors(
+    settings: Res<RadiositySettings>,
+    mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let s = &mut *solution;
+    if s.stale {
+        let start = Instant::now();
+        let mesh = &s.mesh;
+        let size = extent(mesh);
+        s.element_form_factors = match settings.form_factor {
+            FormFactorMethod::Hemicube => {
+                hemicube_form_factors(mesh, settings.hemicube_resolution, 1e-5 * size)
+            }
+            FormFactorMethod::RayCast => {
+                let bvh = visibility_of(mesh);
+                ray_cast_form_factors(mesh, settings.ray_samples, 1e-4 * size, &|a, b| {
+                    bvh.unoccluded(a, b)
+                })
+            }
+        };
+        let identity = mesh
+            .element_patch
+            .iter()
+            .enumerate()
+            .all(|(e, &p)| e == p as usize)
+            && mesh.element_count() == mesh.patch_count();
+        s.patch_form_factors =
+            (!identity).then(|| patch_form_factors(&s.element_form_factors, mesh));
+        s.checks = check_rows(s.patch_matrix(), &s.mesh.patch_area);
+        s.seconds.form_factors = start.elapsed().as_secs_f64();
+    }
+    let ppm = |x: f64| (x.max(0.0) * 1e6).round() as u64;
+    let c = s.checks;
+    counts.set("form_factor_self_max_ppm", ppm(c.self_max));
+    counts.set("form_factor_row_sum_min_ppm", ppm(c.row_sum_min));
+    counts.set("form_factor_row_sum_max_ppm", ppm(c.row_sum_max));
+    counts.set("form_factor_row_sum_mean_ppm", ppm(c.row_sum_mean));
+    counts.set("form_factor_reciprocity_ppm", ppm(c.reciprocity));
+    counts.set("form_factor_invalid", c.invalid);
+    counts.set(
+        "form_factor_microseconds",
+        (s.seconds.form_factors * 1e6) as u64,
+    );
+    counts.set(
+        "form_factor_bytes",
+        (s.element_form_factors.bytes() + s.patch_form_factors.as_ref().map_or(0, |f| f.bytes()))
+            as u64,
+    );
+}
+
+/// First pass, step 3: the punctual lights shot onto the patches first; what the elements
+/// reflect of their direct light joins E.
+pub fn shoot_punctual_lights(lights: Res<SceneLights>, mut solution: ResMut<RadiositySolution>) {
+    let s = &mut *solution;
+    if !s.stale || lights.punctual.is_empty() {
+        return;
+    }
+    let start = Instant::now();
+    let size = extent(&s.mesh);
+    let bvh = visibility_of(&s.mesh);
+    let reflected = reflected_direct_light(
+        &s.mesh,
+        &s.patch_reflectance,
+        &lights.punctual,
+        1e-4 * size,
+        1e3 * size,
+        &|a, b| bvh.unoccluded(a, b),
+    );
+    for (e, r) in s.element_emission.iter_mut().zip(reflected) {
+        *e += r;
+    }
+    s.seconds.lights = start.elapsed().as_secs_f64();
+}
+
+/// Patch emission from element emission, area-weighted.
+fn patch_emission(mesh: &PatchMesh, element: &[Vec3]) -> Vec<Vec3> {
+    let mut out = vec![Vec3::ZERO; mesh.patch_count()];
+    for (e, &p) in mesh.element_patch.iter().enumerate() {
+        out[p as usize] += element[e] * mesh.element_area[e];
+    }
+    for (p, o) in out.iter_mut().enumerate() {
+        *o /= mesh.patch_area[p];
+    }
+    out
+}
+
+/// Element radiosities from the patch solution: `B_e = E_e + rho_e sum_j F_ej B_j`
+/// (substructuring; with one element per patch, one more Jacobi step).
+fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
+    let f = &s.element_form_factors;
+    (0..s.mesh.element_count())
+        .into_par_iter()
+        .map(|e| {
+            let rho = s.patch_reflectance[s.mesh.element_patch[e] as usize];
+            s.element_emission[e] + rho * dot_row(f.row(e), patch_b)
+        })
+        .collect()
+}
+
+/// Radiance at the display vertices from element radiosities.
+fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) -> Vec<Vec3> {
+    vertex_radiosities(&s.mesh, &s.around, element_b)
+        .into_iter()
+        .map(|b| b * std::f32::consts::FRAC_1_PI)
+        .collect()
+}
+
+/// First pass, step 4: solves `B = E + rho F B` over the patches with the chosen solver,
+/// recording every step in [`Convergence`] (with the preview's error against the reference,
+/// when one is given, for progressive refinement with its ambient term); then gathers element
+/// radiosities and vertex radiances. Reports `iterations`, `radiosity_converged`,
+/// `radiosity_diverged`, `radiosity_iteration_cap`, `radiosity_residual_ppm`.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_radiosity(
+    settings: Res<RadiositySettings>,
+    render: Res<RenderSettings>,
+    view: Res<View>,
+    world: Res<WorldBatch>,
+    reference: Option<Res<Reference>>,
+    convergence: Option<ResMut<Convergence>>,
+    mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let s = &mut *solution;
+    if s.stale {
+        let start = Instant::now();
+        s.patch_emission = patch_emission(&s.mesh, &s.element_emission);
+        let mut convergence = convergence;
+        let deadline = render.time_budget.and_then(|t| {
+            let started = convergence.as_ref().map_or(start, |c| c.started);
+            started.checked_add(std::time::Duration::from_secs_f64(t))
+        });
+        let stop = Stopping {
+            tolerance: settings.tolerance,
+            max_iterations: settings.iteration_cap(s.mesh.patch_count()),
+            deadline,
+        };
+        let progressive = settings.solver == SolverKind::Progressive;
+        let solved = {
+            let s_ref = &*s;
+            let eq = RadiosityEquation {
+                form_factors: s_ref.patch_matrix(),
+                area: &s_ref.mesh.patch_area,
+                reflectance: &s_ref.patch_reflectance,
+                emission: &s_ref.patch_emission,
+            };
+            // Previews only when they can be scored: progressive, a reference of the view's size.
+            let score = reference
+                .as_deref()
+                .filter(|r| progressive && (r.width, r.height) == (view.width, view.height));
+            let mut observe = |step: &Step| {
+                let error = score.map(|r| {
+                    let mut b = step.radiosity.to_vec();
+                    if settings.ambient {
+                        let ambient = ambient_term(eq.area, eq.reflectance, step.unshot_radiosity);
+                        for (bi, rho) in b.iter_mut().zip(eq.reflectance) {
+                            *bi += *rho * ambient;
+                        }
+                    }
+                    let eb = gather_elements(s_ref, &b);
+                    let radiance = radiance_at_vertices(s_ref, &eb);
+                    let image = preview_image(&view, &render, &world, &s_ref.mesh, &radiance);
+                    r.rel_l2(view.width, view.height, &image)
+                        .unwrap_or(f64::NAN)
+                });
+                if let Some(c) = convergence.as_deref_mut() {
+                    c.record(step.iteration, step.residual, Some(step.unshot), error);
+                }
+            };
+            match settings.solver {
+                SolverKind::Jacobi => solve_jacobi(&eq, &stop, &mut observe),
+                SolverKind::GaussSeidel => solve_gauss_seidel(&eq, &stop, &mut observe),
+                SolverKind::Progressive => {
+                    let every = (s_ref.mesh.patch_count() as u64 / 4).max(1);
+                    solve_progressive(&eq, &stop, every, &mut observe)
+                }
+            }
+        };
+        // The image shows the final solution, with the ambient term if shooting stopped early.
+        let mut shown = solved.radiosity.clone();
+        if progressive && settings.ambient && solved.status != Status::Converged {
+            let ambient = ambient_term(&s.mesh.patch_area, &s.patch_reflectance, &solved.unshot);
+            for (b, rho) in shown.iter_mut().zip(&s.patch_reflectance) {
+                *b += *rho * ambient;
+            }
+        }
+        s.element_radiosity = if solved.status == Status::Diverged {
+            // No meaningful answer: show the emitters only, never NaN.
+            s.element_emission.clone()
+        } else {
+            gather_elements(s, &shown)
+        };
+        s.vertex_radiance = radiance_at_vertices(s, &s.element_radiosity);
+        s.solution = Some(solved);
+        s.seconds.solve = start.elapsed().as_secs_f64();
+    }
+    if let Some(sol) = &s.solution {
+        counts.set("iterations", sol.iterations);
+        counts.set(
+            "radiosity_converged",
+            u64::from(sol.status == Status::Converged),
+        );
+        counts.set(
+            "radiosity_diverged",
+            u64::from(sol.status == Status::Diverged),
+        );
+        counts.set(
+            "radiosity_iteration_cap",
+            u64::from(sol.status == Status::IterationCap),
+        );
+        counts.set(
+            "radiosity_residual_ppm",
+            (sol.residual.min(1e12) * 1e6).round() as u64,
+        );
+        counts.set(
+            "radiosity_solve_microseconds",
+            (s.seconds.solve * 1e6) as u64,
+        );
+    }
+}
+
+/// First pass, last step: replaces the world's [`Patch`] components with the new solution's
+/// (one entity per patch), and closes the first pass.
+pub fn publish_patches(
+    mut commands: Commands,
+    origin: Res<WorldOrigin>,
+    world: Res<WorldBatch>,
+    mut solution: ResMut<RadiositySolution>,
+    old: Query<Entity, With<Patch>>,
+) {
+    if !solution.stale {
+        return;
+    }
+    for e in &old {
+        commands.entity(e).despawn();
+    }
+    let s = &*solution;
+    let m = &s.mesh;
+    let sol = s.solution.as_ref();
+    let patches: Vec<Patch> = (0..m.patch_count())
+        .map(|p| Patch {
+            source: world.objects[m.patch_object(p) as usize].entity,
+            area: m.patch_area[p],
+            centre: m.patch_centre[p] + origin.0,
+            normal: m.patch_normal[p],
+            reflectance: s.patch_reflectance[p],
+            emission: s.patch_emission.get(p).copied().unwrap_or_default(),
+            radiosity: sol.map_or(Vec3::ZERO, |x| x.radiosity[p]),
+            unshot: sol.map_or(Vec3::ZERO, |x| x.unshot[p]),
+        })
+        .collect();
+    commands.spawn_batch(patches);
+    solution.stale = false;
+}
+
+/// Returns a solved [`Solution`] of the patch system for tests and benches (no world).
+#[must_use]
+pub fn solve_with(
+    s: &RadiositySolution,
+    solver: SolverKind,
+    stop: &Stopping,
+    observe: &mut dyn FnMut(&Step),
+) -> Solution {
+    let eq = RadiosityEquation {
+        form_factors: s.patch_matrix(),
+        area: &s.mesh.patch_area,
+        reflectance: &s.patch_reflectance,
+        emission: &s.patch_emission,
+    };
+    match solver {
+        SolverKind::Jacobi => solve_jacobi(&eq, stop, observe),
+        SolverKind::GaussSeidel => solve_gauss_seidel(&eq, stop, observe),
+        SolverKind::Progressive => solve_progressive(&eq, stop, 0, observe),
+    }
+}
+
+/// The recipe of `radiosity` for a scene with `features`.
+#[must_use]
+pub fn recipe(features: &SceneFeatures) -> Recipe {
+    let mut r = Recipe::new(Radiosity);
+    // 1. Traverse database. Emitters are patches here, not sampled area lights.
+    r.add(
+        TraverseDatabase,
+        "propagate_transforms",
+        foley_engine::scene::propagate_transforms,
+    );
+    r.add(
+        TraverseDatabase,
+        "choose_world_origin",
+        foley_engine::batch::choose_world_origin,
+    );
+    r.add(
+        TraverseDatabase,
+        "select_view",
+        foley_engine::scene::select_view,
+    );
+    r.add_if(
+        features.punctual_lights() > 0,
+        TraverseDatabase,
+        "collect_lights",
+        foley_engine::lighting::collect_lights,
+        "no point, directional or Warn light in the scene",
+    );
+    r.leave_out(
+        "sample_area_lights",
+        "emissive surfaces are radiosity emitters (patches with E = pi L_e)",
+    );
+    // 2. Modeling transform, then the first pass (each step a no-op unless it must rerun).
+    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    r.add(ModelingTransform, "mesh_into_patches", mesh_into_patches);
+    r.add(
+        ModelingTransform,
+        "compute_form_factors",
+        compute_form_factors,
+    );
+    r.add_if(
+        features.punctual_lights() > 0,
+        ModelingTransform,
+        "shoot_punctual_lights",
+        shoot_punctual_lights,
+        "no punctual light to shoot onto the patches",
+    );
+    r.add(ModelingTransform, "solve_radiosity", solve_radiosity);
+    r.add(ModelingTransform, "publish_patches", publish_patches);
+    // 3. Trivial accept/reject over the elements.
+    r.add(
+        TrivialAcceptReject,
+        "list_elements_in_view",
+        list_elements_in_view,
+    );
+    r.leave_out(
+        "reject_outside_view_volume",
+        "the radiosity elements, not the world triangles, are drawn",
+    );
+    // 4. No lighting stage.
+    r.leave_out(
+        "light_vertices",
+        "radiosity: the vertex radiosities of the first pass are the shading",
+    );
+    // 5-7. Viewing transform, clip, divide by w.
+    r.add(
+        ViewingTransform,
+        "transform_elements_to_clip",
+        transform_elements_to_clip,
+    );
+    r.leave_out(
+        "transform_to_clip",
+        "the radiosity elements, not the world triangles, are drawn",
+    );
+    r.add(Clip, "clip_triangles", clip_triangles::<3>);
+    r.add(
+        DivideAndViewport,
+        "divide_and_map_to_viewport",
+        divide_and_map_to_viewport::<3>,
+    );
+    // 8. Rasterize: z-buffer and radiance interpolation.
+    if features.depth_cue {
+        r.add(
+            Rasterize,
+            "rasterize_colors_depth_cued",
+            rasterize_colors::<true>,
+        );
+        r.leave_out(
+            "rasterize_colors",
+            "the scene has a depth cue: the depth-cued variant runs",
+        );
+    } else {
+        r.add(Rasterize, "rasterize_colors", rasterize_colors::<false>);
+        r.leave_out("rasterize_colors_depth_cued", "no depth_cue in the scene");
+    }
+    // 9. Display.
+    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r
+}

@@ -1,0 +1,102 @@
+//! Gauss-Seidel iteration (FvDFH 16.13.1): patch i gathers using the radiosities already updated
+//! in this sweep, `B_i = (E_i + rho_i sum_{j != i} F_ij B_j) / (1 - rho_i F_ii)`. Sequential by
+//! nature within a sweep; the residual after it is measured with the rows in parallel.
+
+use glam::Vec3;
+
+use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, dot_row};
+
+/// Solves by Gauss-Seidel from `B = E`, calling `observe` after every sweep.
+pub fn solve_gauss_seidel(
+    eq: &RadiosityEquation,
+    stop: &Stopping,
+    observe: &mut dyn FnMut(&Step),
+) -> Solution {
+    let n = eq.len();
+    if eq.emission_norm() == 0.0 {
+        return Solution::black(n);
+    }
+    let f = eq.form_factors;
+    let mut b = eq.emission.to_vec();
+    let zeros = vec![Vec3::ZERO; n];
+    let (mut scratch, mut r) = (Vec::new(), Vec::new());
+    let mut watch = DivergenceWatch::default();
+    let mut k = 0;
+    loop {
+        let (residual, unshot) = eq.residual(&b, &mut scratch, &mut r);
+        observe(&Step {
+            iteration: k,
+            residual: Some(residual),
+            unshot,
+            radiosity: &b,
+            unshot_radiosity: &zeros,
+        });
+        let status = if residual <= stop.tolerance {
+            Some(Status::Converged)
+        } else if watch.diverged(residual) {
+            Some(Status::Diverged)
+        } else if k >= stop.max_iterations {
+            Some(Status::IterationCap)
+        } else if stop
+            .deadline
+            .is_some_and(|d| std::time::Instant::now() >= d)
+        {
+            Some(Status::TimeBudget)
+        } else {
+            None
+        };
+        if let Some(status) = status {
+            return Solution {
+                radiosity: b,
+                unshot: zeros,
+                iterations: k,
+                residual,
+                status,
+            };
+        }
+        // One sweep, in place.
+        for i in 0..n {
+            let row = f.row(i);
+            let fii = row[i];
+            let rho = eq.reflectance[i];
+            let gathered = dot_row(row, &b) - fii * b[i];
+            b[i] = (eq.emission[i] + rho * gathered) / (Vec3::ONE - rho * fii);
+        }
+        k += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::cube;
+    use super::super::{Status, solve_jacobi};
+    use super::*;
+
+    #[test]
+    fn fewer_sweeps_than_jacobi_on_the_cube() {
+        let (f, a, rho, e) = cube(0.9, 1.0);
+        let eq = RadiosityEquation {
+            form_factors: &f,
+            area: &a,
+            reflectance: &rho,
+            emission: &e,
+        };
+        let stop = Stopping {
+            tolerance: 1e-4,
+            max_iterations: 10_000,
+            deadline: None,
+        };
+        let gs = solve_gauss_seidel(&eq, &stop, &mut |_| {});
+        let j = solve_jacobi(&eq, &stop, &mut |_| {});
+        assert_eq!(gs.status, Status::Converged);
+        assert!(
+            gs.iterations < j.iterations,
+            "{} vs {}",
+            gs.iterations,
+            j.iterations
+        );
+        for b in &gs.radiosity {
+            assert!((b.x - 10.0).abs() < 1e-2, "{b}");
+        }
+    }
+}
