@@ -197,6 +197,7 @@ pub fn render_world(
         ));
     }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
+    world.insert_resource(features.clone());
     prepare_world(&mut world);
     configure(opts.pipeline, &mut world)?;
     recipe

@@ -5,6 +5,7 @@
 //! illumination equation lives once in [`lighting`]; the z-buffer rasterizer in [`raster`];
 //! overflow control and image encoding in [`display`]; glTF and built-in scenes in [`io`].
 
+pub mod accel;
 pub mod batch;
 pub mod display;
 pub mod error;

@@ -8,18 +8,23 @@
 use std::f32::consts::FRAC_PI_4;
 
 use bevy_ecs::prelude::*;
-use glam::{Quat, Vec3};
+use glam::{Quat, Vec2, Vec3};
 
 use super::LoadedScene;
 use super::primitives::{grid_plane, uv_sphere};
 use crate::error::SceneError;
 use crate::scene::{
-    Ambient, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh, Overflow,
-    Projection, SpecularModel, Transform, WarnLight,
+    Ambient, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh, MeshData,
+    Overflow, PointLight, Projection, SpecularModel, Transform, TransparencyMode, WarnLight,
 };
 
 /// Built-in scene names.
-pub const NAMES: &[&str] = &["cornell-box", "phong-spheres", "warn-lights"];
+pub const NAMES: &[&str] = &[
+    "cornell-box",
+    "phong-spheres",
+    "warn-lights",
+    "glass-and-mirror",
+];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
 const CORNELL_GLTF: &[u8] = include_bytes!("../../assets/cornell.gltf");
@@ -50,6 +55,10 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
         }
         "warn-lights" => {
             spawn_warn_lights(world);
+            Ok(Some(builtin_loaded(name)))
+        }
+        "glass-and-mirror" => {
+            spawn_glass_and_mirror(world);
             Ok(Some(builtin_loaded(name)))
         }
         _ => Ok(None),
@@ -311,6 +320,126 @@ pub fn spawn_warn_lights(world: &mut World) {
     ));
 
     world.insert_resource(Ambient(Vec3::splat(0.02)));
+    world.insert_resource(Overflow::default());
+    world.remove_resource::<DepthCue>();
+}
+
+// ---------------------------------------------------------------------------------------------
+// glass-and-mirror
+
+/// The cells of a `cells x cells` checkerboard of side `size` on y = 0 whose `(i + j) % 2`
+/// equals `parity`, as one mesh.
+fn checker_cells(size: f32, cells: u32, parity: u32) -> MeshData {
+    let mut mesh = MeshData {
+        positions: Vec::new(),
+        normals: Vec::new(),
+        uvs: Vec::new(),
+        indices: Vec::new(),
+    };
+    let step = size / cells as f32;
+    for j in 0..cells {
+        for i in 0..cells {
+            if (i + j) % 2 != parity {
+                continue;
+            }
+            let (x, z) = (i as f32 * step - 0.5 * size, j as f32 * step - 0.5 * size);
+            let base = mesh.positions.len() as u32;
+            for (dx, dz) in [(0.0, 0.0), (0.0, step), (step, step), (step, 0.0)] {
+                mesh.positions.push(Vec3::new(x + dx, 0.0, z + dz));
+                mesh.normals.push(Vec3::Y);
+                mesh.uvs
+                    .push(Vec2::new((x + dx) / size + 0.5, (z + dz) / size + 0.5));
+            }
+            mesh.indices
+                .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+        }
+    }
+    mesh
+}
+
+/// Spawns `glass-and-mirror`, the Whitted scene: a checkerboard floor (8 x 8 m, 16 x 16 cells)
+/// and a back wall, a mirror sphere (k_r = 0.85, almost no diffuse) and a glass sphere (k_t =
+/// 0.9, eta = 1.5, a little specular and mirror reflection) side by side, one point light with
+/// shadows (`1/d^2`) and a little ambient.
+pub fn spawn_glass_and_mirror(world: &mut World) {
+    for (parity, albedo, name) in [
+        (0, Vec3::splat(0.8), "light tiles"),
+        (1, Vec3::new(0.6, 0.1, 0.1), "dark tiles"),
+    ] {
+        world.spawn((
+            Transform::IDENTITY,
+            Mesh::new(checker_cells(8.0, 16, parity)),
+            Material {
+                name: name.to_owned(),
+                ..Material::lambertian(albedo)
+            },
+        ));
+    }
+    world.spawn((
+        Transform {
+            translation: Vec3::new(0.0, 2.0, -4.0),
+            rotation: Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+            scale: Vec3::ONE,
+        },
+        Mesh::new(grid_plane(8.0, 4.0, 1, 1)),
+        Material {
+            name: "back wall".to_owned(),
+            ..Material::lambertian(Vec3::new(0.3, 0.4, 0.7))
+        },
+    ));
+    let sphere = Mesh::new(uv_sphere(1.0, 64, 96));
+    world.spawn((
+        Transform::from_translation(Vec3::new(-1.2, 1.0, -0.5)),
+        sphere.clone(),
+        Material {
+            name: "mirror".to_owned(),
+            od: Vec3::ONE,
+            kd: 0.02,
+            ks: 0.85,
+            n: 200.0,
+            kr: 0.85,
+            ..Material::default()
+        },
+    ));
+    world.spawn((
+        Transform::from_translation(Vec3::new(1.2, 1.0, 0.5)),
+        sphere,
+        Material {
+            name: "glass".to_owned(),
+            od: Vec3::ONE,
+            kd: 0.0,
+            ks: 0.1,
+            n: 300.0,
+            kr: 0.1,
+            kt: 0.9,
+            ot: Vec3::ONE,
+            eta: 1.5,
+            transparency: TransparencyMode::Refractive,
+            ..Material::default()
+        },
+    ));
+    world.spawn((
+        Transform::from_translation(Vec3::new(2.0, 5.0, 4.0)),
+        PointLight {
+            intensity: Vec3::splat(60.0),
+            attenuation: Attenuation::InverseSquare,
+            shadows: true,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 2.2, 6.5), Vec3::new(0.0, 0.9, 0.0), Vec3::Y),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 40f32.to_radians(),
+                znear: 0.05,
+                zfar: Some(100.0),
+            },
+            width: 512,
+            height: 512,
+            order: 0,
+        },
+    ));
+    world.insert_resource(Ambient(Vec3::splat(0.03)));
     world.insert_resource(Overflow::default());
     world.remove_resource::<DepthCue>();
 }

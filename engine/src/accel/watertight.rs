@@ -1,0 +1,210 @@
+//! Watertight ray-triangle intersection (Woop, Benthin and Wald, JCGT 2013): the triangle is
+//! sheared into the ray's own frame, so the edge functions of two triangles sharing an edge are
+//! computed from the same numbers and a ray through an edge or a vertex hits at least one of
+//! them. Edge functions that round to exactly zero are recomputed in f64, as the paper does.
+//! Hits closer than the test's own rounding bound are refused (PBRT 3.9.6), so a ray leaving a
+//! surface from an offset origin never re-hits it at t ~ 0.
+
+use glam::Vec3;
+
+use super::offset::gamma;
+use super::ray::Ray;
+
+/// The per-ray part of the test: the axis the direction is largest along (z after
+/// permutation) and the shear that maps the direction to +z.
+#[derive(Clone, Copy, Debug)]
+pub struct RayPrecomputed {
+    /// Origin.
+    pub origin: Vec3,
+    /// Permuted axes (x, y, z).
+    pub k: [usize; 3],
+    /// Shear `(S_x, S_y, S_z)`.
+    pub shear: Vec3,
+    /// The ray's interval.
+    pub t_min: f32,
+    /// The ray's interval.
+    pub t_max: f32,
+}
+
+impl RayPrecomputed {
+    /// Precomputes `ray`.
+    #[must_use]
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.direction;
+        let a = d.abs();
+        let kz = if a.x > a.y {
+            if a.x > a.z { 0 } else { 2 }
+        } else if a.y > a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        // Keep the winding: swap x and y when the ray points along -z.
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let sz = 1.0 / d[kz];
+        Self {
+            origin: ray.origin,
+            k: [kx, ky, kz],
+            shear: Vec3::new(d[kx] * sz, d[ky] * sz, sz),
+            t_min: ray.t_min,
+            t_max: ray.t_max,
+        }
+    }
+}
+
+/// A hit on a triangle: distance and the barycentric weights of its three vertices.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleHit {
+    /// Distance along the ray.
+    pub t: f32,
+    /// Weights of `p0`, `p1`, `p2` (summing to 1).
+    pub barycentric: [f32; 3],
+}
+
+/// Intersects the ray with triangle `p` (either side), inside `(t_min, t_max)`.
+#[must_use]
+#[inline]
+pub fn intersect_triangle(ray: &RayPrecomputed, p: [Vec3; 3], t_max: f32) -> Option<TriangleHit> {
+    let [kx, ky, kz] = ray.k;
+    let s = ray.shear;
+    let a = p[0] - ray.origin;
+    let b = p[1] - ray.origin;
+    let c = p[2] - ray.origin;
+    // Shear and scale into the ray's frame.
+    let ax = a[kx] - s.x * a[kz];
+    let ay = a[ky] - s.y * a[kz];
+    let bx = b[kx] - s.x * b[kz];
+    let by = b[ky] - s.y * b[kz];
+    let cx = c[kx] - s.x * c[kz];
+    let cy = c[ky] - s.y * c[kz];
+    let mut u = cx * by - cy * bx;
+    let mut v = ax * cy - ay * cx;
+    let mut w = bx * ay - by * ax;
+    if u == 0.0 || v == 0.0 || w == 0.0 {
+        let (ax, ay, bx, by, cx, cy) = (
+            f64::from(ax),
+            f64::from(ay),
+            f64::from(bx),
+            f64::from(by),
+            f64::from(cx),
+            f64::from(cy),
+        );
+        u = (cx * by - cy * bx) as f32;
+        v = (ax * cy - ay * cx) as f32;
+        w = (bx * ay - by * ax) as f32;
+    }
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        return None;
+    }
+    let az = s.z * a[kz];
+    let bz = s.z * b[kz];
+    let cz = s.z * c[kz];
+    let t_scaled = u * az + v * bz + w * cz;
+    // t in (t_min, t_max) without a division: compare with det's sign folded in.
+    let (t_s, d_abs) = if det < 0.0 {
+        (-t_scaled, -det)
+    } else {
+        (t_scaled, det)
+    };
+    if t_s <= ray.t_min * d_abs || t_s >= t_max * d_abs {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let t = t_scaled * inv_det;
+    // Conservative lower bound on t (PBRT 3.9.6): reject hits within the rounding error.
+    let max_zt = az.abs().max(bz.abs()).max(cz.abs());
+    let max_xt = ax.abs().max(bx.abs()).max(cx.abs());
+    let max_yt = ay.abs().max(by.abs()).max(cy.abs());
+    let delta_z = gamma(3) * max_zt;
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = u.abs().max(v.abs()).max(w.abs());
+    let delta_t =
+        3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+    if t <= delta_t {
+        return None;
+    }
+    Some(TriangleHit {
+        t,
+        barycentric: [u * inv_det, v * inv_det, w * inv_det],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pre(o: Vec3, d: Vec3) -> RayPrecomputed {
+        RayPrecomputed::new(&Ray::new(o, d, 0.0, f32::INFINITY).unwrap())
+    }
+
+    const TRI: [Vec3; 3] = [
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+
+    #[test]
+    fn hits_inside_with_barycentrics() {
+        let r = pre(Vec3::new(0.25, 0.5, 2.0), Vec3::NEG_Z);
+        let h = intersect_triangle(&r, TRI, f32::INFINITY).unwrap();
+        assert!((h.t - 2.0).abs() < 1e-6);
+        let [b0, b1, b2] = h.barycentric;
+        assert!((b0 - 0.25).abs() < 1e-6 && (b1 - 0.25).abs() < 1e-6 && (b2 - 0.5).abs() < 1e-6);
+        // From behind too (no culling), and both windings.
+        let r = pre(Vec3::new(0.25, 0.5, -2.0), Vec3::Z);
+        assert!(intersect_triangle(&r, TRI, f32::INFINITY).is_some());
+        assert!(intersect_triangle(&r, [TRI[0], TRI[2], TRI[1]], f32::INFINITY).is_some());
+    }
+
+    #[test]
+    fn misses_outside_and_beyond_t_max() {
+        let r = pre(Vec3::new(0.75, 0.5, 2.0), Vec3::NEG_Z);
+        assert!(intersect_triangle(&r, TRI, f32::INFINITY).is_none());
+        let r = pre(Vec3::new(0.25, 0.25, 2.0), Vec3::NEG_Z);
+        assert!(intersect_triangle(&r, TRI, 1.5).is_none());
+        // Behind the origin.
+        let r = pre(Vec3::new(0.25, 0.25, 2.0), Vec3::Z);
+        assert!(intersect_triangle(&r, TRI, f32::INFINITY).is_none());
+    }
+
+    #[test]
+    fn shared_edge_and_vertex_never_both_missed() {
+        // Two triangles sharing the diagonal of a square; rays exactly along the diagonal.
+        let quad = [
+            [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)],
+            [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+        ];
+        for i in 0..=100 {
+            let s = i as f32 / 100.0;
+            for o in [Vec3::new(s, s, 3.0), Vec3::new(0.3, 0.7, 3.0)] {
+                let d = Vec3::new(s, s, 0.0) - o + Vec3::new(0.0, 0.0, 0.0);
+                let r = pre(o, d);
+                let hits = quad
+                    .iter()
+                    .filter(|t| intersect_triangle(&r, **t, f32::INFINITY).is_some())
+                    .count();
+                assert!(hits >= 1, "ray through ({s}, {s}) missed both triangles");
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_triangles_never_hit() {
+        let line = [Vec3::ZERO, Vec3::X, Vec3::new(2.0, 0.0, 0.0)];
+        let point = [Vec3::ZERO; 3];
+        let r = pre(Vec3::new(0.5, 0.0, 1.0), Vec3::NEG_Z);
+        assert!(intersect_triangle(&r, line, f32::INFINITY).is_none());
+        assert!(intersect_triangle(&r, point, f32::INFINITY).is_none());
+    }
+}

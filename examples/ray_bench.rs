@@ -1,0 +1,158 @@
+//! Ray throughput of the `raytrace` pipeline's BVH (issue 3's benchmark): closest-hit primary
+//! rays and any-hit shadow rays per second into the 998,284-triangle UV sphere (radius 1, 708
+//! stacks, 706 slices; camera at (0, 0, 3) looking at the origin, vfov 45 degrees, 1024x1024)
+//! and into the Cornell box, the BVH build time, and full Whitted frames at 512x512.
+//!
+//! ```text
+//! cargo run --release --example ray_bench [-- --frames N]
+//! ```
+
+use std::f32::consts::PI;
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use foley::render::{RenderOptions, render, render_world};
+use foley_engine::accel::{Ray, SceneBvh};
+use foley_engine::batch::WorldBatch;
+use foley_engine::io::LoadedScene;
+use foley_engine::io::primitives::uv_sphere;
+use foley_engine::scene::{Camera, DirectionalLight, Material, Mesh, Projection, Transform, View};
+use foley_pipelines::PipelineName;
+use foley_pipelines::ray_trace::primary::PrimaryRays;
+use glam::Vec3;
+use rayon::prelude::*;
+
+fn sphere_world() -> World {
+    let mut world = World::new();
+    world.spawn((
+        Transform::IDENTITY,
+        Mesh(std::sync::Arc::new(uv_sphere(1.0, 708, 706))),
+        Material::lambertian(Vec3::splat(0.8)),
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(1.0, 1.0, 2.0), Vec3::ZERO, Vec3::Y),
+        DirectionalLight {
+            irradiance: Vec3::splat(3.0),
+            shadows: true,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 45.0 * PI / 180.0,
+                znear: 0.01,
+                zfar: None,
+            },
+            width: 1024,
+            height: 1024,
+            order: 0,
+        },
+    ));
+    world
+}
+
+/// Median of `frames` runs of `f`, seconds.
+fn median(frames: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..frames)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn throughput(label: &str, world: &World, frames: usize) {
+    let bvh = world.resource::<SceneBvh>();
+    let view = world.resource::<View>();
+    let batch = world.resource::<WorldBatch>();
+    let rays = PrimaryRays::new(view);
+    let (w, h) = (view.width, view.height);
+    let primary: Vec<Ray> = (0..w * h)
+        .filter_map(|i| rays.ray((i % w) as f32 + 0.5, (i / w) as f32 + 0.5))
+        .collect();
+    let mut hits = 0usize;
+    let t_primary = median(frames, || {
+        hits = primary
+            .par_iter()
+            .filter(|r| bvh.closest_hit(r, None).is_some())
+            .count();
+    });
+    // Shadow rays from every primary hit towards a light direction.
+    let to_light = Vec3::new(0.3, 1.0, 0.5).normalize();
+    let shadow: Vec<(Ray, u32)> = primary
+        .par_iter()
+        .filter_map(|r| {
+            let hit = bvh.closest_hit(r, None)?;
+            let p = r.at(hit.t);
+            let n = batch.face_normal(hit.triangle).normalize_or_zero();
+            let n = if n.dot(r.direction) > 0.0 { -n } else { n };
+            Some((
+                Ray::new(p + n * 1e-4, to_light, 0.0, f32::INFINITY).ok()?,
+                hit.triangle,
+            ))
+        })
+        .collect();
+    let t_shadow = median(frames, || {
+        let _ = shadow
+            .par_iter()
+            .filter(|(r, skip)| bvh.occluded(r, Some(*skip)))
+            .count();
+    });
+    println!(
+        "| {label} | {} | {:.1} ms | {} | {:.2} | {:.2} |",
+        bvh.len(),
+        bvh.build_seconds * 1e3,
+        hits,
+        primary.len() as f64 / t_primary / 1e6,
+        shadow.len() as f64 / t_shadow / 1e6,
+    );
+}
+
+fn main() {
+    let mut frames = 5usize;
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--frames") {
+        frames = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(5);
+    }
+    println!(
+        "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s |\n|---|---|---|---|---|---|",
+        rayon::current_num_threads()
+    );
+    let primary_only = |scene: &str| {
+        let mut o = RenderOptions::new(scene, PipelineName::RayTrace);
+        o.settings.insert("max_depth".into(), "0".into());
+        o
+    };
+    let loaded = LoadedScene {
+        name: "sphere-1M".into(),
+        warnings: Vec::new(),
+    };
+    let out =
+        render_world(sphere_world(), &loaded, &primary_only("sphere")).expect("the sphere renders");
+    throughput("sphere-1M 1024x1024", &out.world, frames);
+    let mut o = primary_only("cornell-box");
+    o.width = Some(1024);
+    o.height = Some(1024);
+    let out = render(&o).expect("the Cornell box renders");
+    throughput("cornell-box 1024x1024", &out.world, frames);
+
+    println!("\n| Whitted frame 512x512 | seconds | rays | Mrays/s |\n|---|---|---|---|");
+    for scene in ["cornell-box", "glass-and-mirror"] {
+        let mut o = RenderOptions::new(scene, PipelineName::RayTrace);
+        o.width = Some(512);
+        o.height = Some(512);
+        let mut last = None;
+        let t = median(frames, || last = Some(render(&o).expect("renders")));
+        let report = last.expect("rendered").report;
+        let rays = report.counts.get("rays").copied().unwrap_or(0);
+        println!(
+            "| {scene} | {:.3} | {rays} | {:.2} |",
+            t,
+            rays as f64 / t / 1e6
+        );
+    }
+}

@@ -1,0 +1,181 @@
+//! The schedule of `raytrace` (the seed's ray-tracing pipeline: traverse database, modeling
+//! transform, ray trace, display), with the BVH as its view-independent first pass.
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::ScheduleLabel;
+use bevy_ecs::system::SystemParam;
+use foley_engine::accel::{SceneBvh, build_scene_bvh};
+use foley_engine::batch::{WorldBatch, transform_to_world};
+use foley_engine::display::overflow::apply_overflow_control;
+use foley_engine::features::SceneFeatures;
+use foley_engine::lighting::SceneLights;
+use foley_engine::lighting::depth_cue::apply_depth_cue;
+use foley_engine::recipe::Recipe;
+use foley_engine::report::{Convergence, Reference, RenderCounts};
+use foley_engine::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
+use foley_engine::stage::StageSystems::{self, *};
+use glam::Vec3;
+
+use super::TraceSettings;
+use super::image::{PixelSampler, render_adaptive, render_progressive, render_stratified};
+use super::primary::PrimaryRays;
+use super::refraction::Media;
+use super::whitted::{RayCounts, RayKinds, Tracer, TreeLimits};
+use crate::zbuffer::add_traverse_database;
+
+/// Schedule label of `raytrace`.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct RayTrace;
+
+/// The secondary rays `features` call for.
+#[must_use]
+pub fn ray_kinds(features: &SceneFeatures) -> RayKinds {
+    RayKinds {
+        shadows: features.shadows,
+        reflection: features.reflective,
+        transmission: features.transparent,
+    }
+}
+
+/// The recipe of `raytrace` for a scene with `features`.
+#[must_use]
+pub fn recipe(features: &SceneFeatures) -> Recipe {
+    let mut r = Recipe::new(RayTrace);
+    add_traverse_database(&mut r, features);
+    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    // First pass: the BVH, rebuilt only when the batch changed.
+    r.add(ModelingTransform, "build_scene_bvh", build_scene_bvh);
+    let kinds = ray_kinds(features);
+    if kinds.shadows {
+        r.add(StageSystems::RayTrace, "trace_rays", trace_rays::<true>);
+    } else {
+        r.add(StageSystems::RayTrace, "trace_rays", trace_rays::<false>);
+        r.leave_out("cast_shadow_rays", "no light casts shadows");
+    }
+    if !kinds.reflection {
+        r.leave_out("cast_reflection_rays", "no material has k_r > 0");
+    }
+    if !kinds.transmission {
+        r.leave_out("cast_refraction_rays", "no material has k_t > 0");
+    }
+    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r
+}
+
+/// What [`trace_rays`] reads and writes.
+#[derive(SystemParam)]
+pub struct TraceInputs<'w, 's> {
+    view: Res<'w, View>,
+    settings: Res<'w, RenderSettings>,
+    trace: Res<'w, TraceSettings>,
+    features: Option<Res<'w, SceneFeatures>>,
+    cue: Option<Res<'w, DepthCue>>,
+    world: Res<'w, WorldBatch>,
+    bvh: Res<'w, SceneBvh>,
+    lights: Res<'w, SceneLights>,
+    ambient: Option<Res<'w, Ambient>>,
+    reference: Option<Res<'w, Reference>>,
+    convergence: ResMut<'w, Convergence>,
+    counts: ResMut<'w, RenderCounts>,
+    framebuffers: Query<'w, 's, &'static mut Framebuffer>,
+}
+
+/// A primary ray through a pixel position, traced, depth-cued at its first hit.
+struct Camera<'a> {
+    rays: PrimaryRays,
+    tracer: Tracer<'a>,
+    cue: Option<DepthCue>,
+}
+
+impl PixelSampler for Camera<'_> {
+    fn sample(&self, px: f32, py: f32, counts: &mut RayCounts) -> Vec3 {
+        let Some(ray) = self.rays.ray(px, py) else {
+            return Vec3::ZERO;
+        };
+        counts.primary += 1;
+        let traced = self
+            .tracer
+            .trace(&ray, None, 0, 1.0, Media::default(), counts);
+        match (&self.cue, traced.point) {
+            (Some(cue), Some(p)) => apply_depth_cue(cue, traced.radiance, self.rays.view_depth(p)),
+            _ => traced.radiance,
+        }
+    }
+}
+
+/// Ray trace: every pixel of the view's framebuffer, by stratified samples, adaptive
+/// supersampling or progressive refinement (`SHADOWS`: whether shadow rays are cast).
+pub fn trace_rays<const SHADOWS: bool>(mut inputs: TraceInputs) {
+    let Some(camera) = inputs.view.camera else {
+        return;
+    };
+    let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
+        return;
+    };
+    let kinds = RayKinds {
+        shadows: SHADOWS,
+        ..inputs
+            .features
+            .as_deref()
+            .map_or(RayKinds::all(), ray_kinds)
+    };
+    let t = *inputs.trace;
+    let tracer = Tracer::new(
+        &inputs.bvh,
+        &inputs.world,
+        &inputs.lights,
+        inputs.ambient.as_deref().map_or(Vec3::ZERO, |a| a.0),
+        kinds,
+        TreeLimits {
+            max_depth: t.max_depth,
+            min_weight: t.min_weight,
+            distance_scaling: t.distance_scaling,
+        },
+    );
+    let sampler = Camera {
+        rays: PrimaryRays::new(&inputs.view),
+        tracer,
+        cue: inputs.cue.as_deref().copied(),
+    };
+    let (width, height) = (fb.width, fb.height);
+    let s = &*inputs.settings;
+    let counts = if s.progressive {
+        let budget = s.time_budget;
+        let convergence = &mut *inputs.convergence;
+        let reference = inputs.reference.as_deref();
+        let started = convergence.started;
+        let mut step = 0u64;
+        render_progressive(
+            &sampler,
+            (width, height),
+            (s.spp, s.seed),
+            &mut fb.color,
+            || budget.is_none_or(|b| started.elapsed().as_secs_f64() < b),
+            |_, image| {
+                step += 1;
+                let error = reference.and_then(|r| r.rel_l2(width, height, image));
+                convergence.record(step, None, None, error);
+            },
+        )
+    } else if t.adaptive {
+        render_adaptive(
+            &sampler,
+            (width, height),
+            t.adaptive_threshold,
+            t.adaptive_depth,
+            &mut fb.color,
+        )
+    } else {
+        render_stratified(&sampler, width, s.spp, s.seed, &mut fb.color)
+    };
+    let c = &mut inputs.counts;
+    c.set("primary_rays", counts.primary);
+    c.set("shadow_rays", counts.shadow);
+    c.set("reflected_rays", counts.reflected);
+    c.set("refracted_rays", counts.refracted);
+    c.set("depth_limited_rays", counts.depth_limited);
+    c.set(
+        "rays",
+        counts.primary + counts.shadow + counts.reflected + counts.refracted,
+    );
+}
