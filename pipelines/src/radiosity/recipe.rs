@@ -37,8 +37,8 @@ use super::punctual::reflected_direct_light;
 use super::ray_cast::ray_cast_form_factors;
 use super::solve::progressive::ambient_term;
 use super::solve::{
-    RadiosityEquation, Solution, Status, Step, Stopping, dot_row, solve_gauss_seidel, solve_jacobi,
-    solve_progressive,
+    RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
+    solve_jacobi, solve_progressive,
 };
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::visibility::SegmentBvh;
@@ -216,7 +216,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
         .into_par_iter()
         .map(|e| {
             let rho = s.patch_reflectance[s.mesh.element_patch[e] as usize];
-            s.element_emission[e] + rho * dot_row(f.row(e), patch_b)
+            s.element_emission[e] + rho * dot_row_f32(f.row(e), patch_b)
         })
         .collect()
 }
@@ -274,9 +274,10 @@ pub fn solve_radiosity(
                 .filter(|r| progressive && (r.width, r.height) == (view.width, view.height));
             let mut observe = |step: &Step| {
                 let error = score.map(|r| {
-                    let mut b = step.radiosity.to_vec();
+                    let mut b = narrow(step.radiosity);
                     if settings.ambient {
-                        let ambient = ambient_term(eq.area, eq.reflectance, step.unshot_radiosity);
+                        let ambient =
+                            ambient_term(eq.area, eq.reflectance, step.unshot_radiosity).as_vec3();
                         for (bi, rho) in b.iter_mut().zip(eq.reflectance) {
                             *bi += *rho * ambient;
                         }
@@ -303,7 +304,8 @@ pub fn solve_radiosity(
         // The image shows the final solution, with the ambient term if shooting stopped early.
         let mut shown = solved.radiosity.clone();
         if progressive && settings.ambient && solved.status != Status::Converged {
-            let ambient = ambient_term(&s.mesh.patch_area, &s.patch_reflectance, &solved.unshot);
+            let unshot = super::solve::widen(&solved.unshot);
+            let ambient = ambient_term(&s.mesh.patch_area, &s.patch_reflectance, &unshot).as_vec3();
             for (b, rho) in shown.iter_mut().zip(&s.patch_reflectance) {
                 *b += *rho * ambient;
             }

@@ -2,9 +2,11 @@
 //! in this sweep, `B_i = (E_i + rho_i sum_{j != i} F_ij B_j) / (1 - rho_i F_ii)`. Sequential by
 //! nature within a sweep; the residual after it is measured with the rows in parallel.
 
-use glam::Vec3;
+use glam::DVec3;
 
-use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, dot_row};
+use super::{
+    DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, dot_row, narrow, widen,
+};
 
 /// Solves by Gauss-Seidel from `B = E`, calling `observe` after every sweep.
 pub fn solve_gauss_seidel(
@@ -17,8 +19,8 @@ pub fn solve_gauss_seidel(
         return Solution::black(n);
     }
     let f = eq.form_factors;
-    let mut b = eq.emission.to_vec();
-    let zeros = vec![Vec3::ZERO; n];
+    let mut b = widen(eq.emission);
+    let zeros = vec![DVec3::ZERO; n];
     let (mut scratch, mut r) = (Vec::new(), Vec::new());
     let mut watch = DivergenceWatch::default();
     let mut k = 0;
@@ -47,8 +49,8 @@ pub fn solve_gauss_seidel(
         };
         if let Some(status) = status {
             return Solution {
-                radiosity: b,
-                unshot: zeros,
+                radiosity: narrow(&b),
+                unshot: narrow(&zeros),
                 iterations: k,
                 residual,
                 status,
@@ -57,10 +59,10 @@ pub fn solve_gauss_seidel(
         // One sweep, in place.
         for i in 0..n {
             let row = f.row(i);
-            let fii = row[i];
-            let rho = eq.reflectance[i];
+            let fii = f64::from(row[i]);
+            let rho = eq.reflectance[i].as_dvec3();
             let gathered = dot_row(row, &b) - fii * b[i];
-            b[i] = (eq.emission[i] + rho * gathered) / (Vec3::ONE - rho * fii);
+            b[i] = (eq.emission[i].as_dvec3() + rho * gathered) / (DVec3::ONE - rho * fii);
         }
         k += 1;
     }

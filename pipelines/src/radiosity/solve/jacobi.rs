@@ -1,9 +1,9 @@
 //! Jacobi iteration (FvDFH 16.13.1): every patch gathers from the previous iterate,
 //! `B^(k+1) = E + rho F B^(k)`; rows in parallel.
 
-use glam::Vec3;
+use glam::DVec3;
 
-use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping};
+use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, narrow, widen};
 
 /// Solves by Jacobi iteration from `B = E`, calling `observe` after every sweep.
 pub fn solve_jacobi(
@@ -15,8 +15,8 @@ pub fn solve_jacobi(
     if eq.emission_norm() == 0.0 {
         return Solution::black(n);
     }
-    let mut b = eq.emission.to_vec();
-    let zeros = vec![Vec3::ZERO; n];
+    let mut b = widen(eq.emission);
+    let zeros = vec![DVec3::ZERO; n];
     let (mut scratch, mut r) = (Vec::new(), Vec::new());
     let mut watch = DivergenceWatch::default();
     let mut k = 0;
@@ -46,8 +46,8 @@ pub fn solve_jacobi(
         };
         if let Some(status) = status {
             return Solution {
-                radiosity: b,
-                unshot: zeros,
+                radiosity: narrow(&b),
+                unshot: narrow(&zeros),
                 iterations: k,
                 residual,
                 status,

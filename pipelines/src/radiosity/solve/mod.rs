@@ -13,7 +13,7 @@ pub mod progressive;
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use super::matrix::FormFactorMatrix;
@@ -61,7 +61,7 @@ impl RadiosityEquation<'_> {
     }
 
     /// `(F x)_i` for every i, rows in parallel.
-    pub fn gather(&self, x: &[Vec3], out: &mut Vec<Vec3>) {
+    pub fn gather(&self, x: &[DVec3], out: &mut Vec<DVec3>) {
         let f = self.form_factors;
         out.clear();
         out.par_extend(
@@ -73,13 +73,18 @@ impl RadiosityEquation<'_> {
 
     /// The residual `r = E + rho F B - B` (written to `r`), its relative norm
     /// `||r|| / ||E||` and the unshot fraction `sum A_i |r_i| / sum A_i E_i`.
-    pub fn residual(&self, b: &[Vec3], scratch: &mut Vec<Vec3>, r: &mut Vec<Vec3>) -> (f64, f64) {
+    pub fn residual(
+        &self,
+        b: &[DVec3],
+        scratch: &mut Vec<DVec3>,
+        r: &mut Vec<DVec3>,
+    ) -> (f64, f64) {
         self.gather(b, scratch);
         r.clear();
-        r.extend(
-            (0..self.len()).map(|i| self.emission[i] + self.reflectance[i] * scratch[i] - b[i]),
-        );
-        let abs: Vec<Vec3> = r.iter().map(|x| x.abs()).collect();
+        r.extend((0..self.len()).map(|i| {
+            self.emission[i].as_dvec3() + self.reflectance[i].as_dvec3() * scratch[i] - b[i]
+        }));
+        let abs: Vec<DVec3> = r.iter().map(|x| x.abs()).collect();
         (
             relative(norm(r), self.emission_norm()),
             relative(power(self.area, &abs), self.emitted_power()),
@@ -87,9 +92,20 @@ impl RadiosityEquation<'_> {
     }
 }
 
-/// `sum_j row_j x_j`, in order (the same bits for any thread count).
+/// `sum_j row_j x_j` in f64, in order (the same bits for any thread count). The solvers keep
+/// B in f64: with rho near 1, B is ~1/(1 - rho) times E and an f32 residual would be noise.
 #[inline]
-pub fn dot_row(row: &[f32], x: &[Vec3]) -> Vec3 {
+pub fn dot_row(row: &[f32], x: &[DVec3]) -> DVec3 {
+    let mut acc = DVec3::ZERO;
+    for (&f, b) in row.iter().zip(x) {
+        acc += f64::from(f) * *b;
+    }
+    acc
+}
+
+/// `sum_j row_j x_j` in f32 (display-side gathers).
+#[inline]
+pub fn dot_row_f32(row: &[f32], x: &[Vec3]) -> Vec3 {
     let mut acc = Vec3::ZERO;
     for (&f, b) in row.iter().zip(x) {
         acc += f * *b;
@@ -99,20 +115,35 @@ pub fn dot_row(row: &[f32], x: &[Vec3]) -> Vec3 {
 
 /// L2 norm over every channel.
 #[must_use]
-pub fn norm(x: &[Vec3]) -> f64 {
+pub fn norm<V: Copy + Into<DVec3>>(x: &[V]) -> f64 {
     x.iter()
-        .map(|v| v.as_dvec3().length_squared())
+        .map(|v| (*v).into().length_squared())
         .sum::<f64>()
         .sqrt()
 }
 
 /// `sum A_i (x_i.r + x_i.g + x_i.b)`.
 #[must_use]
-pub fn power(area: &[f32], x: &[Vec3]) -> f64 {
+pub fn power<V: Copy + Into<DVec3>>(area: &[f32], x: &[V]) -> f64 {
     area.iter()
         .zip(x)
-        .map(|(a, v)| f64::from(*a) * f64::from(v.x + v.y + v.z))
+        .map(|(a, v)| {
+            let v: DVec3 = (*v).into();
+            f64::from(*a) * (v.x + v.y + v.z)
+        })
         .sum()
+}
+
+/// f64 copies of f32 colours.
+#[must_use]
+pub fn widen(x: &[Vec3]) -> Vec<DVec3> {
+    x.iter().map(|v| v.as_dvec3()).collect()
+}
+
+/// f32 copies of f64 colours.
+#[must_use]
+pub fn narrow(x: &[DVec3]) -> Vec<Vec3> {
+    x.iter().map(|v| v.as_vec3()).collect()
 }
 
 fn relative(x: f64, of: f64) -> f64 {
@@ -166,9 +197,9 @@ pub struct Step<'a> {
     /// Unshot energy fraction.
     pub unshot: f64,
     /// Current radiosities.
-    pub radiosity: &'a [Vec3],
+    pub radiosity: &'a [DVec3],
     /// Current unshot radiosities (zero for gathering solvers).
-    pub unshot_radiosity: &'a [Vec3],
+    pub unshot_radiosity: &'a [DVec3],
 }
 
 /// What a solver returns.

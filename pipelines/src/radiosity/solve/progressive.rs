@@ -7,10 +7,13 @@
 //! Shooting keeps `B = E + rho F (B - dB)`, so the residual is `rho F dB`; it is measured every
 //! `n / 4` shots (a matrix-vector product) and at the observer's steps.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, norm, power};
+use super::{
+    DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, narrow, norm, power,
+    widen,
+};
 
 /// Patches above which one shot's column update runs in parallel.
 const PARALLEL_SHOT: usize = 8192;
@@ -19,22 +22,20 @@ const PARALLEL_SHOT: usize = 8192;
 /// interreflection factor `R = 1 / (1 - rho_avg)`, per channel. Add `rho_i * ambient` to `B_i`
 /// when displaying an intermediate solution.
 #[must_use]
-pub fn ambient_term(area: &[f32], reflectance: &[Vec3], unshot: &[Vec3]) -> Vec3 {
+pub fn ambient_term(area: &[f32], reflectance: &[Vec3], unshot: &[DVec3]) -> DVec3 {
     let total: f64 = area.iter().map(|&a| f64::from(a)).sum();
     if total <= 0.0 {
-        return Vec3::ZERO;
+        return DVec3::ZERO;
     }
-    let (mut rho, mut db) = (glam::DVec3::ZERO, glam::DVec3::ZERO);
+    let (mut rho, mut db) = (DVec3::ZERO, DVec3::ZERO);
     for i in 0..area.len() {
         let a = f64::from(area[i]);
         rho += reflectance[i].as_dvec3() * a;
-        db += unshot[i].as_dvec3() * a;
+        db += unshot[i] * a;
     }
     let rho_avg = rho / total;
-    let r = (glam::DVec3::ONE - rho_avg)
-        .max(glam::DVec3::splat(1e-6))
-        .recip();
-    (db / total * r).as_vec3()
+    let r = (DVec3::ONE - rho_avg).max(DVec3::splat(1e-6)).recip();
+    db / total * r
 }
 
 /// Solves by progressive refinement from `B = dB = E`. `observe` is called at shot 0, at shots
@@ -50,21 +51,21 @@ pub fn solve_progressive(
         return Solution::black(n);
     }
     let f = eq.form_factors;
-    let mut b = eq.emission.to_vec();
-    let mut db = eq.emission.to_vec();
+    let mut b = widen(eq.emission);
+    let mut db = widen(eq.emission);
     let emitted = eq.emitted_power();
     let check_every = (n as u64 / 4).max(1);
     let mut scratch = Vec::new();
     let mut watch = DivergenceWatch::default();
-    let measure = |db: &[Vec3], scratch: &mut Vec<Vec3>| {
+    let measure = |db: &[DVec3], scratch: &mut Vec<DVec3>| {
         // r = rho F dB.
         eq.gather(db, scratch);
         for (s, rho) in scratch.iter_mut().zip(eq.reflectance) {
-            *s *= *rho;
+            *s *= rho.as_dvec3();
         }
         norm(scratch) / eq.emission_norm()
     };
-    let unshot_of = |db: &[Vec3]| power(eq.area, db) / emitted;
+    let unshot_of = |db: &[DVec3]| power(eq.area, db) / emitted;
     let mut residual = measure(&db, &mut scratch);
     observe(&Step {
         iteration: 0,
@@ -90,9 +91,9 @@ pub fn solve_progressive(
         }
         // Choose the patch with the most unshot power dB_i A_i.
         let mut shooter = 0;
-        let mut most = f32::NEG_INFINITY;
+        let mut most = f64::NEG_INFINITY;
         for i in 0..n {
-            let p = (db[i].x + db[i].y + db[i].z) * eq.area[i];
+            let p = (db[i].x + db[i].y + db[i].z) * f64::from(eq.area[i]);
             if p > most {
                 most = p;
                 shooter = i;
@@ -107,10 +108,10 @@ pub fn solve_progressive(
         }
         // Shoot: dRad_j = rho_j dB_i F_ji to every patch j.
         let shot = db[shooter];
-        db[shooter] = Vec3::ZERO;
+        db[shooter] = DVec3::ZERO;
         let cols = f.cols;
-        let receive = |j: usize, bj: &mut Vec3, dbj: &mut Vec3| {
-            let d = eq.reflectance[j] * shot * f.data[j * cols + shooter];
+        let receive = |j: usize, bj: &mut DVec3, dbj: &mut DVec3| {
+            let d = eq.reflectance[j].as_dvec3() * shot * f64::from(f.data[j * cols + shooter]);
             *bj += d;
             *dbj += d;
         };
@@ -155,8 +156,8 @@ pub fn solve_progressive(
         unshot_radiosity: &db,
     });
     Solution {
-        radiosity: b,
-        unshot: db,
+        radiosity: narrow(&b),
+        unshot: narrow(&db),
         iterations: k,
         residual,
         status,
@@ -188,7 +189,7 @@ mod tests {
             assert!((b.x - 2.0).abs() < 1e-4, "{b}");
         }
         // At the start, B = E = 1 and the ambient term makes up the rest: 1 + 0.5 * 2 = 2.
-        let amb = ambient_term(&a, &rho, &e);
+        let amb = ambient_term(&a, &rho, &widen(&e));
         assert!((1.0 + 0.5 * amb.x - 2.0).abs() < 1e-5, "{amb}");
     }
 }

@@ -1,0 +1,725 @@
+//! The radiosity pipeline against known answers (issue 4): a closed box with B = E / (1 - rho)
+//! for rho up to 0.999 and iteration counts against ln(tol) / ln(rho), the sphere's
+//! F_ij = A_j / A with every solver, Gauss-Seidel against Jacobi, the ambient term of progressive
+//! refinement, the Cornell box, change detection of the two passes, stiff and degenerate input,
+//! and determinism across thread counts.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use bevy_ecs::prelude::*;
+use common::*;
+use foley::RenderOptions;
+use foley::engine::glam::{DVec3, Vec3};
+use foley::engine::io::load_scene;
+use foley::engine::report::RenderCounts;
+use foley::engine::scene::{Camera, Material, MeshData, Patch, RenderSettings, Transform, View};
+use foley::pipelines::radiosity::matrix::FormFactorMatrix;
+use foley::pipelines::radiosity::solve::progressive::ambient_term;
+use foley::pipelines::radiosity::solve::{
+    RadiosityEquation, Status, Stopping, solve_gauss_seidel, solve_jacobi, solve_progressive,
+};
+use foley::pipelines::radiosity::{RadiositySolution, SolverKind};
+use foley::pipelines::{PipelineName, build_recipe, prepare_world};
+
+/// A convex polygon as a triangle fan, counter-clockwise about its front.
+fn polygon(corners: &[Vec3]) -> MeshData {
+    let n = (corners[1] - corners[0])
+        .cross(corners[2] - corners[0])
+        .normalize();
+    MeshData {
+        positions: corners.to_vec(),
+        normals: vec![n; corners.len()],
+        uvs: Vec::new(),
+        indices: (1..corners.len() as u32 - 1)
+            .flat_map(|k| [0, k, k + 1])
+            .collect(),
+    }
+}
+
+/// The six faces of the box `[lo, hi]`, counter-clockwise seen from inside.
+fn box_faces(lo: Vec3, hi: Vec3) -> Vec<[Vec3; 4]> {
+    let c = |x: bool, y: bool, z: bool| {
+        Vec3::new(
+            if x { hi.x } else { lo.x },
+            if y { hi.y } else { lo.y },
+            if z { hi.z } else { lo.z },
+        )
+    };
+    let centre = 0.5 * (lo + hi);
+    let mut faces = vec![
+        [
+            c(false, false, false),
+            c(true, false, false),
+            c(true, true, false),
+            c(false, true, false),
+        ],
+        [
+            c(false, false, true),
+            c(true, false, true),
+            c(true, true, true),
+            c(false, true, true),
+        ],
+        [
+            c(false, false, false),
+            c(false, true, false),
+            c(false, true, true),
+            c(false, false, true),
+        ],
+        [
+            c(true, false, false),
+            c(true, true, false),
+            c(true, true, true),
+            c(true, false, true),
+        ],
+        [
+            c(false, false, false),
+            c(true, false, false),
+            c(true, false, true),
+            c(false, false, true),
+        ],
+        [
+            c(false, true, false),
+            c(true, true, false),
+            c(true, true, true),
+            c(false, true, true),
+        ],
+    ];
+    for f in &mut faces {
+        let n = (f[1] - f[0]).cross(f[2] - f[0]);
+        let mid = 0.25 * (f[0] + f[1] + f[2] + f[3]);
+        if n.dot(centre - mid) < 0.0 {
+            f.reverse();
+        }
+    }
+    faces
+}
+
+fn material(rho: f32, emission: f32) -> Material {
+    Material {
+        name: format!("rho {rho} L_e {emission}"),
+        emission: Vec3::splat(emission),
+        ..Material::lambertian(Vec3::splat(rho))
+    }
+}
+
+/// A world with the given polygons (one entity each) and a small camera.
+fn world_of(polygons: &[(Vec<Vec3>, Material)]) -> World {
+    let mut world = World::new();
+    for (corners, m) in polygons {
+        spawn_mesh(
+            &mut world,
+            polygon(corners),
+            Transform::default(),
+            m.clone(),
+        );
+    }
+    ortho_camera(
+        &mut world,
+        Vec3::new(0.5, 0.5, 5.0),
+        Vec3::new(0.5, 0.5, 0.0),
+        Vec3::Y,
+        1.0,
+        16,
+        16,
+    );
+    world
+}
+
+fn options(settings: &[(&str, &str)]) -> RenderOptions {
+    let mut o = RenderOptions::new("test", PipelineName::Radiosity);
+    o.settings = settings
+        .iter()
+        .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+        .collect::<BTreeMap<_, _>>();
+    o
+}
+
+/// Renders and returns the solution with the report's counts.
+fn solve(world: World, settings: &[(&str, &str)]) -> (RadiositySolution, foley::RenderOutput) {
+    let out = render_with(world, &options(settings));
+    (out.world.resource::<RadiositySolution>().clone(), out)
+}
+
+/// The Cornell box at 64 x 64 with `settings`.
+fn cornell(settings: &[(&str, &str)]) -> (RadiositySolution, foley::RenderOutput) {
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    let mut o = options(settings);
+    o.width = Some(64);
+    o.height = Some(64);
+    let out = render_with(world, &o);
+    (out.world.resource::<RadiositySolution>().clone(), out)
+}
+
+#[test]
+fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho() {
+    let tol: f64 = 1e-6;
+    eprintln!("rho      solver        iterations  ln(tol)/ln(rho)  max |B/(E/(1-rho)) - 1|");
+    for rho in [0.5f32, 0.9, 0.99, 0.999] {
+        let e = 1.0f32;
+        let faces: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+            .into_iter()
+            .map(|f| (f.to_vec(), material(rho, e / std::f32::consts::PI)))
+            .collect();
+        let predicted = (tol.ln() / f64::from(rho).ln()).ceil();
+        let mut counts = Vec::new();
+        for solver in ["jacobi", "gauss-seidel", "progressive"] {
+            // Progressive refinement's shots each move one patch: allow many.
+            let cap = if solver == "progressive" {
+                "10000000"
+            } else {
+                "100000"
+            };
+            let (s, out) = solve(
+                world_of(&faces),
+                &[
+                    ("patch_size", "0.5"),
+                    ("solver", solver),
+                    ("tolerance", "1e-6"),
+                    ("max_iterations", cap),
+                ],
+            );
+            let sol = s.solution.as_ref().expect("solved");
+            assert_eq!(sol.status, Status::Converged, "rho {rho} {solver}");
+            // Every row of a closed box sums to 1.
+            assert!((s.checks.row_sum_min - 1.0).abs() < 1e-5, "{:?}", s.checks);
+            assert!((s.checks.row_sum_max - 1.0).abs() < 1e-5, "{:?}", s.checks);
+            assert_eq!(s.checks.self_max, 0.0);
+            let exact = e / (1.0 - rho);
+            let worst = sol
+                .radiosity
+                .iter()
+                .map(|b| (f64::from(b.x) / f64::from(exact) - 1.0).abs())
+                .fold(0.0, f64::max);
+            // The residual tolerance bounds the error by tol / (1 - rho), plus f32 rounding.
+            let bound = 1e-6 / (1.0 - f64::from(rho)) * 4.0 + 2e-4;
+            assert!(worst < bound, "rho {rho} {solver}: error {worst} > {bound}");
+            // Energy balance: emitted power = absorbed power, sum A E = sum A (1-rho) H.
+            let emitted: f64 = s.mesh.patch_area.iter().map(|&a| f64::from(a * e)).sum();
+            let absorbed: f64 = (0..s.mesh.patch_count())
+                .map(|p| {
+                    let h = f64::from(sol.radiosity[p].x - e) / f64::from(rho);
+                    f64::from(s.mesh.patch_area[p]) * f64::from(1.0 - rho) * h
+                })
+                .sum();
+            assert!(
+                (absorbed / emitted - 1.0).abs() < bound,
+                "rho {rho} {solver}: absorbed {absorbed} emitted {emitted}"
+            );
+            assert_eq!(out.report.counts["radiosity_converged"], 1);
+            eprintln!(
+                "{rho:<8} {solver:<13} {:>10}  {predicted:>15}  {worst:.2e}",
+                sol.iterations
+            );
+            counts.push(sol.iterations);
+        }
+        // Jacobi on a uniform closed box shrinks the residual by exactly rho per sweep
+        assert!(
+            // (f32 row sums a few 1e-7 below 1 shave a sweep or two off the stiffest case)
+            (counts[0] as f64 - predicted).abs() <= 2.0 + 5e-4 * predicted,
+            "rho {rho}: Jacobi {} sweeps, ln(tol)/ln(rho) = {predicted}",
+            counts[0]
+        );
+        assert!(counts[1] <= counts[0], "rho {rho}: Gauss-Seidel {counts:?}");
+    }
+}
+
+/// Unequal patches on a sphere: F_ij = A_j / A for every pair (the patch sees itself too).
+fn sphere_system(n: usize) -> (FormFactorMatrix, Vec<f32>, Vec<Vec3>, Vec<Vec3>) {
+    let area: Vec<f32> = (0..n).map(|i| 0.1 + (i * 7 % 13) as f32 * 0.37).collect();
+    let total: f32 = area.iter().sum();
+    let mut f = FormFactorMatrix::zeros(n, n);
+    for i in 0..n {
+        for j in 0..n {
+            f.data[i * n + j] = area[j] / total;
+        }
+    }
+    let emission = (0..n)
+        .map(|i| {
+            Vec3::new(
+                (i % 3) as f32,
+                (i % 5) as f32 * 0.5,
+                if i == 4 { 9.0 } else { 0.0 },
+            )
+        })
+        .collect();
+    (f, area, vec![Vec3::splat(0.7); n], emission)
+}
+
+#[test]
+fn inside_a_sphere_every_solver_meets_e_plus_rho_b_mean() {
+    let (f, area, rho, emission) = sphere_system(40);
+    let eq = RadiosityEquation {
+        form_factors: &f,
+        area: &area,
+        reflectance: &rho,
+        emission: &emission,
+    };
+    let total: f32 = area.iter().sum();
+    let e_mean: Vec3 = area
+        .iter()
+        .zip(&emission)
+        .map(|(a, e)| *a * *e)
+        .sum::<Vec3>()
+        / total;
+    let b_mean = e_mean / (1.0 - 0.7);
+    let stop = Stopping {
+        tolerance: 1e-7,
+        max_iterations: 1_000_000,
+        deadline: None,
+    };
+    for (name, sol) in [
+        ("jacobi", solve_jacobi(&eq, &stop, &mut |_| {})),
+        ("gauss-seidel", solve_gauss_seidel(&eq, &stop, &mut |_| {})),
+        ("progressive", solve_progressive(&eq, &stop, 0, &mut |_| {})),
+    ] {
+        assert_eq!(sol.status, Status::Converged, "{name}");
+        for (i, b) in sol.radiosity.iter().enumerate() {
+            let want = emission[i] + 0.7 * b_mean;
+            assert!(
+                rel_diff(*b, want, 1e-3) < 1e-4,
+                "{name} patch {i}: {b} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn hemicube_inside_a_meshed_sphere_gives_a_j_over_a() {
+    // An inward-facing UV sphere: the hemicube from each facet sees F_ij close to A_j / A.
+    let mut sphere = foley::engine::io::primitives::uv_sphere(1.0, 10, 16);
+    for t in sphere.indices.chunks_exact_mut(3) {
+        t.swap(1, 2);
+    }
+    let mut world = World::new();
+    spawn_mesh(&mut world, sphere, Transform::default(), material(0.5, 0.1));
+    ortho_camera(&mut world, Vec3::ZERO, -Vec3::Z, Vec3::Y, 1.0, 16, 16);
+    let (s, _) = solve(
+        world,
+        &[("patch_size", "10"), ("hemicube_resolution", "128")],
+    );
+    let f = s.patch_matrix();
+    let total: f32 = s.mesh.patch_area.iter().sum();
+    let (mut diff, mut sum) = (0.0f64, 0.0f64);
+    for i in 0..f.rows {
+        for j in 0..f.cols {
+            if i != j {
+                let exact = f64::from(s.mesh.patch_area[j] / total);
+                diff += (f64::from(f.get(i, j)) - exact).abs();
+                sum += exact;
+            }
+        }
+    }
+    let rel = diff / sum;
+    eprintln!(
+        "sphere of {} facets: mean |F_ij - A_j/A| / (A_j/A) = {rel:.4}",
+        f.rows
+    );
+    // Flat facets are not the sphere, and each misses itself (A_i/A): a few percent.
+    assert!(rel < 0.08, "{rel}");
+    assert!(s.checks.row_sum_max <= 1.0 + 1e-5, "{:?}", s.checks);
+}
+
+#[test]
+fn gauss_seidel_needs_fewer_sweeps_than_jacobi_and_at_most_6_on_the_cornell_box() {
+    let (s, _) = cornell(&[("patch_size", "0.15")]);
+    let patches = s.mesh.patch_count();
+    assert!(patches > 800, "{patches}");
+    let stop = Stopping {
+        tolerance: 1e-3,
+        max_iterations: 1000,
+        deadline: None,
+    };
+    let solve_as =
+        |k: SolverKind| foley::pipelines::radiosity::recipe::solve_with(&s, k, &stop, &mut |_| {});
+    let gs = solve_as(SolverKind::GaussSeidel);
+    let jacobi = solve_as(SolverKind::Jacobi);
+    let shots = foley::pipelines::radiosity::recipe::solve_with(
+        &s,
+        SolverKind::Progressive,
+        &Stopping {
+            max_iterations: 1_000_000,
+            ..stop
+        },
+        &mut |_| {},
+    );
+    eprintln!(
+        "Cornell box, {patches} patches, tol 1e-3: Gauss-Seidel {} sweeps, Jacobi {}, progressive {} shots",
+        gs.iterations, jacobi.iterations, shots.iterations
+    );
+    assert!(gs.iterations < jacobi.iterations);
+    assert!(gs.iterations <= 6, "{}", gs.iterations);
+    for x in [&gs, &jacobi, &shots] {
+        assert_eq!(x.status, Status::Converged);
+    }
+}
+
+#[test]
+fn the_ambient_term_brings_early_progressive_images_closer_to_the_converged_one() {
+    let (s, _) = cornell(&[("patch_size", "0.2")]);
+    let eq = RadiosityEquation {
+        form_factors: s.patch_matrix(),
+        area: &s.mesh.patch_area,
+        reflectance: &s.patch_reflectance,
+        emission: &s.patch_emission,
+    };
+    let stop = Stopping {
+        tolerance: 1e-6,
+        max_iterations: 1_000_000,
+        deadline: None,
+    };
+    let converged = solve_gauss_seidel(&eq, &stop, &mut |_| {}).radiosity;
+    let error = |b: &[DVec3]| {
+        let (mut d, mut n) = (0.0f64, 0.0f64);
+        for i in 0..b.len() {
+            let a = f64::from(eq.area[i]);
+            d += a * (b[i] - converged[i].as_dvec3()).length_squared();
+            n += a * converged[i].as_dvec3().length_squared();
+        }
+        (d / n).sqrt()
+    };
+    let mut rows = Vec::new();
+    let early = Stopping {
+        tolerance: 1e-9,
+        max_iterations: 64,
+        deadline: None,
+    };
+    solve_progressive(&eq, &early, 0, &mut |step| {
+        let plain = error(step.radiosity);
+        let amb = ambient_term(eq.area, eq.reflectance, step.unshot_radiosity);
+        let with: Vec<DVec3> = step
+            .radiosity
+            .iter()
+            .zip(eq.reflectance)
+            .map(|(b, r)| *b + r.as_dvec3() * amb)
+            .collect();
+        rows.push((step.iteration, plain, error(&with)));
+    });
+    eprintln!("shot  rel L2 without ambient  with ambient");
+    for (k, plain, with) in &rows {
+        eprintln!("{k:>4}  {plain:>22.4}  {with:>12.4}");
+        assert!(
+            with < plain,
+            "shot {k}: with ambient {with} >= without {plain}"
+        );
+    }
+    assert!(rows.len() >= 6);
+}
+
+#[test]
+fn cornell_box_image_is_finite_coloured_and_its_checks_pass() {
+    let (s, out) = cornell(&[]);
+    let fb = image(&out);
+    assert_finite_non_negative(&fb, "radiosity cornell");
+    // The red wall (left) is red, the green wall (right) green.
+    let left = fb.pixel(4, 32);
+    let right = fb.pixel(59, 32);
+    assert!(left.x > 2.0 * left.y, "{left}");
+    assert!(right.y > 2.0 * right.x, "{right}");
+    // The light seen directly has its radiance L_e (18.387 in red).
+    let light = fb.pixel(32, 9);
+    assert!((light.x - 18.387).abs() < 0.5, "{light}");
+    let c = &out.report.counts;
+    assert_eq!(c["form_factor_self_max_ppm"], 0);
+    assert!(c["form_factor_row_sum_max_ppm"] <= 1_000_010, "{c:?}");
+    assert_eq!(c["form_factor_invalid"], 0);
+    assert_eq!(c["radiosity_converged"], 1);
+    assert!(s.mesh.validate().is_ok());
+    // Patch components carry the solution.
+    let mut out = out;
+    let patches: Vec<Patch> = out
+        .world
+        .query::<&Patch>()
+        .iter(&out.world)
+        .cloned()
+        .collect();
+    assert_eq!(patches.len(), s.mesh.patch_count());
+    assert!(
+        patches
+            .iter()
+            .all(|p| p.radiosity.is_finite() && p.area > 0.0)
+    );
+    let emitters = patches.iter().filter(|p| p.emission.x > 50.0).count();
+    assert!(emitters > 0);
+}
+
+#[test]
+fn raycast_and_hemicube_agree_on_the_cornell_box() {
+    let (h, hout) = cornell(&[("patch_size", "0.25")]);
+    let (r, rout) = cornell(&[
+        ("patch_size", "0.25"),
+        ("form_factor", "raycast"),
+        ("ray_samples", "4"),
+    ]);
+    let (hb, rb) = (
+        &h.solution.as_ref().unwrap().radiosity,
+        &r.solution.as_ref().unwrap().radiosity,
+    );
+    let (mut d, mut n) = (0.0f64, 0.0f64);
+    for i in 0..hb.len() {
+        d += f64::from(h.mesh.patch_area[i]) * (hb[i] - rb[i]).as_dvec3().length_squared();
+        n += f64::from(h.mesh.patch_area[i]) * hb[i].as_dvec3().length_squared();
+    }
+    let rel = (d / n).sqrt();
+    eprintln!(
+        "hemicube vs raycast radiosities: rel L2 {rel:.4}; reciprocity hemicube {:.4}, raycast {:.4}",
+        h.checks.reciprocity, r.checks.reciprocity
+    );
+    assert!(rel < 0.05, "{rel}");
+    // Few visibility rays per pair count a partly hidden patch whole or not at all: row sums
+    // scatter a little around their true values.
+    eprintln!("raycast row sums {:?}", r.checks);
+    assert!(r.checks.row_sum_max < 1.1);
+    assert_finite_non_negative(&image(&hout), "hemicube");
+    assert_finite_non_negative(&image(&rout), "raycast");
+}
+
+#[test]
+fn a_camera_move_reruns_only_the_display_pass() {
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
+        camera.width = 32;
+        camera.height = 32;
+    }
+    world.insert_resource(RenderSettings::default());
+    let features = foley::render::features_of(&mut world);
+    let mut recipe = build_recipe(PipelineName::Radiosity, &features).expect("recipe");
+    prepare_world(&mut world);
+    foley::pipelines::configure(PipelineName::Radiosity, &mut world).expect("settings");
+    recipe
+        .schedule
+        .initialize(&mut world)
+        .expect("no ambiguities");
+    let mut run = |world: &mut World| {
+        recipe.run(world);
+        let c = world.resource::<RenderCounts>();
+        let camera = world.resource::<View>().camera.expect("camera");
+        let fb = world
+            .get::<foley::engine::scene::Framebuffer>(camera)
+            .unwrap()
+            .clone();
+        (
+            c.get("radiosity_first_pass"),
+            c.get("radiosity_first_pass_runs"),
+            fb,
+        )
+    };
+    let (ran, runs, first) = run(&mut world);
+    assert_eq!((ran, runs), (1, 1));
+    let camera = world
+        .query_filtered::<Entity, With<Camera>>()
+        .iter(&world)
+        .next()
+        .unwrap();
+    world.get_mut::<Transform>(camera).unwrap().translation.x += 0.3;
+    let (ran, runs, moved) = run(&mut world);
+    assert_eq!((ran, runs), (0, 1), "a camera move reran the first pass");
+    assert_ne!(first.color, moved.color);
+    let patches = world.query::<&Patch>().iter(&world).count();
+    // A material changed: the first pass reruns.
+    let mesh = world
+        .query_filtered::<Entity, With<Material>>()
+        .iter(&world)
+        .next()
+        .unwrap();
+    world.get_mut::<Material>(mesh).unwrap().od *= 0.5;
+    let (ran, runs, _) = run(&mut world);
+    assert_eq!((ran, runs), (1, 2));
+    assert_eq!(
+        world.query::<&Patch>().iter(&world).count(),
+        patches,
+        "patches replaced"
+    );
+    let (ran, runs, _) = run(&mut world);
+    assert_eq!((ran, runs), (0, 2));
+}
+
+#[test]
+fn stiff_and_degenerate_scenes_stay_finite() {
+    // rho = 0: B = E exactly (nothing is reflected).
+    let faces: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| (f.to_vec(), material(0.0, if i == 0 { 1.0 } else { 0.0 })))
+        .collect();
+    let (s, _) = solve(world_of(&faces), &[("patch_size", "0.5")]);
+    let sol = s.solution.as_ref().unwrap();
+    for (p, b) in sol.radiosity.iter().enumerate() {
+        assert!((*b - s.patch_emission[p]).abs().max_element() < 1e-6);
+    }
+
+    // No emitters: black, not NaN.
+    let dark: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+        .into_iter()
+        .map(|f| (f.to_vec(), material(0.8, 0.0)))
+        .collect();
+    for solver in ["jacobi", "gauss-seidel", "progressive"] {
+        let (s, out) = solve(
+            world_of(&dark),
+            &[("patch_size", "0.5"), ("solver", solver)],
+        );
+        assert!(s.vertex_radiance.iter().all(|l| *l == Vec3::ZERO));
+        let fb = image(&out);
+        assert!(fb.color.iter().all(|c| *c == Vec3::ZERO), "{solver}");
+    }
+
+    // A tiny patch on a large floor under a light, and degenerate triangles beside them.
+    let floor = vec![
+        Vec3::new(-10.0, 0.0, 10.0),
+        Vec3::new(10.0, 0.0, 10.0),
+        Vec3::new(10.0, 0.0, -10.0),
+        Vec3::new(-10.0, 0.0, -10.0),
+    ];
+    let tiny = vec![
+        Vec3::new(0.0, 1e-3, 0.0),
+        Vec3::new(1e-3, 1e-3, 0.0),
+        Vec3::new(1e-3, 1e-3, -1e-3),
+        Vec3::new(0.0, 1e-3, -1e-3),
+    ];
+    let light = vec![
+        Vec3::new(-1.0, 3.0, -1.0),
+        Vec3::new(1.0, 3.0, -1.0),
+        Vec3::new(1.0, 3.0, 1.0),
+        Vec3::new(-1.0, 3.0, 1.0),
+    ];
+    let make = || {
+        let mut world = world_of(&[
+            (floor.clone(), material(0.9, 0.0)),
+            (tiny.clone(), material(0.5, 0.0)),
+            (light.clone(), material(0.0, 10.0)),
+        ]);
+        let sliver = MeshData {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0, Vec3::Y],
+            normals: vec![Vec3::Z; 4],
+            uvs: Vec::new(),
+            indices: vec![0, 1, 2, 0, 0, 3],
+        };
+        spawn_mesh(&mut world, sliver, Transform::default(), material(0.5, 0.0));
+        world
+    };
+    for method in ["hemicube", "raycast"] {
+        let (s, out) = solve(make(), &[("patch_size", "2"), ("form_factor", method)]);
+        assert_eq!(s.mesh.degenerate, 2, "{method}");
+        assert!(
+            s.checks.row_sum_max <= 1.0 + 1e-4,
+            "{method} {:?}",
+            s.checks
+        );
+        assert_eq!(s.checks.invalid, 0);
+        let sol = s.solution.as_ref().unwrap();
+        assert!(sol.radiosity.iter().all(|b| b.is_finite()));
+        let tiny_patch = (0..s.mesh.patch_count())
+            .find(|&p| s.mesh.patch_area[p] < 1e-5)
+            .expect("the tiny patch");
+        assert!(
+            sol.radiosity[tiny_patch].x > 0.0,
+            "{method}: the tiny patch is lit"
+        );
+        assert_finite_non_negative(&image(&out), method);
+    }
+}
+
+#[test]
+fn divergence_is_reported_not_hung() {
+    // Row sums of 1.01 with rho = 0.999: rho F has spectral radius above 1.
+    let n = 12;
+    let mut f = FormFactorMatrix::zeros(n, n);
+    for i in 0..n {
+        for j in 0..n {
+            if i != j {
+                f.data[i * n + j] = 1.01 / (n - 1) as f32;
+            }
+        }
+    }
+    let area = vec![1.0; n];
+    let rho = vec![Vec3::splat(0.999); n];
+    let e = vec![Vec3::ONE; n];
+    let eq = RadiosityEquation {
+        form_factors: &f,
+        area: &area,
+        reflectance: &rho,
+        emission: &e,
+    };
+    let stop = Stopping {
+        tolerance: 1e-3,
+        max_iterations: 10_000_000,
+        deadline: None,
+    };
+    for sol in [
+        solve_jacobi(&eq, &stop, &mut |_| {}),
+        solve_gauss_seidel(&eq, &stop, &mut |_| {}),
+        solve_progressive(&eq, &stop, 0, &mut |_| {}),
+    ] {
+        assert_eq!(sol.status, Status::Diverged);
+        assert!(sol.iterations < 100_000, "{}", sol.iterations);
+    }
+}
+
+#[test]
+fn reflectance_of_one_is_refused_naming_the_material() {
+    let faces: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+        .into_iter()
+        .map(|f| {
+            let mut m = material(0.5, 0.1);
+            m.name = "too-bright".into();
+            m.od = Vec3::new(0.5, 1.2, 0.5);
+            (f.to_vec(), m)
+        })
+        .collect();
+    let loaded = foley::engine::io::LoadedScene {
+        name: "test".into(),
+        warnings: Vec::new(),
+    };
+    let err = foley::render_world(world_of(&faces), &loaded, &options(&[]))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("too-bright") && err.contains("rho"), "{err}");
+    for (k, v) in [
+        ("solver", "cholesky"),
+        ("hemicube_resolution", "63"),
+        ("patch_size", "-1"),
+        ("tolerance", "2"),
+        ("form_factor", "magic"),
+        ("patch_size", "0.0001"),
+    ] {
+        let fine = vec![(faces[0].0.clone(), material(0.5, 0.1))];
+        let err = foley::render_world(world_of(&fine), &loaded, &options(&[(k, v)]))
+            .err()
+            .unwrap_or_else(|| panic!("{k}={v} accepted"))
+            .to_string();
+        assert!(err.contains(k), "{k}={v}: {err}");
+    }
+}
+
+#[test]
+fn same_image_for_any_thread_count() {
+    for method in ["hemicube", "raycast"] {
+        let render_on = |threads: usize| {
+            let mut world = World::new();
+            load_scene(&mut world, "cornell-box").expect("built-in");
+            let mut o = options(&[("patch_size", "0.3"), ("form_factor", method)]);
+            o.width = Some(48);
+            o.height = Some(48);
+            o.threads = Some(threads);
+            let out = render_with(world, &o);
+            (
+                image(&out).color,
+                out.world
+                    .resource::<RadiositySolution>()
+                    .element_form_factors
+                    .clone(),
+            )
+        };
+        let (a, fa) = render_on(1);
+        let (b, fb) = render_on(3);
+        assert!(
+            fa == fb,
+            "{method}: form factors differ across thread counts"
+        );
+        assert!(a == b, "{method}: images differ across thread counts");
+    }
+}
