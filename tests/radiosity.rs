@@ -231,9 +231,9 @@ fn sphere_system(n: usize) -> (FormFactorMatrix, Vec<f32>, Vec<Vec3>, Vec<Vec3>)
     let area: Vec<f32> = (0..n).map(|i| 0.1 + (i * 7 % 13) as f32 * 0.37).collect();
     let total: f32 = area.iter().sum();
     let mut f = FormFactorMatrix::zeros(n, n);
-    for i in 0..n {
-        for j in 0..n {
-            f.data[i * n + j] = area[j] / total;
+    for row in f.data.chunks_exact_mut(n) {
+        for (x, a) in row.iter_mut().zip(&area) {
+            *x = a / total;
         }
     }
     let emission = (0..n)

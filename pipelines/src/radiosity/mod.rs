@@ -191,7 +191,7 @@ impl RadiositySettings {
             settings,
             "hemicube_resolution",
             d.hemicube_resolution,
-            |r: &u32| (8..=1024).contains(r) && r % 2 == 0,
+            |r: &u32| (8..=1024).contains(r) && r.is_multiple_of(2),
             "an even number of cells in 8..=1024",
         )?;
         let ray_samples = parse_setting(

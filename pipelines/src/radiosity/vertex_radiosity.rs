@@ -237,10 +237,10 @@ mod tests {
             })
             .collect();
         let vb = vertex_radiosities(&m, &around, &eb);
-        for v in 0..m.positions.len() {
+        for (v, b) in vb.iter().enumerate() {
             let n = m.polygons[m.vertex_polygon[v] as usize].normal;
             let want = if n.y > 0.5 { 1.0 } else { 5.0 };
-            assert!((vb[v].x - want).abs() < 1e-5, "vertex {v}: {}", vb[v]);
+            assert!((b.x - want).abs() < 1e-5, "vertex {v}: {b}");
         }
     }
 }

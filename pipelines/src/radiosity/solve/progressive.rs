@@ -92,8 +92,8 @@ pub fn solve_progressive(
         // Choose the patch with the most unshot power dB_i A_i.
         let mut shooter = 0;
         let mut most = f64::NEG_INFINITY;
-        for i in 0..n {
-            let p = (db[i].x + db[i].y + db[i].z) * f64::from(eq.area[i]);
+        for (i, (d, a)) in db.iter().zip(eq.area).enumerate() {
+            let p = (d.x + d.y + d.z) * f64::from(*a);
             if p > most {
                 most = p;
                 shooter = i;
@@ -126,8 +126,8 @@ pub fn solve_progressive(
             }
         }
         k += 1;
-        let record = k == next_record || (record_every > 0 && k % record_every == 0);
-        let check = k % check_every == 0;
+        let record = k == next_record || (record_every > 0 && k.is_multiple_of(record_every));
+        let check = k.is_multiple_of(check_every);
         if record || check {
             residual = measure(&db, &mut scratch);
             if watch.diverged(residual) {
