@@ -723,3 +723,66 @@ fn same_image_for_any_thread_count() {
         assert!(a == b, "{method}: images differ across thread counts");
     }
 }
+
+#[test]
+fn punctual_lights_are_shot_onto_the_patches_with_shadows() {
+    // A floor under a point light of 1 W/sr at 1 m, with a small occluding card between them
+    // off-centre: B = rho I cos^3(theta) / h^2 where lit, 0 in the card's shadow.
+    let floor = vec![
+        Vec3::new(-2.0, 0.0, 2.0),
+        Vec3::new(2.0, 0.0, 2.0),
+        Vec3::new(2.0, 0.0, -2.0),
+        Vec3::new(-2.0, 0.0, -2.0),
+    ];
+    // A card facing up at y = 0.5 over x in [0.5, 1], z in [-0.25, 0.25]: its shadow falls on
+    // x in [1, 2] of the floor.
+    let card = vec![
+        Vec3::new(0.5, 0.5, 0.25),
+        Vec3::new(1.0, 0.5, 0.25),
+        Vec3::new(1.0, 0.5, -0.25),
+        Vec3::new(0.5, 0.5, -0.25),
+    ];
+    let mut world = world_of(&[(floor, material(0.5, 0.0)), (card, material(0.0, 0.0))]);
+    world.spawn((
+        Transform::from_translation(Vec3::new(0.0, 1.0, 0.0)),
+        foley::engine::scene::PointLight {
+            intensity: Vec3::ONE,
+            attenuation: foley::engine::scene::Attenuation::InverseSquare,
+            shadows: true,
+        },
+    ));
+    let (s, out) = solve(world, &[("patch_size", "0.125")]);
+    assert!(
+        out.report
+            .systems
+            .iter()
+            .any(|n| n == "shoot_punctual_lights")
+    );
+    let sol = s.solution.as_ref().unwrap();
+    let mut lit = 0;
+    for p in 0..s.mesh.patch_count() {
+        let c = s.mesh.patch_centre[p];
+        if c.y.abs() > 1e-6 {
+            continue;
+        }
+        let d2 = c.length_squared() - 2.0 * c.y + 1.0;
+        let cos = 1.0 / d2.sqrt();
+        let direct = 0.5 * cos / d2;
+        let b = sol.radiosity[p].x;
+        let in_shadow = c.x > 1.1 && c.x < 1.9 && c.z.abs() < 0.2 * c.x;
+        if in_shadow {
+            assert!(
+                b < 0.05 * direct,
+                "patch at {c} is in the card's shadow: {b}"
+            );
+        } else if c.x < 0.4 {
+            // Only the floor reflects (the card is black): B is the direct term alone.
+            assert!(
+                (b - direct).abs() < 0.03 * direct,
+                "patch at {c}: {b} vs {direct}"
+            );
+            lit += 1;
+        }
+    }
+    assert!(lit > 100, "{lit}");
+}

@@ -19,7 +19,6 @@ pub mod ray_cast;
 pub mod recipe;
 pub mod solve;
 pub mod vertex_radiosity;
-pub mod visibility;
 
 use std::collections::BTreeMap;
 

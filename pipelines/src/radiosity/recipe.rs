@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
+use foley_engine::accel::SceneBvh;
 use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
@@ -41,7 +42,6 @@ use super::solve::{
     solve_jacobi, solve_progressive,
 };
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
-use super::visibility::SegmentBvh;
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
 
 /// Schedule label of `radiosity`.
@@ -112,9 +112,10 @@ pub fn mesh_into_patches(
     counts.set("patches_degenerate", s.mesh.degenerate);
 }
 
-/// The visibility test of the ray-cast form factors and the lights' shadows.
-fn visibility_of(mesh: &PatchMesh) -> SegmentBvh {
-    SegmentBvh::new(&mesh.positions, &mesh.triangles)
+/// The visibility test of the ray-cast form factors and the lights' shadows: the scene BVH
+/// of `foley_engine::accel` (watertight, the ray tracer's) over the world's triangles.
+fn visibility_of(world: &WorldBatch) -> SceneBvh {
+    SceneBvh::build(world)
 }
 
 /// First pass, step 2: the element-to-patch form factors (hemicube or ray cast), the patch
@@ -122,6 +123,7 @@ fn visibility_of(mesh: &PatchMesh) -> SegmentBvh {
 /// `form_factor_row_sum_min_ppm`/`_max_ppm`/`_mean_ppm`, `form_factor_reciprocity_ppm`,
 /// `form_factor_invalid`.
 pub fn compute_form_factors(
+    world: Res<WorldBatch>,
     settings: Res<RadiositySettings>,
     mut solution: ResMut<RadiositySolution>,
     mut counts: ResMut<RenderCounts>,
@@ -136,9 +138,9 @@ pub fn compute_form_factors(
                 hemicube_form_factors(mesh, settings.hemicube_resolution, 1e-5 * size)
             }
             FormFactorMethod::RayCast => {
-                let bvh = visibility_of(mesh);
+                let bvh = visibility_of(&world);
                 ray_cast_form_factors(mesh, settings.ray_samples, 1e-4 * size, &|a, b| {
-                    bvh.unoccluded(a, b)
+                    bvh.visible(a, b)
                 })
             }
         };
@@ -174,21 +176,25 @@ pub fn compute_form_factors(
 
 /// First pass, step 3: the punctual lights shot onto the patches first; what the elements
 /// reflect of their direct light joins E.
-pub fn shoot_punctual_lights(lights: Res<SceneLights>, mut solution: ResMut<RadiositySolution>) {
+pub fn shoot_punctual_lights(
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    mut solution: ResMut<RadiositySolution>,
+) {
     let s = &mut *solution;
     if !s.stale || lights.punctual.is_empty() {
         return;
     }
     let start = Instant::now();
     let size = extent(&s.mesh);
-    let bvh = visibility_of(&s.mesh);
+    let bvh = visibility_of(&world);
     let reflected = reflected_direct_light(
         &s.mesh,
         &s.patch_reflectance,
         &lights.punctual,
         1e-4 * size,
         1e3 * size,
-        &|a, b| bvh.unoccluded(a, b),
+        &|a, b| bvh.visible(a, b),
     );
     for (e, r) in s.element_emission.iter_mut().zip(reflected) {
         *e += r;
