@@ -4,7 +4,7 @@
 //! and into the Cornell box, the BVH build time, and full Whitted frames at 512x512.
 //!
 //! ```text
-//! cargo run --release --example ray_bench [-- --frames N]
+//! cargo run --release --example ray_bench [-- --frames N] [--only TEXT]
 //! ```
 
 use std::f32::consts::PI;
@@ -52,8 +52,23 @@ fn sphere_world() -> World {
     world
 }
 
-/// Median of `frames` runs of `f`, seconds.
-fn median(frames: usize, mut f: impl FnMut()) -> f64 {
+/// CPU seconds this process has used (user + system, from `/proc/self/stat`; 0 elsewhere).
+fn cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let fields: Vec<&str> = s.rsplit_once(')')?.1.split_whitespace().collect();
+            let ticks =
+                fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+            Some(ticks / 100.0)
+        })
+        .unwrap_or(0.0)
+}
+
+/// Median wall seconds of `frames` runs of `f`, and the CPU seconds per run (so a shared
+/// machine's contention shows: wall x threads well above CPU means we waited for a core).
+fn median(frames: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let cpu = cpu_seconds();
     let mut t: Vec<f64> = (0..frames)
         .map(|_| {
             let s = Instant::now();
@@ -61,8 +76,9 @@ fn median(frames: usize, mut f: impl FnMut()) -> f64 {
             s.elapsed().as_secs_f64()
         })
         .collect();
+    let cpu = (cpu_seconds() - cpu) / frames as f64;
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    (t[t.len() / 2], cpu)
 }
 
 fn throughput(label: &str, world: &World, frames: usize) {
@@ -71,8 +87,19 @@ fn throughput(label: &str, world: &World, frames: usize) {
     let batch = world.resource::<WorldBatch>();
     let rays = PrimaryRays::new(view);
     let (w, h) = (view.width, view.height);
+    // In 8x8 tiles, as the renderer's rows would be cut for cache coherence.
+    let tiled = std::env::var("TILED").is_ok();
     let primary: Vec<Ray> = (0..w * h)
-        .filter_map(|i| rays.ray((i % w) as f32 + 0.5, (i / w) as f32 + 0.5))
+        .map(|i| {
+            if tiled {
+                let (tile, k) = (i / 64, i % 64);
+                let tiles_x = w / 8;
+                ((tile % tiles_x) * 8 + k % 8, (tile / tiles_x) * 8 + k / 8)
+            } else {
+                (i % w, i / w)
+            }
+        })
+        .filter_map(|(x, y)| rays.ray(x as f32 + 0.5, y as f32 + 0.5))
         .collect();
     let mut hits = 0usize;
     let t_primary = median(frames, || {
@@ -102,24 +129,32 @@ fn throughput(label: &str, world: &World, frames: usize) {
             .filter(|(r, skip)| bvh.occluded(r, Some(*skip)))
             .count();
     });
+    let threads = rayon::current_num_threads() as f64;
     println!(
-        "| {label} | {} | {:.1} ms | {} | {:.2} | {:.2} |",
+        "| {label} | {} | {:.1} ms | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
         bvh.len(),
         bvh.build_seconds * 1e3,
         hits,
-        primary.len() as f64 / t_primary / 1e6,
-        shadow.len() as f64 / t_shadow / 1e6,
+        primary.len() as f64 / t_primary.0 / 1e6,
+        shadow.len() as f64 / t_shadow.0 / 1e6,
+        primary.len() as f64 / t_primary.1 * threads / 1e6,
+        shadow.len() as f64 / t_shadow.1 * threads / 1e6,
     );
 }
 
 fn main() {
     let mut frames = 5usize;
     let args: Vec<String> = std::env::args().collect();
+    let only = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1).cloned());
+    let wanted = |label: &str| only.as_deref().is_none_or(|o| label.contains(o));
     if let Some(i) = args.iter().position(|a| a == "--frames") {
         frames = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(5);
     }
     println!(
-        "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s |\n|---|---|---|---|---|---|",
+        "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s | primary per CPU x threads | shadow per CPU x threads |\n|---|---|---|---|---|---|---|---|",
         rayon::current_num_threads()
     );
     let primary_only = |scene: &str| {
@@ -142,11 +177,14 @@ fn main() {
 
     println!("\n| Whitted frame 512x512 | seconds | rays | Mrays/s |\n|---|---|---|---|");
     for scene in ["cornell-box", "glass-and-mirror"] {
+        if !wanted(&format!("{scene} 512 whitted")) {
+            continue;
+        }
         let mut o = RenderOptions::new(scene, PipelineName::RayTrace);
         o.width = Some(512);
         o.height = Some(512);
         let mut last = None;
-        let t = median(frames, || last = Some(render(&o).expect("renders")));
+        let (t, _) = median(frames, || last = Some(render(&o).expect("renders")));
         let report = last.expect("rendered").report;
         let rays = report.counts.get("rays").copied().unwrap_or(0);
         println!(

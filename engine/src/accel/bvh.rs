@@ -16,7 +16,7 @@ use obvhs::triangle::Triangle;
 
 use super::node::intersect_node;
 use super::ray::Ray;
-use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle};
+use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
 
@@ -62,7 +62,7 @@ impl SceneBvh {
             (None, Vec::new(), Vec::new())
         } else {
             let params = BvhBuildParams {
-                max_prims_per_leaf: 3,
+                max_prims_per_leaf: 2,
                 ..BvhBuildParams::medium_build()
             };
             let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
@@ -109,31 +109,7 @@ impl SceneBvh {
     pub fn closest_hit(&self, ray: &Ray, skip: Option<u32>) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        let mut traverse_ray = ray.to_obvhs();
-        let mut best: Option<(u32, TriangleHit)> = None;
-        let mut state = bvh.new_traversal(traverse_ray.direction);
-        let mut node;
-        obvhs::traverse!(
-            bvh,
-            node,
-            state,
-            intersect_node(node, &traverse_ray, state.oct_inv4),
-            {
-                let slot = state.primitive_id as usize;
-                if skip != Some(self.triangle[slot])
-                    && let Some(h) =
-                        intersect_triangle(&pre, self.positions[slot], traverse_ray.tmax)
-                {
-                    traverse_ray.tmax = h.t;
-                    best = Some((slot as u32, h));
-                }
-            }
-        );
-        best.map(|(slot, h)| Hit {
-            t: h.t,
-            triangle: self.triangle[slot as usize],
-            barycentric: h.barycentric,
-        })
+        with_axes!(pre.k, closest_hit_axes, self, bvh, &pre, ray, skip)
     }
 
     /// Visits every hit in `(t_min, t_max)` (in BVH order, not by distance) until `visit`
@@ -148,34 +124,7 @@ impl SceneBvh {
             return true;
         };
         let pre = RayPrecomputed::new(ray);
-        let traverse_ray = ray.to_obvhs();
-        let mut state = bvh.new_traversal(traverse_ray.direction);
-        let mut node;
-        let mut finished = true;
-        'walk: {
-            obvhs::traverse!(
-                bvh,
-                node,
-                state,
-                intersect_node(node, &traverse_ray, state.oct_inv4),
-                {
-                    let slot = state.primitive_id as usize;
-                    if skip != Some(self.triangle[slot])
-                        && let Some(h) =
-                            intersect_triangle(&pre, self.positions[slot], traverse_ray.tmax)
-                        && !visit(Hit {
-                            t: h.t,
-                            triangle: self.triangle[slot],
-                            barycentric: h.barycentric,
-                        })
-                    {
-                        finished = false;
-                        break 'walk;
-                    }
-                }
-            );
-        }
-        finished
+        with_axes!(pre.k, each_hit_axes, self, bvh, &pre, ray, skip, &mut visit)
     }
 
     /// Whether anything blocks `ray` in `(t_min, t_max)` (any hit ends the search).
@@ -198,6 +147,88 @@ impl SceneBvh {
             Err(_) => true,
         }
     }
+}
+
+/// [`SceneBvh::closest_hit`] for one axis permutation of the watertight test.
+#[inline(always)]
+fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+) -> Option<Hit> {
+    let mut traverse_ray = ray.to_obvhs();
+    let mut best: Option<(u32, TriangleHit)> = None;
+    let mut state = bvh.new_traversal(traverse_ray.direction);
+    let mut node;
+    obvhs::traverse!(
+        bvh,
+        node,
+        state,
+        intersect_node(node, &traverse_ray, state.oct_inv4),
+        {
+            let slot = state.primitive_id as usize;
+            if skip != Some(scene.triangle[slot])
+                && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
+                    pre,
+                    scene.positions[slot],
+                    traverse_ray.tmax,
+                )
+            {
+                traverse_ray.tmax = h.t;
+                best = Some((slot as u32, h));
+            }
+        }
+    );
+    best.map(|(slot, h)| Hit {
+        t: h.t,
+        triangle: scene.triangle[slot as usize],
+        barycentric: h.barycentric,
+    })
+}
+
+/// [`SceneBvh::for_each_hit`] for one axis permutation of the watertight test.
+#[inline(always)]
+fn each_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+    visit: &mut impl FnMut(Hit) -> bool,
+) -> bool {
+    let traverse_ray = ray.to_obvhs();
+    let mut state = bvh.new_traversal(traverse_ray.direction);
+    let mut node;
+    let mut finished = true;
+    'walk: {
+        obvhs::traverse!(
+            bvh,
+            node,
+            state,
+            intersect_node(node, &traverse_ray, state.oct_inv4),
+            {
+                let slot = state.primitive_id as usize;
+                if skip != Some(scene.triangle[slot])
+                    && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
+                        pre,
+                        scene.positions[slot],
+                        traverse_ray.tmax,
+                    )
+                    && !visit(Hit {
+                        t: h.t,
+                        triangle: scene.triangle[slot],
+                        barycentric: h.barycentric,
+                    })
+                {
+                    finished = false;
+                    break 'walk;
+                }
+            }
+        );
+    }
+    finished
 }
 
 /// First pass of `raytrace` (modeling transform): (re)builds the [`SceneBvh`] when the world

@@ -70,11 +70,41 @@ pub struct TriangleHit {
 #[must_use]
 #[inline]
 pub fn intersect_triangle(ray: &RayPrecomputed, p: [Vec3; 3], t_max: f32) -> Option<TriangleHit> {
-    let [kx, ky, kz] = ray.k;
+    with_axes!(ray.k, intersect_triangle_axes, ray, p, t_max)
+}
+
+/// Calls `$f::<KX, KY, KZ>($args)` for the runtime axis permutation `$k` (one of six), so
+/// the hot loop indexes coordinates by constants.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! with_axes {
+    ($k:expr, $f:ident, $($args:expr),*) => {
+        match $k {
+            [1, 2, 0] => $f::<1, 2, 0>($($args),*),
+            [2, 1, 0] => $f::<2, 1, 0>($($args),*),
+            [2, 0, 1] => $f::<2, 0, 1>($($args),*),
+            [0, 2, 1] => $f::<0, 2, 1>($($args),*),
+            [0, 1, 2] => $f::<0, 1, 2>($($args),*),
+            _ => $f::<1, 0, 2>($($args),*),
+        }
+    };
+}
+pub use with_axes;
+
+/// [`intersect_triangle`] for the ray's axis permutation `(KX, KY, KZ)` (`ray.k`).
+#[must_use]
+#[inline(always)]
+pub fn intersect_triangle_axes<const KX: usize, const KY: usize, const KZ: usize>(
+    ray: &RayPrecomputed,
+    p: [Vec3; 3],
+    t_max: f32,
+) -> Option<TriangleHit> {
+    debug_assert_eq!(ray.k, [KX, KY, KZ]);
     let s = ray.shear;
-    let a = p[0] - ray.origin;
-    let b = p[1] - ray.origin;
-    let c = p[2] - ray.origin;
+    let a = (p[0] - ray.origin).to_array();
+    let b = (p[1] - ray.origin).to_array();
+    let c = (p[2] - ray.origin).to_array();
+    let (kx, ky, kz) = (KX, KY, KZ);
     // Shear and scale into the ray's frame.
     let ax = a[kx] - s.x * a[kz];
     let ay = a[ky] - s.y * a[kz];
