@@ -309,7 +309,8 @@ fn interior_mask(fb: &Framebuffer) -> Vec<bool> {
 
 /// With no secondary rays, no shadows and 1 spp, the tracer evaluates the same equation at the
 /// same points as `zbuffer-phong`: away from silhouettes the images agree to float precision.
-/// Measured: phong-spheres rel L2 3e-6, warn-lights 4e-7 (masks keep 88 % and 97 %).
+/// Measured: phong-spheres rel L2 9.0e-6, warn-lights 5.2e-5 (the masks keep 76 % and 93 % of
+/// the pixels).
 #[test]
 fn primary_rays_only_agree_with_zbuffer_phong_away_from_silhouettes() {
     for (scene, bound) in [("phong-spheres", 1e-4), ("warn-lights", 1e-4)] {
