@@ -762,3 +762,23 @@ fn bad_trace_settings_are_refused_by_name() {
         assert!(e.contains(k) && e.contains(v), "{e}");
     }
 }
+
+/// Area lights are sampled afresh at every shading point (the stratified pattern rotated per
+/// ray), so the soft shadows of the Cornell box converge as rays per pixel grow, rather than
+/// settling on the stepped penumbra of a fixed set of point lights. Measured at 48x48 against
+/// 256 spp: rel L2 0.046 at 1 spp, 0.012 at 16.
+#[test]
+fn soft_shadows_converge_with_samples_per_pixel() {
+    let run = |spp: u32| {
+        let mut o = RenderOptions::new("cornell-box", RT);
+        o.width = Some(48);
+        o.spp = spp;
+        render(&o).expect("renders").framebuffer().color.clone()
+    };
+    let reference = run(256);
+    let e1 = compare(&run(1), &reference).rel_l2;
+    let e16 = compare(&run(16), &reference).rel_l2;
+    eprintln!("rel L2 against 256 spp: 1 spp {e1:.4}, 16 spp {e16:.4}");
+    // Monte Carlo: about 1/sqrt(16) = 0.25 of the error; allow 0.5.
+    assert!(e16 < 0.5 * e1, "1 spp {e1}, 16 spp {e16}");
+}

@@ -144,6 +144,86 @@ pub struct SceneLights {
     pub area: Vec<LightSource>,
     /// The same samples in structure-of-arrays form, when they all have the plain form.
     pub area_batch: Option<super::area_batch::AreaBatch>,
+    /// The emitters the samples came from, for pipelines that draw their own samples per
+    /// shading point (the ray tracer: a fixed set of samples would leave stepped penumbrae
+    /// that no number of rays per pixel smooths).
+    pub emitters: Vec<AreaEmitter>,
+}
+
+/// An emissive surface in world space, to be sampled as Warn (p = 1) lights.
+#[derive(Clone, Debug, Default)]
+pub struct AreaEmitter {
+    /// Its triangles, world space (relative to the world origin).
+    pub triangles: Vec<[Vec3; 3]>,
+    /// L_e.
+    pub emission: Vec3,
+    /// Emits from both sides.
+    pub double_sided: bool,
+    /// A mirroring transform turned the winding (and the face normals) around.
+    pub mirrored: bool,
+    /// Whether its samples cast shadows.
+    pub shadows: bool,
+    /// Number of samples.
+    pub samples: u32,
+    /// The entity.
+    pub entity: Option<Entity>,
+}
+
+impl AreaEmitter {
+    /// Appends its `samples` Warn lights to `out`, the stratified pattern of [`area_samples`]
+    /// shifted by `rotation` in [0, 1)^2 (Cranley-Patterson rotation: still one sample per
+    /// equal-area slot, but at a different place for every shading point).
+    pub fn samples_into(&self, rotation: (f32, f32), out: &mut Vec<LightSource>) {
+        let samples = area_samples_rotated(&self.triangles, self.samples, rotation);
+        let total_area: f32 = self.triangles.iter().map(triangle_area).sum();
+        if samples.is_empty() || total_area <= 0.0 || !total_area.is_finite() {
+            return;
+        }
+        let share = total_area / samples.len() as f32;
+        let sides: &[f32] = if self.double_sided {
+            &[1.0, -1.0]
+        } else {
+            &[1.0]
+        };
+        for &(position, normal) in &samples {
+            let normal = if self.mirrored { -normal } else { normal };
+            for &side in sides {
+                out.push(area_sample_light(
+                    position,
+                    normal * side,
+                    self.emission * share,
+                    self.shadows,
+                    self.entity,
+                ));
+            }
+        }
+    }
+}
+
+/// One area-light sample: a one-sided Warn light with p = 1 along `beam`, `I_p = L_e A_k`,
+/// `f_att = 1/d^2`.
+fn area_sample_light(
+    position: Vec3,
+    beam: Vec3,
+    intensity: Vec3,
+    shadows: bool,
+    emitter: Option<Entity>,
+) -> LightSource {
+    let x = beam.any_orthonormal_vector();
+    LightSource {
+        kind: LightKind::Warn,
+        position,
+        frame: Mat3::from_cols(x, beam.cross(x), beam),
+        intensity,
+        attenuation: Attenuation::InverseSquare,
+        p: 1.0,
+        cos_cone: None,
+        smooth: None,
+        flaps: Flaps::default(),
+        one_sided: true,
+        shadows,
+        emitter,
+    }
 }
 
 impl SceneLights {
@@ -242,53 +322,30 @@ pub fn sample_area_lights(
     mut lights: ResMut<SceneLights>,
     emitters: Query<(Entity, &Mesh, &Material, &GlobalTransform, &AreaLight)>,
 ) {
-    let out = &mut lights.area;
-    out.clear();
+    let lights = &mut *lights;
+    lights.area.clear();
+    lights.emitters.clear();
     for (entity, mesh, material, global, area_light) in &emitters {
         if !material.is_emissive() || area_light.samples == 0 {
             continue;
         }
-        let triangles: Vec<[Vec3; 3]> = (0..mesh.0.triangle_count())
-            .map(|t| {
-                mesh.0
-                    .triangle(t)
-                    .map(|p| origin.transform_point(global, p))
-            })
-            .collect();
-        // A mirroring transform turns the winding, and with it the face normal, around.
-        let mirrored = glam::Mat3::from(global.0.matrix3).determinant() < 0.0;
-        let samples = area_samples(&triangles, area_light.samples);
-        let total_area: f32 = triangles.iter().map(triangle_area).sum();
-        if total_area <= 0.0 || !total_area.is_finite() {
-            continue;
-        }
-        let share = total_area / samples.len() as f32;
-        let sides: &[f32] = if material.double_sided {
-            &[1.0, -1.0]
-        } else {
-            &[1.0]
+        let emitter = AreaEmitter {
+            triangles: (0..mesh.0.triangle_count())
+                .map(|t| {
+                    mesh.0
+                        .triangle(t)
+                        .map(|p| origin.transform_point(global, p))
+                })
+                .collect(),
+            emission: material.emission,
+            double_sided: material.double_sided,
+            mirrored: glam::Mat3::from(global.0.matrix3).determinant() < 0.0,
+            shadows: area_light.shadows,
+            samples: area_light.samples,
+            entity: Some(entity),
         };
-        for &(position, normal) in &samples {
-            let normal = if mirrored { -normal } else { normal };
-            for &side in sides {
-                let beam = normal * side;
-                let x = beam.any_orthonormal_vector();
-                out.push(LightSource {
-                    kind: LightKind::Warn,
-                    position,
-                    frame: Mat3::from_cols(x, beam.cross(x), beam),
-                    intensity: material.emission * share,
-                    attenuation: Attenuation::InverseSquare,
-                    p: 1.0,
-                    cos_cone: None,
-                    smooth: None,
-                    flaps: Flaps::default(),
-                    one_sided: true,
-                    shadows: area_light.shadows,
-                    emitter: Some(entity),
-                });
-            }
-        }
+        emitter.samples_into((0.5, 0.0), &mut lights.area);
+        lights.emitters.push(emitter);
     }
     lights.area_batch =
         super::area_batch::AreaBatch::from_samples(&lights.area).filter(|b| !b.is_empty());
@@ -302,6 +359,17 @@ fn triangle_area(t: &[Vec3; 3]) -> f32 {
 /// the k-th equal-area slot of the cumulative area, at a golden-ratio offset across it.
 #[must_use]
 pub fn area_samples(triangles: &[[Vec3; 3]], count: u32) -> Vec<(Vec3, Vec3)> {
+    area_samples_rotated(triangles, count, (0.5, 0.0))
+}
+
+/// [`area_samples`] with the pattern shifted by `rotation` (the slot offset, and the offset
+/// across the slot); `(0.5, 0.0)` is the fixed pattern.
+#[must_use]
+pub fn area_samples_rotated(
+    triangles: &[[Vec3; 3]],
+    count: u32,
+    rotation: (f32, f32),
+) -> Vec<(Vec3, Vec3)> {
     let areas: Vec<f32> = triangles.iter().map(triangle_area).collect();
     let total: f32 = areas.iter().sum();
     if total <= 0.0 || !total.is_finite() || count == 0 {
@@ -311,14 +379,14 @@ pub fn area_samples(triangles: &[[Vec3; 3]], count: u32) -> Vec<(Vec3, Vec3)> {
     let mut tri = 0usize;
     let mut below = 0.0f32;
     for k in 0..count {
-        let target = (k as f32 + 0.5) / count as f32 * total;
+        let target = ((k as f32 + rotation.0) / count as f32).min(1.0) * total;
         while tri + 1 < triangles.len() && below + areas[tri] < target {
             below += areas[tri];
             tri += 1;
         }
         let t = &triangles[tri];
         let s = ((target - below) / areas[tri].max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
-        let u = (0.5 + k as f32 * 0.618_034).fract();
+        let u = (0.5 + rotation.1 + k as f32 * 0.618_034).fract();
         // Uniform map of the unit square onto the triangle.
         let r = s.sqrt();
         let position = t[0] * (1.0 - r) + t[1] * (r * (1.0 - u)) + t[2] * (r * u);

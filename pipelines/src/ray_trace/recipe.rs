@@ -10,6 +10,7 @@ use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::SceneLights;
 use foley_engine::lighting::depth_cue::apply_depth_cue;
+use foley_engine::raster::sampling::hash64;
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
@@ -82,6 +83,7 @@ pub struct TraceInputs<'w, 's> {
 
 /// A primary ray through a pixel position, traced, depth-cued at its first hit.
 struct Camera<'a> {
+    seed: u64,
     rays: PrimaryRays,
     tracer: Tracer<'a>,
     cue: Option<DepthCue>,
@@ -93,9 +95,11 @@ impl PixelSampler for Camera<'_> {
             return Vec3::ZERO;
         };
         counts.primary += 1;
+        let seed =
+            hash64(self.seed ^ hash64((u64::from(px.to_bits()) << 32) | u64::from(py.to_bits())));
         let traced = self
             .tracer
-            .trace(&ray, None, 0, 1.0, Media::default(), counts);
+            .trace(&ray, None, 0, 1.0, Media::default(), seed, counts);
         match (&self.cue, traced.point) {
             (Some(cue), Some(p)) => apply_depth_cue(cue, traced.radiance, self.rays.view_depth(p)),
             _ => traced.radiance,
@@ -133,6 +137,7 @@ pub fn trace_rays<const SHADOWS: bool>(mut inputs: TraceInputs) {
         },
     );
     let sampler = Camera {
+        seed: inputs.settings.seed,
         rays: PrimaryRays::new(&inputs.view),
         tracer,
         cue: inputs.cue.as_deref().copied(),

@@ -7,7 +7,8 @@
 
 use foley_engine::accel::{Hit, Ray, SceneBvh, offset_ray_origin, point_error};
 use foley_engine::batch::WorldBatch;
-use foley_engine::lighting::{SceneLights, SurfacePoint, illuminate};
+use foley_engine::lighting::{LightSource, SceneLights, SurfacePoint, illuminate};
+use foley_engine::raster::sampling::hash64;
 use foley_engine::scene::TransparencyMode;
 use glam::Vec3;
 
@@ -110,6 +111,17 @@ pub struct Traced {
     pub point: Option<Vec3>,
 }
 
+thread_local! {
+    /// The area-light samples of the shading point being lit (reused, not reallocated).
+    static AREA_SAMPLES: std::cell::RefCell<Vec<LightSource>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A uniform float in [0, 1) from a hash.
+#[inline]
+fn unit(h: u64) -> f32 {
+    (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+}
+
 /// Relative margin by which a shadow ray towards an area-light sample stops short of it (the
 /// sample lies on the emitter, which must not shadow itself).
 const AREA_SAMPLE_MARGIN: f32 = 1e-4;
@@ -153,6 +165,10 @@ impl<'a> Tracer<'a> {
 
     /// `traza_RR`: the radiance along `ray`, which left triangle `skip` (if any), at tree
     /// depth `depth` (0 for a primary ray) with weight `weight` in its pixel, inside `media`.
+    ///
+    /// `seed` places this ray's area-light samples (one stratified pattern per shading point,
+    /// rotated by a hash of the seed), so soft shadows converge as rays per pixel grow.
+    #[allow(clippy::too_many_arguments)]
     pub fn trace(
         &self,
         ray: &Ray,
@@ -160,11 +176,12 @@ impl<'a> Tracer<'a> {
         depth: u32,
         weight: f32,
         media: Media,
+        seed: u64,
         counts: &mut RayCounts,
     ) -> Traced {
         match self.bvh.closest_hit(ray, skip) {
             Some(hit) => Traced {
-                radiance: self.shade(ray, &hit, depth, weight, media, counts),
+                radiance: self.shade(ray, &hit, (depth, weight, seed), media, counts),
                 point: Some(ray.at(hit.t)),
             },
             // VALOR_FONDO: the background is black.
@@ -180,8 +197,7 @@ impl<'a> Tracer<'a> {
         &self,
         ray: &Ray,
         hit: &Hit,
-        depth: u32,
-        weight: f32,
+        (depth, weight, seed): (u32, f32, u64),
         media: Media,
         counts: &mut RayCounts,
     ) -> Vec3 {
@@ -221,34 +237,41 @@ impl<'a> Tracer<'a> {
             to_eye,
         };
         let shadows = self.kinds.shadows;
-        let mut local = illuminate(
-            model,
-            &point,
-            self.ambient,
-            self.lights.iter(),
-            |light, incident| {
-                if !shadows {
-                    return Vec3::ONE;
-                }
-                counts.shadow += 1;
-                let to_light = incident.to_light;
-                let origin = offset_ray_origin(position, error, geometric_seen, to_light);
-                let t_max = if incident.distance.is_finite() {
-                    let d = (light.position - origin).length();
-                    if light.emitter.is_some() {
-                        d * (1.0 - AREA_SAMPLE_MARGIN)
-                    } else {
-                        d
+        let rotation = (unit(hash64(seed)), unit(hash64(seed ^ 0x5bd1_e995)));
+        let mut local = AREA_SAMPLES.with_borrow_mut(|area| {
+            area.clear();
+            for emitter in &self.lights.emitters {
+                emitter.samples_into(rotation, area);
+            }
+            illuminate(
+                model,
+                &point,
+                self.ambient,
+                self.lights.punctual.iter().chain(area.iter()),
+                |light, incident| {
+                    if !shadows {
+                        return Vec3::ONE;
                     }
-                } else {
-                    f32::INFINITY
-                };
-                match Ray::new(origin, to_light, 0.0, t_max) {
-                    Ok(shadow_ray) => transmittance(self.bvh, b, &shadow_ray, tri),
-                    Err(_) => Vec3::ONE,
-                }
-            },
-        );
+                    counts.shadow += 1;
+                    let to_light = incident.to_light;
+                    let origin = offset_ray_origin(position, error, geometric_seen, to_light);
+                    let t_max = if incident.distance.is_finite() {
+                        let d = (light.position - origin).length();
+                        if light.emitter.is_some() {
+                            d * (1.0 - AREA_SAMPLE_MARGIN)
+                        } else {
+                            d
+                        }
+                    } else {
+                        f32::INFINITY
+                    };
+                    match Ray::new(origin, to_light, 0.0, t_max) {
+                        Ok(shadow_ray) => transmittance(self.bvh, b, &shadow_ray, tri),
+                        Err(_) => Vec3::ONE,
+                    }
+                },
+            )
+        });
         if !front && !model.double_sided {
             // Inside a one-sided transmitting surface: it neither reflects light nor emits here.
             local = Vec3::ZERO;
@@ -299,6 +322,7 @@ impl<'a> Tracer<'a> {
                             depth + 1,
                             weight * kt_weight.max_element(),
                             inner,
+                            hash64(seed ^ 0x7472_616e),
                             counts,
                         );
                         transmitted = child.radiance * self.distance_factor(position, child.point);
@@ -319,7 +343,15 @@ impl<'a> Tracer<'a> {
                 }
                 let origin = offset_ray_origin(position, error, geometric_seen, d);
                 if let Ok(r) = Ray::new(origin, d, 0.0, f32::INFINITY) {
-                    let child = self.trace(&r, Some(tri), depth + 1, weight * kr, media, counts);
+                    let child = self.trace(
+                        &r,
+                        Some(tri),
+                        depth + 1,
+                        weight * kr,
+                        media,
+                        hash64(seed ^ 0x7265_666c),
+                        counts,
+                    );
                     reflected = child.radiance * self.distance_factor(position, child.point);
                 }
             } else if !can_recurse {
