@@ -782,3 +782,78 @@ fn soft_shadows_converge_with_samples_per_pixel() {
     // Monte Carlo: about 1/sqrt(16) = 0.25 of the error; allow 0.5.
     assert!(e16 < 0.5 * e1, "1 spp {e1}, 16 spp {e16}");
 }
+
+fn cornell_world(wrap: Option<Transform>, camera_z: Option<f32>) -> World {
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in scene");
+    if let Some(z) = camera_z {
+        for mut t in world
+            .query_filtered::<&mut Transform, With<Camera>>()
+            .iter_mut(&mut world)
+        {
+            t.translation.z = z;
+        }
+    }
+    if let Some(transform) = wrap {
+        wrap_roots(&mut world, transform);
+    }
+    world
+}
+
+fn trace_cornell(world: World) -> Framebuffer {
+    let mut o = RenderOptions::new("cornell-box", RT);
+    o.width = Some(64);
+    o.spp = 4;
+    render_with(world, &o).framebuffer().clone()
+}
+
+/// A million metres from the origin the box is rebased on the world origin without rounding,
+/// and every offset scales with the (rebased) coordinates: the image is the box's at the
+/// origin seen from the camera position f32 can hold there (1e6 + 3.875), bit for bit.
+#[test]
+fn the_cornell_box_a_million_metres_away_traces_the_same_image() {
+    let near = trace_cornell(cornell_world(None, Some(3.875)));
+    let far = trace_cornell(cornell_world(
+        Some(Transform::from_translation(Vec3::splat(1e6))),
+        None,
+    ));
+    assert_finite_non_negative(&far, "far");
+    assert_eq!(far.color, near.color);
+}
+
+/// Scaled by 1e-4 (camera included) the radiance does not change (area-light radiometry is
+/// scale-free) and no shadow acne or leak appears (either would darken or brighten whole
+/// surfaces, not a few samples).
+#[test]
+fn the_cornell_box_scaled_by_1e_minus_4_traces_the_same_image() {
+    let big = trace_cornell(cornell_world(None, None));
+    let tiny = trace_cornell(cornell_world(
+        Some(Transform {
+            scale: Vec3::splat(1e-4),
+            ..Transform::IDENTITY
+        }),
+        None,
+    ));
+    assert_finite_non_negative(&tiny, "tiny");
+    let mut d: Vec<f32> = tiny
+        .color
+        .iter()
+        .zip(&big.color)
+        .map(|(a, b)| rel_diff(*a, *b, 1e-3))
+        .collect();
+    d.sort_by(f32::total_cmp);
+    let e = compare(&tiny.color, &big.color);
+    let mean = big.color.iter().map(|c| c.element_sum()).sum::<f32>() / (3.0 * d.len() as f32);
+    // Measured: median 3.9e-4, 90th percentile 2.0e-3, mean abs difference 0.8 % of the mean
+    // (the last percent are penumbra samples and one light-edge sample that fall the other way).
+    assert!(
+        d[d.len() / 2] < 1e-3 && d[d.len() * 9 / 10] < 1e-2,
+        "{:?}",
+        &d[d.len() / 2..][..4]
+    );
+    assert!(
+        e.mae < 0.02 * f64::from(mean),
+        "mae {} of mean {mean}",
+        e.mae
+    );
+}
