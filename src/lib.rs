@@ -2,6 +2,7 @@
 //! interchangeable `bevy_ecs` schedules over one world. This crate is the driver the CLI, the
 //! tests and the benchmarks share: load a scene, pick a pipeline, render, report.
 
+pub mod bench;
 pub mod compare;
 pub mod render;
 

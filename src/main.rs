@@ -28,6 +28,66 @@ enum Command {
     /// Render a scene with every pipeline at several quality levels: images, a side-by-side
     /// sheet, report.json and an error-against-run-time plot (error_vs_time.svg).
     Compare(CompareArgs),
+    /// Run a benchmark suite (a JSON file of cases): median times, stage times, counts and
+    /// errors in OUT/bench.json, compared with a baseline bench.json (exit code 3 on a
+    /// regression beyond the suite's tolerance).
+    Bench(BenchArgs),
+}
+
+#[derive(Parser)]
+struct BenchArgs {
+    /// The suite file (JSON: name, repeats, tolerance, cases).
+    #[arg(long)]
+    suite: PathBuf,
+    /// Output folder (bench.json).
+    #[arg(long, default_value = "bench")]
+    out: PathBuf,
+    /// An earlier bench.json to compare against.
+    #[arg(long)]
+    baseline: Option<PathBuf>,
+}
+
+/// Exit code of `foley bench` when a case regressed.
+const EXIT_REGRESSION: u8 = 3;
+
+fn run_bench(args: BenchArgs) -> Result<ExitCode, FoleyError> {
+    let suite = foley::bench::read_suite(&args.suite)?;
+    let baseline = args
+        .baseline
+        .as_deref()
+        .map(foley::bench::read_baseline)
+        .transpose()?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| FoleyError::Usage(format!("{}: cannot create: {e}", args.out.display())))?;
+    let terminal = std::io::stderr().is_terminal();
+    let report = foley::bench::run_suite(&suite, &args.suite, baseline.as_ref(), |c| {
+        if terminal {
+            let ratio = c
+                .ratio
+                .map_or(String::new(), |r| format!("  x{r:.3} of baseline"));
+            eprintln!(
+                "{:>24}: {:9.2} ms median of {}{ratio}",
+                c.name,
+                c.median_seconds * 1e3,
+                c.repeats
+            );
+        }
+    })?;
+    let path = args.out.join("bench.json");
+    let json = serde_json::to_string_pretty(&report).expect("the report serialises");
+    std::fs::write(&path, json)
+        .map_err(|e| FoleyError::Usage(format!("{}: cannot write: {e}", path.display())))?;
+    for name in &report.regressions {
+        eprintln!(
+            "regression: {name} is more than {:.0} % slower than the baseline",
+            report.tolerance * 100.0
+        );
+    }
+    Ok(if report.regressions.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_REGRESSION)
+    })
 }
 
 #[derive(Parser)]
@@ -181,11 +241,12 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(args) => run_render(args),
-        Command::Compare(args) => run_compare(args),
+        Command::Render(args) => run_render(args).map(|()| ExitCode::SUCCESS),
+        Command::Compare(args) => run_compare(args).map(|()| ExitCode::SUCCESS),
+        Command::Bench(args) => run_bench(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

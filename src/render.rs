@@ -341,6 +341,12 @@ fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyErr
     Ok(())
 }
 
+/// Whether `scene` names a built-in scene rather than a file.
+#[must_use]
+pub fn is_builtin(scene: &str) -> bool {
+    foley_engine::io::builtin::NAMES.contains(&scene)
+}
+
 /// The features a render would see (for tools that inspect a scene).
 pub fn features_of(world: &mut World) -> SceneFeatures {
     scene_features(world)

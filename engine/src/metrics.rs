@@ -7,11 +7,11 @@
 //! the result does not depend on the thread count.
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How far an image is from its reference, over all compared pixels and their 3 channels
 /// (`N = 3 * pixels` values, `d = image - reference` per value).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ErrorMetrics {
     /// Root-mean-square error `sqrt(sum d^2 / N)`, radiance units.
     pub rmse: f64,
