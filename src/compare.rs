@@ -1,6 +1,7 @@
 //! `foley compare` (DESIGN 7-8): one scene through every available pipeline at several quality
 //! levels, each image's error against a reference plotted against its run time.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -14,24 +15,35 @@ use serde::Serialize;
 
 use crate::render::{FoleyError, RenderOptions, render};
 
-/// The pipelines `compare` runs (those implemented), and the quality levels (samples per pixel).
-pub const PIPELINES: [PipelineName; 4] = [
-    PipelineName::ZBufferFlat,
-    PipelineName::ZBufferGouraud,
-    PipelineName::ZBufferPhong,
-    PipelineName::BspPhong,
-];
+/// The pipelines `compare` runs.
+pub const PIPELINES: [PipelineName; 6] = PipelineName::ALL;
 /// Samples per pixel of each quality level.
 pub const LEVELS: [u32; 3] = [1, 4, 16];
-/// Samples per pixel of the self-made reference (`zbuffer-phong`, the converged local model).
+/// Patch size (metres) of each quality level of `radiosity`, whose knob is the mesh.
+pub const RADIOSITY_PATCH_SIZES: [&str; 3] = ["0.4", "0.2", "0.1"];
+/// Samples per pixel of the self-made reference: `raytrace`, the converged local model with
+/// shadows (DESIGN 8: the project's own converged ray tracer for the local model).
 pub const REFERENCE_SPP: u32 = 64;
+
+/// The pipeline settings of quality level `level` of `pipeline`.
+#[must_use]
+pub fn level_settings(pipeline: PipelineName, level: usize) -> BTreeMap<String, String> {
+    let mut settings = BTreeMap::new();
+    if pipeline == PipelineName::Radiosity {
+        settings.insert(
+            "patch_size".to_owned(),
+            RADIOSITY_PATCH_SIZES[level].to_owned(),
+        );
+    }
+    settings
+}
 
 /// What to compare.
 #[derive(Clone, Debug)]
 pub struct CompareOptions {
     /// Scene path or built-in name.
     pub scene: String,
-    /// A linear EXR/PFM reference; else `zbuffer-phong` at [`REFERENCE_SPP`] spp is rendered.
+    /// A linear EXR/PFM reference; else `raytrace` at [`REFERENCE_SPP`] spp is rendered.
     pub reference: Option<PathBuf>,
     /// Output folder.
     pub out: PathBuf,
@@ -50,6 +62,8 @@ pub struct CompareEntry {
     pub pipeline: String,
     /// Samples per pixel.
     pub spp: u32,
+    /// Pipeline settings of the level (`--set`).
+    pub settings: BTreeMap<String, String>,
     /// Wall seconds (scene loaded to image ready).
     pub seconds: f64,
     /// Error against the reference.
@@ -101,21 +115,25 @@ pub fn compare(opts: &CompareOptions) -> Result<CompareReport, FoleyError> {
             )
         }
         None => {
-            let out = render(&base(PipelineName::ZBufferPhong, REFERENCE_SPP))?;
+            let out = render(&base(PipelineName::RayTrace, REFERENCE_SPP))?;
             let fb = out.framebuffer().clone();
             let path = opts.out.join("reference.exr");
             image_io::write_exr(&path, &fb)?;
             (
                 fb,
-                format!("zbuffer-phong at {REFERENCE_SPP} spp (reference.exr)"),
+                format!("raytrace at {REFERENCE_SPP} spp (reference.exr)"),
             )
         }
     };
     let mut entries = Vec::new();
     let mut sheet: Vec<Framebuffer> = Vec::new();
     for pipeline in PIPELINES {
-        for spp in LEVELS {
-            let out = render(&base(pipeline, spp))?;
+        for (level, spp) in LEVELS.into_iter().enumerate() {
+            let settings = level_settings(pipeline, level);
+            let out = render(&RenderOptions {
+                settings: settings.clone(),
+                ..base(pipeline, spp)
+            })?;
             let fb = out.framebuffer();
             if (fb.width, fb.height) != (reference.width, reference.height) {
                 return Err(ImageError::SizeMismatch {
@@ -130,6 +148,7 @@ pub fn compare(opts: &CompareOptions) -> Result<CompareReport, FoleyError> {
             entries.push(CompareEntry {
                 pipeline: pipeline.name().to_owned(),
                 spp,
+                settings,
                 seconds: out.report.seconds,
                 error: error_of(&fb.color, &reference.color),
                 image,

@@ -28,8 +28,8 @@ fn compare_writes_the_curve_and_its_error_falls_with_samples() {
         assert!(dir.path().join(&e.image).is_file(), "{} written", e.image);
         assert!(e.seconds > 0.0 && e.error.rmse.is_finite());
     }
-    // Against zbuffer-phong at 64 spp, its own error falls as its samples rise; bsp-phong paints
-    // the same visible surfaces, so its curve matches.
+    // Against raytrace at 64 spp, its own error falls as its samples rise; bsp-phong paints the
+    // same visible surfaces as zbuffer-phong, so their curves match.
     let rmse = |p: &str| -> Vec<f64> {
         report
             .entries
@@ -38,8 +38,21 @@ fn compare_writes_the_curve_and_its_error_falls_with_samples() {
             .map(|e| e.error.rmse)
             .collect()
     };
+    let traced = rmse("raytrace");
+    assert!(traced.windows(2).all(|w| w[1] < w[0]), "{traced:?}");
     let phong = rmse("zbuffer-phong");
-    assert!(phong.windows(2).all(|w| w[1] < w[0]), "{phong:?}");
+    // The local pipelines compute no shadows: further from the reference than the tracer.
+    assert!(
+        phong[2] > traced[2],
+        "phong {phong:?} vs raytrace {traced:?}"
+    );
+    let patches: Vec<&str> = report
+        .entries
+        .iter()
+        .filter(|e| e.pipeline == "radiosity")
+        .map(|e| e.settings["patch_size"].as_str())
+        .collect();
+    assert_eq!(patches, ["0.4", "0.2", "0.1"]);
     let bsp = rmse("bsp-phong");
     for (a, b) in phong.iter().zip(&bsp) {
         assert!((a - b).abs() <= 0.05 * a, "bsp {b} vs z-buffer {a}");
