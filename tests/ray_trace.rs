@@ -78,39 +78,50 @@ fn glass(eta: f32) -> Material {
 /// comes straight back, so pixel (x, y) shows exactly the quadrant behind it: L_e, per pixel.
 #[test]
 fn a_perfect_mirror_shows_the_reflected_scene_exactly() {
-    let mut world = World::new();
-    spawn_mesh(
-        &mut world,
-        quad_z(4.0, true),
-        Transform::IDENTITY,
-        mirror(1.0),
-    );
     let colours = [
         (Vec3::new(-0.5, 0.5, 4.0), Vec3::new(1.0, 0.0, 0.0)),
         (Vec3::new(0.5, 0.5, 4.0), Vec3::new(0.0, 1.0, 0.0)),
         (Vec3::new(-0.5, -0.5, 4.0), Vec3::new(0.0, 0.0, 1.0)),
         (Vec3::new(0.5, -0.5, 4.0), Vec3::new(0.5, 0.25, 2.0)),
     ];
-    for (centre, e) in colours {
+    let build = || {
+        let mut world = World::new();
         spawn_mesh(
             &mut world,
-            quad_z(1.0, false),
-            Transform::from_translation(centre),
-            emitter(e),
+            quad_z(4.0, true),
+            Transform::IDENTITY,
+            mirror(1.0),
         );
-    }
-    ortho_camera(
-        &mut world,
-        Vec3::new(0.0, 0.0, 2.0),
-        Vec3::ZERO,
-        Vec3::Y,
-        1.0,
-        32,
-        32,
-    );
-    let out = render_with(world, &opts(&[]));
+        for (centre, e) in colours {
+            spawn_mesh(
+                &mut world,
+                quad_z(1.0, false),
+                Transform::from_translation(centre),
+                emitter(e),
+            );
+        }
+        ortho_camera(
+            &mut world,
+            Vec3::new(0.0, 0.0, 2.0),
+            Vec3::ZERO,
+            Vec3::Y,
+            1.0,
+            32,
+            32,
+        );
+        world
+    };
+    let scaled = render_with(build(), &opts(&[("distance_scaling", "true")]));
+    let out = render_with(build(), &opts(&[]));
     let fb = out.framebuffer();
     assert_finite_non_negative(fb, "mirror");
+    // The seed's option: I_r times 1/distance (the emitters are 4 m from the mirror).
+    for (a, b) in scaled.framebuffer().color.iter().zip(&fb.color) {
+        assert!(
+            (*a - *b * 0.25).abs().max_element() < 1e-6,
+            "{a} vs {b} / 4"
+        );
+    }
     for y in 0..32u32 {
         for x in 0..32u32 {
             let wx = (x as f32 + 0.5) / 16.0 - 1.0;
@@ -133,13 +144,12 @@ fn a_perfect_mirror_shows_the_reflected_scene_exactly() {
 /// orthographic camera along -Z: measured from the covered fraction of one row.
 fn edge_through_slabs(theta: f32, slabs: &[(f32, Material)]) -> f32 {
     let mut world = World::new();
-    let edge = spawn_mesh(
+    spawn_mesh(
         &mut world,
         quad_z(4.0, true),
         Transform::from_translation(Vec3::new(-2.0, 0.0, -3.0)),
         emitter(Vec3::ONE),
     );
-    let _ = edge;
     for (thickness, material) in slabs {
         spawn_mesh(
             &mut world,
