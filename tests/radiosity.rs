@@ -216,11 +216,32 @@ fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho
             counts.push(sol.iterations);
         }
         // Jacobi on a uniform closed box shrinks the residual by exactly rho per sweep
+        // (B = E, then each sweep adds one more bounce: the residual after k sweeps is
+        // rho^(k+1) ||E||), so it needs ln(tol)/ln(rho) sweeps, less one.
         assert!(
             // (f32 row sums a few 1e-7 below 1 shave a sweep or two off the stiffest case)
             (counts[0] as f64 - predicted).abs() <= 2.0 + 5e-4 * predicted,
             "rho {rho}: Jacobi {} sweeps, ln(tol)/ln(rho) = {predicted}",
             counts[0]
+        );
+        // The issue expects "Gauss-Seidel needs about ln(tol)/ln(rho) sweeps": that is Jacobi's
+        // count (one bounce per sweep); the counting is right (sweeps, as Jacobi's match) and
+        // Gauss-Seidel needs about half. Why: the slow error is the near-constant mode of F
+        // (eigenvalue 1 in a closed scene). In a sweep, patch i gathers the part of its row
+        // below the diagonal from values already updated in this sweep; F of a uniform box is
+        // symmetric, so that is half the row on average. For an error e in that mode,
+        // lambda e = rho (L lambda e + U e) with L 1 = U 1 = 1/2 gives
+        // lambda = rho / (2 - rho) = rho^2 (1 + O((1 - rho)^2)): Gauss-Seidel's step squares
+        // Jacobi's, and needs ln(tol) / ln(rho / (2 - rho)), about ln(tol) / (2 ln rho), sweeps
+        // (6908 at rho = 0.999, tol 1e-6; measured 7000, within 2%: the rate holds once the
+        // error has settled into that mode). The same holds for two facing plates, where the GS step is
+        // exactly rho^2, and (numerically) for the 6-face box at every rho here.
+        let gs_predicted = (tol.ln() / (f64::from(rho) / (2.0 - f64::from(rho))).ln()).ceil();
+        eprintln!("{rho:<8} gauss-seidel predicted ln(tol)/ln(rho/(2-rho)) = {gs_predicted}");
+        assert!(
+            (counts[1] as f64 - gs_predicted).abs() <= 2.0 + 0.05 * gs_predicted,
+            "rho {rho}: Gauss-Seidel {} sweeps, ln(tol)/ln(rho/(2-rho)) = {gs_predicted}",
+            counts[1]
         );
         assert!(counts[1] <= counts[0], "rho {rho}: Gauss-Seidel {counts:?}");
     }
@@ -785,4 +806,159 @@ fn punctual_lights_are_shot_onto_the_patches_with_shadows() {
         }
     }
     assert!(lit > 100, "{lit}");
+}
+
+/// Relative L2 between two images.
+fn image_rel_l2(a: &[Vec3], b: &[Vec3]) -> f64 {
+    let (mut d, mut n) = (0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(b) {
+        d += (*x - *y).as_dvec3().length_squared();
+        n += y.as_dvec3().length_squared();
+    }
+    (d / n).sqrt()
+}
+
+#[test]
+fn double_sided_walls_wound_outward_light_like_one_sided_walls_wound_inward() {
+    // The Cornell box as built in (one-sided, every face wound towards the room), and the same
+    // box with every non-emitting surface wound the other way and made double-sided: the room
+    // sees the back sides, which must receive and reflect as the fronts did.
+    let render = |flip: bool| {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        if flip {
+            let mut q = world.query::<(&mut foley::engine::scene::Mesh, &mut Material)>();
+            for (mut mesh, mut m) in q.iter_mut(&mut world) {
+                if m.emission != Vec3::ZERO {
+                    continue;
+                }
+                let mut data = (*mesh.0).clone();
+                for t in data.indices.chunks_exact_mut(3) {
+                    t.swap(1, 2);
+                }
+                for n in &mut data.normals {
+                    *n = -*n;
+                }
+                *mesh = foley::engine::scene::Mesh(std::sync::Arc::new(data));
+                m.double_sided = true;
+            }
+        }
+        let mut o = options(&[("patch_size", "0.25")]);
+        o.width = Some(64);
+        o.height = Some(64);
+        let out = render_with(world, &o);
+        let s = out.world.resource::<RadiositySolution>().clone();
+        (s, image(&out).color)
+    };
+    let (one, one_image) = render(false);
+    let (two, two_image) = render(true);
+    // Every double-sided polygon is meshed on both sides.
+    let emitting = (0..one.mesh.patch_count())
+        .filter(|&p| one.patch_emission[p] != Vec3::ZERO)
+        .count();
+    assert_eq!(
+        two.mesh.patch_count(),
+        2 * one.mesh.patch_count() - emitting,
+        "patches per side"
+    );
+    let rel = image_rel_l2(&two_image, &one_image);
+    eprintln!(
+        "double-sided outward walls vs one-sided inward walls: image rel L2 {rel:.2e} ({} vs {} patches)",
+        two.mesh.patch_count(),
+        one.mesh.patch_count()
+    );
+    assert!(rel < 0.01, "{rel}");
+    assert!(
+        two_image
+            .iter()
+            .all(|c| c.is_finite() && c.min_element() >= 0.0)
+    );
+    // The outer sides of the room face nothing: they get no light.
+    let sol = two.solution.as_ref().unwrap();
+    let f = two.patch_matrix();
+    let outer: Vec<usize> = (0..two.mesh.patch_count())
+        .filter(|&p| f.row(p).iter().all(|x| *x == 0.0))
+        .collect();
+    assert!(!outer.is_empty());
+    assert!(outer.iter().all(|&p| sol.radiosity[p] == Vec3::ZERO));
+}
+
+#[test]
+fn progressive_images_are_written_and_every_solver_scores_its_steps_against_a_reference() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let cornell_options = |settings: &[(&str, &str)]| {
+        let mut o = options(settings);
+        o.scene = "cornell-box".into();
+        o.width = Some(32);
+        o.height = Some(32);
+        o
+    };
+    let run = |o: &RenderOptions| {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        render_with(world, o)
+    };
+    // The converged image as the reference.
+    let reference = dir.path().join("ref.exr");
+    let converged = run(&cornell_options(&[("tolerance", "1e-6")]));
+    foley::engine::io::image_io::write_exr(&reference, &image(&converged)).expect("exr");
+    let frames = dir.path().join("frames");
+    for solver in ["progressive", "gauss-seidel", "jacobi"] {
+        let _ = std::fs::remove_dir_all(&frames);
+        let mut o = cornell_options(&[
+            ("solver", solver),
+            ("progressive_images", frames.to_str().unwrap()),
+        ]);
+        o.reference = Some(reference.clone());
+        let out = run(&o);
+        let conv = &out.report.convergence;
+        let mut names: Vec<String> = std::fs::read_dir(&frames)
+            .expect("frames written")
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        eprintln!(
+            "{solver}: {} images, {} convergence points, errors {:?}",
+            names.len(),
+            conv.len(),
+            conv.iter().map(|c| c.error).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            names.len() as u64,
+            out.report.counts["progressive_images_written"]
+        );
+        // One image per convergence point with an error, named by its iteration.
+        let scored: Vec<_> = conv.iter().filter(|c| c.error.is_some()).collect();
+        assert_eq!(names.len(), scored.len(), "{solver}");
+        for (name, c) in names.iter().zip(&scored) {
+            assert_eq!(name, &format!("iteration_{:06}.png", c.iteration));
+        }
+        // Iterations strictly increase (no repeated last point); the error falls to the end.
+        assert!(conv.windows(2).all(|w| w[0].iteration < w[1].iteration));
+        let (first, last) = (
+            scored[0].error.unwrap(),
+            scored.last().unwrap().error.unwrap(),
+        );
+        assert!(last < first && last < 0.02, "{solver}: {first} -> {last}");
+        assert!(names.len() >= 3, "{solver}");
+    }
+    // A directory that cannot be made is refused, naming the key.
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let bad = file.join("sub");
+    let loaded = foley::engine::io::LoadedScene {
+        name: "test".into(),
+        warnings: Vec::new(),
+    };
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    let err = foley::render_world(
+        world,
+        &loaded,
+        &options(&[("progressive_images", bad.to_str().unwrap())]),
+    )
+    .err()
+    .expect("refused")
+    .to_string();
+    assert!(err.contains("progressive_images"), "{err}");
 }

@@ -39,11 +39,17 @@ fn visible_triangles(
                     return None;
                 }
                 let p0 = mesh.positions[t[0] as usize];
+                let back = !view.sees_front(p0, polygon.normal);
+                // A double-sided surface is meshed once per side: the eye sees the side facing
+                // it, never the other copy's back (they would fight in the z-buffer).
+                if back && polygon.double_sided {
+                    return None;
+                }
                 Some(ViewTriangle {
                     v: *t,
                     a: *t,
                     source: polygon.source,
-                    back: !view.sees_front(p0, polygon.normal),
+                    back,
                     door: 0,
                 })
             }),

@@ -88,6 +88,9 @@ pub struct HemicubeScene<'a> {
     pub triangle_patch: Vec<u32>,
     /// Unit front normal of each triangle.
     pub triangle_normal: Vec<Vec3>,
+    /// Whether the triangle's surface is double-sided: its back is the front of its twin (the
+    /// other side's copy, at the same place), so it is not drawn from behind at all.
+    pub triangle_double_sided: Vec<bool>,
     /// Number of patches (the length of a row).
     pub patches: usize,
     /// Near plane distance (metres): a small fraction of the scene.
@@ -111,11 +114,20 @@ impl<'a> HemicubeScene<'a> {
                 (b - a).cross(c - a).normalize_or_zero()
             })
             .collect();
+        let triangle_double_sided = mesh
+            .triangle_element
+            .iter()
+            .map(|&e| {
+                let patch = mesh.element_patch[e as usize] as usize;
+                mesh.polygons[mesh.patch_polygon[patch] as usize].double_sided
+            })
+            .collect();
         Self {
             positions: &mesh.positions,
             triangles: &mesh.triangles,
             triangle_patch,
             triangle_normal,
+            triangle_double_sided,
             patches: mesh.patch_count(),
             near,
         }
@@ -212,6 +224,9 @@ pub fn hemicube_row(
             let p0 = scene.positions[tri[0] as usize];
             if scene.triangle_normal[k].dot(centre - p0) > 0.0 {
                 1
+            } else if scene.triangle_double_sided[k] {
+                // Its twin, facing this way, shows (and hides) the same place.
+                0
             } else {
                 2
             }

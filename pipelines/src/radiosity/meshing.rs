@@ -56,8 +56,12 @@ pub struct Polygon {
     pub object: u32,
     /// A world triangle of it (material, sidedness).
     pub source: u32,
-    /// Unit normal.
+    /// Unit normal (of the side this polygon's patches emit and receive on).
     pub normal: Vec3,
+    /// The surface is double-sided: it is meshed twice, once per side (the second copy has
+    /// the opposite winding and normal), and each copy is seen only from its front, so each
+    /// side has its own radiosity. One-sided surfaces are meshed once, black from behind.
+    pub double_sided: bool,
     /// The cut.
     pub grid: Grid,
     /// Its first display vertex (its vertex grid is contiguous from there).
@@ -241,6 +245,7 @@ struct RawPolygon {
     object: u32,
     source: u32,
     normal: Vec3,
+    double_sided: bool,
     corners: Vec<(Key, Vec3)>,
     edges: Vec<u32>,
 }
@@ -388,20 +393,32 @@ fn merge_polygons(
                 }
                 None => c.to_vec(),
             };
-            let m = polygon_corners.len();
-            let ids = (0..m)
-                .map(|i| {
-                    let (p, q) = (polygon_corners[i], polygon_corners[(i + 1) % m]);
-                    edges.edge(p.0, q.0, (q.1 - p.1).length())
-                })
-                .collect();
-            out.push(RawPolygon {
-                object: o as u32,
-                source: tris[k],
-                normal: n,
-                corners: polygon_corners,
-                edges: ids,
-            });
+            let double_sided = world.source_materials[object.material as usize].double_sided;
+            let mut sides = vec![(n, polygon_corners)];
+            if double_sided {
+                // The back side: the same corners the other way round (same edges, so the
+                // same cuts), facing the other way.
+                let mut back = sides[0].1.clone();
+                back[1..].reverse();
+                sides.push((-n, back));
+            }
+            for (normal, polygon_corners) in sides {
+                let m = polygon_corners.len();
+                let ids = (0..m)
+                    .map(|i| {
+                        let (p, q) = (polygon_corners[i], polygon_corners[(i + 1) % m]);
+                        edges.edge(p.0, q.0, (q.1 - p.1).length())
+                    })
+                    .collect();
+                out.push(RawPolygon {
+                    object: o as u32,
+                    source: tris[k],
+                    normal,
+                    double_sided,
+                    corners: polygon_corners,
+                    edges: ids,
+                });
+            }
         }
     }
     out
@@ -487,6 +504,7 @@ fn start_polygon(mesh: &mut PatchMesh, p: &RawPolygon, grid: Grid) -> u32 {
         object: p.object,
         source: p.source,
         normal: p.normal,
+        double_sided: p.double_sided,
         grid,
         first_vertex: mesh.positions.len() as u32,
         first_element: mesh.element_area.len() as u32,

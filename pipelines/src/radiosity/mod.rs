@@ -48,6 +48,7 @@ pub const SETTING_KEYS: &[&str] = &[
     "max_iterations",
     "ambient",
     "crease_angle",
+    "progressive_images",
 ];
 
 /// Most patches (and elements) a scene may be cut into: the dense form factors of 40,000 take
@@ -113,6 +114,12 @@ pub struct RadiositySettings {
     /// `crease_angle`: degrees; vertex radiosities are never averaged across a sharper turn.
     /// Default 30.
     pub crease_angle_deg: f32,
+    /// `progressive_images`: a directory to write the intermediate images to
+    /// (`iteration_000001.png`, ...; sRGB after the scene's overflow control): progressive
+    /// refinement's previews at shots 1, 2, 4, ... and every n/4 shots (with the ambient term
+    /// unless `ambient=off`), or a gathering solver's image after sweeps 0..16 and at powers of
+    /// two. Created if missing. Default: none.
+    pub progressive_images: Option<std::path::PathBuf>,
 }
 
 impl Default for RadiositySettings {
@@ -128,6 +135,7 @@ impl Default for RadiositySettings {
             max_iterations: None,
             ambient: true,
             crease_angle_deg: 30.0,
+            progressive_images: None,
         }
     }
 }
@@ -242,7 +250,19 @@ impl RadiositySettings {
             |a: &f32| a.is_finite() && (0.0..=180.0).contains(a),
             "degrees in [0, 180]",
         )?;
+        let progressive_images = match settings.get("progressive_images") {
+            None => None,
+            Some(dir) if dir.is_empty() => {
+                return Err(PipelineError::setting(
+                    "progressive_images",
+                    dir,
+                    "expected a directory to write the intermediate images to",
+                ));
+            }
+            Some(dir) => Some(std::path::PathBuf::from(dir)),
+        };
         Ok(Self {
+            progressive_images,
             patch_size,
             element_size,
             form_factor,
@@ -384,6 +404,15 @@ pub fn configure(
                  {MAX_PATCHES} (a dense form-factor matrix of n^2 floats): use a larger size"
             ),
         ));
+    }
+    if let Some(dir) = &s.progressive_images {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            PipelineError::setting(
+                "progressive_images",
+                &dir.display().to_string(),
+                format!("cannot create the directory: {e}"),
+            )
+        })?;
     }
     world.insert_resource(s);
     Ok(())

@@ -18,13 +18,14 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
 use foley_engine::accel::SceneBvh;
 use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
-use foley_engine::display::overflow::apply_overflow_control;
+use foley_engine::display::overflow::{apply_overflow, apply_overflow_control};
 use foley_engine::features::SceneFeatures;
+use foley_engine::io::image_io::write_png;
 use foley_engine::lighting::SceneLights;
 use foley_engine::raster::stages::{clip_triangles, divide_and_map_to_viewport};
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
-use foley_engine::scene::{Patch, RenderSettings, View};
+use foley_engine::scene::{Framebuffer, Overflow, Patch, RenderSettings, View};
 use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::*;
 use glam::Vec3;
@@ -248,6 +249,7 @@ pub fn solve_radiosity(
     world: Res<WorldBatch>,
     reference: Option<Res<Reference>>,
     convergence: Option<ResMut<Convergence>>,
+    overflow: Option<Res<Overflow>>,
     mut solution: ResMut<RadiositySolution>,
     mut counts: ResMut<RenderCounts>,
 ) {
@@ -274,38 +276,68 @@ pub fn solve_radiosity(
                 reflectance: &s_ref.patch_reflectance,
                 emission: &s_ref.patch_emission,
             };
-            // Previews only when they can be scored: progressive, a reference of the view's size.
+            // Intermediate images when they are scored (a reference of the view's size) or
+            // written (`progressive_images`): every step progressive refinement reports (shots
+            // 1, 2, 4, ... and every n/4), a gathering solver's first 16 sweeps and powers of two.
             let score = reference
                 .as_deref()
-                .filter(|r| progressive && (r.width, r.height) == (view.width, view.height));
+                .filter(|r| (r.width, r.height) == (view.width, view.height));
+            let dir = settings.progressive_images.as_deref();
+            let mut written = 0u64;
+            let mut write_failed = None;
             let mut observe = |step: &Step| {
-                let error = score.map(|r| {
-                    let mut b = narrow(step.radiosity);
-                    if settings.ambient {
-                        let ambient =
-                            ambient_term(eq.area, eq.reflectance, step.unshot_radiosity).as_vec3();
-                        for (bi, rho) in b.iter_mut().zip(eq.reflectance) {
-                            *bi += *rho * ambient;
-                        }
+                let k = step.iteration;
+                let wanted = progressive || k < 16 || k.is_power_of_two();
+                if !wanted || (score.is_none() && dir.is_none()) {
+                    if let Some(c) = convergence.as_deref_mut() {
+                        c.record(k, step.residual, Some(step.unshot), None);
                     }
-                    let eb = gather_elements(s_ref, &b);
-                    let radiance = radiance_at_vertices(s_ref, &eb);
-                    let image = preview_image(&view, &render, &world, &s_ref.mesh, &radiance);
+                    return;
+                }
+                let mut b = narrow(step.radiosity);
+                if progressive && settings.ambient {
+                    let ambient =
+                        ambient_term(eq.area, eq.reflectance, step.unshot_radiosity).as_vec3();
+                    for (bi, rho) in b.iter_mut().zip(eq.reflectance) {
+                        *bi += *rho * ambient;
+                    }
+                }
+                let eb = gather_elements(s_ref, &b);
+                let radiance = radiance_at_vertices(s_ref, &eb);
+                let image = preview_image(&view, &render, &world, &s_ref.mesh, &radiance);
+                let error = score.map(|r| {
                     r.rel_l2(view.width, view.height, &image)
                         .unwrap_or(f64::NAN)
                 });
+                if let Some(dir) = dir {
+                    let path = dir.join(format!("iteration_{k:06}.png"));
+                    match write_preview(&path, view.width, view.height, image, overflow.as_deref())
+                    {
+                        Ok(()) => written += 1,
+                        Err(e) => write_failed = Some(e),
+                    }
+                }
                 if let Some(c) = convergence.as_deref_mut() {
-                    c.record(step.iteration, step.residual, Some(step.unshot), error);
+                    c.record(k, step.residual, Some(step.unshot), error);
                 }
             };
-            match settings.solver {
+            let solved = match settings.solver {
                 SolverKind::Jacobi => solve_jacobi(&eq, &stop, &mut observe),
                 SolverKind::GaussSeidel => solve_gauss_seidel(&eq, &stop, &mut observe),
                 SolverKind::Progressive => {
                     let every = (s_ref.mesh.patch_count() as u64 / 4).max(1);
                     solve_progressive(&eq, &stop, every, &mut observe)
                 }
+            };
+            if dir.is_some() {
+                counts.set("progressive_images_written", written);
             }
+            if let Some(e) = write_failed {
+                // No report warning channel from a system: count it and say it once.
+                counts.set("progressive_images_failed", 1);
+                eprintln!("warning: progressive_images: {e}");
+            }
+            solved
         };
         // The image shows the final solution, with the ambient term if shooting stopped early.
         let mut shown = solved.radiosity.clone();
@@ -349,6 +381,25 @@ pub fn solve_radiosity(
             (s.seconds.solve * 1e6) as u64,
         );
     }
+}
+
+/// Writes one intermediate image as an sRGB PNG after the scene's overflow control.
+fn write_preview(
+    path: &std::path::Path,
+    width: u32,
+    height: u32,
+    color: Vec<Vec3>,
+    overflow: Option<&Overflow>,
+) -> Result<(), String> {
+    let mut fb = Framebuffer {
+        width,
+        height,
+        color,
+        display: Vec::new(),
+    };
+    let default = Overflow::default();
+    apply_overflow(&fb.color, overflow.unwrap_or(&default), &mut fb.display);
+    write_png(path, &fb).map_err(|e| e.to_string())
 }
 
 /// First pass, last step: replaces the world's [`Patch`] components with the new solution's

@@ -6,8 +6,12 @@
 //! "Around" never crosses a crease: elements of another object, or whose normal turns by more
 //! than the crease angle, are another surface. A polygon's boundary that continues smoothly into
 //! a neighbour polygon (the facets of a sphere) is not a surface boundary: the average runs over
-//! both sides. Triangle grids, which have no row of interior vertices to extrapolate from,
-//! average at their boundary too.
+//! both sides. Triangle grids (`n^2` similar triangles) extrapolate the same way from their
+//! elements: with `U(i, j)` the upward element at grid cell (i, j) and `D(i, j)` the downward one,
+//! an edge vertex takes `B_b = B_U + B_U' - B_D` (the two upward elements on the edge and the
+//! downward one between them), a corner `B_a = 2 B_U - B_D` (its element and the downward one
+//! diagonally inward); both are exact for radiosity linear over the surface, as the chapter's
+//! rules are on quads.
 
 use std::collections::HashMap;
 
@@ -99,9 +103,12 @@ pub fn vertex_radiosities(
     let mut b: Vec<Vec3> = (0..mesh.positions.len()).map(average).collect();
     // Boundary vertices of quad grids: extrapolate from the interior vertex inward.
     for polygon in &mesh.polygons {
-        // Triangle grids keep the average (no interior row to extrapolate from).
-        let Grid::Quad { nu, nv, .. } = polygon.grid else {
-            continue;
+        let (nu, nv) = match polygon.grid {
+            Grid::Quad { nu, nv, .. } => (nu, nv),
+            Grid::Triangle { n, .. } => {
+                extrapolate_triangle(polygon, n, around, element_b, &mut b);
+                continue;
+            }
         };
         if nu < 2 || nv < 2 {
             continue;
@@ -140,6 +147,46 @@ pub fn vertex_radiosities(
         }
     }
     b
+}
+
+/// A triangle grid's boundary vertices (those not inside their surface), extrapolated from the
+/// elements: edges `B_U + B_U' - B_D`, corners `2 B_U - B_D` (see the module notes).
+fn extrapolate_triangle(
+    polygon: &super::meshing::Polygon,
+    n: u32,
+    around: &VertexNeighbourhood,
+    element_b: &[Vec3],
+    b: &mut [Vec3],
+) {
+    if n < 2 {
+        return;
+    }
+    // Elements in `cut_triangle`'s order: row j holds U(0, j), D(0, j), U(1, j), ... U(n-j-1, j).
+    let row = |j: u32| 2 * n * j - j * j;
+    let up = |i: u32, j: u32| element_b[(polygon.first_element + row(j) + 2 * i) as usize];
+    let down = |i: u32, j: u32| element_b[(polygon.first_element + row(j) + 2 * i + 1) as usize];
+    let vertex =
+        |i: u32, j: u32| (polygon.first_vertex + super::meshing::triangle_vertex(n, i, j)) as usize;
+    let mut set = |i: u32, j: u32, value: Vec3| {
+        let v = vertex(i, j);
+        if !around.interior[v] {
+            b[v] = value;
+        }
+    };
+    // Corners.
+    set(0, 0, 2.0 * up(0, 0) - down(0, 0));
+    set(n, 0, 2.0 * up(n - 1, 0) - down(n - 2, 0));
+    set(0, n, 2.0 * up(0, n - 1) - down(0, n - 2));
+    for k in 1..n {
+        // j = 0, i = 0, and the hypotenuse i + j = n.
+        set(k, 0, up(k - 1, 0) + up(k, 0) - down(k - 1, 0));
+        set(0, k, up(0, k - 1) + up(0, k) - down(0, k - 1));
+        set(
+            k,
+            n - k,
+            up(k - 1, n - k) + up(k, n - k - 1) - down(k - 1, n - k - 1),
+        );
+    }
 }
 
 /// For a grid coordinate on the boundary (0 or n), the element index touching it and the
@@ -195,6 +242,35 @@ mod tests {
             .collect();
         let vb = vertex_radiosities(&m, &around, &eb);
         assert!(vb.iter().all(|b| b.min_element() >= 0.0));
+    }
+
+    #[test]
+    fn triangle_grids_extrapolate_linear_radiosity_at_their_boundary() {
+        // A lone triangle cut into 5^2 elements: B = 1 + 2x + 3y at element centroids is
+        // reproduced at every vertex, boundary ones included (averaging there would be off).
+        let w = batch(&[vec![[
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.2, 0.9, 0.0),
+        ]]]);
+        let m = mesh_surfaces(&w, 0.3, 0.3);
+        assert!(matches!(m.polygons[0].grid, Grid::Triangle { n: 5, .. }));
+        let around = vertex_neighbourhood(&m, 0.5);
+        let f = |p: Vec3| 1.0 + 2.0 * p.x + 3.0 * p.y;
+        let eb: Vec<Vec3> = m
+            .element_centre
+            .iter()
+            .map(|c| Vec3::splat(f(*c)))
+            .collect();
+        let vb = vertex_radiosities(&m, &around, &eb);
+        for (v, p) in m.positions.iter().enumerate() {
+            assert!(
+                (vb[v].x - f(*p)).abs() < 1e-4,
+                "{p}: {} vs {}",
+                vb[v],
+                f(*p)
+            );
+        }
     }
 
     #[test]

@@ -75,6 +75,7 @@ pub fn solve_progressive(
         unshot_radiosity: &db,
     });
     let mut next_record = 1u64;
+    let mut last_observed = Some(0u64);
     let mut k = 0u64;
     let status = loop {
         if residual <= stop.tolerance {
@@ -145,16 +146,20 @@ pub fn solve_progressive(
                 radiosity: &b,
                 unshot_radiosity: &db,
             });
+            last_observed = Some(k);
         }
     };
     residual = measure(&db, &mut scratch);
-    observe(&Step {
-        iteration: k,
-        residual: Some(residual),
-        unshot: unshot_of(&db),
-        radiosity: &b,
-        unshot_radiosity: &db,
-    });
+    // The last state, unless the loop just reported it.
+    if last_observed != Some(k) {
+        observe(&Step {
+            iteration: k,
+            residual: Some(residual),
+            unshot: unshot_of(&db),
+            radiosity: &b,
+            unshot_radiosity: &db,
+        });
+    }
     Solution {
         radiosity: narrow(&b),
         unshot: narrow(&db),
