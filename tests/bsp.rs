@@ -14,10 +14,10 @@ use foley::engine::io::load_scene;
 use foley::engine::report::RenderCounts;
 use foley::engine::scene::{
     Ambient, Attenuation, Camera, DirectionalLight, Framebuffer, Material, Mesh, MeshData,
-    PointLight, RenderSettings, Transform, TransparencyMode, View,
+    PointLight, Transform, TransparencyMode, View,
 };
+use foley::pipelines::PipelineName;
 use foley::pipelines::bsp::BspTree;
-use foley::pipelines::{PipelineName, build_recipe, prepare_world};
 
 const BSP: PipelineName = PipelineName::BspPhong;
 const ZBUF: PipelineName = PipelineName::ZBufferPhong;
@@ -354,20 +354,7 @@ fn thread_counts_give_identical_images() {
 #[test]
 fn a_camera_move_keeps_the_tree_and_a_mesh_move_rebuilds_it() {
     for scene in ["cornell-box", "phong-spheres"] {
-        let mut world = World::new();
-        load_scene(&mut world, scene).expect("built-in scene");
-        for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
-            camera.width = 48;
-            camera.height = 48;
-        }
-        world.insert_resource(RenderSettings::default());
-        let features = foley::render::features_of(&mut world);
-        let mut recipe = build_recipe(BSP, &features).expect("the bsp-phong recipe");
-        prepare_world(&mut world);
-        recipe
-            .schedule
-            .initialize(&mut world)
-            .expect("no ambiguities");
+        let (mut world, mut recipe) = scheduled_builtin(scene, BSP, 48);
         let mut run = |world: &mut World| {
             recipe.run(world);
             let tree = world.resource::<BspTree>();

@@ -18,10 +18,9 @@ use foley::engine::metrics::{compare, compare_masked};
 use foley::engine::raster::sampling::hash64;
 use foley::engine::report::RenderCounts;
 use foley::engine::scene::{
-    Camera, DirectionalLight, Framebuffer, Material, RenderSettings, Transform, TransparencyMode,
-    View,
+    Camera, DirectionalLight, Framebuffer, Material, Transform, TransparencyMode, View,
 };
-use foley::pipelines::{PipelineName, build_recipe, prepare_world};
+use foley::pipelines::PipelineName;
 use foley::{RenderOptions, render};
 
 const RT: PipelineName = PipelineName::RayTrace;
@@ -590,20 +589,7 @@ fn degenerate_triangles_and_grazing_rays_stay_finite() {
 
 #[test]
 fn a_camera_move_keeps_the_bvh_and_a_mesh_move_rebuilds_it() {
-    let mut world = World::new();
-    load_scene(&mut world, "glass-and-mirror").expect("built-in");
-    for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
-        camera.width = 24;
-        camera.height = 24;
-    }
-    world.insert_resource(RenderSettings::default());
-    let features = foley::render::features_of(&mut world);
-    let mut recipe = build_recipe(RT, &features).expect("the raytrace recipe");
-    prepare_world(&mut world);
-    recipe
-        .schedule
-        .initialize(&mut world)
-        .expect("no ambiguities");
+    let (mut world, mut recipe) = scheduled_builtin("glass-and-mirror", RT, 24);
     let mut run = |world: &mut World| {
         recipe.run(world);
         let camera = world.resource::<View>().camera.expect("a camera");
@@ -791,23 +777,6 @@ fn soft_shadows_converge_with_samples_per_pixel() {
     eprintln!("rel L2 against 256 spp: 1 spp {e1:.4}, 16 spp {e16:.4}");
     // Monte Carlo: about 1/sqrt(16) = 0.25 of the error; allow 0.5.
     assert!(e16 < 0.5 * e1, "1 spp {e1}, 16 spp {e16}");
-}
-
-fn cornell_world(wrap: Option<Transform>, camera_z: Option<f32>) -> World {
-    let mut world = World::new();
-    load_scene(&mut world, "cornell-box").expect("built-in scene");
-    if let Some(z) = camera_z {
-        for mut t in world
-            .query_filtered::<&mut Transform, With<Camera>>()
-            .iter_mut(&mut world)
-        {
-            t.translation.z = z;
-        }
-    }
-    if let Some(transform) = wrap {
-        wrap_roots(&mut world, transform);
-    }
-    world
 }
 
 fn trace_cornell(world: World) -> Framebuffer {

@@ -14,7 +14,7 @@ use foley::engine::glam::{Quat, Vec3};
 use foley::engine::io::load_scene;
 use foley::engine::io::primitives::{grid_plane, uv_sphere};
 use foley::engine::scene::{
-    Ambient, Attenuation, Camera, DirectionalLight, Framebuffer, Material, MeshData, Overflow,
+    Ambient, Attenuation, DirectionalLight, Framebuffer, Material, MeshData, Overflow,
     OverflowMode, PointLight, Transform,
 };
 use foley::pipelines::PipelineName;
@@ -671,23 +671,6 @@ fn mesh_of_only_degenerate_triangles_renders_nothing() {
 // ---------------------------------------------------------------------------------------------
 // Far from the origin, and tiny
 
-fn cornell(wrap: Option<Transform>, camera_z: Option<f32>) -> World {
-    let mut world = World::new();
-    load_scene(&mut world, "cornell-box").expect("built-in scene");
-    if let Some(z) = camera_z {
-        for mut t in world
-            .query_filtered::<&mut Transform, With<Camera>>()
-            .iter_mut(&mut world)
-        {
-            t.translation.z = z;
-        }
-    }
-    if let Some(transform) = wrap {
-        wrap_roots(&mut world, transform);
-    }
-    world
-}
-
 fn render_cornell(world: World, pipeline: PipelineName) -> Framebuffer {
     let opts = RenderOptions {
         width: Some(64),
@@ -723,8 +706,8 @@ fn cornell_box_a_million_metres_away_is_the_same_image_as_at_the_origin() {
     let offset = Transform::from_translation(Vec3::splat(1e6));
     assert_eq!(1e6f32 + 3.9, 1e6 + ROUNDED_CAMERA_Z);
     for pipeline in ZBUFFER {
-        let near = render_cornell(cornell(None, Some(ROUNDED_CAMERA_Z)), pipeline);
-        let far = render_cornell(cornell(Some(offset), None), pipeline);
+        let near = render_cornell(cornell_world(None, Some(ROUNDED_CAMERA_Z)), pipeline);
+        let far = render_cornell(cornell_world(Some(offset), None), pipeline);
         assert_finite_non_negative(&far, &format!("{pipeline}"));
         let (mean, close) = image_agreement(&far, &near, 1e-3);
         assert!(
@@ -747,8 +730,8 @@ fn cornell_box_a_million_metres_away_is_close_to_the_original() {
     // relative (per-pixel lighting follows the zoom, so not 1e-3: Phong has 34 % there).
     let offset = Transform::from_translation(Vec3::splat(1e6));
     for pipeline in ZBUFFER {
-        let near = render_cornell(cornell(None, None), pipeline);
-        let far = render_cornell(cornell(Some(offset), None), pipeline);
+        let near = render_cornell(cornell_world(None, None), pipeline);
+        let far = render_cornell(cornell_world(Some(offset), None), pipeline);
         assert_finite_non_negative(&far, &format!("{pipeline}"));
         let (mean, close) = image_agreement(&far, &near, 1e-2);
         assert!(
@@ -785,7 +768,7 @@ fn tiny_cornell() -> World {
 #[test]
 fn cornell_box_scaled_by_1e_minus_4_looks_the_same() {
     for pipeline in ZBUFFER {
-        let big = render_cornell(cornell(None, None), pipeline);
+        let big = render_cornell(cornell_world(None, None), pipeline);
         let tiny = render_cornell(tiny_cornell(), pipeline);
         assert_finite_non_negative(&tiny, &format!("{pipeline}"));
         let (mean, close) = image_agreement(&tiny, &big, 1e-3);

@@ -200,3 +200,46 @@ pub fn s(path: &Path) -> &str {
 pub fn at(dir: &Path, name: &str) -> PathBuf {
     dir.join(name)
 }
+
+/// The built-in `scene` at `size` x `size` pixels with the schedule of `pipeline` built and
+/// initialised, for tests that run frames by hand (change detection, reuse).
+pub fn scheduled_builtin(
+    scene: &str,
+    pipeline: PipelineName,
+    size: u32,
+) -> (World, foley::engine::recipe::Recipe) {
+    let mut world = World::new();
+    foley::engine::io::load_scene(&mut world, scene).expect("built-in scene");
+    for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
+        camera.width = size;
+        camera.height = size;
+    }
+    world.insert_resource(foley::engine::scene::RenderSettings::default());
+    let features = foley::render::features_of(&mut world);
+    let mut recipe = foley::pipelines::build_recipe(pipeline, &features).expect("a recipe");
+    foley::pipelines::prepare_world(&mut world);
+    recipe
+        .schedule
+        .initialize(&mut world)
+        .expect("no ambiguities");
+    (world, recipe)
+}
+
+/// The built-in Cornell box, its camera moved to `camera_z` if given, every root wrapped under
+/// a parent with `wrap` if given.
+pub fn cornell_world(wrap: Option<Transform>, camera_z: Option<f32>) -> World {
+    let mut world = World::new();
+    foley::engine::io::load_scene(&mut world, "cornell-box").expect("built-in scene");
+    if let Some(z) = camera_z {
+        for mut t in world
+            .query_filtered::<&mut Transform, With<Camera>>()
+            .iter_mut(&mut world)
+        {
+            t.translation.z = z;
+        }
+    }
+    if let Some(transform) = wrap {
+        wrap_roots(&mut world, transform);
+    }
+    world
+}
