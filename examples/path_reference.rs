@@ -19,7 +19,7 @@ use bevy_ecs::prelude::*;
 use foley::engine::accel::{Ray, SceneBvh};
 use foley::engine::batch::WorldBatch;
 use foley::engine::glam::Vec3;
-use foley::engine::io::image_io::write_exr;
+use foley::engine::io::image_io::write_image;
 use foley::engine::io::{LoadedScene, load_scene};
 use foley::engine::metrics::compare;
 use foley::engine::scene::{Framebuffer, View};
@@ -254,7 +254,7 @@ fn main() {
         color,
         display: Vec::new(),
     };
-    write_exr(&out, &fb).expect("write the reference");
+    write_image(&out, &fb).expect("write the reference (.exr or .pfm)");
     println!(
         "path reference: {scene_name} {size}x{size}, {spp} spp, {:.1} s on {} threads -> {}",
         seconds,

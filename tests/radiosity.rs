@@ -962,3 +962,20 @@ fn progressive_images_are_written_and_every_solver_scores_its_steps_against_a_re
     .to_string();
     assert!(err.contains("progressive_images"), "{err}");
 }
+
+#[test]
+fn a_spent_time_budget_is_reported_and_the_image_stays_finite() {
+    for solver in ["progressive", "gauss-seidel"] {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = options(&[("solver", solver), ("patch_size", "0.2")]);
+        o.width = Some(32);
+        o.height = Some(32);
+        o.time_budget = Some(1e-9);
+        let out = render_with(world, &o);
+        let c = &out.report.counts;
+        assert_eq!(c["radiosity_time_budget"], 1, "{solver}");
+        assert_eq!(c["radiosity_converged"], 0, "{solver}");
+        assert_finite_non_negative(&image(&out), solver);
+    }
+}

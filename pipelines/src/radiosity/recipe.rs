@@ -240,7 +240,8 @@ fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) -> Vec<Vec3> 
 /// recording every step in [`Convergence`] (with the preview's error against the reference,
 /// when one is given, for progressive refinement with its ambient term); then gathers element
 /// radiosities and vertex radiances. Reports `iterations`, `radiosity_converged`,
-/// `radiosity_diverged`, `radiosity_iteration_cap`, `radiosity_residual_ppm`.
+/// `radiosity_diverged`, `radiosity_iteration_cap`, `radiosity_time_budget`,
+/// `radiosity_residual_ppm`.
 #[allow(clippy::too_many_arguments)]
 pub fn solve_radiosity(
     settings: Res<RadiositySettings>,
@@ -371,6 +372,10 @@ pub fn solve_radiosity(
         counts.set(
             "radiosity_iteration_cap",
             u64::from(sol.status == Status::IterationCap),
+        );
+        counts.set(
+            "radiosity_time_budget",
+            u64::from(sol.status == Status::TimeBudget),
         );
         counts.set(
             "radiosity_residual_ppm",
