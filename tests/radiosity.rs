@@ -852,6 +852,13 @@ fn double_sided_walls_wound_outward_light_like_one_sided_walls_wound_inward() {
     };
     let (one, one_image) = render(false);
     let (two, two_image) = render(true);
+    let rel = image_rel_l2(&two_image, &one_image);
+    eprintln!(
+        "double-sided outward walls vs one-sided inward walls: image rel L2 {rel:.2e} ({} vs {} patches)",
+        two.mesh.patch_count(),
+        one.mesh.patch_count()
+    );
+    assert!(rel < 0.01, "{rel}");
     // Every double-sided polygon is meshed on both sides.
     let emitting = (0..one.mesh.patch_count())
         .filter(|&p| one.patch_emission[p] != Vec3::ZERO)
@@ -861,13 +868,6 @@ fn double_sided_walls_wound_outward_light_like_one_sided_walls_wound_inward() {
         2 * one.mesh.patch_count() - emitting,
         "patches per side"
     );
-    let rel = image_rel_l2(&two_image, &one_image);
-    eprintln!(
-        "double-sided outward walls vs one-sided inward walls: image rel L2 {rel:.2e} ({} vs {} patches)",
-        two.mesh.patch_count(),
-        one.mesh.patch_count()
-    );
-    assert!(rel < 0.01, "{rel}");
     assert!(
         two_image
             .iter()
