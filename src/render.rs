@@ -199,7 +199,11 @@ pub fn render_world(
     let mut recipe = build_recipe(opts.pipeline, &features)?;
     world.insert_resource(features.clone());
     prepare_world(&mut world);
-    configure(opts.pipeline, &mut world)?;
+    // A value the pipeline refuses in the scene (e.g. rho >= 1 for radiosity) names the file.
+    configure(opts.pipeline, &mut world).map_err(|e| match e {
+        PipelineError::Scene(m) => PipelineError::Scene(format!("{}: {m}", opts.scene)),
+        other => other,
+    })?;
     recipe
         .schedule
         .initialize(&mut world)

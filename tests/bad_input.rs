@@ -653,3 +653,13 @@ fn reference_equal_to_the_render_has_zero_error() {
     assert!(error["psnr"].is_null(), "{error}");
     assert_eq!(error["pixels"], 32 * 32);
 }
+
+#[test]
+fn reflectance_of_one_is_refused_by_radiosity_naming_the_file() {
+    // glTF's default material is white: rho = pi k_d O_d = 1, which would create energy.
+    let scratch = Scratch::new();
+    let scene = TinyGltf::triangle().write(&scratch, "white.gltf");
+    let out = scratch.render(Some(&scene), &["--pipeline", "radiosity"]);
+    assert_one_line_failure(&out, &["white.gltf", "rho"]);
+    scratch.assert_no_output();
+}
