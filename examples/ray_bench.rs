@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use foley::render::{RenderOptions, render, render_world};
-use foley_engine::accel::{Ray, SceneBvh};
+use foley_engine::accel::{PACKET, Ray, SceneBvh};
 use foley_engine::batch::WorldBatch;
 use foley_engine::io::LoadedScene;
 use foley_engine::io::primitives::uv_sphere;
@@ -129,16 +129,66 @@ fn throughput(label: &str, world: &World, frames: usize) {
             .filter(|(r, skip)| bvh.occluded(r, Some(*skip)))
             .count();
     });
+    // The same through the packet path: primary rays in 4x2 pixel blocks (8x8 tiles of them
+    // with TILED), traced PACKET at a time; shadow rays from their hits in the same order.
+    let block: Vec<Ray> = (0..w * h)
+        .map(|i| {
+            let (b, k) = (i / 8, i % 8);
+            let (bx, by) = if tiled {
+                // 2x4 blocks per 8x8 tile.
+                let (tile, j) = (b / 8, b % 8);
+                let tiles_x = w / 8;
+                ((tile % tiles_x) * 2 + j % 2, (tile / tiles_x) * 4 + j / 2)
+            } else {
+                (b % (w / 4), b / (w / 4))
+            };
+            (bx * 4 + k % 4, by * 2 + k / 4)
+        })
+        .filter_map(|(x, y)| rays.ray(x as f32 + 0.5, y as f32 + 0.5))
+        .collect();
+    let chunk = PACKET * 32;
+    let mut block_hits = vec![None; block.len()];
+    let t_packet = median(frames, || {
+        block
+            .par_chunks(chunk)
+            .zip(block_hits.par_chunks_mut(chunk))
+            .for_each(|(r, h)| bvh.closest_hit_packet(r, None, h));
+    });
+    let packet_hits = block_hits.iter().filter(|h| h.is_some()).count();
+    assert_eq!(packet_hits, hits, "the packet path finds the same hits");
+    let (block_shadow, block_skip): (Vec<Ray>, Vec<Option<u32>>) = block
+        .iter()
+        .zip(&block_hits)
+        .filter_map(|(r, hit)| {
+            let hit = (*hit)?;
+            let p = r.at(hit.t);
+            let n = batch.face_normal(hit.triangle).normalize_or_zero();
+            let n = if n.dot(r.direction) > 0.0 { -n } else { n };
+            Some((
+                Ray::new(p + n * 1e-4, to_light, 0.0, f32::INFINITY).ok()?,
+                Some(hit.triangle),
+            ))
+        })
+        .unzip();
+    let mut blocked = vec![false; block_shadow.len()];
+    let t_packet_shadow = median(frames, || {
+        block_shadow
+            .par_chunks(chunk)
+            .zip(block_skip.par_chunks(chunk))
+            .zip(blocked.par_chunks_mut(chunk))
+            .for_each(|((r, s), b)| bvh.occluded_packet(r, s, b));
+    });
     let threads = rayon::current_num_threads() as f64;
+    let rate = |n: usize, t: (f64, f64)| (n as f64 / t.0 / 1e6, n as f64 / t.1 * threads / 1e6);
+    let (p_wall, p_cpu) = rate(primary.len(), t_primary);
+    let (s_wall, s_cpu) = rate(shadow.len(), t_shadow);
+    let (pp_wall, pp_cpu) = rate(block.len(), t_packet);
+    let (ps_wall, ps_cpu) = rate(block_shadow.len(), t_packet_shadow);
     println!(
-        "| {label} | {} | {:.1} ms | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+        "| {label} | {} | {:.1} ms | {} | {p_wall:.2} | {s_wall:.2} | {p_cpu:.2} | {s_cpu:.2} | {pp_wall:.2} | {ps_wall:.2} | {pp_cpu:.2} | {ps_cpu:.2} |",
         bvh.len(),
         bvh.build_seconds * 1e3,
         hits,
-        primary.len() as f64 / t_primary.0 / 1e6,
-        shadow.len() as f64 / t_shadow.0 / 1e6,
-        primary.len() as f64 / t_primary.1 * threads / 1e6,
-        shadow.len() as f64 / t_shadow.1 * threads / 1e6,
     );
 }
 
@@ -154,7 +204,7 @@ fn main() {
         frames = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(5);
     }
     println!(
-        "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s | primary per CPU x threads | shadow per CPU x threads |\n|---|---|---|---|---|---|---|---|",
+        "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s | primary per CPU x threads | shadow per CPU x threads | packet primary Mrays/s | packet shadow Mrays/s | packet primary per CPU x threads | packet shadow per CPU x threads |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
         rayon::current_num_threads()
     );
     let primary_only = |scene: &str| {

@@ -12,9 +12,11 @@ use glam::{UVec2, Vec3};
 use obvhs::BvhBuildParams;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::triangle::Triangle;
 
 use super::node::intersect_node;
+use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
 use crate::batch::WorldBatch;
@@ -39,6 +41,8 @@ pub struct SceneBvh {
     positions: Vec<[Vec3; 3]>,
     /// Batch triangle of each leaf slot.
     triangle: Vec<u32>,
+    /// Levels of the CWBVH (the packet traversal's stack bound).
+    depth: usize,
     /// The [`WorldBatch::generation`] it was built from (0: never built).
     pub generation: u64,
     /// Seconds the last build took.
@@ -66,20 +70,26 @@ impl SceneBvh {
                 ..BvhBuildParams::medium_build()
             };
             let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
+            let mut bvh = bvh;
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
-            let positions = triangle
+            let positions: Vec<[Vec3; 3]> = triangle
                 .iter()
                 .map(|&i| {
                     let t = &tris[i as usize];
                     [t.v0.into(), t.v1.into(), t.v2.into()]
                 })
                 .collect();
+            let mut nodes = std::mem::take(&mut bvh.nodes);
+            requantise(&mut nodes, 0, &positions);
+            bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
+        let depth = bvh.as_ref().map_or(0, cwbvh_depth);
         Self {
             bvh,
             positions,
             triangle,
+            depth,
             generation: batch.generation,
             build_seconds: start.elapsed().as_secs_f64(),
         }
@@ -110,6 +120,97 @@ impl SceneBvh {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
         with_axes!(pre.k, closest_hit_axes, self, bvh, &pre, ray, skip)
+    }
+
+    /// [`Self::closest_hit`] of each of `rays` into `hits` (`hits[i]` for `rays[i]`; the two
+    /// slices must have the same length), `skip` applying to every ray. Rays are traced
+    /// [`PACKET`] at a time sharing one traversal, which pays when they are coherent (primary
+    /// rays of a small pixel block, in order); a packet whose rays do not share the watertight
+    /// test's axis permutation is traced ray by ray. Each hit has the `t` that
+    /// [`Self::closest_hit`] gives, and the same triangle unless two are hit at exactly that `t`.
+    ///
+    /// # Panics
+    /// If `rays` and `hits` differ in length.
+    pub fn closest_hit_packet(&self, rays: &[Ray], skip: Option<u32>, hits: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
+        let Some(bvh) = self.bvh.as_ref() else {
+            hits.fill(None);
+            return;
+        };
+        let skips = [skip; PACKET];
+        for (rays, hits) in rays.chunks(PACKET).zip(hits.chunks_mut(PACKET)) {
+            let packet = packet::fits(self.depth)
+                .then(|| Packet::<PACKET>::new(rays))
+                .flatten();
+            let Some(mut packet) = packet else {
+                for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+                    *hit = self.closest_hit(ray, skip);
+                }
+                continue;
+            };
+            let mut closest = Closest([None; PACKET]);
+            with_axes!(
+                packet.pre[0].k,
+                closest_packet_axes,
+                self,
+                bvh,
+                &skips,
+                &mut packet,
+                &mut closest
+            );
+            for (hit, best) in hits.iter_mut().zip(closest.0) {
+                *hit = best.map(|(slot, h)| Hit {
+                    t: h.t,
+                    triangle: self.triangle[slot as usize],
+                    barycentric: h.barycentric,
+                });
+            }
+        }
+    }
+
+    /// [`Self::occluded`] of each of `rays` into `blocked`, ray `i` ignoring `skips[i]`
+    /// (the three slices have the same length), [`PACKET`] rays at a time as in
+    /// [`Self::closest_hit_packet`].
+    ///
+    /// # Panics
+    /// If the slices differ in length.
+    pub fn occluded_packet(&self, rays: &[Ray], skips: &[Option<u32>], blocked: &mut [bool]) {
+        assert_eq!(rays.len(), blocked.len(), "one result per ray");
+        assert_eq!(rays.len(), skips.len(), "one skip per ray");
+        let Some(bvh) = self.bvh.as_ref() else {
+            blocked.fill(false);
+            return;
+        };
+        for ((rays, skip), blocked) in rays
+            .chunks(PACKET)
+            .zip(skips.chunks(PACKET))
+            .zip(blocked.chunks_mut(PACKET))
+        {
+            let packet = packet::fits(self.depth)
+                .then(|| Packet::<PACKET>::new(rays))
+                .flatten();
+            let Some(mut packet) = packet else {
+                for ((ray, skip), b) in rays.iter().zip(skip).zip(blocked.iter_mut()) {
+                    *b = self.occluded(ray, *skip);
+                }
+                continue;
+            };
+            let mut skips = [None; PACKET];
+            skips[..skip.len()].copy_from_slice(skip);
+            let mut any = Any(0);
+            with_axes!(
+                packet.pre[0].k,
+                any_packet_axes,
+                self,
+                bvh,
+                &skips,
+                &mut packet,
+                &mut any
+            );
+            for (i, b) in blocked.iter_mut().enumerate() {
+                *b = any.0 & (1 << i) != 0;
+            }
+        }
     }
 
     /// Visits every hit in `(t_min, t_max)` (in BVH order, not by distance) until `visit`
@@ -147,6 +248,179 @@ impl SceneBvh {
             Err(_) => true,
         }
     }
+}
+
+/// Re-quantises the child boxes of node `i` and below from their exact bounds and returns the
+/// node's bounds. obvhs picks each node's scale as `2^ceil(log2(extent / 255))` in f32, and
+/// where that rounds down (coordinates on a coarse grid, e.g. a scene 10^4 from the origin)
+/// `255 e` falls short of the extent and the clamped child box misses a sliver of its
+/// geometry: rays aimed at vertices there escaped a closed mesh. Here the scale is checked in
+/// f64 and the quantised bounds round outwards exactly.
+fn requantise(nodes: &mut [CwBvhNode], i: usize, positions: &[[Vec3; 3]]) -> (Vec3, Vec3) {
+    let node = nodes[i];
+    let mut child = [(Vec3::INFINITY, Vec3::NEG_INFINITY); 8];
+    for (c, bounds) in child.iter_mut().enumerate() {
+        if node.child_meta[c] == 0 {
+            continue;
+        }
+        *bounds = if node.imask & (1 << c) != 0 {
+            requantise(nodes, node.child_node_index(c) as usize, positions)
+        } else {
+            let (start, count) = node.child_primitives(c);
+            positions[start as usize..(start + count) as usize]
+                .iter()
+                .flatten()
+                .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+        };
+    }
+    let (lo, hi) = child
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), (a, b)| {
+            (lo.min(*a), hi.max(*b))
+        });
+    let node = &mut nodes[i];
+    node.p = lo;
+    let mut e_bits = [0u8; 3];
+    for axis in 0..3 {
+        let extent = f64::from(hi[axis]) - f64::from(lo[axis]);
+        // The smallest power of two with 255 e >= extent (and a normal f32).
+        let mut k = (extent / 255.0).log2().ceil().max(-126.0) as i32;
+        while 255.0 * 2f64.powi(k) < extent {
+            k += 1;
+        }
+        while k > -126 && 255.0 * 2f64.powi(k - 1) >= extent {
+            k -= 1;
+        }
+        e_bits[axis] = (k + 127) as u8;
+        let e = 2f64.powi(k);
+        let p = f64::from(lo[axis]);
+        let quantise = |v: f32, up: bool| {
+            let q = (f64::from(v) - p) / e;
+            (if up { q.ceil() } else { q.floor() }).clamp(0.0, 255.0) as u8
+        };
+        let (mins, maxs) = match axis {
+            0 => (&mut node.child_min_x, &mut node.child_max_x),
+            1 => (&mut node.child_min_y, &mut node.child_max_y),
+            _ => (&mut node.child_min_z, &mut node.child_max_z),
+        };
+        for c in 0..8 {
+            if node.child_meta[c] != 0 {
+                mins[c] = quantise(child[c].0[axis], false);
+                maxs[c] = quantise(child[c].1[axis], true);
+            }
+        }
+    }
+    node.e = e_bits;
+    (lo, hi)
+}
+
+/// Levels of `bvh` below and including the root.
+fn cwbvh_depth(bvh: &CwBvh) -> usize {
+    let mut deepest = 0;
+    let mut stack = vec![(0usize, 1usize)];
+    while let Some((i, d)) = stack.pop() {
+        deepest = deepest.max(d);
+        let node = &bvh.nodes[i];
+        for c in 0..8 {
+            if node.imask & (1 << c) != 0 {
+                stack.push((node.child_node_index(c) as usize, d + 1));
+            }
+        }
+    }
+    deepest
+}
+
+/// Whether the running CPU has AVX2 (the packet traversal is compiled twice: for the baseline
+/// target and with AVX2 enabled; the same operations, no FMA contraction, so identical results).
+/// `FOLEY_NO_AVX2` in the environment turns it off (for comparisons).
+#[inline]
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *AVX2.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx2")
+                && std::env::var_os("FOLEY_NO_AVX2").is_none()
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`packet::traverse`] compiled with AVX2 (eight children per instruction).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn traverse_avx2<const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    skip: &[Option<u32>; PACKET],
+    packet: &mut Packet<PACKET>,
+    visit: &mut V,
+) {
+    packet::traverse::<PACKET, KX, KY, KZ, V>(
+        bvh,
+        &scene.positions,
+        &scene.triangle,
+        skip,
+        packet,
+        visit,
+    );
+}
+
+/// One packet for the axis permutation `(KX, KY, KZ)` its rays share.
+#[inline(always)]
+fn packet_axes<const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    skip: &[Option<u32>; PACKET],
+    packet: &mut Packet<PACKET>,
+    visit: &mut V,
+) {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if has_avx2() {
+        // SAFETY: AVX2 was detected.
+        unsafe { traverse_avx2::<KX, KY, KZ, V>(scene, bvh, skip, packet, visit) };
+        return;
+    }
+    packet::traverse::<PACKET, KX, KY, KZ, V>(
+        bvh,
+        &scene.positions,
+        &scene.triangle,
+        skip,
+        packet,
+        visit,
+    );
+}
+
+/// [`packet_axes`] for closest hits.
+#[inline(always)]
+fn closest_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    skip: &[Option<u32>; PACKET],
+    packet: &mut Packet<PACKET>,
+    visit: &mut Closest<PACKET>,
+) {
+    packet_axes::<KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
+}
+
+/// [`packet_axes`] for any hit.
+#[inline(always)]
+fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    skip: &[Option<u32>; PACKET],
+    packet: &mut Packet<PACKET>,
+    visit: &mut Any,
+) {
+    packet_axes::<KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
 }
 
 /// [`SceneBvh::closest_hit`] for one axis permutation of the watertight test.

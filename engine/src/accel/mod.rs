@@ -9,10 +9,12 @@
 pub mod bvh;
 pub mod node;
 pub mod offset;
+pub mod packet;
 pub mod ray;
 pub mod watertight;
 
 pub use bvh::{Hit, SceneBvh, build_scene_bvh};
 pub use offset::{offset_ray_origin, point_error};
+pub use packet::PACKET;
 pub use ray::{Ray, RayError};
 pub use watertight::{RayPrecomputed, intersect_triangle};

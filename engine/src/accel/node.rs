@@ -2,7 +2,12 @@
 //! test clamps the entry distance at an absolute 1e-4 (culling every node nearer than 0.1 mm, so
 //! a scene 10^-4 m across would vanish) and compares slabs without a rounding margin; this one
 //! starts at the ray's `t_min` and widens the exit distance by `1 + 2 gamma(3)` (Ize 2013), so a
-//! ray grazing a box still visits it. The child boxes are quantised outwards by obvhs, so they
+//! ray grazing a box still visits it. Plane distances are computed as `(plane - origin) /
+//! direction` (obvhs folds the node origin into the ray, `q (e / d) + (p - o) / d`, whose
+//! rounding scales with the two terms rather than with t: nearly axis-parallel rays then
+//! missed boxes they touch at a corner). The widening covers the ray's current `t_max` too: a box
+//! whose entry rounds just past the nearest hit so far is still visited, so a hit at a shared
+//! vertex 1 ulp nearer is found whatever order the triangles are met in. The child boxes are quantised outwards by obvhs, so they
 //! are conservative.
 
 use glam::{Vec3A, Vec4};
@@ -30,8 +35,9 @@ fn quantised(v: &[u8; 8], i: usize) -> Vec4 {
 #[must_use]
 #[inline(always)]
 pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
-    let dir_inv = node.compute_extent() * ray.inv_direction;
-    let orig = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let extent = node.compute_extent();
+    let d = Vec3A::from(node.p) - ray.origin;
+    let inv = ray.inv_direction;
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let (neg_x, neg_y, neg_z) = (
         ray.direction.x < 0.0,
@@ -43,39 +49,43 @@ pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     let widen = 1.0 + 2.0 * gamma(3);
     let mut hit_mask = 0u32;
     for i in 0..2 {
-        let slab = |lo: &[u8; 8], hi: &[u8; 8], neg: bool, inv: f32, o: f32| {
+        // Plane distances as (plane - origin) / direction: q e is exact (q < 256, e a power of
+        // two), so each t carries at most gamma(3) of its own magnitude in error (Ize 2013).
+        let slab = |lo: &[u8; 8], hi: &[u8; 8], neg: bool, e: f32, d: f32, inv: f32| {
             let (near, far) = if neg {
                 (quantised(hi, i), quantised(lo, i))
             } else {
                 (quantised(lo, i), quantised(hi, i))
             };
-            let inv = Vec4::splat(inv);
-            let o = Vec4::splat(o);
-            (near * inv + o, far * inv + o)
+            let (e, d, inv) = (Vec4::splat(e), Vec4::splat(d), Vec4::splat(inv));
+            ((near * e + d) * inv, (far * e + d) * inv)
         };
         let (x0, x1) = slab(
             &node.child_min_x,
             &node.child_max_x,
             neg_x,
-            dir_inv.x,
-            orig.x,
+            extent.x,
+            d.x,
+            inv.x,
         );
         let (y0, y1) = slab(
             &node.child_min_y,
             &node.child_max_y,
             neg_y,
-            dir_inv.y,
-            orig.y,
+            extent.y,
+            d.y,
+            inv.y,
         );
         let (z0, z1) = slab(
             &node.child_min_z,
             &node.child_max_z,
             neg_z,
-            dir_inv.z,
-            orig.z,
+            extent.z,
+            d.z,
+            inv.z,
         );
         let near = x0.max(y0).max(z0).max(t_min);
-        let far = (x1.min(y1).min(z1) * widen).min(t_max);
+        let far = x1.min(y1).min(z1).min(t_max) * widen;
         let mask = near.cmple(far).bitmask();
         for j in 0..4 {
             if mask & (1 << j) != 0 {

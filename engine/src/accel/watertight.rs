@@ -139,17 +139,25 @@ pub fn intersect_triangle_axes<const KX: usize, const KY: usize, const KZ: usize
     let bz = s.z * b[kz];
     let cz = s.z * c[kz];
     let t_scaled = u * az + v * bz + w * cz;
-    // t in (t_min, t_max) without a division: compare with det's sign folded in.
+    // t in (t_min, t_max) without a division first: compare with det's sign folded in, with a
+    // margin of the two roundings the division below makes (so no hit is refused here that
+    // the exact comparison of t would keep).
     let (t_s, d_abs) = if det < 0.0 {
         (-t_scaled, -det)
     } else {
         (t_scaled, det)
     };
-    if t_s <= ray.t_min * d_abs || t_s >= t_max * d_abs {
+    let margin = 4.0 * f32::EPSILON;
+    if t_s <= ray.t_min * d_abs * (1.0 - margin) || t_s >= t_max * d_abs * (1.0 + margin) {
         return None;
     }
     let inv_det = 1.0 / det;
     let t = t_scaled * inv_det;
+    // The interval on t itself, so the nearest hit does not depend on the order triangles are
+    // tested in (a scaled comparison can refuse a hit 1 ulp nearer than t_max).
+    if t <= ray.t_min || t >= t_max {
+        return None;
+    }
     // Conservative lower bound on t (PBRT 3.9.6): reject hits within the rounding error.
     let max_zt = az.abs().max(bz.abs()).max(cz.abs());
     let max_xt = ax.abs().max(bx.abs()).max(cx.abs());

@@ -1,0 +1,571 @@
+//! Ray packets: up to [`PACKET`] coherent rays (e.g. the primary rays of a 4x2 pixel block)
+//! walk the CWBVH together. Each node is fetched and its eight child boxes dequantised once for
+//! the whole packet; then every active ray runs the same scale-free slab test as the single-ray
+//! path ([`super::node`]: entry at the ray's own `t_min`, exit widened by `1 + 2 gamma(3)`), with
+//! the same operations in the same order, so a ray culls exactly the boxes it would cull alone.
+//! Children are visited nearest first (by the smallest entry distance over the rays that hit
+//! them), each carrying the mask of rays that hit its box; a ray whose current `t_max` is below
+//! a child's entry distance drops out of it. Triangles are tested with the watertight test of
+//! [`super::watertight`], per ray, unchanged.
+//!
+//! The nearest hit of a ray is therefore the one the single-ray path finds: the same `t`, and
+//! the same triangle unless two triangles are hit at exactly the same `t` (a ray through a
+//! shared edge or vertex), where traversal order decides.
+
+use glam::Vec3;
+use obvhs::cwbvh::CwBvh;
+use obvhs::cwbvh::node::CwBvhNode;
+
+use super::offset::gamma;
+use super::ray::Ray;
+use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes};
+
+/// Most rays in one packet.
+pub const PACKET: usize = 8;
+
+/// Stack entries a traversal may need: at most 7 siblings wait per level, plus one.
+pub(crate) const STACK: usize = 8 * 48;
+
+/// A traversal stack entry: an internal node (`LEAF` bit clear: node index) or a leaf
+/// (`LEAF` set: first leaf slot << 2 | count), the rays that hit its box and their smallest
+/// entry distance.
+#[derive(Clone, Copy, Default)]
+struct Entry {
+    item: u32,
+    rays: u32,
+    near: f32,
+}
+
+const LEAF: u32 = 1 << 31;
+
+/// The node test's widening of exit distances (and of `t_max`), `1 + 2 gamma(3)`.
+const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
+
+/// The rays of a packet, structure of arrays, in the form the node test reads.
+pub(crate) struct Packet<const N: usize> {
+    pub pre: [RayPrecomputed; N],
+    origin: [Vec3; N],
+    inv: [Vec3; N],
+    neg: [[bool; 3]; N],
+    pub t_min: [f32; N],
+    pub t_max: [f32; N],
+    /// Rays in use (bit i: ray i).
+    pub active: u32,
+}
+
+impl<const N: usize> Packet<N> {
+    /// The packet of `rays` (at most `N`); `None` unless every ray has the same axis
+    /// permutation (the watertight test is monomorphised per permutation).
+    #[inline(always)]
+    pub fn new(rays: &[Ray]) -> Option<Self> {
+        debug_assert!(rays.len() <= N && !rays.is_empty());
+        let first = RayPrecomputed::new(&rays[0]);
+        let mut p = Self {
+            pre: [first; N],
+            origin: [Vec3::ZERO; N],
+            inv: [Vec3::ONE; N],
+            neg: [[false; 3]; N],
+            t_min: [0.0; N],
+            t_max: [-1.0; N],
+            active: 0,
+        };
+        for (i, r) in rays.iter().enumerate() {
+            let pre = RayPrecomputed::new(r);
+            if pre.k != first.k {
+                return None;
+            }
+            let o = r.to_obvhs();
+            p.pre[i] = pre;
+            p.origin[i] = o.origin.into();
+            p.inv[i] = o.inv_direction.into();
+            p.neg[i] = [
+                r.direction.x < 0.0,
+                r.direction.y < 0.0,
+                r.direction.z < 0.0,
+            ];
+            p.t_min[i] = r.t_min;
+            p.t_max[i] = r.t_max;
+            p.active |= 1 << i;
+        }
+        Some(p)
+    }
+}
+
+/// Child planes relative to the node origin, `q e` (exact: `q < 256`, `e` a power of two).
+#[inline(always)]
+fn dequantise(q: &[u8; 8], e: f32) -> [f32; 8] {
+    q.map(|q| f32::from(q) * e)
+}
+
+/// One ray against the node's eight children (`lo`, `hi`: the child planes relative to the
+/// node origin, `q e`): the hit mask and entry distances. The same arithmetic as
+/// [`super::node::intersect_node`].
+#[inline(always)]
+fn node_ray(
+    lo: &[[f32; 8]; 3],
+    hi: &[[f32; 8]; 3],
+    d: Vec3,
+    inv: Vec3,
+    neg: [bool; 3],
+    t_min: f32,
+    t_max: f32,
+) -> (u32, [f32; 8]) {
+    let widen = WIDEN;
+    let pick = |a: usize| {
+        if neg[a] {
+            (&hi[a], &lo[a])
+        } else {
+            (&lo[a], &hi[a])
+        }
+    };
+    let (nx, fx) = pick(0);
+    let (ny, fy) = pick(1);
+    let (nz, fz) = pick(2);
+    let mut mask = 0u32;
+    let mut near_out = [0.0f32; 8];
+    for c in 0..8 {
+        let x0 = (nx[c] + d.x) * inv.x;
+        let x1 = (fx[c] + d.x) * inv.x;
+        let y0 = (ny[c] + d.y) * inv.y;
+        let y1 = (fy[c] + d.y) * inv.y;
+        let z0 = (nz[c] + d.z) * inv.z;
+        let z1 = (fz[c] + d.z) * inv.z;
+        let near = max(max(max(x0, y0), z0), t_min);
+        let far = min(min(min(x1, y1), z1), t_max) * widen;
+        near_out[c] = near;
+        mask |= u32::from(near <= far) << c;
+    }
+    (mask, near_out)
+}
+
+/// `_mm_max_ps` semantics (the second operand when either is NaN), as glam's `Vec4::max`.
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// `_mm_min_ps` semantics, as glam's `Vec4::min`.
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// What a leaf does with a ray's hit: closest hit keeps the nearest, any hit retires the ray.
+pub(crate) trait Visit {
+    /// Whether the search ends at the first hit.
+    const ANY: bool;
+    /// Records `hit` on leaf slot `slot` for ray `ray`.
+    fn hit(&mut self, ray: usize, slot: u32, hit: TriangleHit);
+}
+
+/// Nearest hit per ray (leaf slot and hit).
+pub(crate) struct Closest<const N: usize>(pub [Option<(u32, TriangleHit)>; N]);
+
+impl<const N: usize> Visit for Closest<N> {
+    const ANY: bool = false;
+    #[inline(always)]
+    fn hit(&mut self, ray: usize, slot: u32, hit: TriangleHit) {
+        self.0[ray] = Some((slot, hit));
+    }
+}
+
+/// Whether each ray hit anything.
+pub(crate) struct Any(pub u32);
+
+impl Visit for Any {
+    const ANY: bool = true;
+    #[inline(always)]
+    fn hit(&mut self, ray: usize, _slot: u32, _hit: TriangleHit) {
+        self.0 |= 1 << ray;
+    }
+}
+
+/// Walks `bvh` with the packet for the axis permutation `(KX, KY, KZ)` shared by its rays;
+/// `skip[i]` is the batch triangle ray `i` ignores. The caller checks that the BVH is shallow
+/// enough for the stack ([`fits`]).
+#[inline(always)]
+pub(crate) fn traverse<
+    const N: usize,
+    const KX: usize,
+    const KY: usize,
+    const KZ: usize,
+    V: Visit,
+>(
+    bvh: &CwBvh,
+    positions: &[[Vec3; 3]],
+    triangle: &[u32],
+    skip: &[Option<u32>; N],
+    packet: &mut Packet<N>,
+    visit: &mut V,
+) {
+    let mut stack = [Entry::default(); STACK];
+    let mut len = 0usize;
+    let mut current = Entry {
+        item: 0,
+        rays: packet.active,
+        near: f32::NEG_INFINITY,
+    };
+    loop {
+        // Rays still interested in this entry: their current t_max (widened as in the node
+        // test) reaches its box.
+        let mut rays = current.rays & packet.active;
+        let mut m = rays;
+        while m != 0 {
+            let r = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if packet.t_max[r] * WIDEN < current.near {
+                rays &= !(1 << r);
+            }
+        }
+        if rays != 0 {
+            if current.item & LEAF != 0 {
+                let start = ((current.item & !LEAF) >> 2) as usize;
+                let count = (current.item & 3) as usize;
+                for slot in start..start + count {
+                    let tri = positions[slot];
+                    let id = triangle[slot];
+                    let mut m = rays & packet.active;
+                    while m != 0 {
+                        let r = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if skip[r] == Some(id) {
+                            continue;
+                        }
+                        if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
+                            &packet.pre[r],
+                            tri,
+                            packet.t_max[r],
+                        ) {
+                            visit.hit(r, slot as u32, h);
+                            if V::ANY {
+                                packet.active &= !(1 << r);
+                            } else {
+                                packet.t_max[r] = h.t;
+                            }
+                        }
+                    }
+                }
+                if V::ANY && packet.active == 0 {
+                    return;
+                }
+            } else {
+                let node: &CwBvhNode = &bvh.nodes[current.item as usize];
+                push_children(node, packet, rays, &mut stack, &mut len);
+            }
+        }
+        if len == 0 {
+            return;
+        }
+        len -= 1;
+        current = stack[len];
+    }
+}
+
+/// Whether a BVH of `depth` levels fits the packet stack.
+#[must_use]
+pub(crate) fn fits(depth: usize) -> bool {
+    7 * depth + 8 <= STACK
+}
+
+/// Tests `rays` of the packet against `node`'s children and pushes those hit, farthest first
+/// (so the nearest is popped next), each with the rays that hit it.
+#[inline(always)]
+fn push_children<const N: usize>(
+    node: &CwBvhNode,
+    packet: &Packet<N>,
+    rays: u32,
+    stack: &mut [Entry; STACK],
+    len: &mut usize,
+) {
+    let e: Vec3 = node.compute_extent().into();
+    let lo = [
+        dequantise(&node.child_min_x, e.x),
+        dequantise(&node.child_min_y, e.y),
+        dequantise(&node.child_min_z, e.z),
+    ];
+    let hi = [
+        dequantise(&node.child_max_x, e.x),
+        dequantise(&node.child_max_y, e.y),
+        dequantise(&node.child_max_z, e.z),
+    ];
+    let p = node.p;
+    let mut valid = 0u32;
+    for c in 0..8 {
+        valid |= u32::from(node.child_meta[c] != 0) << c;
+    }
+    let mut child_rays = [0u32; 8];
+    let mut child_near = [f32::INFINITY; 8];
+    let mut any = 0u32;
+    let mut m = rays;
+    while m != 0 {
+        let r = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let (mask, near) = node_ray(
+            &lo,
+            &hi,
+            p - packet.origin[r],
+            packet.inv[r],
+            packet.neg[r],
+            packet.t_min[r],
+            packet.t_max[r],
+        );
+        let mask = mask & valid;
+        any |= mask;
+        for c in 0..8 {
+            let bit = (mask >> c) & 1;
+            child_rays[c] |= bit << r;
+            child_near[c] = if bit != 0 {
+                min(child_near[c], near[c])
+            } else {
+                child_near[c]
+            };
+        }
+    }
+    let base = *len;
+    let mut m = any;
+    while m != 0 {
+        let c = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let meta = node.child_meta[c];
+        let item = if node.imask & (1 << c) != 0 {
+            node.child_base_idx + (u32::from(node.imask) & ((1u32 << c) - 1)).count_ones()
+        } else {
+            let start = node.primitive_base_idx + u32::from(meta & 0b1_1111);
+            let count = (meta >> 5).count_ones();
+            LEAF | (start << 2) | count
+        };
+        let e = Entry {
+            item,
+            rays: child_rays[c],
+            near: child_near[c],
+        };
+        // Insertion into the pushed run, kept farthest first.
+        let mut j = *len;
+        while j > base && stack[j - 1].near < e.near {
+            stack[j] = stack[j - 1];
+            j -= 1;
+        }
+        stack[j] = e;
+        *len += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use crate::accel::{Hit, Ray, SceneBvh};
+    use crate::batch::WorldBatch;
+    use crate::io::primitives::uv_sphere;
+
+    fn hash(mut x: u64) -> u64 {
+        x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        x ^ (x >> 31)
+    }
+
+    fn unit(k: u64) -> f32 {
+        (hash(k) >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// A UV sphere (radius `r`, centre `c`, vertices pushed in and out by `bump`) and a
+    /// square under it.
+    fn scene(r: f32, c: Vec3, bump: f32) -> WorldBatch {
+        let m = uv_sphere(1.0, 24, 32);
+        let mut positions: Vec<Vec3> = m
+            .positions
+            .iter()
+            .map(|p| {
+                // Keyed by position, so the seam's and poles' copies of a vertex move together.
+                let p = *p;
+                let key = p.to_array().map(|v| (v * 1e4).round() as i64 as u64);
+                let k = key[0] ^ key[1].rotate_left(21) ^ key[2].rotate_left(42);
+                c + p * r * (1.0 + bump * (unit(k) - 0.5))
+            })
+            .collect();
+        let mut triangles: Vec<[u32; 3]> = m
+            .indices
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
+        let n = positions.len() as u32;
+        for (x, z) in [(-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)] {
+            positions.push(c + Vec3::new(x, -1.5, z) * r);
+        }
+        triangles.push([n, n + 1, n + 2]);
+        triangles.push([n, n + 2, n + 3]);
+        WorldBatch {
+            positions,
+            triangles,
+            generation: 1,
+            ..WorldBatch::default()
+        }
+    }
+
+    /// The packet path gives every ray the single-ray path's hit: the same `t` (bit for bit)
+    /// and, unless another triangle is hit at exactly that `t`, the same triangle and
+    /// barycentrics.
+    fn check(bvh: &SceneBvh, rays: &[Ray], skip: Option<u32>) -> usize {
+        let mut hits = vec![None; rays.len()];
+        bvh.closest_hit_packet(rays, skip, &mut hits);
+        let mut found = 0;
+        for (ray, packet) in rays.iter().zip(&hits) {
+            let single = bvh.closest_hit(ray, skip);
+            match (single, packet) {
+                (None, None) => {}
+                (Some(a), Some(b)) => {
+                    found += 1;
+                    assert_eq!(a.t.to_bits(), b.t.to_bits(), "{ray:?}: {a:?} vs {b:?}");
+                    if a.triangle == b.triangle {
+                        assert_eq!(a, *b);
+                    } else {
+                        assert_ne!(Some(b.triangle), skip);
+                        // Equal t on a different triangle: it must really be hit there.
+                        let mut also = false;
+                        bvh.for_each_hit(ray, skip, |h: Hit| {
+                            also |= h.triangle == b.triangle && h.t == b.t;
+                            true
+                        });
+                        assert!(also, "{ray:?}: {b:?} is not a hit");
+                    }
+                }
+                (a, b) => panic!("{ray:?}: single {a:?}, packet {b:?}"),
+            }
+        }
+        // Shadow rays: any hit, with per-ray skips.
+        let skips: Vec<Option<u32>> = hits.iter().map(|h| h.map(|h| h.triangle)).collect();
+        let mut blocked = vec![false; rays.len()];
+        bvh.occluded_packet(rays, &skips, &mut blocked);
+        for ((ray, skip), b) in rays.iter().zip(&skips).zip(&blocked) {
+            assert_eq!(bvh.occluded(ray, *skip), *b, "{ray:?} skip {skip:?}");
+        }
+        found
+    }
+
+    /// Primary rays of a camera at `eye` looking at `c`, in 4x2 blocks.
+    fn camera_rays(eye: Vec3, c: Vec3, n: u32) -> Vec<Ray> {
+        let forward = (c - eye).normalize();
+        let right = forward.cross(Vec3::Y).normalize();
+        let up = right.cross(forward);
+        let mut rays = Vec::new();
+        for by in 0..n / 2 {
+            for bx in 0..n / 4 {
+                for k in 0..8 {
+                    let (x, y) = (bx * 4 + k % 4, by * 2 + k / 4);
+                    let s = (x as f32 + 0.5) / n as f32 * 2.0 - 1.0;
+                    let t = (y as f32 + 0.5) / n as f32 * 2.0 - 1.0;
+                    let d = forward + (right * s + up * t) * 0.6;
+                    rays.push(Ray::new(eye, d, 0.0, f32::INFINITY).unwrap());
+                }
+            }
+        }
+        rays
+    }
+
+    #[test]
+    fn coherent_packets_match_single_rays() {
+        for (r, c) in [
+            (1.0f32, Vec3::ZERO),
+            (1e-4, Vec3::ZERO),
+            (1e-4, Vec3::splat(1e-3)),
+            (1.0, Vec3::splat(1e5)),
+        ] {
+            let bvh = SceneBvh::build(&scene(r, c, 0.1));
+            for eye in [Vec3::new(0.1, 0.3, 3.0), Vec3::new(-2.0, 2.5, -1.0)] {
+                let rays = camera_rays(c + eye * r, c, 48);
+                let found = check(&bvh, &rays, None);
+                assert!(found > rays.len() / 4, "radius {r}: only {found} hits");
+            }
+        }
+    }
+
+    #[test]
+    fn random_and_ragged_packets_match_single_rays() {
+        let bvh = SceneBvh::build(&scene(1.0, Vec3::ZERO, 0.2));
+        let v = |k: u64| Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * 2.0 - 1.0;
+        let mut rays: Vec<Ray> = (0..3001u64)
+            .filter_map(|i| {
+                let o = v(i * 7) * 3.0;
+                let t_min = if i % 5 == 0 {
+                    unit(i * 7 + 3) * 2.0
+                } else {
+                    0.0
+                };
+                Ray::new(o, v(i * 7 + 4) - o * 0.2, t_min, f32::INFINITY).ok()
+            })
+            .collect();
+        // Axis-parallel directions (zero reciprocal components) and a short t_max.
+        for d in [Vec3::X, Vec3::NEG_Y, Vec3::Z, Vec3::new(0.0, 1.0, 1.0)] {
+            for i in 0..8 {
+                let o = Vec3::new(0.1 * i as f32 - 2.5, 0.05 * i as f32, -2.5) * -d;
+                rays.push(Ray::new(o - d * 3.0, d, 0.0, 3.0 + 0.1 * i as f32).unwrap());
+            }
+        }
+        check(&bvh, &rays, None);
+        check(&bvh, &rays, Some(5));
+        // Grouped by dominant axis, so the packets really share one traversal.
+        rays.sort_by_key(|r| {
+            let a = r.direction.abs();
+            (a.x < a.y) as u8 * 2
+                + (a.max_element() == a.z) as u8
+                + 4 * (r.direction.max_element() < 0.0) as u8
+        });
+        check(&bvh, &rays, None);
+        check(&bvh, &rays[..13], None);
+    }
+
+    /// Rays from inside a closed, perturbed sphere exactly at its vertices and edge midpoints
+    /// (where neighbouring triangles are hit at the same t): none escapes in packets either.
+    #[test]
+    fn rays_through_vertices_and_edges_match_single_rays() {
+        for (r, c) in [
+            (1.0f32, Vec3::ZERO),
+            (1e-4, Vec3::ZERO),
+            (1.0, Vec3::splat(1e4)),
+        ] {
+            let batch = scene(r, c, 0.1);
+            let bvh = SceneBvh::build(&batch);
+            let origin = c + Vec3::new(0.013, -0.021, 0.007) * r;
+            let sphere = &batch.triangles[..batch.triangles.len() - 2];
+            let mut targets = Vec::new();
+            for t in sphere {
+                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                    targets.push(batch.positions[a as usize]);
+                    targets.push(0.5 * (batch.positions[a as usize] + batch.positions[b as usize]));
+                }
+            }
+            let mut rays: Vec<Ray> = targets
+                .iter()
+                .map(|t| Ray::new(origin, *t - origin, 0.0, f32::INFINITY).unwrap())
+                .collect();
+            rays.sort_by(|a, b| {
+                let key = |r: &Ray| {
+                    let d = r.direction;
+                    (d.y.atan2(d.x), d.z)
+                };
+                key(a).partial_cmp(&key(b)).unwrap()
+            });
+            let found = check(&bvh, &rays, None);
+            assert_eq!(found, rays.len(), "radius {r}: a ray escaped");
+        }
+    }
+
+    #[test]
+    fn empty_scene_and_empty_input() {
+        let bvh = SceneBvh::default();
+        let rays = [Ray::new(Vec3::ZERO, Vec3::X, 0.0, 1.0).unwrap(); 3];
+        let mut hits = [Some(Hit {
+            t: 1.0,
+            triangle: 0,
+            barycentric: [1.0, 0.0, 0.0],
+        }); 3];
+        bvh.closest_hit_packet(&rays, None, &mut hits);
+        assert_eq!(hits, [None; 3]);
+        let mut blocked = [true; 3];
+        bvh.occluded_packet(&rays, &[None; 3], &mut blocked);
+        assert_eq!(blocked, [false; 3]);
+        let bvh = SceneBvh::build(&scene(1.0, Vec3::ZERO, 0.0));
+        bvh.closest_hit_packet(&[], None, &mut []);
+    }
+}
