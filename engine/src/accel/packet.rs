@@ -44,6 +44,10 @@ const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
 /// The rays of a packet, structure of arrays, in the form the node test reads.
 pub(crate) struct Packet<const N: usize> {
     pub pre: [RayPrecomputed; N],
+    /// Origins by axis, for the triangle test across rays.
+    o: [[f32; N]; 3],
+    /// Shears `S_x`, `S_y`, `S_z` (see [`RayPrecomputed`]).
+    shear: [[f32; N]; 3],
     origin: [Vec3; N],
     inv: [Vec3; N],
     neg: [[bool; 3]; N],
@@ -62,6 +66,8 @@ impl<const N: usize> Packet<N> {
         let first = RayPrecomputed::new(&rays[0]);
         let mut p = Self {
             pre: [first; N],
+            o: [[0.0; N]; 3],
+            shear: [[0.0; N]; 3],
             origin: [Vec3::ZERO; N],
             inv: [Vec3::ONE; N],
             neg: [[false; 3]; N],
@@ -76,6 +82,10 @@ impl<const N: usize> Packet<N> {
             }
             let o = r.to_obvhs();
             p.pre[i] = pre;
+            for a in 0..3 {
+                p.o[a][i] = pre.origin[a];
+                p.shear[a][i] = pre.shear[a];
+            }
             p.origin[i] = o.origin.into();
             p.inv[i] = o.inv_direction.into();
             p.neg[i] = [
@@ -97,20 +107,26 @@ fn dequantise(q: &[u8; 8], e: f32) -> [f32; 8] {
     q.map(|q| f32::from(q) * e)
 }
 
-/// One ray against the node's eight children (`lo`, `hi`: the child planes relative to the
-/// node origin, `q e`): the hit mask and entry distances. The same arithmetic as
-/// [`super::node::intersect_node`].
+/// Ray `r` against the node's eight children (`lo`, `hi`: the child planes relative to the
+/// node origin, `q e`; `valid`: the slots in use): adds the ray to `child_rays` of the
+/// children it hits and lowers their `child_near` to its entry distance. The same arithmetic
+/// as [`super::node::intersect_node`].
 #[inline(always)]
-fn node_ray(
+#[allow(clippy::too_many_arguments)]
+fn node_ray<const N: usize>(
     lo: &[[f32; 8]; 3],
     hi: &[[f32; 8]; 3],
+    valid: &[bool; 8],
+    packet: &Packet<N>,
     d: Vec3,
-    inv: Vec3,
-    neg: [bool; 3],
-    t_min: f32,
-    t_max: f32,
-) -> (u32, [f32; 8]) {
+    r: usize,
+    child_rays: &mut [u32; 8],
+    child_near: &mut [f32; 8],
+) {
     let widen = WIDEN;
+    let inv = packet.inv[r];
+    let neg = packet.neg[r];
+    let (t_min, t_max) = (packet.t_min[r], packet.t_max[r]);
     let pick = |a: usize| {
         if neg[a] {
             (&hi[a], &lo[a])
@@ -121,8 +137,6 @@ fn node_ray(
     let (nx, fx) = pick(0);
     let (ny, fy) = pick(1);
     let (nz, fz) = pick(2);
-    let mut mask = 0u32;
-    let mut near_out = [0.0f32; 8];
     for c in 0..8 {
         let x0 = (nx[c] + d.x) * inv.x;
         let x1 = (fx[c] + d.x) * inv.x;
@@ -132,10 +146,14 @@ fn node_ray(
         let z1 = (fz[c] + d.z) * inv.z;
         let near = max(max(max(x0, y0), z0), t_min);
         let far = min(min(min(x1, y1), z1), t_max) * widen;
-        near_out[c] = near;
-        mask |= u32::from(near <= far) << c;
+        let hit = near <= far && valid[c];
+        child_rays[c] |= u32::from(hit) << r;
+        child_near[c] = if hit {
+            min(child_near[c], near)
+        } else {
+            child_near[c]
+        };
     }
-    (mask, near_out)
 }
 
 /// `_mm_max_ps` semantics (the second operand when either is NaN), as glam's `Vec4::max`.
@@ -225,24 +243,34 @@ pub(crate) fn traverse<
                     let tri = positions[slot];
                     let id = triangle[slot];
                     let mut m = rays & packet.active;
-                    while m != 0 {
-                        let r = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if skip[r] == Some(id) {
-                            continue;
+                    for (r, skip) in skip.iter().enumerate() {
+                        if *skip == Some(id) {
+                            m &= !(1 << r);
                         }
-                        if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
-                            &packet.pre[r],
-                            tri,
-                            packet.t_max[r],
-                        ) {
-                            visit.hit(r, slot as u32, h);
-                            if V::ANY {
-                                packet.active &= !(1 << r);
-                            } else {
-                                packet.t_max[r] = h.t;
+                    }
+                    if m & (m.wrapping_sub(1)) == 0 {
+                        // One ray (or none): the scalar test.
+                        if m != 0 {
+                            let r = m.trailing_zeros() as usize;
+                            if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
+                                &packet.pre[r],
+                                tri,
+                                packet.t_max[r],
+                            ) {
+                                record::<N, V>(packet, visit, r, slot, h);
                             }
                         }
+                        continue;
+                    }
+                    let (mut hit, t, b) = triangle_lanes::<N, KX, KY, KZ>(packet, tri, m);
+                    while hit != 0 {
+                        let r = hit.trailing_zeros() as usize;
+                        hit &= hit - 1;
+                        let h = TriangleHit {
+                            t: t[r],
+                            barycentric: b[r],
+                        };
+                        record::<N, V>(packet, visit, r, slot, h);
                     }
                 }
                 if V::ANY && packet.active == 0 {
@@ -259,6 +287,111 @@ pub(crate) fn traverse<
         len -= 1;
         current = stack[len];
     }
+}
+
+/// Records ray `r`'s hit on leaf slot `slot`: a closest-hit ray narrows its interval, an
+/// any-hit ray retires.
+#[inline(always)]
+fn record<const N: usize, V: Visit>(
+    packet: &mut Packet<N>,
+    visit: &mut V,
+    r: usize,
+    slot: usize,
+    h: TriangleHit,
+) {
+    visit.hit(r, slot as u32, h);
+    if V::ANY {
+        packet.active &= !(1 << r);
+    } else {
+        packet.t_max[r] = h.t;
+    }
+}
+
+/// [`intersect_triangle_axes`] for the rays `mask` of the packet at once, lane by lane the
+/// same operations in the same order (so the same bits); lanes where an edge function is
+/// exactly zero take the scalar test (its f64 recomputation). Returns the lanes hit, their
+/// `t` and barycentrics.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn triangle_lanes<const N: usize, const KX: usize, const KY: usize, const KZ: usize>(
+    packet: &Packet<N>,
+    p: [Vec3; 3],
+    mask: u32,
+) -> (u32, [f32; N], [[f32; 3]; N]) {
+    let [sx, sy, sz] = &packet.shear;
+    let (o_x, o_y, o_z) = (&packet.o[KX], &packet.o[KY], &packet.o[KZ]);
+    let mut ok = [false; N];
+    let mut zero = [false; N];
+    let mut t = [0.0f32; N];
+    let mut bu = [0.0f32; N];
+    let mut bv = [0.0f32; N];
+    let mut bw = [0.0f32; N];
+    let margin = 4.0 * f32::EPSILON;
+    for i in 0..N {
+        let a = [p[0][KX] - o_x[i], p[0][KY] - o_y[i], p[0][KZ] - o_z[i]];
+        let b = [p[1][KX] - o_x[i], p[1][KY] - o_y[i], p[1][KZ] - o_z[i]];
+        let c = [p[2][KX] - o_x[i], p[2][KY] - o_y[i], p[2][KZ] - o_z[i]];
+        let ax = a[0] - sx[i] * a[2];
+        let ay = a[1] - sy[i] * a[2];
+        let bx = b[0] - sx[i] * b[2];
+        let by = b[1] - sy[i] * b[2];
+        let cx = c[0] - sx[i] * c[2];
+        let cy = c[1] - sy[i] * c[2];
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        zero[i] = u == 0.0 || v == 0.0 || w == 0.0;
+        let outside = (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0);
+        let det = u + v + w;
+        let az = sz[i] * a[2];
+        let bz = sz[i] * b[2];
+        let cz = sz[i] * c[2];
+        let t_scaled = u * az + v * bz + w * cz;
+        let neg = det < 0.0;
+        let t_s = if neg { -t_scaled } else { t_scaled };
+        let d_abs = if neg { -det } else { det };
+        let (t_min, t_max) = (packet.t_min[i], packet.t_max[i]);
+        let early = t_s <= t_min * d_abs * (1.0 - margin) || t_s >= t_max * d_abs * (1.0 + margin);
+        let inv_det = 1.0 / det;
+        let ti = t_scaled * inv_det;
+        let max_zt = az.abs().max(bz.abs()).max(cz.abs());
+        let max_xt = ax.abs().max(bx.abs()).max(cx.abs());
+        let max_yt = ay.abs().max(by.abs()).max(cy.abs());
+        let delta_z = gamma(3) * max_zt;
+        let delta_x = gamma(5) * (max_xt + max_zt);
+        let delta_y = gamma(5) * (max_yt + max_zt);
+        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+        let max_e = u.abs().max(v.abs()).max(w.abs());
+        let delta_t =
+            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+        ok[i] = !(outside || det == 0.0 || early || ti <= t_min || ti >= t_max) && ti > delta_t;
+        t[i] = ti;
+        bu[i] = u * inv_det;
+        bv[i] = v * inv_det;
+        bw[i] = w * inv_det;
+    }
+    let mut hit = 0u32;
+    let mut zeros = 0u32;
+    for i in 0..N {
+        hit |= u32::from(ok[i]) << i;
+        zeros |= u32::from(zero[i]) << i;
+    }
+    let mut b = [[0.0f32; 3]; N];
+    for i in 0..N {
+        b[i] = [bu[i], bv[i], bw[i]];
+    }
+    hit &= mask & !zeros;
+    let mut z = zeros & mask;
+    while z != 0 {
+        let r = z.trailing_zeros() as usize;
+        z &= z - 1;
+        if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(&packet.pre[r], p, packet.t_max[r]) {
+            hit |= 1 << r;
+            t[r] = h.t;
+            b[r] = h.barycentric;
+        }
+    }
+    (hit, t, b)
 }
 
 /// Whether a BVH of `depth` levels fits the packet stack.
@@ -289,37 +422,27 @@ fn push_children<const N: usize>(
         dequantise(&node.child_max_z, e.z),
     ];
     let p = node.p;
-    let mut valid = 0u32;
-    for c in 0..8 {
-        valid |= u32::from(node.child_meta[c] != 0) << c;
-    }
+    let valid = node.child_meta.map(|m| m != 0);
     let mut child_rays = [0u32; 8];
     let mut child_near = [f32::INFINITY; 8];
-    let mut any = 0u32;
     let mut m = rays;
     while m != 0 {
         let r = m.trailing_zeros() as usize;
         m &= m - 1;
-        let (mask, near) = node_ray(
+        node_ray(
             &lo,
             &hi,
+            &valid,
+            packet,
             p - packet.origin[r],
-            packet.inv[r],
-            packet.neg[r],
-            packet.t_min[r],
-            packet.t_max[r],
+            r,
+            &mut child_rays,
+            &mut child_near,
         );
-        let mask = mask & valid;
-        any |= mask;
-        for c in 0..8 {
-            let bit = (mask >> c) & 1;
-            child_rays[c] |= bit << r;
-            child_near[c] = if bit != 0 {
-                min(child_near[c], near[c])
-            } else {
-                child_near[c]
-            };
-        }
+    }
+    let mut any = 0u32;
+    for (c, rays) in child_rays.iter().enumerate() {
+        any |= u32::from(*rays != 0) << c;
     }
     let base = *len;
     let mut m = any;
