@@ -48,15 +48,18 @@ fn next_down(v: f32) -> f32 {
 #[inline]
 pub fn offset_ray_origin(point: Vec3, error: Vec3, normal: Vec3, direction: Vec3) -> Vec3 {
     let d = normal.abs().dot(error);
-    let mut offset = normal * d;
-    if direction.dot(normal) < 0.0 {
-        offset = -offset;
-    }
-    let mut out = point + offset;
+    let side = if direction.dot(normal) < 0.0 {
+        -normal
+    } else {
+        normal
+    };
+    let mut out = point + side * d;
+    // Rounded away from the surface, at least one ulp along the normal even where the bound is
+    // 0 (a coordinate the plane holds exactly).
     for i in 0..3 {
-        if offset[i] > 0.0 {
+        if side[i] > 0.0 {
             out[i] = next_up(out[i]);
-        } else if offset[i] < 0.0 {
+        } else if side[i] < 0.0 {
             out[i] = next_down(out[i]);
         }
     }

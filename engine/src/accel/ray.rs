@@ -40,11 +40,13 @@ impl Ray {
         if !origin.is_finite() {
             return Err(RayError::Origin);
         }
-        let length = direction.length();
-        if !(length.is_finite() && length > 0.0) {
+        // Scale by the largest component first: the squared length of a tiny direction would
+        // underflow to 0, of a huge one overflow.
+        let largest = direction.abs().max_element();
+        if !(largest.is_finite() && largest > 0.0) {
             return Err(RayError::Direction);
         }
-        let direction = direction / length;
+        let direction = (direction / largest).normalize();
         if !direction.is_finite() {
             return Err(RayError::Direction);
         }

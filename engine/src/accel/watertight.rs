@@ -223,7 +223,9 @@ mod tests {
             [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)],
             [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
         ];
-        for i in 0..=100 {
+        // Inside the shared edge (its ends are the square's outer corners, which a rounded
+        // direction may legitimately pass outside).
+        for i in 1..100 {
             let s = i as f32 / 100.0;
             for o in [Vec3::new(s, s, 3.0), Vec3::new(0.3, 0.7, 3.0)] {
                 let d = Vec3::new(s, s, 0.0) - o + Vec3::new(0.0, 0.0, 0.0);

@@ -17,6 +17,14 @@ use super::whitted::RayCounts;
 pub trait PixelSampler: Sync {
     /// Radiance at pixel position `(px, py)`.
     fn sample(&self, px: f32, py: f32, counts: &mut RayCounts) -> Vec3;
+
+    /// [`Self::sample`] at each of `positions` (neighbouring pixels, in order) into `out`: an
+    /// implementation may trace them together (a ray packet).
+    fn sample_batch(&self, positions: &[(f32, f32)], out: &mut [Vec3], counts: &mut RayCounts) {
+        for (&(px, py), o) in positions.iter().zip(out.iter_mut()) {
+            *o = self.sample(px, py, counts);
+        }
+    }
 }
 
 /// Side of the pixel tiles the stratified loop walks (neighbouring rays visit the same BVH
@@ -38,18 +46,38 @@ pub fn render_stratified(
         .enumerate()
         .map(|(band, rows)| {
             let mut counts = RayCounts::default();
-            let mut offsets = Vec::new();
             let height = rows.len() / w;
+            // One tile row at a time, sample k of every pixel together (a packet of
+            // neighbouring rays); each pixel still sums its samples in order.
+            let mut offsets: Vec<Vec<(f32, f32)>> = vec![Vec::new(); TILE];
+            let mut sums = [Vec3::ZERO; TILE];
+            let mut positions = Vec::with_capacity(TILE);
+            let mut values = [Vec3::ZERO; TILE];
             for x0 in (0..w).step_by(TILE) {
+                let x1 = (x0 + TILE).min(w);
                 for dy in 0..height {
                     let y = band * TILE + dy;
-                    for x in x0..(x0 + TILE).min(w) {
-                        sample_offsets(spp, seed, x as u32, y as u32, &mut offsets);
-                        let mut sum = Vec3::ZERO;
-                        for &(ox, oy) in &offsets {
-                            sum += sampler.sample(x as f32 + ox, y as f32 + oy, &mut counts);
+                    for x in x0..x1 {
+                        sample_offsets(spp, seed, x as u32, y as u32, &mut offsets[x - x0]);
+                    }
+                    sums.fill(Vec3::ZERO);
+                    for k in 0..offsets[0].len() {
+                        positions.clear();
+                        positions.extend((x0..x1).map(|x| {
+                            (
+                                x as f32 + offsets[x - x0][k].0,
+                                y as f32 + offsets[x - x0][k].1,
+                            )
+                        }));
+                        let n = positions.len();
+                        sampler.sample_batch(&positions, &mut values[..n], &mut counts);
+                        for (sum, v) in sums.iter_mut().zip(&values[..n]) {
+                            *sum += *v;
                         }
-                        rows[dy * w + x] = sum / offsets.len() as f32;
+                    }
+                    let n = offsets[0].len() as f32;
+                    for x in x0..x1 {
+                        rows[dy * w + x] = sums[x - x0] / n;
                     }
                 }
             }

@@ -4,7 +4,7 @@
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
 use bevy_ecs::system::SystemParam;
-use foley_engine::accel::{SceneBvh, build_scene_bvh};
+use foley_engine::accel::{Hit, Ray, SceneBvh, build_scene_bvh};
 use foley_engine::batch::{WorldBatch, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
@@ -89,20 +89,51 @@ struct Camera<'a> {
     cue: Option<DepthCue>,
 }
 
+impl Camera<'_> {
+    /// The seed of the sample at pixel position `(px, py)` (places its area-light samples).
+    fn seed(&self, px: f32, py: f32) -> u64 {
+        hash64(self.seed ^ hash64((u64::from(px.to_bits()) << 32) | u64::from(py.to_bits())))
+    }
+
+    /// The radiance of a primary ray whose nearest hit is `hit`, depth-cued.
+    fn shade(&self, ray: &Ray, hit: Option<Hit>, seed: u64, counts: &mut RayCounts) -> Vec3 {
+        let traced = self
+            .tracer
+            .trace_hit(ray, hit, (0, 1.0, seed), Media::default(), counts);
+        match (&self.cue, traced.point) {
+            (Some(cue), Some(p)) => apply_depth_cue(cue, traced.radiance, self.rays.view_depth(p)),
+            _ => traced.radiance,
+        }
+    }
+}
+
 impl PixelSampler for Camera<'_> {
     fn sample(&self, px: f32, py: f32, counts: &mut RayCounts) -> Vec3 {
         let Some(ray) = self.rays.ray(px, py) else {
             return Vec3::ZERO;
         };
         counts.primary += 1;
-        let seed =
-            hash64(self.seed ^ hash64((u64::from(px.to_bits()) << 32) | u64::from(py.to_bits())));
-        let traced = self
-            .tracer
-            .trace(&ray, None, 0, 1.0, Media::default(), seed, counts);
-        match (&self.cue, traced.point) {
-            (Some(cue), Some(p)) => apply_depth_cue(cue, traced.radiance, self.rays.view_depth(p)),
-            _ => traced.radiance,
+        let hit = self.tracer.bvh.closest_hit(&ray, None);
+        self.shade(&ray, hit, self.seed(px, py), counts)
+    }
+
+    /// The primary rays of neighbouring pixels traced as one packet.
+    fn sample_batch(&self, positions: &[(f32, f32)], out: &mut [Vec3], counts: &mut RayCounts) {
+        let mut rays = Vec::with_capacity(positions.len());
+        let mut slots = Vec::with_capacity(positions.len());
+        for (i, &(px, py)) in positions.iter().enumerate() {
+            out[i] = Vec3::ZERO;
+            if let Some(r) = self.rays.ray(px, py) {
+                rays.push(r);
+                slots.push(i);
+            }
+        }
+        counts.primary += rays.len() as u64;
+        let mut hits = vec![None; rays.len()];
+        self.tracer.bvh.closest_hit_packet(&rays, None, &mut hits);
+        for ((ray, hit), &i) in rays.iter().zip(hits).zip(&slots) {
+            let (px, py) = positions[i];
+            out[i] = self.shade(ray, hit, self.seed(px, py), counts);
         }
     }
 }

@@ -179,7 +179,21 @@ impl<'a> Tracer<'a> {
         seed: u64,
         counts: &mut RayCounts,
     ) -> Traced {
-        match self.bvh.closest_hit(ray, skip) {
+        let hit = self.bvh.closest_hit(ray, skip);
+        self.trace_hit(ray, hit, (depth, weight, seed), media, counts)
+    }
+
+    /// [`Self::trace`] once the nearest hit of `ray` is known (found by a packet traversal,
+    /// say).
+    pub fn trace_hit(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        (depth, weight, seed): (u32, f32, u64),
+        media: Media,
+        counts: &mut RayCounts,
+    ) -> Traced {
+        match hit {
             Some(hit) => Traced {
                 radiance: self.shade(ray, &hit, (depth, weight, seed), media, counts),
                 point: Some(ray.at(hit.t)),
