@@ -226,6 +226,6 @@ mod tests {
         assert_eq!(world.resource::<Log>().0, vec!["t", "c1", "c2", "d"]);
         assert_eq!(recipe.system_names(), vec!["t", "c1", "c2", "d"]);
         let clock = world.resource::<StageClock>();
-        assert_eq!(clock.stage_seconds().len(), 9);
+        assert_eq!(clock.stage_seconds().len(), StageSystems::ORDER.len());
     }
 }

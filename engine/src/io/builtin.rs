@@ -478,7 +478,35 @@ mod tests {
 
     #[test]
     fn names_are_the_loadable_scenes() {
-        assert_eq!(NAMES, &["cornell-box", "phong-spheres", "warn-lights"]);
+        assert_eq!(
+            NAMES,
+            &[
+                "cornell-box",
+                "phong-spheres",
+                "warn-lights",
+                "glass-and-mirror"
+            ]
+        );
+        for name in NAMES {
+            let mut world = World::new();
+            let loaded = load_builtin(&mut world, name)
+                .expect("loads")
+                .expect("built in");
+            assert_eq!(loaded.name, *name);
+            assert!(count::<Mesh>(&mut world) > 0 && count::<Camera>(&mut world) == 1);
+        }
+    }
+
+    #[test]
+    fn glass_and_mirror_has_a_mirror_a_glass_and_a_shadowing_light() {
+        let mut world = World::new();
+        spawn_glass_and_mirror(&mut world);
+        let materials: Vec<Material> = world.query::<&Material>().iter(&world).cloned().collect();
+        assert!(materials.iter().any(|m| m.kr > 0.5 && m.kt == 0.0));
+        assert!(materials.iter().any(|m| {
+            m.kt > 0.5 && m.eta == 1.5 && m.transparency == TransparencyMode::Refractive
+        }));
+        assert!(world.query::<&PointLight>().iter(&world).all(|l| l.shadows));
     }
 
     #[test]

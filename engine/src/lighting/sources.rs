@@ -150,54 +150,102 @@ pub struct SceneLights {
     pub emitters: Vec<AreaEmitter>,
 }
 
-/// An emissive surface in world space, to be sampled as Warn (p = 1) lights.
+/// An emissive surface in world space, to be sampled as Warn (p = 1) lights. What does not
+/// change from sample to sample (areas, each triangle's light frame) is computed once, so
+/// drawing a new set per shading point costs only the positions.
 #[derive(Clone, Debug, Default)]
 pub struct AreaEmitter {
     /// Its triangles, world space (relative to the world origin).
-    pub triangles: Vec<[Vec3; 3]>,
-    /// L_e.
-    pub emission: Vec3,
-    /// Emits from both sides.
-    pub double_sided: bool,
-    /// A mirroring transform turned the winding (and the face normals) around.
-    pub mirrored: bool,
-    /// Whether its samples cast shadows.
-    pub shadows: bool,
+    triangles: Vec<[Vec3; 3]>,
+    /// Area of each triangle.
+    areas: Vec<f32>,
+    /// Sum of `areas`.
+    total_area: f32,
+    /// Per triangle, the sample light of each emitting side (position to be set).
+    templates: Vec<LightSource>,
+    /// Sides that emit (1 or 2).
+    sides: usize,
     /// Number of samples.
-    pub samples: u32,
-    /// The entity.
-    pub entity: Option<Entity>,
+    samples: u32,
 }
 
 impl AreaEmitter {
+    /// An emitter of radiance `emission` over `triangles`, sampled `samples` times; `mirrored`
+    /// when a mirroring transform turned the winding (and the face normals) around.
+    #[must_use]
+    pub fn new(
+        triangles: Vec<[Vec3; 3]>,
+        emission: Vec3,
+        (double_sided, mirrored): (bool, bool),
+        shadows: bool,
+        samples: u32,
+        entity: Option<Entity>,
+    ) -> Self {
+        let areas: Vec<f32> = triangles.iter().map(triangle_area).collect();
+        let total_area: f32 = areas.iter().sum();
+        let share = if samples > 0 {
+            total_area / samples as f32
+        } else {
+            0.0
+        };
+        let sides: &[f32] = if double_sided { &[1.0, -1.0] } else { &[1.0] };
+        let templates = triangles
+            .iter()
+            .flat_map(|t| {
+                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                let n = if mirrored { -n } else { n };
+                sides.iter().map(move |side| {
+                    area_sample_light(t[0], n * *side, emission * share, shadows, entity)
+                })
+            })
+            .collect();
+        Self {
+            triangles,
+            areas,
+            total_area,
+            templates,
+            sides: sides.len(),
+            samples,
+        }
+    }
+
     /// Appends its `samples` Warn lights to `out`, the stratified pattern of [`area_samples`]
     /// shifted by `rotation` in [0, 1)^2 (Cranley-Patterson rotation: still one sample per
     /// equal-area slot, but at a different place for every shading point).
     pub fn samples_into(&self, rotation: (f32, f32), out: &mut Vec<LightSource>) {
-        let samples = area_samples_rotated(&self.triangles, self.samples, rotation);
-        let total_area: f32 = self.triangles.iter().map(triangle_area).sum();
-        if samples.is_empty() || total_area <= 0.0 || !total_area.is_finite() {
+        let total = self.total_area;
+        if total <= 0.0 || !total.is_finite() || self.samples == 0 || self.triangles.is_empty() {
             return;
         }
-        let share = total_area / samples.len() as f32;
-        let sides: &[f32] = if self.double_sided {
-            &[1.0, -1.0]
-        } else {
-            &[1.0]
-        };
-        for &(position, normal) in &samples {
-            let normal = if self.mirrored { -normal } else { normal };
-            for &side in sides {
-                out.push(area_sample_light(
-                    position,
-                    normal * side,
-                    self.emission * share,
-                    self.shadows,
-                    self.entity,
-                ));
+        let count = self.samples;
+        let mut tri = 0usize;
+        let mut below = 0.0f32;
+        for k in 0..count {
+            let target = ((k as f32 + rotation.0) / count as f32).min(1.0) * total;
+            while tri + 1 < self.triangles.len() && below + self.areas[tri] < target {
+                below += self.areas[tri];
+                tri += 1;
+            }
+            let position = slot_point(
+                &self.triangles[tri],
+                (target - below) / self.areas[tri].max(f32::MIN_POSITIVE),
+                (0.5 + rotation.1 + k as f32 * 0.618_034).fract(),
+            );
+            for side in 0..self.sides {
+                let mut light = self.templates[tri * self.sides + side];
+                light.position = position;
+                out.push(light);
             }
         }
     }
+}
+
+/// The point of triangle `t` at fraction `s` of its area along the slot and `u` across it
+/// (a uniform map of the unit square onto the triangle).
+#[inline]
+fn slot_point(t: &[Vec3; 3], s: f32, u: f32) -> Vec3 {
+    let r = s.clamp(0.0, 1.0).sqrt();
+    t[0] * (1.0 - r) + t[1] * (r * (1.0 - u)) + t[2] * (r * u)
 }
 
 /// One area-light sample: a one-sided Warn light with p = 1 along `beam`, `I_p = L_e A_k`,
@@ -329,21 +377,23 @@ pub fn sample_area_lights(
         if !material.is_emissive() || area_light.samples == 0 {
             continue;
         }
-        let emitter = AreaEmitter {
-            triangles: (0..mesh.0.triangle_count())
+        let emitter = AreaEmitter::new(
+            (0..mesh.0.triangle_count())
                 .map(|t| {
                     mesh.0
                         .triangle(t)
                         .map(|p| origin.transform_point(global, p))
                 })
                 .collect(),
-            emission: material.emission,
-            double_sided: material.double_sided,
-            mirrored: glam::Mat3::from(global.0.matrix3).determinant() < 0.0,
-            shadows: area_light.shadows,
-            samples: area_light.samples,
-            entity: Some(entity),
-        };
+            material.emission,
+            (
+                material.double_sided,
+                glam::Mat3::from(global.0.matrix3).determinant() < 0.0,
+            ),
+            area_light.shadows,
+            area_light.samples,
+            Some(entity),
+        );
         emitter.samples_into((0.5, 0.0), &mut lights.area);
         lights.emitters.push(emitter);
     }
@@ -385,11 +435,11 @@ pub fn area_samples_rotated(
             tri += 1;
         }
         let t = &triangles[tri];
-        let s = ((target - below) / areas[tri].max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
-        let u = (0.5 + rotation.1 + k as f32 * 0.618_034).fract();
-        // Uniform map of the unit square onto the triangle.
-        let r = s.sqrt();
-        let position = t[0] * (1.0 - r) + t[1] * (r * (1.0 - u)) + t[2] * (r * u);
+        let position = slot_point(
+            t,
+            (target - below) / areas[tri].max(f32::MIN_POSITIVE),
+            (0.5 + rotation.1 + k as f32 * 0.618_034).fract(),
+        );
         let normal = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
         out.push((position, normal));
     }

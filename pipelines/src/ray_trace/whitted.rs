@@ -116,6 +116,28 @@ thread_local! {
     static AREA_SAMPLES: std::cell::RefCell<Vec<LightSource>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
+/// The shadow rays of one shading point and their factors (reused between points).
+#[derive(Default)]
+struct ShadowScratch {
+    rays: Vec<Option<Ray>>,
+    factors: Vec<Vec3>,
+    valid: Vec<Ray>,
+    blocked: Vec<bool>,
+    skips: Vec<Option<u32>>,
+}
+
+impl ShadowScratch {
+    fn clear(&mut self) {
+        self.rays.clear();
+        self.factors.clear();
+    }
+}
+
+thread_local! {
+    /// The shadow rays of the shading point being lit.
+    static SHADOW_RAYS: std::cell::RefCell<ShadowScratch> = std::cell::RefCell::new(ShadowScratch::default());
+}
+
 /// A uniform float in [0, 1) from a hash.
 #[inline]
 fn unit(h: u64) -> f32 {
@@ -252,21 +274,21 @@ impl<'a> Tracer<'a> {
         };
         let shadows = self.kinds.shadows;
         let rotation = (unit(hash64(seed)), unit(hash64(seed ^ 0x5bd1_e995)));
+        let lights = self.lights;
         let mut local = AREA_SAMPLES.with_borrow_mut(|area| {
             area.clear();
-            for emitter in &self.lights.emitters {
+            for emitter in &lights.emitters {
                 emitter.samples_into(rotation, area);
             }
-            illuminate(
-                model,
-                &point,
-                self.ambient,
-                self.lights.punctual.iter().chain(area.iter()),
-                |light, incident| {
-                    if !shadows {
-                        return Vec3::ONE;
-                    }
-                    counts.shadow += 1;
+            let all = || lights.punctual.iter().chain(area.iter());
+            if !shadows {
+                return illuminate(model, &point, self.ambient, all(), |_, _| Vec3::ONE);
+            }
+            // The shadow ray of every light the equation asks S_i for: a first evaluation
+            // records them (in the order the equation visits the lights)...
+            SHADOW_RAYS.with_borrow_mut(|scratch| {
+                scratch.clear();
+                let _ = illuminate(model, &point, self.ambient, all(), |light, incident| {
                     let to_light = incident.to_light;
                     let origin = offset_ray_origin(position, error, geometric_seen, to_light);
                     let t_max = if incident.distance.is_finite() {
@@ -279,12 +301,20 @@ impl<'a> Tracer<'a> {
                     } else {
                         f32::INFINITY
                     };
-                    match Ray::new(origin, to_light, 0.0, t_max) {
-                        Ok(shadow_ray) => transmittance(self.bvh, b, &shadow_ray, tri),
-                        Err(_) => Vec3::ONE,
-                    }
-                },
-            )
+                    scratch
+                        .rays
+                        .push(Ray::new(origin, to_light, 0.0, t_max).ok());
+                    Vec3::ONE
+                });
+                counts.shadow += scratch.rays.len() as u64;
+                // ...they are traced together (a packet: one origin, nearby directions)...
+                self.shadow_factors(scratch, tri);
+                // ...and the second evaluation reads S_i back in the same order.
+                let mut next = scratch.factors.iter();
+                illuminate(model, &point, self.ambient, all(), |_, _| {
+                    next.next().copied().unwrap_or(Vec3::ONE)
+                })
+            })
         });
         if !front && !model.double_sided {
             // Inside a one-sided transmitting surface: it neither reflects light nor emits here.
@@ -373,6 +403,38 @@ impl<'a> Tracer<'a> {
             }
         }
         local + kr * reflected + kt_weight * transmitted
+    }
+
+    /// S_i of each ray in `scratch.rays` into `scratch.factors`: 0 or 1 from one packet
+    /// traversal when no material transmits, else the transmittance through every occluder.
+    fn shadow_factors(&self, scratch: &mut ShadowScratch, skip: u32) {
+        let ShadowScratch {
+            rays,
+            factors,
+            valid,
+            blocked,
+            skips,
+        } = scratch;
+        factors.clear();
+        if self.kinds.transmission {
+            factors.extend(rays.iter().map(|r| {
+                r.as_ref()
+                    .map_or(Vec3::ONE, |r| transmittance(self.bvh, self.batch, r, skip))
+            }));
+            return;
+        }
+        valid.clear();
+        valid.extend(rays.iter().flatten().copied());
+        blocked.clear();
+        blocked.resize(valid.len(), false);
+        skips.clear();
+        skips.resize(valid.len(), Some(skip));
+        self.bvh.occluded_packet(valid, skips, blocked);
+        let mut b = blocked.iter();
+        factors.extend(rays.iter().map(|r| match r {
+            Some(_) if b.next() == Some(&true) => Vec3::ZERO,
+            _ => Vec3::ONE,
+        }));
     }
 
     /// The seed's `1/distance` scaling of a secondary ray's radiance, when asked for.
