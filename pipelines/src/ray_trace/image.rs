@@ -61,6 +61,8 @@ pub fn render_stratified(
                         sample_offsets(spp, seed, x as u32, y as u32, &mut offsets[x - x0]);
                     }
                     sums.fill(Vec3::ZERO);
+                    // k indexes every pixel's samples at once, not one slice.
+                    #[allow(clippy::needless_range_loop)]
                     for k in 0..offsets[0].len() {
                         positions.clear();
                         positions.extend((x0..x1).map(|x| {
