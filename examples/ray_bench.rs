@@ -219,6 +219,24 @@ fn main() {
     let out =
         render_world(sphere_world(), &loaded, &primary_only("sphere")).expect("the sphere renders");
     throughput("sphere-1M 1024x1024", &out.world, frames);
+    {
+        // Refit after a move (same topology) against the build.
+        let mut world = out.world;
+        let mut batch = world.resource::<WorldBatch>().clone();
+        batch.generation += 1;
+        for p in &mut batch.positions {
+            *p += Vec3::new(0.01, 0.0, 0.0);
+        }
+        let mut bvh = world.resource_mut::<SceneBvh>();
+        let built = bvh.build_seconds;
+        let start = Instant::now();
+        let refitted = bvh.refit(&batch);
+        println!(
+            "\nsphere-1M refit after a move: {:.1} ms (kept: {refitted}) vs build {:.1} ms\n",
+            start.elapsed().as_secs_f64() * 1e3,
+            built * 1e3
+        );
+    }
     let mut o = primary_only("cornell-box");
     o.width = Some(1024);
     o.height = Some(1024);

@@ -588,7 +588,7 @@ fn degenerate_triangles_and_grazing_rays_stay_finite() {
 // Reuse, leave-out, determinism
 
 #[test]
-fn a_camera_move_keeps_the_bvh_and_a_mesh_move_rebuilds_it() {
+fn a_camera_move_keeps_the_bvh_a_mesh_move_refits_it_and_a_new_mesh_rebuilds_it() {
     let (mut world, mut recipe) = scheduled_builtin("glass-and-mirror", RT, 24);
     let mut run = |world: &mut World| {
         recipe.run(world);
@@ -615,7 +615,41 @@ fn a_camera_move_keeps_the_bvh_and_a_mesh_move_rebuilds_it() {
         .next()
         .expect("mesh");
     world.get_mut::<Transform>(mesh).expect("t").translation.y += 0.01;
-    assert_eq!(run(&mut world).1, 1, "a mesh move kept a stale BVH");
+    let (refitted, rebuilt) = run(&mut world);
+    let counts = world.resource::<RenderCounts>();
+    assert_eq!(
+        (rebuilt, counts.get("bvh_refit")),
+        (0, 1),
+        "a small move refits"
+    );
+    // The refitted tree finds what a fresh one does.
+    let fresh = world.resource::<WorldBatch>().clone();
+    let rebuilt_bvh = SceneBvh::build(&fresh);
+    let view = *world.resource::<View>();
+    let rays = foley::pipelines::ray_trace::primary::PrimaryRays::new(&view);
+    let refit_bvh = world.resource::<SceneBvh>();
+    for i in 0..24 * 24 {
+        let r = rays
+            .ray((i % 24) as f32 + 0.5, (i / 24) as f32 + 0.5)
+            .expect("ray");
+        let (a, b) = (
+            refit_bvh.closest_hit(&r, None),
+            rebuilt_bvh.closest_hit(&r, None),
+        );
+        assert_eq!(a.map(|h| h.t), b.map(|h| h.t), "ray {i}");
+    }
+    assert_ne!(refitted, second);
+    // A new mesh changes the topology: rebuilt.
+    let sphere = foley::engine::scene::Mesh::new(uv_sphere(0.2, 6, 8));
+    world.spawn((
+        Transform::from_translation(Vec3::new(0.0, 0.5, 2.0)),
+        sphere,
+        Material::lambertian(Vec3::splat(0.5)),
+    ));
+    assert_eq!(run(&mut world).1, 1, "a new mesh kept a stale BVH");
+    // A mesh thrown far away stretches the boxes past the refit limit: rebuilt.
+    world.get_mut::<Transform>(mesh).expect("t").translation.x += 500.0;
+    assert_eq!(run(&mut world).1, 1, "a worn-out refit was kept");
 }
 
 #[test]

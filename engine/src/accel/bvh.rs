@@ -48,7 +48,15 @@ pub struct SceneBvh {
     pub generation: u64,
     /// Seconds the last build took.
     pub build_seconds: f64,
+    /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
+    topology: Vec<[u32; 3]>,
+    /// [`sah_proxy`] right after the build, to tell when refits have worn the tree out.
+    built_cost: f64,
 }
+
+/// A refit is kept while the tree's surface-area proxy stays within this factor of the built
+/// tree's; past it the boxes overlap too much and a rebuild pays.
+pub const REFIT_COST_LIMIT: f64 = 1.5;
 
 impl SceneBvh {
     /// Builds the BVH over `batch`'s triangles.
@@ -88,6 +96,7 @@ impl SceneBvh {
             (Some(bvh), positions, triangle)
         };
         let depth = bvh.as_ref().map_or(0, cwbvh_depth);
+        let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
         Self {
             bvh,
             positions,
@@ -95,7 +104,44 @@ impl SceneBvh {
             depth,
             generation: batch.generation,
             build_seconds: start.elapsed().as_secs_f64(),
+            topology: batch.triangles.clone(),
+            built_cost,
         }
+    }
+
+    /// Refits the tree to `batch` when only vertex positions moved (same triangles over the
+    /// same vertex indices: objects moved or deformed): new leaf positions and every child box
+    /// recomputed bottom-up, about a twentieth of a build. Returns `false`, leaving the tree
+    /// as it was, when the topology differs or the refitted tree's surface-area proxy exceeds
+    /// [`REFIT_COST_LIMIT`] times the built one (then rebuild).
+    pub fn refit(&mut self, batch: &WorldBatch) -> bool {
+        if self.generation == 0 || batch.triangles != self.topology {
+            return false;
+        }
+        let Some(bvh) = self.bvh.as_mut() else {
+            self.generation = batch.generation;
+            return true;
+        };
+        let start = Instant::now();
+        let positions: Vec<[Vec3; 3]> = self
+            .triangle
+            .par_iter()
+            .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
+            .collect();
+        let mut nodes = bvh.nodes.clone();
+        requantise(&mut nodes, 0, &positions);
+        let refitted = CwBvh {
+            nodes,
+            ..bvh.clone()
+        };
+        if sah_proxy(&refitted) > REFIT_COST_LIMIT * self.built_cost {
+            return false;
+        }
+        *bvh = refitted;
+        self.positions = positions;
+        self.generation = batch.generation;
+        self.build_seconds = start.elapsed().as_secs_f64();
+        true
     }
 
     /// Number of triangles.
@@ -317,6 +363,28 @@ fn requantise(nodes: &mut [CwBvhNode], i: usize, positions: &[[Vec3; 3]]) -> (Ve
     (lo, hi)
 }
 
+/// The sum of the half surface areas of every child box (the SAH's node term, up to
+/// constants): grows as refits stretch boxes over moved geometry.
+fn sah_proxy(bvh: &CwBvh) -> f64 {
+    bvh.nodes
+        .par_iter()
+        .map(|n| {
+            let e = n.compute_extent();
+            (0..8)
+                .filter(|&c| n.child_meta[c] != 0)
+                .map(|c| {
+                    let d =
+                        |lo: u8, hi: u8, e: f32| f64::from(hi.saturating_sub(lo)) * f64::from(e);
+                    let x = d(n.child_min_x[c], n.child_max_x[c], e.x);
+                    let y = d(n.child_min_y[c], n.child_max_y[c], e.y);
+                    let z = d(n.child_min_z[c], n.child_max_z[c], e.z);
+                    x * y + y * z + z * x
+                })
+                .sum::<f64>()
+        })
+        .sum()
+}
+
 /// Levels of `bvh` below and including the root.
 fn cwbvh_depth(bvh: &CwBvh) -> usize {
     let mut deepest = 0;
@@ -514,16 +582,20 @@ fn each_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     finished
 }
 
-/// First pass of `raytrace` (modeling transform): (re)builds the [`SceneBvh`] when the world
-/// batch changed, and reports `bvh_rebuilt` (0 or 1), its size and build time.
+/// First pass of `raytrace` (modeling transform): when the world batch changed, refits the
+/// [`SceneBvh`] if only positions moved and the refit keeps its quality, else rebuilds it;
+/// reports `bvh_rebuilt` and `bvh_refit` (0 or 1), its size and the seconds the last one took.
 pub fn build_scene_bvh(
     batch: Res<WorldBatch>,
     mut bvh: ResMut<SceneBvh>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let stale = bvh.generation == 0 || bvh.generation != batch.generation;
-    counts.set("bvh_rebuilt", stale as u64);
-    if stale {
+    let refit = stale && bvh.refit(&batch);
+    let rebuild = stale && !refit;
+    counts.set("bvh_rebuilt", rebuild as u64);
+    counts.set("bvh_refit", refit as u64);
+    if rebuild {
         *bvh = SceneBvh::build(&batch);
     }
     counts.set("bvh_triangles", bvh.len() as u64);
