@@ -27,7 +27,7 @@ use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{Framebuffer, Overflow, Patch, RenderSettings, View};
 use foley_engine::shading::rasterize_colors;
-use foley_engine::stage::StageSystems::*;
+use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -493,23 +493,28 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "sample_area_lights",
         "emissive surfaces are radiosity emitters (patches with E = pi L_e)",
     );
-    // 2. Modeling transform, then the first pass (each step a no-op unless it must rerun).
+    // 2. Modeling transform; then the first pass, the seed's "cálculo de intensidad de vértices
+    // usando el método de radiosidad" (each step a no-op unless it must rerun).
     r.add(ModelingTransform, "transform_to_world", transform_to_world);
-    r.add(ModelingTransform, "mesh_into_patches", mesh_into_patches);
     r.add(
-        ModelingTransform,
+        StageSystems::Radiosity,
+        "mesh_into_patches",
+        mesh_into_patches,
+    );
+    r.add(
+        StageSystems::Radiosity,
         "compute_form_factors",
         compute_form_factors,
     );
     r.add_if(
         features.punctual_lights() > 0,
-        ModelingTransform,
+        StageSystems::Radiosity,
         "shoot_punctual_lights",
         shoot_punctual_lights,
         "no punctual light to shoot onto the patches",
     );
-    r.add(ModelingTransform, "solve_radiosity", solve_radiosity);
-    r.add(ModelingTransform, "publish_patches", publish_patches);
+    r.add(StageSystems::Radiosity, "solve_radiosity", solve_radiosity);
+    r.add(StageSystems::Radiosity, "publish_patches", publish_patches);
     // 3. Trivial accept/reject over the elements.
     r.add(
         TrivialAcceptReject,
