@@ -506,6 +506,7 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
     assert!(seconds > 0.0);
     let stages = json["stages"].as_array().expect("stages");
     let names: Vec<&str> = stages.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    // Only the stages holding systems: Phong lights per pixel in rasterize, no lighting stage.
     assert_eq!(
         names,
         [
@@ -513,7 +514,6 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
             "traverse_database",
             "modeling_transform",
             "trivial_accept_reject",
-            "lighting",
             "viewing_transform",
             "clip",
             "divide_and_viewport",
