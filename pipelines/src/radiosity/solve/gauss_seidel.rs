@@ -4,9 +4,7 @@
 
 use glam::DVec3;
 
-use super::{
-    DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, dot_row, narrow, widen,
-};
+use super::{RadiosityEquation, Solution, Step, Stopping, dot_row, iterate_sweeps};
 
 /// Solves by Gauss-Seidel from `B = E`, calling `observe` after every sweep.
 pub fn solve_gauss_seidel(
@@ -14,58 +12,17 @@ pub fn solve_gauss_seidel(
     stop: &Stopping,
     observe: &mut dyn FnMut(&Step),
 ) -> Solution {
-    let n = eq.len();
-    if eq.emission_norm() == 0.0 {
-        return Solution::black(n);
-    }
     let f = eq.form_factors;
-    let mut b = widen(eq.emission);
-    let zeros = vec![DVec3::ZERO; n];
-    let (mut scratch, mut r) = (Vec::new(), Vec::new());
-    let mut watch = DivergenceWatch::default();
-    let mut k = 0;
-    loop {
-        let (residual, unshot) = eq.residual(&b, &mut scratch, &mut r);
-        observe(&Step {
-            iteration: k,
-            residual: Some(residual),
-            unshot,
-            radiosity: &b,
-            unshot_radiosity: &zeros,
-        });
-        let status = if residual <= stop.tolerance {
-            Some(Status::Converged)
-        } else if watch.diverged(residual) {
-            Some(Status::Diverged)
-        } else if k >= stop.max_iterations {
-            Some(Status::IterationCap)
-        } else if stop
-            .deadline
-            .is_some_and(|d| std::time::Instant::now() >= d)
-        {
-            Some(Status::TimeBudget)
-        } else {
-            None
-        };
-        if let Some(status) = status {
-            return Solution {
-                radiosity: narrow(&b),
-                unshot: narrow(&zeros),
-                iterations: k,
-                residual,
-                status,
-            };
-        }
-        // One sweep, in place.
-        for i in 0..n {
+    // One sweep, in place.
+    iterate_sweeps(eq, stop, observe, |b, _| {
+        for i in 0..b.len() {
             let row = f.row(i);
             let fii = f64::from(row[i]);
             let rho = eq.reflectance[i].as_dvec3();
-            let gathered = dot_row(row, &b) - fii * b[i];
+            let gathered = dot_row(row, b) - fii * b[i];
             b[i] = (eq.emission[i].as_dvec3() + rho * gathered) / (DVec3::ONE - rho * fii);
         }
-        k += 1;
-    }
+    })
 }
 
 #[cfg(test)]

@@ -1,9 +1,7 @@
 //! Jacobi iteration (FvDFH 16.13.1): every patch gathers from the previous iterate,
 //! `B^(k+1) = E + rho F B^(k)`; rows in parallel.
 
-use glam::DVec3;
-
-use super::{DivergenceWatch, RadiosityEquation, Solution, Status, Step, Stopping, narrow, widen};
+use super::{RadiosityEquation, Solution, Step, Stopping, iterate_sweeps};
 
 /// Solves by Jacobi iteration from `B = E`, calling `observe` after every sweep.
 pub fn solve_jacobi(
@@ -11,58 +9,18 @@ pub fn solve_jacobi(
     stop: &Stopping,
     observe: &mut dyn FnMut(&Step),
 ) -> Solution {
-    let n = eq.len();
-    if eq.emission_norm() == 0.0 {
-        return Solution::black(n);
-    }
-    let mut b = widen(eq.emission);
-    let zeros = vec![DVec3::ZERO; n];
-    let (mut scratch, mut r) = (Vec::new(), Vec::new());
-    let mut watch = DivergenceWatch::default();
-    let mut k = 0;
-    loop {
-        // Residual of the current iterate; the Jacobi step adds exactly it.
-        let (residual, unshot) = eq.residual(&b, &mut scratch, &mut r);
-        observe(&Step {
-            iteration: k,
-            residual: Some(residual),
-            unshot,
-            radiosity: &b,
-            unshot_radiosity: &zeros,
-        });
-        let status = if residual <= stop.tolerance {
-            Some(Status::Converged)
-        } else if watch.diverged(residual) {
-            Some(Status::Diverged)
-        } else if k >= stop.max_iterations {
-            Some(Status::IterationCap)
-        } else if stop
-            .deadline
-            .is_some_and(|d| std::time::Instant::now() >= d)
-        {
-            Some(Status::TimeBudget)
-        } else {
-            None
-        };
-        if let Some(status) = status {
-            return Solution {
-                radiosity: narrow(&b),
-                unshot: narrow(&zeros),
-                iterations: k,
-                residual,
-                status,
-            };
-        }
-        // Gather: B <- E + rho F B.
-        for (bi, ri) in b.iter_mut().zip(&r) {
+    // The residual of the current iterate is exactly what the Jacobi step adds:
+    // B <- E + rho F B = B + r.
+    iterate_sweeps(eq, stop, observe, |b, r| {
+        for (bi, ri) in b.iter_mut().zip(r) {
             *bi += *ri;
         }
-        k += 1;
-    }
+    })
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::Status;
     use super::super::tests::cube;
     use super::*;
 

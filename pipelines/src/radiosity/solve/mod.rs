@@ -161,6 +161,68 @@ pub struct Stopping {
     pub deadline: Option<Instant>,
 }
 
+impl Stopping {
+    /// The iteration cap or the time budget, whichever `k` iterations done have reached.
+    #[must_use]
+    pub fn limit_reached(&self, k: u64) -> Option<Status> {
+        if k >= self.max_iterations {
+            Some(Status::IterationCap)
+        } else if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            Some(Status::TimeBudget)
+        } else {
+            None
+        }
+    }
+}
+
+/// The gathering solvers' loop (Jacobi, Gauss-Seidel): from `B = E`, measure the residual,
+/// report the step, stop when converged, diverged or at a limit, else apply `sweep` to `B`
+/// (given the residual vector `E + rho F B - B` of the current iterate) and repeat.
+pub(crate) fn iterate_sweeps(
+    eq: &RadiosityEquation,
+    stop: &Stopping,
+    observe: &mut dyn FnMut(&Step),
+    mut sweep: impl FnMut(&mut [DVec3], &[DVec3]),
+) -> Solution {
+    let n = eq.len();
+    if eq.emission_norm() == 0.0 {
+        return Solution::black(n);
+    }
+    let mut b = widen(eq.emission);
+    let zeros = vec![DVec3::ZERO; n];
+    let (mut scratch, mut r) = (Vec::new(), Vec::new());
+    let mut watch = DivergenceWatch::default();
+    let mut k = 0;
+    loop {
+        let (residual, unshot) = eq.residual(&b, &mut scratch, &mut r);
+        observe(&Step {
+            iteration: k,
+            residual: Some(residual),
+            unshot,
+            radiosity: &b,
+            unshot_radiosity: &zeros,
+        });
+        let status = if residual <= stop.tolerance {
+            Some(Status::Converged)
+        } else if watch.diverged(residual) {
+            Some(Status::Diverged)
+        } else {
+            stop.limit_reached(k)
+        };
+        if let Some(status) = status {
+            return Solution {
+                radiosity: narrow(&b),
+                unshot: narrow(&zeros),
+                iterations: k,
+                residual,
+                status,
+            };
+        }
+        sweep(&mut b, &r);
+        k += 1;
+    }
+}
+
 /// Why a solver stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Status {

@@ -81,14 +81,8 @@ pub fn solve_progressive(
         if residual <= stop.tolerance {
             break Status::Converged;
         }
-        if k >= stop.max_iterations {
-            break Status::IterationCap;
-        }
-        if stop
-            .deadline
-            .is_some_and(|d| std::time::Instant::now() >= d)
-        {
-            break Status::TimeBudget;
+        if let Some(status) = stop.limit_reached(k) {
+            break status;
         }
         // Choose the patch with the most unshot power dB_i A_i.
         let mut shooter = 0;
