@@ -18,7 +18,7 @@ use obvhs::cwbvh::node::CwBvhNode;
 
 use super::offset::gamma;
 use super::ray::Ray;
-use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes};
+use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, t_rounding_bound};
 
 /// Most rays in one packet.
 pub const PACKET: usize = 8;
@@ -354,16 +354,8 @@ fn triangle_lanes<const N: usize, const KX: usize, const KY: usize, const KZ: us
         let early = t_s <= t_min * d_abs * (1.0 - margin) || t_s >= t_max * d_abs * (1.0 + margin);
         let inv_det = 1.0 / det;
         let ti = t_scaled * inv_det;
-        let max_zt = az.abs().max(bz.abs()).max(cz.abs());
-        let max_xt = ax.abs().max(bx.abs()).max(cx.abs());
-        let max_yt = ay.abs().max(by.abs()).max(cy.abs());
-        let delta_z = gamma(3) * max_zt;
-        let delta_x = gamma(5) * (max_xt + max_zt);
-        let delta_y = gamma(5) * (max_yt + max_zt);
-        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-        let max_e = u.abs().max(v.abs()).max(w.abs());
         let delta_t =
-            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+            t_rounding_bound([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], inv_det);
         ok[i] = !(outside || det == 0.0 || early || ti <= t_min || ti >= t_max) && ti > delta_t;
         t[i] = ti;
         bu[i] = u * inv_det;

@@ -159,16 +159,7 @@ pub fn intersect_triangle_axes<const KX: usize, const KY: usize, const KZ: usize
         return None;
     }
     // Conservative lower bound on t (PBRT 3.9.6): reject hits within the rounding error.
-    let max_zt = az.abs().max(bz.abs()).max(cz.abs());
-    let max_xt = ax.abs().max(bx.abs()).max(cx.abs());
-    let max_yt = ay.abs().max(by.abs()).max(cy.abs());
-    let delta_z = gamma(3) * max_zt;
-    let delta_x = gamma(5) * (max_xt + max_zt);
-    let delta_y = gamma(5) * (max_yt + max_zt);
-    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-    let max_e = u.abs().max(v.abs()).max(w.abs());
-    let delta_t =
-        3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+    let delta_t = t_rounding_bound([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], inv_det);
     if t <= delta_t {
         return None;
     }
@@ -176,6 +167,28 @@ pub fn intersect_triangle_axes<const KX: usize, const KY: usize, const KZ: usize
         t,
         barycentric: [u * inv_det, v * inv_det, w * inv_det],
     })
+}
+
+/// PBRT's bound (3.9.6) on the rounding error of the watertight test's `t`, from the sheared
+/// vertex coordinates `x`, `y`, `z` (z already scaled by `S_z`), the edge functions `e` and
+/// `1 / det`: a hit nearer than it may be the surface the ray left.
+#[must_use]
+#[inline(always)]
+pub(crate) fn t_rounding_bound(
+    x: [f32; 3],
+    y: [f32; 3],
+    z: [f32; 3],
+    e: [f32; 3],
+    inv_det: f32,
+) -> f32 {
+    let largest = |v: [f32; 3]| v[0].abs().max(v[1].abs()).max(v[2].abs());
+    let (max_xt, max_yt, max_zt) = (largest(x), largest(y), largest(z));
+    let delta_z = gamma(3) * max_zt;
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = largest(e);
+    3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs()
 }
 
 #[cfg(test)]
