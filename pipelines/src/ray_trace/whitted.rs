@@ -7,7 +7,7 @@
 
 use foley_engine::accel::{Hit, Ray, SceneBvh, offset_ray_origin, point_error};
 use foley_engine::batch::WorldBatch;
-use foley_engine::lighting::{LightSource, SceneLights, SurfacePoint, illuminate};
+use foley_engine::lighting::{Incident, LightSource, SceneLights, SurfacePoint, illuminate};
 use foley_engine::raster::sampling::hash64;
 use foley_engine::scene::TransparencyMode;
 use glam::Vec3;
@@ -124,13 +124,6 @@ struct ShadowScratch {
     valid: Vec<Ray>,
     blocked: Vec<bool>,
     skips: Vec<Option<u32>>,
-}
-
-impl ShadowScratch {
-    fn clear(&mut self) {
-        self.rays.clear();
-        self.factors.clear();
-    }
 }
 
 thread_local! {
@@ -284,31 +277,41 @@ impl<'a> Tracer<'a> {
             if !shadows {
                 return illuminate(model, &point, self.ambient, all(), |_, _| Vec3::ONE);
             }
-            // The shadow ray of every light the equation asks S_i for: a first evaluation
-            // records them (in the order the equation visits the lights)...
-            SHADOW_RAYS.with_borrow_mut(|scratch| {
-                scratch.clear();
-                let _ = illuminate(model, &point, self.ambient, all(), |light, incident| {
-                    let to_light = incident.to_light;
-                    let origin = offset_ray_origin(position, error, geometric_seen, to_light);
-                    let t_max = if incident.distance.is_finite() {
-                        let d = (light.position - origin).length();
-                        if light.emitter.is_some() {
-                            d * (1.0 - AREA_SAMPLE_MARGIN)
-                        } else {
-                            d
-                        }
+            // The shadow ray towards a light, from the point offset to the lit side.
+            let shadow_ray = |light: &LightSource, incident: &Incident| {
+                let to_light = incident.to_light;
+                let origin = offset_ray_origin(position, error, geometric_seen, to_light);
+                let t_max = if incident.distance.is_finite() {
+                    let d = (light.position - origin).length();
+                    if light.emitter.is_some() {
+                        d * (1.0 - AREA_SAMPLE_MARGIN)
                     } else {
-                        f32::INFINITY
-                    };
-                    scratch
-                        .rays
-                        .push(Ray::new(origin, to_light, 0.0, t_max).ok());
+                        d
+                    }
+                } else {
+                    f32::INFINITY
+                };
+                Ray::new(origin, to_light, 0.0, t_max).ok()
+            };
+            if self.kinds.transmission {
+                // Transmittance through every occluder, one ray at a time.
+                return illuminate(model, &point, self.ambient, all(), |light, incident| {
+                    counts.shadow += 1;
+                    shadow_ray(light, incident)
+                        .map_or(Vec3::ONE, |r| transmittance(self.bvh, b, &r, tri))
+                });
+            }
+            // Opaque occluders only: a first evaluation records the shadow ray of every light
+            // the equation asks S_i for (in the order it visits them)...
+            SHADOW_RAYS.with_borrow_mut(|scratch| {
+                scratch.rays.clear();
+                let _ = illuminate(model, &point, self.ambient, all(), |light, incident| {
+                    scratch.rays.push(shadow_ray(light, incident));
                     Vec3::ONE
                 });
                 counts.shadow += scratch.rays.len() as u64;
                 // ...they are traced together (a packet: one origin, nearby directions)...
-                self.shadow_factors(scratch, tri);
+                self.occlusion_factors(scratch, tri);
                 // ...and the second evaluation reads S_i back in the same order.
                 let mut next = scratch.factors.iter();
                 illuminate(model, &point, self.ambient, all(), |_, _| {
@@ -405,9 +408,9 @@ impl<'a> Tracer<'a> {
         local + kr * reflected + kt_weight * transmitted
     }
 
-    /// S_i of each ray in `scratch.rays` into `scratch.factors`: 0 or 1 from one packet
-    /// traversal when no material transmits, else the transmittance through every occluder.
-    fn shadow_factors(&self, scratch: &mut ShadowScratch, skip: u32) {
+    /// S_i (0 or 1) of each ray in `scratch.rays` into `scratch.factors`, from one packet
+    /// traversal (no material transmits, so an occluder blocks wholly).
+    fn occlusion_factors(&self, scratch: &mut ShadowScratch, skip: u32) {
         let ShadowScratch {
             rays,
             factors,
@@ -415,14 +418,6 @@ impl<'a> Tracer<'a> {
             blocked,
             skips,
         } = scratch;
-        factors.clear();
-        if self.kinds.transmission {
-            factors.extend(rays.iter().map(|r| {
-                r.as_ref()
-                    .map_or(Vec3::ONE, |r| transmittance(self.bvh, self.batch, r, skip))
-            }));
-            return;
-        }
         valid.clear();
         valid.extend(rays.iter().flatten().copied());
         blocked.clear();
@@ -431,6 +426,7 @@ impl<'a> Tracer<'a> {
         skips.resize(valid.len(), Some(skip));
         self.bvh.occluded_packet(valid, skips, blocked);
         let mut b = blocked.iter();
+        factors.clear();
         factors.extend(rays.iter().map(|r| match r {
             Some(_) if b.next() == Some(&true) => Vec3::ZERO,
             _ => Vec3::ONE,
