@@ -12,6 +12,8 @@
 //! the same triangle unless two triangles are hit at exactly the same `t` (a ray through a
 //! shared edge or vertex), where traversal order decides.
 
+use std::mem::MaybeUninit;
+
 use glam::Vec3;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::node::CwBvhNode;
@@ -29,7 +31,7 @@ pub(crate) const STACK: usize = 8 * 48;
 /// A traversal stack entry: an internal node (`LEAF` bit clear: node index) or a leaf
 /// (`LEAF` set: first leaf slot << 2 | count), the rays that hit its box and their smallest
 /// entry distance.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy)]
 struct Entry {
     item: u32,
     rays: u32,
@@ -37,6 +39,57 @@ struct Entry {
 }
 
 const LEAF: u32 = 1 << 31;
+
+/// The traversal stack, left uninitialised: zeroing its 4.6 KB for every packet cost more
+/// instructions than the traversal of a primary packet itself.
+struct Stack {
+    entries: [MaybeUninit<Entry>; STACK],
+    len: usize,
+}
+
+impl Stack {
+    #[inline(always)]
+    fn new() -> Self {
+        Self {
+            entries: [const { MaybeUninit::uninit() }; STACK],
+            len: 0,
+        }
+    }
+
+    /// Entry `i` (below `len`).
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    fn get(&self, i: usize) -> Entry {
+        assert!(i < self.len);
+        // SAFETY: every slot below `len` was written (push only appends or moves written ones).
+        unsafe { self.entries[i].assume_init() }
+    }
+
+    #[inline(always)]
+    fn pop(&mut self) -> Option<Entry> {
+        let top = self.len.checked_sub(1)?;
+        let e = self.get(top);
+        self.len = top;
+        Some(e)
+    }
+
+    /// Pushes `e` into the run of entries from `base` up, kept farthest first (so the nearest
+    /// is popped next).
+    #[inline(always)]
+    fn insert_sorted(&mut self, base: usize, e: Entry) {
+        let mut j = self.len;
+        self.len += 1;
+        while j > base {
+            let below = self.get(j - 1);
+            if below.near >= e.near {
+                break;
+            }
+            self.entries[j] = MaybeUninit::new(below);
+            j -= 1;
+        }
+        self.entries[j] = MaybeUninit::new(e);
+    }
+}
 
 /// The node test's widening of exit distances (and of `t_max`), `1 + 2 gamma(3)`.
 const WIDEN: f32 = 1.0 + 2.0 * gamma(3);
@@ -216,8 +269,7 @@ pub(crate) fn traverse<
     packet: &mut Packet<N>,
     visit: &mut V,
 ) {
-    let mut stack = [Entry::default(); STACK];
-    let mut len = 0usize;
+    let mut stack = Stack::new();
     let mut current = Entry {
         item: 0,
         rays: packet.active,
@@ -226,15 +278,11 @@ pub(crate) fn traverse<
     loop {
         // Rays still interested in this entry: their current t_max (widened as in the node
         // test) reaches its box.
-        let mut rays = current.rays & packet.active;
-        let mut m = rays;
-        while m != 0 {
-            let r = m.trailing_zeros() as usize;
-            m &= m - 1;
-            if packet.t_max[r] * WIDEN < current.near {
-                rays &= !(1 << r);
-            }
+        let mut reach = 0u32;
+        for (r, t_max) in packet.t_max.iter().enumerate() {
+            reach |= u32::from(t_max * WIDEN >= current.near) << r;
         }
+        let rays = current.rays & packet.active & reach;
         if rays != 0 {
             if current.item & LEAF != 0 {
                 let start = ((current.item & !LEAF) >> 2) as usize;
@@ -278,14 +326,13 @@ pub(crate) fn traverse<
                 }
             } else {
                 let node: &CwBvhNode = &bvh.nodes[current.item as usize];
-                push_children(node, packet, rays, &mut stack, &mut len);
+                push_children(node, packet, rays, &mut stack);
             }
         }
-        if len == 0 {
-            return;
+        match stack.pop() {
+            Some(e) => current = e,
+            None => return,
         }
-        len -= 1;
-        current = stack[len];
     }
 }
 
@@ -399,8 +446,7 @@ fn push_children<const N: usize>(
     node: &CwBvhNode,
     packet: &Packet<N>,
     rays: u32,
-    stack: &mut [Entry; STACK],
-    len: &mut usize,
+    stack: &mut Stack,
 ) {
     let e: Vec3 = node.compute_extent().into();
     let lo = [
@@ -436,7 +482,7 @@ fn push_children<const N: usize>(
     for (c, rays) in child_rays.iter().enumerate() {
         any |= u32::from(*rays != 0) << c;
     }
-    let base = *len;
+    let base = stack.len;
     let mut m = any;
     while m != 0 {
         let c = m.trailing_zeros() as usize;
@@ -454,14 +500,7 @@ fn push_children<const N: usize>(
             rays: child_rays[c],
             near: child_near[c],
         };
-        // Insertion into the pushed run, kept farthest first.
-        let mut j = *len;
-        while j > base && stack[j - 1].near < e.near {
-            stack[j] = stack[j - 1];
-            j -= 1;
-        }
-        stack[j] = e;
-        *len += 1;
+        stack.insert_sorted(base, e);
     }
 }
 
