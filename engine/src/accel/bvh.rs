@@ -168,7 +168,7 @@ impl SceneBvh {
     pub fn closest_hit(&self, ray: &Ray, skip: Option<u32>) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        with_axes!(pre.k, closest_hit_axes, self, bvh, &pre, ray, skip)
+        with_axes!(pre.k, closest_hit_dispatch, self, bvh, &pre, ray, skip)
     }
 
     /// [`Self::closest_hit`] of each of `rays` into `hits` (`hits[i]` for `rays[i]`; the two
@@ -274,7 +274,16 @@ impl SceneBvh {
             return true;
         };
         let pre = RayPrecomputed::new(ray);
-        with_axes!(pre.k, each_hit_axes, self, bvh, &pre, ray, skip, &mut visit)
+        with_axes!(
+            pre.k,
+            each_hit_dispatch,
+            self,
+            bvh,
+            &pre,
+            ray,
+            skip,
+            &mut visit
+        )
     }
 
     /// Whether anything blocks `ray` in `(t_min, t_max)` (any hit ends the search).
@@ -498,6 +507,73 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     visit: &mut Any,
 ) {
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
+}
+
+/// [`closest_hit_axes`] compiled with AVX2 where the CPU has it (the node test's eight
+/// children then take one instruction per step; the same operations, so the same hits).
+#[inline(always)]
+fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+) -> Option<Hit> {
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn avx2<const KX: usize, const KY: usize, const KZ: usize>(
+        scene: &SceneBvh,
+        bvh: &CwBvh,
+        pre: &RayPrecomputed,
+        ray: &Ray,
+        skip: Option<u32>,
+    ) -> Option<Hit> {
+        closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if has_avx2() {
+        // SAFETY: AVX2 was detected.
+        return unsafe { avx2::<KX, KY, KZ>(scene, bvh, pre, ray, skip) };
+    }
+    closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip)
+}
+
+/// [`each_hit_axes`] compiled with AVX2 where the CPU has it, as [`closest_hit_dispatch`].
+#[inline(always)]
+fn each_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+    visit: &mut impl FnMut(Hit) -> bool,
+) -> bool {
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn avx2<const KX: usize, const KY: usize, const KZ: usize>(
+        scene: &SceneBvh,
+        bvh: &CwBvh,
+        pre: &RayPrecomputed,
+        ray: &Ray,
+        skip: Option<u32>,
+        visit: &mut impl FnMut(Hit) -> bool,
+    ) -> bool {
+        each_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if has_avx2() {
+        // SAFETY: AVX2 was detected.
+        return unsafe { avx2::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit) };
+    }
+    each_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit)
 }
 
 /// [`SceneBvh::closest_hit`] for one axis permutation of the watertight test.

@@ -10,7 +10,7 @@
 //! vertex 1 ulp nearer is found whatever order the triangles are met in. The child boxes are quantised outwards by obvhs, so they
 //! are conservative.
 
-use glam::{Vec3A, Vec4};
+use glam::Vec3A;
 use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::ray::Ray;
 
@@ -21,78 +21,54 @@ fn extract_byte64(x: u64, b: usize) -> u32 {
     ((x >> (b * 8)) as u32) & 0xff
 }
 
+/// `_mm_max_ps` semantics (the second operand when either is NaN), as glam's `Vec4::max`.
 #[inline(always)]
-fn quantised(v: &[u8; 8], i: usize) -> Vec4 {
-    Vec4::new(
-        f32::from(v[i * 4]),
-        f32::from(v[i * 4 + 1]),
-        f32::from(v[i * 4 + 2]),
-        f32::from(v[i * 4 + 3]),
-    )
+pub(crate) fn max(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }
 
-/// The hit mask of `node`'s children for `ray` (the layout obvhs's `traverse!` expects).
+/// `_mm_min_ps` semantics, as glam's `Vec4::min`.
+#[inline(always)]
+pub(crate) fn min(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// The hit mask of `node`'s children for `ray` (the layout obvhs's `traverse!` expects). The
+/// eight children are tested in one loop of plain lanes, which compiles to eight-wide
+/// instructions where AVX2 is enabled (see `has_avx2` in [`super::bvh`]).
 #[must_use]
 #[inline(always)]
 pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
-    let extent = node.compute_extent();
+    let e = node.compute_extent();
     let d = Vec3A::from(node.p) - ray.origin;
     let inv = ray.inv_direction;
     let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
-    let (neg_x, neg_y, neg_z) = (
-        ray.direction.x < 0.0,
-        ray.direction.y < 0.0,
-        ray.direction.z < 0.0,
-    );
-    let t_min = Vec4::splat(ray.tmin);
-    let t_max = Vec4::splat(ray.tmax);
+    let pick = |lo: &'_ [u8; 8], hi: &'_ [u8; 8], neg: bool| -> ([f32; 8], [f32; 8]) {
+        let (near, far) = if neg { (hi, lo) } else { (lo, hi) };
+        (near.map(f32::from), far.map(f32::from))
+    };
+    let (nx, fx) = pick(&node.child_min_x, &node.child_max_x, ray.direction.x < 0.0);
+    let (ny, fy) = pick(&node.child_min_y, &node.child_max_y, ray.direction.y < 0.0);
+    let (nz, fz) = pick(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0);
     let widen = 1.0 + 2.0 * gamma(3);
-    let mut hit_mask = 0u32;
-    for i in 0..2 {
+    let mut hit = [0u32; 8];
+    for c in 0..8 {
         // Plane distances as (plane - origin) / direction: q e is exact (q < 256, e a power of
         // two), so each t carries at most gamma(3) of its own magnitude in error (Ize 2013).
-        let slab = |lo: &[u8; 8], hi: &[u8; 8], neg: bool, e: f32, d: f32, inv: f32| {
-            let (near, far) = if neg {
-                (quantised(hi, i), quantised(lo, i))
-            } else {
-                (quantised(lo, i), quantised(hi, i))
-            };
-            let (e, d, inv) = (Vec4::splat(e), Vec4::splat(d), Vec4::splat(inv));
-            ((near * e + d) * inv, (far * e + d) * inv)
-        };
-        let (x0, x1) = slab(
-            &node.child_min_x,
-            &node.child_max_x,
-            neg_x,
-            extent.x,
-            d.x,
-            inv.x,
-        );
-        let (y0, y1) = slab(
-            &node.child_min_y,
-            &node.child_max_y,
-            neg_y,
-            extent.y,
-            d.y,
-            inv.y,
-        );
-        let (z0, z1) = slab(
-            &node.child_min_z,
-            &node.child_max_z,
-            neg_z,
-            extent.z,
-            d.z,
-            inv.z,
-        );
-        let near = x0.max(y0).max(z0).max(t_min);
-        let far = x1.min(y1).min(z1).min(t_max) * widen;
-        let mask = near.cmple(far).bitmask();
-        for j in 0..4 {
-            if mask & (1 << j) != 0 {
-                let child = i * 4 + j;
-                hit_mask |= extract_byte64(child_bits8, child) << extract_byte64(bit_index8, child);
-            }
-        }
+        let x0 = (nx[c] * e.x + d.x) * inv.x;
+        let x1 = (fx[c] * e.x + d.x) * inv.x;
+        let y0 = (ny[c] * e.y + d.y) * inv.y;
+        let y1 = (fy[c] * e.y + d.y) * inv.y;
+        let z0 = (nz[c] * e.z + d.z) * inv.z;
+        let z1 = (fz[c] * e.z + d.z) * inv.z;
+        let near = max(max(max(x0, y0), z0), ray.tmin);
+        let far = min(min(min(x1, y1), z1), ray.tmax) * widen;
+        hit[c] = u32::from(near <= far);
+    }
+    let mut hit_mask = 0u32;
+    for (c, hit) in hit.iter().enumerate() {
+        // Empty slots have no child bits, so their lanes add nothing.
+        hit_mask |= (extract_byte64(child_bits8, c) * hit) << extract_byte64(bit_index8, c);
     }
     hit_mask
 }

@@ -18,6 +18,7 @@ use glam::Vec3;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::node::CwBvhNode;
 
+use super::node::{max, min};
 use super::offset::gamma;
 use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, t_rounding_bound};
@@ -207,18 +208,6 @@ fn node_ray<const N: usize>(
             child_near[c]
         };
     }
-}
-
-/// `_mm_max_ps` semantics (the second operand when either is NaN), as glam's `Vec4::max`.
-#[inline(always)]
-fn max(a: f32, b: f32) -> f32 {
-    if a > b { a } else { b }
-}
-
-/// `_mm_min_ps` semantics, as glam's `Vec4::min`.
-#[inline(always)]
-fn min(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
 }
 
 /// What a leaf does with a ray's hit: closest hit keeps the nearest, any hit retires the ray.
