@@ -125,9 +125,9 @@ fn spawn_sphere(world: &mut World, sphere: &Mesh) {
 
 /// The world and recipe of `case`, built and initialised (nothing rendered), the mesh the
 /// `moving` variant rotates, its rest pose, and the scene's triangle count.
-fn build(
+fn build<'a>(
     case: &Case,
-    sphere: &Mesh,
+    sphere: impl FnOnce() -> &'a Mesh,
     area_samples: Option<u32>,
 ) -> (World, Recipe, Entity, Transform, usize) {
     let mut world = World::new();
@@ -140,7 +140,7 @@ fn build(
                 }
             }
         }
-        SceneKind::Sphere => spawn_sphere(&mut world, sphere),
+        SceneKind::Sphere => spawn_sphere(&mut world, sphere()),
     }
     for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
         (camera.width, camera.height) = (case.width, case.height);
@@ -305,8 +305,12 @@ fn main() {
             .is_none_or(|text| case.label().contains(text))
     });
 
-    let sphere = Mesh::new(uv_sphere(1.0, SPHERE_STACKS, SPHERE_SLICES));
-    assert_eq!(sphere.0.triangle_count(), SPHERE_TRIANGLES);
+    // Built only when a case draws it (profiles of the Cornell box stay free of it).
+    let sphere = std::sync::LazyLock::new(|| {
+        let sphere = Mesh::new(uv_sphere(1.0, SPHERE_STACKS, SPHERE_SLICES));
+        assert_eq!(sphere.0.triangle_count(), SPHERE_TRIANGLES);
+        sphere
+    });
     println!(
         "{} rayon threads, median of {frames} frames (after 2 warm-up frames), times in ms; \
          CPU wait: run-queue wait summed over this process's threads per frame (other \
@@ -320,7 +324,7 @@ fn main() {
     println!(" dominant | CPU wait |");
     println!("|---|---|---:|---:|---:|{}---|---:|", "---:|".repeat(9));
     for case in &cases {
-        let (mut world, mut recipe, moved, rest, triangles) = build(case, &sphere, area_samples);
+        let (mut world, mut recipe, moved, rest, triangles) = build(case, || &*sphere, area_samples);
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",

@@ -34,19 +34,21 @@ const CHUNK: usize = 4096;
 #[must_use]
 #[inline]
 pub fn clamp(c: Vec3) -> Vec3 {
-    let channel = |x: f32| {
-        if x.is_finite() {
-            x.clamp(0.0, 1.0)
-        } else {
-            0.0
-        }
-    };
-    let out = Vec3::new(channel(c.x), channel(c.y), channel(c.z));
+    let out = Vec3::new(clamp_channel(c.x), clamp_channel(c.y), clamp_channel(c.z));
     debug_assert!(
         out.cmpge(Vec3::ZERO).all() && out.cmple(Vec3::ONE).all(),
         "clamp({c}) = {out} left [0, 1]"
     );
     out
+}
+
+/// One channel of [`clamp`]: selects, and `x * 0 == 0` for finiteness (NaN at +-inf and NaN),
+/// so loops over channels vectorise.
+#[inline]
+fn clamp_channel(x: f32) -> f32 {
+    let c = if x < 0.0 { 0.0 } else { x };
+    let c = if c > 1.0 { 1.0 } else { c };
+    if x * 0.0 == 0.0 { c } else { 0.0 }
 }
 
 /// The largest finite channel of `image`, 0 for an empty or all-black image (non-finite
@@ -115,7 +117,20 @@ pub fn apply_overflow(color: &[Vec3], overflow: &Overflow, out: &mut Vec<Vec3>) 
     let pixels = color.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK));
     match overflow.mode {
         OverflowMode::Clamp => pixels.for_each(|(src, dst)| {
-            for (d, &c) in dst.iter_mut().zip(src) {
+            // Four pixels as twelve floats, so the channel selects run in SIMD registers.
+            let mut d4 = dst.chunks_exact_mut(4);
+            let mut s4 = src.chunks_exact(4);
+            for (d, s) in (&mut d4).zip(&mut s4) {
+                let mut f = [0.0f32; 12];
+                for (i, c) in s.iter().enumerate() {
+                    f[3 * i..3 * i + 3].copy_from_slice(&c.to_array());
+                }
+                let f = f.map(clamp_channel);
+                for (i, c) in d.iter_mut().enumerate() {
+                    *c = Vec3::from_slice(&f[3 * i..3 * i + 3]);
+                }
+            }
+            for (d, &c) in d4.into_remainder().iter_mut().zip(s4.remainder()) {
                 *d = clamp(c);
             }
         }),

@@ -4,6 +4,8 @@
 
 use glam::Vec3;
 
+use crate::raster::LANES;
+
 use super::sources::{LightKind, LightSource};
 use crate::scene::{Attenuation, Flaps};
 
@@ -95,6 +97,42 @@ impl AreaBatch {
         }
         Vec3::new(r, g, b)
     }
+
+    /// [`Self::diffuse_sum`] at [`LANES`] points at once (`point[axis][lane]`, likewise the
+    /// unit normals), per channel and lane: the same arithmetic lane by lane, so the same
+    /// bits, with the lanes in SIMD registers.
+    #[must_use]
+    #[inline]
+    #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+    pub fn diffuse_sum_lanes(
+        &self,
+        point: &[[f32; LANES]; 3],
+        normal: &[[f32; LANES]; 3],
+    ) -> [[f32; LANES]; 3] {
+        let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
+        let mut sum = [[0.0f32; LANES]; 3];
+        for k in 0..self.px.len() {
+            let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
+            let (bx, by, bz) = (self.bx[k], self.by[k], self.bz[k]);
+            let (ir, ig, ib) = (self.ir[k], self.ig[k], self.ib[k]);
+            // max, min and clamp as selects (with their NaN results), so the loop vectorises.
+            for l in 0..LANES {
+                let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
+                let d2 = dx * dx + dy * dy + dz * dz;
+                let inv_d = if d2 > 0.0 { 1.0 / d2.sqrt() } else { 0.0 };
+                let n_dot_l = (normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz) * inv_d;
+                let n_dot_l = if n_dot_l > 0.0 { n_dot_l } else { 0.0 };
+                let cos_gamma = -(bx * dx + by * dy + bz * dz) * inv_d;
+                let cos_gamma = if cos_gamma < 0.0 { 0.0 } else { cos_gamma };
+                let cos_gamma = if cos_gamma > 1.0 { 1.0 } else { cos_gamma };
+                let w = n_dot_l * cos_gamma / if d2 > min_d2 { d2 } else { min_d2 };
+                sum[0][l] += ir * w;
+                sum[1][l] += ig * w;
+                sum[2][l] += ib * w;
+            }
+        }
+        sum
+    }
 }
 
 #[cfg(test)]
@@ -146,6 +184,53 @@ mod tests {
             assert!(
                 (general - batched).length() <= 1e-5 * general.length().max(1e-6),
                 "{general} vs {batched}"
+            );
+        }
+    }
+
+    #[test]
+    fn lanes_give_the_scalar_sum_exactly() {
+        let samples: Vec<LightSource> = (0..5)
+            .map(|k| LightSource {
+                kind: LightKind::Warn,
+                position: Vec3::new(0.3 * k as f32 - 0.6, 2.0, 0.2),
+                frame: Mat3::from_cols(Vec3::X, Vec3::Z, Vec3::NEG_Y),
+                intensity: Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32),
+                attenuation: Attenuation::InverseSquare,
+                p: 1.0,
+                cos_cone: None,
+                smooth: None,
+                flaps: Flaps::default(),
+                one_sided: true,
+                shadows: false,
+                emitter: None,
+            })
+            .collect();
+        let batch = AreaBatch::from_samples(&samples).expect("plain samples");
+        let (mut point, mut normal) = ([[0.0f32; LANES]; 3], [[0.0f32; LANES]; 3]);
+        for l in 0..LANES {
+            let p = Vec3::new(0.37 * l as f32 - 1.2, 0.1 * l as f32, -0.3);
+            // Lane 3 faces away from every sample; lane 5 sits on one.
+            let n = if l == 3 {
+                Vec3::NEG_Y
+            } else {
+                Vec3::new(0.1 * l as f32, 1.0, 0.2).normalize()
+            };
+            let p = if l == 5 { samples[2].position } else { p };
+            for axis in 0..3 {
+                point[axis][l] = p[axis];
+                normal[axis][l] = n[axis];
+            }
+        }
+        let lanes = batch.diffuse_sum_lanes(&point, &normal);
+        for l in 0..LANES {
+            let p = Vec3::new(point[0][l], point[1][l], point[2][l]);
+            let n = Vec3::new(normal[0][l], normal[1][l], normal[2][l]);
+            let scalar = batch.diffuse_sum(p, n);
+            assert_eq!(
+                scalar.to_array(),
+                [lanes[0][l], lanes[1][l], lanes[2][l]],
+                "lane {l}"
             );
         }
     }

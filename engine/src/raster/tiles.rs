@@ -2,9 +2,11 @@
 //!
 //! Per tile: every triangle binned to it (in submission order, so output is identical for any
 //! thread count) is scan-converted against the tile's samples with exact edge functions, and
-//! the nearest survives in a per-sample visibility buffer (depth, triangle, barycentrics). Then
-//! each covered sample is shaded exactly once, depth cued, and the samples of a pixel averaged
-//! (box filter): the z-buffer algorithm with deferred shading, so overdraw costs no lighting.
+//! the nearest survives in a per-sample visibility buffer (depth, triangle). Then each covered
+//! sample is shaded exactly once, depth cued, and the samples of a pixel averaged (box
+//! filter): the z-buffer algorithm with deferred shading, so overdraw costs no lighting.
+//! Shading runs on [`Span`]s, up to [`LANES`] neighbouring samples of one triangle in
+//! structure-of-arrays form, so interpolation and lighting vectorise across pixels.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -19,6 +21,10 @@ use crate::scene::DepthCue;
 /// Tile edge, pixels.
 pub const TILE: u32 = 32;
 const NONE: u32 = u32::MAX;
+/// Samples per [`Span`]: 8 f32 fill two SSE registers or one AVX register.
+pub const LANES: usize = 8;
+/// Lane index as f32, for stepping sample positions along a span.
+const LANE_INDEX: [f32; LANES] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
 /// How to rasterize.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,6 +79,65 @@ pub struct Fragment<const N: usize> {
     pub y: u32,
 }
 
+/// Up to [`LANES`] visible samples of one triangle, consecutive along a tile row, as a span
+/// shader sees them: each field of [`Fragment`] with one entry per lane (lanes `len..` hold
+/// unspecified values and their colours are ignored).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Span<const N: usize> {
+    /// Valid lanes, 1..=[`LANES`].
+    pub len: usize,
+    /// Interpolated attributes, `attrs[k][lane]`.
+    pub attrs: [[f32; LANES]; N],
+    /// d(attrs)/dx per pixel (zero unless `RasterParams::derivatives`).
+    pub ddx: [[f32; LANES]; N],
+    /// d(attrs)/dy per pixel (zero unless `RasterParams::derivatives`).
+    pub ddy: [[f32; LANES]; N],
+    /// Distance from the eye along the view axis.
+    pub view_depth: [f32; LANES],
+    /// Pixel column of each lane.
+    pub x: [u32; LANES],
+    /// Pixel row.
+    pub y: u32,
+    /// The source triangle ([`ViewTriangle::source`]).
+    pub source: u32,
+    /// The eye sees the back side.
+    pub back: bool,
+}
+
+impl<const N: usize> Default for Span<N> {
+    fn default() -> Self {
+        Self {
+            len: 0,
+            attrs: [[0.0; LANES]; N],
+            ddx: [[0.0; LANES]; N],
+            ddy: [[0.0; LANES]; N],
+            view_depth: [0.0; LANES],
+            x: [0; LANES],
+            y: 0,
+            source: 0,
+            back: false,
+        }
+    }
+}
+
+impl<const N: usize> Span<N> {
+    /// Lane `l` as a single fragment.
+    #[must_use]
+    #[inline]
+    pub fn fragment(&self, l: usize) -> Fragment<N> {
+        Fragment {
+            attrs: self.attrs.map(|a| a[l]),
+            ddx: self.ddx.map(|a| a[l]),
+            ddy: self.ddy.map(|a| a[l]),
+            source: self.source,
+            back: self.back,
+            view_depth: self.view_depth[l],
+            x: self.x[l],
+            y: self.y,
+        }
+    }
+}
+
 /// What rasterization did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RasterCounts {
@@ -108,39 +173,73 @@ pub fn rasterize<const N: usize, F>(
 where
     F: Fn(&Fragment<N>) -> Vec3 + Sync,
 {
+    rasterize_spans(
+        vertices,
+        attrs,
+        triangles,
+        params,
+        |span: &Span<N>, out: &mut [Vec3]| {
+            for (l, o) in out.iter_mut().enumerate() {
+                *o = shade(&span.fragment(l));
+            }
+        },
+        color,
+    )
+}
+
+/// [`rasterize`] with a span shader: `shade(span, out)` writes the colour of each lane of `span`
+/// into `out` (`span.len` long): the colours a per-fragment shader would give, in batches.
+pub fn rasterize_spans<const N: usize, F>(
+    vertices: &[ScreenVertex],
+    attrs: &[[f32; N]],
+    triangles: &[ViewTriangle],
+    params: &RasterParams,
+    shade: F,
+    color: &mut [Vec3],
+) -> RasterCounts
+where
+    F: Fn(&Span<N>, &mut [Vec3]) + Sync,
+{
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
+    if w == 0 || h == 0 {
+        return RasterCounts {
+            triangles: triangles.len() as u64,
+            degenerate: triangles.len() as u64,
+            ..RasterCounts::default()
+        };
+    }
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
     let (bins, bin_start, degenerate) = bin_triangles(vertices, triangles, w, h, tiles_x, tiles_y);
-    let mut counts = RasterCounts {
-        triangles: triangles.len() as u64,
-        degenerate,
-        ..RasterCounts::default()
+    let input = TileInput {
+        vertices,
+        attrs,
+        triangles,
+        params,
     };
-    let results: Vec<(Vec<Vec3>, RasterCounts)> = (0..tiles_x * tiles_y)
-        .into_par_iter()
-        .map(|tile| {
-            let bin =
-                &bins[bin_start[tile as usize] as usize..bin_start[tile as usize + 1] as usize];
-            let tx = (tile % tiles_x) * TILE;
-            let ty = (tile / tiles_x) * TILE;
-            raster_tile(vertices, attrs, triangles, bin, params, &shade, [tx, ty])
+    // One band of tiles per work item, written in place; scratch buffers live per worker.
+    let mut counts = color
+        .par_chunks_mut((TILE * w) as usize)
+        .enumerate()
+        .map_init(TileScratch::<N>::default, |scratch, (band, pixels)| {
+            let mut counts = RasterCounts::default();
+            let ty = band as u32 * TILE;
+            for tile_x in 0..tiles_x {
+                let tile = (band as u32 * tiles_x + tile_x) as usize;
+                let bin = &bins[bin_start[tile] as usize..bin_start[tile + 1] as usize];
+                counts += raster_tile(&input, bin, &shade, [tile_x * TILE, ty], scratch, pixels);
+            }
+            counts
         })
-        .collect();
-    for (tile, (pixels, tile_counts)) in results.into_iter().enumerate() {
-        counts += tile_counts;
-        let tx = (tile as u32 % tiles_x) * TILE;
-        let ty = (tile as u32 / tiles_x) * TILE;
-        let tw = TILE.min(w - tx) as usize;
-        for (row, chunk) in pixels.chunks(tw).enumerate() {
-            let start = (ty as usize + row) * w as usize + tx as usize;
-            color[start..start + tw].copy_from_slice(chunk);
-        }
-    }
+        .reduce(RasterCounts::default, |mut a, b| {
+            a += b;
+            a
+        });
+    counts.triangles = triangles.len() as u64;
+    counts.degenerate = degenerate;
     counts
 }
-
 /// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
 /// also returns how many triangles cover no sample area (degenerate or off-image).
 fn bin_triangles(
@@ -204,33 +303,95 @@ fn bin_triangles(
     (bins, start, triangles.len() as u64 - binned)
 }
 
+/// What every tile reads.
+struct TileInput<'a, const N: usize> {
+    vertices: &'a [ScreenVertex],
+    attrs: &'a [[f32; N]],
+    triangles: &'a [ViewTriangle],
+    params: &'a RasterParams,
+}
+
+/// A worker's per-tile buffers, reused from tile to tile (no allocation per tile).
+struct TileScratch<const N: usize> {
+    /// Per sample, the nearest depth so far.
+    depth: Vec<f32>,
+    /// Per sample, the winning triangle as an index into the tile's bin.
+    visible: Vec<u32>,
+    /// Per binned triangle, its setup.
+    setups: Vec<Option<EdgeSetup>>,
+    /// Per binned triangle, its interpolation planes once a sample shows it.
+    planes: Vec<Option<Planes<N>>>,
+    /// Sample positions of the tile, fixed point (at 1 spp, every pixel's centre: implicit).
+    samples: Vec<(i64, i64)>,
+    offsets: Vec<(f32, f32)>,
+    /// Colours of one row's samples (more than 1 spp), before the box filter.
+    row_colors: Vec<Vec3>,
+    span: Span<N>,
+}
+
+impl<const N: usize> Default for TileScratch<N> {
+    fn default() -> Self {
+        Self {
+            depth: Vec::new(),
+            visible: Vec::new(),
+            setups: Vec::new(),
+            planes: Vec::new(),
+            samples: Vec::new(),
+            offsets: Vec::new(),
+            row_colors: Vec::new(),
+            span: Span::default(),
+        }
+    }
+}
+
+/// Rasterizes one tile at pixel `[tx, ty]` into its band of rows `pixels` (full image width).
 fn raster_tile<const N: usize, F>(
-    vertices: &[ScreenVertex],
-    attrs: &[[f32; N]],
-    triangles: &[ViewTriangle],
+    input: &TileInput<'_, N>,
     bin: &[u32],
-    params: &RasterParams,
     shade: &F,
     [tx, ty]: [u32; 2],
-) -> (Vec<Vec3>, RasterCounts)
+    scratch: &mut TileScratch<N>,
+    pixels: &mut [Vec3],
+) -> RasterCounts
 where
-    F: Fn(&Fragment<N>) -> Vec3 + Sync,
+    F: Fn(&Span<N>, &mut [Vec3]),
 {
+    let TileInput {
+        vertices,
+        attrs,
+        triangles,
+        params,
+    } = *input;
     let (w, h) = (params.width, params.height);
     let tw = TILE.min(w - tx);
     let th = TILE.min(h - ty);
     let spp = params.spp.max(1) as usize;
     let n = (tw * th) as usize * spp;
     let mut counts = RasterCounts::default();
+    if bin.is_empty() {
+        for row in 0..th as usize {
+            let start = row * w as usize + tx as usize;
+            pixels[start..start + tw as usize].fill(Vec3::ZERO);
+        }
+        return counts;
+    }
     let one = 1i64 << SUBPIXEL_BITS;
-    // Sample positions of the tile, fixed point (at 1 spp, every pixel's centre: implicit).
-    let mut samples: Vec<(i64, i64)> = Vec::new();
+    let step = one as f32;
+    let TileScratch {
+        depth,
+        visible,
+        setups,
+        planes,
+        samples,
+        offsets,
+        row_colors,
+        span,
+    } = scratch;
+    samples.clear();
     if spp > 1 {
-        samples.reserve(n);
-        let mut offsets = Vec::with_capacity(spp);
         for y in ty..ty + th {
             for x in tx..tx + tw {
-                sample_offsets(params.spp, params.seed, x, y, &mut offsets);
+                sample_offsets(params.spp, params.seed, x, y, offsets);
                 samples.extend(
                     offsets
                         .iter()
@@ -240,13 +401,16 @@ where
         }
     }
     let origin = ((tx as i64) << SUBPIXEL_BITS, (ty as i64) << SUBPIXEL_BITS);
-    let mut depth = vec![f32::NEG_INFINITY; n];
-    // Per sample, the winning triangle as an index into `setups` (the tile's bin).
-    let mut visible = vec![NONE; n];
-    let mut setups: Vec<Option<EdgeSetup>> = Vec::with_capacity(bin.len());
+    depth.clear();
+    depth.resize(n, f32::NEG_INFINITY);
+    visible.clear();
+    visible.resize(n, NONE);
+    setups.clear();
     let painter = params.visibility == Visibility::ListPriority;
 
-    // Scan conversion and depth test.
+    // Scan conversion and depth test. Sample offsets from the tile origin are integers below
+    // 2^24 in fixed point, exact in f32, so depth `z_row + zx dx` has one value per sample
+    // however the offset is stepped.
     for (k, &t) in bin.iter().enumerate() {
         let tri = &triangles[t as usize];
         let v = tri.v.map(|i| &vertices[i as usize]);
@@ -264,59 +428,54 @@ where
         // Depth is affine in screen space: z = z_o + zx (px - ox) + zy (py - oy), fixed-point px.
         let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
         if spp == 1 {
-            // Pixel centres: step the edge functions and depth along the row.
-            let step_x = one as f32 * zx;
+            let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
             for y in y0..y1 {
                 let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
                 let px = ((x0 as i64) << SUBPIXEL_BITS) + one / 2;
-                let mut e = setup.edges(px, py);
-                let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
-                let mut z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
+                let e = setup.edges(px, py);
+                let z_row = z_o + zy * (py - origin.1) as f32;
+                let dx0 = (px - origin.0) as f32;
                 let row = ((y - ty) * tw) as usize;
                 if x1 - x0 > 8 {
-                    // Wide rows: solve each edge for the covered span exactly (integer
-                    // division keeps the fill rule), then fill it without edge tests.
+                    // Wide rows: solve each edge for the covered span exactly (the fill rule
+                    // kept), then fill it without edge tests.
                     let Some((k0, k1)) = covered_span(e, da, x1 - x0) else {
                         continue;
                     };
-                    z += step_x * k0 as f32;
+                    let dx0 = dx0 + k0 as f32 * step;
                     let span = row + (x0 + k0 - tx) as usize..row + (x0 + k1 - tx) as usize;
                     if door == 0 {
                         // The common case: a plain depth-tested (or painted) span.
                         counts.samples_covered += u64::from(k1 - k0);
-                        for (d, vis) in depth[span.clone()].iter_mut().zip(&mut visible[span]) {
-                            if painter || z > *d {
-                                *d = z;
-                                *vis = k;
-                            }
-                            z += step_x;
-                        }
+                        let (d, vis) = (&mut depth[span.clone()], &mut visible[span]);
+                        depth_test_row(d, vis, z_row, zx, dx0, step, k, painter);
                         continue;
                     }
-                    for x in x0 + k0..x0 + k1 {
+                    for (i, x) in (x0 + k0..x0 + k1).enumerate() {
                         let s = row + (x - tx) as usize;
                         if !screened(door, x, y, 0) {
                             counts.samples_covered += 1;
+                            let z = z_row + zx * (dx0 + i as f32 * step);
                             if painter || z > depth[s] {
                                 depth[s] = z;
                                 visible[s] = k;
                             }
                         }
-                        z += step_x;
                     }
                     continue;
                 }
-                for x in x0..x1 {
+                let mut e = e;
+                for (i, x) in (x0..x1).enumerate() {
                     if (e[0] | e[1] | e[2]) >= 0 && !screened(door, x, y, 0) {
                         counts.samples_covered += 1;
                         let s = row + (x - tx) as usize;
+                        let z = z_row + zx * (dx0 + i as f32 * step);
                         if painter || z > depth[s] {
                             depth[s] = z;
                             visible[s] = k;
                         }
                     }
                     e = [e[0] + da[0], e[1] + da[1], e[2] + da[2]];
-                    z += step_x;
                 }
             }
         } else {
@@ -330,7 +489,7 @@ where
                             continue;
                         }
                         counts.samples_covered += 1;
-                        let z = z_o + zx * (px - origin.0) as f32 + zy * (py - origin.1) as f32;
+                        let z = z_o + zy * (py - origin.1) as f32 + zx * (px - origin.0) as f32;
                         if painter || z > depth[s] {
                             depth[s] = z;
                             visible[s] = k;
@@ -341,21 +500,37 @@ where
         }
     }
 
-    // Resolve: shade each visible sample once, then box-filter the pixel. Attributes come from
-    // screen-space planes of a/w and 1/w (affine in screen space), set up once per triangle.
-    let mut planes: Vec<Option<Planes<N>>> = vec![None; bin.len()];
-    let mut pixels = vec![Vec3::ZERO; (tw * th) as usize];
+    // Resolve: shade each visible sample once, in spans of one triangle along a row, then
+    // box-filter the pixel. Attributes come from screen-space planes of a/w and 1/w (affine in
+    // screen space), set up once per triangle shown.
+    planes.clear();
+    planes.resize(bin.len(), None);
+    row_colors.resize(tw as usize * spp, Vec3::ZERO);
     let inv_spp = 1.0 / spp as f32;
-    // Pixel coordinates by stepping, not by division per pixel.
-    let coords = (ty..ty + th).flat_map(|y| (tx..tx + tw).map(move |x| (x, y)));
-    for ((p, pixel), (x, y)) in pixels.iter_mut().enumerate().zip(coords) {
-        let mut sum = Vec3::ZERO;
-        for s in p * spp..(p + 1) * spp {
-            let k = visible[s];
+    let row_len = tw as usize * spp;
+    for row in 0..th as usize {
+        let y = ty + row as u32;
+        let start = row * w as usize + tx as usize;
+        let dst = &mut pixels[start..start + tw as usize];
+        let colors: &mut [Vec3] = if spp == 1 {
+            &mut *dst
+        } else {
+            &mut row_colors[..]
+        };
+        let vis = &visible[row * row_len..(row + 1) * row_len];
+        let mut s = 0;
+        while s < row_len {
+            let k = vis[s];
             if k == NONE {
+                colors[s] = Vec3::ZERO;
+                s += 1;
                 continue;
             }
-            counts.samples_shaded += 1;
+            let mut e = s + 1;
+            while e < row_len && e - s < LANES && vis[e] == k {
+                e += 1;
+            }
+            let len = e - s;
             let tri = &triangles[bin[k as usize] as usize];
             let plane = planes[k as usize].get_or_insert_with(|| {
                 let setup = setups[k as usize]
@@ -365,38 +540,94 @@ where
                 let a = tri.a.map(|i| &attrs[i as usize]);
                 Planes::new(setup, &v, &a, origin, params.affine)
             });
-            let (px, py) = if spp == 1 {
-                (
-                    ((x as i64) << SUBPIXEL_BITS) + one / 2,
-                    ((y as i64) << SUBPIXEL_BITS) + one / 2,
-                )
+            let (mut dx, mut dy) = ([0.0f32; LANES], [0.0f32; LANES]);
+            if spp == 1 {
+                let px = (((tx as usize + s) as i64) << SUBPIXEL_BITS) + one / 2;
+                let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
+                let dx0 = (px - origin.0) as f32;
+                for l in 0..LANES {
+                    dx[l] = dx0 + LANE_INDEX[l] * step;
+                    span.x[l] = tx + (s + l) as u32;
+                }
+                dy = [(py - origin.1) as f32; LANES];
             } else {
-                samples[s]
-            };
-            let (dx, dy) = ((px - origin.0) as f32, (py - origin.1) as f32);
-            let (attrs_at, view_depth) = plane.at(dx, dy);
-            let mut fragment = Fragment {
-                attrs: attrs_at,
-                ddx: [0.0; N],
-                ddy: [0.0; N],
-                source: tri.source,
-                back: tri.back,
-                view_depth,
-                x,
-                y,
-            };
-            if params.derivatives {
-                (fragment.ddx, fragment.ddy) = plane.derivatives(dx, dy, one as f32);
+                for l in 0..len {
+                    let (px, py) = samples[row * row_len + s + l];
+                    dx[l] = (px - origin.0) as f32;
+                    dy[l] = (py - origin.1) as f32;
+                    span.x[l] = tx + ((s + l) / spp) as u32;
+                }
             }
-            let mut c = shade(&fragment);
+            span.len = len;
+            span.y = y;
+            span.source = tri.source;
+            span.back = tri.back;
+            plane.eval(&dx, &dy, span, params.derivatives, step);
+            let out = &mut colors[s..e];
+            shade(span, out);
             if let Some(cue) = &params.depth_cue {
-                c = apply_depth_cue(cue, c, view_depth);
+                for (o, &d) in out.iter_mut().zip(&span.view_depth) {
+                    *o = apply_depth_cue(cue, *o, d);
+                }
             }
-            sum += c;
+            counts.samples_shaded += len as u64;
+            s = e;
         }
-        *pixel = sum * inv_spp;
+        if spp > 1 {
+            for (p, pixel) in dst.iter_mut().enumerate() {
+                let sum: Vec3 = row_colors[p * spp..(p + 1) * spp].iter().copied().sum();
+                *pixel = sum * inv_spp;
+            }
+        }
     }
-    (pixels, counts)
+    counts
+}
+
+/// Depth test of the samples `depth`/`visible` of one row, at offsets `dx0 + i step` from the
+/// tile origin: triangle `k` takes those it is nearer at (all, when `painter`).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn depth_test_row(
+    depth: &mut [f32],
+    visible: &mut [u32],
+    z_row: f32,
+    zx: f32,
+    dx0: f32,
+    step: f32,
+    k: u32,
+    painter: bool,
+) {
+    let mut d = depth.chunks_exact_mut(LANES);
+    let mut v = visible.chunks_exact_mut(LANES);
+    let mut base = dx0;
+    // Whole lanes with selects, so the loop vectorises; the remainder one by one.
+    for (d, v) in (&mut d).zip(&mut v) {
+        // Loaded into and stored from whole arrays: the selects stay branch-free.
+        let (mut dl, mut vl) = ([0.0f32; LANES], [0u32; LANES]);
+        dl.copy_from_slice(d);
+        vl.copy_from_slice(v);
+        for l in 0..LANES {
+            let z = z_row + zx * (base + LANE_INDEX[l] * step);
+            let take = painter || z > dl[l];
+            dl[l] = if take { z } else { dl[l] };
+            vl[l] = if take { k } else { vl[l] };
+        }
+        d.copy_from_slice(&dl);
+        v.copy_from_slice(&vl);
+        base += LANES as f32 * step;
+    }
+    for (l, (d, v)) in d
+        .into_remainder()
+        .iter_mut()
+        .zip(v.into_remainder())
+        .enumerate()
+    {
+        let z = z_row + zx * (base + LANE_INDEX[l] * step);
+        if painter || z > *d {
+            *d = z;
+            *v = k;
+        }
+    }
 }
 
 /// A 4x4 ordered-dither (Bayer) matrix: thresholds 0..15 spread evenly over every 2x2 and 4x4.
@@ -412,24 +643,43 @@ pub fn screened(door: u8, x: u32, y: u32, sample: usize) -> bool {
         && (BAYER[(y & 3) as usize][(x & 3) as usize] as usize + 7 * sample) % 16 < door as usize
 }
 
-/// The pixels `k0..k1` (of `0..n`) along a row where all three edge values `e + k da` are
-/// >= 0, exactly as stepping would find them; `None` if none.
+/// The pixels `k0..k1` (of `0..n`) along a row where no edge value `e + k da` is negative,
+/// exactly as stepping would find them; `None` if none. Each bound is estimated by a
+/// truncated f64 division and corrected by exact integer tests (one or two steps): several
+/// times cheaper than an i64 division.
 #[inline]
 fn covered_span(e: [i64; 3], da: [i64; 3], n: u32) -> Option<(u32, u32)> {
-    let (mut lo, mut hi) = (0i64, n as i64);
+    let n = i64::from(n);
+    let (mut lo, mut hi) = (0i64, n);
     for i in 0..3 {
-        match da[i].cmp(&0) {
-            // Increasing: covered from the first k with e + k da >= 0.
-            std::cmp::Ordering::Greater => {
-                lo = lo.max((-e[i]).div_euclid(da[i]) + i64::from((-e[i]).rem_euclid(da[i]) != 0))
-            }
-            // Decreasing: covered up to the last k with e + k da >= 0.
-            std::cmp::Ordering::Less => hi = hi.min(e[i].div_euclid(-da[i]) + 1),
-            std::cmp::Ordering::Equal => {
-                if e[i] < 0 {
-                    return None;
+        let (e, d) = (e[i], da[i]);
+        if d > 0 {
+            // Increasing: covered from the first k with e + k d >= 0.
+            if e < 0 {
+                let mut k = ((-e) as f64 / d as f64).min(n as f64) as i64;
+                while k > 0 && e + (k - 1) * d >= 0 {
+                    k -= 1;
                 }
+                while k < n && e + k * d < 0 {
+                    k += 1;
+                }
+                lo = lo.max(k);
             }
+        } else if d < 0 {
+            // Decreasing: covered up to the last k with e + k d >= 0.
+            if e < 0 {
+                return None;
+            }
+            let mut k = (e as f64 / (-d) as f64).min(n as f64) as i64;
+            while k > 0 && e + k * d < 0 {
+                k -= 1;
+            }
+            while k + 1 < n && e + (k + 1) * d >= 0 {
+                k += 1;
+            }
+            hi = hi.min(k + 1);
+        } else if e < 0 {
+            return None;
         }
     }
     (lo < hi).then_some((lo as u32, hi as u32))
@@ -478,44 +728,50 @@ impl<const N: usize> Planes<N> {
         }
     }
 
-    /// Attributes and view depth at offset (dx, dy) from the tile origin, fixed-point units.
-    /// Attributes are clamped to the corners' range: rounding can neither leave it (no negative
-    /// radiance) nor disturb a constant attribute.
+    /// Attributes, view depth and (with `derivatives`) screen-space derivatives per pixel of
+    /// `pixel` fixed-point units, at offsets (dx, dy) from the tile origin, into `span`, lane
+    /// by lane. Attributes are clamped to the corners' range: rounding can neither leave it
+    /// (no negative radiance) nor disturb a constant attribute. Derivatives (of the unclamped
+    /// attributes) use the quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so
+    /// they stay right at edge pixels where a finite difference would step outside.
     #[inline]
-    fn at(&self, dx: f32, dy: f32) -> ([f32; N], f32) {
-        let eval = |p: (f32, f32, f32)| p.0 + p.1 * dx + p.2 * dy;
-        let w = eval(self.inv_w);
-        let r = if w > 0.0 && w.is_finite() {
-            1.0 / w
-        } else {
-            0.0
-        };
-        let mut out = [0.0f32; N];
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = (eval(self.attrs[k]) * r).clamp(self.lo[k], self.hi[k]);
+    #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+    fn eval(
+        &self,
+        dx: &[f32; LANES],
+        dy: &[f32; LANES],
+        span: &mut Span<N>,
+        derivatives: bool,
+        pixel: f32,
+    ) {
+        let eval = |p: (f32, f32, f32), l: usize| p.0 + p.1 * dx[l] + p.2 * dy[l];
+        let mut r = [0.0f32; LANES];
+        for (l, r) in r.iter_mut().enumerate() {
+            let w = eval(self.inv_w, l);
+            // 0 where w <= 0 or NaN; 1 / +inf is 0 too (one compare keeps the loop vectorised).
+            *r = if w > 0.0 { 1.0 / w } else { 0.0 };
         }
-        (out, eval(self.depth) * r)
-    }
-
-    /// Screen-space derivatives per pixel of the (unclamped) attributes at (dx, dy): the
-    /// quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so they stay right at
-    /// edge pixels where a finite difference would step outside the triangle.
-    #[inline]
-    fn derivatives(&self, dx: f32, dy: f32, pixel: f32) -> ([f32; N], [f32; N]) {
-        let eval = |p: (f32, f32, f32)| p.0 + p.1 * dx + p.2 * dy;
-        let w = eval(self.inv_w);
-        let r = if w > 0.0 && w.is_finite() {
-            1.0 / w
-        } else {
-            0.0
-        };
-        let (mut ddx, mut ddy) = ([0.0f32; N], [0.0f32; N]);
         for k in 0..N {
-            let a = eval(self.attrs[k]) * r;
-            ddx[k] = (self.attrs[k].1 - a * self.inv_w.1) * r * pixel;
-            ddy[k] = (self.attrs[k].2 - a * self.inv_w.2) * r * pixel;
+            let (lo, hi) = (self.lo[k], self.hi[k]);
+            for l in 0..LANES {
+                let a = eval(self.attrs[k], l) * r[l];
+                // f32::clamp as two selects (so it vectorises); NaN passes through.
+                let a = if a < lo { lo } else { a };
+                span.attrs[k][l] = if a > hi { hi } else { a };
+            }
         }
-        (ddx, ddy)
+        for l in 0..LANES {
+            span.view_depth[l] = eval(self.depth, l) * r[l];
+        }
+        if derivatives {
+            for k in 0..N {
+                for l in 0..LANES {
+                    let a = eval(self.attrs[k], l) * r[l];
+                    span.ddx[k][l] = (self.attrs[k].1 - a * self.inv_w.1) * r[l] * pixel;
+                    span.ddy[k][l] = (self.attrs[k].2 - a * self.inv_w.2) * r[l] * pixel;
+                }
+            }
+        }
     }
 }
 

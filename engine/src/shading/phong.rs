@@ -8,10 +8,10 @@ use rayon::prelude::*;
 
 use super::rasterize::{raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed};
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
-use crate::raster::{Fragment, Visibility, rasterize};
+use crate::raster::{Fragment, LANES, Span, Visibility, rasterize_spans};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, TransparencyMode, View};
 
@@ -78,15 +78,87 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &*inputs.lights,
         &*inputs.batch,
     );
-    let c = rasterize(
+    let c = rasterize_spans(
         &batch.screen,
         &batch.clip.attrs,
         &batch.clip.triangles,
         &params,
-        |f| shade_phong(f, view, world, lights, ambient),
+        |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
+            shade_phong_span(span, view, world, lights, ambient, out);
+        },
         &mut fb.color,
     );
     record_raster_counts(&mut inputs.counts, c);
+}
+
+/// [`shade_phong`] at every lane of `span`. Without a specular term the area-light samples'
+/// sum runs across the lanes at once (the same arithmetic per lane, so the same bits).
+#[inline]
+#[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+fn shade_phong_span(
+    span: &Span<PHONG_ATTRIBUTES>,
+    view: &View,
+    world: &WorldBatch,
+    lights: &SceneLights,
+    ambient: Vec3,
+    out: &mut [Vec3],
+) {
+    let model = world.triangle_material(span.source);
+    if span.back && !model.double_sided {
+        out.fill(Vec3::ZERO);
+        return;
+    }
+    let batch = match &lights.area_batch {
+        Some(batch) if !model.has_specular => batch,
+        _ => {
+            for (l, o) in out.iter_mut().enumerate() {
+                *o = shade_phong(&span.fragment(l), view, world, lights, ambient);
+            }
+            return;
+        }
+    };
+    let a = &span.attrs;
+    let position = [a[0], a[1], a[2]];
+    // Unit normals on the side seen, as `try_normalize` gives them (rcp = 1 / length).
+    let side = if span.back { -1.0 } else { 1.0 };
+    let mut normal = [[0.0f32; LANES]; 3];
+    let mut degenerate = [false; LANES];
+    for l in 0..LANES {
+        let (x, y, z) = (a[3][l], a[4][l], a[5][l]);
+        let rcp = 1.0 / (x * x + y * y + z * z).sqrt();
+        // Not (positive and finite); `rcp * 0` is NaN at infinity (a form that vectorises).
+        degenerate[l] = !(rcp > 0.0 && rcp * 0.0 == 0.0);
+        normal[0][l] = side * (x * rcp);
+        normal[1][l] = side * (y * rcp);
+        normal[2][l] = side * (z * rcp);
+    }
+    for l in 0..span.len {
+        if degenerate[l] {
+            // Interpolation cancelled the normal: the face normal, as the scalar path.
+            let n = side * world.face_normal(span.source).normalize_or_zero();
+            (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+        }
+    }
+    let sum = batch.diffuse_sum_lanes(&position, &normal);
+    // The punctual lights (and emission, ambient) lane by lane; constant without any.
+    let point = |l: usize| {
+        let p = Vec3::new(position[0][l], position[1][l], position[2][l]);
+        SurfacePoint {
+            position: p,
+            normal: Vec3::new(normal[0][l], normal[1][l], normal[2][l]),
+            to_eye: view.to_eye(p),
+        }
+    };
+    let unlit = lights
+        .punctual
+        .is_empty()
+        .then(|| illuminate_unshadowed(model, &point(0), ambient, std::iter::empty()));
+    for (l, o) in out.iter_mut().enumerate() {
+        let base = unlit.unwrap_or_else(|| {
+            illuminate_unshadowed(model, &point(l), ambient, lights.punctual.iter())
+        });
+        *o = base + model.kd_od * Vec3::new(sum[0][l], sum[1][l], sum[2][l]);
+    }
 }
 
 /// The illumination equation at a Phong fragment (black on the back of a one-sided surface).

@@ -5,7 +5,7 @@ use glam::Vec3;
 
 use crate::batch::WorldBatch;
 use crate::raster::stages::ViewBatch;
-use crate::raster::{RasterParams, Visibility, rasterize};
+use crate::raster::{RasterParams, Span, Visibility, rasterize_spans};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, RenderSettings, View};
 
@@ -53,16 +53,19 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
     };
     let params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
     let world = &*world;
-    let c = rasterize(
+    let c = rasterize_spans(
         &batch.screen,
         &batch.clip.attrs,
         &batch.clip.triangles,
         &params,
-        |f| {
-            if f.back && !world.triangle_material(f.source).double_sided {
-                Vec3::ZERO
+        |span: &Span<3>, out: &mut [Vec3]| {
+            if span.back && !world.triangle_material(span.source).double_sided {
+                out.fill(Vec3::ZERO);
             } else {
-                Vec3::from_array(f.attrs)
+                let [r, g, b] = &span.attrs;
+                for (l, o) in out.iter_mut().enumerate() {
+                    *o = Vec3::new(r[l], g[l], b[l]);
+                }
             }
         },
         &mut fb.color,
