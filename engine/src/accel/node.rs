@@ -16,11 +16,6 @@ use obvhs::ray::Ray;
 
 use super::offset::gamma;
 
-#[inline(always)]
-fn extract_byte64(x: u64, b: usize) -> u32 {
-    ((x >> (b * 8)) as u32) & 0xff
-}
-
 /// `_mm_max_ps` semantics (the second operand when either is NaN), as glam's `Vec4::max`.
 #[inline(always)]
 pub(crate) fn max(a: f32, b: f32) -> f32 {
@@ -65,10 +60,11 @@ pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
         let far = min(min(min(x1, y1), z1), ray.tmax) * widen;
         hit[c] = u32::from(near <= far);
     }
-    let mut hit_mask = 0u32;
-    for (c, hit) in hit.iter().enumerate() {
-        // Empty slots have no child bits, so their lanes add nothing.
-        hit_mask |= (extract_byte64(child_bits8, c) * hit) << extract_byte64(bit_index8, c);
+    // Empty slots have no child bits, so their lanes add nothing.
+    let (bits, index) = (child_bits8.to_le_bytes(), bit_index8.to_le_bytes());
+    let mut lanes = [0u32; 8];
+    for c in 0..8 {
+        lanes[c] = (u32::from(bits[c]) * hit[c]) << index[c];
     }
-    hit_mask
+    lanes.iter().fold(0, |mask, lane| mask | lane)
 }
