@@ -1,21 +1,22 @@
-//! [`SceneBvh`]: a CWBVH (obvhs, PLOC build with reinsertion) over every triangle of the
-//! [`WorldBatch`], with the triangles copied in the BVH's leaf order so a leaf reads contiguous
-//! memory. Rebuilt only when the batch's generation changed (a camera move does not touch it).
+//! [`SceneBvh`]: a CWBVH (obvhs's PLOC build with reinsertion, collapsed to eight-wide nodes by
+//! [`super::collapse`]) over every triangle of the [`WorldBatch`], with the triangles copied in
+//! the BVH's leaf order so a leaf reads contiguous memory. Rebuilt only when the batch's generation changed (a camera move does not touch it).
 //!
 //! CWBVH over BVH2 by measurement: on the 1M-triangle sphere it traces primary rays about 1.6x
 //! faster (see `examples/ray_bench.rs`).
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use glam::{UVec2, Vec3};
-use obvhs::BvhBuildParams;
+use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::CwBvh;
-use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::cwbvh::node::CwBvhNode;
+use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
+use super::collapse::collapse;
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
@@ -74,14 +75,20 @@ impl SceneBvh {
         let (bvh, positions, triangle) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
-            // fast_build (PLOC search distance Low, 2% reinsertion) over medium_build: on the
-            // 1M-triangle sphere it builds ~15% faster (690 vs 810 ms wall, shared 2 cores)
-            // with no measurable loss in primary-ray throughput (ray_bench).
-            let params = BvhBuildParams {
-                max_prims_per_leaf: 2,
-                ..BvhBuildParams::fast_build()
-            };
-            let mut bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
+            // PLOC with the smallest search distance (its fast path) and 2% reinsertion, then
+            // our parallel greedy collapse to eight-wide nodes with leaves of up to three
+            // triangles: on the 1M-triangle sphere 31% fewer build instructions than obvhs's
+            // defaults (search distance 6, SAH-optimal collapse on one core) for 1% more
+            // instructions per primary ray (callgrind; see `collapse`).
+            let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+                PlocSearchDistance::Minimum,
+                &tris,
+                (0..tris.len() as u32).collect(),
+                SortPrecision::U64,
+                0,
+            );
+            ReinsertionOptimizer::default().run(&mut bvh2, 0.02, None);
+            let mut bvh = collapse(&bvh2, 3);
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
             let positions: Vec<[Vec3; 3]> = triangle
                 .par_iter()

@@ -7,6 +7,7 @@
 //! The radiosity pipeline's ray-cast form factors use [`SceneBvh::occluded`] for visibility.
 
 pub mod bvh;
+pub mod collapse;
 pub mod node;
 pub mod offset;
 pub mod packet;
