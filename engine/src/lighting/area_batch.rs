@@ -102,7 +102,7 @@ impl AreaBatch {
     /// unit normals), per channel and lane: the same arithmetic lane by lane, so the same
     /// bits, with the lanes in SIMD registers.
     #[must_use]
-    #[inline]
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
     pub fn diffuse_sum_lanes(
         &self,

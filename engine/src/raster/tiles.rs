@@ -178,6 +178,8 @@ where
         attrs,
         triangles,
         params,
+        // Inlined into the tile pass, in its AVX2 build too.
+        #[inline(always)]
         |span: &Span<N>, out: &mut [Vec3]| {
             for (l, o) in out.iter_mut().enumerate() {
                 *o = shade(&span.fragment(l));
@@ -200,6 +202,23 @@ pub fn rasterize_spans<const N: usize, F>(
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
 {
+    rasterize_spans_with(vertices, attrs, triangles, params, shade, color, has_avx2())
+}
+
+/// [`rasterize_spans`], the tile pass in its AVX2 build when `avx2` (only if the CPU has it).
+fn rasterize_spans_with<const N: usize, F>(
+    vertices: &[ScreenVertex],
+    attrs: &[[f32; N]],
+    triangles: &[ViewTriangle],
+    params: &RasterParams,
+    shade: F,
+    color: &mut [Vec3],
+    avx2: bool,
+) -> RasterCounts
+where
+    F: Fn(&Span<N>, &mut [Vec3]) + Sync,
+{
+    let avx2 = avx2 && has_avx2();
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
     if w == 0 || h == 0 {
@@ -218,19 +237,17 @@ where
         triangles,
         params,
     };
+    let bins = Bins {
+        triangles: &bins,
+        start: &bin_start,
+        tiles_x,
+    };
     // One band of tiles per work item, written in place; scratch buffers live per worker.
     let mut counts = color
         .par_chunks_mut((TILE * w) as usize)
         .enumerate()
         .map_init(TileScratch::<N>::default, |scratch, (band, pixels)| {
-            let mut counts = RasterCounts::default();
-            let ty = band as u32 * TILE;
-            for tile_x in 0..tiles_x {
-                let tile = (band as u32 * tiles_x + tile_x) as usize;
-                let bin = &bins[bin_start[tile] as usize..bin_start[tile + 1] as usize];
-                counts += raster_tile(&input, bin, &shade, [tile_x * TILE, ty], scratch, pixels);
-            }
-            counts
+            raster_band_dispatch(&input, &bins, band as u32, &shade, scratch, pixels, avx2)
         })
         .reduce(RasterCounts::default, |mut a, b| {
             a += b;
@@ -238,6 +255,97 @@ where
         });
     counts.triangles = triangles.len() as u64;
     counts.degenerate = degenerate;
+    counts
+}
+
+/// Whether the running CPU has AVX2 (the tile pass is compiled twice: for the baseline target
+/// and with AVX2; the same operations, no FMA contraction, so identical results).
+/// `FOLEY_NO_AVX2` in the environment turns it off (for comparisons).
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *AVX2.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx2")
+                && std::env::var_os("FOLEY_NO_AVX2").is_none()
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The tile bins: triangle indices of tile t at `triangles[start[t]..start[t + 1]]`.
+struct Bins<'a> {
+    triangles: &'a [u32],
+    start: &'a [u32],
+    tiles_x: u32,
+}
+
+/// [`raster_band`], compiled with AVX2 when `avx2` (the CPU has it): the lane loops of
+/// interpolation and shading then run eight lanes per instruction instead of four.
+#[inline]
+fn raster_band_dispatch<const N: usize, F>(
+    input: &TileInput<'_, N>,
+    bins: &Bins<'_>,
+    band: u32,
+    shade: &F,
+    scratch: &mut TileScratch<N>,
+    pixels: &mut [Vec3],
+    avx2: bool,
+) -> RasterCounts
+where
+    F: Fn(&Span<N>, &mut [Vec3]),
+{
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn with_avx2<const N: usize, F>(
+        input: &TileInput<'_, N>,
+        bins: &Bins<'_>,
+        band: u32,
+        shade: &F,
+        scratch: &mut TileScratch<N>,
+        pixels: &mut [Vec3],
+    ) -> RasterCounts
+    where
+        F: Fn(&Span<N>, &mut [Vec3]),
+    {
+        raster_band(input, bins, band, shade, scratch, pixels)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if avx2 {
+        // SAFETY: `avx2` is only true where the CPU was detected to have AVX2.
+        return unsafe { with_avx2(input, bins, band, shade, scratch, pixels) };
+    }
+    let _ = avx2;
+    raster_band(input, bins, band, shade, scratch, pixels)
+}
+
+/// Rasterizes the tiles of one band (a row of tiles) into its rows `pixels`.
+#[inline(always)]
+fn raster_band<const N: usize, F>(
+    input: &TileInput<'_, N>,
+    bins: &Bins<'_>,
+    band: u32,
+    shade: &F,
+    scratch: &mut TileScratch<N>,
+    pixels: &mut [Vec3],
+) -> RasterCounts
+where
+    F: Fn(&Span<N>, &mut [Vec3]),
+{
+    let mut counts = RasterCounts::default();
+    let ty = band * TILE;
+    for tile_x in 0..bins.tiles_x {
+        let tile = (band * bins.tiles_x + tile_x) as usize;
+        let bin = &bins.triangles[bins.start[tile] as usize..bins.start[tile + 1] as usize];
+        counts += raster_tile(input, bin, shade, [tile_x * TILE, ty], scratch, pixels);
+    }
     counts
 }
 /// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
@@ -345,6 +453,7 @@ impl<const N: usize> Default for TileScratch<N> {
 }
 
 /// Rasterizes one tile at pixel `[tx, ty]` into its band of rows `pixels` (full image width).
+#[inline(always)]
 fn raster_tile<const N: usize, F>(
     input: &TileInput<'_, N>,
     bin: &[u32],
@@ -404,7 +513,8 @@ where
     depth.clear();
     depth.resize(n, f32::NEG_INFINITY);
     visible.clear();
-    visible.resize(n, NONE);
+    // LANES entries past the end, so a run test may always read a whole lane group.
+    visible.resize(n + LANES, NONE);
     setups.clear();
     let painter = params.visibility == Visibility::ListPriority;
 
@@ -517,7 +627,7 @@ where
         } else {
             &mut row_colors[..]
         };
-        let vis = &visible[row * row_len..(row + 1) * row_len];
+        let vis = &visible[row * row_len..];
         let mut s = 0;
         while s < row_len {
             let k = vis[s];
@@ -526,11 +636,14 @@ where
                 s += 1;
                 continue;
             }
-            let mut e = s + 1;
-            while e < row_len && e - s < LANES && vis[e] == k {
-                e += 1;
+            // The run of samples showing k from s: a lane mask, so no loop-carried branch.
+            let mut same = 0u32;
+            for (l, &v) in vis[s..s + LANES].iter().enumerate() {
+                same |= u32::from(v == k) << l;
             }
-            let len = e - s;
+            let limit = (row_len - s).min(LANES);
+            let len = (!(same & ((1 << limit) - 1))).trailing_zeros() as usize;
+            let e = s + len;
             let tri = &triangles[bin[k as usize] as usize];
             let plane = planes[k as usize].get_or_insert_with(|| {
                 let setup = setups[k as usize]
@@ -734,7 +847,7 @@ impl<const N: usize> Planes<N> {
     /// (no negative radiance) nor disturb a constant attribute. Derivatives (of the unclamped
     /// attributes) use the quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so
     /// they stay right at edge pixels where a finite difference would step outside.
-    #[inline]
+    #[inline(always)]
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
     fn eval(
         &self,
@@ -998,6 +1111,44 @@ mod tests {
                 .collect();
             let span = covered_span(e, da, n).map_or(Vec::new(), |(a, b)| (a..b).collect());
             assert_eq!(stepped, span, "e {e:?} da {da:?}");
+        }
+    }
+
+    #[test]
+    fn avx2_build_gives_the_baseline_bits() {
+        // Perspective (varying 1/w), attributes, derivatives, 1 and 4 spp: every lane loop.
+        let (mut verts, tris) = jittered_mesh();
+        for (i, v) in verts.iter_mut().enumerate() {
+            v.inv_w = 0.2 + (i % 7) as f32 * 0.1;
+            v.view_depth = 1.0 / v.inv_w;
+        }
+        let attrs: Vec<[f32; 2]> = (0..verts.len())
+            .map(|i| [i as f32 * 0.01, (i % 5) as f32])
+            .collect();
+        let tris: Vec<ViewTriangle> = tris
+            .into_iter()
+            .map(|t| ViewTriangle { a: t.v, ..t })
+            .collect();
+        for spp in [1, 4] {
+            let p = RasterParams {
+                derivatives: true,
+                ..params(100, 100, spp)
+            };
+            let run = |avx2: bool| {
+                let mut color = vec![Vec3::ZERO; 100 * 100];
+                let shade = |span: &Span<2>, out: &mut [Vec3]| {
+                    for (l, o) in out.iter_mut().enumerate() {
+                        let (a, d) = (span.attrs[0][l] / span.view_depth[l], span.ddx[1][l]);
+                        *o = Vec3::new(a, d, span.attrs[1][l].sqrt() + span.ddy[0][l]);
+                    }
+                };
+                rasterize_spans_with(&verts, &attrs, &tris, &p, shade, &mut color, avx2);
+                color
+            };
+            let bits = |c: Vec<Vec3>| -> Vec<[u32; 3]> {
+                c.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
+            };
+            assert_eq!(bits(run(false)), bits(run(true)), "spp {spp}");
         }
     }
 

@@ -83,6 +83,8 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &batch.clip.attrs,
         &batch.clip.triangles,
         &params,
+        // Inlined into the tile pass, in its AVX2 build too.
+        #[inline(always)]
         |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
             shade_phong_span(span, view, world, lights, ambient, out);
         },
@@ -93,7 +95,7 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
 
 /// [`shade_phong`] at every lane of `span`. Without a specular term the area-light samples'
 /// sum runs across the lanes at once (the same arithmetic per lane, so the same bits).
-#[inline]
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
 fn shade_phong_span(
     span: &Span<PHONG_ATTRIBUTES>,
@@ -122,42 +124,50 @@ fn shade_phong_span(
     // Unit normals on the side seen, as `try_normalize` gives them (rcp = 1 / length).
     let side = if span.back { -1.0 } else { 1.0 };
     let mut normal = [[0.0f32; LANES]; 3];
-    let mut degenerate = [false; LANES];
+    let mut degenerate = 0u32;
     for l in 0..LANES {
         let (x, y, z) = (a[3][l], a[4][l], a[5][l]);
         let rcp = 1.0 / (x * x + y * y + z * z).sqrt();
         // Not (positive and finite); `rcp * 0` is NaN at infinity (a form that vectorises).
-        degenerate[l] = !(rcp > 0.0 && rcp * 0.0 == 0.0);
+        degenerate |= u32::from(!(rcp > 0.0 && rcp * 0.0 == 0.0)) << l;
         normal[0][l] = side * (x * rcp);
         normal[1][l] = side * (y * rcp);
         normal[2][l] = side * (z * rcp);
     }
-    for l in 0..span.len {
-        if degenerate[l] {
-            // Interpolation cancelled the normal: the face normal, as the scalar path.
-            let n = side * world.face_normal(span.source).normalize_or_zero();
-            (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
-        }
+    let mut degenerate = degenerate & ((1 << span.len) - 1);
+    while degenerate != 0 {
+        // Interpolation cancelled the normal: the face normal, as the scalar path.
+        let l = degenerate.trailing_zeros() as usize;
+        degenerate &= degenerate - 1;
+        let n = side * world.face_normal(span.source).normalize_or_zero();
+        (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
     let sum = batch.diffuse_sum_lanes(&position, &normal);
-    // The punctual lights (and emission, ambient) lane by lane; constant without any.
-    let point = |l: usize| {
+    let kd = model.kd_od;
+    if lights.punctual.is_empty() {
+        // I = L_e + I_a k_a O_d + k_d O_d sum, with the first two the same at every lane.
+        let base = model.emission + ambient * model.ka_od;
+        let mut lit = [[0.0f32; LANES]; 3];
+        for l in 0..LANES {
+            lit[0][l] = base.x + kd.x * sum[0][l];
+            lit[1][l] = base.y + kd.y * sum[1][l];
+            lit[2][l] = base.z + kd.z * sum[2][l];
+        }
+        for (l, o) in out.iter_mut().enumerate() {
+            *o = Vec3::new(lit[0][l], lit[1][l], lit[2][l]);
+        }
+        return;
+    }
+    // The punctual lights lane by lane.
+    for (l, o) in out.iter_mut().enumerate() {
         let p = Vec3::new(position[0][l], position[1][l], position[2][l]);
-        SurfacePoint {
+        let point = SurfacePoint {
             position: p,
             normal: Vec3::new(normal[0][l], normal[1][l], normal[2][l]),
             to_eye: view.to_eye(p),
-        }
-    };
-    let unlit = lights
-        .punctual
-        .is_empty()
-        .then(|| illuminate_unshadowed(model, &point(0), ambient, std::iter::empty()));
-    for (l, o) in out.iter_mut().enumerate() {
-        let base = unlit.unwrap_or_else(|| {
-            illuminate_unshadowed(model, &point(l), ambient, lights.punctual.iter())
-        });
-        *o = base + model.kd_od * Vec3::new(sum[0][l], sum[1][l], sum[2][l]);
+        };
+        let base = illuminate_unshadowed(model, &point, ambient, lights.punctual.iter());
+        *o = base + kd * Vec3::new(sum[0][l], sum[1][l], sum[2][l]);
     }
 }
 

@@ -58,6 +58,8 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
         &batch.clip.attrs,
         &batch.clip.triangles,
         &params,
+        // Inlined into the tile pass, in its AVX2 build too.
+        #[inline(always)]
         |span: &Span<3>, out: &mut [Vec3]| {
             if span.back && !world.triangle_material(span.source).double_sided {
                 out.fill(Vec3::ZERO);
