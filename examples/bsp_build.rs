@@ -1,125 +1,84 @@
 //! BSP list priority against polygon count: for random soups (intersecting triangles) and UV
 //! spheres from 10^2 to 10^5 triangles, the first pass's build time, splits, depth and nodes,
-//! then the median per-view frame time of `bsp-phong` (second pass only: the tree is kept)
-//! against `zbuffer-phong` on the same scene, as a Markdown table.
+//! then the median (and fastest) per-view frame time of `bsp-phong` (second pass only: the tree is kept)
+//! against `zbuffer-phong` on the same scene, as a Markdown table. `--stages` adds the median
+//! milliseconds per stage of each pipeline's frame; `--only "soup 10000 "` picks rows.
 //!
 //! ```text
-//! cargo run --release --example bsp_build [-- --frames N --size PIXELS]
+//! cargo run --release --example bsp_build [-- --frames N --size PIXELS --stages --only ROW]
 //! ```
 
 use std::time::Instant;
 
-use bevy_ecs::prelude::*;
 use foley_engine::features::scene_features;
-use foley_engine::io::primitives::uv_sphere;
+use foley_engine::recipe::StageClock;
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::{
-    Camera, DirectionalLight, Material, Mesh, MeshData, Projection, RenderSettings, Transform,
-};
+use foley_engine::scene::MeshData;
+use foley_pipelines::bsp::scenes::{soup, sphere, world_with};
 use foley_pipelines::{PipelineName, build_recipe, prepare_world};
-use glam::{Vec2, Vec3};
 
-/// xorshift64*: a fixed-seed stream in [0, 1).
-fn stream(seed: u64) -> impl FnMut() -> f32 {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32) / (1u64 << 24) as f32
-    }
+/// What a pipeline's frames measured.
+struct Frames {
+    /// Counts of the first run (the one that builds the tree).
+    first: RenderCounts,
+    /// Median frame time, milliseconds.
+    median_ms: f64,
+    /// Fastest frame, milliseconds (the least disturbed by other load).
+    min_ms: f64,
+    /// Median milliseconds per stage (stages over 0.05 ms), in stage order.
+    stages: Vec<(String, f64)>,
 }
 
-/// `n` random triangles in [-1, 1]^3 whose size shrinks as n^(-1/3) (similar overlap at every n).
-fn soup(n: usize, seed: u64) -> MeshData {
-    let mut r = stream(seed);
-    let size = 0.6 * (100.0 / n as f32).cbrt();
-    let mut m = MeshData {
-        positions: Vec::new(),
-        normals: Vec::new(),
-        uvs: Vec::new(),
-        indices: Vec::new(),
-    };
-    for _ in 0..n {
-        let mut v = || Vec3::new(r(), r(), r()) * 2.0 - Vec3::ONE;
-        let c = v();
-        let t = [c + size * v(), c + size * v(), c + size * v()];
-        let normal = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or(Vec3::Z);
-        let base = m.positions.len() as u32;
-        m.positions.extend_from_slice(&t);
-        m.normals.extend([normal; 3]);
-        m.uvs.extend([Vec2::ZERO, Vec2::X, Vec2::Y]);
-        m.indices.extend([base, base + 1, base + 2]);
-    }
-    m
-}
-
-/// A sphere of about `n` triangles (stacks x 2 stacks x 2 triangles).
-fn sphere(n: usize) -> MeshData {
-    let stacks = ((n as f32 / 4.0).sqrt().round() as u32).max(2);
-    uv_sphere(1.0, stacks, 2 * stacks)
-}
-
-fn world_with(mesh: MeshData, size: u32) -> World {
-    let mut world = World::new();
-    world.spawn((
-        Transform::default(),
-        Mesh::new(mesh),
-        Material {
-            od: Vec3::new(0.8, 0.6, 0.4),
-            ks: 0.3,
-            n: 20.0,
-            double_sided: true,
-            ..Material::default()
-        },
-    ));
-    world.spawn((
-        Transform::looking_at(Vec3::new(0.5, 1.0, 2.0), Vec3::ZERO, Vec3::Y),
-        DirectionalLight {
-            irradiance: Vec3::splat(3.0),
-            shadows: false,
-        },
-    ));
-    world.spawn((
-        Transform::looking_at(Vec3::new(0.3, 0.4, 3.5), Vec3::ZERO, Vec3::Y),
-        Camera {
-            projection: Projection::Perspective {
-                yfov: 0.8,
-                znear: 0.05,
-                zfar: Some(100.0),
-            },
-            width: size,
-            height: size,
-            order: 0,
-        },
-    ));
-    world.insert_resource(RenderSettings::default());
-    world
-}
-
-/// Runs `pipeline` once (first pass), then `frames` times with nothing moved; returns the
-/// counts of the first run and the median frame time, milliseconds.
-fn frames(mesh: MeshData, size: u32, pipeline: PipelineName, frames: usize) -> (RenderCounts, f64) {
+/// Runs `pipeline` once (first pass), then `frames` times with nothing moved.
+fn frames(mesh: MeshData, size: u32, pipeline: PipelineName, frames: usize) -> Frames {
     let mut world = world_with(mesh, size);
     let features = scene_features(&mut world);
     let mut recipe = build_recipe(pipeline, &features).expect("a recipe");
     prepare_world(&mut world);
     recipe.run(&mut world);
     let first = world.resource::<RenderCounts>().clone();
-    let mut times: Vec<f64> = (0..frames)
-        .map(|_| {
-            let t = Instant::now();
-            recipe.run(&mut world);
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
+    let mut times = Vec::new();
+    let mut per_stage: Vec<Vec<(String, f64)>> = Vec::new();
+    for _ in 0..frames {
+        let t = Instant::now();
+        recipe.run(&mut world);
+        let end = Instant::now();
+        times.push((end - t).as_secs_f64() * 1e3);
+        let clock = world.resource::<StageClock>();
+        per_stage.push(
+            clock
+                .stage_seconds_within(t, end)
+                .into_iter()
+                .map(|(s, secs)| (format!("{s:?}"), secs * 1e3))
+                .collect(),
+        );
+    }
     assert_eq!(
         world.resource::<RenderCounts>().get("bsp_rebuilt"),
         0,
         "a still scene rebuilt the tree"
     );
-    times.sort_by(f64::total_cmp);
-    (first, times[times.len() / 2])
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let stages = per_stage[0]
+        .iter()
+        .enumerate()
+        .map(|(k, (name, _))| {
+            (
+                name.clone(),
+                median(per_stage.iter().map(|s| s[k].1).collect()),
+            )
+        })
+        .filter(|(_, ms)| *ms > 0.05)
+        .collect();
+    Frames {
+        first,
+        min_ms: times.iter().copied().fold(f64::INFINITY, f64::min),
+        median_ms: median(times),
+        stages,
+    }
 }
 
 fn main() {
@@ -132,16 +91,18 @@ fn main() {
     };
     let n_frames = arg("--frames", 9);
     let size = arg("--size", 512) as u32;
-    println!(
-        "| scene | triangles | build ms | splits | depth | nodes | fragments | bsp frame ms | zbuffer frame ms |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    let show_stages = args.iter().any(|a| a == "--stages");
     let only = args
         .iter()
         .position(|a| a == "--only")
         .and_then(|i| args.get(i + 1))
         .cloned()
         .unwrap_or_default();
+    println!(
+        "| scene | triangles | build ms | splits | depth | nodes | fragments | bsp frame ms (min) | zbuffer frame ms (min) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let mut stage_lines = Vec::new();
     for kind in ["soup", "sphere"] {
         for n in [100, 1_000, 10_000, 100_000] {
             if !format!("{kind} {n} ").contains(&only) {
@@ -155,17 +116,52 @@ fn main() {
                 }
             };
             let triangles = mesh().indices.len() / 3;
-            let (c, bsp) = frames(mesh(), size, PipelineName::BspPhong, n_frames);
-            assert_eq!(c.get("bsp_rebuilt"), 1);
-            let (_, zb) = frames(mesh(), size, PipelineName::ZBufferPhong, n_frames);
+            let bsp = frames(mesh(), size, PipelineName::BspPhong, n_frames);
+            assert_eq!(bsp.first.get("bsp_rebuilt"), 1);
+            // `--bsp-only`: one z-buffer frame, to profile the second pass alone.
+            let zb_frames = if args.iter().any(|a| a == "--bsp-only") {
+                1
+            } else {
+                n_frames
+            };
+            let zb = frames(mesh(), size, PipelineName::ZBufferPhong, zb_frames);
+            let c = &bsp.first;
             println!(
-                "| {kind} | {triangles} | {:.2} | {} | {} | {} | {} | {bsp:.2} | {zb:.2} |",
+                "| {kind} | {triangles} | {:.2} | {} | {} | {} | {} | {:.2} ({:.2}) | {:.2} ({:.2}) |",
                 c.get("bsp_build_microseconds") as f64 / 1e3,
                 c.get("bsp_splits"),
                 c.get("bsp_depth"),
                 c.get("bsp_nodes"),
                 c.get("bsp_polygons"),
+                bsp.median_ms,
+                bsp.min_ms,
+                zb.median_ms,
+                zb.min_ms,
             );
+            for (name, f) in [("bsp", &bsp), ("zbuffer", &zb)] {
+                let s: Vec<String> = f
+                    .stages
+                    .iter()
+                    .map(|(s, ms)| format!("{s} {ms:.2}"))
+                    .collect();
+                let c = &f.first;
+                stage_lines.push(format!(
+                    "{kind} {n} {name}: {} (nodes visited {}, subtrees hidden {}, polygons hidden {}, triangles drawn {}, samples covered {}, shaded {})",
+                    s.join(", "),
+                    c.get("bsp_nodes_visited"),
+                    c.get("bsp_subtrees_hidden"),
+                    c.get("bsp_polygons_hidden"),
+                    c.get("triangles_drawn"),
+                    c.get("samples_covered"),
+                    c.get("samples_shaded"),
+                ));
+            }
+        }
+    }
+    if show_stages {
+        println!();
+        for l in stage_lines {
+            println!("{l}");
         }
     }
 }

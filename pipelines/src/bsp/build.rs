@@ -7,11 +7,18 @@
 //! sphere's tree is a chain). Polygons straddling the plane are cut, with positions, normals
 //! (renormalised) and texture coordinates interpolated at the new vertices; polygons within
 //! the tolerance of the plane stay in the node.
+//!
+//! The top of the tree is built in order; every subtree of at most [`TASK_POLYGONS`] polygons
+//! is then built as a task of its own (in parallel, each with its own arrays) and the tasks
+//! are joined in a fixed order, so the tree is the same for any thread count. Finally the
+//! vertices are renumbered in order of first use, so a traversal reads them nearly in order.
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use foley_engine::batch::WorldBatch;
-use glam::Vec3;
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use super::{BspNode, BspPolygon, BspStats, BspTree, NO_NODE, Plane};
 
@@ -27,11 +34,14 @@ const AXIS_DEPTH_LIMIT: u32 = 48;
 /// Candidates are scored over at most this many of a node's polygons (evenly spaced): the
 /// score only ranks them, and scoring every polygon made the build quadratic-ish in depth.
 pub const SCORE_SAMPLE: usize = 64;
+/// Subtrees of at most this many polygons are built as separate tasks.
+pub const TASK_POLYGONS: usize = 1024;
 
-/// A polygon while the tree is built.
-#[derive(Clone, Debug)]
+/// A polygon while the tree is built: `len` corners from `start` in the builder's arena.
+#[derive(Clone, Copy, Debug)]
 struct Work {
-    corners: Vec<u32>,
+    start: u32,
+    len: u32,
     source: u32,
     plane: Plane,
 }
@@ -45,13 +55,8 @@ enum Side {
     Straddling,
 }
 
-fn classify(positions: &[Vec3], corners: &[u32], plane: &Plane, eps: f32) -> Side {
-    let (mut front, mut back) = (false, false);
-    for &c in corners {
-        let d = plane.distance(positions[c as usize]);
-        front |= d > eps;
-        back |= d < -eps;
-    }
+#[inline]
+fn side_of(front: bool, back: bool) -> Side {
     match (front, back) {
         (false, false) => Side::Coplanar,
         (true, false) => Side::Front,
@@ -60,70 +65,209 @@ fn classify(positions: &[Vec3], corners: &[u32], plane: &Plane, eps: f32) -> Sid
     }
 }
 
-/// Score of `plane` over every `stride`-th polygon (lower is better), with the front, back and
-/// split counts of that sample.
-fn score(
-    positions: &[Vec3],
-    polys: &[Work],
-    stride: usize,
-    plane: &Plane,
-    eps: f32,
-) -> (i64, i64, i64, i64) {
-    let (mut front, mut back, mut splits) = (0i64, 0i64, 0i64);
-    for p in polys.iter().step_by(stride) {
-        match classify(positions, &p.corners, plane, eps) {
-            Side::Coplanar => {}
-            Side::Front => front += 1,
-            Side::Back => back += 1,
-            Side::Straddling => {
-                splits += 1;
-                front += 1;
-                back += 1;
-            }
+/// Vertex attributes: arrays shared by every task (read only), then the task's own new
+/// vertices, numbered after them.
+struct Vertices<'a> {
+    shared_positions: &'a [Vec3],
+    shared_normals: &'a [Vec3],
+    shared_uvs: &'a [Vec2],
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+}
+
+impl<'a> Vertices<'a> {
+    fn new(positions: &'a [Vec3], normals: &'a [Vec3], uvs: &'a [Vec2]) -> Self {
+        debug_assert!(normals.len() == positions.len() && uvs.len() == positions.len());
+        Self {
+            shared_positions: positions,
+            shared_normals: normals,
+            shared_uvs: uvs,
+            positions: Vec::new(),
+            normals: Vec::new(),
+            uvs: Vec::new(),
         }
     }
-    (
-        splits * SPLIT_WEIGHT + (front - back).abs(),
-        front,
-        back,
-        splits,
-    )
-}
 
-/// The vertex arrays the build appends split vertices to.
-struct Vertices<'a> {
-    tree: &'a mut BspTree,
-}
+    /// Index of the first vertex of this task's own.
+    fn base(&self) -> u32 {
+        self.shared_positions.len() as u32
+    }
 
-impl Vertices<'_> {
+    #[inline]
+    fn position(&self, v: u32) -> Vec3 {
+        let b = self.shared_positions.len();
+        let v = v as usize;
+        if v < b {
+            self.shared_positions[v]
+        } else {
+            self.positions[v - b]
+        }
+    }
+
+    #[inline]
+    fn normal_and_uv(&self, v: u32) -> (Vec3, Vec2) {
+        let b = self.shared_positions.len();
+        let v = v as usize;
+        if v < b {
+            (self.shared_normals[v], self.shared_uvs[v])
+        } else {
+            (self.normals[v - b], self.uvs[v - b])
+        }
+    }
+
     /// The vertex where edge (a, b) crosses `plane`; interpolated from the lower index so the
     /// two polygons sharing the edge make bit-identical points (no crack; each makes its own
     /// copy, cheaper than looking the other's up).
     fn split_vertex(&mut self, a: u32, b: u32, plane: &Plane, fallback_normal: Vec3) -> u32 {
         let (a, b) = (a.min(b), a.max(b));
-        let t = &mut *self.tree;
-        let (pa, pb) = (t.positions[a as usize], t.positions[b as usize]);
+        let (pa, pb) = (self.position(a), self.position(b));
         let (da, db) = (plane.distance(pa), plane.distance(pb));
         let s = (da / (da - db)).clamp(0.0, 1.0);
-        let (na, nb) = (t.normals[a as usize], t.normals[b as usize]);
-        let (ua, ub) = (t.uvs[a as usize], t.uvs[b as usize]);
-        let v = t.positions.len() as u32;
-        t.positions.push(pa + s * (pb - pa));
-        t.normals
+        let ((na, ua), (nb, ub)) = (self.normal_and_uv(a), self.normal_and_uv(b));
+        let v = self.base() + self.positions.len() as u32;
+        self.positions.push(pa + s * (pb - pa));
+        self.normals
             .push((na + s * (nb - na)).normalize_or(fallback_normal));
-        t.uvs.push(ua + s * (ub - ua));
+        self.uvs.push(ua + s * (ub - ua));
         v
+    }
+}
+
+/// A subtree waiting to be built: its parent's link, depth and polygons.
+struct Pending {
+    parent: u32,
+    is_front: bool,
+    depth: u32,
+    polys: Vec<Work>,
+}
+
+/// Builds (part of) a tree: nodes, their polygons and corners over [`Vertices`].
+struct Builder<'a> {
+    vertices: Vertices<'a>,
+    /// Corners of the polygons being built ([`Work::start`]).
+    arena: Vec<u32>,
+    nodes: Vec<BspNode>,
+    polygons: Vec<BspPolygon>,
+    corners: Vec<u32>,
+    depth: u32,
+    splits: u64,
+    eps: f32,
+    /// The scoring sample's corner positions, and where each polygon's end.
+    sample: Vec<Vec3>,
+    sample_ends: Vec<u32>,
+    /// Scratch corner lists of [`Builder::split`].
+    front_corners: Vec<u32>,
+    back_corners: Vec<u32>,
+}
+
+impl<'a> Builder<'a> {
+    fn new(vertices: Vertices<'a>, eps: f32) -> Self {
+        Self {
+            vertices,
+            arena: Vec::new(),
+            nodes: Vec::new(),
+            polygons: Vec::new(),
+            corners: Vec::new(),
+            depth: 0,
+            splits: 0,
+            eps,
+            sample: Vec::new(),
+            sample_ends: Vec::new(),
+            front_corners: Vec::new(),
+            back_corners: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn corners_of(&self, p: &Work) -> &[u32] {
+        &self.arena[p.start as usize..(p.start + p.len) as usize]
+    }
+
+    fn classify(&self, p: &Work, plane: &Plane) -> Side {
+        let (mut front, mut back) = (false, false);
+        for &c in self.corners_of(p) {
+            let d = plane.distance(self.vertices.position(c));
+            front |= d > self.eps;
+            back |= d < -self.eps;
+        }
+        side_of(front, back)
+    }
+
+    /// Score of `plane` over the sample (lower is better), with its front, back and split
+    /// counts.
+    fn score(&self, plane: &Plane) -> (i64, i64, i64, i64) {
+        let (mut front, mut back, mut splits) = (0i64, 0i64, 0i64);
+        let mut start = 0;
+        for &end in &self.sample_ends {
+            let (mut f, mut b) = (false, false);
+            for &p in &self.sample[start..end as usize] {
+                let d = plane.distance(p);
+                f |= d > self.eps;
+                b |= d < -self.eps;
+            }
+            start = end as usize;
+            front += i64::from(f);
+            back += i64::from(b);
+            splits += i64::from(f && b);
+        }
+        (
+            splits * SPLIT_WEIGHT + (front - back).abs(),
+            front,
+            back,
+            splits,
+        )
+    }
+
+    /// Picks the splitting plane for `polys` (non-empty) at `depth`.
+    fn choose_plane(&mut self, polys: &[Work], depth: u32) -> Plane {
+        // Gather the sample's corners once: every candidate is scored against them.
+        let stride = polys.len().div_ceil(SCORE_SAMPLE);
+        self.sample.clear();
+        self.sample_ends.clear();
+        for p in polys.iter().step_by(stride) {
+            for k in p.start..p.start + p.len {
+                let c = self.arena[k as usize];
+                self.sample.push(self.vertices.position(c));
+            }
+            self.sample_ends.push(self.sample.len() as u32);
+        }
+        let sampled = self.sample_ends.len() as i64;
+        let k = polys.len().min(CANDIDATES);
+        let mut candidates: Vec<Plane> = (0..k).map(|i| polys[i * polys.len() / k].plane).collect();
+        let polygon_candidates = candidates.len();
+        if depth < AXIS_DEPTH_LIMIT && polys.len() > 4 {
+            let (lo, hi) = self
+                .sample
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &c| {
+                    (lo.min(c), hi.max(c))
+                });
+            let mid = 0.5 * (lo + hi);
+            for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+                candidates.push(Plane {
+                    normal: axis,
+                    offset: -axis.dot(mid),
+                });
+            }
+        }
+        let mut best = (0, i64::MAX);
+        for (i, c) in candidates.iter().enumerate() {
+            let s = self.score(c);
+            // An axis plane must separate something, or the build would not progress.
+            let usable = i < polygon_candidates || (s.1 > 0 && s.2 > 0 && s.3 < sampled);
+            if usable && s.0 < best.1 {
+                best = (i, s.0);
+            }
+        }
+        candidates[best.0]
     }
 
     /// Cuts a straddling convex polygon into its front and back parts (Sutherland-Hodgman
-    /// against one plane; corners within `eps` of the plane go to both parts).
-    fn split(&mut self, p: Work, plane: &Plane, eps: f32) -> (Work, Work) {
-        let n = p.corners.len();
-        let d: Vec<f32> = p
-            .corners
-            .iter()
-            .map(|&c| plane.distance(self.tree.positions[c as usize]))
-            .collect();
+    /// against one plane; corners within `eps` of the plane go to both parts), appended to
+    /// the arena.
+    fn split(&mut self, p: &Work, plane: &Plane) -> (Work, Work) {
+        let eps = self.eps;
         let side = |x: f32| {
             if x > eps {
                 1
@@ -133,86 +277,200 @@ impl Vertices<'_> {
                 0
             }
         };
-        let (mut front, mut back) = (Vec::with_capacity(n + 1), Vec::with_capacity(n + 1));
+        let n = p.len as usize;
+        let (mut front, mut back) = (
+            std::mem::take(&mut self.front_corners),
+            std::mem::take(&mut self.back_corners),
+        );
+        front.clear();
+        back.clear();
+        let corner = |b: &Self, i: usize| b.arena[p.start as usize + i];
+        let first = side(plane.distance(self.vertices.position(corner(self, 0))));
+        let mut si = first;
         for i in 0..n {
             let j = (i + 1) % n;
-            let (si, sj) = (side(d[i]), side(d[j]));
+            let sj = if j == 0 {
+                first
+            } else {
+                side(plane.distance(self.vertices.position(corner(self, j))))
+            };
+            let ci = corner(self, i);
             if si >= 0 {
-                front.push(p.corners[i]);
+                front.push(ci);
             }
             if si <= 0 {
-                back.push(p.corners[i]);
+                back.push(ci);
             }
             if si * sj < 0 {
-                let v = self.split_vertex(p.corners[i], p.corners[j], plane, p.plane.normal);
+                let v = self
+                    .vertices
+                    .split_vertex(ci, corner(self, j), plane, p.plane.normal);
                 front.push(v);
                 back.push(v);
             }
+            si = sj;
         }
-        (
+        let mut part = |corners: &[u32]| {
+            let start = self.arena.len() as u32;
+            self.arena.extend_from_slice(corners);
             Work {
-                corners: front,
+                start,
+                len: corners.len() as u32,
                 source: p.source,
                 plane: p.plane,
-            },
-            Work {
-                corners: back,
-                source: p.source,
-                plane: p.plane,
-            },
-        )
+            }
+        };
+        let parts = (part(&front), part(&back));
+        (self.front_corners, self.back_corners) = (front, back);
+        parts
+    }
+
+    /// Builds the subtrees of `stack` depth first; pending subtrees of at most `task_limit`
+    /// polygons are moved to `tasks` instead.
+    fn build(&mut self, mut stack: Vec<Pending>, task_limit: usize, tasks: &mut Vec<Pending>) {
+        while let Some(Pending {
+            parent,
+            is_front,
+            depth,
+            polys,
+        }) = stack.pop()
+        {
+            if polys.is_empty() {
+                continue;
+            }
+            if polys.len() <= task_limit {
+                tasks.push(Pending {
+                    parent,
+                    is_front,
+                    depth,
+                    polys,
+                });
+                continue;
+            }
+            let node = self.nodes.len() as u32;
+            if parent != NO_NODE {
+                let p = &mut self.nodes[parent as usize];
+                if is_front {
+                    p.front = node;
+                } else {
+                    p.back = node;
+                }
+            }
+            self.depth = self.depth.max(depth);
+            // Choose the splitting plane, then classify every polygon against it; the
+            // coplanar ones stay in the node, in order.
+            let plane = self.choose_plane(&polys, depth);
+            let first = self.polygons.len() as u32;
+            let (mut front, mut back) = (Vec::new(), Vec::new());
+            for p in &polys {
+                match self.classify(p, &plane) {
+                    Side::Coplanar => {
+                        let c0 = self.corners.len() as u32;
+                        let corners = &self.arena[p.start as usize..(p.start + p.len) as usize];
+                        self.corners.extend_from_slice(corners);
+                        self.polygons.push(BspPolygon {
+                            corners: c0..self.corners.len() as u32,
+                            source: p.source,
+                            normal: p.plane.normal,
+                        });
+                    }
+                    Side::Front => front.push(*p),
+                    Side::Back => back.push(*p),
+                    Side::Straddling => {
+                        // Split the straddling polygon, shading data made at the new vertices.
+                        self.splits += 1;
+                        let (f, b) = self.split(p, &plane);
+                        if f.len >= 3 {
+                            front.push(f);
+                        }
+                        if b.len >= 3 {
+                            back.push(b);
+                        }
+                    }
+                }
+            }
+            self.nodes.push(BspNode {
+                plane,
+                polygons: first..self.polygons.len() as u32,
+                front: NO_NODE,
+                back: NO_NODE,
+                bounds: (Vec3::INFINITY, Vec3::NEG_INFINITY),
+            });
+            stack.push(Pending {
+                parent: node,
+                is_front: false,
+                depth: depth + 1,
+                polys: back,
+            });
+            stack.push(Pending {
+                parent: node,
+                is_front: true,
+                depth: depth + 1,
+                polys: front,
+            });
+        }
     }
 }
 
-/// Picks the splitting plane for `polys` (non-empty) at `depth`.
-fn choose_plane(positions: &[Vec3], polys: &[Work], depth: u32, eps: f32) -> Plane {
-    let k = polys.len().min(CANDIDATES);
-    let mut candidates: Vec<Plane> = (0..k).map(|i| polys[i * polys.len() / k].plane).collect();
-    let polygon_candidates = candidates.len();
-    if depth < AXIS_DEPTH_LIMIT && polys.len() > 4 {
-        let (lo, hi) = polys
-            .iter()
-            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-                let c = positions[p.corners[0] as usize];
-                (lo.min(c), hi.max(c))
-            });
-        let mid = 0.5 * (lo + hi);
-        for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
-            candidates.push(Plane {
-                normal: axis,
-                offset: -axis.dot(mid),
-            });
-        }
-    }
-    let stride = polys.len().div_ceil(SCORE_SAMPLE);
-    let sampled = polys.len().div_ceil(stride) as i64;
-    let scores: Vec<(i64, i64, i64, i64)> = candidates
+/// What a task built: its nodes (links local to it), polygons, corners (vertex indices from
+/// the shared arrays' length on are its own new vertices) and those vertices.
+struct Subtree {
+    nodes: Vec<BspNode>,
+    polygons: Vec<BspPolygon>,
+    corners: Vec<u32>,
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+    depth: u32,
+    splits: u64,
+}
+
+/// Builds one task's subtree over the shared vertex arrays.
+fn build_task(task: Pending, arena: &[u32], vertices: Vertices<'_>, eps: f32) -> Subtree {
+    let mut b = Builder::new(vertices, eps);
+    // The task's own arena: its polygons' corners, copied.
+    let polys = task
+        .polys
         .iter()
-        .map(|c| score(positions, polys, stride, c, eps))
+        .map(|p| {
+            let start = b.arena.len() as u32;
+            b.arena
+                .extend_from_slice(&arena[p.start as usize..(p.start + p.len) as usize]);
+            Work { start, ..*p }
+        })
         .collect();
-    let mut best = 0;
-    for (i, s) in scores.iter().enumerate() {
-        // An axis plane must separate something, or the build would not progress.
-        let usable = i < polygon_candidates || (s.1 > 0 && s.2 > 0 && s.3 < sampled);
-        if usable && s.0 < scores[best].0 {
-            best = i;
-        }
+    let root = Pending {
+        parent: NO_NODE,
+        polys,
+        ..task
+    };
+    let mut none = Vec::new();
+    b.build(vec![root], 0, &mut none);
+    debug_assert!(none.is_empty());
+    Subtree {
+        nodes: b.nodes,
+        polygons: b.polygons,
+        corners: b.corners,
+        positions: b.vertices.positions,
+        normals: b.vertices.normals,
+        uvs: b.vertices.uvs,
+        depth: b.depth,
+        splits: b.splits,
     }
-    candidates[best]
 }
 
 /// Builds the tree over `world`'s triangles (first pass: view independent).
 #[must_use]
 pub fn build_tree(world: &WorldBatch) -> BspTree {
     let start = Instant::now();
-    let mut tree = BspTree {
-        positions: world.positions.clone(),
-        normals: world.normals.clone(),
-        uvs: world.uvs.clone(),
-        generation: world.generation,
-        ..BspTree::default()
+    let n_vertices = world.positions.len();
+    let uvs: Cow<[Vec2]> = if world.uvs.len() == n_vertices {
+        Cow::Borrowed(&world.uvs)
+    } else {
+        let mut uvs = world.uvs.clone();
+        uvs.resize(n_vertices, Vec2::ZERO);
+        Cow::Owned(uvs)
     };
-    tree.uvs.resize(tree.positions.len(), glam::Vec2::ZERO);
     let (lo, hi) = world
         .positions
         .iter()
@@ -225,10 +483,10 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
         0.0
     };
     let eps = (RELATIVE_TOLERANCE * diagonal).max(f32::MIN_POSITIVE);
-    tree.tolerance = eps;
     let mut stats = BspStats::default();
 
     // The database: every triangle of non-zero area, with its own plane.
+    let mut top = Builder::new(Vertices::new(&world.positions, &world.normals, &uvs), eps);
     let mut polys = Vec::with_capacity(world.triangles.len());
     for (t, tri) in world.triangles.iter().enumerate() {
         let n = world.face_normal(t as u32);
@@ -241,8 +499,11 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
             stats.degenerate += 1;
             continue;
         };
+        let start = top.arena.len() as u32;
+        top.arena.extend_from_slice(tri);
         polys.push(Work {
-            corners: tri.to_vec(),
+            start,
+            len: 3,
             source: t as u32,
             plane: Plane {
                 normal,
@@ -251,67 +512,87 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
         });
     }
 
-    // Partition depth first: (parent, is front child, depth, polygons).
-    let mut vertices = Vertices { tree: &mut tree };
-    let mut stack: Vec<(u32, bool, u32, Vec<Work>)> = vec![(NO_NODE, false, 1, polys)];
-    while let Some((parent, is_front, depth, polys)) = stack.pop() {
-        if polys.is_empty() {
-            continue;
-        }
-        let t = &mut *vertices.tree;
-        let node = t.nodes.len() as u32;
+    // Partition the top of the tree in order, down to subtrees of TASK_POLYGONS.
+    let mut tasks = Vec::new();
+    let root = Pending {
+        parent: NO_NODE,
+        is_front: false,
+        depth: 1,
+        polys,
+    };
+    top.build(vec![root], TASK_POLYGONS, &mut tasks);
+    let Builder {
+        vertices,
+        arena,
+        nodes,
+        polygons,
+        corners,
+        depth,
+        splits,
+        ..
+    } = top;
+    let mut tree = BspTree {
+        nodes,
+        polygons,
+        corners,
+        positions: [vertices.shared_positions, &vertices.positions].concat(),
+        normals: [vertices.shared_normals, &vertices.normals].concat(),
+        uvs: [vertices.shared_uvs, &vertices.uvs].concat(),
+        tolerance: eps,
+        generation: world.generation,
+        ..BspTree::default()
+    };
+    stats.depth = u64::from(depth);
+    stats.splits = splits;
+
+    // The tasks, in parallel over the top's vertices; joined in task order.
+    let links: Vec<(u32, bool)> = tasks.iter().map(|t| (t.parent, t.is_front)).collect();
+    let subtrees: Vec<Subtree> = {
+        let (p, n, u) = (&tree.positions, &tree.normals, &tree.uvs);
+        tasks
+            .into_par_iter()
+            .map(|task| build_task(task, &arena, Vertices::new(p, n, u), eps))
+            .collect()
+    };
+    let shared = tree.positions.len() as u32;
+    for ((parent, is_front), s) in links.into_iter().zip(subtrees) {
+        let node_base = tree.nodes.len() as u32;
+        let polygon_base = tree.polygons.len() as u32;
+        let corner_base = tree.corners.len() as u32;
+        let vertex_shift = tree.positions.len() as u32 - shared;
         if parent != NO_NODE {
-            let p = &mut t.nodes[parent as usize];
+            let p = &mut tree.nodes[parent as usize];
             if is_front {
-                p.front = node;
+                p.front = node_base;
             } else {
-                p.back = node;
+                p.back = node_base;
             }
         }
-        stats.depth = stats.depth.max(u64::from(depth));
-        // Choose the splitting plane, then classify every polygon against it.
-        let plane = choose_plane(&t.positions, &polys, depth, eps);
-        let (mut coplanar, mut front, mut back) = (Vec::new(), Vec::new(), Vec::new());
-        for p in polys {
-            match classify(&vertices.tree.positions, &p.corners, &plane, eps) {
-                Side::Coplanar => coplanar.push(p),
-                Side::Front => front.push(p),
-                Side::Back => back.push(p),
-                Side::Straddling => {
-                    // Split the straddling polygon, shading data made at the new vertices.
-                    stats.splits += 1;
-                    let (f, b) = vertices.split(p, &plane, eps);
-                    if f.corners.len() >= 3 {
-                        front.push(f);
-                    }
-                    if b.corners.len() >= 3 {
-                        back.push(b);
-                    }
-                }
-            }
-        }
-        let t = &mut *vertices.tree;
-        let first = t.polygons.len() as u32;
-        for p in coplanar {
-            let c0 = t.corners.len() as u32;
-            t.corners.extend_from_slice(&p.corners);
-            t.polygons.push(BspPolygon {
-                corners: c0..t.corners.len() as u32,
-                source: p.source,
-                normal: p.plane.normal,
-            });
-        }
-        t.nodes.push(BspNode {
-            plane,
-            polygons: first..t.polygons.len() as u32,
-            front: NO_NODE,
-            back: NO_NODE,
-            bounds: (Vec3::INFINITY, Vec3::NEG_INFINITY),
-        });
-        stack.push((node, false, depth + 1, back));
-        stack.push((node, true, depth + 1, front));
+        let relink = |i: u32| if i == NO_NODE { i } else { i + node_base };
+        tree.nodes.extend(s.nodes.into_iter().map(|n| BspNode {
+            polygons: n.polygons.start + polygon_base..n.polygons.end + polygon_base,
+            front: relink(n.front),
+            back: relink(n.back),
+            ..n
+        }));
+        tree.polygons
+            .extend(s.polygons.into_iter().map(|p| BspPolygon {
+                corners: p.corners.start + corner_base..p.corners.end + corner_base,
+                ..p
+            }));
+        tree.corners.extend(
+            s.corners
+                .iter()
+                .map(|&c| if c >= shared { c + vertex_shift } else { c }),
+        );
+        tree.positions.extend(s.positions);
+        tree.normals.extend(s.normals);
+        tree.uvs.extend(s.uvs);
+        stats.depth = stats.depth.max(u64::from(s.depth));
+        stats.splits += s.splits;
     }
 
+    renumber_vertices(&mut tree);
     // Bounds bottom up (children come after their parents).
     for i in (0..tree.nodes.len()).rev() {
         let n = &tree.nodes[i];
@@ -335,6 +616,25 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
     stats.build_microseconds = start.elapsed().as_micros() as u64;
     tree.stats = stats;
     tree
+}
+
+/// Renumbers the vertices in order of first use by the polygons (grouped by node, nodes in
+/// depth-first order), dropping unused ones: a traversal then reads them nearly in order.
+fn renumber_vertices(tree: &mut BspTree) {
+    let mut new_index = vec![u32::MAX; tree.positions.len()];
+    let mut order: Vec<u32> = Vec::with_capacity(tree.positions.len());
+    for c in &mut tree.corners {
+        let slot = &mut new_index[*c as usize];
+        if *slot == u32::MAX {
+            *slot = order.len() as u32;
+            order.push(*c);
+        }
+        *c = *slot;
+    }
+    let gather = |v: &[Vec3]| order.iter().map(|&i| v[i as usize]).collect::<Vec<_>>();
+    tree.positions = gather(&tree.positions);
+    tree.normals = gather(&tree.normals);
+    tree.uvs = order.iter().map(|&i| tree.uvs[i as usize]).collect();
 }
 
 #[cfg(test)]
@@ -511,8 +811,9 @@ mod tests {
     fn split_vertices_interpolate_normals_and_uvs() {
         let b = batch(&soup(200, 0.5, 42));
         let t = built(&b);
-        assert!(t.positions.len() > b.positions.len());
-        for v in b.positions.len()..t.positions.len() {
+        assert!(t.stats.splits > 0);
+        // Every vertex (the renumbering mixes split vertices with the input's).
+        for v in 0..t.positions.len() {
             assert!((t.normals[v].length() - 1.0).abs() < 1e-5);
             let uv = t.uvs[v];
             assert!(uv.x >= -1e-6 && uv.y >= -1e-6 && uv.x + uv.y <= 1.0 + 1e-5);
@@ -541,6 +842,32 @@ mod tests {
             t.stats.splits,
             b.triangles.len()
         );
+    }
+
+    #[test]
+    fn the_same_tree_for_any_thread_count() {
+        // Above TASK_POLYGONS: the top is built in order, the subtrees as parallel tasks.
+        let b = batch(&soup(3 * TASK_POLYGONS, 0.3, 11));
+        let build = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| built(&b))
+        };
+        let (one, three) = (build(1), build(3));
+        assert!(one.stats.splits > 0);
+        assert_eq!(one.nodes, three.nodes);
+        assert_eq!(one.polygons, three.polygons);
+        assert_eq!(one.corners, three.corners);
+        assert_eq!(one.positions, three.positions);
+        assert_eq!(one.normals, three.normals);
+        assert_eq!(one.uvs, three.uvs);
+        let without_time = |s: BspStats| BspStats {
+            build_microseconds: 0,
+            ..s
+        };
+        assert_eq!(without_time(one.stats), without_time(three.stats));
     }
 
     #[test]

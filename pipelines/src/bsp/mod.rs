@@ -7,7 +7,9 @@
 //! shading reads that triangle's material and side.
 
 pub mod build;
+pub mod coverage;
 pub mod recipe;
+pub mod scenes;
 pub mod traverse;
 
 use std::ops::Range;

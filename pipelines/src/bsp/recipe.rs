@@ -18,14 +18,15 @@ use bevy_ecs::schedule::ScheduleLabel;
 use foley_engine::batch::{WorldBatch, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
+use foley_engine::raster::painter::Coverage;
 use foley_engine::raster::stages::{
     ViewBatch, clip_triangles_in_painter_order, divide_and_map_to_viewport,
 };
 use foley_engine::recipe::Recipe;
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::View;
+use foley_engine::scene::{RenderSettings, View};
 use foley_engine::shading::phong::{
-    PHONG_ATTRIBUTES, rasterize_phong_composited, rasterize_phong_list_priority,
+    PHONG_ATTRIBUTES, rasterize_phong_composited, rasterize_phong_list_priority, triangle_coverage,
 };
 use foley_engine::stage::StageSystems::*;
 use glam::Vec4;
@@ -62,9 +63,11 @@ pub fn build_bsp_tree(
 }
 
 /// Trivial accept/reject (second pass): the tree's polygons, back to front from the eye, into
-/// the view batch with the side the eye sees; subtrees outside the view volume are dropped.
+/// the view batch with the side the eye sees; subtrees outside the view volume, and polygons
+/// and subtrees hidden behind nearer opaque polygons, are dropped.
 pub fn order_back_to_front(
     view: Res<View>,
+    settings: Res<RenderSettings>,
     world: Res<WorldBatch>,
     tree: Res<BspTree>,
     mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>,
@@ -74,12 +77,17 @@ pub fn order_back_to_front(
     if !b.begin_view(&view, &world, &mut counts) {
         return;
     }
-    let c = order_polygons(&tree, &view, &mut b.clip.triangles);
+    // Screen-door and transparent surfaces let what is behind them show.
+    let occludes =
+        |t: u32| world.triangle_door(t) == 0 && triangle_coverage(&world, t) == Coverage::Opaque;
+    let c = order_polygons(&tree, &view, settings.spp, occludes, &mut b.clip.triangles);
     for t in &mut b.clip.triangles {
         t.door = world.triangle_door(t.source);
     }
     counts.set("bsp_nodes_visited", c.nodes_visited);
     counts.set("bsp_subtrees_rejected", c.subtrees_rejected);
+    counts.set("bsp_subtrees_hidden", c.subtrees_hidden);
+    counts.set("bsp_polygons_hidden", c.polygons_hidden);
     counts.set("triangles_accepted", b.clip.triangles.len() as u64);
 }
 
