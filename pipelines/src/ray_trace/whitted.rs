@@ -277,10 +277,17 @@ impl<'a> Tracer<'a> {
             if !shadows {
                 return illuminate(model, &point, self.ambient, all(), |_, _| Vec3::ONE);
             }
-            // The shadow ray towards a light, from the point offset to the lit side.
+            // The shadow ray towards a light, from the point offset to the lit side (the
+            // offset depends only on the side, so both are made once per point).
+            let lit = offset_ray_origin(position, error, geometric_seen, geometric_seen);
+            let unlit = offset_ray_origin(position, error, geometric_seen, -geometric_seen);
             let shadow_ray = |light: &LightSource, incident: &Incident| {
                 let to_light = incident.to_light;
-                let origin = offset_ray_origin(position, error, geometric_seen, to_light);
+                let origin = if to_light.dot(geometric_seen) < 0.0 {
+                    unlit
+                } else {
+                    lit
+                };
                 let t_max = if incident.distance.is_finite() {
                     let d = (light.position - origin).length();
                     if light.emitter.is_some() {
