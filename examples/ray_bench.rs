@@ -1,7 +1,9 @@
 //! Ray throughput of the `raytrace` pipeline's BVH (issue 3's benchmark): closest-hit primary
 //! rays and any-hit shadow rays per second into the 998,284-triangle UV sphere (radius 1, 708
 //! stacks, 706 slices; camera at (0, 0, 3) looking at the origin, vfov 45 degrees, 1024x1024)
-//! and into the Cornell box, the BVH build time, and full Whitted frames at 512x512.
+//! and into the Cornell box, the same into a 1M-triangle terrain seen at a grazing angle, the
+//! BVH build time, and full Whitted frames at 512x512. `--only TEXT` keeps the rows whose label
+//! contains TEXT.
 //!
 //! ```text
 //! cargo run --release --example ray_bench [-- --frames N] [--only TEXT]
@@ -16,17 +18,60 @@ use foley_engine::accel::{PACKET, Ray, SceneBvh};
 use foley_engine::batch::WorldBatch;
 use foley_engine::io::LoadedScene;
 use foley_engine::io::primitives::uv_sphere;
-use foley_engine::scene::{Camera, DirectionalLight, Material, Mesh, Projection, Transform, View};
+use foley_engine::scene::{
+    Camera, DirectionalLight, Material, Mesh, MeshData, Projection, Transform, View,
+};
 use foley_pipelines::PipelineName;
 use foley_pipelines::ray_trace::primary::PrimaryRays;
 use glam::Vec3;
 use rayon::prelude::*;
 
-fn sphere_world() -> World {
+/// A 708 x 708-cell heightfield (1,002,528 triangles) of rolling hills, 20 m across.
+fn terrain() -> MeshData {
+    let n = 708u32;
+    let height = |x: f32, z: f32| {
+        0.8 * (0.7 * x).sin() * (0.5 * z).cos()
+            + 0.25 * (2.3 * x + 1.1 * z).sin()
+            + 0.08 * (7.1 * x).cos() * (6.3 * z).sin()
+    };
+    let mut m = MeshData {
+        positions: Vec::new(),
+        normals: Vec::new(),
+        uvs: Vec::new(),
+        indices: Vec::new(),
+    };
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, z) = (
+                20.0 * i as f32 / n as f32 - 10.0,
+                20.0 * j as f32 / n as f32 - 10.0,
+            );
+            m.positions.push(Vec3::new(x, height(x, z), z));
+            m.normals.push(Vec3::Y);
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let a = j * (n + 1) + i;
+            let (b, c, d) = (a + 1, a + n + 1, a + n + 2);
+            m.indices.extend([a, c, b, b, c, d]);
+        }
+    }
+    m
+}
+
+/// The 1M sphere of the issue's Embree figures (camera at (0, 0, 3)), or the terrain seen
+/// from above one edge, looking across it.
+fn sphere_world(terrain_scene: bool) -> World {
     let mut world = World::new();
+    let (mesh, eye) = if terrain_scene {
+        (terrain(), Vec3::new(0.0, 4.0, 12.0))
+    } else {
+        (uv_sphere(1.0, 708, 706), Vec3::new(0.0, 0.0, 3.0))
+    };
     world.spawn((
         Transform::IDENTITY,
-        Mesh(std::sync::Arc::new(uv_sphere(1.0, 708, 706))),
+        Mesh(std::sync::Arc::new(mesh)),
         Material::lambertian(Vec3::splat(0.8)),
     ));
     world.spawn((
@@ -37,7 +82,7 @@ fn sphere_world() -> World {
         },
     ));
     world.spawn((
-        Transform::looking_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y),
+        Transform::looking_at(eye, Vec3::ZERO, Vec3::Y),
         Camera {
             projection: Projection::Perspective {
                 yfov: 45.0 * PI / 180.0,
@@ -212,14 +257,20 @@ fn main() {
         o.settings.insert("max_depth".into(), "0".into());
         o
     };
-    let loaded = LoadedScene {
-        name: "sphere-1M".into(),
-        warnings: Vec::new(),
-    };
-    let out =
-        render_world(sphere_world(), &loaded, &primary_only("sphere")).expect("the sphere renders");
-    throughput("sphere-1M 1024x1024", &out.world, frames);
-    {
+    for (label, terrain_scene) in [("sphere-1M", false), ("terrain-1M", true)] {
+        if !wanted(label) {
+            continue;
+        }
+        let loaded = LoadedScene {
+            name: label.into(),
+            warnings: Vec::new(),
+        };
+        let out = render_world(sphere_world(terrain_scene), &loaded, &primary_only(label))
+            .expect("the 1M scene renders");
+        throughput(&format!("{label} 1024x1024"), &out.world, frames);
+        if terrain_scene {
+            continue;
+        }
         // Refit after a move (same topology) against the build.
         let mut world = out.world;
         let mut batch = world.resource::<WorldBatch>().clone();
@@ -232,16 +283,18 @@ fn main() {
         let start = Instant::now();
         let refitted = bvh.refit(&batch);
         println!(
-            "\nsphere-1M refit after a move: {:.1} ms (kept: {refitted}) vs build {:.1} ms\n",
+            "\n{label} refit after a move: {:.1} ms (kept: {refitted}) vs build {:.1} ms\n",
             start.elapsed().as_secs_f64() * 1e3,
             built * 1e3
         );
     }
-    let mut o = primary_only("cornell-box");
-    o.width = Some(1024);
-    o.height = Some(1024);
-    let out = render(&o).expect("the Cornell box renders");
-    throughput("cornell-box 1024x1024", &out.world, frames);
+    if wanted("cornell-box 1024") {
+        let mut o = primary_only("cornell-box");
+        o.width = Some(1024);
+        o.height = Some(1024);
+        let out = render(&o).expect("the Cornell box renders");
+        throughput("cornell-box 1024x1024", &out.world, frames);
+    }
 
     println!("\n| Whitted frame 512x512 | seconds | rays | Mrays/s |\n|---|---|---|---|");
     for scene in ["cornell-box", "glass-and-mirror"] {

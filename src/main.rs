@@ -138,7 +138,7 @@ fn run_compare(args: CompareArgs) -> Result<(), FoleyError> {
 
 #[derive(Parser)]
 struct RenderArgs {
-    /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights).
+    /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights, glass-and-mirror).
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong, radiosity, raytrace.
