@@ -10,12 +10,11 @@
 
 use std::time::Instant;
 
-use foley_engine::features::scene_features;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::MeshData;
-use foley_pipelines::bsp::scenes::{soup, sphere, world_with};
-use foley_pipelines::{PipelineName, build_recipe, prepare_world};
+use foley_pipelines::PipelineName;
+use foley_pipelines::bsp::scenes::{first_frame, soup, sphere};
 
 /// What a pipeline's frames measured.
 struct Frames {
@@ -31,11 +30,7 @@ struct Frames {
 
 /// Runs `pipeline` once (first pass), then `frames` times with nothing moved.
 fn frames(mesh: MeshData, size: u32, pipeline: PipelineName, frames: usize) -> Frames {
-    let mut world = world_with(mesh, size);
-    let features = scene_features(&mut world);
-    let mut recipe = build_recipe(pipeline, &features).expect("a recipe");
-    prepare_world(&mut world);
-    recipe.run(&mut world);
+    let (mut world, mut recipe) = first_frame(mesh, size, pipeline);
     let first = world.resource::<RenderCounts>().clone();
     let mut times = Vec::new();
     let mut per_stage: Vec<Vec<(String, f64)>> = Vec::new();

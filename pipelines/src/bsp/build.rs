@@ -34,6 +34,8 @@ const AXIS_DEPTH_LIMIT: u32 = 48;
 /// Candidates are scored over at most this many of a node's polygons (evenly spaced): the
 /// score only ranks them, and scoring every polygon made the build quadratic-ish in depth.
 pub const SCORE_SAMPLE: usize = 64;
+/// Candidates scored together: CANDIDATES polygon planes and 3 axis planes fit.
+const LANES: usize = 16;
 /// Subtrees of at most this many polygons are built as separate tasks.
 pub const TASK_POLYGONS: usize = 1024;
 
@@ -194,29 +196,39 @@ impl<'a> Builder<'a> {
         side_of(front, back)
     }
 
-    /// Score of `plane` over the sample (lower is better), with its front, back and split
-    /// counts.
-    fn score(&self, plane: &Plane) -> (i64, i64, i64, i64) {
-        let (mut front, mut back, mut splits) = (0i64, 0i64, 0i64);
+    /// Front, back and split counts of every candidate (at most [`LANES`]) over the sample,
+    /// all candidates at once per corner (lane arrays the compiler vectorises).
+    fn score(&self, candidates: &[Plane]) -> [[i32; LANES]; 3] {
+        debug_assert!(candidates.len() <= LANES);
+        let (mut nx, mut ny, mut nz, mut offset) = (
+            [0.0f32; LANES],
+            [0.0f32; LANES],
+            [0.0f32; LANES],
+            [0.0f32; LANES],
+        );
+        for (j, c) in candidates.iter().enumerate() {
+            (nx[j], ny[j], nz[j], offset[j]) = (c.normal.x, c.normal.y, c.normal.z, c.offset);
+        }
+        let eps = self.eps;
+        let (mut front, mut back, mut splits) = ([0i32; LANES], [0i32; LANES], [0i32; LANES]);
         let mut start = 0;
         for &end in &self.sample_ends {
-            let (mut f, mut b) = (false, false);
-            for &p in &self.sample[start..end as usize] {
-                let d = plane.distance(p);
-                f |= d > self.eps;
-                b |= d < -self.eps;
+            let (mut f, mut b) = ([0i32; LANES], [0i32; LANES]);
+            for p in &self.sample[start..end as usize] {
+                for j in 0..LANES {
+                    let d = nx[j] * p.x + ny[j] * p.y + nz[j] * p.z + offset[j];
+                    f[j] |= i32::from(d > eps);
+                    b[j] |= i32::from(d < -eps);
+                }
             }
             start = end as usize;
-            front += i64::from(f);
-            back += i64::from(b);
-            splits += i64::from(f && b);
+            for j in 0..LANES {
+                front[j] += f[j];
+                back[j] += b[j];
+                splits[j] += f[j] & b[j];
+            }
         }
-        (
-            splits * SPLIT_WEIGHT + (front - back).abs(),
-            front,
-            back,
-            splits,
-        )
+        [front, back, splits]
     }
 
     /// Picks the splitting plane for `polys` (non-empty) at `depth`.
@@ -251,13 +263,20 @@ impl<'a> Builder<'a> {
                 });
             }
         }
+        // Lower is better: splits * SPLIT_WEIGHT + |front - back|.
+        let [front, back, splits] = self.score(&candidates);
         let mut best = (0, i64::MAX);
-        for (i, c) in candidates.iter().enumerate() {
-            let s = self.score(c);
+        for i in 0..candidates.len() {
+            let (f, b, s) = (
+                i64::from(front[i]),
+                i64::from(back[i]),
+                i64::from(splits[i]),
+            );
             // An axis plane must separate something, or the build would not progress.
-            let usable = i < polygon_candidates || (s.1 > 0 && s.2 > 0 && s.3 < sampled);
-            if usable && s.0 < best.1 {
-                best = (i, s.0);
+            let usable = i < polygon_candidates || (f > 0 && b > 0 && s < sampled);
+            let score = s * SPLIT_WEIGHT + (f - b).abs();
+            if usable && score < best.1 {
+                best = (i, score);
             }
         }
         candidates[best.0]

@@ -193,7 +193,8 @@ impl BspTree {
     /// Checks the tree against the batch it was built from: every polygon lies in its node's
     /// plane and on the correct side of every ancestor's plane (within twice the tolerance),
     /// attributes are finite with unit normals, and the fragments of every source triangle add
-    /// up to its area (relative 1e-4, and 1e-5 over the scene).
+    /// up to its area (relative 1e-4 plus a few f32 ulps of the scene's extent along each
+    /// fragment's edges, and relative 1e-5 over the scene).
     pub fn validate(&self, world: &WorldBatch) -> Result<(), BspError> {
         if self.generation != world.generation {
             return Err(BspError::Stale {
@@ -277,23 +278,35 @@ impl BspTree {
                 }
             }
         }
-        // Area: per source triangle and over the scene.
-        let mut fragments = vec![0.0f64; world.triangles.len()];
+        // Area: per source triangle and over the scene. Each fragment's edges may sit a few
+        // f32 ulps of the scene's extent off the exact cut: that much area per unit of
+        // perimeter, per fragment, on top of the relative slack.
+        let mut fragments = vec![(0.0f64, 0u32); world.triangles.len()];
         for p in &self.polygons {
-            fragments[p.source as usize] += polygon_area(&self.positions, self.polygon_corners(p));
+            let f = &mut fragments[p.source as usize];
+            f.0 += polygon_area(&self.positions, self.polygon_corners(p));
+            f.1 += 1;
         }
+        let extent = f64::from(self.tolerance) / f64::from(build::RELATIVE_TOLERANCE);
+        let ulps = 4.0 * f64::from(f32::EPSILON) * extent;
         let (mut total_in, mut total_out) = (0.0f64, 0.0f64);
         for (t, tri) in world.triangles.iter().enumerate() {
             let input = polygon_area(&world.positions, tri);
+            let (area, count) = fragments[t];
             total_in += input;
-            total_out += fragments[t];
+            total_out += area;
+            let p = |i: usize| world.positions[tri[i] as usize].as_dvec3();
+            let perimeter =
+                (p(1) - p(0)).length() + (p(2) - p(1)).length() + (p(0) - p(2)).length();
             // Zero-area triangles are left out of the tree: they may have no fragments.
-            let slack = 1e-4 * input + 1e-12 * f64::from(self.tolerance / 1e-5).powi(2);
-            if (fragments[t] - input).abs() > slack {
+            let slack = 1e-4 * input
+                + f64::from(count) * perimeter * ulps
+                + 1e-12 * f64::from(self.tolerance / 1e-5).powi(2);
+            if (area - input).abs() > slack {
                 return Err(BspError::AreaMismatch {
                     triangle: t as u32,
                     input,
-                    fragments: fragments[t],
+                    fragments: area,
                 });
             }
         }

@@ -3,11 +3,15 @@
 //! the same way, shared by `examples/bsp_build.rs` and `benches/bsp.rs`.
 
 use bevy_ecs::prelude::*;
+use foley_engine::features::scene_features;
 use foley_engine::io::primitives::uv_sphere;
+use foley_engine::recipe::Recipe;
 use foley_engine::scene::{
     Camera, DirectionalLight, Material, Mesh, MeshData, Projection, RenderSettings, Transform,
 };
 use glam::{Vec2, Vec3};
+
+use crate::{PipelineName, build_recipe, prepare_world};
 
 /// xorshift64*: a fixed-seed stream in [0, 1).
 pub fn stream(seed: u64) -> impl FnMut() -> f32 {
@@ -91,4 +95,16 @@ pub fn world_with(mesh: MeshData, size: u32) -> World {
     ));
     world.insert_resource(RenderSettings::default());
     world
+}
+
+/// [`world_with`] `mesh`, and `pipeline`'s recipe for it, run once (for `bsp-phong`, the run
+/// that builds the tree): every later run is a frame of a still scene.
+#[must_use]
+pub fn first_frame(mesh: MeshData, size: u32, pipeline: PipelineName) -> (World, Recipe) {
+    let mut world = world_with(mesh, size);
+    let features = scene_features(&mut world);
+    let mut recipe = build_recipe(pipeline, &features).expect("a recipe for a plain mesh");
+    prepare_world(&mut world);
+    recipe.run(&mut world);
+    (world, recipe)
 }
