@@ -84,7 +84,7 @@ fn main() {
             .and_then(|i| args.get(i + 1))
             .map_or(default, |v| v.parse().expect("a number"))
     };
-    let n_frames = arg("--frames", 9);
+    let n_frames = arg("--frames", 9).max(1);
     let size = arg("--size", 512) as u32;
     let show_stages = args.iter().any(|a| a == "--stages");
     let only = args
