@@ -16,7 +16,7 @@ use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
-use super::collapse::collapse;
+use super::collapse::{collapse, levels};
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
@@ -98,7 +98,7 @@ impl SceneBvh {
                 })
                 .collect();
             let mut nodes = std::mem::take(&mut bvh.nodes);
-            requantise(&mut nodes, 0, &positions);
+            requantise(&mut nodes, &positions);
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -136,7 +136,7 @@ impl SceneBvh {
             .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
             .collect();
         let mut nodes = bvh.nodes.clone();
-        requantise(&mut nodes, 0, &positions);
+        requantise(&mut nodes, &positions);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -315,35 +315,51 @@ impl SceneBvh {
     }
 }
 
-/// Re-quantises the child boxes of node `i` and below from their exact bounds and returns the
-/// node's bounds. obvhs picks each node's scale as `2^ceil(log2(extent / 255))` in f32, and
+/// Re-quantises the child boxes of every node from their exact bounds (the nodes in breadth-first
+/// order, as [`collapse`] leaves them; each level in parallel). obvhs picks each node's scale as `2^ceil(log2(extent / 255))` in f32, and
 /// where that rounds down (coordinates on a coarse grid, e.g. a scene 10^4 from the origin)
 /// `255 e` falls short of the extent and the clamped child box misses a sliver of its
 /// geometry: rays aimed at vertices there escaped a closed mesh. Here the scale is checked in
 /// f64 and the quantised bounds round outwards exactly.
-fn requantise(nodes: &mut [CwBvhNode], i: usize, positions: &[[Vec3; 3]]) -> (Vec3, Vec3) {
-    let node = nodes[i];
-    let mut child = [(Vec3::INFINITY, Vec3::NEG_INFINITY); 8];
-    for (c, bounds) in child.iter_mut().enumerate() {
-        if node.child_meta[c] == 0 {
-            continue;
-        }
-        *bounds = if node.imask & (1 << c) != 0 {
-            requantise(nodes, node.child_node_index(c) as usize, positions)
-        } else {
-            let (start, count) = node.child_primitives(c);
-            positions[start as usize..(start + count) as usize]
-                .iter()
-                .flatten()
-                .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
-        };
+fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) {
+    let mut bounds = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); nodes.len()];
+    // Bottom up, one level at a time: a level's children all lie in the levels below it.
+    for level in levels(nodes).into_iter().rev() {
+        let (above, below) = bounds.split_at_mut(level.end);
+        let offset = level.end;
+        nodes[level.clone()]
+            .par_iter_mut()
+            .zip(above[level].par_iter_mut())
+            .with_min_len(64)
+            .for_each(|(node, out)| {
+                let mut child = [(Vec3::INFINITY, Vec3::NEG_INFINITY); 8];
+                for (c, bounds) in child.iter_mut().enumerate() {
+                    if node.child_meta[c] == 0 {
+                        continue;
+                    }
+                    *bounds = if node.imask & (1 << c) != 0 {
+                        below[node.child_node_index(c) as usize - offset]
+                    } else {
+                        let (start, count) = node.child_primitives(c);
+                        positions[start as usize..(start + count) as usize]
+                            .iter()
+                            .flatten()
+                            .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+                    };
+                }
+                *out = quantise(node, &child);
+            });
     }
+}
+
+/// Sets `node`'s origin, scales and quantised child boxes from the exact `child` bounds and
+/// returns the node's bounds.
+fn quantise(node: &mut CwBvhNode, child: &[(Vec3, Vec3); 8]) -> (Vec3, Vec3) {
     let (lo, hi) = child
         .iter()
         .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), (a, b)| {
             (lo.min(*a), hi.max(*b))
         });
-    let node = &mut nodes[i];
     node.p = lo;
     let mut e_bits = [0u8; 3];
     for axis in 0..3 {

@@ -30,12 +30,53 @@ pub fn collapse(bvh2: &Bvh2, max_leaf: u32) -> CwBvh {
     }
     let tree = subtree(bvh2, 0, max_leaf, 0);
     CwBvh {
-        nodes: tree.nodes,
+        nodes: breadth_first(&tree.nodes),
         primitive_indices: tree.primitives,
         total_aabb: *bvh2.nodes[0].aabb(),
         exact_node_aabbs: None,
         uses_spatial_splits: bvh2.uses_spatial_splits,
     }
+}
+
+/// `nodes` (a tree whose internal children sit in consecutive blocks) reordered breadth first:
+/// each level is one range of indices, below those of the level above, so a bottom-up pass can
+/// work level by level in parallel (see [`levels`]).
+fn breadth_first(nodes: &[CwBvhNode]) -> Vec<CwBvhNode> {
+    let mut out = Vec::with_capacity(nodes.len());
+    let mut order = Vec::with_capacity(nodes.len());
+    order.push(0u32);
+    for k in 0.. {
+        let Some(&old) = order.get(k) else { break };
+        let mut node = nodes[old as usize];
+        let internal = node.imask.count_ones();
+        let first = order.len() as u32;
+        order.extend((0..internal).map(|r| node.child_base_idx + r));
+        node.child_base_idx = first;
+        out.push(node);
+    }
+    out
+}
+
+/// The index ranges of each level of a breadth-first wide tree, root first.
+#[must_use]
+pub fn levels(nodes: &[CwBvhNode]) -> Vec<std::ops::Range<usize>> {
+    let mut levels = Vec::new();
+    let mut level = 0..nodes.len().min(1);
+    while !level.is_empty() {
+        // The next level runs from the first internal child of this level's first node with
+        // any, to past the last one's.
+        let next_start = level.end;
+        let next_end = nodes[level.clone()]
+            .iter()
+            .rev()
+            .find(|n| n.imask != 0)
+            .map_or(next_start, |n| {
+                n.child_base_idx as usize + n.imask.count_ones() as usize
+            });
+        levels.push(level);
+        level = next_start..next_end;
+    }
+    levels
 }
 
 /// Levels of wide nodes whose subtrees are collapsed as parallel tasks (8^3 tasks at most).
@@ -318,6 +359,18 @@ mod tests {
             assert_eq!(reached, wide.nodes.len(), "every node reached once");
             assert!(seen.iter().all(|&s| s == 1), "{stacks} stacks: {seen:?}");
             assert_eq!(wide.primitive_indices.len(), n);
+            // Breadth first: the levels tile the nodes, each node's children on the next one.
+            let lv = levels(&wide.nodes);
+            assert_eq!(lv.first().map(|l| l.start), Some(0));
+            assert_eq!(lv.last().map(|l| l.end), Some(wide.nodes.len()));
+            for (k, level) in lv.iter().enumerate() {
+                for node in &wide.nodes[level.clone()] {
+                    for r in 0..node.imask.count_ones() {
+                        let child = (node.child_base_idx + r) as usize;
+                        assert!(lv[k + 1].contains(&child), "level {k}: child {child}");
+                    }
+                }
+            }
             // Wide nodes are well filled: at least four children each on average.
             let children: usize = wide
                 .nodes
