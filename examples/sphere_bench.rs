@@ -67,23 +67,30 @@ struct Measured {
     seconds: f64,
     stages: Vec<(StageSystems, f64)>,
     rebuilt: u64,
+    /// Fastest frame, seconds (on a shared machine, the nearest to an uncontended one).
+    fastest: f64,
     /// Median over frames of the time this process's threads waited for a CPU, seconds.
     waited: f64,
+    /// Median over frames of the CPU time this process's threads ran, seconds.
+    on_cpu: f64,
 }
 
-/// Nanoseconds the threads of this process have waited on a run queue so far, from Linux's
-/// `/proc/self/task/*/schedstat` (0 where that is not available): on a shared machine, a sign
-/// that other processes took part of a frame (the main thread and rayon's workers also queue
-/// behind each other when there are more of them than cores).
-fn runqueue_wait_ns() -> u64 {
+/// Nanoseconds the threads of this process have run on a CPU and waited on a run queue so
+/// far, from Linux's `/proc/self/task/*/schedstat` (0 where that is not available). The wait
+/// is a sign that other processes took part of a frame (the main thread and rayon's workers
+/// also queue behind each other when there are more of them than cores).
+fn schedstat_ns() -> (u64, u64) {
     let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
+        return (0, 0);
     };
     tasks
         .filter_map(Result::ok)
         .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
-        .sum()
+        .filter_map(|s| {
+            let mut f = s.split_whitespace().map(|x| x.parse::<u64>().ok());
+            Some((f.next()??, f.next()??))
+        })
+        .fold((0, 0), |(a, b), (c, d)| (a + c, b + d))
 }
 
 fn spawn_sphere(world: &mut World, sphere: &Mesh) {
@@ -201,6 +208,7 @@ fn measure(
 ) -> Measured {
     let mut totals = Vec::with_capacity(frames);
     let mut waits = Vec::with_capacity(frames);
+    let mut ran_times = Vec::with_capacity(frames);
     let mut per_stage: Vec<(StageSystems, Vec<f64>)> = StageSystems::ORDER
         .iter()
         .map(|s| (*s, Vec::with_capacity(frames)))
@@ -214,16 +222,19 @@ fn measure(
                 .expect("the moved mesh has a Transform")
                 .rotation = rest.rotation * Quat::from_rotation_y(angle);
         }
-        let waited_before = runqueue_wait_ns();
+        let (ran_before, waited_before) = schedstat_ns();
         let start = Instant::now();
         recipe.run(world);
         let seconds = start.elapsed().as_secs_f64();
-        let waited = 1e-9 * runqueue_wait_ns().saturating_sub(waited_before) as f64;
+        let (ran_after, waited_after) = schedstat_ns();
+        let waited = 1e-9 * waited_after.saturating_sub(waited_before) as f64;
+        let ran = 1e-9 * ran_after.saturating_sub(ran_before) as f64;
         if frame < 2 {
             continue;
         }
         totals.push(seconds);
         waits.push(waited);
+        ran_times.push(ran);
         rebuilt += world.resource::<RenderCounts>().get("world_batch_rebuilt");
         for (stage, t) in world.resource::<StageClock>().stage_seconds() {
             if let Some((_, v)) = per_stage.iter_mut().find(|(s, _)| *s == stage) {
@@ -232,6 +243,7 @@ fn measure(
         }
     }
     Measured {
+        fastest: totals.iter().copied().fold(f64::INFINITY, f64::min),
         seconds: median(totals),
         stages: per_stage
             .into_iter()
@@ -239,6 +251,7 @@ fn measure(
             .collect(),
         rebuilt,
         waited: median(waits),
+        on_cpu: median(ran_times),
     }
 }
 
@@ -313,18 +326,24 @@ fn main() {
     });
     println!(
         "{} rayon threads, median of {frames} frames (after 2 warm-up frames), times in ms; \
-         CPU wait: run-queue wait summed over this process's threads per frame (other \
-         processes, and the main thread sharing the cores with rayon's workers)\n",
+         fastest: the fastest frame; CPU: on-CPU time summed over this process's threads per \
+         frame (idle rayon workers spin a little, so it is an upper bound on the work); CPU \
+         wait: run-queue wait summed likewise (other processes, and the main thread sharing \
+         the cores with rayon's workers)\n",
         rayon::current_num_threads()
     );
-    print!("| case | variant | frame | tri/s | pixel/s |");
+    print!("| case | variant | frame | fastest | tri/s | pixel/s |");
     for stage in StageSystems::ORDER {
         print!(" {} |", stage.name());
     }
-    println!(" dominant | CPU wait |");
-    println!("|---|---|---:|---:|---:|{}---|---:|", "---:|".repeat(9));
+    println!(" dominant | CPU | CPU wait |");
+    println!(
+        "|---|---|---:|---:|---:|---:|{}---|---:|---:|",
+        "---:|".repeat(StageSystems::ORDER.len())
+    );
     for case in &cases {
-        let (mut world, mut recipe, moved, rest, triangles) = build(case, || &*sphere, area_samples);
+        let (mut world, mut recipe, moved, rest, triangles) =
+            build(case, || &*sphere, area_samples);
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",
@@ -349,9 +368,10 @@ fn main() {
             );
             let pixels = f64::from(case.width) * f64::from(case.height);
             print!(
-                "| {label} | {} | {:.2} | {} | {} |",
+                "| {label} | {} | {:.2} | {:.2} | {} | {} |",
                 if moving { "moving" } else { "static" },
                 1e3 * m.seconds,
+                1e3 * m.fastest,
                 si(triangles as f64 / m.seconds),
                 si(pixels / m.seconds),
             );
@@ -364,7 +384,12 @@ fn main() {
                 .max_by(|a, b| a.1.total_cmp(&b.1))
                 .expect("nine stages");
             let share = 100.0 * t / m.stages.iter().map(|(_, t)| t).sum::<f64>();
-            println!(" {} {share:.0}% | {:.2} |", dominant.name(), 1e3 * m.waited);
+            println!(
+                " {} {share:.0}% | {:.2} | {:.2} |",
+                dominant.name(),
+                1e3 * m.on_cpu,
+                1e3 * m.waited
+            );
         }
     }
 }

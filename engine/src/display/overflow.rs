@@ -105,6 +105,44 @@ pub fn tonemap(c: Vec3, exposure_stops: f32) -> Vec3 {
     clamp(mapped)
 }
 
+/// Overflow control of the pixels `color` into `out` (the same length) in the modes where each
+/// pixel maps on its own (clamp, tonemap), as [`apply_overflow`] does; `false`, with nothing
+/// written, in scale mode (it needs the whole image's maximum).
+#[inline(always)] // into the rasterizer's tile pass (and its AVX2 build)
+pub fn apply_pointwise(color: &[Vec3], overflow: &Overflow, out: &mut [Vec3]) -> bool {
+    debug_assert_eq!(color.len(), out.len());
+    match overflow.mode {
+        OverflowMode::Clamp => {
+            // Four pixels as twelve floats, so the channel selects run in SIMD registers.
+            let mut d4 = out.chunks_exact_mut(4);
+            let mut s4 = color.chunks_exact(4);
+            for (d, s) in (&mut d4).zip(&mut s4) {
+                let mut f = [0.0f32; 12];
+                for (i, c) in s.iter().enumerate() {
+                    f[3 * i..3 * i + 3].copy_from_slice(&c.to_array());
+                }
+                for x in &mut f {
+                    *x = clamp_channel(*x);
+                }
+                for (i, c) in d.iter_mut().enumerate() {
+                    *c = Vec3::from_slice(&f[3 * i..3 * i + 3]);
+                }
+            }
+            for (d, &c) in d4.into_remainder().iter_mut().zip(s4.remainder()) {
+                *d = clamp(c);
+            }
+            true
+        }
+        OverflowMode::Tonemap => {
+            for (d, &c) in out.iter_mut().zip(color) {
+                *d = tonemap(c, overflow.exposure);
+            }
+            true
+        }
+        OverflowMode::Scale => false,
+    }
+}
+
 /// Overflow control of a whole image: writes the displayable version of `color` into `out`
 /// (resized to `color.len()`, its allocation reused), by `overflow.mode`. Every value written
 /// is in [0, 1]; the result is the same for any number of threads.
@@ -116,23 +154,8 @@ pub fn apply_overflow(color: &[Vec3], overflow: &Overflow, out: &mut Vec<Vec3>) 
     }
     let pixels = color.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK));
     match overflow.mode {
-        OverflowMode::Clamp => pixels.for_each(|(src, dst)| {
-            // Four pixels as twelve floats, so the channel selects run in SIMD registers.
-            let mut d4 = dst.chunks_exact_mut(4);
-            let mut s4 = src.chunks_exact(4);
-            for (d, s) in (&mut d4).zip(&mut s4) {
-                let mut f = [0.0f32; 12];
-                for (i, c) in s.iter().enumerate() {
-                    f[3 * i..3 * i + 3].copy_from_slice(&c.to_array());
-                }
-                let f = f.map(clamp_channel);
-                for (i, c) in d.iter_mut().enumerate() {
-                    *c = Vec3::from_slice(&f[3 * i..3 * i + 3]);
-                }
-            }
-            for (d, &c) in d4.into_remainder().iter_mut().zip(s4.remainder()) {
-                *d = clamp(c);
-            }
+        OverflowMode::Clamp | OverflowMode::Tonemap => pixels.for_each(|(src, dst)| {
+            apply_pointwise(src, overflow, dst);
         }),
         OverflowMode::Scale => {
             // Divide by the maximum (rather than multiply by its reciprocal) so that the
@@ -145,26 +168,54 @@ pub fn apply_overflow(color: &[Vec3], overflow: &Overflow, out: &mut Vec<Vec3>) 
                 }
             });
         }
-        OverflowMode::Tonemap => {
-            let exposure = overflow.exposure;
-            pixels.for_each(|(src, dst)| {
-                for (d, &c) in dst.iter_mut().zip(src) {
-                    *d = tonemap(c, exposure);
-                }
-            });
-        }
+    }
+}
+
+/// Which framebuffer's display a rasterize system has already written, tile by tile with the
+/// image (the display stage fused into the tile pass, so the image is not read twice), and
+/// with which overflow control. [`apply_overflow_control`] skips that framebuffer once and
+/// clears the mark; without a mark (or with another overflow) it does the whole pass.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct DisplayWritten {
+    /// The camera whose [`Framebuffer::display`] is current.
+    pub camera: Option<Entity>,
+    /// The overflow control it was written with.
+    pub overflow: Overflow,
+}
+
+/// Records in `written` (or, the first time, through `commands`) that `camera`'s display was
+/// written with `overflow` (`camera` `None`: not written).
+pub fn mark_display_written(
+    written: Option<Mut<DisplayWritten>>,
+    commands: &mut Commands,
+    camera: Option<Entity>,
+    overflow: Overflow,
+) {
+    let mark = DisplayWritten { camera, overflow };
+    match written {
+        Some(mut w) => *w = mark,
+        None => commands.insert_resource(mark),
     }
 }
 
 /// Display stage: writes every [`Framebuffer::display`] from its [`Framebuffer::color`] by the
-/// scene's [`Overflow`] resource ([`Overflow::default`], i.e. clamp, when there is none).
+/// scene's [`Overflow`] resource ([`Overflow::default`], i.e. clamp, when there is none),
+/// except the one rasterization already wrote ([`DisplayWritten`]).
 pub fn apply_overflow_control(
     overflow: Option<Res<Overflow>>,
-    mut targets: Query<&mut Framebuffer>,
+    written: Option<ResMut<DisplayWritten>>,
+    mut targets: Query<(Entity, &mut Framebuffer)>,
 ) {
     let overflow = overflow.map(|o| *o).unwrap_or_default();
-    for mut framebuffer in &mut targets {
+    let done = written
+        .map(|mut w| std::mem::take(&mut *w))
+        .filter(|w| w.overflow == overflow)
+        .and_then(|w| w.camera);
+    for (entity, mut framebuffer) in &mut targets {
         let framebuffer = &mut *framebuffer;
+        if done == Some(entity) && framebuffer.display.len() == framebuffer.color.len() {
+            continue;
+        }
         apply_overflow(&framebuffer.color, &overflow, &mut framebuffer.display);
     }
 }
@@ -187,6 +238,46 @@ mod tests {
             Vec3::new(0.5, 0.25, 0.125),
             Vec3::ZERO,
         ]
+    }
+
+    #[test]
+    fn display_skips_only_the_framebuffer_marked_written_with_this_overflow() {
+        use bevy_ecs::system::RunSystemOnce;
+        let mut world = World::new();
+        let mut framebuffer = |value: f32| {
+            let mut fb = Framebuffer::new(2, 1);
+            fb.color = vec![Vec3::splat(value); 2];
+            fb.display = vec![Vec3::splat(0.25); 2];
+            world.spawn(fb).id()
+        };
+        let (marked, other) = (framebuffer(2.0), framebuffer(3.0));
+        let display =
+            |world: &mut World, e: Entity| world.get::<Framebuffer>(e).unwrap().display[0];
+        let clamp_mode = Overflow::default();
+        world.insert_resource(DisplayWritten {
+            camera: Some(marked),
+            overflow: clamp_mode,
+        });
+        world.run_system_once(apply_overflow_control).unwrap();
+        assert_eq!(
+            display(&mut world, marked),
+            Vec3::splat(0.25),
+            "left as written"
+        );
+        assert_eq!(display(&mut world, other), Vec3::ONE);
+        // The mark is used once; a mark for another overflow is ignored.
+        world.run_system_once(apply_overflow_control).unwrap();
+        assert_eq!(display(&mut world, marked), Vec3::ONE);
+        world.insert_resource(DisplayWritten {
+            camera: Some(other),
+            overflow: Overflow {
+                mode: OverflowMode::Scale,
+                exposure: 0.0,
+            },
+        });
+        world.get_mut::<Framebuffer>(other).unwrap().display[0] = Vec3::ZERO;
+        world.run_system_once(apply_overflow_control).unwrap();
+        assert_eq!(display(&mut world, other), Vec3::ONE);
     }
 
     fn run(mode: OverflowMode, exposure: f32, color: &[Vec3]) -> Vec<Vec3> {

@@ -15,8 +15,9 @@ use super::clip::ViewTriangle;
 use super::sampling::sample_offsets;
 use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
 use super::viewport::ScreenVertex;
+use crate::display::overflow::apply_pointwise;
 use crate::lighting::apply_depth_cue;
-use crate::scene::DepthCue;
+use crate::scene::{DepthCue, Overflow, OverflowMode};
 
 /// Tile edge, pixels.
 pub const TILE: u32 = 32;
@@ -202,7 +203,42 @@ pub fn rasterize_spans<const N: usize, F>(
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
 {
-    rasterize_spans_with(vertices, attrs, triangles, params, shade, color, has_avx2())
+    let out = Output {
+        color,
+        display: None,
+    };
+    rasterize_spans_with(vertices, attrs, triangles, params, shade, out, has_avx2())
+}
+
+/// [`rasterize_spans`] that also does the display stage's overflow control per tile, while the
+/// tile is in cache (the image is then not read a second time): writes `display` (the same
+/// length as `color`) as [`crate::display::overflow::apply_overflow`] would, and returns
+/// `false` without writing it in scale mode, which needs the whole image's maximum first.
+pub fn rasterize_spans_and_display<const N: usize, F>(
+    vertices: &[ScreenVertex],
+    attrs: &[[f32; N]],
+    triangles: &[ViewTriangle],
+    params: &RasterParams,
+    shade: F,
+    (color, display, overflow): (&mut [Vec3], &mut [Vec3], &Overflow),
+) -> (RasterCounts, bool)
+where
+    F: Fn(&Span<N>, &mut [Vec3]) + Sync,
+{
+    debug_assert_eq!(display.len(), color.len());
+    let fused = overflow.mode != OverflowMode::Scale;
+    let out = Output {
+        color,
+        display: fused.then_some((display, *overflow)),
+    };
+    let counts = rasterize_spans_with(vertices, attrs, triangles, params, shade, out, has_avx2());
+    (counts, fused)
+}
+
+/// Where the tile pass writes: the image, and optionally its displayable version.
+struct Output<'a> {
+    color: &'a mut [Vec3],
+    display: Option<(&'a mut [Vec3], Overflow)>,
 }
 
 /// [`rasterize_spans`], the tile pass in its AVX2 build when `avx2` (only if the CPU has it).
@@ -212,13 +248,14 @@ fn rasterize_spans_with<const N: usize, F>(
     triangles: &[ViewTriangle],
     params: &RasterParams,
     shade: F,
-    color: &mut [Vec3],
+    out: Output<'_>,
     avx2: bool,
 ) -> RasterCounts
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
 {
     let avx2 = avx2 && has_avx2();
+    let Output { color, display } = out;
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
     if w == 0 || h == 0 {
@@ -236,6 +273,7 @@ where
         attrs,
         triangles,
         params,
+        overflow: display.as_ref().map(|d| d.1),
     };
     let bins = Bins {
         triangles: &bins,
@@ -243,16 +281,33 @@ where
         tiles_x,
     };
     // One band of tiles per work item, written in place; scratch buffers live per worker.
-    let mut counts = color
-        .par_chunks_mut((TILE * w) as usize)
-        .enumerate()
-        .map_init(TileScratch::<N>::default, |scratch, (band, pixels)| {
-            raster_band_dispatch(&input, &bins, band as u32, &shade, scratch, pixels, avx2)
-        })
-        .reduce(RasterCounts::default, |mut a, b| {
-            a += b;
-            a
-        });
+    let band_len = (TILE * w) as usize;
+    let band = |scratch: &mut TileScratch<N>, band: usize, pixels, display| {
+        let out = BandOutput { pixels, display };
+        raster_band_dispatch(&input, &bins, band as u32, &shade, scratch, out, avx2)
+    };
+    let sum = |mut a: RasterCounts, b| {
+        a += b;
+        a
+    };
+    let mut counts = match display {
+        Some((display, _)) => color
+            .par_chunks_mut(band_len)
+            .zip(display.par_chunks_mut(band_len))
+            .enumerate()
+            .map_init(
+                TileScratch::<N>::default,
+                |scratch, (i, (pixels, display))| band(scratch, i, pixels, Some(display)),
+            )
+            .reduce(RasterCounts::default, sum),
+        None => color
+            .par_chunks_mut(band_len)
+            .enumerate()
+            .map_init(TileScratch::<N>::default, |scratch, (i, pixels)| {
+                band(scratch, i, pixels, None)
+            })
+            .reduce(RasterCounts::default, sum),
+    };
     counts.triangles = triangles.len() as u64;
     counts.degenerate = degenerate;
     counts
@@ -292,7 +347,7 @@ fn raster_band_dispatch<const N: usize, F>(
     band: u32,
     shade: &F,
     scratch: &mut TileScratch<N>,
-    pixels: &mut [Vec3],
+    out: BandOutput<'_>,
     avx2: bool,
 ) -> RasterCounts
 where
@@ -309,24 +364,24 @@ where
         band: u32,
         shade: &F,
         scratch: &mut TileScratch<N>,
-        pixels: &mut [Vec3],
+        out: BandOutput<'_>,
     ) -> RasterCounts
     where
         F: Fn(&Span<N>, &mut [Vec3]),
     {
-        raster_band(input, bins, band, shade, scratch, pixels)
+        raster_band(input, bins, band, shade, scratch, out)
     }
     #[cfg(target_arch = "x86_64")]
     #[allow(unsafe_code)]
     if avx2 {
         // SAFETY: `avx2` is only true where the CPU was detected to have AVX2.
-        return unsafe { with_avx2(input, bins, band, shade, scratch, pixels) };
+        return unsafe { with_avx2(input, bins, band, shade, scratch, out) };
     }
     let _ = avx2;
-    raster_band(input, bins, band, shade, scratch, pixels)
+    raster_band(input, bins, band, shade, scratch, out)
 }
 
-/// Rasterizes the tiles of one band (a row of tiles) into its rows `pixels`.
+/// Rasterizes the tiles of one band (a row of tiles) into its rows.
 #[inline(always)]
 fn raster_band<const N: usize, F>(
     input: &TileInput<'_, N>,
@@ -334,17 +389,37 @@ fn raster_band<const N: usize, F>(
     band: u32,
     shade: &F,
     scratch: &mut TileScratch<N>,
-    pixels: &mut [Vec3],
+    out: BandOutput<'_>,
 ) -> RasterCounts
 where
     F: Fn(&Span<N>, &mut [Vec3]),
 {
+    let BandOutput {
+        pixels,
+        mut display,
+    } = out;
     let mut counts = RasterCounts::default();
     let ty = band * TILE;
     for tile_x in 0..bins.tiles_x {
         let tile = (band * bins.tiles_x + tile_x) as usize;
         let bin = &bins.triangles[bins.start[tile] as usize..bins.start[tile + 1] as usize];
-        counts += raster_tile(input, bin, shade, [tile_x * TILE, ty], scratch, pixels);
+        let [tx, w] = [tile_x * TILE, input.params.width];
+        counts += raster_tile(input, bin, shade, [tx, ty], scratch, pixels);
+        if let (Some(display), Some(overflow)) = (display.as_deref_mut(), &input.overflow) {
+            // Display while the tile's rows are still in cache.
+            let tw = TILE.min(w - tx) as usize;
+            let rows = pixels
+                .chunks(w as usize)
+                .zip(display.chunks_mut(w as usize));
+            for (src, dst) in rows {
+                let written = apply_pointwise(
+                    &src[tx as usize..tx as usize + tw],
+                    overflow,
+                    &mut dst[tx as usize..tx as usize + tw],
+                );
+                debug_assert!(written, "only pointwise modes are fused");
+            }
+        }
     }
     counts
 }
@@ -417,6 +492,14 @@ struct TileInput<'a, const N: usize> {
     attrs: &'a [[f32; N]],
     triangles: &'a [ViewTriangle],
     params: &'a RasterParams,
+    /// Overflow control per tile into the display rows, when fused.
+    overflow: Option<Overflow>,
+}
+
+/// A band's rows (full image width) of the image and, when fused, of its displayable version.
+struct BandOutput<'a> {
+    pixels: &'a mut [Vec3],
+    display: Option<&'a mut [Vec3]>,
 }
 
 /// A worker's per-tile buffers, reused from tile to tile (no allocation per tile).
@@ -470,6 +553,7 @@ where
         attrs,
         triangles,
         params,
+        ..
     } = *input;
     let (w, h) = (params.width, params.height);
     let tw = TILE.min(w - tx);
@@ -539,6 +623,22 @@ where
         let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
         if spp == 1 {
             let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
+            // Each edge's least and greatest value over the pixel centres of x0..x1, y0..y1
+            // (at corners, as E is linear): the whole rectangle is inside (no edge tests) or
+            // outside (nothing to do), else rows are solved one by one.
+            let centre = |p: u32| ((p as i64) << SUBPIXEL_BITS) + one / 2;
+            let (cx, cy) = ([centre(x0), centre(x1 - 1)], [centre(y0), centre(y1 - 1)]);
+            let (mut inside, mut outside) = (true, false);
+            for i in 0..3 {
+                let (a, b) = (setup.a[i], setup.b[i]);
+                let lo = setup.edges_one(i, cx[usize::from(a < 0)], cy[usize::from(b < 0)]);
+                let hi = setup.edges_one(i, cx[usize::from(a >= 0)], cy[usize::from(b >= 0)]);
+                inside &= lo >= 0;
+                outside |= hi < 0;
+            }
+            if outside {
+                continue;
+            }
             for y in y0..y1 {
                 let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
                 let px = ((x0 as i64) << SUBPIXEL_BITS) + one / 2;
@@ -549,7 +649,12 @@ where
                 if x1 - x0 > 8 {
                     // Wide rows: solve each edge for the covered span exactly (the fill rule
                     // kept), then fill it without edge tests.
-                    let Some((k0, k1)) = covered_span(e, da, x1 - x0) else {
+                    let covered = if inside {
+                        Some((0, x1 - x0))
+                    } else {
+                        covered_span(e, da, x1 - x0)
+                    };
+                    let Some((k0, k1)) = covered else {
                         continue;
                     };
                     let dx0 = dx0 + k0 as f32 * step;
@@ -1142,13 +1247,68 @@ mod tests {
                         *o = Vec3::new(a, d, span.attrs[1][l].sqrt() + span.ddy[0][l]);
                     }
                 };
-                rasterize_spans_with(&verts, &attrs, &tris, &p, shade, &mut color, avx2);
+                let out = Output {
+                    color: &mut color,
+                    display: None,
+                };
+                rasterize_spans_with(&verts, &attrs, &tris, &p, shade, out, avx2);
                 color
             };
             let bits = |c: Vec<Vec3>| -> Vec<[u32; 3]> {
                 c.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
             };
             assert_eq!(bits(run(false)), bits(run(true)), "spp {spp}");
+        }
+    }
+
+    #[test]
+    fn fused_display_equals_the_display_pass() {
+        use crate::display::overflow::apply_overflow;
+        let (verts, tris) = jittered_mesh();
+        // Past 1, negative, NaN and infinite values: every branch of overflow control.
+        let shade = |f: &Fragment<0>| match f.source % 5 {
+            0 => Vec3::new(3.0, 0.5, -1.0),
+            1 => Vec3::new(f32::NAN, 0.2, 0.9),
+            2 => Vec3::new(f32::INFINITY, 1.0, 0.0),
+            _ => Vec3::splat(f.x as f32 * 0.02),
+        };
+        for mode in [
+            OverflowMode::Clamp,
+            OverflowMode::Tonemap,
+            OverflowMode::Scale,
+        ] {
+            let overflow = Overflow {
+                mode,
+                exposure: 0.5,
+            };
+            let p = params(100, 100, 1);
+            let mut color = vec![Vec3::ZERO; 100 * 100];
+            rasterize(&verts, &[[0.0f32; 0]], &tris, &p, shade, &mut color);
+            let mut expected = Vec::new();
+            apply_overflow(&color, &overflow, &mut expected);
+            let (mut fused_color, mut display) =
+                (vec![Vec3::ZERO; 10_000], vec![Vec3::ZERO; 10_000]);
+            let spans = |span: &Span<0>, out: &mut [Vec3]| {
+                for (l, o) in out.iter_mut().enumerate() {
+                    *o = shade(&span.fragment(l));
+                }
+            };
+            let (_, written) = rasterize_spans_and_display(
+                &verts,
+                &[[0.0f32; 0]],
+                &tris,
+                &p,
+                spans,
+                (&mut fused_color, &mut display, &overflow),
+            );
+            let bits = |c: &[Vec3]| -> Vec<[u32; 3]> {
+                c.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
+            };
+            assert_eq!(bits(&fused_color), bits(&color), "{mode:?}");
+            assert_eq!(written, mode != OverflowMode::Scale, "{mode:?}");
+            if written {
+                assert_eq!(bits(&display), bits(&expected), "{mode:?}");
+            }
         }
     }
 

@@ -120,6 +120,13 @@ impl EdgeSetup {
         [0, 1, 2].map(|i| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i])
     }
 
+    /// Edge `i`'s value at fixed-point `(px, py)` (bias included), as in [`Self::edges`].
+    #[must_use]
+    #[inline]
+    pub fn edges_one(&self, i: usize, px: i64, py: i64) -> i64 {
+        self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i]
+    }
+
     /// The screen-space plane through per-vertex values `z` (original order), relative to the
     /// fixed-point point `origin`: `z(p) = z_o + zx (p.x - origin.x) + zy (p.y - origin.y)`,
     /// p in fixed point. Depth, 1/w and attribute/w are all such planes.

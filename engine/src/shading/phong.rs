@@ -6,14 +6,15 @@ use bevy_ecs::system::SystemParam;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::rasterize::{raster_params, record_raster_counts};
+use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed};
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
-use crate::raster::{Fragment, LANES, Span, Visibility, rasterize_spans};
+use crate::raster::tiles::rasterize_spans_and_display;
+use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
-use crate::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, TransparencyMode, View};
+use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 
 /// Payload of Phong shading: world position (3) and normal (3).
 pub const PHONG_ATTRIBUTES: usize = 6;
@@ -43,7 +44,7 @@ pub struct PhongInputs<'w, 's> {
     ambient: Option<Res<'w, Ambient>>,
     batch: Res<'w, ViewBatch<PHONG_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
-    framebuffers: Query<'w, 's, &'static mut Framebuffer>,
+    target: RasterTarget<'w, 's>,
 }
 
 /// Rasterize (Phong): z-buffer, perspective-correct interpolation of position and normal, the
@@ -63,34 +64,35 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
     let Some(camera) = inputs.view.camera else {
         return;
     };
-    let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
-        return;
-    };
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     if LIST_PRIORITY {
         params.visibility = Visibility::ListPriority;
     }
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
-    let (view, world, lights, batch) = (
+    let (view, world, lights, batch, counts) = (
         &*inputs.view,
         &*inputs.world,
         &*inputs.lights,
         &*inputs.batch,
+        &mut *inputs.counts,
     );
-    let c = rasterize_spans(
-        &batch.screen,
-        &batch.clip.attrs,
-        &batch.clip.triangles,
-        &params,
-        // Inlined into the tile pass, in its AVX2 build too.
-        #[inline(always)]
-        |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
-            shade_phong_span(span, view, world, lights, ambient, out);
-        },
-        &mut fb.color,
-    );
-    record_raster_counts(&mut inputs.counts, c);
+    inputs.target.draw(camera, |color, display, overflow| {
+        let (c, written) = rasterize_spans_and_display(
+            &batch.screen,
+            &batch.clip.attrs,
+            &batch.clip.triangles,
+            &params,
+            // Inlined into the tile pass, in its AVX2 build too.
+            #[inline(always)]
+            |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
+                shade_phong_span(span, view, world, lights, ambient, out);
+            },
+            (color, display, overflow),
+        );
+        record_raster_counts(counts, c);
+        written
+    });
 }
 
 /// [`shade_phong`] at every lane of `span`. Without a specular term the area-light samples'
@@ -220,7 +222,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
     let Some(camera) = inputs.view.camera else {
         return;
     };
-    let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
+    let Ok(mut fb) = inputs.target.framebuffers.get_mut(camera) else {
         return;
     };
     let mut params =

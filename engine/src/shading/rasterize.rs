@@ -1,13 +1,16 @@
 //! Rasterize stage for pipelines whose payload is already a colour (flat, Gouraud, radiosity).
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemParam;
 use glam::Vec3;
 
 use crate::batch::WorldBatch;
+use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
-use crate::raster::{RasterParams, Span, Visibility, rasterize_spans};
+use crate::raster::tiles::rasterize_spans_and_display;
+use crate::raster::{RasterParams, Span, Visibility};
 use crate::report::RenderCounts;
-use crate::scene::{DepthCue, Framebuffer, RenderSettings, View};
+use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
 
 /// The raster parameters of this view; the depth cue only when `DEPTH_CUE` (the schedule
 /// chooses the variant from the scene's features).
@@ -36,8 +39,45 @@ pub fn record_raster_counts(counts: &mut RenderCounts, c: crate::raster::RasterC
     counts.set("samples_shaded", c.samples_shaded);
 }
 
-/// Rasterize: z-buffer, interpolated colour, black on the back of one-sided surfaces.
-#[allow(clippy::too_many_arguments)]
+/// Where a rasterize system writes: the camera's framebuffer, and the mark that its display
+/// was written too (overflow control per tile; [`DisplayWritten`]).
+#[derive(SystemParam)]
+pub struct RasterTarget<'w, 's> {
+    pub(crate) framebuffers: Query<'w, 's, &'static mut Framebuffer>,
+    overflow: Option<Res<'w, Overflow>>,
+    written: Option<ResMut<'w, DisplayWritten>>,
+    commands: Commands<'w, 's>,
+}
+
+impl RasterTarget<'_, '_> {
+    /// Runs `draw(color, display, overflow)` on `camera`'s framebuffer (its display sized like
+    /// its image), then marks the display written if `draw` says it was.
+    pub fn draw(
+        &mut self,
+        camera: Entity,
+        draw: impl FnOnce(&mut [Vec3], &mut [Vec3], &Overflow) -> bool,
+    ) {
+        let overflow = self.overflow.as_deref().copied().unwrap_or_default();
+        let Ok(mut fb) = self.framebuffers.get_mut(camera) else {
+            return;
+        };
+        let fb = &mut *fb;
+        if fb.display.len() != fb.color.len() {
+            fb.display.clear();
+            fb.display.resize(fb.color.len(), Vec3::ZERO);
+        }
+        let written = draw(&mut fb.color, &mut fb.display, &overflow);
+        mark_display_written(
+            self.written.as_mut().map(|w| w.reborrow()),
+            &mut self.commands,
+            written.then_some(camera),
+            overflow,
+        );
+    }
+}
+
+/// Rasterize: z-buffer, interpolated colour, black on the back of one-sided surfaces; the
+/// display's overflow control per tile.
 pub fn rasterize_colors<const DEPTH_CUE: bool>(
     view: Res<View>,
     settings: Res<RenderSettings>,
@@ -45,32 +85,32 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
     world: Res<WorldBatch>,
     batch: Res<ViewBatch<3>>,
     mut counts: ResMut<RenderCounts>,
-    mut framebuffers: Query<&mut Framebuffer>,
+    mut target: RasterTarget,
 ) {
     let Some(camera) = view.camera else { return };
-    let Ok(mut fb) = framebuffers.get_mut(camera) else {
-        return;
-    };
     let params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
     let world = &*world;
-    let c = rasterize_spans(
-        &batch.screen,
-        &batch.clip.attrs,
-        &batch.clip.triangles,
-        &params,
-        // Inlined into the tile pass, in its AVX2 build too.
-        #[inline(always)]
-        |span: &Span<3>, out: &mut [Vec3]| {
-            if span.back && !world.triangle_material(span.source).double_sided {
-                out.fill(Vec3::ZERO);
-            } else {
-                let [r, g, b] = &span.attrs;
-                for (l, o) in out.iter_mut().enumerate() {
-                    *o = Vec3::new(r[l], g[l], b[l]);
+    target.draw(camera, |color, display, overflow| {
+        let (c, written) = rasterize_spans_and_display(
+            &batch.screen,
+            &batch.clip.attrs,
+            &batch.clip.triangles,
+            &params,
+            // Inlined into the tile pass, in its AVX2 build too.
+            #[inline(always)]
+            |span: &Span<3>, out: &mut [Vec3]| {
+                if span.back && !world.triangle_material(span.source).double_sided {
+                    out.fill(Vec3::ZERO);
+                } else {
+                    let [r, g, b] = &span.attrs;
+                    for (l, o) in out.iter_mut().enumerate() {
+                        *o = Vec3::new(r[l], g[l], b[l]);
+                    }
                 }
-            }
-        },
-        &mut fb.color,
-    );
-    record_raster_counts(&mut counts, c);
+            },
+            (color, display, overflow),
+        );
+        record_raster_counts(&mut counts, c);
+        written
+    });
 }
