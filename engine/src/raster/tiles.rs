@@ -628,13 +628,17 @@ where
             // outside (nothing to do), else rows are solved one by one.
             let centre = |p: u32| ((p as i64) << SUBPIXEL_BITS) + one / 2;
             let (cx, cy) = ([centre(x0), centre(x1 - 1)], [centre(y0), centre(y1 - 1)]);
-            let (mut inside, mut outside) = (true, false);
-            for i in 0..3 {
-                let (a, b) = (setup.a[i], setup.b[i]);
-                let lo = setup.edges_one(i, cx[usize::from(a < 0)], cy[usize::from(b < 0)]);
-                let hi = setup.edges_one(i, cx[usize::from(a >= 0)], cy[usize::from(b >= 0)]);
-                inside &= lo >= 0;
-                outside |= hi < 0;
+            // Only where rows are solved rather than stepped (not for small triangles).
+            let wide = x1 - x0 > 8;
+            let (mut inside, mut outside) = (wide, false);
+            if wide {
+                for i in 0..3 {
+                    let (a, b) = (setup.a[i], setup.b[i]);
+                    let lo = setup.edges_one(i, cx[usize::from(a < 0)], cy[usize::from(b < 0)]);
+                    let hi = setup.edges_one(i, cx[usize::from(a >= 0)], cy[usize::from(b >= 0)]);
+                    inside &= lo >= 0;
+                    outside |= hi < 0;
+                }
             }
             if outside {
                 continue;
@@ -741,13 +745,19 @@ where
                 s += 1;
                 continue;
             }
-            // The run of samples showing k from s: a lane mask, so no loop-carried branch.
-            let mut same = 0u32;
-            for (l, &v) in vis[s..s + LANES].iter().enumerate() {
-                same |= u32::from(v == k) << l;
-            }
+            // The run of samples showing k from s: whole lane groups by one vector compare,
+            // else a lane mask, so no loop-carried branch.
+            let group: &[u32; LANES] = vis[s..s + LANES].try_into().expect("LANES entries");
             let limit = (row_len - s).min(LANES);
-            let len = (!(same & ((1 << limit) - 1))).trailing_zeros() as usize;
+            let len = if limit == LANES && *group == [k; LANES] {
+                LANES
+            } else {
+                let mut same = 0u32;
+                for (l, &v) in group.iter().enumerate() {
+                    same |= u32::from(v == k) << l;
+                }
+                (!(same & ((1 << limit) - 1))).trailing_zeros() as usize
+            };
             let e = s + len;
             let tri = &triangles[bin[k as usize] as usize];
             let plane = planes[k as usize].get_or_insert_with(|| {
@@ -804,7 +814,7 @@ where
 /// Depth test of the samples `depth`/`visible` of one row, at offsets `dx0 + i step` from the
 /// tile origin: triangle `k` takes those it is nearer at (all, when `painter`).
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)] // into the AVX2 build of the tile pass
 fn depth_test_row(
     depth: &mut [f32],
     visible: &mut [u32],
