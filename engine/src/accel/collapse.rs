@@ -1,8 +1,10 @@
 //! BVH2 to 8-wide BVH (CWBVH layout) by greedy collapse, as wide builders do it (Wald et al.
 //! 2008; Embree opens children the same way): each wide node starts from a BVH2 node's two
 //! children and repeatedly replaces the child with the largest surface area by its own two
-//! children until eight slots are used or only small subtrees are left; a subtree of at most
-//! `max_leaf` triangles becomes a leaf child. obvhs's converter finds the SAH-optimal collapse
+//! children until eight slots are used or only single triangles are left (small subtrees are
+//! opened too while slots are free: a finer box costs nothing in an eight-wide node test, and
+//! measured 1% fewer instructions per ray than leaving them whole); a subtree of at most
+//! `max_leaf` triangles then becomes a leaf child. obvhs's converter finds the SAH-optimal collapse
 //! by dynamic programming over seven cases per BVH2 node: on the 1M-triangle sphere it took as
 //! long as the PLOC build itself (about 400 ms on one core, 112 MB of decision table), and its
 //! tree traced primary rays in 1-3% fewer instructions than this one (callgrind, packets and
@@ -174,9 +176,18 @@ fn graft(tree: &mut Subtree, slot: usize, part: Subtree) {
 /// The children of wide node made from BVH2 node `binary`: its two children, then the
 /// largest-area internal child opened while slots are free. A lone leaf root is its own
 /// child.
+///
+/// # Panics
+/// On a BVH2 leaf of more than `max_leaf` primitives (PLOC's leaves hold one): it could never
+/// become a leaf child, nor be opened.
 fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
     let mut children = [None; WIDTH];
     let root = &bvh2.nodes[binary as usize];
+    assert!(
+        !root.is_leaf() || root.prim_count <= max_leaf,
+        "a BVH2 leaf of {} primitives (at most {max_leaf})",
+        root.prim_count
+    );
     if root.is_leaf() || binary == 0 && small(bvh2, binary, max_leaf) {
         children[0] = Some(binary);
         return children;
@@ -211,20 +222,34 @@ fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
     children
 }
 
-/// Whether the subtree under `i` holds at most `max_leaf` primitives (stops counting past).
+/// Whether the subtree under `i` holds at most `max_leaf` primitives. Such a subtree has at
+/// most `2 max_leaf - 1` nodes, so the walk gives up past that many (a left-deep chain of
+/// identical triangles would otherwise be walked, and recursed, to its full depth).
 fn small(bvh2: &Bvh2, i: u32, max_leaf: u32) -> bool {
-    fn count(bvh2: &Bvh2, i: u32, limit: u32) -> u32 {
-        let node = &bvh2.nodes[i as usize];
+    let budget = 2 * max_leaf as usize - 1;
+    let mut stack = [0u32; 8];
+    let (mut len, mut visited, mut count) = (1usize, 0usize, 0u32);
+    stack[0] = i;
+    while len > 0 {
+        len -= 1;
+        visited += 1;
+        if visited > budget {
+            return false;
+        }
+        let node = &bvh2.nodes[stack[len] as usize];
         if node.is_leaf() {
-            return node.prim_count;
+            count += node.prim_count;
+            if count > max_leaf {
+                return false;
+            }
+        } else {
+            // At most `budget + 1 <= 6` entries are ever pending.
+            stack[len] = node.first_index;
+            stack[len + 1] = node.first_index + 1;
+            len += 2;
         }
-        let left = count(bvh2, node.first_index, limit);
-        if left > limit {
-            return left;
-        }
-        left + count(bvh2, node.first_index + 1, limit - left)
     }
-    count(bvh2, i, max_leaf) <= max_leaf
+    true
 }
 
 /// Appends the primitives under `i` to `out`.
@@ -382,6 +407,29 @@ mod tests {
                 "{children} children"
             );
         }
+    }
+
+    /// Identical triangles make PLOC chain its merges (a left-deep tree): still every primitive
+    /// once, without walking the chain for each child.
+    #[test]
+    fn identical_triangles() {
+        let t = Triangle {
+            v0: Vec3A::ZERO,
+            v1: Vec3A::X,
+            v2: Vec3A::Y,
+        };
+        let n = 3000;
+        let bvh2 = PlocBuilder::with_capacity(n).build(
+            PlocSearchDistance::Minimum,
+            &vec![t; n],
+            (0..n as u32).collect(),
+            SortPrecision::U64,
+            0,
+        );
+        let wide = collapse(&bvh2, 3);
+        let (reached, seen) = walk(&wide, n, 3);
+        assert_eq!(reached, wide.nodes.len());
+        assert!(seen.iter().all(|&s| s == 1));
     }
 
     #[test]
