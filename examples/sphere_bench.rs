@@ -305,7 +305,7 @@ fn main() {
         width: 1024,
         height: 1024,
     });
-    for pipeline in [ZBufferGouraud, ZBufferPhong] {
+    for pipeline in [ZBufferFlat, ZBufferGouraud, ZBufferPhong] {
         cases.push(Case {
             scene: SceneKind::CornellBox,
             pipeline,
