@@ -18,6 +18,7 @@ pub mod recipe;
 pub mod report;
 pub mod scene;
 pub mod shading;
+mod simd;
 pub mod stage;
 
 pub use glam;

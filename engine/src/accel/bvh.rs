@@ -23,6 +23,7 @@ use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
+use crate::simd::has_avx2;
 
 /// The nearest hit of a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -431,25 +432,6 @@ fn cwbvh_depth(bvh: &CwBvh) -> usize {
         }
     }
     deepest
-}
-
-/// Whether the running CPU has AVX2 (the packet traversal is compiled twice: for the baseline
-/// target and with AVX2 enabled; the same operations, no FMA contraction, so identical results).
-/// `FOLEY_NO_AVX2` in the environment turns it off (for comparisons).
-#[inline]
-fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *AVX2.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx2")
-                && std::env::var_os("FOLEY_NO_AVX2").is_none()
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// [`packet::traverse`] compiled with AVX2 (eight children per instruction).

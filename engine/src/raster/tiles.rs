@@ -18,6 +18,7 @@ use super::viewport::ScreenVertex;
 use crate::display::overflow::apply_pointwise;
 use crate::lighting::apply_depth_cue;
 use crate::scene::{DepthCue, Overflow, OverflowMode};
+use crate::simd::has_avx2;
 
 /// Tile edge, pixels.
 pub const TILE: u32 = 32;
@@ -311,24 +312,6 @@ where
     counts.triangles = triangles.len() as u64;
     counts.degenerate = degenerate;
     counts
-}
-
-/// Whether the running CPU has AVX2 (the tile pass is compiled twice: for the baseline target
-/// and with AVX2; the same operations, no FMA contraction, so identical results).
-/// `FOLEY_NO_AVX2` in the environment turns it off (for comparisons).
-fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *AVX2.get_or_init(|| {
-            std::arch::is_x86_feature_detected!("avx2")
-                && std::env::var_os("FOLEY_NO_AVX2").is_none()
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 /// The tile bins: triangle indices of tile t at `triangles[start[t]..start[t + 1]]`.
