@@ -70,7 +70,36 @@ pub fn illuminate<'a>(
     lights: impl Iterator<Item = &'a LightSource>,
     mut shadow: impl FnMut(&LightSource, &Incident) -> Vec3,
 ) -> Vec3 {
-    let mut intensity = model.emission + ambient * model.ka_od;
+    let mut intensity = unlit_intensity(model, ambient);
+    light_terms(model, point, lights, |light, incident, reflected| {
+        let s = if light.shadows {
+            shadow(light, incident)
+        } else {
+            Vec3::ONE
+        };
+        intensity += s * incident.attenuated_intensity * reflected;
+    });
+    intensity
+}
+
+/// The part of [`illuminate`] no light contributes: `L_e + I_a k_a O_d`.
+#[must_use]
+#[inline]
+pub fn unlit_intensity(model: &LocalModel, ambient: Vec3) -> Vec3 {
+    model.emission + ambient * model.ka_od
+}
+
+/// The lights' terms of [`illuminate`], in order: for each light that can contribute (N.L > 0),
+/// `term(light, incident, reflected)` with `reflected = k_d O_d (N.L) + k_s O_s spec`, the
+/// light's share being `S_i * incident.attenuated_intensity * reflected`. For callers that
+/// find every S_i at once (a packet of shadow rays) before summing.
+#[inline]
+pub fn light_terms<'a>(
+    model: &LocalModel,
+    point: &SurfacePoint,
+    lights: impl Iterator<Item = &'a LightSource>,
+    mut term: impl FnMut(&'a LightSource, &Incident, Vec3),
+) {
     let has_specular = model.has_specular;
     for light in lights {
         let Some(incident) = light.incident(point.position) else {
@@ -91,14 +120,8 @@ pub fn illuminate<'a>(
             );
             reflected += model.ks_os * spec;
         }
-        let s = if light.shadows {
-            shadow(light, &incident)
-        } else {
-            Vec3::ONE
-        };
-        intensity += s * incident.attenuated_intensity * reflected;
+        term(light, &incident, reflected);
     }
-    intensity
 }
 
 /// [`illuminate`] with every S_i = 1 (no shadows computed).

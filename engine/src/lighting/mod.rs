@@ -16,7 +16,10 @@ pub mod warn;
 
 pub use depth_cue::{apply_depth_cue, depth_cue_scale};
 pub use diffuse::lambert;
-pub use equation::{LocalModel, SurfacePoint, illuminate, illuminate_scene, illuminate_unshadowed};
+pub use equation::{
+    LocalModel, SurfacePoint, illuminate, illuminate_scene, illuminate_unshadowed, light_terms,
+    unlit_intensity,
+};
 pub use sources::{Incident, LightKind, LightSource, SceneLights, collect_lights};
 pub use specular::{halfway_specular, phong_specular, specular_term};
 pub use warn::warn_factor;

@@ -7,7 +7,9 @@
 
 use foley_engine::accel::{Hit, Ray, SceneBvh, offset_ray_origin, point_error};
 use foley_engine::batch::WorldBatch;
-use foley_engine::lighting::{Incident, LightSource, SceneLights, SurfacePoint, illuminate};
+use foley_engine::lighting::{
+    Incident, LightSource, SceneLights, SurfacePoint, illuminate, light_terms, unlit_intensity,
+};
 use foley_engine::raster::sampling::hash64;
 use foley_engine::scene::TransparencyMode;
 use glam::Vec3;
@@ -120,6 +122,9 @@ thread_local! {
 #[derive(Default)]
 struct ShadowScratch {
     rays: Vec<Option<Ray>>,
+    /// Each contributing light's `f_att I_p` (with Warn's factor), reflected factor, and
+    /// whether it casts shadows, in the equation's order.
+    terms: Vec<(Vec3, Vec3, bool)>,
     factors: Vec<Vec3>,
     valid: Vec<Ray>,
     blocked: Vec<bool>,
@@ -308,22 +313,35 @@ impl<'a> Tracer<'a> {
                         .map_or(Vec3::ONE, |r| transmittance(self.bvh, b, &r, tri))
                 });
             }
-            // Opaque occluders only: a first evaluation records the shadow ray of every light
-            // the equation asks S_i for (in the order it visits them)...
+            // Opaque occluders only: each light's term and, where it casts shadows, its shadow
+            // ray are recorded in the equation's order...
             SHADOW_RAYS.with_borrow_mut(|scratch| {
                 scratch.rays.clear();
-                let _ = illuminate(model, &point, self.ambient, all(), |light, incident| {
-                    scratch.rays.push(shadow_ray(light, incident));
-                    Vec3::ONE
+                scratch.terms.clear();
+                light_terms(model, &point, all(), |light, incident, reflected| {
+                    if light.shadows {
+                        scratch.rays.push(shadow_ray(light, incident));
+                    }
+                    scratch
+                        .terms
+                        .push((incident.attenuated_intensity, reflected, light.shadows));
                 });
                 counts.shadow += scratch.rays.len() as u64;
-                // ...they are traced together (a packet: one origin, nearby directions)...
+                // ...the rays are traced together (a packet: one origin, nearby directions)...
                 self.occlusion_factors(scratch, tri);
-                // ...and the second evaluation reads S_i back in the same order.
+                // ...and the sum reads S_i back in the same order (the same arithmetic as
+                // `illuminate`, so the same bits).
                 let mut next = scratch.factors.iter();
-                illuminate(model, &point, self.ambient, all(), |_, _| {
-                    next.next().copied().unwrap_or(Vec3::ONE)
-                })
+                let mut intensity = unlit_intensity(model, self.ambient);
+                for &(attenuated, reflected, shadowed) in &scratch.terms {
+                    let s = if shadowed {
+                        next.next().copied().unwrap_or(Vec3::ONE)
+                    } else {
+                        Vec3::ONE
+                    };
+                    intensity += s * attenuated * reflected;
+                }
+                intensity
             })
         });
         if !front && !model.double_sided {
@@ -424,6 +442,7 @@ impl<'a> Tracer<'a> {
             valid,
             blocked,
             skips,
+            ..
         } = scratch;
         valid.clear();
         valid.extend(rays.iter().flatten().copied());
