@@ -103,7 +103,8 @@ impl SceneBvh {
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
-        let depth = bvh.as_ref().map_or(0, cwbvh_depth);
+        // Breadth first (see `collapse`), so the depth is the number of level ranges.
+        let depth = bvh.as_ref().map_or(0, |b| levels(&b.nodes).len());
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
         Self {
             bvh,
@@ -416,22 +417,6 @@ fn sah_proxy(bvh: &CwBvh) -> f64 {
                 .sum::<f64>()
         })
         .sum()
-}
-
-/// Levels of `bvh` below and including the root.
-fn cwbvh_depth(bvh: &CwBvh) -> usize {
-    let mut deepest = 0;
-    let mut stack = vec![(0usize, 1usize)];
-    while let Some((i, d)) = stack.pop() {
-        deepest = deepest.max(d);
-        let node = &bvh.nodes[i];
-        for c in 0..8 {
-            if node.imask & (1 << c) != 0 {
-                stack.push((node.child_node_index(c) as usize, d + 1));
-            }
-        }
-    }
-    deepest
 }
 
 /// [`packet::traverse`] compiled with AVX2 (eight children per instruction).
