@@ -14,6 +14,7 @@ use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::lighting::LocalModel;
+use crate::par;
 use crate::report::RenderCounts;
 use crate::scene::{GlobalTransform, Material, Mesh};
 
@@ -180,42 +181,40 @@ pub fn transform_to_world(
         // A mirroring transform turns counter-clockwise into clockwise: swap to keep fronts.
         let mirrored = linear.determinant() < 0.0;
         let origin = *origin;
-        b.positions.par_extend(
-            data.positions
-                .par_iter()
-                .map(|p| origin.transform_point(global, *p)),
-        );
-        b.normals.par_extend(
-            data.normals
-                .par_iter()
-                .map(|n| (normal_matrix * *n).normalize_or_zero()),
-        );
+        par::extend_mapped(&mut b.positions, &data.positions, |p| {
+            origin.transform_point(global, *p)
+        });
+        par::extend_mapped(&mut b.normals, &data.normals, |n| {
+            (normal_matrix * *n).normalize_or_zero()
+        });
         if data.uvs.len() == data.positions.len() {
             b.uvs.extend_from_slice(&data.uvs);
         } else {
             b.uvs.resize(b.positions.len(), Vec2::ZERO);
         }
-        b.triangles
-            .par_extend(data.indices.par_chunks_exact(3).map(|t| {
-                if mirrored {
-                    [base + t[0], base + t[2], base + t[1]]
-                } else {
-                    [base + t[0], base + t[1], base + t[2]]
-                }
-            }));
+        let indices = &data.indices;
+        par::extend_range(&mut b.triangles, 0..(indices.len() / 3) as u32, |t| {
+            let t = &indices[3 * t as usize..3 * t as usize + 3];
+            if mirrored {
+                [base + t[0], base + t[2], base + t[1]]
+            } else {
+                [base + t[0], base + t[1], base + t[2]]
+            }
+        });
         let object = b.objects.len() as u32;
         b.triangle_object.resize(b.triangles.len(), object);
         let positions = &b.positions[base as usize..];
-        let bounds = positions
-            .par_iter()
-            .fold(
-                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
-                |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-            )
-            .reduce(
-                || (Vec3::INFINITY, Vec3::NEG_INFINITY),
-                |a, c| (a.0.min(c.0), a.1.max(c.1)),
-            );
+        let empty = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        let grow = |(lo, hi): (Vec3, Vec3), p: &Vec3| (lo.min(*p), hi.max(*p));
+        // min and max are exact, so the split into parts cannot change the box.
+        let bounds = if positions.len() < par::SERIAL_BELOW {
+            positions.iter().fold(empty, grow)
+        } else {
+            positions
+                .par_iter()
+                .fold(|| empty, grow)
+                .reduce(|| empty, |a, c| (a.0.min(c.0), a.1.max(c.1)))
+        };
         b.materials.push(LocalModel::from_material(material));
         b.source_materials.push(material.clone());
         b.objects.push(BatchObject {

@@ -13,6 +13,7 @@ pub mod features;
 pub mod io;
 pub mod lighting;
 pub mod metrics;
+pub mod par;
 pub mod raster;
 pub mod recipe;
 pub mod report;

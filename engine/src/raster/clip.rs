@@ -4,8 +4,8 @@
 //! The volume is `-w <= x <= w`, `-w <= y <= w`, `0 <= z <= w` (reversed depth: z = w is the
 //! near plane, which also cuts away everything at or behind the eye).
 
+use crate::par;
 use glam::Vec4;
-use rayon::prelude::*;
 
 /// A triangle on its way through the view pipeline: indices of its corners' clip positions and
 /// attributes, the world triangle it came from, and which side the eye sees.
@@ -212,7 +212,8 @@ fn clip_triangles<const N: usize>(
 ) -> ClipCounts {
     let mut counts = ClipCounts::default();
     // Outcodes once per vertex, then per triangle their OR (cut by) and AND (outside of).
-    let vertex_codes: Vec<u8> = batch.clip.par_iter().map(|p| outcode(*p)).collect();
+    let mut vertex_codes = Vec::with_capacity(batch.clip.len());
+    par::extend_mapped(&mut vertex_codes, &batch.clip, |p| outcode(*p));
     let triangle_codes = |t: &ViewTriangle| {
         let c = t.v.map(|i| vertex_codes[i as usize]);
         (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
@@ -220,13 +221,7 @@ fn clip_triangles<const N: usize>(
     scratch.clear();
     if !keep_order {
         // The common case, wholly inside, passes through in parallel and in order.
-        scratch.par_extend(
-            batch
-                .triangles
-                .par_iter()
-                .filter(|t| triangle_codes(t).0 == 0)
-                .copied(),
-        );
+        par::extend_filtered(scratch, &batch.triangles, |t| triangle_codes(t).0 == 0);
         counts.inside = scratch.len() as u64;
     }
     // Then (or, keeping order, among them) the cut ones, appending the vertices clipping makes.

@@ -3,13 +3,13 @@
 
 use bevy_ecs::prelude::*;
 use glam::{Vec3, Vec4};
-use rayon::prelude::*;
 
 use super::clip::{
     ClipBatch, ViewTriangle, clip_triangles_in_batch, clip_triangles_in_order, outcode,
 };
 use super::viewport::{ScreenVertex, map_to_viewport};
 use crate::batch::WorldBatch;
+use crate::par;
 use crate::report::RenderCounts;
 use crate::scene::View;
 
@@ -92,7 +92,7 @@ pub fn reject_outside_view_volume<const N: usize>(
         let range = world.objects[o as usize].triangles.clone();
         let view = &*view;
         let world = &*world;
-        b.clip.triangles.par_extend(range.into_par_iter().map(|t| {
+        par::extend_range(&mut b.clip.triangles, range, |t| {
             let v = world.triangles[t as usize];
             let back = !view.sees_front(world.positions[v[0] as usize], world.face_normal(t));
             ViewTriangle {
@@ -102,7 +102,7 @@ pub fn reject_outside_view_volume<const N: usize>(
                 source: t,
                 back,
             }
-        }));
+        });
     }
     counts.set("triangles_accepted", b.clip.triangles.len() as u64);
 }
@@ -119,10 +119,10 @@ pub fn transform_to_clip<const N: usize>(
     let clip_from_world = view.clip_from_world;
     for &o in &b.visible_objects {
         let r = world.objects[o as usize].vertices.clone();
-        b.clip.clip[r.start as usize..r.end as usize]
-            .par_iter_mut()
-            .zip(&world.positions[r.start as usize..r.end as usize])
-            .for_each(|(c, p)| *c = clip_from_world * p.extend(1.0));
+        let r = r.start as usize..r.end as usize;
+        par::zip_for_each(&mut b.clip.clip[r.clone()], &world.positions[r], |c, p| {
+            *c = clip_from_world * p.extend(1.0);
+        });
     }
 }
 

@@ -417,28 +417,34 @@ fn bin_triangles(
     tiles_y: u32,
 ) -> (Vec<u32>, Vec<u32>, u64) {
     const CHUNK: usize = 8192;
-    let pairs: Vec<Vec<(u32, u32)>> = triangles
-        .par_chunks(CHUNK)
-        .enumerate()
-        .map(|(c, chunk)| {
-            let mut out = Vec::with_capacity(chunk.len());
-            for (k, t) in chunk.iter().enumerate() {
-                let Some(setup) = EdgeSetup::new(t.v.map(|i| &vertices[i as usize]), w, h) else {
-                    continue;
-                };
-                let [bx0, by0, bx1, by1] = setup.bbox.map(|b| b as u32);
-                let (x0, x1) = (bx0 / TILE, ((bx1 - 1) / TILE).min(tiles_x - 1));
-                let (y0, y1) = (by0 / TILE, ((by1 - 1) / TILE).min(tiles_y - 1));
-                let index = (c * CHUNK + k) as u32;
-                for ty in y0..=y1 {
-                    for tx in x0..=x1 {
-                        out.push((ty * tiles_x + tx, index));
-                    }
+    let bin_chunk = |(c, chunk): (usize, &[ViewTriangle])| {
+        let mut out = Vec::with_capacity(chunk.len());
+        for (k, t) in chunk.iter().enumerate() {
+            let Some(setup) = EdgeSetup::new(t.v.map(|i| &vertices[i as usize]), w, h) else {
+                continue;
+            };
+            let [bx0, by0, bx1, by1] = setup.bbox.map(|b| b as u32);
+            let (x0, x1) = (bx0 / TILE, ((bx1 - 1) / TILE).min(tiles_x - 1));
+            let (y0, y1) = (by0 / TILE, ((by1 - 1) / TILE).min(tiles_y - 1));
+            let index = (c * CHUNK + k) as u32;
+            for ty in y0..=y1 {
+                for tx in x0..=x1 {
+                    out.push((ty * tiles_x + tx, index));
                 }
             }
-            out
-        })
-        .collect();
+        }
+        out
+    };
+    // One chunk is binned on this thread (waking the pool would cost more than it saves).
+    let pairs: Vec<Vec<(u32, u32)>> = if triangles.len() <= CHUNK {
+        vec![bin_chunk((0, triangles))]
+    } else {
+        triangles
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(bin_chunk)
+            .collect()
+    };
     let ntiles = (tiles_x * tiles_y) as usize;
     let binned: u64 = pairs
         .iter()

@@ -2,8 +2,8 @@
 //! at half-integers), depth z/w (reversed: 1 near, 0 far), 1/w for perspective correction and
 //! the distance from the eye along the view axis (for depth cueing).
 
+use crate::par;
 use glam::Vec4;
-use rayon::prelude::*;
 
 /// A vertex after the divide by w.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -45,7 +45,7 @@ pub fn map_to_viewport(
 ) {
     let (hw, hh) = (0.5 * width as f32, 0.5 * height as f32);
     out.clear();
-    out.par_extend(clip.par_iter().map(|c| {
+    par::extend_mapped(out, clip, |c| {
         let inv_w = if c.w != 0.0 { 1.0 / c.w } else { 0.0 };
         let (xn, yn, zn) = (c.x * inv_w, c.y * inv_w, c.z * inv_w);
         let view_depth = match depth {
@@ -59,7 +59,7 @@ pub fn map_to_viewport(
             inv_w,
             view_depth,
         }
-    }));
+    });
 }
 
 #[cfg(test)]

@@ -3,10 +3,10 @@
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
-use rayon::prelude::*;
 
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
+use crate::par;
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
@@ -52,21 +52,15 @@ pub fn light_vertices(
             };
             illuminate_scene(model, &point, ambient, lights).to_array()
         };
-        front[r.clone()]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(k, c)| *c = shade(r.start + k, 1.0));
+        par::for_each_mut(&mut front[r.clone()], |k, c| *c = shade(r.start + k, 1.0));
         lit += r.len() as u64;
         if needs_back[o as usize] {
-            back[r.clone()]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(k, c)| *c = shade(r.start + k, -1.0));
+            par::for_each_mut(&mut back[r.clone()], |k, c| *c = shade(r.start + k, -1.0));
             lit += r.len() as u64;
         }
     }
     if any_double_sided {
-        b.clip.triangles.par_iter_mut().for_each(|tri| {
+        par::for_each_mut(&mut b.clip.triangles, |_, tri| {
             if tri.back && world.triangle_material(tri.source).double_sided {
                 tri.a = tri.v.map(|v| v + n as u32);
             }

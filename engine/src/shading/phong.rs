@@ -4,11 +4,11 @@
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemParam;
 use glam::Vec3;
-use rayon::prelude::*;
 
 use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed};
+use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
 use crate::raster::tiles::rasterize_spans_and_display;
@@ -24,13 +24,11 @@ pub const PHONG_ATTRIBUTES: usize = 6;
 pub fn attach_normals(world: Res<WorldBatch>, mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>) {
     let b = &mut *batch;
     b.clip.attrs.clear();
-    b.clip.attrs.par_extend(
-        world
-            .positions
-            .par_iter()
-            .zip(&world.normals)
-            .map(|(p, n)| [p.x, p.y, p.z, n.x, n.y, n.z]),
-    );
+    let (positions, normals) = (&world.positions, &world.normals);
+    par::extend_range(&mut b.clip.attrs, 0..positions.len() as u32, |i| {
+        let (p, n) = (positions[i as usize], normals[i as usize]);
+        [p.x, p.y, p.z, n.x, n.y, n.z]
+    });
 }
 
 /// What the Phong rasterize systems read and write.
