@@ -85,12 +85,10 @@ impl AreaBatch {
                 self.pz[k] - point.z,
             );
             let d2 = dx * dx + dy * dy + dz * dz;
-            let inv_d = if d2 > 0.0 { 1.0 / d2.sqrt() } else { 0.0 };
-            let n_dot_l = ((normal.x * dx + normal.y * dy + normal.z * dz) * inv_d).max(0.0);
-            // cos(gamma): the beam against the direction from the sample to the point.
-            let cos_gamma =
-                (-(self.bx[k] * dx + self.by[k] * dy + self.bz[k] * dz) * inv_d).clamp(0.0, 1.0);
-            let w = n_dot_l * cos_gamma / d2.max(min_d2);
+            let n_dot_d = normal.x * dx + normal.y * dy + normal.z * dz;
+            // cos(gamma) |d|: the beam against the direction from the sample to the point.
+            let b_dot_d = -(self.bx[k] * dx + self.by[k] * dy + self.bz[k] * dz);
+            let w = weight(d2, n_dot_d, b_dot_d, min_d2);
             r += self.ir[k] * w;
             g += self.ig[k] * w;
             b += self.ib[k] * w;
@@ -115,23 +113,34 @@ impl AreaBatch {
             let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
             let (bx, by, bz) = (self.bx[k], self.by[k], self.bz[k]);
             let (ir, ig, ib) = (self.ir[k], self.ig[k], self.ib[k]);
-            // max, min and clamp as selects (with their NaN results), so the loop vectorises.
             for l in 0..LANES {
                 let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
                 let d2 = dx * dx + dy * dy + dz * dz;
-                let inv_d = if d2 > 0.0 { 1.0 / d2.sqrt() } else { 0.0 };
-                let n_dot_l = (normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz) * inv_d;
-                let n_dot_l = if n_dot_l > 0.0 { n_dot_l } else { 0.0 };
-                let cos_gamma = -(bx * dx + by * dy + bz * dz) * inv_d;
-                let cos_gamma = if cos_gamma < 0.0 { 0.0 } else { cos_gamma };
-                let cos_gamma = if cos_gamma > 1.0 { 1.0 } else { cos_gamma };
-                let w = n_dot_l * cos_gamma / if d2 > min_d2 { d2 } else { min_d2 };
+                let n_dot_d = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
+                let b_dot_d = -(bx * dx + by * dy + bz * dz);
+                let w = weight(d2, n_dot_d, b_dot_d, min_d2);
                 sum[0][l] += ir * w;
                 sum[1][l] += ig * w;
                 sum[2][l] += ib * w;
             }
         }
         sum
+    }
+}
+
+/// One sample's `cos(theta) cos(gamma) f_att` from the squared distance `d2`, `N.d` and
+/// `-B.d` (d from the point to the sample, B the beam): `(N.d)(-B.d) / (d^2 max(d^2, d_min^2))`,
+/// 0 facing away on either side. One division where normalising d first would take a square
+/// root and three (this loop is most of a Phong frame under an area light); a select rather
+/// than a branch, so the lane loop vectorises. Zero, not NaN, if the denominator underflows.
+#[inline(always)]
+fn weight(d2: f32, n_dot_d: f32, b_dot_d: f32, min_d2: f32) -> f32 {
+    let den = d2 * if d2 > min_d2 { d2 } else { min_d2 };
+    let w = n_dot_d * b_dot_d / den;
+    if n_dot_d > 0.0 && b_dot_d > 0.0 && den > 0.0 {
+        w
+    } else {
+        0.0
     }
 }
 
