@@ -219,15 +219,18 @@ fn clip_triangles<const N: usize>(
         (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
     };
     scratch.clear();
+    let mut rest = Vec::new();
     if !keep_order {
-        // The common case, wholly inside, passes through in parallel and in order.
+        // The common case, wholly inside, passes through in parallel and in order; the rest
+        // (cut or outside, usually few) is picked out in parallel too.
         par::extend_filtered(scratch, &batch.triangles, |t| triangle_codes(t).0 == 0);
+        par::extend_filtered(&mut rest, &batch.triangles, |t| triangle_codes(t).0 != 0);
         counts.inside = scratch.len() as u64;
     }
     // Then (or, keeping order, among them) the cut ones, appending the vertices clipping makes.
     // Taken out while clipping appends to the batch; the allocation returns as scratch.
     let triangles = std::mem::take(&mut batch.triangles);
-    for tri in &triangles {
+    for tri in if keep_order { &triangles } else { &rest } {
         let (any, all) = triangle_codes(tri);
         if any == 0 {
             if keep_order {

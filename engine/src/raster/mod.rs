@@ -19,5 +19,5 @@ pub use sampling::sample_offsets;
 pub use tiles::{
     Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize, rasterize_spans,
 };
-pub use triangle::{EdgeSetup, SUBPIXEL_BITS};
+pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};
 pub use viewport::{DepthFromClip, ScreenVertex, map_to_viewport};

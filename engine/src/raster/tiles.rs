@@ -145,7 +145,8 @@ impl<const N: usize> Span<N> {
 pub struct RasterCounts {
     /// Triangles given.
     pub triangles: u64,
-    /// Triangles with no area on the sub-pixel grid or outside the image.
+    /// Triangles with no area on the sub-pixel grid, outside the image, or (at one sample per
+    /// pixel) between pixel centres: those no sample can see.
     pub degenerate: u64,
     /// (triangle, sample) coverage events before the depth test.
     pub samples_covered: u64,
@@ -268,7 +269,9 @@ where
     }
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
-    let (bins, bin_start, degenerate) = bin_triangles(vertices, triangles, w, h, tiles_x, tiles_y);
+    let centres = params.spp <= 1;
+    let (bins, bin_start, degenerate) =
+        bin_triangles(vertices, triangles, [w, h], [tiles_x, tiles_y], centres);
     let input = TileInput {
         vertices,
         attrs,
@@ -407,23 +410,25 @@ where
     counts
 }
 /// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
-/// also returns how many triangles cover no sample area (degenerate or off-image).
+/// also returns how many triangles cover no sample area (degenerate or off-image). With
+/// `centres` (one sample per pixel, at its centre) the boxes are those of the pixel centres
+/// (`EdgeSetup::centres`): a triangle between centres, common in a dense mesh, is dropped here.
 fn bin_triangles(
     vertices: &[ScreenVertex],
     triangles: &[ViewTriangle],
-    w: u32,
-    h: u32,
-    tiles_x: u32,
-    tiles_y: u32,
+    [w, h]: [u32; 2],
+    [tiles_x, tiles_y]: [u32; 2],
+    centres: bool,
 ) -> (Vec<u32>, Vec<u32>, u64) {
     const CHUNK: usize = 8192;
     let bin_chunk = |(c, chunk): (usize, &[ViewTriangle])| {
         let mut out = Vec::with_capacity(chunk.len());
         for (k, t) in chunk.iter().enumerate() {
-            let Some(setup) = EdgeSetup::new(t.v.map(|i| &vertices[i as usize]), w, h) else {
+            let v = t.v.map(|i| &vertices[i as usize]);
+            let Some(bounds) = EdgeSetup::pixel_bounds(v, w, h, centres) else {
                 continue;
             };
-            let [bx0, by0, bx1, by1] = setup.bbox.map(|b| b as u32);
+            let [bx0, by0, bx1, by1] = bounds.map(|b| b as u32);
             let (x0, x1) = (bx0 / TILE, ((bx1 - 1) / TILE).min(tiles_x - 1));
             let (y0, y1) = (by0 / TILE, ((by1 - 1) / TILE).min(tiles_y - 1));
             let index = (c * CHUNK + k) as u32;
@@ -604,10 +609,13 @@ where
         };
         let k = k as u32;
         let door = tri.door;
-        let x0 = setup.bbox[0].max(tx as i32) as u32;
-        let x1 = setup.bbox[2].min((tx + tw) as i32) as u32;
-        let y0 = setup.bbox[1].max(ty as i32) as u32;
-        let y1 = setup.bbox[3].min((ty + th) as i32) as u32;
+        // At one sample per pixel only the pixels with their centre in the bounding box
+        // (binning kept those touching this tile).
+        let bounds = if spp == 1 { setup.centres } else { setup.bbox };
+        let x0 = bounds[0].max(tx as i32) as u32;
+        let x1 = bounds[2].min((tx + tw) as i32) as u32;
+        let y0 = bounds[1].max(ty as i32) as u32;
+        let y1 = bounds[3].min((ty + th) as i32) as u32;
         // Depth is affine in screen space: z = z_o + zx (px - ox) + zy (py - oy), fixed-point px.
         let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
         if spp == 1 {
@@ -927,19 +935,20 @@ impl<const N: usize> Planes<N> {
         } else {
             [v[0].inv_w, v[1].inv_w, v[2].inv_w]
         };
+        let basis = setup.basis(origin);
         let mut attrs = [(0.0, 0.0, 0.0); N];
         let (mut lo, mut hi) = ([0.0; N], [0.0; N]);
         for k in 0..N {
             let values = [a[0][k], a[1][k], a[2][k]];
-            attrs[k] = setup.plane([0, 1, 2].map(|i| values[i] * inv_w[i]), origin);
+            attrs[k] = basis.plane([0, 1, 2].map(|i| values[i] * inv_w[i]));
             lo[k] = values[0].min(values[1]).min(values[2]);
             hi[k] = values[0].max(values[1]).max(values[2]);
         }
-        let depth = setup.plane([0, 1, 2].map(|i| v[i].view_depth * inv_w[i]), origin);
+        let depth = basis.plane([0, 1, 2].map(|i| v[i].view_depth * inv_w[i]));
         Self {
             attrs,
             depth,
-            inv_w: setup.plane(inv_w, origin),
+            inv_w: basis.plane(inv_w),
             lo,
             hi,
         }

@@ -31,6 +31,10 @@ pub struct EdgeSetup {
     pub flipped: bool,
     /// Pixel bounding box, inclusive min, exclusive max.
     pub bbox: [i32; 4],
+    /// The pixels of `bbox` whose centres lie inside the triangle's bounding box, likewise:
+    /// at one sample per pixel (at the centre) the only ones it can cover. Often empty
+    /// (min >= max) for a triangle smaller than a pixel.
+    pub centres: [i32; 4],
     /// Vertex order used (a permutation of 0, 1, 2).
     pub order: [usize; 3],
 }
@@ -46,31 +50,67 @@ fn snap(v: f32) -> i64 {
     x.to_bits() as i64 - MAGIC.to_bits() as i64
 }
 
+/// The corners on the sub-pixel grid and twice the signed area (> 0 clockwise in the image,
+/// y down); `None` for a corner out of range or NaN, or no area.
+#[inline]
+fn snap_corners(v: [&ScreenVertex; 3]) -> Option<([(i64, i64); 3], i64)> {
+    // NaN fails the comparison too.
+    if !v
+        .iter()
+        .all(|s| s.x.abs() <= MAX_COORDINATE && s.y.abs() <= MAX_COORDINATE)
+    {
+        return None;
+    }
+    let p = v.map(|s| (snap(s.x), snap(s.y)));
+    let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
+    (area2 != 0).then_some((p, area2))
+}
+
+/// [`EdgeSetup::bbox`] and [`EdgeSetup::centres`] of the snapped corners `p`, clipped to the
+/// image; `None` if the box misses the image.
+#[inline]
+fn pixel_boxes(p: &[(i64, i64); 3], width: u32, height: u32) -> Option<([i32; 4], [i32; 4])> {
+    let min_x = p[0].0.min(p[1].0).min(p[2].0);
+    let max_x = p[0].0.max(p[1].0).max(p[2].0);
+    let min_y = p[0].1.min(p[1].1).min(p[2].1);
+    let max_y = p[0].1.max(p[1].1).max(p[2].1);
+    let (w, h) = (width as i32, height as i32);
+    let to_px = |f: i64| (f >> SUBPIXEL_BITS) as i32;
+    let bbox = [
+        to_px(min_x).clamp(0, w),
+        to_px(min_y).clamp(0, h),
+        (to_px(max_x) + 1).clamp(0, w),
+        (to_px(max_y) + 1).clamp(0, h),
+    ];
+    if bbox[0] >= bbox[2] || bbox[1] >= bbox[3] {
+        return None;
+    }
+    // Pixel x has its centre at x + 1/2: the first at or after the least corner, the last at
+    // or before the greatest (shifts floor, also below zero).
+    let half = 1i64 << (SUBPIXEL_BITS - 1);
+    let first = |f: i64| to_px(f - half + (1 << SUBPIXEL_BITS) - 1);
+    let centres = [
+        first(min_x).max(bbox[0]),
+        first(min_y).max(bbox[1]),
+        (to_px(max_x - half) + 1).min(bbox[2]),
+        (to_px(max_y - half) + 1).min(bbox[3]),
+    ];
+    Some((bbox, centres))
+}
+
 impl EdgeSetup {
     /// Sets up the triangle; `None` if it covers no area (degenerate or sliver below the grid).
     #[must_use]
     #[inline]
     pub fn new(v: [&ScreenVertex; 3], width: u32, height: u32) -> Option<Self> {
-        // NaN fails the comparison too.
-        if !v
-            .iter()
-            .all(|s| s.x.abs() <= MAX_COORDINATE && s.y.abs() <= MAX_COORDINATE)
-        {
-            return None;
-        }
-        let mut p = v.map(|s| (snap(s.x), snap(s.y)));
+        let (mut p, mut area2) = snap_corners(v)?;
+        let (bbox, centres) = pixel_boxes(&p, width, height)?;
         let mut order = [0, 1, 2];
-        // With y down, a triangle is positive (interior E > 0) when its image winding is clockwise.
-        let mut area2 =
-            (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
         let flipped = area2 < 0;
         if flipped {
             p.swap(1, 2);
             order.swap(1, 2);
             area2 = -area2;
-        }
-        if area2 == 0 {
-            return None;
         }
         let mut a = [0; 3];
         let mut b = [0; 3];
@@ -85,20 +125,6 @@ impl EdgeSetup {
             let top_left = a[i] > 0 || (a[i] == 0 && b[i] > 0);
             bias[i] = if top_left { 0 } else { -1 };
         }
-        let min_x = p.iter().map(|q| q.0).min().unwrap_or(0);
-        let max_x = p.iter().map(|q| q.0).max().unwrap_or(0);
-        let min_y = p.iter().map(|q| q.1).min().unwrap_or(0);
-        let max_y = p.iter().map(|q| q.1).max().unwrap_or(0);
-        let to_px = |f: i64| (f >> SUBPIXEL_BITS) as i32;
-        let bbox = [
-            to_px(min_x).clamp(0, width as i32),
-            to_px(min_y).clamp(0, height as i32),
-            (to_px(max_x) + 1).clamp(0, width as i32),
-            (to_px(max_y) + 1).clamp(0, height as i32),
-        ];
-        if bbox[0] >= bbox[2] || bbox[1] >= bbox[3] {
-            return None;
-        }
         Some(Self {
             a,
             b,
@@ -108,8 +134,28 @@ impl EdgeSetup {
             inv_area2: 1.0 / area2 as f64,
             flipped,
             bbox,
+            centres,
             order,
         })
+    }
+
+    /// [`Self::bbox`] (or, with `centres`, [`Self::centres`]) of the triangle `new` would set
+    /// up, `None` where it would give none (or, with `centres`, where the box is empty): the
+    /// screen extent alone, several times cheaper, for binning.
+    #[must_use]
+    #[inline]
+    pub fn pixel_bounds(
+        v: [&ScreenVertex; 3],
+        width: u32,
+        height: u32,
+        centres: bool,
+    ) -> Option<[i32; 4]> {
+        let (p, _) = snap_corners(v)?;
+        let (bbox, inner) = pixel_boxes(&p, width, height)?;
+        if !centres {
+            return Some(bbox);
+        }
+        (inner[0] < inner[2] && inner[1] < inner[3]).then_some(inner)
     }
 
     /// The three edge values at fixed-point sample position `(px, py)`; the sample is covered
@@ -133,15 +179,28 @@ impl EdgeSetup {
     #[must_use]
     #[inline]
     pub fn plane(&self, z: [f32; 3], origin: (i64, i64)) -> (f32, f32, f32) {
+        self.basis(origin).plane(z)
+    }
+
+    /// The barycentric weights' planes relative to `origin`, for [`PlaneBasis::plane`]: set
+    /// up once, then each plane through per-vertex values costs nine products.
+    #[must_use]
+    #[inline]
+    pub fn basis(&self, origin: (i64, i64)) -> PlaneBasis {
         let inv = self.inv_area2;
-        let (mut zx, mut zy, mut zo) = (0.0f64, 0.0f64, 0.0f64);
-        for i in 0..3 {
-            let zi = z[self.order[i]] as f64 * inv;
-            zx += zi * self.a[i] as f64;
-            zy += zi * self.b[i] as f64;
-            zo += zi * (self.a[i] * origin.0 + self.b[i] * origin.1 + self.c[i]) as f64;
+        // Edge i's function over twice the area is the weight of the vertex opposite it.
+        let weight = |i: usize| {
+            let at_origin = self.a[i] * origin.0 + self.b[i] * origin.1 + self.c[i];
+            [
+                at_origin as f64 * inv,
+                self.a[i] as f64 * inv,
+                self.b[i] as f64 * inv,
+            ]
+        };
+        PlaneBasis {
+            weights: [weight(0), weight(1), weight(2)],
+            order: self.order,
         }
-        (zo as f32, zx as f32, zy as f32)
     }
 
     /// Barycentric weights (in original vertex order) at a fixed-point sample.
@@ -157,6 +216,31 @@ impl EdgeSetup {
         // The third from the other two, so the weights sum to 1 exactly.
         l[self.order[2]] = (1.0 - l0 - l1) as f32;
         l
+    }
+}
+
+/// A triangle's barycentric weights as screen-space planes (value at an origin, then per
+/// fixed-point unit in x and y), in f64: from [`EdgeSetup::basis`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlaneBasis {
+    /// Per edge i, the plane of the weight of vertex `order[i]`.
+    weights: [[f64; 3]; 3],
+    order: [usize; 3],
+}
+
+impl PlaneBasis {
+    /// The plane through per-vertex values `z` (original order), as [`EdgeSetup::plane`].
+    #[must_use]
+    #[inline]
+    pub fn plane(&self, z: [f32; 3]) -> (f32, f32, f32) {
+        let (mut zo, mut zx, mut zy) = (0.0f64, 0.0f64, 0.0f64);
+        for (w, &v) in self.weights.iter().zip(&self.order) {
+            let zi = z[v] as f64;
+            zo += zi * w[0];
+            zx += zi * w[1];
+            zy += zi * w[2];
+        }
+        (zo as f32, zx as f32, zy as f32)
     }
 }
 
@@ -207,6 +291,62 @@ mod tests {
             // Original order is kept: the weight of vertex `a` is 1 - 1/4 - 1/4.
             assert!((l[0] - 0.5).abs() < 1e-6, "{l:?}");
         }
+    }
+
+    /// Every pixel centre a triangle covers lies in its `centres` box, which `pixel_bounds`
+    /// gives too; small triangles between centres get an empty one.
+    #[test]
+    fn centres_box_holds_every_covered_centre() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (w, h) = (12u32, 10u32);
+        let mut empty = 0;
+        for n in 0..4000 {
+            // Sizes from a tenth of a pixel to several pixels, some off the image's edges.
+            let size = if n % 2 == 0 {
+                0.1 + next()
+            } else {
+                6.0 * next()
+            };
+            let (cx, cy) = (next() * 14.0 - 1.0, next() * 12.0 - 1.0);
+            let v = [0, 1, 2].map(|_| sv(cx + size * next(), cy + size * next()));
+            let Some(s) = EdgeSetup::new([&v[0], &v[1], &v[2]], w, h) else {
+                assert_eq!(
+                    EdgeSetup::pixel_bounds([&v[0], &v[1], &v[2]], w, h, false),
+                    None
+                );
+                continue;
+            };
+            let boxed =
+                |b: [i32; 4], x: i32, y: i32| b[0] <= x && x < b[2] && b[1] <= y && y < b[3];
+            for y in 0..h as i32 {
+                for x in 0..w as i32 {
+                    let (px, py) = (sample_fixed(x as u32, 0.5), sample_fixed(y as u32, 0.5));
+                    if s.edges(px, py).iter().all(|e| *e >= 0) {
+                        assert!(boxed(s.centres, x, y), "{v:?}: centre {x},{y} outside");
+                    }
+                }
+            }
+            assert!(
+                boxed(s.bbox, s.centres[0], s.centres[1])
+                    || s.centres[0] >= s.centres[2]
+                    || s.centres[1] >= s.centres[3]
+            );
+            let bounds = |c| EdgeSetup::pixel_bounds([&v[0], &v[1], &v[2]], w, h, c);
+            assert_eq!(bounds(false), Some(s.bbox));
+            let has_centre = s.centres[0] < s.centres[2] && s.centres[1] < s.centres[3];
+            assert_eq!(bounds(true), has_centre.then_some(s.centres));
+            empty += usize::from(!has_centre);
+        }
+        assert!(
+            empty > 200,
+            "some small triangles miss every centre ({empty})"
+        );
     }
 
     #[test]
