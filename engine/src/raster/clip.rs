@@ -221,10 +221,16 @@ fn clip_triangles<const N: usize>(
     scratch.clear();
     let mut rest = Vec::new();
     if !keep_order {
-        // The common case, wholly inside, passes through in parallel and in order; the rest
-        // (cut or outside, usually few) is picked out in parallel too.
-        par::extend_filtered(scratch, &batch.triangles, |t| triangle_codes(t).0 == 0);
+        // The triangles cut by or outside the volume (usually few) are picked out in
+        // parallel; when there are none, the batch stands as it is.
         par::extend_filtered(&mut rest, &batch.triangles, |t| triangle_codes(t).0 != 0);
+        if rest.is_empty() {
+            counts.inside = batch.triangles.len() as u64;
+            counts.emitted = counts.inside;
+            return counts;
+        }
+        // Else the wholly inside ones pass through in parallel and in order.
+        par::extend_filtered(scratch, &batch.triangles, |t| triangle_codes(t).0 == 0);
         counts.inside = scratch.len() as u64;
     }
     // Then (or, keeping order, among them) the cut ones, appending the vertices clipping makes.

@@ -6,6 +6,7 @@ use glam::{Vec3, Vec4};
 
 use super::clip::{
     ClipBatch, ViewTriangle, clip_triangles_in_batch, clip_triangles_in_order, outcode,
+    screen_door_level,
 };
 use super::viewport::{ScreenVertex, map_to_viewport};
 use crate::batch::WorldBatch;
@@ -89,14 +90,16 @@ pub fn reject_outside_view_volume<const N: usize>(
         (world.objects.len() - b.visible_objects.len()) as u64,
     );
     for &o in &b.visible_objects {
-        let range = world.objects[o as usize].triangles.clone();
-        let view = &*view;
-        let world = &*world;
+        let object = &world.objects[o as usize];
+        let range = object.triangles.clone();
+        let door = screen_door_level(&world.source_materials[object.material as usize]);
+        let (view, positions) = (&*view, &world.positions);
         par::extend_range(&mut b.clip.triangles, range, |t| {
             let v = world.triangles[t as usize];
-            let back = !view.sees_front(world.positions[v[0] as usize], world.face_normal(t));
+            let [p0, p1, p2] = v.map(|i| positions[i as usize]);
+            let back = !view.sees_front(p0, (p1 - p0).cross(p2 - p0));
             ViewTriangle {
-                door: world.triangle_door(t),
+                door,
                 v,
                 a: v,
                 source: t,
