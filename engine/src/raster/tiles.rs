@@ -27,6 +27,8 @@ const NONE: u32 = u32::MAX;
 pub const LANES: usize = 8;
 /// Lane index as f32, for stepping sample positions along a span.
 const LANE_INDEX: [f32; LANES] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+/// Lane index as u32, for pixel columns.
+const LANE_U32: [u32; LANES] = [0, 1, 2, 3, 4, 5, 6, 7];
 
 /// How to rasterize.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -769,11 +771,10 @@ where
             if spp == 1 {
                 let px = (((tx as usize + s) as i64) << SUBPIXEL_BITS) + one / 2;
                 let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
-                let dx0 = (px - origin.0) as f32;
-                for l in 0..LANES {
-                    dx[l] = dx0 + LANE_INDEX[l] * step;
-                    span.x[l] = tx + (s + l) as u32;
-                }
+                let (dx0, x0) = ((px - origin.0) as f32, tx + s as u32);
+                // Whole arrays of one expression each, so they compile to vector arithmetic.
+                dx = std::array::from_fn(|l| dx0 + LANE_INDEX[l] * step);
+                span.x = LANE_U32.map(|l| x0 + l);
                 dy = [(py - origin.1) as f32; LANES];
             } else {
                 for l in 0..len {

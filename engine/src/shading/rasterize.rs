@@ -8,7 +8,7 @@ use crate::batch::WorldBatch;
 use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
 use crate::raster::tiles::rasterize_spans_and_display;
-use crate::raster::{RasterParams, Span, Visibility};
+use crate::raster::{LANES, RasterParams, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
 
@@ -103,9 +103,9 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
                     out.fill(Vec3::ZERO);
                 } else {
                     let [r, g, b] = &span.attrs;
-                    for (l, o) in out.iter_mut().enumerate() {
-                        *o = Vec3::new(r[l], g[l], b[l]);
-                    }
+                    // A whole span's worth, then the valid lanes: fixed-size work vectorises.
+                    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
+                    out.copy_from_slice(&lanes[..out.len()]);
                 }
             },
             (color, display, overflow),
