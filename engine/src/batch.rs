@@ -172,6 +172,12 @@ pub fn transform_to_world(
     // Entity order, so the batch (and so every image) does not depend on query order.
     let mut instances: Vec<_> = meshes.iter().collect();
     instances.sort_by_key(|(e, ..)| *e);
+    // Vertices and triangles in all: each loop below is parallel or serial for the whole stage.
+    let vertices: usize = instances.iter().map(|(_, m, ..)| m.0.positions.len()).sum();
+    let triangles: usize = instances
+        .iter()
+        .map(|(_, m, ..)| m.0.indices.len() / 3)
+        .sum();
     for (entity, mesh, material, global) in instances {
         let data = &mesh.0;
         let base = b.positions.len() as u32;
@@ -181,10 +187,10 @@ pub fn transform_to_world(
         // A mirroring transform turns counter-clockwise into clockwise: swap to keep fronts.
         let mirrored = linear.determinant() < 0.0;
         let origin = *origin;
-        par::extend_mapped(&mut b.positions, &data.positions, |p| {
+        par::extend_mapped(vertices, &mut b.positions, &data.positions, |p| {
             origin.transform_point(global, *p)
         });
-        par::extend_mapped(&mut b.normals, &data.normals, |n| {
+        par::extend_mapped(vertices, &mut b.normals, &data.normals, |n| {
             (normal_matrix * *n).normalize_or_zero()
         });
         if data.uvs.len() == data.positions.len() {
@@ -193,21 +199,26 @@ pub fn transform_to_world(
             b.uvs.resize(b.positions.len(), Vec2::ZERO);
         }
         let indices = &data.indices;
-        par::extend_range(&mut b.triangles, 0..(indices.len() / 3) as u32, |t| {
-            let t = &indices[3 * t as usize..3 * t as usize + 3];
-            if mirrored {
-                [base + t[0], base + t[2], base + t[1]]
-            } else {
-                [base + t[0], base + t[1], base + t[2]]
-            }
-        });
+        par::extend_range(
+            triangles,
+            &mut b.triangles,
+            0..(indices.len() / 3) as u32,
+            |t| {
+                let t = &indices[3 * t as usize..3 * t as usize + 3];
+                if mirrored {
+                    [base + t[0], base + t[2], base + t[1]]
+                } else {
+                    [base + t[0], base + t[1], base + t[2]]
+                }
+            },
+        );
         let object = b.objects.len() as u32;
         b.triangle_object.resize(b.triangles.len(), object);
         let positions = &b.positions[base as usize..];
         let empty = (Vec3::INFINITY, Vec3::NEG_INFINITY);
         let grow = |(lo, hi): (Vec3, Vec3), p: &Vec3| (lo.min(*p), hi.max(*p));
         // min and max are exact, so the split into parts cannot change the box.
-        let bounds = if positions.len() < par::SERIAL_BELOW {
+        let bounds = if vertices < par::SERIAL_BELOW {
             positions.iter().fold(empty, grow)
         } else {
             positions

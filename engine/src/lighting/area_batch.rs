@@ -77,6 +77,7 @@ impl AreaBatch {
     #[inline]
     pub fn diffuse_sum(&self, point: Vec3, normal: Vec3) -> Vec3 {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
+        let inv_min_d2 = 1.0 / min_d2;
         let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
         for k in 0..self.px.len() {
             let (dx, dy, dz) = (
@@ -88,7 +89,7 @@ impl AreaBatch {
             let n_dot_d = normal.x * dx + normal.y * dy + normal.z * dz;
             // cos(gamma) |d|: the beam against the direction from the sample to the point.
             let b_dot_d = -(self.bx[k] * dx + self.by[k] * dy + self.bz[k] * dz);
-            let w = weight(d2, n_dot_d, b_dot_d, min_d2);
+            let w = weight(d2, n_dot_d, b_dot_d, min_d2, inv_min_d2);
             r += self.ir[k] * w;
             g += self.ig[k] * w;
             b += self.ib[k] * w;
@@ -108,6 +109,7 @@ impl AreaBatch {
         normal: &[[f32; LANES]; 3],
     ) -> [[f32; LANES]; 3] {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
+        let inv_min_d2 = 1.0 / min_d2;
         let mut sum = [[0.0f32; LANES]; 3];
         for k in 0..self.px.len() {
             let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
@@ -118,7 +120,7 @@ impl AreaBatch {
                 let d2 = dx * dx + dy * dy + dz * dz;
                 let n_dot_d = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
                 let b_dot_d = -(bx * dx + by * dy + bz * dz);
-                let w = weight(d2, n_dot_d, b_dot_d, min_d2);
+                let w = weight(d2, n_dot_d, b_dot_d, min_d2, inv_min_d2);
                 sum[0][l] += ir * w;
                 sum[1][l] += ig * w;
                 sum[2][l] += ib * w;
@@ -129,15 +131,18 @@ impl AreaBatch {
 }
 
 /// One sample's `cos(theta) cos(gamma) f_att` from the squared distance `d2`, `N.d` and
-/// `-B.d` (d from the point to the sample, B the beam): `(N.d)(-B.d) / (d^2 max(d^2, d_min^2))`,
-/// 0 facing away on either side. One division where normalising d first would take a square
-/// root and three (this loop is most of a Phong frame under an area light); a select rather
-/// than a branch, so the lane loop vectorises. Zero, not NaN, if the denominator underflows.
+/// `-B.d` (d from the point to the sample, B the beam): `(N.d / d^2)(-B.d) / max(d^2, d_min^2)`,
+/// 0 facing away on either side. One division (`1 / d^2`, with `1 / d_min^2` given) where
+/// normalising d first would take a square root and three: this loop is most of a Phong frame
+/// under an area light. Each partial product stays bounded (`N.d / d^2 <= 1 / |d|`), so a
+/// distant bright emitter keeps its tiny weight; a non-finite result (d overflowing, or
+/// within 1e-19 of the sample) gives 0, never NaN. A select, not a branch, so lanes vectorise.
 #[inline(always)]
-fn weight(d2: f32, n_dot_d: f32, b_dot_d: f32, min_d2: f32) -> f32 {
-    let den = d2 * if d2 > min_d2 { d2 } else { min_d2 };
-    let w = n_dot_d * b_dot_d / den;
-    if n_dot_d > 0.0 && b_dot_d > 0.0 && den > 0.0 {
+fn weight(d2: f32, n_dot_d: f32, b_dot_d: f32, min_d2: f32, inv_min_d2: f32) -> f32 {
+    let r = 1.0 / d2;
+    let w = n_dot_d * r * b_dot_d * if d2 > min_d2 { r } else { inv_min_d2 };
+    // NaN fails `<` too.
+    if n_dot_d > 0.0 && b_dot_d > 0.0 && w < f32::INFINITY {
         w
     } else {
         0.0
@@ -194,6 +199,51 @@ mod tests {
                 (general - batched).length() <= 1e-5 * general.length().max(1e-6),
                 "{general} vs {batched}"
             );
+        }
+    }
+
+    /// A one-sided p = 1 Warn sample at `position` shining along `beam`.
+    fn sample(position: Vec3, beam: Vec3, intensity: f32) -> LightSource {
+        let x = beam.any_orthonormal_vector();
+        LightSource {
+            kind: LightKind::Warn,
+            position,
+            frame: Mat3::from_cols(x, beam.cross(x), beam),
+            intensity: Vec3::splat(intensity),
+            attenuation: Attenuation::InverseSquare,
+            p: 1.0,
+            cos_cone: None,
+            smooth: None,
+            flaps: Flaps::default(),
+            one_sided: true,
+            shadows: false,
+            emitter: None,
+        }
+    }
+
+    /// A very bright emitter 1e10 m away keeps its weight (I_p / d^2, here 1e5); one 1e20 m away
+    /// (d^2 past f32) and a point on a sample give finite sums, never NaN.
+    #[test]
+    fn far_and_coincident_samples_stay_finite() {
+        let (p, n) = (Vec3::ZERO, Vec3::Y);
+        let far = [sample(Vec3::new(0.0, 1e10, 0.0), Vec3::NEG_Y, 1e25)];
+        let sum = AreaBatch::from_samples(&far)
+            .expect("plain")
+            .diffuse_sum(p, n);
+        assert!((sum.x - 1e5).abs() <= 1e-5 * 1e5, "{sum}");
+        for samples in [
+            [sample(Vec3::new(0.0, 1e20, 0.0), Vec3::NEG_Y, 1e30)],
+            [sample(p, Vec3::NEG_Y, 1.0)],
+            [sample(Vec3::new(0.0, 1e-25, 0.0), Vec3::NEG_Y, 1.0)],
+        ] {
+            let batch = AreaBatch::from_samples(&samples).expect("plain");
+            let sum = batch.diffuse_sum(p, n);
+            assert!(sum.is_finite() && sum.min_element() >= 0.0, "{sum}");
+            let lanes = batch.diffuse_sum_lanes(
+                &[[p.x; LANES], [p.y; LANES], [p.z; LANES]],
+                &[[n.x; LANES], [n.y; LANES], [n.z; LANES]],
+            );
+            assert_eq!([lanes[0][0], lanes[1][0], lanes[2][0]], sum.to_array());
         }
     }
 

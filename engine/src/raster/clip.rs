@@ -213,7 +213,9 @@ fn clip_triangles<const N: usize>(
     let mut counts = ClipCounts::default();
     // Outcodes once per vertex, then per triangle their OR (cut by) and AND (outside of).
     let mut vertex_codes = Vec::with_capacity(batch.clip.len());
-    par::extend_mapped(&mut vertex_codes, &batch.clip, |p| outcode(*p));
+    par::extend_mapped(batch.clip.len(), &mut vertex_codes, &batch.clip, |p| {
+        outcode(*p)
+    });
     let triangle_codes = |t: &ViewTriangle| {
         let c = t.v.map(|i| vertex_codes[i as usize]);
         (c[0] | c[1] | c[2], c[0] & c[1] & c[2])
@@ -223,14 +225,18 @@ fn clip_triangles<const N: usize>(
     if !keep_order {
         // The triangles cut by or outside the volume (usually few) are picked out in
         // parallel; when there are none, the batch stands as it is.
-        par::extend_filtered(&mut rest, &batch.triangles, |t| triangle_codes(t).0 != 0);
+        par::extend_filtered(batch.triangles.len(), &mut rest, &batch.triangles, |t| {
+            triangle_codes(t).0 != 0
+        });
         if rest.is_empty() {
             counts.inside = batch.triangles.len() as u64;
             counts.emitted = counts.inside;
             return counts;
         }
         // Else the wholly inside ones pass through in parallel and in order.
-        par::extend_filtered(scratch, &batch.triangles, |t| triangle_codes(t).0 == 0);
+        par::extend_filtered(batch.triangles.len(), scratch, &batch.triangles, |t| {
+            triangle_codes(t).0 == 0
+        });
         counts.inside = scratch.len() as u64;
     }
     // Then (or, keeping order, among them) the cut ones, appending the vertices clipping makes.

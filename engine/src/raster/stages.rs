@@ -89,12 +89,13 @@ pub fn reject_outside_view_volume<const N: usize>(
         "objects_rejected",
         (world.objects.len() - b.visible_objects.len()) as u64,
     );
+    let stage = visible_len(&b.visible_objects, &world, |o| o.triangles.len());
     for &o in &b.visible_objects {
         let object = &world.objects[o as usize];
         let range = object.triangles.clone();
         let door = screen_door_level(&world.source_materials[object.material as usize]);
         let (view, positions) = (&*view, &world.positions);
-        par::extend_range(&mut b.clip.triangles, range, |t| {
+        par::extend_range(stage, &mut b.clip.triangles, range, |t| {
             let v = world.triangles[t as usize];
             let [p0, p1, p2] = v.map(|i| positions[i as usize]);
             let back = !view.sees_front(p0, (p1 - p0).cross(p2 - p0));
@@ -110,6 +111,19 @@ pub fn reject_outside_view_volume<const N: usize>(
     counts.set("triangles_accepted", b.clip.triangles.len() as u64);
 }
 
+/// The elements (`len` of each) of the visible objects together: one stage's size, so it is
+/// parallel or serial as a whole ([`par`]).
+pub fn visible_len(
+    visible: &[u32],
+    world: &WorldBatch,
+    len: impl Fn(&crate::batch::BatchObject) -> usize,
+) -> usize {
+    visible
+        .iter()
+        .map(|&o| len(&world.objects[o as usize]))
+        .sum()
+}
+
 /// Viewing transform: the accepted objects' vertices to clip space.
 pub fn transform_to_clip<const N: usize>(
     view: Res<View>,
@@ -120,12 +134,18 @@ pub fn transform_to_clip<const N: usize>(
     b.clip.clip.clear();
     b.clip.clip.resize(world.positions.len(), Vec4::ZERO);
     let clip_from_world = view.clip_from_world;
+    let stage = visible_len(&b.visible_objects, &world, |o| o.vertices.len());
     for &o in &b.visible_objects {
         let r = world.objects[o as usize].vertices.clone();
         let r = r.start as usize..r.end as usize;
-        par::zip_for_each(&mut b.clip.clip[r.clone()], &world.positions[r], |c, p| {
-            *c = clip_from_world * p.extend(1.0);
-        });
+        par::zip_for_each(
+            stage,
+            &mut b.clip.clip[r.clone()],
+            &world.positions[r],
+            |c, p| {
+                *c = clip_from_world * p.extend(1.0);
+            },
+        );
     }
 }
 

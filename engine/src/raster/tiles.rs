@@ -147,9 +147,11 @@ impl<const N: usize> Span<N> {
 pub struct RasterCounts {
     /// Triangles given.
     pub triangles: u64,
-    /// Triangles with no area on the sub-pixel grid, outside the image, or (at one sample per
-    /// pixel) between pixel centres: those no sample can see.
+    /// Triangles with no area on the sub-pixel grid or outside the image.
     pub degenerate: u64,
+    /// At one sample per pixel, triangles with area but no pixel centre in their bounding box
+    /// (dropped at binning: no sample can see them).
+    pub between_centres: u64,
     /// (triangle, sample) coverage events before the depth test.
     pub samples_covered: u64,
     /// Samples shaded (one per covered sample after the depth test).
@@ -160,6 +162,7 @@ impl std::ops::AddAssign for RasterCounts {
     fn add_assign(&mut self, o: Self) {
         self.triangles += o.triangles;
         self.degenerate += o.degenerate;
+        self.between_centres += o.between_centres;
         self.samples_covered += o.samples_covered;
         self.samples_shaded += o.samples_shaded;
     }
@@ -272,7 +275,7 @@ where
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
     let centres = params.spp <= 1;
-    let (bins, bin_start, degenerate) =
+    let (bins, bin_start, [degenerate, between_centres]) =
         bin_triangles(vertices, triangles, [w, h], [tiles_x, tiles_y], centres);
     let input = TileInput {
         vertices,
@@ -316,6 +319,7 @@ where
     };
     counts.triangles = triangles.len() as u64;
     counts.degenerate = degenerate;
+    counts.between_centres = between_centres;
     counts
 }
 
@@ -412,24 +416,30 @@ where
     counts
 }
 /// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
-/// also returns how many triangles cover no sample area (degenerate or off-image). With
-/// `centres` (one sample per pixel, at its centre) the boxes are those of the pixel centres
-/// (`EdgeSetup::centres`): a triangle between centres, common in a dense mesh, is dropped here.
+/// also returns how many triangles cover no sample area (degenerate or off-image) and how
+/// many fall between pixel centres. With `centres` (one sample per pixel, at its centre) the
+/// boxes are those of the pixel centres (`EdgeSetup::centres`): a triangle between centres,
+/// common in a dense mesh, is dropped here.
 fn bin_triangles(
     vertices: &[ScreenVertex],
     triangles: &[ViewTriangle],
     [w, h]: [u32; 2],
     [tiles_x, tiles_y]: [u32; 2],
     centres: bool,
-) -> (Vec<u32>, Vec<u32>, u64) {
+) -> (Vec<u32>, Vec<u32>, [u64; 2]) {
     const CHUNK: usize = 8192;
     let bin_chunk = |(c, chunk): (usize, &[ViewTriangle])| {
-        let mut out = Vec::with_capacity(chunk.len());
+        let (mut out, mut between) = (Vec::with_capacity(chunk.len()), 0u64);
         for (k, t) in chunk.iter().enumerate() {
             let v = t.v.map(|i| &vertices[i as usize]);
-            let Some(bounds) = EdgeSetup::pixel_bounds(v, w, h, centres) else {
+            let Some((bbox, inner)) = EdgeSetup::boxes(v, w, h) else {
                 continue;
             };
+            let bounds = if centres { inner } else { bbox };
+            if bounds[0] >= bounds[2] || bounds[1] >= bounds[3] {
+                between += 1;
+                continue;
+            }
             let [bx0, by0, bx1, by1] = bounds.map(|b| b as u32);
             let (x0, x1) = (bx0 / TILE, ((bx1 - 1) / TILE).min(tiles_x - 1));
             let (y0, y1) = (by0 / TILE, ((by1 - 1) / TILE).min(tiles_y - 1));
@@ -440,10 +450,10 @@ fn bin_triangles(
                 }
             }
         }
-        out
+        (out, between)
     };
     // One chunk is binned on this thread (waking the pool would cost more than it saves).
-    let pairs: Vec<Vec<(u32, u32)>> = if triangles.len() <= CHUNK {
+    let chunks: Vec<(Vec<(u32, u32)>, u64)> = if triangles.len() <= CHUNK {
         vec![bin_chunk((0, triangles))]
     } else {
         triangles
@@ -452,6 +462,8 @@ fn bin_triangles(
             .map(bin_chunk)
             .collect()
     };
+    let between: u64 = chunks.iter().map(|c| c.1).sum();
+    let pairs: Vec<Vec<(u32, u32)>> = chunks.into_iter().map(|c| c.0).collect();
     let ntiles = (tiles_x * tiles_y) as usize;
     let binned: u64 = pairs
         .iter()
@@ -479,7 +491,8 @@ fn bin_triangles(
             fill[tile as usize] += 1;
         }
     }
-    (bins, start, triangles.len() as u64 - binned)
+    let degenerate = triangles.len() as u64 - binned - between;
+    (bins, start, [degenerate, between])
 }
 
 /// What every tile reads.

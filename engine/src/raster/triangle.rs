@@ -139,23 +139,13 @@ impl EdgeSetup {
         })
     }
 
-    /// [`Self::bbox`] (or, with `centres`, [`Self::centres`]) of the triangle `new` would set
-    /// up, `None` where it would give none (or, with `centres`, where the box is empty): the
-    /// screen extent alone, several times cheaper, for binning.
+    /// [`Self::bbox`] and [`Self::centres`] of the triangle `new` would set up, `None` where it
+    /// would give none: the screen extent alone, several times cheaper, for binning.
     #[must_use]
     #[inline]
-    pub fn pixel_bounds(
-        v: [&ScreenVertex; 3],
-        width: u32,
-        height: u32,
-        centres: bool,
-    ) -> Option<[i32; 4]> {
+    pub fn boxes(v: [&ScreenVertex; 3], width: u32, height: u32) -> Option<([i32; 4], [i32; 4])> {
         let (p, _) = snap_corners(v)?;
-        let (bbox, inner) = pixel_boxes(&p, width, height)?;
-        if !centres {
-            return Some(bbox);
-        }
-        (inner[0] < inner[2] && inner[1] < inner[3]).then_some(inner)
+        pixel_boxes(&p, width, height)
     }
 
     /// The three edge values at fixed-point sample position `(px, py)`; the sample is covered
@@ -293,7 +283,7 @@ mod tests {
         }
     }
 
-    /// Every pixel centre a triangle covers lies in its `centres` box, which `pixel_bounds`
+    /// Every pixel centre a triangle covers lies in its `centres` box, which `boxes`
     /// gives too; small triangles between centres get an empty one.
     #[test]
     fn centres_box_holds_every_covered_centre() {
@@ -316,10 +306,7 @@ mod tests {
             let (cx, cy) = (next() * 14.0 - 1.0, next() * 12.0 - 1.0);
             let v = [0, 1, 2].map(|_| sv(cx + size * next(), cy + size * next()));
             let Some(s) = EdgeSetup::new([&v[0], &v[1], &v[2]], w, h) else {
-                assert_eq!(
-                    EdgeSetup::pixel_bounds([&v[0], &v[1], &v[2]], w, h, false),
-                    None
-                );
+                assert_eq!(EdgeSetup::boxes([&v[0], &v[1], &v[2]], w, h), None);
                 continue;
             };
             let boxed =
@@ -337,16 +324,37 @@ mod tests {
                     || s.centres[0] >= s.centres[2]
                     || s.centres[1] >= s.centres[3]
             );
-            let bounds = |c| EdgeSetup::pixel_bounds([&v[0], &v[1], &v[2]], w, h, c);
-            assert_eq!(bounds(false), Some(s.bbox));
-            let has_centre = s.centres[0] < s.centres[2] && s.centres[1] < s.centres[3];
-            assert_eq!(bounds(true), has_centre.then_some(s.centres));
-            empty += usize::from(!has_centre);
+            let boxes = EdgeSetup::boxes([&v[0], &v[1], &v[2]], w, h);
+            assert_eq!(boxes, Some((s.bbox, s.centres)));
+            empty += usize::from(s.centres[0] >= s.centres[2] || s.centres[1] >= s.centres[3]);
         }
         assert!(
             empty > 200,
             "some small triangles miss every centre ({empty})"
         );
+    }
+
+    /// Corners exactly on pixel centres, and just off them: the least and greatest centres
+    /// are kept (the snapped box is closed), at the image's edge too.
+    #[test]
+    fn centres_box_keeps_centres_on_its_edges() {
+        for (shift, expect) in [
+            (0.0, [0, 0, 3, 3]),
+            (-1.0, [0, 0, 2, 2]),
+            (-0.25, [0, 0, 2, 2]),
+            (0.25, [1, 1, 3, 3]),
+            (1.0, [1, 1, 4, 4]),
+        ] {
+            let c = |x: f32, y: f32| sv(x + shift, y + shift);
+            let v = [c(0.5, 0.5), c(2.5, 0.5), c(0.5, 2.5)];
+            let s = EdgeSetup::new([&v[0], &v[1], &v[2]], 8, 8).expect("a triangle");
+            assert_eq!(s.centres, expect, "shifted by {shift}");
+            if shift == 0.0 {
+                // The corner on pixel (0, 0)'s centre covers it (top-left rule).
+                let (px, py) = (sample_fixed(0, 0.5), sample_fixed(0, 0.5));
+                assert!(s.edges(px, py).iter().all(|e| *e >= 0));
+            }
+        }
     }
 
     #[test]

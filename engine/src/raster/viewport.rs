@@ -45,7 +45,7 @@ pub fn map_to_viewport(
 ) {
     let (hw, hh) = (0.5 * width as f32, 0.5 * height as f32);
     out.clear();
-    par::extend_mapped(out, clip, |c| {
+    par::extend_mapped(clip.len(), out, clip, |c| {
         let inv_w = if c.w != 0.0 { 1.0 / c.w } else { 0.0 };
         let (xn, yn, zn) = (c.x * inv_w, c.y * inv_w, c.z * inv_w);
         let view_depth = match depth {

@@ -27,22 +27,27 @@ pub fn light_polygons(
     let b = &mut *batch;
     let (view, world, lights) = (&*view, &*world, &*lights);
     b.clip.attrs.clear();
-    par::extend_mapped(&mut b.clip.attrs, &b.clip.triangles, |tri| {
-        let model = world.triangle_material(tri.source);
-        if tri.back && !model.double_sided {
-            return [0.0; 3];
-        }
-        // The polygon's centroid and normal: every triangle of it gets the same colour.
-        let polygon = polygons.of_triangle[tri.source as usize] as usize;
-        let (centroid, n) = (polygons.centroid[polygon], polygons.normal[polygon]);
-        let normal = if tri.back { -n } else { n };
-        let point = SurfacePoint {
-            position: centroid,
-            normal,
-            to_eye: view.to_eye(centroid),
-        };
-        illuminate_scene(model, &point, ambient, lights).to_array()
-    });
+    par::extend_mapped(
+        b.clip.triangles.len(),
+        &mut b.clip.attrs,
+        &b.clip.triangles,
+        |tri| {
+            let model = world.triangle_material(tri.source);
+            if tri.back && !model.double_sided {
+                return [0.0; 3];
+            }
+            // The polygon's centroid and normal: every triangle of it gets the same colour.
+            let polygon = polygons.of_triangle[tri.source as usize] as usize;
+            let (centroid, n) = (polygons.centroid[polygon], polygons.normal[polygon]);
+            let normal = if tri.back { -n } else { n };
+            let point = SurfacePoint {
+                position: centroid,
+                normal,
+                to_eye: view.to_eye(centroid),
+            };
+            illuminate_scene(model, &point, ambient, lights).to_array()
+        },
+    );
     for (k, tri) in b.clip.triangles.iter_mut().enumerate() {
         tri.a = [k as u32; 3];
     }

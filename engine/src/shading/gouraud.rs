@@ -7,7 +7,7 @@ use glam::Vec3;
 use crate::batch::WorldBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
 use crate::par;
-use crate::raster::stages::ViewBatch;
+use crate::raster::stages::{ViewBatch, visible_len};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
 
@@ -39,6 +39,8 @@ pub fn light_vertices(
             needs_back[o] |= double_sided(o);
         }
     }
+    // Vertices to light in all: decides parallel or serial once for the stage.
+    let stage = visible_len(&b.visible_objects, world, |o| o.vertices.len());
     for &o in &b.visible_objects {
         let object = &world.objects[o as usize];
         let model = &world.materials[object.material as usize];
@@ -52,15 +54,19 @@ pub fn light_vertices(
             };
             illuminate_scene(model, &point, ambient, lights).to_array()
         };
-        par::for_each_mut(&mut front[r.clone()], |k, c| *c = shade(r.start + k, 1.0));
+        par::for_each_mut(stage, &mut front[r.clone()], |k, c| {
+            *c = shade(r.start + k, 1.0)
+        });
         lit += r.len() as u64;
         if needs_back[o as usize] {
-            par::for_each_mut(&mut back[r.clone()], |k, c| *c = shade(r.start + k, -1.0));
+            par::for_each_mut(stage, &mut back[r.clone()], |k, c| {
+                *c = shade(r.start + k, -1.0)
+            });
             lit += r.len() as u64;
         }
     }
     if any_double_sided {
-        par::for_each_mut(&mut b.clip.triangles, |_, tri| {
+        par::for_each_mut(b.clip.triangles.len(), &mut b.clip.triangles, |_, tri| {
             if tri.back && world.triangle_material(tri.source).double_sided {
                 tri.a = tri.v.map(|v| v + n as u32);
             }

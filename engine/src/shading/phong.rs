@@ -25,10 +25,15 @@ pub fn attach_normals(world: Res<WorldBatch>, mut batch: ResMut<ViewBatch<PHONG_
     let b = &mut *batch;
     b.clip.attrs.clear();
     let (positions, normals) = (&world.positions, &world.normals);
-    par::extend_range(&mut b.clip.attrs, 0..positions.len() as u32, |i| {
-        let (p, n) = (positions[i as usize], normals[i as usize]);
-        [p.x, p.y, p.z, n.x, n.y, n.z]
-    });
+    par::extend_range(
+        positions.len(),
+        &mut b.clip.attrs,
+        0..positions.len() as u32,
+        |i| {
+            let (p, n) = (positions[i as usize], normals[i as usize]);
+            [p.x, p.y, p.z, n.x, n.y, n.z]
+        },
+    );
 }
 
 /// What the Phong rasterize systems read and write.

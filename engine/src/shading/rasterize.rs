@@ -35,6 +35,7 @@ pub fn raster_params<const DEPTH_CUE: bool>(
 /// Writes rasterization counts.
 pub fn record_raster_counts(counts: &mut RenderCounts, c: crate::raster::RasterCounts) {
     counts.set("triangles_degenerate", c.degenerate);
+    counts.set("triangles_between_centres", c.between_centres);
     counts.set("samples_covered", c.samples_covered);
     counts.set("samples_shaded", c.samples_shaded);
 }
