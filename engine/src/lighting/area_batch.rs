@@ -153,29 +153,21 @@ fn weight(d2: f32, n_dot_d: f32, b_dot_d: f32, min_d2: f32, inv_min_d2: f32) -> 
 mod tests {
     use super::*;
     use crate::lighting::equation::{LocalModel, SurfacePoint, illuminate_unshadowed};
+    use crate::lighting::sources::area_sample_light;
     use crate::scene::Material;
-    use glam::Mat3;
+
+    /// A one-sided p = 1 Warn sample at `position` shining along `beam`.
+    fn sample(position: Vec3, beam: Vec3, intensity: Vec3) -> LightSource {
+        area_sample_light(position, beam, intensity, false, None)
+    }
 
     #[test]
     fn batched_sum_equals_the_general_equation() {
         let samples: Vec<LightSource> = (0..16)
             .map(|k| {
                 let beam = Vec3::new(0.1 * k as f32 - 0.8, -1.0, 0.05 * k as f32).normalize();
-                let x = beam.any_orthonormal_vector();
-                LightSource {
-                    kind: LightKind::Warn,
-                    position: Vec3::new(0.2 * k as f32 - 1.5, 2.0, 0.1 * k as f32),
-                    frame: Mat3::from_cols(x, beam.cross(x), beam),
-                    intensity: Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32),
-                    attenuation: Attenuation::InverseSquare,
-                    p: 1.0,
-                    cos_cone: None,
-                    smooth: None,
-                    flaps: Flaps::default(),
-                    one_sided: true,
-                    shadows: false,
-                    emitter: None,
-                }
+                let position = Vec3::new(0.2 * k as f32 - 1.5, 2.0, 0.1 * k as f32);
+                sample(position, beam, Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32))
             })
             .collect();
         let batch = AreaBatch::from_samples(&samples).expect("plain samples");
@@ -202,39 +194,28 @@ mod tests {
         }
     }
 
-    /// A one-sided p = 1 Warn sample at `position` shining along `beam`.
-    fn sample(position: Vec3, beam: Vec3, intensity: f32) -> LightSource {
-        let x = beam.any_orthonormal_vector();
-        LightSource {
-            kind: LightKind::Warn,
-            position,
-            frame: Mat3::from_cols(x, beam.cross(x), beam),
-            intensity: Vec3::splat(intensity),
-            attenuation: Attenuation::InverseSquare,
-            p: 1.0,
-            cos_cone: None,
-            smooth: None,
-            flaps: Flaps::default(),
-            one_sided: true,
-            shadows: false,
-            emitter: None,
-        }
-    }
-
     /// A very bright emitter 1e10 m away keeps its weight (I_p / d^2, here 1e5); one 1e20 m away
     /// (d^2 past f32) and a point on a sample give finite sums, never NaN.
     #[test]
     fn far_and_coincident_samples_stay_finite() {
         let (p, n) = (Vec3::ZERO, Vec3::Y);
-        let far = [sample(Vec3::new(0.0, 1e10, 0.0), Vec3::NEG_Y, 1e25)];
+        let far = [sample(
+            Vec3::new(0.0, 1e10, 0.0),
+            Vec3::NEG_Y,
+            Vec3::splat(1e25),
+        )];
         let sum = AreaBatch::from_samples(&far)
             .expect("plain")
             .diffuse_sum(p, n);
         assert!((sum.x - 1e5).abs() <= 1e-5 * 1e5, "{sum}");
         for samples in [
-            [sample(Vec3::new(0.0, 1e20, 0.0), Vec3::NEG_Y, 1e30)],
-            [sample(p, Vec3::NEG_Y, 1.0)],
-            [sample(Vec3::new(0.0, 1e-25, 0.0), Vec3::NEG_Y, 1.0)],
+            [sample(
+                Vec3::new(0.0, 1e20, 0.0),
+                Vec3::NEG_Y,
+                Vec3::splat(1e30),
+            )],
+            [sample(p, Vec3::NEG_Y, Vec3::ONE)],
+            [sample(Vec3::new(0.0, 1e-25, 0.0), Vec3::NEG_Y, Vec3::ONE)],
         ] {
             let batch = AreaBatch::from_samples(&samples).expect("plain");
             let sum = batch.diffuse_sum(p, n);
@@ -250,19 +231,13 @@ mod tests {
     #[test]
     fn lanes_give_the_scalar_sum_exactly() {
         let samples: Vec<LightSource> = (0..5)
-            .map(|k| LightSource {
-                kind: LightKind::Warn,
-                position: Vec3::new(0.3 * k as f32 - 0.6, 2.0, 0.2),
-                frame: Mat3::from_cols(Vec3::X, Vec3::Z, Vec3::NEG_Y),
-                intensity: Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32),
-                attenuation: Attenuation::InverseSquare,
-                p: 1.0,
-                cos_cone: None,
-                smooth: None,
-                flaps: Flaps::default(),
-                one_sided: true,
-                shadows: false,
-                emitter: None,
+            .map(|k| {
+                let position = Vec3::new(0.3 * k as f32 - 0.6, 2.0, 0.2);
+                sample(
+                    position,
+                    Vec3::NEG_Y,
+                    Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32),
+                )
             })
             .collect();
         let batch = AreaBatch::from_samples(&samples).expect("plain samples");

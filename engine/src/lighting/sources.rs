@@ -250,7 +250,7 @@ fn slot_point(t: &[Vec3; 3], s: f32, u: f32) -> Vec3 {
 
 /// One area-light sample: a one-sided Warn light with p = 1 along `beam`, `I_p = L_e A_k`,
 /// `f_att = 1/d^2`.
-fn area_sample_light(
+pub(crate) fn area_sample_light(
     position: Vec3,
     beam: Vec3,
     intensity: Vec3,
