@@ -1136,6 +1136,64 @@ mod tests {
         }
     }
 
+    /// Triangles without area, or off the image, count as degenerate; at one sample per pixel
+    /// a small one between pixel centres counts apart and shades nothing, while with more
+    /// samples it is scanned (and may cover one).
+    #[test]
+    fn unseen_triangles_are_counted_by_reason() {
+        let verts = [
+            // A covering triangle.
+            vertex(0.0, 0.0, 0.5),
+            vertex(8.0, 0.0, 0.5),
+            vertex(0.0, 8.0, 0.5),
+            // Zero area: three collinear points.
+            vertex(1.0, 1.0, 0.9),
+            vertex(2.0, 2.0, 0.9),
+            vertex(3.0, 3.0, 0.9),
+            // Off the image.
+            vertex(20.0, 20.0, 0.9),
+            vertex(24.0, 20.0, 0.9),
+            vertex(20.0, 24.0, 0.9),
+            // Small, nearer, and between the centres of pixels (1, 1) and (2, 2).
+            vertex(1.6, 1.6, 0.9),
+            vertex(2.4, 1.6, 0.9),
+            vertex(1.6, 2.4, 0.9),
+        ];
+        let tris: Vec<ViewTriangle> = (0..4)
+            .map(|t| ViewTriangle {
+                door: 0,
+                v: [3 * t, 3 * t + 1, 3 * t + 2],
+                a: [t; 3],
+                source: t,
+                back: false,
+            })
+            .collect();
+        let attrs = [[0.0f32], [1.0], [2.0], [3.0]];
+        let mut color = vec![Vec3::ZERO; 64];
+        let c = rasterize(
+            &verts,
+            &attrs,
+            &tris,
+            &params(8, 8, 1),
+            |f| Vec3::splat(f.attrs[0] + 1.0),
+            &mut color,
+        );
+        assert_eq!((c.triangles, c.degenerate, c.between_centres), (4, 2, 1));
+        assert!(
+            color.iter().all(|p| *p == Vec3::ZERO || *p == Vec3::ONE),
+            "only triangle 0 shows"
+        );
+        let c = rasterize(
+            &verts,
+            &attrs,
+            &tris,
+            &params(8, 8, 4),
+            |f| Vec3::splat(f.attrs[0] + 1.0),
+            &mut color,
+        );
+        assert_eq!((c.degenerate, c.between_centres), (2, 0));
+    }
+
     #[test]
     fn derivatives_are_the_screen_space_gradient() {
         // u = x / 40 and v = y / 20 across a screen-aligned triangle with w = 1.
