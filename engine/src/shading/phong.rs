@@ -11,7 +11,6 @@ use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene, illuminate_un
 use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
-use crate::raster::tiles::rasterize_spans_and_display;
 use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
@@ -80,22 +79,17 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &*inputs.batch,
         &mut *inputs.counts,
     );
-    inputs.target.draw(camera, |color, display, overflow| {
-        let (c, written) = rasterize_spans_and_display(
-            &batch.screen,
-            &batch.clip.attrs,
-            &batch.clip.triangles,
-            &params,
-            // Inlined into the tile pass, in its AVX2 build too.
-            #[inline(always)]
-            |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
-                shade_phong_span(span, view, world, lights, ambient, out);
-            },
-            (color, display, overflow),
-        );
-        record_raster_counts(counts, c);
-        written
-    });
+    inputs.target.draw_spans(
+        camera,
+        batch,
+        &params,
+        counts,
+        // Inlined into the tile pass, in its AVX2 build too.
+        #[inline(always)]
+        |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
+            shade_phong_span(span, view, world, lights, ambient, out);
+        },
+    );
 }
 
 /// [`shade_phong`] at every lane of `span`. Without a specular term the area-light samples'

@@ -51,13 +51,19 @@ pub struct RasterTarget<'w, 's> {
 }
 
 impl RasterTarget<'_, '_> {
-    /// Runs `draw(color, display, overflow)` on `camera`'s framebuffer (its display sized like
-    /// its image), then marks the display written if `draw` says it was.
-    pub fn draw(
+    /// The z-buffer tile pass over `batch` into `camera`'s framebuffer (its display sized like
+    /// its image and written in the same pass, then marked written), shading spans with
+    /// `shade`; records the raster counts.
+    pub fn draw_spans<const N: usize, F>(
         &mut self,
         camera: Entity,
-        draw: impl FnOnce(&mut [Vec3], &mut [Vec3], &Overflow) -> bool,
-    ) {
+        batch: &ViewBatch<N>,
+        params: &RasterParams,
+        counts: &mut RenderCounts,
+        shade: F,
+    ) where
+        F: Fn(&Span<N>, &mut [Vec3]) + Sync,
+    {
         let overflow = self.overflow.as_deref().copied().unwrap_or_default();
         let Ok(mut fb) = self.framebuffers.get_mut(camera) else {
             return;
@@ -67,7 +73,15 @@ impl RasterTarget<'_, '_> {
             fb.display.clear();
             fb.display.resize(fb.color.len(), Vec3::ZERO);
         }
-        let written = draw(&mut fb.color, &mut fb.display, &overflow);
+        let (c, written) = rasterize_spans_and_display(
+            &batch.screen,
+            &batch.clip.attrs,
+            &batch.clip.triangles,
+            params,
+            shade,
+            (&mut fb.color, &mut fb.display, &overflow),
+        );
+        record_raster_counts(counts, c);
         mark_display_written(
             self.written.as_mut().map(|w| w.reborrow()),
             &mut self.commands,
@@ -91,27 +105,22 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
     let Some(camera) = view.camera else { return };
     let params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
     let world = &*world;
-    target.draw(camera, |color, display, overflow| {
-        let (c, written) = rasterize_spans_and_display(
-            &batch.screen,
-            &batch.clip.attrs,
-            &batch.clip.triangles,
-            &params,
-            // Inlined into the tile pass, in its AVX2 build too.
-            #[inline(always)]
-            |span: &Span<3>, out: &mut [Vec3]| {
-                if span.back && !world.triangle_material(span.source).double_sided {
-                    out.fill(Vec3::ZERO);
-                } else {
-                    let [r, g, b] = &span.attrs;
-                    // A whole span's worth, then the valid lanes: fixed-size work vectorises.
-                    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
-                    out.copy_from_slice(&lanes[..out.len()]);
-                }
-            },
-            (color, display, overflow),
-        );
-        record_raster_counts(&mut counts, c);
-        written
-    });
+    target.draw_spans(
+        camera,
+        &batch,
+        &params,
+        &mut counts,
+        // Inlined into the tile pass, in its AVX2 build too.
+        #[inline(always)]
+        |span: &Span<3>, out: &mut [Vec3]| {
+            if span.back && !world.triangle_material(span.source).double_sided {
+                out.fill(Vec3::ZERO);
+            } else {
+                let [r, g, b] = &span.attrs;
+                // A whole span's worth, then the valid lanes: fixed-size work vectorises.
+                let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
+                out.copy_from_slice(&lanes[..out.len()]);
+            }
+        },
+    );
 }
