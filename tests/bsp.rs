@@ -18,20 +18,10 @@ use foley::engine::scene::{
 };
 use foley::pipelines::PipelineName;
 use foley::pipelines::bsp::BspTree;
+use foley::pipelines::bsp::scenes::stream;
 
 const BSP: PipelineName = PipelineName::BspPhong;
 const ZBUF: PipelineName = PipelineName::ZBufferPhong;
-
-/// xorshift64*: a fixed-seed stream in [0, 1).
-fn stream(seed: u64) -> impl FnMut() -> f32 {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32) / (1u64 << 24) as f32
-    }
-}
 
 fn triangle_mesh(t: [Vec3; 3]) -> MeshData {
     let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or(Vec3::Z);

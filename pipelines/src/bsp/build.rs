@@ -681,20 +681,9 @@ mod tests {
         b
     }
 
-    /// xorshift64*: a fixed-seed stream in [0, 1).
-    pub(crate) fn stream(seed: u64) -> impl FnMut() -> f32 {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        move || {
-            s ^= s >> 12;
-            s ^= s << 25;
-            s ^= s >> 27;
-            ((s.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32) / (1u64 << 24) as f32
-        }
-    }
-
     /// `n` random triangles of size about `size` in the cube [-1, 1]^3 (they intersect).
     pub(crate) fn soup(n: usize, size: f32, seed: u64) -> Vec<[Vec3; 3]> {
-        let mut r = stream(seed);
+        let mut r = crate::bsp::scenes::stream(seed);
         let mut v = || Vec3::new(r(), r(), r()) * 2.0 - Vec3::ONE;
         (0..n)
             .map(|_| {
