@@ -122,7 +122,14 @@ impl WorldBatch {
     #[must_use]
     #[inline]
     pub fn triangle_door(&self, t: u32) -> u8 {
-        let object = &self.objects[self.triangle_object[t as usize] as usize];
+        self.object_door(self.triangle_object[t as usize])
+    }
+
+    /// Screen-door level of object `o`'s material (every triangle of it has this one).
+    #[must_use]
+    #[inline]
+    pub fn object_door(&self, o: u32) -> u8 {
+        let object = &self.objects[o as usize];
         crate::raster::clip::screen_door_level(&self.source_materials[object.material as usize])
     }
 

@@ -6,7 +6,6 @@ use glam::{Vec3, Vec4};
 
 use super::clip::{
     ClipBatch, ViewTriangle, clip_triangles_in_batch, clip_triangles_in_order, outcode,
-    screen_door_level,
 };
 use super::viewport::{ScreenVertex, map_to_viewport};
 use crate::batch::WorldBatch;
@@ -91,14 +90,12 @@ pub fn reject_outside_view_volume<const N: usize>(
     );
     let stage = visible_len(&b.visible_objects, &world, |o| o.triangles.len());
     for &o in &b.visible_objects {
-        let object = &world.objects[o as usize];
-        let range = object.triangles.clone();
-        let door = screen_door_level(&world.source_materials[object.material as usize]);
-        let (view, positions) = (&*view, &world.positions);
+        let range = world.objects[o as usize].triangles.clone();
+        let door = world.object_door(o);
+        let (view, world) = (&*view, &*world);
         par::extend_range(stage, &mut b.clip.triangles, range, |t| {
             let v = world.triangles[t as usize];
-            let [p0, p1, p2] = v.map(|i| positions[i as usize]);
-            let back = !view.sees_front(p0, (p1 - p0).cross(p2 - p0));
+            let back = !view.sees_front(world.positions[v[0] as usize], world.face_normal(t));
             ViewTriangle {
                 door,
                 v,
