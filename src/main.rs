@@ -181,6 +181,10 @@ struct RenderArgs {
     /// Stop refining after this many seconds and keep the image reached (progressive).
     #[arg(long, value_name = "SECONDS")]
     time_budget: Option<f64>,
+    /// Let the scene's buffer and image URIs name files outside its folder (absolute paths,
+    /// file: URIs, ..); by default they are confined to it.
+    #[arg(long)]
+    allow_outside_paths: bool,
 }
 
 fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
@@ -202,6 +206,7 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
         affine: args.affine,
         progressive: args.progressive || args.time_budget.is_some(),
         time_budget: args.time_budget,
+        allow_outside_paths: args.allow_outside_paths,
         reference: args.reference.clone(),
         settings,
         ..RenderOptions::new(&args.scene, pipeline)

@@ -8,7 +8,7 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
-use foley_engine::io::{LoadedScene, image_io, load_scene};
+use foley_engine::io::{LoadedScene, image_io, load_scene, load_scene_with};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
@@ -64,6 +64,8 @@ pub struct RenderOptions {
     pub progressive: bool,
     /// Wall-seconds budget for progressive pipelines.
     pub time_budget: Option<f64>,
+    /// The scene's URIs may name files outside its folder (absolute paths, `file:`, `..`).
+    pub allow_outside_paths: bool,
 }
 
 impl RenderOptions {
@@ -83,6 +85,7 @@ impl RenderOptions {
             settings: BTreeMap::new(),
             progressive: false,
             time_budget: None,
+            allow_outside_paths: false,
         }
     }
 }
@@ -161,7 +164,7 @@ fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
 pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     validate(opts)?;
     let mut world = World::new();
-    let loaded = load_scene(&mut world, &opts.scene)?;
+    let loaded = load_scene_with(&mut world, &opts.scene, opts.allow_outside_paths)?;
     render_world(world, &loaded, opts)
 }
 

@@ -16,7 +16,7 @@ use foley::pipelines::PipelineName;
 use serde_json::Value;
 
 const CORNELL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/engine/assets/cornell.gltf");
-const BOX: &str = "/work/shared/scenes/Box.gltf";
+const BOX: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/Box.gltf");
 
 /// Asserts `out` is a clean failure: exit code 1 or 2 (101 is a panic), no "panicked", exactly
 /// one line starting with `error:` that contains every string of `names`; returns that line.

@@ -181,11 +181,9 @@ fn closed_forms_match_the_catalogue() {
     let json: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../shared/scenes/analytic.json"
+            "/tests/fixtures/analytic.json"
         ))
-        .unwrap_or_else(|_| {
-            std::fs::read_to_string("/work/shared/scenes/analytic.json").expect("analytic.json")
-        }),
+        .expect("tests/fixtures/analytic.json"),
     )
     .expect("json");
     let values: Vec<f64> = json["form_factors"]

@@ -26,16 +26,9 @@ fn cornell_asset() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/cornell.gltf"))
 }
 
-/// A file of the shared test scenes, or `None` (with a message) if that folder is absent.
-fn shared_scene(name: &str) -> Option<PathBuf> {
-    let path =
-        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/scenes")).join(name);
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("skipped: {} is absent", path.display());
-        None
-    }
+/// A file of the repository's test scenes (`tests/fixtures/`, with their licences in its README).
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures")).join(name)
 }
 
 fn load(path: &Path) -> (World, LoadedScene) {
@@ -398,19 +391,8 @@ fn cornell_box_asset() {
 }
 
 #[test]
-fn cornell_box_shared_copy() {
-    let Some(path) = shared_scene("cornell.gltf") else {
-        return;
-    };
-    let (mut world, loaded) = load(&path);
-    check_cornell(&mut world, &loaded);
-}
-
-#[test]
 fn box_with_zero_byte_stride() {
-    let Some(path) = shared_scene("Box.gltf") else {
-        return;
-    };
+    let path = fixture("Box.gltf");
     let (mut world, loaded) = load(&path);
     assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
     let rows = meshes(&mut world);
@@ -451,9 +433,7 @@ fn box_with_zero_byte_stride() {
 
 #[test]
 fn box_textured_warns_once() {
-    let Some(path) = shared_scene("BoxTextured.gltf") else {
-        return;
-    };
+    let path = fixture("BoxTextured.gltf");
     let (mut world, loaded) = load(&path);
     assert_eq!(loaded.warnings.len(), 1, "{:?}", loaded.warnings);
     assert!(
@@ -470,9 +450,7 @@ fn box_textured_warns_once() {
 
 #[test]
 fn duck_scale_and_camera() {
-    let Some(path) = shared_scene("Duck.gltf") else {
-        return;
-    };
+    let path = fixture("Duck.gltf");
     let (mut world, loaded) = load(&path);
     assert!(
         loaded
@@ -562,15 +540,17 @@ fn external_buffer_relative_to_the_file() {
         "{message}"
     );
 
-    // A missing external buffer is an I/O error naming the buffer file.
+    // A missing external buffer is an error naming the scene, the buffer and its file.
     let missing = dir.join("missing.gltf");
     root["buffers"][0]["uri"] = json!("nowhere.bin");
     std::fs::write(&missing, serde_json::to_vec(&root).unwrap()).unwrap();
     let mut world = World::new();
     let before = entity_count(&world);
-    let error = load_gltf_file(&mut world, &missing).unwrap_err();
-    assert!(matches!(error, SceneError::Io { .. }));
-    assert!(error.to_string().contains("nowhere.bin"), "{error}");
+    let error = load_gltf_file(&mut world, &missing).unwrap_err().to_string();
+    assert!(
+        error.contains("missing.gltf") && error.contains("buffers[0]") && error.contains("nowhere.bin"),
+        "{error}"
+    );
     assert_eq!(entity_count(&world), before);
 }
 

@@ -13,7 +13,7 @@
 //! readers.
 
 use std::collections::{HashMap, HashSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use bevy_ecs::name::Name;
@@ -24,6 +24,7 @@ use gltf::json;
 use gltf::mesh::Mode;
 
 use super::LoadedScene;
+use super::file_access::FileAccess;
 use super::extras::{self, MaterialExtras};
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use crate::error::SceneError;
@@ -58,11 +59,26 @@ const TOLERATED_REQUIRED_EXTENSIONS: &[&str] = &[
 /// folder. Inserts `Ambient` and `Overflow` (and `DepthCue` when the scene asks for it, removing
 /// any older one otherwise). The scene name is the file stem.
 pub fn load_gltf_file(world: &mut World, path: &Path) -> Result<LoadedScene, SceneError> {
+    load_gltf_file_with(world, path, false)
+}
+
+/// [`load_gltf_file`], with `allow_outside_paths` deciding whether the file's URIs may name
+/// files outside its folder ([`FileAccess::allow_outside`]).
+pub fn load_gltf_file_with(
+    world: &mut World,
+    path: &Path,
+    allow_outside_paths: bool,
+) -> Result<LoadedScene, SceneError> {
     let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
         path: path.to_owned(),
         source,
     })?;
-    import(world, &bytes, path, path.parent())
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let access = FileAccess::confined_to(folder).allow_outside(allow_outside_paths);
+    import(world, &bytes, path, &access)
 }
 
 /// Loads glTF bytes (JSON or GLB) into `world`; `name` names the source in errors and gives the
@@ -74,21 +90,22 @@ pub fn load_gltf_slice(
     name: &str,
     base_dir: Option<&Path>,
 ) -> Result<LoadedScene, SceneError> {
-    import(world, bytes, Path::new(name), base_dir)
+    let access = base_dir.map_or_else(FileAccess::embedded_only, FileAccess::confined_to);
+    import(world, bytes, Path::new(name), &access)
 }
 
 fn import(
     world: &mut World,
     bytes: &[u8],
     source: &Path,
-    base_dir: Option<&Path>,
+    access: &FileAccess,
 ) -> Result<LoadedScene, SceneError> {
     let name = source
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| source.display().to_string());
     let (document, bin) = parse_document(bytes, source)?;
-    let buffers = load_buffers(&document, bin, source, base_dir)?;
+    let buffers = load_buffers(&document, bin, source, access)?;
     let mut importer = Importer {
         source,
         document: &document,
@@ -289,7 +306,7 @@ fn load_buffers(
     document: &gltf::Document,
     bin: Option<&[u8]>,
     source: &Path,
-    base_dir: Option<&Path>,
+    access: &FileAccess,
 ) -> Result<Vec<Vec<u8>>, SceneError> {
     let mut buffers = Vec::new();
     for buffer in document.buffers() {
@@ -304,7 +321,10 @@ fn load_buffers(
                     ));
                 }
             },
-            gltf::buffer::Source::Uri(uri) => read_uri(uri, &element, source, base_dir)?,
+            gltf::buffer::Source::Uri(uri) => {
+                // At most byteLength bytes: a longer file is not read past what is used.
+                access.read(uri, buffer.length() as u64, &element, source)?
+            }
         };
         if data.len() < buffer.length() {
             return Err(invalid(
@@ -337,129 +357,6 @@ fn load_buffers(
         }
     }
     Ok(buffers)
-}
-
-/// Standard base64 (RFC 4648, `=` padding optional, whitespace ignored); `None` if malformed.
-fn decode_base64(text: &str) -> Option<Vec<u8>> {
-    let mut out = Vec::with_capacity(text.len() / 4 * 3);
-    let (mut acc, mut bits) = (0u32, 0u32);
-    let mut padding = false;
-    for c in text.bytes() {
-        let value = match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' | b'-' => 62,
-            b'/' | b'_' => 63,
-            b'=' => {
-                padding = true;
-                continue;
-            }
-            b' ' | b'\n' | b'\r' | b'\t' => continue,
-            _ => return None,
-        };
-        if padding {
-            return None;
-        }
-        acc = (acc << 6) | u32::from(value);
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-            acc &= (1 << bits) - 1;
-        }
-    }
-    // Leftover bits must be zero padding of the last byte (at most 4 bits).
-    (bits < 6 && acc == 0).then_some(out)
-}
-
-/// Reads a buffer URI: `data:` (base64), `file:`, or a path relative to `base_dir`.
-fn read_uri(
-    uri: &str,
-    element: &str,
-    source: &Path,
-    base_dir: Option<&Path>,
-) -> Result<Vec<u8>, SceneError> {
-    let shown = if uri.len() > 60 {
-        format!("{}...", uri.chars().take(40).collect::<String>())
-    } else {
-        uri.to_owned()
-    };
-    if uri.starts_with("data:") {
-        if !uri.contains(";base64,") {
-            return Err(malformed(
-                source,
-                format!("{element}: data URI {shown:?} is not base64"),
-            ));
-        }
-        // Decoded here, not by the gltf crate: it pads to a multiple of 4, which would hide a
-        // buffer up to 3 bytes shorter than its byteLength.
-        let payload = &uri[uri.find(";base64,").map_or(0, |i| i + 8)..];
-        return decode_base64(payload).ok_or_else(|| {
-            malformed(
-                source,
-                format!("{element}: data URI {shown:?} is not valid base64"),
-            )
-        });
-    }
-    let file = if let Some(path) = uri
-        .strip_prefix("file://")
-        .or_else(|| uri.strip_prefix("file:"))
-    {
-        PathBuf::from(percent_decode(path).ok_or_else(|| {
-            malformed(
-                source,
-                format!("{element}: bad percent-encoding in {shown:?}"),
-            )
-        })?)
-    } else if uri.contains(':') {
-        return Err(malformed(
-            source,
-            format!("{element}: unsupported URI scheme in {shown:?}"),
-        ));
-    } else {
-        let relative = percent_decode(uri).ok_or_else(|| {
-            malformed(
-                source,
-                format!("{element}: bad percent-encoding in {shown:?}"),
-            )
-        })?;
-        let Some(base) = base_dir else {
-            return Err(malformed(
-                source,
-                format!(
-                    "{element}: external file {relative:?} cannot be resolved (loaded from bytes \
-                     without a base directory)"
-                ),
-            ));
-        };
-        base.join(relative)
-    };
-    std::fs::read(&file).map_err(|e| SceneError::Io {
-        path: file,
-        source: e,
-    })
-}
-
-/// Decodes `%XX` escapes; `None` if malformed or not UTF-8.
-fn percent_decode(s: &str) -> Option<String> {
-    let bytes = s.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            let hex = bytes.get(i + 1..i + 3)?;
-            if !hex.iter().all(u8::is_ascii_hexdigit) {
-                return None;
-            }
-            out.push(u8::from_str_radix(std::str::from_utf8(hex).ok()?, 16).ok()?);
-            i += 3;
-        } else {
-            out.push(bytes[i]);
-            i += 1;
-        }
-    }
-    String::from_utf8(out).ok()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1599,17 +1496,6 @@ fn raw(extras: &json::Extras) -> Option<&str> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn base64_decodes_exact_lengths() {
-        assert_eq!(decode_base64("TWFu").unwrap(), b"Man");
-        assert_eq!(decode_base64("TWE=").unwrap(), b"Ma");
-        assert_eq!(decode_base64("TQ==").unwrap(), b"M");
-        assert_eq!(decode_base64("TQ").unwrap(), b"M");
-        assert_eq!(decode_base64("").unwrap(), b"");
-        assert!(decode_base64("T*==").is_none());
-        assert!(decode_base64("TR==").is_none(), "non-zero padding bits");
-    }
-
     fn glb(length: u32, chunk_length: u32) -> Vec<u8> {
         let mut glb = Vec::new();
         glb.extend_from_slice(b"glTF");
@@ -1636,16 +1522,6 @@ mod tests {
         let mut version = glb(24, 4);
         version[4] = 1;
         assert!(split_glb(&version).unwrap_err().contains("version 1"));
-    }
-
-    #[test]
-    fn percent_decoding() {
-        assert_eq!(percent_decode("a%20b.bin").as_deref(), Some("a b.bin"));
-        assert_eq!(percent_decode("plain").as_deref(), Some("plain"));
-        assert_eq!(percent_decode("bad%2"), None);
-        assert_eq!(percent_decode("bad%zz"), None);
-        assert_eq!(percent_decode("%FF"), None);
-        assert_eq!(percent_decode("%+f"), None);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 pub mod builtin;
 pub mod extras;
+pub mod file_access;
 pub mod framing;
 pub mod gltf_import;
 pub mod image_io;
@@ -28,13 +29,23 @@ pub struct LoadedScene {
 /// the scene resources (`Ambient`, `DepthCue`, `Overflow`). If the scene has no camera, one is
 /// added that frames its bounds.
 pub fn load_scene(world: &mut World, source: &str) -> Result<LoadedScene, SceneError> {
+    load_scene_with(world, source, false)
+}
+
+/// [`load_scene`], with `allow_outside_paths` deciding whether a file's URIs may name files
+/// outside its folder ([`file_access::FileAccess::allow_outside`]).
+pub fn load_scene_with(
+    world: &mut World,
+    source: &str,
+    allow_outside_paths: bool,
+) -> Result<LoadedScene, SceneError> {
     let path = Path::new(source);
     let is_file = path
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"));
     let loaded = if is_file {
-        gltf_import::load_gltf_file(world, path)?
+        gltf_import::load_gltf_file_with(world, path, allow_outside_paths)?
     } else if let Some(loaded) = builtin::load_builtin(world, source)? {
         loaded
     } else {
