@@ -1,12 +1,12 @@
 //! The `foley` command line (DESIGN 7).
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use foley::engine::io::image_io;
+use foley::engine::io::{image_io, output_file};
 use foley::pipelines::PipelineName;
 use foley::{FoleyError, RenderOptions, render};
 
@@ -185,11 +185,34 @@ struct RenderArgs {
     /// file: URIs, ..); by default they are confined to it.
     #[arg(long)]
     allow_outside_paths: bool,
+    /// The most memory the render may use (e.g. 4G, 512M; default half of the available
+    /// memory or of the cgroup's limit, whichever is lower).
+    #[arg(long, value_name = "SIZE")]
+    max_memory: Option<String>,
+}
+
+/// The image and the report can be written, and neither overwrites the scene, the reference
+/// or each other: checked before the render, not found after it.
+fn check_render_outputs(args: &RenderArgs) -> Result<(), FoleyError> {
+    let mut outputs = vec![("-o", args.output.as_path())];
+    if let Some(report) = &args.report {
+        outputs.push(("--report", report.as_path()));
+    }
+    let mut inputs = Vec::new();
+    let scene = Path::new(&args.scene);
+    if scene.is_file() {
+        inputs.push(("scene", scene));
+    }
+    if let Some(reference) = &args.reference {
+        inputs.push(("--reference", reference.as_path()));
+    }
+    output_file::check_outputs(&outputs, &inputs).map_err(FoleyError::Usage)
 }
 
 fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
     let pipeline: PipelineName = args.pipeline.parse()?;
     image_io::check_output_format(&args.output)?;
+    check_render_outputs(&args)?;
     let mut settings = BTreeMap::new();
     for kv in &args.set {
         let (k, v) = kv
@@ -207,6 +230,12 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
         progressive: args.progressive || args.time_budget.is_some(),
         time_budget: args.time_budget,
         allow_outside_paths: args.allow_outside_paths,
+        max_memory: args
+            .max_memory
+            .as_deref()
+            .map(foley::engine::memory::parse_bytes)
+            .transpose()
+            .map_err(|e| FoleyError::Usage(format!("--max-memory {e}")))?,
         reference: args.reference.clone(),
         settings,
         ..RenderOptions::new(&args.scene, pipeline)
@@ -224,7 +253,10 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
     image_io::write_image(&args.output, out.framebuffer())?;
     if let Some(path) = &args.report {
         let json = serde_json::to_string_pretty(&out.report).expect("report serialises");
-        std::fs::write(path, json).map_err(|e| {
+        output_file::write_atomically(path, |w| {
+            w.write_all(json.as_bytes()).map_err(|e| e.to_string())
+        })
+        .map_err(|e| {
             FoleyError::Usage(format!("{}: cannot write the report: {e}", path.display()))
         })?;
     }

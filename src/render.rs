@@ -8,10 +8,12 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
-use foley_engine::io::{LoadedScene, image_io, load_scene, load_scene_with};
+use foley_engine::io::{LoadedScene, image_io, load_scene_with};
+use foley_engine::memory::{MemoryLimit, RenderSize};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
+use foley_engine::scene::radiometry::{check_radiometry, first_non_finite};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
 use foley_pipelines::{PipelineError, PipelineName, build_recipe, configure, prepare_world};
 
@@ -66,6 +68,8 @@ pub struct RenderOptions {
     pub time_budget: Option<f64>,
     /// The scene's URIs may name files outside its folder (absolute paths, `file:`, `..`).
     pub allow_outside_paths: bool,
+    /// The most memory the render may use, bytes (else [`MemoryLimit::detect`]).
+    pub max_memory: Option<u64>,
 }
 
 impl RenderOptions {
@@ -86,6 +90,7 @@ impl RenderOptions {
             progressive: false,
             time_budget: None,
             allow_outside_paths: false,
+            max_memory: None,
         }
     }
 }
@@ -168,7 +173,7 @@ pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     render_world(world, &loaded, opts)
 }
 
-/// Renders a world already holding a scene (loaded by [`load_scene`] or built by hand).
+/// Renders a world already holding a scene (loaded by [`foley_engine::io::load_scene`] or built by hand).
 pub fn render_world(
     mut world: World,
     loaded: &LoadedScene,
@@ -178,6 +183,16 @@ pub fn render_world(
     // DESIGN 7: `seconds` runs from the scene loaded to the image ready.
     let loaded_at = Instant::now();
     apply_options(&mut world, opts)?;
+    check_radiometry(&mut world).map_err(|m| FoleyError::Usage(format!("{}: {m}", opts.scene)))?;
+    // Before anything large is allocated: refused with one line, not aborted.
+    let limit = opts
+        .max_memory
+        .map_or_else(MemoryLimit::detect, |bytes| MemoryLimit { bytes });
+    let size = RenderSize::of(&mut world);
+    limit
+        .check(&size.describe(), size.bytes())
+        .map_err(|m| FoleyError::Usage(format!("{}: {m}", opts.scene)))?;
+    world.insert_resource(limit);
     let features = scene_features(&mut world);
     let mut warnings = loaded.warnings.clone();
     let ambient = world
@@ -272,6 +287,14 @@ pub fn render_world(
     let fb = world
         .get::<Framebuffer>(camera)
         .expect("rendered camera has a framebuffer");
+    // The last guard: an image with a NaN or an infinity is never handed out as a result.
+    if let Some((x, y, value)) = first_non_finite(&fb.color, fb.width) {
+        return Err(FoleyError::Usage(format!(
+            "{}: {} produced a non-finite pixel ({x}, {y}) = {value}; this is a bug, please \
+             report it with the scene",
+            opts.scene, opts.pipeline
+        )));
+    }
     let error = match (reference, &opts.reference) {
         (Some((w, h, pixels)), Some(path)) => {
             if (w, h) != (fb.width, fb.height) {

@@ -142,6 +142,24 @@ impl WorldBatch {
     }
 }
 
+/// The matrix that carries normals under the linear map `m`: its cofactor matrix, `det(m)
+/// m^-T` up to the determinant's sign. Unlike the inverse transpose it stays finite for a
+/// singular `m` (a node scaled by 0 on one axis flattens its mesh, whose normals then point
+/// along the collapsed axis), and the sign keeps mirrored normals pointing outwards.
+#[must_use]
+pub fn normal_matrix(m: Mat3) -> Mat3 {
+    let cofactor = Mat3::from_cols(
+        m.y_axis.cross(m.z_axis),
+        m.z_axis.cross(m.x_axis),
+        m.x_axis.cross(m.y_axis),
+    );
+    if m.determinant() < 0.0 {
+        -cofactor
+    } else {
+        cofactor
+    }
+}
+
 /// Modeling transform: (re)builds [`WorldBatch`] when geometry changed.
 #[allow(clippy::type_complexity)]
 pub fn transform_to_world(
@@ -190,7 +208,7 @@ pub fn transform_to_world(
         let base = b.positions.len() as u32;
         let tri_base = b.triangles.len() as u32;
         let linear = Mat3::from(global.0.matrix3);
-        let normal_matrix = linear.inverse().transpose();
+        let normal_matrix = normal_matrix(linear);
         // A mirroring transform turns counter-clockwise into clockwise: swap to keep fronts.
         let mirrored = linear.determinant() < 0.0;
         let origin = *origin;
@@ -244,4 +262,30 @@ pub fn transform_to_world(
         });
     }
     b.generation += 1;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normals_survive_singular_and_mirroring_transforms() {
+        // Scale 0 on y flattens a mesh into the xz plane: its normals become +-y, finite.
+        let flat = normal_matrix(Mat3::from_diagonal(Vec3::new(2.0, 0.0, 3.0)));
+        let n = (flat * Vec3::new(0.3, 0.8, 0.1)).normalize_or_zero();
+        assert!((n - Vec3::Y).length() < 1e-6, "{n}");
+        // A regular transform agrees with the inverse transpose, direction for direction.
+        let m = Mat3::from_cols(
+            Vec3::new(1.0, 0.2, 0.0),
+            Vec3::new(0.0, 2.0, 0.5),
+            Vec3::new(0.3, 0.0, 0.7),
+        );
+        for mirror in [1.0, -1.0] {
+            let m = m * Mat3::from_diagonal(Vec3::new(mirror, 1.0, 1.0));
+            let v = Vec3::new(0.2, -0.4, 0.9);
+            let expected = (m.inverse().transpose() * v).normalize();
+            let got = (normal_matrix(m) * v).normalize();
+            assert!((got - expected).length() < 1e-5, "{got} vs {expected}");
+        }
+    }
 }

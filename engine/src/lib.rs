@@ -12,6 +12,7 @@ pub mod error;
 pub mod features;
 pub mod io;
 pub mod lighting;
+pub mod memory;
 pub mod metrics;
 pub mod par;
 pub mod raster;

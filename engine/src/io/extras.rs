@@ -112,8 +112,9 @@ pub fn parse_material_extras(
                 ("halfway", SpecularModel::Halfway),
             ],
         )?,
-        kr: foley.non_negative("kr")?,
-        kt: foley.non_negative("kt")?,
+        // A weight above 1 would amplify along every recursion level.
+        kr: foley.unit_interval("kr")?,
+        kt: foley.unit_interval("kt")?,
         ot: foley.color("ot")?,
         eta: foley.positive("eta")?,
         transparency: foley.choice(

@@ -24,8 +24,8 @@ use gltf::json;
 use gltf::mesh::Mode;
 
 use super::LoadedScene;
-use super::file_access::FileAccess;
 use super::extras::{self, MaterialExtras};
+use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use crate::error::SceneError;
 use crate::scene::{
@@ -200,13 +200,36 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), String> {
     Ok((json, bin))
 }
 
+/// Whether `bytes` can start a JSON text: a `{` after optional whitespace and a UTF-8 BOM (a
+/// binary file is then reported as "not glTF", not as a JSON syntax error).
+fn looks_like_json(bytes: &[u8]) -> bool {
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    bytes
+        .iter()
+        .find(|b| !b.is_ascii_whitespace())
+        .is_none_or(|&b| b == b'{')
+}
+
 /// Parses and validates the JSON (or GLB), tolerating the quirks a lenient loader accepts.
 fn parse_document<'b>(
     bytes: &'b [u8],
     source: &Path,
 ) -> Result<(gltf::Document, Option<&'b [u8]>), SceneError> {
+    let named_glb = source
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let (json_bytes, bin) = if bytes.starts_with(b"glTF") {
         split_glb(bytes).map_err(|m| malformed(source, m))?
+    } else if named_glb || !looks_like_json(bytes) {
+        let magic: Vec<String> = bytes.iter().take(4).map(|b| format!("{b:02x}")).collect();
+        return Err(malformed(
+            source,
+            format!(
+                "neither a GLB (its first bytes are [{}], a GLB starts with \"glTF\") nor glTF \
+                 JSON",
+                magic.join(" ")
+            ),
+        ));
     } else {
         (bytes, None)
     };
@@ -947,10 +970,10 @@ impl<'d> Importer<'d> {
         let kt_gltf = transmission
             .as_ref()
             .map_or(0.0, |t| t.transmission_factor());
-        if !(kt_gltf.is_finite() && kt_gltf >= 0.0) {
+        if !(0.0..=1.0).contains(&kt_gltf) {
             return Err(self.invalid(
                 format!("{element} extensions.KHR_materials_transmission.transmissionFactor"),
-                format!("must be finite and >= 0, got {kt_gltf}"),
+                format!("must be in [0, 1], got {kt_gltf}"),
             ));
         }
         let ior = material.ior();

@@ -73,16 +73,13 @@ fn check_len(path: &Path, fb: &Framebuffer, buffer: &str, pixels: usize) -> Resu
     }
 }
 
-/// Creates `path` and runs `write` on a buffered writer, flushing it so that late I/O errors
-/// are reported too.
+/// Writes `path` through a temporary file renamed into place once complete
+/// ([`super::output_file::write_atomically`]): a failed write keeps the previous file.
 fn write_file(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> Result<(), String>,
 ) -> Result<(), ImageError> {
-    let file = File::create(path).map_err(|e| write_error(path, format!("cannot create: {e}")))?;
-    let mut writer = BufWriter::new(file);
-    write(&mut writer).map_err(|message| write_error(path, message))?;
-    writer.flush().map_err(|e| write_error(path, e))
+    super::output_file::write_atomically(path, write).map_err(|message| write_error(path, message))
 }
 
 /// Writes `fb` as an 8-bit sRGB PNG (RGB, rows from the top) of its displayable values

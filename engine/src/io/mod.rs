@@ -7,6 +7,7 @@ pub mod framing;
 pub mod gltf_import;
 pub mod image_io;
 pub mod normals;
+pub mod output_file;
 pub mod primitives;
 
 use std::path::Path;

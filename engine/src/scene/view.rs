@@ -25,6 +25,10 @@ pub struct View {
     pub world_from_view: Affine3A,
     /// `clip_from_world`.
     pub clip_from_world: Mat4,
+    /// `view_from_clip`: the projection's inverse alone, without the camera's translation, so
+    /// rays unprojected through it keep their precision however far the eye is from the world
+    /// origin (a primary ray is `eye + world_from_view.rotation * p_view`).
+    pub view_from_clip: Mat4,
     /// Eye position, world space.
     pub eye: Vec3,
     /// Viewing direction (camera -Z), world space, unit.
@@ -43,6 +47,7 @@ impl Default for View {
             height: 1,
             world_from_view: Affine3A::IDENTITY,
             clip_from_world: Mat4::IDENTITY,
+            view_from_clip: Mat4::IDENTITY,
             eye: Vec3::ZERO,
             forward: Vec3::NEG_Z,
             orthographic: false,
@@ -115,6 +120,7 @@ pub fn select_view(
         height: camera.height,
         world_from_view,
         clip_from_world: camera.clip_from_view() * view_from_world,
+        view_from_clip: camera.clip_from_view().inverse(),
         eye: translation,
         forward: (rotation * Vec3::NEG_Z).normalize(),
         orthographic,

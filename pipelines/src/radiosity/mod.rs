@@ -23,10 +23,12 @@ pub mod vertex_radiosity;
 use std::collections::BTreeMap;
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::RunSystemOnce;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::LightSource;
+use foley_engine::memory::MemoryLimit;
 use foley_engine::recipe::Recipe;
-use foley_engine::scene::{GlobalTransform, Material, Mesh, RenderSettings};
+use foley_engine::scene::{GlobalTransform, Material, Mesh, RenderSettings, propagate_transforms};
 use glam::Vec3;
 
 use crate::{PipelineError, parse_setting};
@@ -50,10 +52,6 @@ pub const SETTING_KEYS: &[&str] = &[
     "crease_angle",
     "progressive_images",
 ];
-
-/// Most patches (and elements) a scene may be cut into: the dense form factors of 40,000 take
-/// 6.4 GB.
-pub const MAX_PATCHES: usize = 40_000;
 
 /// How form factors are computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -171,7 +169,7 @@ impl RadiositySettings {
             "patch_size",
             d.patch_size,
             positive,
-            "a size in metres, > 0",
+            "a size in metres in (0, 1e6)",
         )?;
         let element_size = match settings.get("element_size") {
             None => None,
@@ -180,7 +178,7 @@ impl RadiositySettings {
                 "element_size",
                 patch_size,
                 |x: &f32| positive(x) && *x <= patch_size,
-                "a size in metres, > 0 and at most patch_size",
+                "a size in metres in (0, 1e6), at most patch_size",
             )?),
         };
         let form_factor = match settings.get("form_factor").map(String::as_str) {
@@ -349,7 +347,7 @@ impl RadiositySolution {
 
 /// Reads the `--set` keys of `radiosity` into [`RadiositySettings`], and refuses what the
 /// first pass cannot solve: a material with `rho = pi k_d O_d >= 1` (it would create energy),
-/// or a patch size that makes more than [`MAX_PATCHES`] patches.
+/// or a patch size whose dense form factors would not fit the [`MemoryLimit`].
 pub fn configure(
     world: &mut World,
     settings: &BTreeMap<String, String>,
@@ -375,22 +373,43 @@ pub fn configure(
             )));
         }
     }
-    // The patch count, estimated from the surface area.
+    // The element and patch counts, estimated from the surface area in world units: the
+    // hierarchy is walked first (configure runs before the schedule's own traversal), and the
+    // area is summed in f64 so coordinates near 1e10 m cannot overflow it to infinity.
+    if let Err(e) = world.run_system_once(propagate_transforms) {
+        return Err(PipelineError::Scene(format!(
+            "cannot walk the node hierarchy: {e}"
+        )));
+    }
     let mut query = world.query::<(&Mesh, &GlobalTransform)>();
     let area: f64 = query
         .iter(world)
         .map(|(mesh, global)| {
-            let m = glam::Mat3::from(global.0.matrix3);
+            let m = glam::Mat3::from(global.0.matrix3).as_dmat3();
             (0..mesh.0.triangle_count())
                 .map(|t| {
-                    let [a, b, c] = mesh.0.triangle(t).map(|p| m * p);
-                    f64::from(0.5 * (b - a).cross(c - a).length())
+                    let [a, b, c] = mesh.0.triangle(t).map(|p| m * p.as_dvec3());
+                    0.5 * (b - a).cross(c - a).length()
                 })
                 .sum::<f64>()
         })
         .sum();
-    let estimate = area / f64::from(s.element_size()).powi(2);
-    if estimate.is_finite() && estimate > MAX_PATCHES as f64 {
+    let elements = area / f64::from(s.element_size()).powi(2);
+    let patches = area / f64::from(s.patch_size).powi(2);
+    // The dense solvers keep an element-by-patch matrix of f32 (and a patch-by-patch one when
+    // elements are finer), plus per-element state.
+    let bytes = 4.0 * elements * patches + 4.0 * patches * patches + 1024.0 * elements;
+    let limit = world
+        .get_resource::<MemoryLimit>()
+        .copied()
+        .unwrap_or_else(MemoryLimit::detect);
+    if let Err(message) = limit.check(
+        &format!(
+            "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches \
+             (dense form factors)"
+        ),
+        bytes,
+    ) {
         let key = if s.element_size.is_some() {
             "element_size"
         } else {
@@ -399,10 +418,7 @@ pub fn configure(
         return Err(PipelineError::setting(
             key,
             &s.element_size().to_string(),
-            format!(
-                "the scene's {area:.3} m^2 would make about {estimate:.0} elements; at most \
-                 {MAX_PATCHES} (a dense form-factor matrix of n^2 floats): use a larger size"
-            ),
+            format!("{message}: use a larger size"),
         ));
     }
     if let Some(dir) = &s.progressive_images {

@@ -4,12 +4,14 @@
 
 use foley_engine::accel::Ray;
 use foley_engine::scene::View;
-use glam::{Mat4, Vec3, Vec4};
+use glam::{Mat3A, Mat4, Vec3, Vec3A, Vec4};
 
 /// Turns pixel positions into world-space rays for one view.
 #[derive(Clone, Copy, Debug)]
 pub struct PrimaryRays {
-    world_from_clip: Mat4,
+    view_from_clip: Mat4,
+    /// The camera's rotation (`world_from_view` without its translation).
+    rotation: Mat3A,
     width: f32,
     height: f32,
     /// Eye (perspective) position.
@@ -24,7 +26,8 @@ impl PrimaryRays {
     #[must_use]
     pub fn new(view: &View) -> Self {
         Self {
-            world_from_clip: view.clip_from_world.inverse(),
+            view_from_clip: view.view_from_clip,
+            rotation: view.world_from_view.matrix3,
             width: view.width as f32,
             height: view.height as f32,
             eye: view.eye,
@@ -33,10 +36,14 @@ impl PrimaryRays {
         }
     }
 
+    /// The clip-space point in view space, rotated to world axes but still relative to the
+    /// eye: unprojecting through `clip_from_world`'s inverse instead would add the eye's
+    /// position before the near plane's tiny offset, losing it when the eye is far from the
+    /// world origin or znear is small.
     fn unproject(&self, x: f32, y: f32, z: f32) -> Option<Vec3> {
-        let p = self.world_from_clip * Vec4::new(x, y, z, 1.0);
+        let p = self.view_from_clip * Vec4::new(x, y, z, 1.0);
         (p.w.abs() > 0.0)
-            .then(|| p.truncate() / p.w)
+            .then(|| Vec3::from(self.rotation * Vec3A::from(p.truncate() / p.w)))
             .filter(|p| p.is_finite())
     }
 
@@ -46,12 +53,13 @@ impl PrimaryRays {
         let x = 2.0 * px / self.width - 1.0;
         let y = 1.0 - 2.0 * py / self.height;
         // Reversed depth: 1 on the near plane, 0 on the far one (at infinity without a far).
+        // Both relative to the eye.
         let near = self.unproject(x, y, 1.0)?;
         let far = self.unproject(x, y, 0.0);
         let direction = if self.orthographic {
             self.forward
         } else {
-            near - self.eye
+            near
         };
         let t_max = match far {
             Some(f) if !self.orthographic || f != near => {
@@ -60,7 +68,7 @@ impl PrimaryRays {
             }
             _ => f32::INFINITY,
         };
-        Ray::new(near, direction, 0.0, t_max).ok()
+        Ray::new(self.eye + near, direction, 0.0, t_max).ok()
     }
 
     /// Distance from the eye along the view axis (the depth cue's d).
