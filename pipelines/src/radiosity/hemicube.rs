@@ -40,25 +40,7 @@ impl DeltaFormFactors {
     #[must_use]
     pub fn new(resolution: u32) -> Self {
         let r = resolution.max(2) & !1;
-        let cell = 2.0 / f64::from(r);
-        let da = cell * cell;
-        let pi = std::f64::consts::PI;
-        let at = |k: u32| -1.0 + (f64::from(k) + 0.5) * cell;
-        let mut top = Vec::with_capacity((r * r) as usize);
-        for j in 0..r {
-            for i in 0..r {
-                let (x, y) = (at(i), at(j));
-                top.push(da / (pi * (x * x + y * y + 1.0).powi(2)));
-            }
-        }
-        let mut side = Vec::with_capacity((r * r / 2) as usize);
-        for j in 0..r / 2 {
-            let z = 1.0 - (f64::from(j) + 0.5) * cell;
-            for i in 0..r {
-                let x = at(i);
-                side.push(z * da / (pi * (x * x + z * z + 1.0).powi(2)));
-            }
-        }
+        let (top, side) = raw_delta_form_factors(r);
         // Normalise: the discrete cells miss the exact integral by O(1/r^2).
         let total: f64 = top.iter().sum::<f64>() + 4.0 * side.iter().sum::<f64>();
         Self {
@@ -74,6 +56,33 @@ impl DeltaFormFactors {
         self.top.iter().map(|&d| f64::from(d)).sum::<f64>()
             + 4.0 * self.side.iter().map(|&d| f64::from(d)).sum::<f64>()
     }
+}
+
+/// The delta form factors of a hemicube of `r` cells across the top face (even), before
+/// normalisation, in f64 and laid out as [`DeltaFormFactors`]: each cell's form factor
+/// evaluated at its centre times its area (the midpoint rule), so their sum approaches the
+/// exact 1 with an error of O(1/r^2).
+fn raw_delta_form_factors(r: u32) -> (Vec<f64>, Vec<f64>) {
+    let cell = 2.0 / f64::from(r);
+    let da = cell * cell;
+    let pi = std::f64::consts::PI;
+    let at = |k: u32| -1.0 + (f64::from(k) + 0.5) * cell;
+    let mut top = Vec::with_capacity((r * r) as usize);
+    for j in 0..r {
+        for i in 0..r {
+            let (x, y) = (at(i), at(j));
+            top.push(da / (pi * (x * x + y * y + 1.0).powi(2)));
+        }
+    }
+    let mut side = Vec::with_capacity((r * r / 2) as usize);
+    for j in 0..r / 2 {
+        let z = 1.0 - (f64::from(j) + 0.5) * cell;
+        for i in 0..r {
+            let x = at(i);
+            side.push(z * da / (pi * (x * x + z * z + 1.0).powi(2)));
+        }
+    }
+    (top, side)
 }
 
 /// What the hemicube renders: the display triangles of a [`PatchMesh`], each with its patch
@@ -374,6 +383,35 @@ fn fill(corners: [Vec4; 3], w: u32, h: u32, id: u32, depth: &mut [f32], ids: &mu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The un-normalised cells against the closed form: the top face (a 2 x 2 square at
+    /// height 1 seen from below its centre) has `F = 4 / (pi sqrt 2) atan(1 / sqrt 2)` (the
+    /// point-to-parallel-rectangle form factor over four quadrants), each side a quarter of the
+    /// rest, all five 1. The midpoint rule's error is `c / r^2` with `c` fixed by the
+    /// integrand's curvature (about 0.146 top, 0.099 side, 0.542 in all: positive, as the
+    /// integrands are convex near the face centres): each error lies below `1.5 c / r^2`, above
+    /// `0.5 c / r^2` past r = 4, and falls about fourfold as r doubles.
+    #[test]
+    fn raw_delta_form_factors_approach_the_closed_form() {
+        let top_exact = 4.0 / (std::f64::consts::PI * 2f64.sqrt()) * (1.0 / 2f64.sqrt()).atan();
+        let side_exact = (1.0 - top_exact) / 4.0;
+        let mut last = [f64::INFINITY; 3];
+        for r in [4u32, 8, 16, 32, 64, 128, 256] {
+            let (top, side) = raw_delta_form_factors(r);
+            let (top, side): (f64, f64) = (top.iter().sum(), side.iter().sum());
+            let r2 = f64::from(r * r);
+            let errors = [top - top_exact, side - side_exact, top + 4.0 * side - 1.0];
+            for ((e, c), last) in errors.iter().zip([0.146, 0.099, 0.542]).zip(&mut last) {
+                assert!(
+                    *e > 0.5 * c / r2 && *e < 1.5 * c / r2,
+                    "r {r}: error {e:e}, expected about {:e}",
+                    c / r2
+                );
+                assert!(*e < *last / 3.5, "r {r}: error {e:e} after {last:e}");
+                *last = *e;
+            }
+        }
+    }
 
     #[test]
     fn delta_form_factors_sum_to_one() {
