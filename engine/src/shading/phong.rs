@@ -247,3 +247,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
     );
     record_raster_counts(&mut inputs.counts, c);
 }
+
+#[cfg(test)]
+#[path = "phong_tests.rs"]
+mod tests;
