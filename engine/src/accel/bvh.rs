@@ -23,7 +23,7 @@ use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
-use crate::simd::has_avx2;
+use crate::simd::Isa;
 
 /// The nearest hit of a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,6 +54,8 @@ pub struct SceneBvh {
     topology: Vec<[u32; 3]>,
     /// [`sah_proxy`] right after the build, to tell when refits have worn the tree out.
     built_cost: f64,
+    /// The instruction set traversals are compiled for ([`Isa::detect`]; tests set both).
+    isa: Isa,
 }
 
 /// A refit is kept while the tree's surface-area proxy stays within this factor of the built
@@ -115,6 +117,7 @@ impl SceneBvh {
             build_seconds: start.elapsed().as_secs_f64(),
             topology: batch.triangles.clone(),
             built_cost,
+            isa: Isa::detect(),
         }
     }
 
@@ -419,37 +422,8 @@ fn sah_proxy(bvh: &CwBvh) -> f64 {
         .sum()
 }
 
-/// [`packet::traverse`] compiled with AVX2 (eight children per instruction).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(unsafe_code)]
-unsafe fn traverse_avx2<
-    const N: usize,
-    const KX: usize,
-    const KY: usize,
-    const KZ: usize,
-    V: Visit,
->(
-    scene: &SceneBvh,
-    bvh: &CwBvh,
-    skip: &[Option<u32>; N],
-    packet: &mut Packet<N>,
-    visit: &mut V,
-) {
-    packet::traverse::<N, KX, KY, KZ, V>(
-        bvh,
-        &scene.positions,
-        &scene.triangle,
-        skip,
-        packet,
-        visit,
-    );
-}
-
-/// One packet for the axis permutation `(KX, KY, KZ)` its rays share.
+/// One packet for the axis permutation `(KX, KY, KZ)` its rays share, [`packet::traverse`]
+/// compiled for the scene's instruction set (with AVX2 eight children per instruction).
 #[inline(always)]
 fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
     scene: &SceneBvh,
@@ -458,20 +432,18 @@ fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize
     packet: &mut Packet<N>,
     visit: &mut V,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    if has_avx2() {
-        // SAFETY: AVX2 was detected.
-        unsafe { traverse_avx2::<N, KX, KY, KZ, V>(scene, bvh, skip, packet, visit) };
-        return;
-    }
-    packet::traverse::<N, KX, KY, KZ, V>(
-        bvh,
-        &scene.positions,
-        &scene.triangle,
-        skip,
-        packet,
-        visit,
+    scene.isa.run(
+        #[inline(always)]
+        || {
+            packet::traverse::<N, KX, KY, KZ, V>(
+                bvh,
+                &scene.positions,
+                &scene.triangle,
+                skip,
+                packet,
+                visit,
+            );
+        },
     );
 }
 
@@ -499,8 +471,8 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
 }
 
-/// [`closest_hit_axes`] compiled with AVX2 where the CPU has it (the node test's eight
-/// children then take one instruction per step; the same operations, so the same hits).
+/// [`closest_hit_axes`] compiled for the scene's instruction set (with AVX2 the node test's
+/// eight children take one instruction per step; the same operations, so the same hits).
 #[inline(always)]
 fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
@@ -509,30 +481,13 @@ fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     ray: &Ray,
     skip: Option<u32>,
 ) -> Option<Hit> {
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn avx2<const KX: usize, const KY: usize, const KZ: usize>(
-        scene: &SceneBvh,
-        bvh: &CwBvh,
-        pre: &RayPrecomputed,
-        ray: &Ray,
-        skip: Option<u32>,
-    ) -> Option<Hit> {
-        closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    if has_avx2() {
-        // SAFETY: AVX2 was detected.
-        return unsafe { avx2::<KX, KY, KZ>(scene, bvh, pre, ray, skip) };
-    }
-    closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip)
+    scene.isa.run(
+        #[inline(always)]
+        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip),
+    )
 }
 
-/// [`each_hit_axes`] compiled with AVX2 where the CPU has it, as [`closest_hit_dispatch`].
+/// [`each_hit_axes`] compiled for the scene's instruction set, as [`closest_hit_dispatch`].
 #[inline(always)]
 fn each_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
@@ -542,28 +497,10 @@ fn each_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     skip: Option<u32>,
     visit: &mut impl FnMut(Hit) -> bool,
 ) -> bool {
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn avx2<const KX: usize, const KY: usize, const KZ: usize>(
-        scene: &SceneBvh,
-        bvh: &CwBvh,
-        pre: &RayPrecomputed,
-        ray: &Ray,
-        skip: Option<u32>,
-        visit: &mut impl FnMut(Hit) -> bool,
-    ) -> bool {
-        each_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    if has_avx2() {
-        // SAFETY: AVX2 was detected.
-        return unsafe { avx2::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit) };
-    }
-    each_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit)
+    scene.isa.run(
+        #[inline(always)]
+        || each_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, visit),
+    )
 }
 
 /// [`SceneBvh::closest_hit`] for one axis permutation of the watertight test.

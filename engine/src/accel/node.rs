@@ -30,7 +30,7 @@ pub(crate) fn min(a: f32, b: f32) -> f32 {
 
 /// The hit mask of `node`'s children for `ray` (the layout obvhs's `traverse!` expects). The
 /// eight children are tested in one loop of plain lanes, which compiles to eight-wide
-/// instructions where AVX2 is enabled (see `has_avx2` in [`super::bvh`]).
+/// instructions where AVX2 is enabled (see `Isa::run` in `crate::simd`).
 #[must_use]
 #[inline(always)]
 pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {

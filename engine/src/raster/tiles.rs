@@ -18,7 +18,7 @@ use super::viewport::ScreenVertex;
 use crate::display::overflow::apply_pointwise;
 use crate::lighting::apply_depth_cue;
 use crate::scene::{DepthCue, Overflow, OverflowMode};
-use crate::simd::has_avx2;
+use crate::simd::Isa;
 
 /// Tile edge, pixels.
 pub const TILE: u32 = 32;
@@ -214,7 +214,15 @@ where
         color,
         display: None,
     };
-    rasterize_spans_with(vertices, attrs, triangles, params, shade, out, has_avx2())
+    rasterize_spans_with(
+        vertices,
+        attrs,
+        triangles,
+        params,
+        shade,
+        out,
+        Isa::detect(),
+    )
 }
 
 /// [`rasterize_spans`] that also does the display stage's overflow control per tile, while the
@@ -238,7 +246,15 @@ where
         color,
         display: fused.then_some((display, *overflow)),
     };
-    let counts = rasterize_spans_with(vertices, attrs, triangles, params, shade, out, has_avx2());
+    let counts = rasterize_spans_with(
+        vertices,
+        attrs,
+        triangles,
+        params,
+        shade,
+        out,
+        Isa::detect(),
+    );
     (counts, fused)
 }
 
@@ -248,7 +264,8 @@ struct Output<'a> {
     display: Option<(&'a mut [Vec3], Overflow)>,
 }
 
-/// [`rasterize_spans`], the tile pass in its AVX2 build when `avx2` (only if the CPU has it).
+/// [`rasterize_spans`], the tile pass compiled for `isa`: with AVX2 the lane loops of
+/// interpolation and shading run eight lanes per instruction instead of four.
 fn rasterize_spans_with<const N: usize, F>(
     vertices: &[ScreenVertex],
     attrs: &[[f32; N]],
@@ -256,12 +273,11 @@ fn rasterize_spans_with<const N: usize, F>(
     params: &RasterParams,
     shade: F,
     out: Output<'_>,
-    avx2: bool,
+    isa: Isa,
 ) -> RasterCounts
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
 {
-    let avx2 = avx2 && has_avx2();
     let Output { color, display } = out;
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
@@ -293,7 +309,10 @@ where
     let band_len = (TILE * w) as usize;
     let band = |scratch: &mut TileScratch<N>, band: usize, pixels, display| {
         let out = BandOutput { pixels, display };
-        raster_band_dispatch(&input, &bins, band as u32, &shade, scratch, out, avx2)
+        isa.run(
+            #[inline(always)]
+            || raster_band(&input, &bins, band as u32, &shade, scratch, out),
+        )
     };
     let sum = |mut a: RasterCounts, b| {
         a += b;
@@ -328,49 +347,6 @@ struct Bins<'a> {
     triangles: &'a [u32],
     start: &'a [u32],
     tiles_x: u32,
-}
-
-/// [`raster_band`], compiled with AVX2 when `avx2` (the CPU has it): the lane loops of
-/// interpolation and shading then run eight lanes per instruction instead of four.
-#[inline]
-fn raster_band_dispatch<const N: usize, F>(
-    input: &TileInput<'_, N>,
-    bins: &Bins<'_>,
-    band: u32,
-    shade: &F,
-    scratch: &mut TileScratch<N>,
-    out: BandOutput<'_>,
-    avx2: bool,
-) -> RasterCounts
-where
-    F: Fn(&Span<N>, &mut [Vec3]),
-{
-    /// # Safety
-    /// The CPU must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn with_avx2<const N: usize, F>(
-        input: &TileInput<'_, N>,
-        bins: &Bins<'_>,
-        band: u32,
-        shade: &F,
-        scratch: &mut TileScratch<N>,
-        out: BandOutput<'_>,
-    ) -> RasterCounts
-    where
-        F: Fn(&Span<N>, &mut [Vec3]),
-    {
-        raster_band(input, bins, band, shade, scratch, out)
-    }
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    if avx2 {
-        // SAFETY: `avx2` is only true where the CPU was detected to have AVX2.
-        return unsafe { with_avx2(input, bins, band, shade, scratch, out) };
-    }
-    let _ = avx2;
-    raster_band(input, bins, band, shade, scratch, out)
 }
 
 /// Rasterizes the tiles of one band (a row of tiles) into its rows.
@@ -1301,6 +1277,11 @@ mod tests {
 
     #[test]
     fn avx2_build_gives_the_baseline_bits() {
+        let Some(avx2) = Isa::avx2() else {
+            println!("avx2_build_gives_the_baseline_bits: no AVX2 on this CPU, only the baseline");
+            assert_eq!(Isa::detect(), Isa::BASELINE);
+            return;
+        };
         // Perspective (varying 1/w), attributes, derivatives, 1 and 4 spp: every lane loop.
         let (mut verts, tris) = jittered_mesh();
         for (i, v) in verts.iter_mut().enumerate() {
@@ -1319,7 +1300,7 @@ mod tests {
                 derivatives: true,
                 ..params(100, 100, spp)
             };
-            let run = |avx2: bool| {
+            let run = |isa: Isa| {
                 let mut color = vec![Vec3::ZERO; 100 * 100];
                 let shade = |span: &Span<2>, out: &mut [Vec3]| {
                     for (l, o) in out.iter_mut().enumerate() {
@@ -1331,13 +1312,16 @@ mod tests {
                     color: &mut color,
                     display: None,
                 };
-                rasterize_spans_with(&verts, &attrs, &tris, &p, shade, out, avx2);
+                rasterize_spans_with(&verts, &attrs, &tris, &p, shade, out, isa);
                 color
             };
             let bits = |c: Vec<Vec3>| -> Vec<[u32; 3]> {
                 c.iter().map(|v| v.to_array().map(f32::to_bits)).collect()
             };
-            assert_eq!(bits(run(false)), bits(run(true)), "spp {spp}");
+            let (baseline, with_avx2) = (bits(run(Isa::BASELINE)), bits(run(avx2)));
+            assert!(baseline.iter().filter(|c| **c != [0; 3]).count() > 5000);
+            let first = baseline.iter().zip(&with_avx2).position(|(a, b)| a != b);
+            assert_eq!(first, None, "spp {spp}: first pixel that differs");
         }
     }
 
