@@ -156,6 +156,12 @@ impl SceneBvh {
         true
     }
 
+    /// Traversals compiled for `isa` from now on (tests compare the builds).
+    #[cfg(test)]
+    pub(crate) fn set_isa(&mut self, isa: Isa) {
+        self.isa = isa;
+    }
+
     /// Number of triangles.
     #[must_use]
     pub fn len(&self) -> usize {

@@ -500,6 +500,7 @@ mod tests {
     use crate::accel::{Hit, Ray, SceneBvh};
     use crate::batch::WorldBatch;
     use crate::io::primitives::uv_sphere;
+    use crate::simd::Isa;
 
     fn hash(mut x: u64) -> u64 {
         x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
@@ -691,6 +692,83 @@ mod tests {
             });
             let found = check(&bvh, &rays, None);
             assert_eq!(found, rays.len(), "radius {r}: a ray escaped");
+        }
+    }
+
+    /// Every query of `bvh` for `rays`, as bits: closest hits ray by ray (without and with
+    /// a skip) and in packets, any hits ray by ray and in packets (skipping the triangle each
+    /// ray hits first, as shadow rays leave a surface), and every hit in BVH order.
+    fn every_query(bvh: &SceneBvh, rays: &[Ray]) -> Vec<[u32; 5]> {
+        let bits = |h: Option<Hit>| match h {
+            Some(h) => [
+                h.t.to_bits(),
+                h.triangle,
+                h.barycentric[0].to_bits(),
+                h.barycentric[1].to_bits(),
+                h.barycentric[2].to_bits(),
+            ],
+            None => [u32::MAX; 5],
+        };
+        let flag = |b: bool| [u32::from(b); 5];
+        let mut out = Vec::new();
+        let mut hits = vec![None; rays.len()];
+        bvh.closest_hit_packet(rays, None, &mut hits);
+        out.extend(hits.iter().map(|&h| bits(h)));
+        let skips: Vec<Option<u32>> = hits.iter().map(|h| h.map(|h| h.triangle)).collect();
+        let mut blocked = vec![false; rays.len()];
+        bvh.occluded_packet(rays, &skips, &mut blocked);
+        out.extend(blocked.iter().map(|&b| flag(b)));
+        for (ray, skip) in rays.iter().zip(&skips) {
+            out.push(bits(bvh.closest_hit(ray, None)));
+            out.push(bits(bvh.closest_hit(ray, *skip)));
+            out.push(flag(bvh.occluded(ray, *skip)));
+            let mut n = 0;
+            let finished = bvh.for_each_hit(ray, None, |h| {
+                out.push(bits(Some(h)));
+                n += 1;
+                n < 4
+            });
+            out.push(flag(finished));
+        }
+        out
+    }
+
+    /// The AVX2 build of every traversal (packets, single rays, any hit, every hit) gives the
+    /// baseline build's hits bit for bit: coherent and random rays, hitting and missing.
+    #[test]
+    fn avx2_traversal_gives_the_baseline_hits() {
+        let Some(avx2) = Isa::avx2() else {
+            println!(
+                "avx2_traversal_gives_the_baseline_hits: no AVX2 on this CPU, only the baseline"
+            );
+            assert_eq!(Isa::detect(), Isa::BASELINE);
+            return;
+        };
+        let v = |k: u64| Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * 2.0 - 1.0;
+        for (r, c) in [(1.0f32, Vec3::ZERO), (1e-4, Vec3::splat(1e-3))] {
+            let mut bvh = SceneBvh::build(&scene(r, c, 0.2));
+            let mut rays = camera_rays(c + Vec3::new(0.1, 0.3, 3.0) * r, c, 32);
+            rays.extend(camera_rays(c + Vec3::new(-2.0, 2.5, -1.0) * r, c, 16));
+            rays.extend((0..2000u64).filter_map(|i| {
+                let o = c + v(i * 7) * 3.0 * r;
+                let t_min = if i % 5 == 0 { unit(i * 7 + 3) * r } else { 0.0 };
+                let t_max = if i % 3 == 0 { 3.0 * r } else { f32::INFINITY };
+                Ray::new(o, v(i * 7 + 4) - (o - c) / r * 0.2, t_min, t_max).ok()
+            }));
+            bvh.set_isa(Isa::BASELINE);
+            let baseline = every_query(&bvh, &rays);
+            let hits = baseline[..rays.len()].iter().filter(|h| h[0] != u32::MAX);
+            let hits = hits.count();
+            assert!(
+                hits > rays.len() / 4 && hits < rays.len() * 3 / 4,
+                "{hits} hits"
+            );
+            bvh.set_isa(avx2);
+            let with_avx2 = every_query(&bvh, &rays);
+            assert_eq!(baseline.len(), with_avx2.len(), "radius {r}");
+            for (i, (a, b)) in baseline.iter().zip(&with_avx2).enumerate() {
+                assert_eq!(a, b, "radius {r}: answer {i}");
+            }
         }
     }
 
