@@ -8,7 +8,7 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
-use foley_engine::io::{LoadedScene, image_io, load_scene, load_scene_with};
+use foley_engine::io::{LoadedScene, image_io, load_scene_with};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
@@ -168,7 +168,8 @@ pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     render_world(world, &loaded, opts)
 }
 
-/// Renders a world already holding a scene (loaded by [`load_scene`] or built by hand).
+/// Renders a world already holding a scene (loaded by
+/// [`load_scene`](foley_engine::io::load_scene) or built by hand).
 pub fn render_world(
     mut world: World,
     loaded: &LoadedScene,
@@ -189,11 +190,15 @@ pub fn render_world(
             loaded.name
         ));
     }
-    let local = matches!(
+    // Only the ray tracer computes S_i so far.
+    let unshadowed = matches!(
         opts.pipeline,
-        PipelineName::ZBufferFlat | PipelineName::ZBufferGouraud | PipelineName::ZBufferPhong
+        PipelineName::ZBufferFlat
+            | PipelineName::ZBufferGouraud
+            | PipelineName::ZBufferPhong
+            | PipelineName::BspPhong
     );
-    if features.shadows && local {
+    if features.shadows && unshadowed {
         warnings.push(format!(
             "{}: lights ask for shadows, but {} computes none yet (S_i = 1)",
             loaded.name, opts.pipeline
@@ -297,6 +302,7 @@ pub fn render_world(
         stages,
         systems: recipe.system_names(),
         left_out: recipe.left_out.clone(),
+        left_out_parts: recipe.left_out_parts.clone(),
         counts,
         convergence: world.resource::<Convergence>().points.clone(),
         error,

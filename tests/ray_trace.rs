@@ -659,26 +659,20 @@ fn the_schedule_leaves_out_the_rays_a_scene_does_not_need() {
         ..RenderOptions::new("cornell-box", RT)
     })
     .expect("renders");
-    let left: Vec<&str> = out
+    let skipped: Vec<&str> = out
         .report
-        .left_out
+        .left_out_parts
         .iter()
-        .map(|l| l.system.as_str())
+        .map(|p| p.part.as_str())
         .collect();
-    assert!(left.contains(&"cast_reflection_rays") && left.contains(&"cast_refraction_rays"));
+    assert!(skipped.contains(&"reflected_rays") && skipped.contains(&"refracted_rays"));
     assert_eq!(out.report.counts["reflected_rays"], 0);
     let out = render(&RenderOptions {
         width: Some(16),
         ..RenderOptions::new("glass-and-mirror", RT)
     })
     .expect("renders");
-    let left: Vec<&str> = out
-        .report
-        .left_out
-        .iter()
-        .map(|l| l.system.as_str())
-        .collect();
-    assert!(!left.contains(&"cast_reflection_rays") && !left.contains(&"cast_refraction_rays"));
+    assert!(out.report.left_out_parts.is_empty());
     assert!(out.report.counts["refracted_rays"] > 0 && out.report.counts["shadow_rays"] > 0);
     let names: Vec<&str> = out.report.stages.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(

@@ -1,11 +1,13 @@
-//! Assembling a pipeline's `Schedule` from named systems, stage by stage, recording what was put
-//! in and what was left out (DESIGN 4), and timing each stage.
+//! Assembling a pipeline's `Schedule` from system functions, stage by stage, recording under
+//! the functions' own names what was put in and what was left out (DESIGN 4), and timing each
+//! stage.
 
+use std::any::TypeId;
+use std::collections::HashSet;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
-use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings, ScheduleLabel};
-use bevy_ecs::system::ScheduleSystem;
+use bevy_ecs::schedule::{ApplyDeferred, LogLevel, ScheduleBuildSettings, ScheduleLabel};
 use serde::Serialize;
 
 use crate::stage::StageSystems;
@@ -13,15 +15,78 @@ use crate::stage::StageSystems;
 /// A system left out of a schedule, with why.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct LeftOut {
-    /// The system's (function) name.
+    /// The system's stable name ([`system_name`], with its [`Variant`] suffix if any).
     pub system: String,
     /// Why the scene does not need it.
     pub reason: String,
 }
 
+/// Work a system in the schedule skips for this scene (a ray kind the tracer does not cast):
+/// not a system of its own, so not in `left_out`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct LeftOutPart {
+    /// The system in the schedule that skips it.
+    pub system: String,
+    /// What it skips (named as its count in the report, e.g. `shadow_rays`).
+    pub part: String,
+    /// Why the scene does not need it.
+    pub reason: String,
+}
+
+/// The variants of a generic system function that a recipe tells apart by name: the variant's
+/// name is the function's name followed by the suffix.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Variant {
+    /// `_depth_cued`: the `<true>` instance of a rasterize system generic over depth cueing.
+    DepthCued,
+}
+
+impl Variant {
+    /// The suffix appended to the function's name.
+    #[must_use]
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Self::DepthCued => "_depth_cued",
+        }
+    }
+}
+
+/// The stable name of the system function `system`: its own name, without the module path or
+/// generic parameters (`foley_engine::shading::phong::rasterize_phong<true>` is
+/// `rasterize_phong`).
+///
+/// It is read off the function's type, the string bevy names a function system by
+/// (`DebugName::type_name`); bevy's `System::name` holds it only with bevy's `debug` feature,
+/// which this workspace leaves off.
+///
+/// # Panics
+/// If `system` is not a named function (a closure has no stable name).
+#[must_use]
+pub fn system_name<F>(system: &F) -> &'static str {
+    let path = std::any::type_name_of_val(system);
+    let path = path.split('<').next().unwrap_or(path);
+    let name = path.rsplit("::").next().unwrap_or(path);
+    let identifier = name.starts_with(|c: char| c.is_alphabetic() || c == '_')
+        && name.chars().all(|c| c.is_alphanumeric() || c == '_');
+    assert!(
+        identifier,
+        "a recipe's systems are named functions (a closure has no stable name): {path}"
+    );
+    name
+}
+
+/// The stable name of `system`, or of its `variant`.
+fn step_name<F>(system: &F, variant: Option<Variant>) -> String {
+    let name = system_name(system);
+    match variant {
+        Some(v) => format!("{name}{}", v.suffix()),
+        None => name.to_owned(),
+    }
+}
+
 /// One step of a recipe: a system's stable name and the stage it runs in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, SystemSet)]
-pub struct Step(pub &'static str);
+#[derive(Clone, Debug, PartialEq, Eq, Hash, SystemSet)]
+pub struct Step(pub String);
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, SystemSet)]
 struct StageStart(StageSystems);
@@ -75,11 +140,14 @@ impl StageClock {
 pub struct Recipe {
     /// The schedule (run it on the world).
     pub schedule: Schedule,
-    /// Systems in the schedule, in stage order.
-    pub systems: Vec<(StageSystems, &'static str)>,
+    /// Systems in the schedule, in the order they were added.
+    pub systems: Vec<(StageSystems, String)>,
     /// Systems left out, with reasons.
     pub left_out: Vec<LeftOut>,
-    last_in_stage: Vec<(StageSystems, &'static str)>,
+    /// Work systems in the schedule skip, with reasons.
+    pub left_out_parts: Vec<LeftOutPart>,
+    /// The bevy system type of each of `systems`, in the same order (see [`Recipe::validate`]).
+    system_types: Vec<TypeId>,
 }
 
 impl Recipe {
@@ -116,27 +184,51 @@ impl Recipe {
             schedule,
             systems: Vec::new(),
             left_out: Vec::new(),
-            last_in_stage: Vec::new(),
+            left_out_parts: Vec::new(),
+            system_types: Vec::new(),
         }
     }
 
-    /// Adds `system` under its stable `name` to `stage`, after the systems added to that stage
-    /// before it (steps within a stage run in the order they are added).
-    pub fn add<M>(
+    /// Systems of the recipe's own, timing the stages (not steps).
+    const CLOCK_SYSTEMS: usize = StageSystems::ORDER.len() + 1;
+
+    /// Adds the system function `system` to `stage` under its [`system_name`], after the
+    /// systems added to that stage before it (steps within a stage run in the order they are
+    /// added).
+    pub fn add<M>(&mut self, stage: StageSystems, system: impl IntoSystem<(), (), M>) -> &mut Self {
+        let name = step_name(&system, None);
+        self.add_step(stage, name, system)
+    }
+
+    /// Adds `variant` of the generic system function `system` (e.g. `rasterize_phong::<true>`
+    /// as `rasterize_phong_depth_cued`), as [`Recipe::add`] does.
+    pub fn add_variant<M>(
         &mut self,
         stage: StageSystems,
-        name: &'static str,
-        system: impl IntoScheduleConfigs<ScheduleSystem, M>,
+        system: impl IntoSystem<(), (), M>,
+        variant: Variant,
     ) -> &mut Self {
+        let name = step_name(&system, Some(variant));
+        self.add_step(stage, name, system)
+    }
+
+    fn add_step<M>(
+        &mut self,
+        stage: StageSystems,
+        name: String,
+        system: impl IntoSystem<(), (), M>,
+    ) -> &mut Self {
+        let system = IntoSystem::into_system(system);
+        let system_type = system.system_type();
         let previous = self
-            .last_in_stage
+            .systems
             .iter()
             .rev()
             .find(|(s, _)| *s == stage)
-            .map(|(_, n)| *n);
+            .map(|(_, n)| n.clone());
         let configs = system
             .in_set(stage)
-            .in_set(Step(name))
+            .in_set(Step(name.clone()))
             .after(StageStart(stage));
         match previous {
             // Each step reads what the previous one of its stage wrote.
@@ -144,16 +236,33 @@ impl Recipe {
             None => self.schedule.add_systems(configs),
         };
         self.systems.push((stage, name));
-        self.last_in_stage.push((stage, name));
+        self.system_types.push(system_type);
         self
     }
 
-    /// Records that `name` is not in this schedule, and why.
-    pub fn leave_out(&mut self, name: &str, reason: impl Into<String>) -> &mut Self {
-        self.left_out.push(LeftOut {
-            system: name.to_owned(),
-            reason: reason.into(),
-        });
+    /// Records that the system function `system` is not in this schedule, and why.
+    pub fn leave_out<M>(
+        &mut self,
+        system: impl IntoSystem<(), (), M>,
+        reason: impl Into<String>,
+    ) -> &mut Self {
+        let name = step_name(&system, None);
+        self.push_left_out(name, reason.into())
+    }
+
+    /// Records that `variant` of the system function `system` is not in this schedule, and why.
+    pub fn leave_out_variant<M>(
+        &mut self,
+        system: impl IntoSystem<(), (), M>,
+        variant: Variant,
+        reason: impl Into<String>,
+    ) -> &mut Self {
+        let name = step_name(&system, Some(variant));
+        self.push_left_out(name, reason.into())
+    }
+
+    fn push_left_out(&mut self, system: String, reason: String) -> &mut Self {
+        self.left_out.push(LeftOut { system, reason });
         self
     }
 
@@ -162,23 +271,121 @@ impl Recipe {
         &mut self,
         needed: bool,
         stage: StageSystems,
-        name: &'static str,
-        system: impl IntoScheduleConfigs<ScheduleSystem, M>,
+        system: impl IntoSystem<(), (), M>,
         reason: &str,
     ) -> &mut Self {
         if needed {
-            self.add(stage, name, system)
+            self.add(stage, system)
         } else {
-            self.leave_out(name, reason)
+            self.leave_out(system, reason)
         }
     }
 
-    /// Names of the systems in the schedule.
+    /// Adds the plain variant of a rasterize system generic over depth cueing, or with
+    /// `depth_cue` its [`Variant::DepthCued`] one, and records the other left out.
+    pub fn add_depth_cued<M1, M2>(
+        &mut self,
+        depth_cue: bool,
+        stage: StageSystems,
+        plain: impl IntoSystem<(), (), M1>,
+        cued: impl IntoSystem<(), (), M2>,
+    ) -> &mut Self {
+        if depth_cue {
+            self.add_variant(stage, cued, Variant::DepthCued);
+            self.leave_out(
+                plain,
+                "the scene has a depth cue: the depth-cued variant runs",
+            )
+        } else {
+            self.add(stage, plain);
+            self.leave_out_variant(cued, Variant::DepthCued, "no depth_cue in the scene")
+        }
+    }
+
+    /// Records that the system function `system`, already added, skips `part` for this
+    /// scene, and why.
+    ///
+    /// # Panics
+    /// If `system` is not in the recipe: only work of a scheduled system can be skipped.
+    pub fn leave_out_part<M>(
+        &mut self,
+        system: impl IntoSystem<(), (), M>,
+        part: &str,
+        reason: impl Into<String>,
+    ) -> &mut Self {
+        let name = step_name(&system, None);
+        assert!(
+            self.systems.iter().any(|(_, n)| *n == name),
+            "{name} skips {part}, but is not in the recipe"
+        );
+        self.left_out_parts.push(LeftOutPart {
+            system: name,
+            part: part.to_owned(),
+            reason: reason.into(),
+        });
+        self
+    }
+
+    /// Names of the systems in the schedule, in stage order.
     #[must_use]
     pub fn system_names(&self) -> Vec<String> {
         let mut v = self.systems.clone();
         v.sort_by_key(|(s, _)| *s);
-        v.into_iter().map(|(_, n)| n.to_owned()).collect()
+        v.into_iter().map(|(_, n)| n).collect()
+    }
+
+    /// Checks that what the recipe reports is what its schedule holds: `systems` are exactly
+    /// the schedule's systems besides the stage clock and bevy's sync points, named once each; no system is both in
+    /// and left out; every skipped part belongs to a system in the schedule. Call it after
+    /// the schedule is initialised (run, or `schedule.initialize`).
+    ///
+    /// # Errors
+    /// The first claim that is not true, in words.
+    pub fn validate(&self) -> Result<(), String> {
+        let scheduled: Vec<TypeId> = self
+            .schedule
+            .systems()
+            .map_err(|_| "the schedule is not initialised".to_owned())?
+            .map(|(_, system)| system.system_type())
+            // The sync points bevy inserts to apply commands are not steps.
+            .filter(|ty| *ty != TypeId::of::<ApplyDeferred>())
+            .collect();
+        if scheduled.len() != self.systems.len() + Self::CLOCK_SYSTEMS {
+            return Err(format!(
+                "the schedule holds {} systems besides the stage clock, the recipe names {}",
+                scheduled.len().saturating_sub(Self::CLOCK_SYSTEMS),
+                self.systems.len()
+            ));
+        }
+        for ((_, name), ty) in self.systems.iter().zip(&self.system_types) {
+            if !scheduled.contains(ty) {
+                return Err(format!("{name} is reported but not in the schedule"));
+            }
+        }
+        let mut names = HashSet::new();
+        for (_, name) in &self.systems {
+            if !names.insert(name.as_str()) {
+                return Err(format!("{name} is in the schedule twice"));
+            }
+        }
+        let mut left = HashSet::new();
+        for l in &self.left_out {
+            if names.contains(l.system.as_str()) {
+                return Err(format!("{} is both in the schedule and left out", l.system));
+            }
+            if !left.insert(l.system.as_str()) {
+                return Err(format!("{} is left out twice", l.system));
+            }
+        }
+        for p in &self.left_out_parts {
+            if !names.contains(p.system.as_str()) {
+                return Err(format!(
+                    "{} skips {} but is not scheduled",
+                    p.system, p.part
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Runs the schedule once on `world` (inserting the stage clock if absent).
@@ -200,32 +407,99 @@ mod tests {
     #[derive(Resource, Default)]
     struct Log(Vec<&'static str>);
 
+    fn display(mut l: ResMut<Log>) {
+        l.0.push("display");
+    }
+    fn clip_first(mut l: ResMut<Log>) {
+        l.0.push("clip_first");
+    }
+    fn clip_second(mut l: ResMut<Log>) {
+        l.0.push("clip_second");
+    }
+    fn traverse<const CUED: bool>(mut l: ResMut<Log>) {
+        l.0.push(if CUED {
+            "traverse_depth_cued"
+        } else {
+            "traverse"
+        });
+    }
+    fn unused(_: ResMut<Log>) {}
+
+    fn recipe() -> Recipe {
+        let mut recipe = Recipe::new(TestSchedule);
+        recipe.add(StageSystems::Display, display);
+        recipe.add(StageSystems::Clip, clip_first);
+        recipe.add(StageSystems::Clip, clip_second);
+        recipe.add_depth_cued(
+            true,
+            StageSystems::TraverseDatabase,
+            traverse::<false>,
+            traverse::<true>,
+        );
+        recipe.leave_out(unused, "not needed");
+        recipe
+    }
+
     #[test]
     fn steps_run_in_stage_then_add_order_without_ambiguity() {
         let mut world = World::new();
         world.init_resource::<Log>();
-        let mut recipe = Recipe::new(TestSchedule);
-        recipe.add(StageSystems::Display, "d", |mut l: ResMut<Log>| {
-            l.0.push("d")
-        });
-        recipe.add(StageSystems::Clip, "c1", |mut l: ResMut<Log>| {
-            l.0.push("c1")
-        });
-        recipe.add(StageSystems::Clip, "c2", |mut l: ResMut<Log>| {
-            l.0.push("c2")
-        });
-        recipe.add(StageSystems::TraverseDatabase, "t", |mut l: ResMut<Log>| {
-            l.0.push("t")
-        });
-        recipe.leave_out("x", "not needed");
+        let mut recipe = recipe();
         recipe
             .schedule
             .initialize(&mut world)
             .expect("no ambiguities");
+        assert_eq!(recipe.validate(), Ok(()));
         recipe.run(&mut world);
-        assert_eq!(world.resource::<Log>().0, vec!["t", "c1", "c2", "d"]);
-        assert_eq!(recipe.system_names(), vec!["t", "c1", "c2", "d"]);
+        let order = [
+            "traverse_depth_cued",
+            "clip_first",
+            "clip_second",
+            "display",
+        ];
+        assert_eq!(world.resource::<Log>().0, order);
+        assert_eq!(recipe.system_names(), order);
+        let left: Vec<_> = recipe.left_out.iter().map(|l| l.system.as_str()).collect();
+        assert_eq!(left, ["traverse", "unused"]);
         let clock = world.resource::<StageClock>();
         assert_eq!(clock.stage_seconds().len(), StageSystems::ORDER.len());
+    }
+
+    #[test]
+    fn names_are_the_functions_without_path_or_generics() {
+        assert_eq!(system_name(&traverse::<true>), "traverse");
+        assert_eq!(system_name(&clip_first), "clip_first");
+    }
+
+    #[test]
+    #[should_panic(expected = "named functions")]
+    fn a_closure_has_no_name() {
+        let _ = system_name(&|_: ResMut<Log>| {});
+    }
+
+    #[test]
+    fn validate_catches_a_system_both_in_and_left_out() {
+        let mut world = World::new();
+        let mut recipe = recipe();
+        recipe.leave_out(display, "contradiction");
+        recipe.schedule.initialize(&mut world).expect("builds");
+        assert!(recipe.validate().unwrap_err().contains("display"));
+    }
+
+    #[test]
+    fn validate_catches_a_system_scheduled_behind_the_recipe_s_back() {
+        let mut world = World::new();
+        let mut recipe = recipe();
+        recipe
+            .schedule
+            .add_systems(unused.after(StageSystems::Display));
+        recipe.schedule.initialize(&mut world).expect("builds");
+        assert!(recipe.validate().is_err());
+    }
+
+    #[test]
+    #[should_panic(expected = "not in the recipe")]
+    fn only_a_scheduled_system_skips_a_part() {
+        recipe().leave_out_part(unused, "rays", "none");
     }
 }

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use crate::features::SceneFeatures;
 use crate::metrics::ErrorMetrics;
-use crate::recipe::LeftOut;
+use crate::recipe::{LeftOut, LeftOutPart};
 
 /// Seconds spent in one stage.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -141,6 +141,8 @@ pub struct RenderReport {
     pub systems: Vec<String>,
     /// Systems left out, with reasons.
     pub left_out: Vec<LeftOut>,
+    /// Work systems in the schedule skip (a ray kind not cast), with reasons.
+    pub left_out_parts: Vec<LeftOutPart>,
     /// Counters.
     pub counts: BTreeMap<String, u64>,
     /// Convergence history (empty where it does not apply).

@@ -18,7 +18,7 @@ use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
 use foley_engine::raster::stages::{
     clip_triangles, divide_and_map_to_viewport, reject_outside_view_volume, transform_to_clip,
 };
-use foley_engine::recipe::Recipe;
+use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::scene::{propagate_transforms, select_view};
 use foley_engine::shading::flat::light_polygons;
 use foley_engine::shading::gouraud::light_vertices;
@@ -58,143 +58,90 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     };
     add_traverse_database(&mut r, features);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
-    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    r.add(ModelingTransform, transform_to_world);
     match shading {
         Shading::Flat | Shading::Gouraud => {
             // 3. Trivial accept/reject, before lighting is spent.
-            r.add(
-                TrivialAcceptReject,
-                "reject_outside_view_volume",
-                reject_outside_view_volume::<3>,
-            );
+            r.add(TrivialAcceptReject, reject_outside_view_volume::<3>);
             // 4. Lighting in world coordinates.
             if shading == Shading::Flat {
-                r.add(
-                    Lighting,
-                    "merge_coplanar_triangles",
-                    merge_coplanar_triangles,
-                );
-                r.add(Lighting, "light_polygons", light_polygons);
-                r.leave_out("light_vertices", "flat shading lights once per polygon");
+                r.add(Lighting, merge_coplanar_triangles);
+                r.add(Lighting, light_polygons);
+                r.leave_out(light_vertices, "flat shading lights once per polygon");
             } else {
-                r.add(Lighting, "light_vertices", light_vertices);
-                r.leave_out("light_polygons", "Gouraud shading lights at vertices");
+                r.add(Lighting, light_vertices);
+                r.leave_out(
+                    merge_coplanar_triangles,
+                    "Gouraud shading lights each vertex, not merged polygons",
+                );
+                r.leave_out(light_polygons, "Gouraud shading lights at vertices");
             }
             // 5-7. Viewing transform, clip, divide by w.
-            r.add(
-                ViewingTransform,
-                "transform_to_clip",
-                transform_to_clip::<3>,
-            );
-            r.add(Clip, "clip_triangles", clip_triangles::<3>);
-            r.add(
-                DivideAndViewport,
-                "divide_and_map_to_viewport",
-                divide_and_map_to_viewport::<3>,
-            );
+            r.add(ViewingTransform, transform_to_clip::<3>);
+            r.add(Clip, clip_triangles::<3>);
+            r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
             // 8. Rasterize: z-buffer and colour interpolation.
-            add_depth_cued(
-                &mut r,
-                features,
-                ("rasterize_colors", rasterize_colors::<false>),
-                ("rasterize_colors_depth_cued", rasterize_colors::<true>),
+            r.add_depth_cued(
+                features.depth_cue,
+                Rasterize,
+                rasterize_colors::<false>,
+                rasterize_colors::<true>,
             );
-            r.leave_out("attach_normals", "only Phong shading interpolates normals");
-            r.leave_out("rasterize_phong", "lighting is done before rasterization");
+            r.leave_out(attach_normals, "only Phong shading interpolates normals");
+            r.leave_out(
+                rasterize_phong::<false>,
+                "lighting is done before rasterization",
+            );
+            r.leave_out_variant(
+                rasterize_phong::<true>,
+                DepthCued,
+                "lighting is done before rasterization",
+            );
         }
         Shading::Phong => {
             const N: usize = PHONG_ATTRIBUTES;
-            r.add(
-                TrivialAcceptReject,
-                "reject_outside_view_volume",
-                reject_outside_view_volume::<N>,
-            );
-            r.leave_out(
-                "light_vertices",
-                "Phong shading lights per pixel in rasterize",
-            );
-            r.add(ViewingTransform, "attach_normals", attach_normals);
-            r.add(
-                ViewingTransform,
-                "transform_to_clip",
-                transform_to_clip::<N>,
-            );
-            r.add(Clip, "clip_triangles", clip_triangles::<N>);
-            r.add(
-                DivideAndViewport,
-                "divide_and_map_to_viewport",
-                divide_and_map_to_viewport::<N>,
-            );
+            r.add(TrivialAcceptReject, reject_outside_view_volume::<N>);
+            let why = "Phong shading lights per pixel in rasterize";
+            r.leave_out(merge_coplanar_triangles, why);
+            r.leave_out(light_polygons, why);
+            r.leave_out(light_vertices, why);
+            r.add(ViewingTransform, attach_normals);
+            r.add(ViewingTransform, transform_to_clip::<N>);
+            r.add(Clip, clip_triangles::<N>);
+            r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
             // 8. Rasterize: z-buffer, normal interpolation, the equation per pixel.
-            add_depth_cued(
-                &mut r,
-                features,
-                ("rasterize_phong", rasterize_phong::<false>),
-                ("rasterize_phong_depth_cued", rasterize_phong::<true>),
+            r.add_depth_cued(
+                features.depth_cue,
+                Rasterize,
+                rasterize_phong::<false>,
+                rasterize_phong::<true>,
             );
-            r.leave_out(
-                "light_polygons",
-                "Phong shading lights per pixel in rasterize",
-            );
-            r.leave_out(
-                "rasterize_colors",
-                "Phong shading interpolates normals, not colours",
-            );
+            let why = "Phong shading interpolates normals, not colours";
+            r.leave_out(rasterize_colors::<false>, why);
+            r.leave_out_variant(rasterize_colors::<true>, DepthCued, why);
         }
     }
     // 9. Display: overflow control.
-    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r.add(Display, apply_overflow_control);
     r
 }
 
 /// Stage 1, traverse database, shared by every local pipeline: walk the hierarchy (composite
 /// transforms), centre the world origin, then the view and the lights the scene has.
 pub fn add_traverse_database(r: &mut Recipe, features: &SceneFeatures) {
-    r.add(
-        TraverseDatabase,
-        "propagate_transforms",
-        propagate_transforms,
-    );
-    r.add(TraverseDatabase, "choose_world_origin", choose_world_origin);
-    r.add(TraverseDatabase, "select_view", select_view);
+    r.add(TraverseDatabase, propagate_transforms);
+    r.add(TraverseDatabase, choose_world_origin);
+    r.add(TraverseDatabase, select_view);
     r.add_if(
         features.punctual_lights() > 0,
         TraverseDatabase,
-        "collect_lights",
         collect_lights,
         "no point, directional or Warn light in the scene",
     );
     r.add_if(
         features.area_lights > 0,
         TraverseDatabase,
-        "sample_area_lights",
         sample_area_lights,
         "no emissive surface to sample as an area light",
     );
-}
-
-/// Adds the plain or the depth-cued variant of a rasterize system, as the scene needs; each is
-/// given with its stable (function) name.
-fn add_depth_cued<M1, M2>(
-    r: &mut Recipe,
-    features: &SceneFeatures,
-    (name, plain): (
-        &'static str,
-        impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M1>,
-    ),
-    (cued_name, cued): (
-        &'static str,
-        impl bevy_ecs::schedule::IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M2>,
-    ),
-) {
-    if features.depth_cue {
-        r.add(Rasterize, cued_name, cued);
-        r.leave_out(
-            name,
-            "the scene has a depth cue: the depth-cued variant runs",
-        );
-    } else {
-        r.add(Rasterize, name, plain);
-        r.leave_out(cued_name, "no depth_cue in the scene");
-    }
 }

@@ -20,13 +20,16 @@ use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::raster::painter::Coverage;
 use foley_engine::raster::stages::{
-    ViewBatch, clip_triangles_in_painter_order, divide_and_map_to_viewport,
+    ViewBatch, clip_triangles, clip_triangles_in_painter_order, divide_and_map_to_viewport,
+    reject_outside_view_volume, transform_to_clip,
 };
-use foley_engine::recipe::Recipe;
+use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{RenderSettings, View};
+use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{
-    PHONG_ATTRIBUTES, rasterize_phong_composited, rasterize_phong_list_priority, triangle_coverage,
+    PHONG_ATTRIBUTES, attach_normals, rasterize_phong, rasterize_phong_composited,
+    rasterize_phong_list_priority, triangle_coverage,
 };
 use foley_engine::stage::StageSystems::*;
 use glam::Vec4;
@@ -129,98 +132,58 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     // 1. Traverse database, as in the z-buffer pipelines.
     crate::zbuffer::add_traverse_database(&mut r, features);
     // 2. Modeling transform, then the first pass: the tree over the world-space polygons.
-    r.add(ModelingTransform, "transform_to_world", transform_to_world);
-    r.add(ModelingTransform, "build_bsp_tree", build_bsp_tree);
+    r.add(ModelingTransform, transform_to_world);
+    r.add(ModelingTransform, build_bsp_tree);
     // 3. Trivial accept/reject: back-to-front traversal from the eye.
-    r.add(
-        TrivialAcceptReject,
-        "order_back_to_front",
-        order_back_to_front,
-    );
+    r.add(TrivialAcceptReject, order_back_to_front);
     r.leave_out(
-        "reject_outside_view_volume",
+        reject_outside_view_volume::<N>,
         "the BSP traversal rejects subtrees outside the view volume",
     );
     r.leave_out(
-        "light_vertices",
+        light_vertices,
         "Phong shading lights per pixel in rasterize",
     );
     // 5. Viewing transform over the tree's vertices (split vertices included).
-    r.add(ViewingTransform, "attach_tree_normals", attach_tree_normals);
-    r.add(
-        ViewingTransform,
-        "transform_tree_to_clip",
-        transform_tree_to_clip,
-    );
-    r.leave_out(
-        "attach_normals",
-        "the tree's vertices, not the world batch's, are drawn",
-    );
-    r.leave_out(
-        "transform_to_clip",
-        "the tree's vertices, not the world batch's, are drawn",
-    );
+    r.add(ViewingTransform, attach_tree_normals);
+    r.add(ViewingTransform, transform_tree_to_clip);
+    let why = "the tree's vertices, not the world batch's, are drawn";
+    r.leave_out(attach_normals, why);
+    r.leave_out(transform_to_clip::<N>, why);
     // 6-7. Clip in painting order, divide by w.
-    r.add(
-        Clip,
-        "clip_triangles_in_painter_order",
-        clip_triangles_in_painter_order::<N>,
-    );
+    r.add(Clip, clip_triangles_in_painter_order::<N>);
     r.leave_out(
-        "clip_triangles",
+        clip_triangles::<N>,
         "it reorders triangles; list priority paints in submission order",
     );
-    r.add(
-        DivideAndViewport,
-        "divide_and_map_to_viewport",
-        divide_and_map_to_viewport::<N>,
-    );
+    r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
     // 8. Rasterize in list priority, no z-buffer: plain, or compositing transparent surfaces
     //    over what was painted behind them.
-    let (name, cued_name, other, other_cued, why_other) = if features.transparent {
-        (
-            "rasterize_phong_composited",
-            "rasterize_phong_composited_depth_cued",
-            "rasterize_phong_list_priority",
-            "rasterize_phong_list_priority_depth_cued",
-            "a transparent material: samples are composited in painter order",
-        )
-    } else {
-        (
-            "rasterize_phong_list_priority",
-            "rasterize_phong_list_priority_depth_cued",
-            "rasterize_phong_composited",
-            "rasterize_phong_composited_depth_cued",
-            "no transparent material (k_t > 0): the last surface painted is the visible one",
-        )
-    };
-    match (features.transparent, features.depth_cue) {
-        (false, false) => r.add(Rasterize, name, rasterize_phong_list_priority::<false>),
-        (false, true) => r.add(Rasterize, cued_name, rasterize_phong_list_priority::<true>),
-        (true, false) => r.add(Rasterize, name, rasterize_phong_composited::<false>),
-        (true, true) => r.add(Rasterize, cued_name, rasterize_phong_composited::<true>),
-    };
-    if features.depth_cue {
-        r.leave_out(
-            name,
-            "the scene has a depth cue: the depth-cued variant runs",
+    if features.transparent {
+        r.add_depth_cued(
+            features.depth_cue,
+            Rasterize,
+            rasterize_phong_composited::<false>,
+            rasterize_phong_composited::<true>,
         );
+        let why = "a transparent material: samples are composited in painter order";
+        r.leave_out(rasterize_phong_list_priority::<false>, why);
+        r.leave_out_variant(rasterize_phong_list_priority::<true>, DepthCued, why);
     } else {
-        r.leave_out(cued_name, "no depth_cue in the scene");
-    }
-    r.leave_out(other, why_other);
-    r.leave_out(other_cued, why_other);
-    r.leave_out(
-        "rasterize_phong",
-        "list priority: painted back to front, no z-buffer",
-    );
-    if features.shadows {
-        r.leave_out(
-            "shadow_volumes",
-            "bsp-phong does not compute S_i yet (S_i = 1): shadows are a later issue",
+        r.add_depth_cued(
+            features.depth_cue,
+            Rasterize,
+            rasterize_phong_list_priority::<false>,
+            rasterize_phong_list_priority::<true>,
         );
+        let why = "no transparent material (k_t > 0): the last surface painted is the visible one";
+        r.leave_out(rasterize_phong_composited::<false>, why);
+        r.leave_out_variant(rasterize_phong_composited::<true>, DepthCued, why);
     }
+    let why = "list priority: painted back to front, no z-buffer";
+    r.leave_out(rasterize_phong::<false>, why);
+    r.leave_out_variant(rasterize_phong::<true>, DepthCued, why);
     // 9. Display: overflow control.
-    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r.add(Display, apply_overflow_control);
     r
 }

@@ -17,15 +17,21 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
 use foley_engine::accel::SceneBvh;
-use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
+use foley_engine::batch::{WorldBatch, WorldOrigin, choose_world_origin, transform_to_world};
 use foley_engine::display::overflow::{apply_overflow, apply_overflow_control};
 use foley_engine::features::SceneFeatures;
 use foley_engine::io::image_io::write_png;
-use foley_engine::lighting::SceneLights;
-use foley_engine::raster::stages::{clip_triangles, divide_and_map_to_viewport};
+use foley_engine::lighting::sources::sample_area_lights;
+use foley_engine::lighting::{SceneLights, collect_lights};
+use foley_engine::raster::stages::{
+    clip_triangles, divide_and_map_to_viewport, reject_outside_view_volume, transform_to_clip,
+};
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
-use foley_engine::scene::{Framebuffer, Overflow, Patch, RenderSettings, View};
+use foley_engine::scene::{
+    Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
+};
+use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
@@ -467,101 +473,54 @@ pub fn solve_with(
 pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(Radiosity);
     // 1. Traverse database. Emitters are patches here, not sampled area lights.
-    r.add(
-        TraverseDatabase,
-        "propagate_transforms",
-        foley_engine::scene::propagate_transforms,
-    );
-    r.add(
-        TraverseDatabase,
-        "choose_world_origin",
-        foley_engine::batch::choose_world_origin,
-    );
-    r.add(
-        TraverseDatabase,
-        "select_view",
-        foley_engine::scene::select_view,
-    );
+    r.add(TraverseDatabase, propagate_transforms);
+    r.add(TraverseDatabase, choose_world_origin);
+    r.add(TraverseDatabase, select_view);
     r.add_if(
         features.punctual_lights() > 0,
         TraverseDatabase,
-        "collect_lights",
-        foley_engine::lighting::collect_lights,
+        collect_lights,
         "no point, directional or Warn light in the scene",
     );
     r.leave_out(
-        "sample_area_lights",
+        sample_area_lights,
         "emissive surfaces are radiosity emitters (patches with E = pi L_e)",
     );
     // 2. Modeling transform; then the first pass, the seed's "cálculo de intensidad de vértices
     // usando el método de radiosidad" (each step a no-op unless it must rerun).
-    r.add(ModelingTransform, "transform_to_world", transform_to_world);
-    r.add(
-        StageSystems::Radiosity,
-        "mesh_into_patches",
-        mesh_into_patches,
-    );
-    r.add(
-        StageSystems::Radiosity,
-        "compute_form_factors",
-        compute_form_factors,
-    );
+    r.add(ModelingTransform, transform_to_world);
+    r.add(StageSystems::Radiosity, mesh_into_patches);
+    r.add(StageSystems::Radiosity, compute_form_factors);
     r.add_if(
         features.punctual_lights() > 0,
         StageSystems::Radiosity,
-        "shoot_punctual_lights",
         shoot_punctual_lights,
         "no punctual light to shoot onto the patches",
     );
-    r.add(StageSystems::Radiosity, "solve_radiosity", solve_radiosity);
-    r.add(StageSystems::Radiosity, "publish_patches", publish_patches);
+    r.add(StageSystems::Radiosity, solve_radiosity);
+    r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
-    r.add(
-        TrivialAcceptReject,
-        "list_elements_in_view",
-        list_elements_in_view,
-    );
-    r.leave_out(
-        "reject_outside_view_volume",
-        "the radiosity elements, not the world triangles, are drawn",
-    );
+    let why = "the radiosity elements, not the world triangles, are drawn";
+    r.add(TrivialAcceptReject, list_elements_in_view);
+    r.leave_out(reject_outside_view_volume::<3>, why);
     // 4. No lighting stage.
     r.leave_out(
-        "light_vertices",
+        light_vertices,
         "radiosity: the vertex radiosities of the first pass are the shading",
     );
     // 5-7. Viewing transform, clip, divide by w.
-    r.add(
-        ViewingTransform,
-        "transform_elements_to_clip",
-        transform_elements_to_clip,
-    );
-    r.leave_out(
-        "transform_to_clip",
-        "the radiosity elements, not the world triangles, are drawn",
-    );
-    r.add(Clip, "clip_triangles", clip_triangles::<3>);
-    r.add(
-        DivideAndViewport,
-        "divide_and_map_to_viewport",
-        divide_and_map_to_viewport::<3>,
-    );
+    r.add(ViewingTransform, transform_elements_to_clip);
+    r.leave_out(transform_to_clip::<3>, why);
+    r.add(Clip, clip_triangles::<3>);
+    r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
     // 8. Rasterize: z-buffer and radiance interpolation.
-    if features.depth_cue {
-        r.add(
-            Rasterize,
-            "rasterize_colors_depth_cued",
-            rasterize_colors::<true>,
-        );
-        r.leave_out(
-            "rasterize_colors",
-            "the scene has a depth cue: the depth-cued variant runs",
-        );
-    } else {
-        r.add(Rasterize, "rasterize_colors", rasterize_colors::<false>);
-        r.leave_out("rasterize_colors_depth_cued", "no depth_cue in the scene");
-    }
+    r.add_depth_cued(
+        features.depth_cue,
+        Rasterize,
+        rasterize_colors::<false>,
+        rasterize_colors::<true>,
+    );
     // 9. Display.
-    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r.add(Display, apply_overflow_control);
     r
 }

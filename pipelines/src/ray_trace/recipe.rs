@@ -39,27 +39,29 @@ pub fn ray_kinds(features: &SceneFeatures) -> RayKinds {
 }
 
 /// The recipe of `raytrace` for a scene with `features`.
+///
+/// Shadow, reflected and refracted rays are cast inside [`trace_rays`], recursively per primary
+/// ray (Whitted's ray tree), not by systems of their own: the kinds a scene does not need are
+/// recorded as parts `trace_rays` skips, named as their counts.
 #[must_use]
 pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(RayTrace);
     add_traverse_database(&mut r, features);
-    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    r.add(ModelingTransform, transform_to_world);
     // First pass: the BVH, rebuilt only when the batch changed.
-    r.add(ModelingTransform, "build_scene_bvh", build_scene_bvh);
+    r.add(ModelingTransform, build_scene_bvh);
+    r.add(StageSystems::RayTrace, trace_rays);
     let kinds = ray_kinds(features);
-    if kinds.shadows {
-        r.add(StageSystems::RayTrace, "trace_rays", trace_rays::<true>);
-    } else {
-        r.add(StageSystems::RayTrace, "trace_rays", trace_rays::<false>);
-        r.leave_out("cast_shadow_rays", "no light casts shadows");
+    if !kinds.shadows {
+        r.leave_out_part(trace_rays, "shadow_rays", "no light casts shadows");
     }
     if !kinds.reflection {
-        r.leave_out("cast_reflection_rays", "no material has k_r > 0");
+        r.leave_out_part(trace_rays, "reflected_rays", "no material has k_r > 0");
     }
     if !kinds.transmission {
-        r.leave_out("cast_refraction_rays", "no material has k_t > 0");
+        r.leave_out_part(trace_rays, "refracted_rays", "no material has k_t > 0");
     }
-    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r.add(Display, apply_overflow_control);
     r
 }
 
@@ -139,21 +141,19 @@ impl PixelSampler for Camera<'_> {
 }
 
 /// Ray trace: every pixel of the view's framebuffer, by stratified samples, adaptive
-/// supersampling or progressive refinement (`SHADOWS`: whether shadow rays are cast).
-pub fn trace_rays<const SHADOWS: bool>(mut inputs: TraceInputs) {
+/// supersampling or progressive refinement, casting the secondary rays the scene's
+/// [`SceneFeatures`] call for (every kind without them).
+pub fn trace_rays(mut inputs: TraceInputs) {
     let Some(camera) = inputs.view.camera else {
         return;
     };
     let Ok(mut fb) = inputs.framebuffers.get_mut(camera) else {
         return;
     };
-    let kinds = RayKinds {
-        shadows: SHADOWS,
-        ..inputs
-            .features
-            .as_deref()
-            .map_or(RayKinds::all(), ray_kinds)
-    };
+    let kinds = inputs
+        .features
+        .as_deref()
+        .map_or(RayKinds::all(), ray_kinds);
     let t = *inputs.trace;
     let tracer = Tracer::new(
         &inputs.bvh,
