@@ -4,10 +4,7 @@
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
-use crate::scene::{
-    AreaLight, Camera, DepthCue, DirectionalLight, Material, PointLight, TransparencyMode,
-    WarnLight,
-};
+use crate::scene::{AreaLight, DepthCue, DirectionalLight, Material, PointLight, WarnLight};
 
 /// The features of a scene that decide which systems a pipeline needs.
 #[derive(Resource, Clone, Debug, Default, PartialEq, Eq, Serialize)]
@@ -22,26 +19,18 @@ pub struct SceneFeatures {
     pub area_lights: usize,
     /// Any material emits (seen directly).
     pub emissive: bool,
-    /// Any material has a specular term (k_s > 0).
-    pub specular: bool,
     /// Any material is textured.
     pub textured: bool,
     /// Any material is bump-mapped.
     pub bump_mapped: bool,
     /// Any material transmits (k_t > 0).
     pub transparent: bool,
-    /// Any transmitting material refracts.
-    pub refractive: bool,
     /// Any material has a mirror ray (k_r > 0).
     pub reflective: bool,
     /// Any light asks for shadows.
     pub shadows: bool,
     /// The scene has a depth cue.
     pub depth_cue: bool,
-    /// Any surface is double-sided.
-    pub double_sided: bool,
-    /// Any camera is orthographic.
-    pub orthographic: bool,
 }
 
 impl SceneFeatures {
@@ -73,15 +62,8 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
             f.area_lights += 1;
             f.shadows |= area.is_some_and(|a| a.shadows);
         }
-        f.specular |= material.ks > 0.0;
         f.transparent |= material.kt > 0.0;
-        f.refractive |= material.kt > 0.0 && material.transparency == TransparencyMode::Refractive;
         f.reflective |= material.kr > 0.0;
-        f.double_sided |= material.double_sided;
     }
-    f.orthographic = world
-        .query::<&Camera>()
-        .iter(world)
-        .any(Camera::is_orthographic);
     f
 }
