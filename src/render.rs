@@ -173,7 +173,8 @@ pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     render_world(world, &loaded, opts)
 }
 
-/// Renders a world already holding a scene (loaded by [`foley_engine::io::load_scene`] or built by hand).
+/// Renders a world already holding a scene (loaded by
+/// [`load_scene`](foley_engine::io::load_scene) or built by hand).
 pub fn render_world(
     mut world: World,
     loaded: &LoadedScene,
@@ -204,11 +205,15 @@ pub fn render_world(
             loaded.name
         ));
     }
-    let local = matches!(
+    // Only the ray tracer computes S_i so far.
+    let unshadowed = matches!(
         opts.pipeline,
-        PipelineName::ZBufferFlat | PipelineName::ZBufferGouraud | PipelineName::ZBufferPhong
+        PipelineName::ZBufferFlat
+            | PipelineName::ZBufferGouraud
+            | PipelineName::ZBufferPhong
+            | PipelineName::BspPhong
     );
-    if features.shadows && local {
+    if features.shadows && unshadowed {
         warnings.push(format!(
             "{}: lights ask for shadows, but {} computes none yet (S_i = 1)",
             loaded.name, opts.pipeline
@@ -320,6 +325,7 @@ pub fn render_world(
         stages,
         systems: recipe.system_names(),
         left_out: recipe.left_out.clone(),
+        left_out_parts: recipe.left_out_parts.clone(),
         counts,
         convergence: world.resource::<Convergence>().points.clone(),
         error,
