@@ -21,5 +21,6 @@ pub mod scene;
 pub mod shading;
 mod simd;
 pub mod stage;
+pub mod texture;
 
 pub use glam;

@@ -8,6 +8,7 @@ pub mod gltf_import;
 pub mod image_io;
 pub mod normals;
 pub mod primitives;
+pub mod texture_decode;
 
 use std::path::Path;
 
