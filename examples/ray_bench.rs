@@ -38,6 +38,8 @@ fn terrain() -> MeshData {
         positions: Vec::new(),
         normals: Vec::new(),
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: Vec::new(),
     };
     for j in 0..=n {

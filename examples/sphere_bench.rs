@@ -12,6 +12,9 @@
 //! ```
 //!
 //! `--area-samples N` samples the Cornell box's area light N times (16 by default).
+//! `--textured` gives every non-emissive material the built-in `textured-checker` texture
+//! (repeated 8 times across the uvs, anisotropic filtering): the textured systems' cost
+//! against the same run without the flag.
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
 
@@ -136,6 +139,7 @@ fn build<'a>(
     case: &Case,
     sphere: impl FnOnce() -> &'a Mesh,
     area_samples: Option<u32>,
+    textured: bool,
 ) -> (World, Recipe, Entity, Transform, usize) {
     let mut world = World::new();
     match case.scene {
@@ -151,6 +155,20 @@ fn build<'a>(
     }
     for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
         (camera.width, camera.height) = (case.width, case.height);
+    }
+    if textured {
+        let texture = std::sync::Arc::new(foley_engine::io::builtin::checker_texture());
+        for mut m in world.query::<&mut Material>().iter_mut(&mut world) {
+            if !m.is_emissive() {
+                let mut map = foley_engine::texture::TextureMap::new(texture.clone());
+                map.transform = foley_engine::texture::UvTransform::new(
+                    glam::Vec2::ZERO,
+                    0.0,
+                    glam::Vec2::splat(8.0),
+                );
+                m.textures.base_color = Some(map);
+            }
+        }
     }
     world.insert_resource(RenderSettings::default());
     let features = scene_features(&mut world);
@@ -259,6 +277,7 @@ fn main() {
     let mut frames = 7;
     let mut only: Option<String> = None;
     let mut area_samples: Option<u32> = None;
+    let mut textured = false;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -274,9 +293,10 @@ fn main() {
                 area_samples = args.next().and_then(|v| v.parse().ok());
                 assert!(area_samples.is_some(), "--area-samples N: an integer");
             }
+            "--textured" => textured = true,
             "--bench" => {}
             other => panic!(
-                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N)"
+                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N, --textured)"
             ),
         }
     }
@@ -343,7 +363,7 @@ fn main() {
     );
     for case in &cases {
         let (mut world, mut recipe, moved, rest, triangles) =
-            build(case, || &*sphere, area_samples);
+            build(case, || &*sphere, area_samples, textured);
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",

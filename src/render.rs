@@ -8,7 +8,7 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
-use foley_engine::io::{LoadedScene, image_io, load_scene, load_scene_with};
+use foley_engine::io::{LoadedScene, image_io, load_scene_with};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
@@ -111,7 +111,7 @@ impl RenderOutput {
 }
 
 /// Settings keys every pipeline understands.
-const COMMON_KEYS: &[&str] = &["area_samples"];
+const COMMON_KEYS: &[&str] = &["area_samples", "texture_filter"];
 
 fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
     for (flag, v) in [("--width", opts.width), ("--height", opts.height)] {
@@ -168,7 +168,7 @@ pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     render_world(world, &loaded, opts)
 }
 
-/// Renders a world already holding a scene (loaded by [`load_scene`] or built by hand).
+/// Renders a world already holding a scene (loaded by [`foley_engine::io::load_scene`] or built by hand).
 pub fn render_world(
     mut world: World,
     loaded: &LoadedScene,
@@ -326,6 +326,13 @@ fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyErr
             }
             (None, None) => {}
         }
+    }
+    if let Some(v) = opts.settings.get("texture_filter")
+        && foley_engine::texture::TextureFilter::parse(v).is_none()
+    {
+        return Err(FoleyError::Usage(format!(
+            "--set texture_filter={v}: expected nearest, bilinear, trilinear or anisotropic"
+        )));
     }
     if let Some(v) = opts.settings.get("area_samples") {
         let n: u32 = v.parse().ok().filter(|n| *n <= 65536).ok_or_else(|| {

@@ -29,6 +29,8 @@ fn triangle_mesh(t: [Vec3; 3]) -> MeshData {
         positions: t.to_vec(),
         normals: vec![n; 3],
         uvs: vec![Vec2::ZERO, Vec2::X, Vec2::Y],
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: vec![0, 1, 2],
     }
 }
@@ -459,6 +461,8 @@ fn quad_at(x0: f32, y0: f32, x1: f32, y1: f32, z: f32) -> MeshData {
         ],
         normals: vec![Vec3::Z; 4],
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: vec![0, 1, 2, 0, 2, 3],
     }
 }

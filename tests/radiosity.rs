@@ -32,6 +32,8 @@ fn polygon(corners: &[Vec3]) -> MeshData {
         positions: corners.to_vec(),
         normals: vec![n; corners.len()],
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: (1..corners.len() as u32 - 1)
             .flat_map(|k| [0, k, k + 1])
             .collect(),
@@ -616,6 +618,8 @@ fn stiff_and_degenerate_scenes_stay_finite() {
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0, Vec3::Y],
             normals: vec![Vec3::Z; 4],
             uvs: Vec::new(),
+            uvs1: Vec::new(),
+            colors: Vec::new(),
             indices: vec![0, 1, 2, 0, 0, 3],
         };
         spawn_mesh(&mut world, sliver, Transform::default(), material(0.5, 0.0));

@@ -25,6 +25,8 @@ fn polygon(corners: &[Vec3]) -> MeshData {
         positions: corners.to_vec(),
         normals: vec![n; corners.len()],
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: (1..corners.len() as u32 - 1)
             .flat_map(|k| [0, k, k + 1])
             .collect(),

@@ -634,6 +634,8 @@ fn mesh_of_only_degenerate_triangles_renders_nothing() {
         positions: vec![p, p, p + Vec3::X, p + 2.0 * Vec3::X],
         normals: vec![Vec3::ZERO; 4],
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: vec![0, 1, 2, 0, 2, 3, 1, 1, 1],
     };
     for pipeline in ZBUFFER {

@@ -93,8 +93,12 @@ pub struct WorldBatch {
     pub positions: Vec<Vec3>,
     /// Unit normals, world space.
     pub normals: Vec<Vec3>,
-    /// Texture coordinates (zero where the mesh has none).
+    /// Texture coordinates, set 0 (zero where the mesh has none).
     pub uvs: Vec<Vec2>,
+    /// Texture coordinates, set 1 (set 0's where the mesh has no second set).
+    pub uvs1: Vec<Vec2>,
+    /// Vertex colours (white where the mesh has none).
+    pub colors: Vec<Vec3>,
     /// Triangles as batch vertex indices, counter-clockwise from the front.
     pub triangles: Vec<[u32; 3]>,
     /// Object of each triangle.
@@ -171,6 +175,8 @@ pub fn transform_to_world(
     b.positions.clear();
     b.normals.clear();
     b.uvs.clear();
+    b.uvs1.clear();
+    b.colors.clear();
     b.triangles.clear();
     b.triangle_object.clear();
     b.objects.clear();
@@ -204,6 +210,17 @@ pub fn transform_to_world(
             b.uvs.extend_from_slice(&data.uvs);
         } else {
             b.uvs.resize(b.positions.len(), Vec2::ZERO);
+        }
+        if data.uvs1.len() == data.positions.len() {
+            b.uvs1.extend_from_slice(&data.uvs1);
+        } else {
+            let start = b.uvs1.len();
+            b.uvs1.extend_from_slice(&b.uvs[start..]);
+        }
+        if data.colors.len() == data.positions.len() {
+            b.colors.extend_from_slice(&data.colors);
+        } else {
+            b.colors.resize(b.positions.len(), Vec3::ONE);
         }
         let indices = &data.indices;
         par::extend_range(

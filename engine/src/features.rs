@@ -24,7 +24,8 @@ pub struct SceneFeatures {
     pub emissive: bool,
     /// Any material has a specular term (k_s > 0).
     pub specular: bool,
-    /// Any material is textured.
+    /// Any material has a texture map or a solid texture, or any mesh has vertex colours
+    /// (surface detail is interpolated and sampled per pixel).
     pub textured: bool,
     /// Any material is bump-mapped.
     pub bump_mapped: bool,
@@ -78,7 +79,12 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         f.refractive |= material.kt > 0.0 && material.transparency == TransparencyMode::Refractive;
         f.reflective |= material.kr > 0.0;
         f.double_sided |= material.double_sided;
+        f.textured |= material.textures.any();
     }
+    f.textured |= world
+        .query::<&crate::scene::Mesh>()
+        .iter(world)
+        .any(|m| !m.0.colors.is_empty());
     f.orthographic = world
         .query::<&Camera>()
         .iter(world)

@@ -11,7 +11,12 @@ use serde_json::json;
 /// A unit quad's buffer: 4 positions (f32 x 3) then 6 u16 indices.
 fn quad_bin() -> Vec<u8> {
     let mut bin = Vec::new();
-    for p in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]] {
+    for p in [
+        [0.0f32, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ] {
         for c in p {
             bin.extend_from_slice(&c.to_le_bytes());
         }
@@ -92,7 +97,11 @@ fn a_buffer_inside_the_folder_loads() {
 #[test]
 fn parent_paths_are_refused_plain_and_percent_encoded() {
     let (_, scene) = layout("parent");
-    for uri in ["../outside.bin", "%2e%2e/outside.bin", "%2E%2E%2Foutside.bin"] {
+    for uri in [
+        "../outside.bin",
+        "%2e%2e/outside.bin",
+        "%2E%2E%2Foutside.bin",
+    ] {
         let path = scene_with_buffer(&scene, uri);
         refused(&path, "outside the scene's folder");
     }
@@ -149,7 +158,10 @@ fn devices_fifos_and_folders_are_not_read() {
                 .any(|why| message.contains(why)),
             "{uri}: {message}"
         );
-        assert!(!message.contains("PATH="), "echoed the environment: {message}");
+        assert!(
+            !message.contains("PATH="),
+            "echoed the environment: {message}"
+        );
     }
     let made = std::process::Command::new("mkfifo")
         .arg(scene.join("pipe.bin"))

@@ -546,9 +546,13 @@ fn external_buffer_relative_to_the_file() {
     std::fs::write(&missing, serde_json::to_vec(&root).unwrap()).unwrap();
     let mut world = World::new();
     let before = entity_count(&world);
-    let error = load_gltf_file(&mut world, &missing).unwrap_err().to_string();
+    let error = load_gltf_file(&mut world, &missing)
+        .unwrap_err()
+        .to_string();
     assert!(
-        error.contains("missing.gltf") && error.contains("buffers[0]") && error.contains("nowhere.bin"),
+        error.contains("missing.gltf")
+            && error.contains("buffers[0]")
+            && error.contains("nowhere.bin"),
         "{error}"
     );
     assert_eq!(entity_count(&world), before);

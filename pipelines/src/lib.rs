@@ -176,6 +176,9 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<ViewBatch<3>>();
     world.init_resource::<foley_engine::shading::polygons::Polygons>();
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
+    world.init_resource::<ViewBatch<{ foley_engine::shading::textured::DETAIL_ATTRIBUTES }>>();
+    world
+        .init_resource::<ViewBatch<{ foley_engine::shading::textured::COLOR_DETAIL_ATTRIBUTES }>>();
     world.init_resource::<bsp::BspTree>();
     world.init_resource::<foley_engine::report::Convergence>();
     radiosity::prepare_world(world);

@@ -25,6 +25,10 @@ use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
 use foley_engine::shading::polygons::merge_coplanar_triangles;
 use foley_engine::shading::rasterize_colors;
+use foley_engine::shading::textured::{
+    COLOR_DETAIL_ATTRIBUTES, DETAIL_ATTRIBUTES, attach_surface_detail, light_polygons_textured,
+    light_vertices_textured, rasterize_colors_textured, rasterize_phong_textured,
+};
 use foley_engine::stage::StageSystems::*;
 
 /// Shading frequency of a z-buffer pipeline.
@@ -60,6 +64,68 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, "transform_to_world", transform_to_world);
     match shading {
+        Shading::Flat | Shading::Gouraud if features.textured => {
+            const N: usize = COLOR_DETAIL_ATTRIBUTES;
+            // 3. Trivial accept/reject, before lighting is spent.
+            r.add(
+                TrivialAcceptReject,
+                "reject_outside_view_volume",
+                reject_outside_view_volume::<N>,
+            );
+            // 4. Lighting in world coordinates, split into what the texture modulates and
+            // what it does not.
+            if shading == Shading::Flat {
+                r.add(
+                    Lighting,
+                    "merge_coplanar_triangles",
+                    merge_coplanar_triangles,
+                );
+                r.add(Lighting, "light_polygons_textured", light_polygons_textured);
+                r.leave_out(
+                    "light_polygons",
+                    "textured: light_polygons_textured keeps the modulated part apart",
+                );
+                r.leave_out("light_vertices", "flat shading lights once per polygon");
+            } else {
+                r.add(Lighting, "light_vertices_textured", light_vertices_textured);
+                r.leave_out(
+                    "light_vertices",
+                    "textured: light_vertices_textured keeps the modulated part apart",
+                );
+                r.leave_out("light_polygons", "Gouraud shading lights at vertices");
+            }
+            // 5-7. Viewing transform, clip, divide by w.
+            r.add(
+                ViewingTransform,
+                "transform_to_clip",
+                transform_to_clip::<N>,
+            );
+            r.add(Clip, "clip_triangles", clip_triangles::<N>);
+            r.add(
+                DivideAndViewport,
+                "divide_and_map_to_viewport",
+                divide_and_map_to_viewport::<N>,
+            );
+            // 8. Rasterize: z-buffer, interpolation, the texture per pixel.
+            add_depth_cued(
+                &mut r,
+                features,
+                (
+                    "rasterize_colors_textured",
+                    rasterize_colors_textured::<false>,
+                ),
+                (
+                    "rasterize_colors_textured_depth_cued",
+                    rasterize_colors_textured::<true>,
+                ),
+            );
+            r.leave_out(
+                "rasterize_colors",
+                "textured: rasterize_colors_textured samples the maps per pixel",
+            );
+            r.leave_out("attach_normals", "only Phong shading interpolates normals");
+            r.leave_out("rasterize_phong", "lighting is done before rasterization");
+        }
         Shading::Flat | Shading::Gouraud => {
             // 3. Trivial accept/reject, before lighting is spent.
             r.add(
@@ -101,6 +167,64 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             );
             r.leave_out("attach_normals", "only Phong shading interpolates normals");
             r.leave_out("rasterize_phong", "lighting is done before rasterization");
+            r.leave_out("rasterize_colors_textured", "no textured material");
+        }
+        Shading::Phong if features.textured => {
+            const N: usize = DETAIL_ATTRIBUTES;
+            r.add(
+                TrivialAcceptReject,
+                "reject_outside_view_volume",
+                reject_outside_view_volume::<N>,
+            );
+            r.leave_out(
+                "light_vertices",
+                "Phong shading lights per pixel in rasterize",
+            );
+            r.leave_out(
+                "attach_normals",
+                "textured: attach_surface_detail attaches normals with the texture coordinates",
+            );
+            r.add(
+                ViewingTransform,
+                "attach_surface_detail",
+                attach_surface_detail,
+            );
+            r.add(
+                ViewingTransform,
+                "transform_to_clip",
+                transform_to_clip::<N>,
+            );
+            r.add(Clip, "clip_triangles", clip_triangles::<N>);
+            r.add(
+                DivideAndViewport,
+                "divide_and_map_to_viewport",
+                divide_and_map_to_viewport::<N>,
+            );
+            // 8. Rasterize: z-buffer, interpolation, texture filtering and the equation per pixel.
+            add_depth_cued(
+                &mut r,
+                features,
+                (
+                    "rasterize_phong_textured",
+                    rasterize_phong_textured::<false>,
+                ),
+                (
+                    "rasterize_phong_textured_depth_cued",
+                    rasterize_phong_textured::<true>,
+                ),
+            );
+            r.leave_out(
+                "rasterize_phong",
+                "textured: rasterize_phong_textured samples the maps per pixel",
+            );
+            r.leave_out(
+                "light_polygons",
+                "Phong shading lights per pixel in rasterize",
+            );
+            r.leave_out(
+                "rasterize_colors",
+                "Phong shading interpolates normals, not colours",
+            );
         }
         Shading::Phong => {
             const N: usize = PHONG_ATTRIBUTES;
@@ -113,6 +237,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 "light_vertices",
                 "Phong shading lights per pixel in rasterize",
             );
+            r.leave_out("attach_surface_detail", "no textured material");
             r.add(ViewingTransform, "attach_normals", attach_normals);
             r.add(
                 ViewingTransform,
@@ -132,6 +257,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 ("rasterize_phong", rasterize_phong::<false>),
                 ("rasterize_phong_depth_cued", rasterize_phong::<true>),
             );
+            r.leave_out("rasterize_phong_textured", "no textured material");
             r.leave_out(
                 "light_polygons",
                 "Phong shading lights per pixel in rasterize",

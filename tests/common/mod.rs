@@ -135,6 +135,8 @@ pub fn quad_z(side: f32, facing_z: bool) -> MeshData {
         positions,
         normals: vec![normal; 4],
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices,
     }
 }

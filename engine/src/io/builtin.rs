@@ -6,6 +6,7 @@
 //! `DepthCue` (none of them is depth-cued).
 
 use std::f32::consts::FRAC_PI_4;
+use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
 use glam::{Quat, Vec2, Vec3};
@@ -17,6 +18,9 @@ use crate::scene::{
     Ambient, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh, MeshData,
     Overflow, PointLight, Projection, SpecularModel, Transform, TransparencyMode, WarnLight,
 };
+use crate::texture::{
+    SolidKind, SolidTexture, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
+};
 
 /// Built-in scene names.
 pub const NAMES: &[&str] = &[
@@ -24,6 +28,8 @@ pub const NAMES: &[&str] = &[
     "phong-spheres",
     "warn-lights",
     "glass-and-mirror",
+    "textured-checker",
+    "solid-textures",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -59,6 +65,14 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
         }
         "glass-and-mirror" => {
             spawn_glass_and_mirror(world);
+            Ok(Some(builtin_loaded(name)))
+        }
+        "textured-checker" => {
+            spawn_textured_checker(world);
+            Ok(Some(builtin_loaded(name)))
+        }
+        "solid-textures" => {
+            spawn_solid_textures(world);
             Ok(Some(builtin_loaded(name)))
         }
         _ => Ok(None),
@@ -334,6 +348,8 @@ fn checker_cells(size: f32, cells: u32, parity: u32) -> MeshData {
         positions: Vec::new(),
         normals: Vec::new(),
         uvs: Vec::new(),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: Vec::new(),
     };
     let step = size / cells as f32;
@@ -444,6 +460,179 @@ pub fn spawn_glass_and_mirror(world: &mut World) {
     world.remove_resource::<DepthCue>();
 }
 
+// ---------------------------------------------------------------------------------------------
+// textured-checker and solid-textures (FvDFH 16.3)
+
+/// Texels per side of the `textured-checker` texture.
+pub const CHECKER_TEXELS: u32 = 64;
+
+/// Squares per side of the `textured-checker` texture (each `CHECKER_TEXELS / 8` texels).
+pub const CHECKER_SQUARES: u32 = 8;
+
+/// Size of the `textured-checker` plane (x, z), metres, and how often the texture repeats
+/// over it (`KHR_texture_transform`-style scale of the uvs).
+pub const CHECKER_PLANE: (Vec2, Vec2) = (Vec2::new(16.0, 200.0), Vec2::new(4.0, 50.0));
+
+/// The `textured-checker` texture: black and white squares, sRGB codes 0 and 255.
+#[must_use]
+pub fn checker_texture() -> Texture {
+    let n = CHECKER_TEXELS;
+    let side = n / CHECKER_SQUARES;
+    let texels = (0..n * n)
+        .map(|i| {
+            let (x, y) = (i % n / side, i / n / side);
+            let c = if (x + y).is_multiple_of(2) { 255 } else { 0 };
+            [c, c, c, 255]
+        })
+        .collect();
+    Texture::from_rgba8("checker", n, n, texels, TexelEncoding::Srgb)
+}
+
+/// A checkerboard texture on a long plane seen at a grazing angle (the textbook case for
+/// footprint filtering): the near squares magnified (`magFilter` NEAREST keeps their edges),
+/// the far ones many to a pixel. Lit straight from above with E = pi, so with k_d = 1/pi a
+/// pixel's radiance is the texture's value (white 1, black 0).
+pub fn spawn_textured_checker(world: &mut World) {
+    let (size, repeats) = CHECKER_PLANE;
+    let mut map = TextureMap::new(Arc::new(checker_texture()));
+    map.sampler.mag_nearest = true;
+    map.transform = UvTransform::new(Vec2::ZERO, 0.0, repeats);
+    let mut mesh = grid_plane(size.x, size.y, 1, 1);
+    // The far edge at z = -size.y + 2, the near edge just behind the camera.
+    for p in &mut mesh.positions {
+        p.z -= 0.5 * size.y - 2.0;
+    }
+    world.spawn((
+        Transform::IDENTITY,
+        Mesh::new(mesh),
+        Material {
+            name: "checker".to_owned(),
+            textures: SurfaceTextures {
+                base_color: Some(map),
+                ..SurfaceTextures::default()
+            },
+            ..Material::lambertian(Vec3::ONE)
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::Y, Vec3::ZERO, Vec3::Z),
+        DirectionalLight {
+            irradiance: Vec3::splat(std::f32::consts::PI),
+            shadows: false,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.0, -12.0),
+            Vec3::Y,
+        ),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 45f32.to_radians(),
+                znear: 0.05,
+                zfar: None,
+            },
+            width: 256,
+            height: 256,
+            order: 0,
+        },
+    ));
+    world.insert_resource(Ambient(Vec3::ZERO));
+    world.insert_resource(Overflow::default());
+    world.remove_resource::<DepthCue>();
+}
+
+/// Peachey's and Perlin's solid textures: a wood, a marble and a checker sphere on a floor,
+/// a point light and a little ambient.
+pub fn spawn_solid_textures(world: &mut World) {
+    let solid = |kind, scale, colors| SurfaceTextures {
+        solid: Some(SolidTexture {
+            kind,
+            scale,
+            colors,
+        }),
+        ..SurfaceTextures::default()
+    };
+    let sphere = Mesh::new(uv_sphere(1.0, 64, 96));
+    let materials = [
+        (
+            "wood",
+            solid(
+                SolidKind::Wood,
+                0.15,
+                [Vec3::new(0.30, 0.12, 0.04), Vec3::new(0.75, 0.48, 0.22)],
+            ),
+        ),
+        (
+            "marble",
+            solid(
+                SolidKind::Marble,
+                0.6,
+                [Vec3::new(0.15, 0.15, 0.2), Vec3::new(0.9, 0.9, 0.88)],
+            ),
+        ),
+        (
+            "checker",
+            solid(
+                SolidKind::Checker,
+                0.4,
+                [Vec3::new(0.8, 0.1, 0.1), Vec3::new(0.9, 0.9, 0.9)],
+            ),
+        ),
+    ];
+    for (k, (name, textures)) in materials.into_iter().enumerate() {
+        world.spawn((
+            Transform::from_translation(Vec3::new(2.4 * (k as f32 - 1.0), 1.0, 0.0)),
+            sphere.clone(),
+            Material {
+                name: name.to_owned(),
+                ks: 0.3,
+                n: 40.0,
+                textures,
+                ..Material::lambertian(Vec3::ONE)
+            },
+        ));
+    }
+    world.spawn((
+        Transform::IDENTITY,
+        Mesh::new(grid_plane(12.0, 8.0, 1, 1)),
+        Material {
+            name: "floor".to_owned(),
+            textures: solid(
+                SolidKind::Checker,
+                1.0,
+                [Vec3::splat(0.2), Vec3::splat(0.6)],
+            ),
+            ..Material::lambertian(Vec3::ONE)
+        },
+    ));
+    world.spawn((
+        Transform::from_translation(Vec3::new(-3.0, 6.0, 5.0)),
+        PointLight {
+            intensity: Vec3::splat(120.0),
+            attenuation: Attenuation::InverseSquare,
+            shadows: true,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 3.0, 8.0), Vec3::new(0.0, 0.8, 0.0), Vec3::Y),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 40f32.to_radians(),
+                znear: 0.05,
+                zfar: Some(100.0),
+            },
+            width: 640,
+            height: 400,
+            order: 0,
+        },
+    ));
+    world.insert_resource(Ambient(Vec3::splat(0.05)));
+    world.insert_resource(Overflow::default());
+    world.remove_resource::<DepthCue>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -484,7 +673,9 @@ mod tests {
                 "cornell-box",
                 "phong-spheres",
                 "warn-lights",
-                "glass-and-mirror"
+                "glass-and-mirror",
+                "textured-checker",
+                "solid-textures"
             ]
         );
         for name in NAMES {

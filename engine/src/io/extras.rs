@@ -17,6 +17,7 @@ use serde_json::{Map, Value};
 
 use crate::error::SceneError;
 use crate::scene::{Attenuation, DepthCue, Flaps, OverflowMode, SpecularModel, TransparencyMode};
+use crate::texture::{SolidKind, SolidTexture};
 
 /// The key under `extras` that holds the chapter's parameters.
 pub const KEY: &str = "foley";
@@ -48,6 +49,10 @@ pub struct MaterialExtras {
     pub eta: Option<f32>,
     /// `transparency`: `"interpolated"`, `"screen-door"`, `"filtered"` or `"refractive"`.
     pub transparency: Option<TransparencyMode>,
+    /// `solid`: `{kind: "checker" | "wood" | "marble", scale (m, > 0, default 0.1), colors:
+    /// [[r, g, b], [r, g, b]] (default black and white)}`, a solid texture of the object-space
+    /// point.
+    pub solid: Option<SolidTexture>,
 }
 
 /// `warn` inside a light's `extras.foley`: Warn's spotlight controls.
@@ -125,6 +130,30 @@ pub fn parse_material_extras(
                 ("refractive", TransparencyMode::Refractive),
             ],
         )?,
+        solid: match foley.object("solid")? {
+            None => None,
+            Some(mut solid) => {
+                let kind = solid
+                    .choice(
+                        "kind",
+                        &[
+                            ("checker", SolidKind::Checker),
+                            ("wood", SolidKind::Wood),
+                            ("marble", SolidKind::Marble),
+                        ],
+                    )?
+                    .unwrap_or_default();
+                let parsed = SolidTexture {
+                    kind,
+                    scale: solid.positive("scale")?.unwrap_or(0.1),
+                    colors: solid
+                        .color_pair("colors")?
+                        .unwrap_or([Vec3::ZERO, Vec3::ONE]),
+                };
+                solid.warn_unknown(warnings);
+                Some(parsed)
+            }
+        },
     };
     foley.warn_unknown(warnings);
     Ok(parsed)
@@ -375,6 +404,27 @@ impl<'a> Foley<'a> {
     /// A linear RGB colour: three finite numbers >= 0.
     fn color(&mut self, key: &str) -> Result<Option<Vec3>, SceneError> {
         Ok(self.non_negative_triple(key)?.map(Vec3::from_array))
+    }
+
+    /// Two linear RGB colours, `[[r, g, b], [r, g, b]]`.
+    fn color_pair(&mut self, key: &str) -> Result<Option<[Vec3; 2]>, SceneError> {
+        let Some(value) = self.map.remove(key) else {
+            return Ok(None);
+        };
+        let Some(items) = value.as_array().filter(|a| a.len() == 2) else {
+            return Err(self.wrong_type(key, "two colours [[r, g, b], [r, g, b]]", &value));
+        };
+        let mut out = [Vec3::ZERO; 2];
+        for (i, item) in items.iter().enumerate() {
+            let name = format!("{key}[{i}]");
+            let mut one = Foley {
+                map: Map::from_iter([(name.clone(), item.clone())]),
+                element: self.element.clone(),
+                source: self.source,
+            };
+            out[i] = one.color(&name)?.unwrap_or_default();
+        }
+        Ok(Some(out))
     }
 
     /// A flap slab `[min, max]` with `min <= max`.

@@ -345,7 +345,11 @@ mod tests {
     fn data_uris_resolve_without_a_folder() {
         let access = FileAccess::embedded_only();
         let target = access
-            .resolve("data:image/png;base64,AAEC", "images[0]", Path::new("s.gltf"))
+            .resolve(
+                "data:image/png;base64,AAEC",
+                "images[0]",
+                Path::new("s.gltf"),
+            )
             .unwrap();
         assert_eq!(
             target,

@@ -24,13 +24,17 @@ use gltf::json;
 use gltf::mesh::Mode;
 
 use super::LoadedScene;
-use super::file_access::FileAccess;
 use super::extras::{self, MaterialExtras};
+use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
+use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
 use crate::error::SceneError;
 use crate::scene::{
     Ambient, AreaLight, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh,
     MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
+};
+use crate::texture::{
+    Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform, Wrap,
 };
 
 /// Render-target width given to an imported camera, pixels; the height follows its aspect.
@@ -47,8 +51,8 @@ const MAX_CAMERA_SIDE: u32 = 16384;
 const MAX_VIEWLESS_COUNT: usize = 1 << 24;
 
 /// `extensionsRequired` entries the `gltf` crate does not know but this importer can honour:
-/// quantized attributes are decoded like any normalised integers, and textures (the target of
-/// the others) are ignored with a warning anyway.
+/// quantized attributes are decoded like any normalised integers, texture transforms are read
+/// from the texture references, and volumes give the refractive mode.
 const TOLERATED_REQUIRED_EXTENSIONS: &[&str] = &[
     "KHR_mesh_quantization",
     "KHR_texture_transform",
@@ -114,6 +118,8 @@ fn import(
         meshes: HashMap::new(),
         materials: HashMap::new(),
         lights: HashMap::new(),
+        access,
+        textures: HashMap::new(),
     };
     let plan = importer.plan()?;
     plan.spawn(world);
@@ -475,6 +481,10 @@ struct Importer<'d> {
     /// Built materials by index (`None` is glTF's default material).
     materials: HashMap<Option<usize>, Material>,
     lights: HashMap<usize, LightPlan>,
+    /// Reads image files next to the scene (the buffers' confinement).
+    access: &'d FileAccess,
+    /// Decoded textures by (image index, encoding), shared by every material using them.
+    textures: HashMap<(usize, TexelEncoding), Arc<Texture>>,
 }
 
 impl<'d> Importer<'d> {
@@ -965,33 +975,66 @@ impl<'d> Importer<'d> {
         let volume = material.volume();
         let thick = volume.as_ref().is_some_and(|v| v.thickness_factor() > 0.0);
 
-        // Textures and other unsupported features: one warning per kind.
-        let textures = [
-            ("baseColorTexture", pbr.base_color_texture().is_some()),
+        // Texture maps the chapter's model uses; the others are named once in a warning.
+        let mut textures = SurfaceTextures::default();
+        if let Some(info) = pbr.base_color_texture() {
+            textures.base_color = Some(self.texture_map(
+                &info.texture(),
+                info.tex_coord(),
+                info.extensions(),
+                &format!("{element} pbrMetallicRoughness.baseColorTexture"),
+                TexelEncoding::Srgb,
+            )?);
+        }
+        if let Some(info) = material.emissive_texture() {
+            textures.emissive = Some(self.texture_map(
+                &info.texture(),
+                info.tex_coord(),
+                info.extensions(),
+                &format!("{element} emissiveTexture"),
+                TexelEncoding::Srgb,
+            )?);
+        }
+        if let Some(info) = material.occlusion_texture() {
+            textures.occlusion = Some(self.texture_map(
+                &info.texture(),
+                info.tex_coord(),
+                info.extensions(),
+                &format!("{element} occlusionTexture"),
+                TexelEncoding::Linear,
+            )?);
+            textures.occlusion_strength = info.strength().clamp(0.0, 1.0);
+        }
+        let unused = [
             (
                 "metallicRoughnessTexture",
+                "not part of the chapter's model",
                 pbr.metallic_roughness_texture().is_some(),
             ),
-            ("normalTexture", material.normal_texture().is_some()),
-            ("occlusionTexture", material.occlusion_texture().is_some()),
-            ("emissiveTexture", material.emissive_texture().is_some()),
+            (
+                "normalTexture",
+                "not supported yet",
+                material.normal_texture().is_some(),
+            ),
             (
                 "transmissionTexture",
+                "not supported yet",
                 transmission
                     .as_ref()
                     .is_some_and(|t| t.transmission_texture().is_some()),
             ),
             (
                 "thicknessTexture",
+                "not supported yet",
                 volume
                     .as_ref()
                     .is_some_and(|v| v.thickness_texture().is_some()),
             ),
         ];
-        for (kind, present) in textures {
+        for (kind, why, present) in unused {
             if present {
                 self.warnings.once(kind, || {
-                    format!("textures are not supported yet: {kind} ignored (first in {element})")
+                    format!("{kind} is {why}: ignored (first in {element})")
                 });
             }
         }
@@ -1033,6 +1076,12 @@ impl<'d> Importer<'d> {
             }),
             emission: emissive * strength,
             double_sided: material.double_sided(),
+            textures: SurfaceTextures {
+                // extras.foley.od replaces both the factor and its texture (DESIGN 6).
+                base_color: textures.base_color.filter(|_| foley.od.is_none()),
+                solid: foley.solid,
+                ..textures
+            },
         };
         if !built.emission.is_finite() {
             return Err(self.invalid(
@@ -1042,6 +1091,132 @@ impl<'d> Importer<'d> {
         }
         self.materials.insert(material.index(), built.clone());
         Ok(built)
+    }
+
+    /// A material's texture reference: the (shared) decoded image, its sampler, `texCoord` and
+    /// `KHR_texture_transform`. `element` names the reference (`materials[0] "wood"
+    /// pbrMetallicRoughness.baseColorTexture`).
+    fn texture_map(
+        &mut self,
+        texture: &gltf::Texture<'d>,
+        tex_coord: u32,
+        extensions: Option<&serde_json::Map<String, serde_json::Value>>,
+        element: &str,
+        encoding: TexelEncoding,
+    ) -> Result<TextureMap, SceneError> {
+        let mut tex_coord = tex_coord;
+        let mut transform = UvTransform::default();
+        if let Some(t) = extensions.and_then(|e| e.get("KHR_texture_transform")) {
+            let key = format!("{element} extensions.KHR_texture_transform");
+            let pair = |name: &str, default: [f32; 2]| -> Result<Vec2, SceneError> {
+                match t.get(name) {
+                    None => Ok(Vec2::from_array(default)),
+                    Some(v) => v
+                        .as_array()
+                        .filter(|a| a.len() == 2)
+                        .and_then(|a| Some([a[0].as_f64()? as f32, a[1].as_f64()? as f32]))
+                        .map(Vec2::from_array)
+                        .filter(|v| v.is_finite())
+                        .ok_or_else(|| {
+                            self.invalid(
+                                format!("{key}.{name}"),
+                                format!("must be two finite numbers, got {v}"),
+                            )
+                        }),
+                }
+            };
+            let offset = pair("offset", [0.0, 0.0])?;
+            let scale = pair("scale", [1.0, 1.0])?;
+            let rotation = match t.get("rotation") {
+                None => 0.0,
+                Some(v) => v
+                    .as_f64()
+                    .map(|r| r as f32)
+                    .filter(|r| r.is_finite())
+                    .ok_or_else(|| {
+                        self.invalid(
+                            format!("{key}.rotation"),
+                            format!("must be a finite number, got {v}"),
+                        )
+                    })?,
+            };
+            if let Some(v) = t.get("texCoord") {
+                tex_coord = v
+                    .as_u64()
+                    .map_or(u32::MAX, |c| c.min(u64::from(u32::MAX)) as u32);
+            }
+            transform = UvTransform::new(offset, rotation, scale);
+        }
+        if tex_coord > 1 {
+            return Err(self.invalid(
+                format!("{element}.texCoord"),
+                format!("TEXCOORD_{tex_coord} is not supported (0 and 1 are)"),
+            ));
+        }
+        let s = texture.sampler();
+        let wrap = |mode: json::texture::WrappingMode| match mode {
+            json::texture::WrappingMode::Repeat => Wrap::Repeat,
+            json::texture::WrappingMode::ClampToEdge => Wrap::ClampToEdge,
+            json::texture::WrappingMode::MirroredRepeat => Wrap::MirroredRepeat,
+        };
+        let sampler = Sampler {
+            wrap_s: wrap(s.wrap_s()),
+            wrap_t: wrap(s.wrap_t()),
+            mag_nearest: s.mag_filter() == Some(json::texture::MagFilter::Nearest),
+        };
+        let image = texture.source();
+        let key = (image.index(), encoding);
+        let shared = match self.textures.get(&key) {
+            Some(t) => t.clone(),
+            None => {
+                let t = Arc::new(self.decode_image(&image, texture.index(), element, encoding)?);
+                self.textures.insert(key, t.clone());
+                t
+            }
+        };
+        Ok(TextureMap {
+            texture: shared,
+            sampler,
+            tex_coord: tex_coord as u8,
+            transform,
+        })
+    }
+
+    /// Reads and decodes one glTF image (a buffer view, a `data:` URI or a file next to the
+    /// scene, through the confined reader).
+    fn decode_image(
+        &self,
+        image: &gltf::Image<'d>,
+        texture: usize,
+        element: &str,
+        encoding: TexelEncoding,
+    ) -> Result<Texture, SceneError> {
+        let image_element = format!(
+            "{element} (textures[{texture}] -> {})",
+            named("images", image.index(), image.name())
+        );
+        let (bytes, name) = match image.source() {
+            gltf::image::Source::View { view, .. } => {
+                let buffer = &self.buffers[view.buffer().index()];
+                // Bounds were checked against the buffer when it was loaded.
+                let bytes = buffer[view.offset()..view.offset() + view.length()].to_vec();
+                (bytes, format!("bufferViews[{}]", view.index()))
+            }
+            gltf::image::Source::Uri { uri, .. } => {
+                let bytes = self
+                    .access
+                    .read(uri, MAX_IMAGE_BYTES, &image_element, self.source)?;
+                let name = if uri.starts_with("data:") {
+                    "data URI".to_owned()
+                } else {
+                    super::file_access::shown(uri)
+                };
+                (bytes, name)
+            }
+        };
+        let label = image.name().map_or_else(|| name.clone(), str::to_owned);
+        decode_texture(&bytes, &label, encoding)
+            .map_err(|why| self.invalid(image_element, format!("{name}: {why}")))
     }
 
     /// Builds (or reuses) the triangle mesh of one primitive; `None` if it has no triangles.
@@ -1086,11 +1261,6 @@ impl<'d> Importer<'d> {
                 )
             });
         }
-        if primitive.get(&gltf::Semantic::Colors(0)).is_some() {
-            self.warnings.once("vertex colours", || {
-                format!("vertex colours (COLOR_0) are not supported: ignored (first in {element})")
-            });
-        }
         self.warnings.extensions(primitive.extensions(), element);
 
         let Some(position_accessor) = primitive.get(&gltf::Semantic::Positions) else {
@@ -1123,17 +1293,28 @@ impl<'d> Importer<'d> {
                 Some(normals)
             }
         };
-        let uvs = match primitive.get(&gltf::Semantic::TexCoords(0)) {
+        let uvs = self.read_uvs(primitive, 0, vertex_count, element)?;
+        let uvs1 = self.read_uvs(primitive, 1, vertex_count, element)?;
+        let colors = match primitive.get(&gltf::Semantic::Colors(0)) {
             None => Vec::new(),
             Some(accessor) => {
-                let uvs: Vec<Vec2> = self
-                    .read_floats::<2>(&accessor, &format!("{element} TEXCOORD_0"))?
-                    .into_iter()
-                    .map(Vec2::from_array)
-                    .collect();
-                self.check_count(uvs.len(), vertex_count, element, "TEXCOORD_0")?;
-                self.check_finite(&uvs, element, "TEXCOORD_0", |uv| uv.is_finite())?;
-                uvs
+                let key = format!("{element} COLOR_0");
+                let colors: Vec<Vec3> = if accessor.dimensions() == Dimensions::Vec4 {
+                    self.read_floats::<4>(&accessor, &key)?
+                        .into_iter()
+                        .map(|c| Vec3::new(c[0], c[1], c[2]))
+                        .collect()
+                } else {
+                    self.read_floats::<3>(&accessor, &key)?
+                        .into_iter()
+                        .map(Vec3::from_array)
+                        .collect()
+                };
+                self.check_count(colors.len(), vertex_count, element, "COLOR_0")?;
+                self.check_finite(&colors, element, "COLOR_0", |c| {
+                    c.is_finite() && c.min_element() >= 0.0
+                })?;
+                colors
             }
         };
 
@@ -1194,6 +1375,8 @@ impl<'d> Importer<'d> {
             positions,
             normals: Vec::new(),
             uvs,
+            uvs1,
+            colors,
             indices,
         };
         match normals {
@@ -1204,6 +1387,28 @@ impl<'d> Importer<'d> {
             None => normals::compute_vertex_normals(&mut data, DEFAULT_CREASE_ANGLE),
         }
         Ok(Some(data))
+    }
+
+    /// `TEXCOORD_{set}`, empty when absent; counted and finite.
+    fn read_uvs(
+        &self,
+        primitive: &gltf::Primitive<'d>,
+        set: u32,
+        vertex_count: usize,
+        element: &str,
+    ) -> Result<Vec<Vec2>, SceneError> {
+        let Some(accessor) = primitive.get(&gltf::Semantic::TexCoords(set)) else {
+            return Ok(Vec::new());
+        };
+        let key = format!("TEXCOORD_{set}");
+        let uvs: Vec<Vec2> = self
+            .read_floats::<2>(&accessor, &format!("{element} {key}"))?
+            .into_iter()
+            .map(Vec2::from_array)
+            .collect();
+        self.check_count(uvs.len(), vertex_count, element, &key)?;
+        self.check_finite(&uvs, element, &key, |uv| uv.is_finite())?;
+        Ok(uvs)
     }
 
     fn check_count(
@@ -1360,7 +1565,7 @@ impl<'d> Importer<'d> {
         Ok(values)
     }
 
-    /// A `VEC2`/`VEC3` attribute as floats (normalised integers mapped per glTF 3.11).
+    /// A `VEC2`/`VEC3`/`VEC4` attribute as floats (normalised integers mapped per glTF 3.11).
     fn read_floats<const N: usize>(
         &self,
         accessor: &gltf::Accessor<'d>,
@@ -1370,6 +1575,7 @@ impl<'d> Importer<'d> {
         let expected = match N {
             2 => Dimensions::Vec2,
             3 => Dimensions::Vec3,
+            4 => Dimensions::Vec4,
             _ => Dimensions::Scalar,
         };
         if dimensions != expected {

@@ -136,6 +136,8 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
     let mut normals: Vec<Option<Vec3>> = vec![None; vertex_count];
     let mut copies: HashMap<(u32, [u32; 3]), u32> = HashMap::new();
     let has_uvs = mesh.uvs.len() == vertex_count;
+    let has_uvs1 = mesh.uvs1.len() == vertex_count;
+    let has_colors = mesh.colors.len() == vertex_count;
     for t in (0..triangle_count).filter(|&t| valid(t)) {
         for k in 0..3 {
             let vertex = mesh.indices[3 * t + k];
@@ -155,6 +157,12 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
                         mesh.positions.push(mesh.positions[v]);
                         if has_uvs {
                             mesh.uvs.push(mesh.uvs[v]);
+                        }
+                        if has_uvs1 {
+                            mesh.uvs1.push(mesh.uvs1[v]);
+                        }
+                        if has_colors {
+                            mesh.colors.push(mesh.colors[v]);
                         }
                         copy
                     }),
@@ -234,6 +242,8 @@ mod tests {
             positions,
             normals: Vec::new(),
             uvs: Vec::new(),
+            uvs1: Vec::new(),
+            colors: Vec::new(),
             indices,
         }
     }
@@ -338,6 +348,8 @@ mod tests {
             ],
             normals: Vec::new(),
             uvs: Vec::new(),
+            uvs1: Vec::new(),
+            colors: Vec::new(),
             // A real triangle, a collinear sliver sharing an edge, a point triangle.
             indices: vec![0, 1, 2, 0, 1, 3, 4, 4, 4],
         };
@@ -394,6 +406,8 @@ mod tests {
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::splat(9.0)],
             normals: vec![Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::Z, Vec3::ZERO],
             uvs: Vec::new(),
+            uvs1: Vec::new(),
+            colors: Vec::new(),
             indices: vec![0, 1, 2],
         };
         assert_eq!(repair_vertex_normals(&mut mesh), 2);

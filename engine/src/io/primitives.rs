@@ -85,6 +85,8 @@ pub fn uv_sphere(radius: f32, stacks: u32, slices: u32) -> MeshData {
         positions,
         normals,
         uvs,
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices,
     }
 }
@@ -126,6 +128,8 @@ pub fn grid_plane(size_x: f32, size_z: f32, nx: u32, nz: u32) -> MeshData {
         positions,
         normals,
         uvs,
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices,
     }
 }
@@ -160,6 +164,8 @@ pub fn cuboid(half_extents: Vec3) -> MeshData {
         positions: Vec::with_capacity(24),
         normals: Vec::with_capacity(24),
         uvs: Vec::with_capacity(24),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: Vec::with_capacity(36),
     };
     for (face, &(normal, u_axis, v_axis)) in FACES.iter().enumerate() {

@@ -3,6 +3,8 @@
 use bevy_ecs::prelude::*;
 use glam::Vec3;
 
+use crate::texture::SurfaceTextures;
+
 /// Which specular term the material uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum SpecularModel {
@@ -60,6 +62,8 @@ pub struct Material {
     pub emission: Vec3,
     /// glTF `doubleSided`: false means black and non-emitting seen from the back.
     pub double_sided: bool,
+    /// Texture maps and solid textures modulating the coefficients (FvDFH 16.3).
+    pub textures: SurfaceTextures,
 }
 
 impl Default for Material {
@@ -80,6 +84,7 @@ impl Default for Material {
             transparency: TransparencyMode::Filtered,
             emission: Vec3::ZERO,
             double_sided: false,
+            textures: SurfaceTextures::default(),
         }
     }
 }

@@ -12,8 +12,12 @@ pub struct MeshData {
     pub positions: Vec<Vec3>,
     /// Unit vertex normals, one per position.
     pub normals: Vec<Vec3>,
-    /// Texture coordinates, empty or one per position.
+    /// Texture coordinates (glTF `TEXCOORD_0`), empty or one per position.
     pub uvs: Vec<Vec2>,
+    /// The second texture coordinate set (glTF `TEXCOORD_1`), empty or one per position.
+    pub uvs1: Vec<Vec2>,
+    /// Linear RGB vertex colours multiplying O_d (glTF `COLOR_0`), empty or one per position.
+    pub colors: Vec<Vec3>,
     /// Three indices per triangle into the vertex arrays.
     pub indices: Vec<u32>,
 }

@@ -7,5 +7,6 @@ pub mod gouraud;
 pub mod phong;
 pub mod polygons;
 pub mod rasterize;
+pub mod textured;
 
 pub use rasterize::{raster_params, rasterize_colors};

@@ -15,7 +15,7 @@
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
-use foley_engine::batch::{WorldBatch, transform_to_world};
+use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::raster::painter::Coverage;
@@ -24,9 +24,12 @@ use foley_engine::raster::stages::{
 };
 use foley_engine::recipe::Recipe;
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::{RenderSettings, View};
+use foley_engine::scene::{GlobalTransform, RenderSettings, View};
 use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, rasterize_phong_composited, rasterize_phong_list_priority, triangle_coverage,
+};
+use foley_engine::shading::textured::{
+    DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
 use foley_engine::stage::StageSystems::*;
 use glam::Vec4;
@@ -65,12 +68,12 @@ pub fn build_bsp_tree(
 /// Trivial accept/reject (second pass): the tree's polygons, back to front from the eye, into
 /// the view batch with the side the eye sees; subtrees outside the view volume, and polygons
 /// and subtrees hidden behind nearer opaque polygons, are dropped.
-pub fn order_back_to_front(
+pub fn order_back_to_front<const N: usize>(
     view: Res<View>,
     settings: Res<RenderSettings>,
     world: Res<WorldBatch>,
     tree: Res<BspTree>,
-    mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut batch: ResMut<ViewBatch<N>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let b = &mut *batch;
@@ -104,11 +107,42 @@ pub fn attach_tree_normals(tree: Res<BspTree>, mut batch: ResMut<ViewBatch<PHONG
     );
 }
 
+/// Viewing transform (textured Phong over the tree): position, normal, the uvs (the tree keeps
+/// set 0, which stands for set 1 too), white vertex colour and the object-space point of every
+/// tree vertex.
+pub fn attach_tree_detail(
+    tree: Res<BspTree>,
+    world: Res<WorldBatch>,
+    origin: Res<WorldOrigin>,
+    globals: Query<&GlobalTransform>,
+    mut batch: ResMut<ViewBatch<DETAIL_ATTRIBUTES>>,
+) {
+    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let mut object = vec![0u32; tree.positions.len()];
+    for p in &tree.polygons {
+        let o = world.triangle_object[p.source as usize];
+        for &c in &tree.corners[p.corners.start as usize..p.corners.end as usize] {
+            object[c as usize] = o;
+        }
+    }
+    let b = &mut *batch;
+    b.clip.attrs.clear();
+    b.clip
+        .attrs
+        .par_extend((0..tree.positions.len()).into_par_iter().map(|i| {
+            let (p, n, t) = (tree.positions[i], tree.normals[i], tree.uvs[i]);
+            let q = frames[object[i] as usize].transform_point3(p);
+            [
+                p.x, p.y, p.z, n.x, n.y, n.z, t.x, t.y, t.x, t.y, 1.0, 1.0, 1.0, q.x, q.y, q.z,
+            ]
+        }));
+}
+
 /// Viewing transform: every tree vertex to clip space.
-pub fn transform_tree_to_clip(
+pub fn transform_tree_to_clip<const N: usize>(
     view: Res<View>,
     tree: Res<BspTree>,
-    mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut batch: ResMut<ViewBatch<N>>,
 ) {
     let b = &mut *batch;
     let clip_from_world = view.clip_from_world;
@@ -124,6 +158,9 @@ pub fn transform_tree_to_clip(
 /// The recipe of `bsp-phong` for a scene with `features`.
 #[must_use]
 pub fn recipe(features: &SceneFeatures) -> Recipe {
+    if features.textured && !features.transparent {
+        return textured_recipe(features);
+    }
     const N: usize = PHONG_ATTRIBUTES;
     let mut r = Recipe::new(BspPhong);
     // 1. Traverse database, as in the z-buffer pipelines.
@@ -135,7 +172,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(
         TrivialAcceptReject,
         "order_back_to_front",
-        order_back_to_front,
+        order_back_to_front::<N>,
     );
     r.leave_out(
         "reject_outside_view_volume",
@@ -150,7 +187,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(
         ViewingTransform,
         "transform_tree_to_clip",
-        transform_tree_to_clip,
+        transform_tree_to_clip::<N>,
     );
     r.leave_out(
         "attach_normals",
@@ -221,6 +258,69 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         );
     }
     // 9. Display: overflow control.
+    r.add(Display, "apply_overflow_control", apply_overflow_control);
+    r
+}
+
+/// The recipe of `bsp-phong` for an opaque textured scene: the same stages over the tree, with
+/// the uvs in the payload and the maps filtered per pixel (transparent textured scenes keep the
+/// untextured compositing path).
+fn textured_recipe(features: &SceneFeatures) -> Recipe {
+    const N: usize = DETAIL_ATTRIBUTES;
+    let mut r = Recipe::new(BspPhong);
+    crate::zbuffer::add_traverse_database(&mut r, features);
+    r.add(ModelingTransform, "transform_to_world", transform_to_world);
+    r.add(ModelingTransform, "build_bsp_tree", build_bsp_tree);
+    r.add(
+        TrivialAcceptReject,
+        "order_back_to_front",
+        order_back_to_front::<N>,
+    );
+    r.leave_out(
+        "reject_outside_view_volume",
+        "the BSP traversal rejects subtrees outside the view volume",
+    );
+    r.add(ViewingTransform, "attach_tree_detail", attach_tree_detail);
+    r.leave_out(
+        "attach_tree_normals",
+        "textured: attach_tree_detail attaches normals with the texture coordinates",
+    );
+    r.add(
+        ViewingTransform,
+        "transform_tree_to_clip",
+        transform_tree_to_clip::<N>,
+    );
+    r.add(
+        Clip,
+        "clip_triangles_in_painter_order",
+        clip_triangles_in_painter_order::<N>,
+    );
+    r.add(
+        DivideAndViewport,
+        "divide_and_map_to_viewport",
+        divide_and_map_to_viewport::<N>,
+    );
+    if features.depth_cue {
+        r.add(
+            Rasterize,
+            "rasterize_phong_textured_list_priority_depth_cued",
+            rasterize_phong_textured_list_priority::<true>,
+        );
+    } else {
+        r.add(
+            Rasterize,
+            "rasterize_phong_textured_list_priority",
+            rasterize_phong_textured_list_priority::<false>,
+        );
+    }
+    r.leave_out(
+        "rasterize_phong_list_priority",
+        "textured: rasterize_phong_textured_list_priority samples the maps per pixel",
+    );
+    r.leave_out(
+        "rasterize_phong_composited",
+        "no transparent material (k_t > 0): the last surface painted is the visible one",
+    );
     r.add(Display, "apply_overflow_control", apply_overflow_control);
     r
 }

@@ -34,6 +34,8 @@ pub fn soup(n: usize, seed: u64) -> MeshData {
         positions: Vec::with_capacity(3 * n),
         normals: Vec::with_capacity(3 * n),
         uvs: Vec::with_capacity(3 * n),
+        uvs1: Vec::new(),
+        colors: Vec::new(),
         indices: Vec::with_capacity(3 * n),
     };
     for _ in 0..n {

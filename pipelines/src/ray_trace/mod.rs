@@ -13,6 +13,7 @@
 //! (subdivision levels, default 3).
 
 pub mod adaptive;
+pub mod differentials;
 pub mod image;
 pub mod primary;
 pub mod recipe;

@@ -5,7 +5,7 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
 use bevy_ecs::system::SystemParam;
 use foley_engine::accel::{Hit, Ray, SceneBvh, build_scene_bvh};
-use foley_engine::batch::{WorldBatch, transform_to_world};
+use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::SceneLights;
@@ -13,7 +13,8 @@ use foley_engine::lighting::depth_cue::apply_depth_cue;
 use foley_engine::raster::sampling::hash64;
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
-use foley_engine::scene::{Ambient, DepthCue, Framebuffer, RenderSettings, View};
+use foley_engine::scene::{Ambient, DepthCue, Framebuffer, GlobalTransform, RenderSettings, View};
+use foley_engine::shading::textured::{object_frames, record_texture_counts, texture_filter};
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 
@@ -79,6 +80,8 @@ pub struct TraceInputs<'w, 's> {
     convergence: ResMut<'w, Convergence>,
     counts: ResMut<'w, RenderCounts>,
     framebuffers: Query<'w, 's, &'static mut Framebuffer>,
+    origin: Res<'w, WorldOrigin>,
+    globals: Query<'w, 's, &'static GlobalTransform>,
 }
 
 /// A primary ray through a pixel position, traced, depth-cued at its first hit.
@@ -87,6 +90,8 @@ struct Camera<'a> {
     rays: PrimaryRays,
     tracer: Tracer<'a>,
     cue: Option<DepthCue>,
+    /// The scene has surface detail: primary rays carry differentials.
+    textured: bool,
 }
 
 impl Camera<'_> {
@@ -96,10 +101,30 @@ impl Camera<'_> {
     }
 
     /// The radiance of a primary ray whose nearest hit is `hit`, depth-cued.
-    fn shade(&self, ray: &Ray, hit: Option<Hit>, seed: u64, counts: &mut RayCounts) -> Vec3 {
-        let traced = self
-            .tracer
-            .trace_hit(ray, hit, (0, 1.0, seed), Media::default(), counts);
+    fn shade(
+        &self,
+        (ray, px, py): (&Ray, f32, f32),
+        hit: Option<Hit>,
+        seed: u64,
+        counts: &mut RayCounts,
+    ) -> Vec3 {
+        // Ray differentials for texture footprints: the rays one pixel right and down.
+        let neighbours = match (self.textured, hit) {
+            (true, Some(_)) => self
+                .rays
+                .ray(px + 1.0, py)
+                .zip(self.rays.ray(px, py + 1.0))
+                .map(|(x, y)| [x, y]),
+            _ => None,
+        };
+        let traced = self.tracer.trace_hit_with(
+            ray,
+            hit,
+            neighbours.as_ref(),
+            (0, 1.0, seed),
+            Media::default(),
+            counts,
+        );
         match (&self.cue, traced.point) {
             (Some(cue), Some(p)) => apply_depth_cue(cue, traced.radiance, self.rays.view_depth(p)),
             _ => traced.radiance,
@@ -114,7 +139,7 @@ impl PixelSampler for Camera<'_> {
         };
         counts.primary += 1;
         let hit = self.tracer.bvh.closest_hit(&ray, None);
-        self.shade(&ray, hit, self.seed(px, py), counts)
+        self.shade((&ray, px, py), hit, self.seed(px, py), counts)
     }
 
     /// The primary rays of neighbouring pixels traced as one packet.
@@ -133,7 +158,7 @@ impl PixelSampler for Camera<'_> {
         self.tracer.bvh.closest_hit_packet(&rays, None, &mut hits);
         for ((ray, hit), &i) in rays.iter().zip(hits).zip(&slots) {
             let (px, py) = positions[i];
-            out[i] = self.shade(ray, hit, self.seed(px, py), counts);
+            out[i] = self.shade((ray, px, py), hit, self.seed(px, py), counts);
         }
     }
 }
@@ -167,11 +192,23 @@ pub fn trace_rays<const SHADOWS: bool>(mut inputs: TraceInputs) {
             distance_scaling: t.distance_scaling,
         },
     );
+    let textured = inputs.features.as_deref().is_none_or(|f| f.textured);
+    let tracer = if textured {
+        record_texture_counts(&inputs.world, &mut inputs.counts);
+        let frames = object_frames(&inputs.world, &inputs.origin, |e| {
+            inputs.globals.get(e).ok().map(|g| g.0)
+        });
+        let scale = 1.0 / (inputs.settings.spp.max(1) as f32).sqrt();
+        tracer.with_surface_detail(texture_filter(&inputs.settings), frames, scale)
+    } else {
+        tracer
+    };
     let sampler = Camera {
         seed: inputs.settings.seed,
         rays: PrimaryRays::new(&inputs.view),
         tracer,
         cue: inputs.cue.as_deref().copied(),
+        textured,
     };
     let (width, height) = (fb.width, fb.height);
     let s = &*inputs.settings;

@@ -12,7 +12,10 @@ use foley_engine::lighting::{
 };
 use foley_engine::raster::sampling::hash64;
 use foley_engine::scene::TransparencyMode;
-use glam::Vec3;
+use foley_engine::texture::{TextureFilter, textured_model};
+use glam::{Affine3A, Vec3};
+
+use super::differentials::{Neighbours, hit_sample};
 
 use super::refraction::{Media, reflect, refract};
 use super::shadow::transmittance;
@@ -102,6 +105,16 @@ pub struct Tracer<'a> {
     /// Tree limits.
     pub limits: TreeLimits,
     optics: Vec<Optics>,
+    detail: Option<SurfaceDetail>,
+}
+
+/// How the tracer samples textures, when the scene has any.
+struct SurfaceDetail {
+    filter: TextureFilter,
+    /// Object-from-world frames for solid textures ([`foley_engine::shading::textured::object_frames`]).
+    frames: Vec<Affine3A>,
+    /// Scales a primary ray's pixel differentials to one sample's share of the pixel.
+    scale: f32,
 }
 
 /// What a ray brought back.
@@ -180,7 +193,25 @@ impl<'a> Tracer<'a> {
             kinds,
             limits,
             optics,
+            detail: None,
         }
+    }
+
+    /// Samples the materials' textures with `filter`, the footprint of a primary ray scaled by
+    /// `scale` (`1/sqrt(spp)`); `frames` place solid textures.
+    #[must_use]
+    pub fn with_surface_detail(
+        mut self,
+        filter: TextureFilter,
+        frames: Vec<Affine3A>,
+        scale: f32,
+    ) -> Self {
+        self.detail = Some(SurfaceDetail {
+            filter,
+            frames,
+            scale,
+        });
+        self
     }
 
     /// `traza_RR`: the radiance along `ray`, which left triangle `skip` (if any), at tree
@@ -213,9 +244,23 @@ impl<'a> Tracer<'a> {
         media: Media,
         counts: &mut RayCounts,
     ) -> Traced {
+        self.trace_hit_with(ray, hit, None, (depth, weight, seed), media, counts)
+    }
+
+    /// [`Self::trace_hit`] for a ray with differentials (`neighbours`, the rays one pixel right
+    /// and down), which give texture lookups their footprint.
+    pub fn trace_hit_with(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        neighbours: Option<&Neighbours>,
+        (depth, weight, seed): (u32, f32, u64),
+        media: Media,
+        counts: &mut RayCounts,
+    ) -> Traced {
         match hit {
             Some(hit) => Traced {
-                radiance: self.shade(ray, &hit, (depth, weight, seed), media, counts),
+                radiance: self.shade(ray, &hit, neighbours, (depth, weight, seed), media, counts),
                 point: Some(ray.at(hit.t)),
             },
             // VALOR_FONDO: the background is black.
@@ -231,6 +276,7 @@ impl<'a> Tracer<'a> {
         &self,
         ray: &Ray,
         hit: &Hit,
+        neighbours: Option<&Neighbours>,
         (depth, weight, seed): (u32, f32, u64),
         media: Media,
         counts: &mut RayCounts,
@@ -255,6 +301,25 @@ impl<'a> Tracer<'a> {
         if !front && !model.double_sided && !transmissive {
             return Vec3::ZERO;
         }
+        // Texture mapping: the maps filtered over the ray's footprint fold into the model.
+        let textured;
+        let model = match &self.detail {
+            Some(detail) => {
+                let textures = &b.source_materials[material].textures;
+                let sample = hit_sample(
+                    b,
+                    &detail.frames,
+                    tri,
+                    hit.barycentric,
+                    (position, geometric),
+                    neighbours,
+                    detail.scale,
+                );
+                textured = textured_model(model, textures, detail.filter, &sample);
+                &textured
+            }
+            None => model,
+        };
         let n = idx.map(|i| b.normals[i as usize]);
         let shading = (n[0] * w0 + n[1] * w1 + n[2] * w2)
             .try_normalize()

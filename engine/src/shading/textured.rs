@@ -1,0 +1,458 @@
+//! Texture mapping at each shading frequency (FvDFH 16.3.2): the per-pixel half of surface
+//! detail. The texture coordinates ride in the interpolated payload next to what the shading
+//! frequency interpolates anyway, perspective-correct (the rasterizer divides by the
+//! interpolated 1/w, unless `--affine` asks for the chapter's distortion), and the rasterizer
+//! gives their screen-space derivatives from the triangle's planes, which span the pixel's
+//! footprint in texture space ([`crate::texture::footprint`]).
+//!
+//! - Phong: [`DETAIL_ATTRIBUTES`] = position, normal, uv set 0 and 1, vertex colour and the
+//!   object-space point (solid textures); the maps modulate the coefficients per pixel, then
+//!   the equation runs as in [`super::phong`].
+//! - Gouraud and flat: the classic split. Lighting at the vertices (or once per polygon) gives
+//!   the part O_d multiplies (ambient and diffuse, without O_d's texture) apart from the rest
+//!   (specular); per pixel the texture modulates the first and the second is added
+//!   ([`COLOR_DETAIL_ATTRIBUTES`]).
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemParam;
+use glam::{Affine3A, Vec2, Vec3, Vec3A};
+
+use super::rasterize::{RasterTarget, raster_params};
+use crate::batch::{WorldBatch, WorldOrigin};
+use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_scene};
+use crate::par;
+use crate::raster::stages::ViewBatch;
+use crate::raster::{Span, Visibility};
+use crate::report::RenderCounts;
+use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
+use crate::texture::{Footprint, SurfaceSample, SurfaceTextures, TextureFilter, textured_model};
+
+/// Payload of textured Phong shading: world position (0..3), normal (3..6), uv set 0 (6..8),
+/// uv set 1 (8..10), vertex colour (10..13), object-space point (13..16).
+pub const DETAIL_ATTRIBUTES: usize = 16;
+
+/// Payload of textured Gouraud and flat shading: the light O_d multiplies (0..3), the light
+/// it does not (3..6), uv set 0 (6..8), uv set 1 (8..10), object-space point (10..13).
+pub const COLOR_DETAIL_ATTRIBUTES: usize = 13;
+
+/// The `--set texture_filter` setting (default anisotropic; validated by the CLI).
+#[must_use]
+pub fn texture_filter(settings: &RenderSettings) -> TextureFilter {
+    settings
+        .extra
+        .get("texture_filter")
+        .and_then(|v| TextureFilter::parse(v))
+        .unwrap_or_default()
+}
+
+/// Object-from-world-relative transform of every batch object that has a solid texture
+/// (identity otherwise; `global` gives an entity's world-from-object transform): world
+/// positions inside the pipelines are relative to the origin.
+pub fn object_frames(
+    world: &WorldBatch,
+    origin: &WorldOrigin,
+    global: impl Fn(Entity) -> Option<Affine3A>,
+) -> Vec<Affine3A> {
+    world
+        .objects
+        .iter()
+        .map(|o| {
+            let solid = world.source_materials[o.material as usize]
+                .textures
+                .solid
+                .is_some();
+            match global(o.entity) {
+                Some(mut m) if solid => {
+                    m.translation -= Vec3A::from(origin.0);
+                    m.inverse()
+                }
+                _ => Affine3A::IDENTITY,
+            }
+        })
+        .collect()
+}
+
+/// The object each batch vertex belongs to.
+fn vertex_objects(world: &WorldBatch) -> Vec<u32> {
+    let mut out = vec![0u32; world.positions.len()];
+    for (k, o) in world.objects.iter().enumerate() {
+        out[o.vertices.start as usize..o.vertices.end as usize].fill(k as u32);
+    }
+    out
+}
+
+/// Viewing transform (textured Phong): attaches position, normal, both uv sets, the vertex
+/// colour and the object-space point to every vertex.
+pub fn attach_surface_detail(
+    world: Res<WorldBatch>,
+    origin: Res<WorldOrigin>,
+    globals: Query<&GlobalTransform>,
+    mut batch: ResMut<ViewBatch<DETAIL_ATTRIBUTES>>,
+) {
+    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let objects = vertex_objects(&world);
+    let w = &*world;
+    let b = &mut *batch;
+    b.clip.attrs.clear();
+    par::extend_range(
+        w.positions.len(),
+        &mut b.clip.attrs,
+        0..w.positions.len() as u32,
+        |i| {
+            let i = i as usize;
+            let (p, n, t0, t1, c) = (
+                w.positions[i],
+                w.normals[i],
+                w.uvs[i],
+                w.uvs1[i],
+                w.colors[i],
+            );
+            let q = frames[objects[i] as usize].transform_point3(p);
+            [
+                p.x, p.y, p.z, n.x, n.y, n.z, t0.x, t0.y, t1.x, t1.y, c.x, c.y, c.z, q.x, q.y, q.z,
+            ]
+        },
+    );
+}
+
+/// The footprints of both uv sets at lane `l`, the attributes starting at `at`; derivatives
+/// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
+#[inline(always)]
+fn footprints<const N: usize>(span: &Span<N>, at: usize, l: usize, scale: f32) -> [Footprint; 2] {
+    let (a, dx, dy) = (&span.attrs, &span.ddx, &span.ddy);
+    [at, at + 2].map(|k| Footprint {
+        uv: Vec2::new(a[k][l], a[k + 1][l]),
+        ddx: scale * Vec2::new(dx[k][l], dx[k + 1][l]),
+        ddy: scale * Vec2::new(dy[k][l], dy[k + 1][l]),
+    })
+}
+
+/// What the textured rasterize systems read and write.
+#[derive(SystemParam)]
+pub struct DetailInputs<'w, 's> {
+    view: Res<'w, View>,
+    settings: Res<'w, RenderSettings>,
+    cue: Option<Res<'w, DepthCue>>,
+    world: Res<'w, WorldBatch>,
+    lights: Res<'w, SceneLights>,
+    ambient: Option<Res<'w, Ambient>>,
+    batch: Res<'w, ViewBatch<DETAIL_ATTRIBUTES>>,
+    counts: ResMut<'w, RenderCounts>,
+    target: RasterTarget<'w, 's>,
+}
+
+/// Rasterize (textured Phong): as [`super::phong::rasterize_phong`], with the material's maps
+/// filtered over each pixel's footprint and folded into the coefficients before lighting.
+pub fn rasterize_phong_textured<const DEPTH_CUE: bool>(inputs: DetailInputs) {
+    rasterize_phong_textured_with::<DEPTH_CUE>(inputs, Visibility::ZBuffer);
+}
+
+/// Rasterize (textured Phong, list priority): no depth test, later triangles overwrite earlier
+/// ones (a BSP traversal's back-to-front order); otherwise as [`rasterize_phong_textured`].
+pub fn rasterize_phong_textured_list_priority<const DEPTH_CUE: bool>(inputs: DetailInputs) {
+    rasterize_phong_textured_with::<DEPTH_CUE>(inputs, Visibility::ListPriority);
+}
+
+fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
+    mut inputs: DetailInputs,
+    visibility: Visibility,
+) {
+    let Some(camera) = inputs.view.camera else {
+        return;
+    };
+    let mut params =
+        raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
+    params.visibility = visibility;
+    params.derivatives = true;
+    let filter = texture_filter(&inputs.settings);
+    let scale = 1.0 / (params.spp as f32).sqrt();
+    let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
+    let (view, world, lights, batch, counts) = (
+        &*inputs.view,
+        &*inputs.world,
+        &*inputs.lights,
+        &*inputs.batch,
+        &mut *inputs.counts,
+    );
+    record_texture_counts(world, counts);
+    inputs.target.draw_spans(
+        camera,
+        batch,
+        &params,
+        counts,
+        |span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+            let (model, textures) = surface(world, span.source);
+            if span.back && !model.double_sided {
+                out.fill(Vec3::ZERO);
+                return;
+            }
+            let a = &span.attrs;
+            let side = if span.back { -1.0 } else { 1.0 };
+            for (l, o) in out.iter_mut().enumerate() {
+                let sample = SurfaceSample {
+                    uv: footprints(span, 6, l, scale),
+                    color: Vec3::new(a[10][l], a[11][l], a[12][l]),
+                    object_point: Vec3::new(a[13][l], a[14][l], a[15][l]),
+                };
+                let m = textured_model(model, textures, filter, &sample);
+                let position = Vec3::new(a[0][l], a[1][l], a[2][l]);
+                let normal = Vec3::new(a[3][l], a[4][l], a[5][l])
+                    .try_normalize()
+                    .unwrap_or_else(|| world.face_normal(span.source).normalize_or_zero());
+                let point = SurfacePoint {
+                    position,
+                    normal: side * normal,
+                    to_eye: view.to_eye(position),
+                };
+                *o = illuminate_scene(&m, &point, ambient, lights);
+            }
+        },
+    );
+}
+
+/// The folded material and the maps of triangle `t`.
+#[inline(always)]
+fn surface(world: &WorldBatch, t: u32) -> (&LocalModel, &SurfaceTextures) {
+    let object = &world.objects[world.triangle_object[t as usize] as usize];
+    (
+        &world.materials[object.material as usize],
+        &world.source_materials[object.material as usize].textures,
+    )
+}
+
+/// Counts the distinct textures of the scene and the bytes their texels take (every level).
+pub fn record_texture_counts(world: &WorldBatch, counts: &mut RenderCounts) {
+    let mut seen: Vec<*const crate::texture::Texture> = Vec::new();
+    let mut bytes = 0;
+    for m in &world.source_materials {
+        for t in m.textures.textures() {
+            let ptr = std::sync::Arc::as_ptr(t);
+            if !seen.contains(&ptr) {
+                seen.push(ptr);
+                bytes += t.bytes();
+            }
+        }
+    }
+    counts.set("textures", seen.len() as u64);
+    counts.set("texture_bytes", bytes);
+}
+
+/// The two parts of the illumination equation texture mapping treats apart at a vertex or
+/// polygon lit before rasterization: what O_d multiplies (`I_a k_a O_d + sum f_att I_p k_d O_d
+/// N.L`, with the vertex colour but without the texture) and the rest (the specular terms;
+/// L_e is added per pixel, times its own map).
+#[must_use]
+#[inline]
+pub fn split_illumination(
+    model: &LocalModel,
+    color: Vec3,
+    point: &SurfacePoint,
+    ambient: Vec3,
+    lights: &SceneLights,
+) -> (Vec3, Vec3) {
+    let mut base = *model;
+    base.kd_od *= color;
+    base.ka_od *= color;
+    base.emission = Vec3::ZERO;
+    let diffuse = LocalModel {
+        ks_os: Vec3::ZERO,
+        has_specular: false,
+        ..base
+    };
+    let modulated = illuminate_scene(&diffuse, point, ambient, lights);
+    let rest = if model.has_specular {
+        (illuminate_scene(&base, point, ambient, lights) - modulated).max(Vec3::ZERO)
+    } else {
+        Vec3::ZERO
+    };
+    (modulated, rest)
+}
+
+/// Lighting (textured Gouraud): as [`super::gouraud::light_vertices`], each vertex's light
+/// split by [`split_illumination`], with its uvs and object-space point attached.
+#[allow(clippy::too_many_arguments)]
+pub fn light_vertices_textured(
+    view: Res<View>,
+    world: Res<WorldBatch>,
+    origin: Res<WorldOrigin>,
+    globals: Query<&GlobalTransform>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let b = &mut *batch;
+    let (view, world, lights) = (&*view, &*world, &*lights);
+    let n = world.positions.len();
+    b.clip.attrs.clear();
+    b.clip.attrs.resize(2 * n, [0.0; COLOR_DETAIL_ATTRIBUTES]);
+    let double_sided = |o: usize| world.materials[world.objects[o].material as usize].double_sided;
+    let any_double_sided = b.visible_objects.iter().any(|&o| double_sided(o as usize));
+    let stage = crate::raster::stages::visible_len(&b.visible_objects, world, |o| o.vertices.len());
+    let (front, back) = b.clip.attrs.split_at_mut(n);
+    let mut lit = 0u64;
+    for &o in &b.visible_objects {
+        let object = &world.objects[o as usize];
+        let model = &world.materials[object.material as usize];
+        let frame = frames[o as usize];
+        let r = object.vertices.start as usize..object.vertices.end as usize;
+        let shade = |i: usize, side: f32| {
+            let p = world.positions[i];
+            let point = SurfacePoint {
+                position: p,
+                normal: side * world.normals[i],
+                to_eye: view.to_eye(p),
+            };
+            let (d, s) = split_illumination(model, world.colors[i], &point, ambient, lights);
+            let (t0, t1) = (world.uvs[i], world.uvs1[i]);
+            let q = frame.transform_point3(p);
+            [
+                d.x, d.y, d.z, s.x, s.y, s.z, t0.x, t0.y, t1.x, t1.y, q.x, q.y, q.z,
+            ]
+        };
+        par::for_each_mut(stage, &mut front[r.clone()], |k, c| {
+            *c = shade(r.start + k, 1.0)
+        });
+        lit += r.len() as u64;
+        if model.double_sided {
+            par::for_each_mut(stage, &mut back[r.clone()], |k, c| {
+                *c = shade(r.start + k, -1.0)
+            });
+            lit += r.len() as u64;
+        }
+    }
+    if any_double_sided {
+        par::for_each_mut(b.clip.triangles.len(), &mut b.clip.triangles, |_, tri| {
+            if tri.back && world.triangle_material(tri.source).double_sided {
+                tri.a = tri.v.map(|v| v + n as u32);
+            }
+        });
+    }
+    counts.set("vertices_lit", lit);
+}
+
+/// Lighting (textured flat): as [`super::flat::light_polygons`], once per polygon at its
+/// centroid with its true normal, the light split by [`split_illumination`]; each triangle
+/// corner gets the polygon's two parts with its own uvs and object-space point.
+#[allow(clippy::too_many_arguments)]
+pub fn light_polygons_textured(
+    view: Res<View>,
+    world: Res<WorldBatch>,
+    origin: Res<WorldOrigin>,
+    globals: Query<&GlobalTransform>,
+    lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
+    polygons: Res<super::polygons::Polygons>,
+    mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let b = &mut *batch;
+    let (view, world, lights, polygons) = (&*view, &*world, &*lights, &*polygons);
+    b.clip.attrs.clear();
+    let corners: Vec<[[f32; COLOR_DETAIL_ATTRIBUTES]; 3]> = b
+        .clip
+        .triangles
+        .iter()
+        .map(|tri| {
+            let object = world.triangle_object[tri.source as usize] as usize;
+            let model = &world.materials[world.objects[object].material as usize];
+            let (d, s) = if tri.back && !model.double_sided {
+                (Vec3::ZERO, Vec3::ZERO)
+            } else {
+                let polygon = polygons.of_triangle[tri.source as usize] as usize;
+                let (centroid, n) = (polygons.centroid[polygon], polygons.normal[polygon]);
+                let point = SurfacePoint {
+                    position: centroid,
+                    normal: if tri.back { -n } else { n },
+                    to_eye: view.to_eye(centroid),
+                };
+                // The vertex colours' mean stands for the polygon's.
+                let c = world.triangles[tri.source as usize]
+                    .map(|v| world.colors[v as usize])
+                    .iter()
+                    .sum::<Vec3>()
+                    / 3.0;
+                split_illumination(model, c, &point, ambient, lights)
+            };
+            world.triangles[tri.source as usize].map(|v| {
+                let v = v as usize;
+                let (t0, t1) = (world.uvs[v], world.uvs1[v]);
+                let q = frames[object].transform_point3(world.positions[v]);
+                [
+                    d.x, d.y, d.z, s.x, s.y, s.z, t0.x, t0.y, t1.x, t1.y, q.x, q.y, q.z,
+                ]
+            })
+        })
+        .collect();
+    for (k, (tri, c)) in b.clip.triangles.iter_mut().zip(&corners).enumerate() {
+        b.clip.attrs.extend_from_slice(c);
+        tri.a = [3 * k as u32, 3 * k as u32 + 1, 3 * k as u32 + 2];
+    }
+    let mut lit = vec![false; polygons.centroid.len()];
+    for t in &b.clip.triangles {
+        lit[polygons.of_triangle[t.source as usize] as usize] = true;
+    }
+    counts.set("polygons_lit", lit.iter().filter(|l| **l).count() as u64);
+}
+
+/// What the textured colour rasterize system reads and writes.
+#[derive(SystemParam)]
+pub struct ColorDetailInputs<'w, 's> {
+    view: Res<'w, View>,
+    settings: Res<'w, RenderSettings>,
+    cue: Option<Res<'w, DepthCue>>,
+    world: Res<'w, WorldBatch>,
+    batch: Res<'w, ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
+    counts: ResMut<'w, RenderCounts>,
+    target: RasterTarget<'w, 's>,
+}
+
+/// Rasterize (textured Gouraud and flat): per pixel, the interpolated part O_d multiplies
+/// times the filtered base colour (and solid) texture, plus the rest, plus L_e times the
+/// emissive map. (glTF's occlusion map needs the ambient term apart: Phong only.)
+pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailInputs) {
+    let Some(camera) = inputs.view.camera else {
+        return;
+    };
+    let mut params =
+        raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
+    params.derivatives = true;
+    let filter = texture_filter(&inputs.settings);
+    let scale = 1.0 / (params.spp as f32).sqrt();
+    let (world, batch, counts) = (&*inputs.world, &*inputs.batch, &mut *inputs.counts);
+    record_texture_counts(world, counts);
+    inputs.target.draw_spans(
+        camera,
+        batch,
+        &params,
+        counts,
+        |span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+            let (model, textures) = surface(world, span.source);
+            if span.back && !model.double_sided {
+                out.fill(Vec3::ZERO);
+                return;
+            }
+            let unit = LocalModel {
+                kd_od: Vec3::ONE,
+                ka_od: Vec3::ONE,
+                ..*model
+            };
+            let a = &span.attrs;
+            for (l, o) in out.iter_mut().enumerate() {
+                let sample = SurfaceSample {
+                    uv: footprints(span, 6, l, scale),
+                    color: Vec3::ONE,
+                    object_point: Vec3::new(a[10][l], a[11][l], a[12][l]),
+                };
+                let m = textured_model(&unit, textures, filter, &sample);
+                let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
+                let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
+                *o = d * m.kd_od + s + m.emission;
+            }
+        },
+    );
+}
