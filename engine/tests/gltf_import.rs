@@ -432,35 +432,37 @@ fn box_with_zero_byte_stride() {
 }
 
 #[test]
-fn box_textured_warns_once() {
+fn box_textured_loads_its_texture() {
     let path = fixture("BoxTextured.gltf");
     let (mut world, loaded) = load(&path);
-    assert_eq!(loaded.warnings.len(), 1, "{:?}", loaded.warnings);
-    assert!(
-        loaded.warnings[0].contains("baseColorTexture"),
-        "{:?}",
-        loaded.warnings
-    );
+    assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
     let rows = meshes(&mut world);
     assert_eq!(rows.len(), 1);
     assert_eq!(rows[0].1.uvs.len(), 24);
-    // No baseColorFactor: glTF's white.
+    // No baseColorFactor: glTF's white, times the 211 x 211 texture and its mip chain.
     assert_eq!(rows[0].2.od, Vec3::ONE);
+    let map = rows[0]
+        .2
+        .textures
+        .base_color
+        .as_ref()
+        .expect("baseColorTexture");
+    assert_eq!(map.texture.size(), (211, 211));
+    let sides: Vec<u32> = map.texture.levels.iter().map(|l| l.width).collect();
+    assert_eq!(sides, [211, 105, 52, 26, 13, 6, 3, 1]);
+    assert_eq!(map.tex_coord, 0);
 }
 
 #[test]
 fn duck_scale_and_camera() {
     let path = fixture("Duck.gltf");
     let (mut world, loaded) = load(&path);
+    assert!(loaded.warnings.is_empty(), "{:?}", loaded.warnings);
     assert!(
-        loaded
-            .warnings
+        meshes(&mut world)
             .iter()
-            .any(|w| w.contains("baseColorTexture")),
-        "{:?}",
-        loaded.warnings
+            .all(|(.., m)| m.textures.base_color.is_some())
     );
-    assert_eq!(loaded.warnings.len(), 1, "{:?}", loaded.warnings);
     let mut roots = world.query_filtered::<&Transform, (With<Name>, Without<ChildOf>)>();
     let root: Vec<Transform> = roots.iter(&world).copied().collect();
     assert_eq!(root.len(), 1);
