@@ -116,7 +116,7 @@ impl RenderOutput {
 }
 
 /// Settings keys every pipeline understands.
-const COMMON_KEYS: &[&str] = &["area_samples"];
+const COMMON_KEYS: &[&str] = &["area_samples", "texture_filter"];
 
 fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
     for (flag, v) in [("--width", opts.width), ("--height", opts.height)] {
@@ -355,6 +355,13 @@ fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyErr
             }
             (None, None) => {}
         }
+    }
+    if let Some(v) = opts.settings.get("texture_filter")
+        && foley_engine::texture::TextureFilter::parse(v).is_none()
+    {
+        return Err(FoleyError::Usage(format!(
+            "--set texture_filter={v}: expected nearest, bilinear, trilinear or anisotropic"
+        )));
     }
     if let Some(v) = opts.settings.get("area_samples") {
         let n: u32 = v.parse().ok().filter(|n| *n <= 65536).ok_or_else(|| {

@@ -19,7 +19,8 @@ pub struct SceneFeatures {
     pub area_lights: usize,
     /// Any material emits (seen directly).
     pub emissive: bool,
-    /// Any material is textured.
+    /// Any material has a texture map or a solid texture, or any mesh has vertex colours
+    /// (surface detail is interpolated and sampled per pixel).
     pub textured: bool,
     /// Any material is bump-mapped.
     pub bump_mapped: bool,
@@ -64,6 +65,11 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         }
         f.transparent |= material.kt > 0.0;
         f.reflective |= material.kr > 0.0;
+        f.textured |= material.textures.any();
     }
+    f.textured |= world
+        .query::<&crate::scene::Mesh>()
+        .iter(world)
+        .any(|m| !m.0.colors.is_empty());
     f
 }

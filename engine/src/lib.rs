@@ -22,5 +22,6 @@ pub mod scene;
 pub mod shading;
 mod simd;
 pub mod stage;
+pub mod texture;
 
 pub use glam;

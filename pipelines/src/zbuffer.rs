@@ -25,6 +25,10 @@ use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
 use foley_engine::shading::polygons::merge_coplanar_triangles;
 use foley_engine::shading::rasterize_colors;
+use foley_engine::shading::textured::{
+    COLOR_DETAIL_ATTRIBUTES, DETAIL_ATTRIBUTES, attach_surface_detail, light_polygons_textured,
+    light_vertices_textured, rasterize_colors_textured, rasterize_phong_textured,
+};
 use foley_engine::stage::StageSystems::*;
 
 /// Shading frequency of a z-buffer pipeline.
@@ -59,66 +63,132 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     add_traverse_database(&mut r, features);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, transform_to_world);
+    let textured = features.textured;
     match shading {
         Shading::Flat | Shading::Gouraud => {
-            // 3. Trivial accept/reject, before lighting is spent.
-            r.add(TrivialAcceptReject, reject_outside_view_volume::<3>);
-            // 4. Lighting in world coordinates.
+            // 3. Trivial accept/reject, before lighting is spent (the payload carries the
+            // texture coordinates when the scene is textured).
+            if textured {
+                r.add(
+                    TrivialAcceptReject,
+                    reject_outside_view_volume::<COLOR_DETAIL_ATTRIBUTES>,
+                );
+            } else {
+                r.add(TrivialAcceptReject, reject_outside_view_volume::<3>);
+            }
+            // 4. Lighting in world coordinates; textured, the part the texture modulates is
+            // kept apart from the rest.
+            let untextured = "no textured material";
+            let split = "textured: the modulated part is kept apart";
             if shading == Shading::Flat {
                 r.add(Lighting, merge_coplanar_triangles);
-                r.add(Lighting, light_polygons);
-                r.leave_out(light_vertices, "flat shading lights once per polygon");
+                r.add_if(textured, Lighting, light_polygons_textured, untextured);
+                r.add_if(!textured, Lighting, light_polygons, split);
+                let why = "flat shading lights once per polygon";
+                r.leave_out(light_vertices, why);
+                r.leave_out(light_vertices_textured, why);
             } else {
-                r.add(Lighting, light_vertices);
+                r.add_if(textured, Lighting, light_vertices_textured, untextured);
+                r.add_if(!textured, Lighting, light_vertices, split);
                 r.leave_out(
                     merge_coplanar_triangles,
                     "Gouraud shading lights each vertex, not merged polygons",
                 );
-                r.leave_out(light_polygons, "Gouraud shading lights at vertices");
+                let why = "Gouraud shading lights at vertices";
+                r.leave_out(light_polygons, why);
+                r.leave_out(light_polygons_textured, why);
             }
-            // 5-7. Viewing transform, clip, divide by w.
-            r.add(ViewingTransform, transform_to_clip::<3>);
-            r.add(Clip, clip_triangles::<3>);
-            r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
-            // 8. Rasterize: z-buffer and colour interpolation.
-            r.add_depth_cued(
-                features.depth_cue,
-                Rasterize,
-                rasterize_colors::<false>,
-                rasterize_colors::<true>,
-            );
-            r.leave_out(attach_normals, "only Phong shading interpolates normals");
-            r.leave_out(
-                rasterize_phong::<false>,
-                "lighting is done before rasterization",
-            );
-            r.leave_out_variant(
-                rasterize_phong::<true>,
-                DepthCued,
-                "lighting is done before rasterization",
-            );
+            // 5-7. Viewing transform, clip, divide by w. 8. Rasterize: z-buffer, colour
+            // interpolation (and the texture per pixel).
+            if textured {
+                const N: usize = COLOR_DETAIL_ATTRIBUTES;
+                r.add(ViewingTransform, transform_to_clip::<N>);
+                r.add(Clip, clip_triangles::<N>);
+                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                r.add_depth_cued(
+                    features.depth_cue,
+                    Rasterize,
+                    rasterize_colors_textured::<false>,
+                    rasterize_colors_textured::<true>,
+                );
+                let why = "textured: rasterize_colors_textured samples the maps per pixel";
+                r.leave_out(rasterize_colors::<false>, why);
+                r.leave_out_variant(rasterize_colors::<true>, DepthCued, why);
+            } else {
+                r.add(ViewingTransform, transform_to_clip::<3>);
+                r.add(Clip, clip_triangles::<3>);
+                r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
+                r.add_depth_cued(
+                    features.depth_cue,
+                    Rasterize,
+                    rasterize_colors::<false>,
+                    rasterize_colors::<true>,
+                );
+                r.leave_out(rasterize_colors_textured::<false>, untextured);
+                r.leave_out_variant(rasterize_colors_textured::<true>, DepthCued, untextured);
+            }
+            let why = "only Phong shading interpolates normals";
+            r.leave_out(attach_normals, why);
+            r.leave_out(attach_surface_detail, why);
+            let why = "lighting is done before rasterization";
+            r.leave_out(rasterize_phong::<false>, why);
+            r.leave_out_variant(rasterize_phong::<true>, DepthCued, why);
+            r.leave_out(rasterize_phong_textured::<false>, why);
+            r.leave_out_variant(rasterize_phong_textured::<true>, DepthCued, why);
         }
         Shading::Phong => {
-            const N: usize = PHONG_ATTRIBUTES;
-            r.add(TrivialAcceptReject, reject_outside_view_volume::<N>);
             let why = "Phong shading lights per pixel in rasterize";
             r.leave_out(merge_coplanar_triangles, why);
             r.leave_out(light_polygons, why);
             r.leave_out(light_vertices, why);
-            r.add(ViewingTransform, attach_normals);
-            r.add(ViewingTransform, transform_to_clip::<N>);
-            r.add(Clip, clip_triangles::<N>);
-            r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
-            // 8. Rasterize: z-buffer, normal interpolation, the equation per pixel.
-            r.add_depth_cued(
-                features.depth_cue,
-                Rasterize,
-                rasterize_phong::<false>,
-                rasterize_phong::<true>,
-            );
+            r.leave_out(light_polygons_textured, why);
+            r.leave_out(light_vertices_textured, why);
+            if textured {
+                const N: usize = DETAIL_ATTRIBUTES;
+                r.add(TrivialAcceptReject, reject_outside_view_volume::<N>);
+                r.add(ViewingTransform, attach_surface_detail);
+                r.leave_out(
+                    attach_normals,
+                    "textured: attach_surface_detail attaches normals with the texture coordinates",
+                );
+                r.add(ViewingTransform, transform_to_clip::<N>);
+                r.add(Clip, clip_triangles::<N>);
+                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                // 8. Rasterize: z-buffer, interpolation, texture filtering and the equation
+                // per pixel.
+                r.add_depth_cued(
+                    features.depth_cue,
+                    Rasterize,
+                    rasterize_phong_textured::<false>,
+                    rasterize_phong_textured::<true>,
+                );
+                let why = "textured: rasterize_phong_textured samples the maps per pixel";
+                r.leave_out(rasterize_phong::<false>, why);
+                r.leave_out_variant(rasterize_phong::<true>, DepthCued, why);
+            } else {
+                const N: usize = PHONG_ATTRIBUTES;
+                r.add(TrivialAcceptReject, reject_outside_view_volume::<N>);
+                r.add(ViewingTransform, attach_normals);
+                r.leave_out(attach_surface_detail, "no textured material");
+                r.add(ViewingTransform, transform_to_clip::<N>);
+                r.add(Clip, clip_triangles::<N>);
+                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                // 8. Rasterize: z-buffer, normal interpolation, the equation per pixel.
+                r.add_depth_cued(
+                    features.depth_cue,
+                    Rasterize,
+                    rasterize_phong::<false>,
+                    rasterize_phong::<true>,
+                );
+                let why = "no textured material";
+                r.leave_out(rasterize_phong_textured::<false>, why);
+                r.leave_out_variant(rasterize_phong_textured::<true>, DepthCued, why);
+            }
             let why = "Phong shading interpolates normals, not colours";
             r.leave_out(rasterize_colors::<false>, why);
             r.leave_out_variant(rasterize_colors::<true>, DepthCued, why);
+            r.leave_out(rasterize_colors_textured::<false>, why);
+            r.leave_out_variant(rasterize_colors_textured::<true>, DepthCued, why);
         }
     }
     // 9. Display: overflow control.

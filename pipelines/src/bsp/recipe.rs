@@ -15,7 +15,7 @@
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
-use foley_engine::batch::{WorldBatch, transform_to_world};
+use foley_engine::batch::{WorldBatch, WorldOrigin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::raster::painter::Coverage;
@@ -25,11 +25,14 @@ use foley_engine::raster::stages::{
 };
 use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::{RenderSettings, View};
+use foley_engine::scene::{GlobalTransform, RenderSettings, View};
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, attach_normals, rasterize_phong, rasterize_phong_composited,
     rasterize_phong_list_priority, triangle_coverage,
+};
+use foley_engine::shading::textured::{
+    DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
 use foley_engine::stage::StageSystems::*;
 use glam::Vec4;
@@ -68,12 +71,12 @@ pub fn build_bsp_tree(
 /// Trivial accept/reject (second pass): the tree's polygons, back to front from the eye, into
 /// the view batch with the side the eye sees; subtrees outside the view volume, and polygons
 /// and subtrees hidden behind nearer opaque polygons, are dropped.
-pub fn order_back_to_front(
+pub fn order_back_to_front<const N: usize>(
     view: Res<View>,
     settings: Res<RenderSettings>,
     world: Res<WorldBatch>,
     tree: Res<BspTree>,
-    mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut batch: ResMut<ViewBatch<N>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let b = &mut *batch;
@@ -107,11 +110,42 @@ pub fn attach_tree_normals(tree: Res<BspTree>, mut batch: ResMut<ViewBatch<PHONG
     );
 }
 
+/// Viewing transform (textured Phong over the tree): position, normal, the uvs (the tree keeps
+/// set 0, which stands for set 1 too), white vertex colour and the object-space point of every
+/// tree vertex.
+pub fn attach_tree_detail(
+    tree: Res<BspTree>,
+    world: Res<WorldBatch>,
+    origin: Res<WorldOrigin>,
+    globals: Query<&GlobalTransform>,
+    mut batch: ResMut<ViewBatch<DETAIL_ATTRIBUTES>>,
+) {
+    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let mut object = vec![0u32; tree.positions.len()];
+    for p in &tree.polygons {
+        let o = world.triangle_object[p.source as usize];
+        for &c in &tree.corners[p.corners.start as usize..p.corners.end as usize] {
+            object[c as usize] = o;
+        }
+    }
+    let b = &mut *batch;
+    b.clip.attrs.clear();
+    b.clip
+        .attrs
+        .par_extend((0..tree.positions.len()).into_par_iter().map(|i| {
+            let (p, n, t) = (tree.positions[i], tree.normals[i], tree.uvs[i]);
+            let q = frames[object[i] as usize].transform_point3(p);
+            [
+                p.x, p.y, p.z, n.x, n.y, n.z, t.x, t.y, t.x, t.y, 1.0, 1.0, 1.0, q.x, q.y, q.z,
+            ]
+        }));
+}
+
 /// Viewing transform: every tree vertex to clip space.
-pub fn transform_tree_to_clip(
+pub fn transform_tree_to_clip<const N: usize>(
     view: Res<View>,
     tree: Res<BspTree>,
-    mut batch: ResMut<ViewBatch<PHONG_ATTRIBUTES>>,
+    mut batch: ResMut<ViewBatch<N>>,
 ) {
     let b = &mut *batch;
     let clip_from_world = view.clip_from_world;
@@ -124,10 +158,14 @@ pub fn transform_tree_to_clip(
     debug_assert!(b.clip.clip.iter().all(|c: &Vec4| !c.is_nan()));
 }
 
-/// The recipe of `bsp-phong` for a scene with `features`.
+/// The recipe of `bsp-phong` for a scene with `features`. An opaque textured scene carries the
+/// uvs in the payload and filters the maps per pixel (a transparent textured scene keeps the
+/// untextured compositing path).
 #[must_use]
 pub fn recipe(features: &SceneFeatures) -> Recipe {
     const N: usize = PHONG_ATTRIBUTES;
+    const D: usize = DETAIL_ATTRIBUTES;
+    let textured = features.textured && !features.transparent;
     let mut r = Recipe::new(BspPhong);
     // 1. Traverse database, as in the z-buffer pipelines.
     crate::zbuffer::add_traverse_database(&mut r, features);
@@ -135,7 +173,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(ModelingTransform, transform_to_world);
     r.add(ModelingTransform, build_bsp_tree);
     // 3. Trivial accept/reject: back-to-front traversal from the eye.
-    r.add(TrivialAcceptReject, order_back_to_front);
+    if textured {
+        r.add(TrivialAcceptReject, order_back_to_front::<D>);
+    } else {
+        r.add(TrivialAcceptReject, order_back_to_front::<N>);
+    }
     r.leave_out(
         reject_outside_view_volume::<N>,
         "the BSP traversal rejects subtrees outside the view volume",
@@ -145,20 +187,42 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "Phong shading lights per pixel in rasterize",
     );
     // 5. Viewing transform over the tree's vertices (split vertices included).
-    r.add(ViewingTransform, attach_tree_normals);
-    r.add(ViewingTransform, transform_tree_to_clip);
+    if textured {
+        r.add(ViewingTransform, attach_tree_detail);
+        r.leave_out(
+            attach_tree_normals,
+            "textured: attach_tree_detail attaches normals with the texture coordinates",
+        );
+        r.add(ViewingTransform, transform_tree_to_clip::<D>);
+    } else {
+        r.add(ViewingTransform, attach_tree_normals);
+        r.leave_out(attach_tree_detail, "no textured opaque scene");
+        r.add(ViewingTransform, transform_tree_to_clip::<N>);
+    }
     let why = "the tree's vertices, not the world batch's, are drawn";
     r.leave_out(attach_normals, why);
     r.leave_out(transform_to_clip::<N>, why);
     // 6-7. Clip in painting order, divide by w.
-    r.add(Clip, clip_triangles_in_painter_order::<N>);
+    if textured {
+        r.add(Clip, clip_triangles_in_painter_order::<D>);
+    } else {
+        r.add(Clip, clip_triangles_in_painter_order::<N>);
+    }
     r.leave_out(
         clip_triangles::<N>,
         "it reorders triangles; list priority paints in submission order",
     );
-    r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
-    // 8. Rasterize in list priority, no z-buffer: plain, or compositing transparent surfaces
-    //    over what was painted behind them.
+    if textured {
+        r.add(DivideAndViewport, divide_and_map_to_viewport::<D>);
+    } else {
+        r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+    }
+    // 8. Rasterize in list priority, no z-buffer: plain, textured, or compositing transparent
+    //    surfaces over what was painted behind them.
+    let opaque = "no transparent material (k_t > 0): the last surface painted is the visible one";
+    let composited = "a transparent material: samples are composited in painter order";
+    let plain = "textured: rasterize_phong_textured_list_priority samples the maps per pixel";
+    let untextured = "no textured opaque scene";
     if features.transparent {
         r.add_depth_cued(
             features.depth_cue,
@@ -166,9 +230,17 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
             rasterize_phong_composited::<false>,
             rasterize_phong_composited::<true>,
         );
-        let why = "a transparent material: samples are composited in painter order";
-        r.leave_out(rasterize_phong_list_priority::<false>, why);
-        r.leave_out_variant(rasterize_phong_list_priority::<true>, DepthCued, why);
+        r.leave_out(rasterize_phong_list_priority::<false>, composited);
+        r.leave_out_variant(rasterize_phong_list_priority::<true>, DepthCued, composited);
+    } else if textured {
+        r.add_depth_cued(
+            features.depth_cue,
+            Rasterize,
+            rasterize_phong_textured_list_priority::<false>,
+            rasterize_phong_textured_list_priority::<true>,
+        );
+        r.leave_out(rasterize_phong_list_priority::<false>, plain);
+        r.leave_out_variant(rasterize_phong_list_priority::<true>, DepthCued, plain);
     } else {
         r.add_depth_cued(
             features.depth_cue,
@@ -176,9 +248,19 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
             rasterize_phong_list_priority::<false>,
             rasterize_phong_list_priority::<true>,
         );
-        let why = "no transparent material (k_t > 0): the last surface painted is the visible one";
-        r.leave_out(rasterize_phong_composited::<false>, why);
-        r.leave_out_variant(rasterize_phong_composited::<true>, DepthCued, why);
+    }
+    if !features.transparent {
+        r.leave_out(rasterize_phong_composited::<false>, opaque);
+        r.leave_out_variant(rasterize_phong_composited::<true>, DepthCued, opaque);
+    }
+    if !textured {
+        let why = if features.transparent { composited } else { untextured };
+        r.leave_out(rasterize_phong_textured_list_priority::<false>, why);
+        r.leave_out_variant(
+            rasterize_phong_textured_list_priority::<true>,
+            DepthCued,
+            why,
+        );
     }
     let why = "list priority: painted back to front, no z-buffer";
     r.leave_out(rasterize_phong::<false>, why);
