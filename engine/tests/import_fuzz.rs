@@ -51,11 +51,11 @@ fn cornell_glb() -> Vec<u8> {
     let bin = foley_engine::io::file_access::decode_base64(payload).unwrap();
     root["buffers"][0].as_object_mut().unwrap().remove("uri");
     let mut json = serde_json::to_vec(&root).unwrap();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let mut bin = bin;
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();

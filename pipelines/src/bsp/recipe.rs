@@ -254,7 +254,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         r.leave_out_variant(rasterize_phong_composited::<true>, DepthCued, opaque);
     }
     if !textured {
-        let why = if features.transparent { composited } else { untextured };
+        let why = if features.transparent {
+            composited
+        } else {
+            untextured
+        };
         r.leave_out(rasterize_phong_textured_list_priority::<false>, why);
         r.leave_out_variant(
             rasterize_phong_textured_list_priority::<true>,
