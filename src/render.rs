@@ -189,16 +189,6 @@ pub fn render_world(
             loaded.name
         ));
     }
-    let local = matches!(
-        opts.pipeline,
-        PipelineName::ZBufferFlat | PipelineName::ZBufferGouraud | PipelineName::ZBufferPhong
-    );
-    if features.shadows && local {
-        warnings.push(format!(
-            "{}: lights ask for shadows, but {} computes none yet (S_i = 1)",
-            loaded.name, opts.pipeline
-        ));
-    }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
     world.insert_resource(features.clone());
     prepare_world(&mut world);

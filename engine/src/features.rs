@@ -5,9 +5,10 @@ use bevy_ecs::prelude::*;
 use serde::Serialize;
 
 use crate::scene::{
-    AreaLight, Camera, DepthCue, DirectionalLight, Material, PointLight, TransparencyMode,
-    WarnLight,
+    AreaLight, Camera, DepthCue, DirectionalLight, Material, PointLight, RenderSettings,
+    TransparencyMode, WarnLight,
 };
+use crate::shadow::ShadowMethod;
 
 /// The features of a scene that decide which systems a pipeline needs.
 #[derive(Resource, Clone, Debug, Default, PartialEq, Eq, Serialize)]
@@ -36,6 +37,8 @@ pub struct SceneFeatures {
     pub reflective: bool,
     /// Any light asks for shadows.
     pub shadows: bool,
+    /// How the local pipelines compute S_i (`--set shadows=`, read off [`RenderSettings`]).
+    pub shadow_method: ShadowMethod,
     /// The scene has a depth cue.
     pub depth_cue: bool,
     /// Any surface is double-sided.
@@ -45,6 +48,13 @@ pub struct SceneFeatures {
 }
 
 impl SceneFeatures {
+    /// Whether the local pipelines draw shadow maps: a light asks for shadows and the method
+    /// is `map`.
+    #[must_use]
+    pub fn shadow_maps(&self) -> bool {
+        self.shadows && self.shadow_method == ShadowMethod::Map
+    }
+
     /// Number of punctual lights (point, directional, Warn).
     #[must_use]
     pub fn punctual_lights(&self) -> usize {
@@ -79,6 +89,12 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         f.reflective |= material.kr > 0.0;
         f.double_sided |= material.double_sided;
     }
+    // An unknown value is the pipeline's `configure` error; here it keeps the default.
+    f.shadow_method = world
+        .get_resource::<RenderSettings>()
+        .and_then(|s| s.extra.get("shadows"))
+        .and_then(|v| ShadowMethod::from_name(v))
+        .unwrap_or_default();
     f.orthographic = world
         .query::<&Camera>()
         .iter(world)

@@ -19,6 +19,7 @@ pub mod recipe;
 pub mod report;
 pub mod scene;
 pub mod shading;
+pub mod shadow;
 mod simd;
 pub mod stage;
 

@@ -18,6 +18,7 @@ use foley_engine::recipe::{Recipe, StageClock};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{Ambient, Overflow, RenderSettings, View};
 use foley_engine::shading::phong::PHONG_ATTRIBUTES;
+use foley_engine::shadow::{ShadowMaps, ShadowMethod, ShadowSettings};
 
 /// The pipelines, by their CLI names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -143,7 +144,9 @@ impl PipelineName {
         match self {
             Self::Radiosity => radiosity::SETTING_KEYS,
             Self::RayTrace => ray_trace::SETTING_KEYS,
-            _ => &[],
+            Self::ZBufferFlat | Self::ZBufferGouraud | Self::ZBufferPhong | Self::BspPhong => {
+                SHADOW_SETTING_KEYS
+            }
         }
     }
 }
@@ -158,8 +161,40 @@ pub fn configure(pipeline: PipelineName, world: &mut World) -> Result<(), Pipeli
     match pipeline {
         PipelineName::Radiosity => radiosity::configure(world, &extra),
         PipelineName::RayTrace => ray_trace::configure(world, &extra),
-        _ => Ok(()),
+        PipelineName::ZBufferFlat
+        | PipelineName::ZBufferGouraud
+        | PipelineName::ZBufferPhong
+        | PipelineName::BspPhong => configure_shadows(world, &extra),
     }
+}
+
+/// The `--set` keys of the local pipelines' shadows: `shadows` (`map` or `off`; default `map`)
+/// and `shadow_map_size` (texels across a single face, default 2048).
+pub const SHADOW_SETTING_KEYS: &[&str] = &["shadows", "shadow_map_size"];
+
+/// Reads `shadows` and `shadow_map_size` into [`ShadowSettings`].
+fn configure_shadows(
+    world: &mut World,
+    s: &std::collections::BTreeMap<String, String>,
+) -> Result<(), PipelineError> {
+    if let Some(v) = s.get("shadows")
+        && ShadowMethod::from_name(v).is_none()
+    {
+        return Err(PipelineError::setting(
+            "shadows",
+            v,
+            "expected map or off (volume and svbsp are not built yet)",
+        ));
+    }
+    let map_size = parse_setting(
+        s,
+        "shadow_map_size",
+        ShadowSettings::DEFAULT_MAP_SIZE,
+        |v| (ShadowSettings::MIN_MAP_SIZE..=ShadowSettings::MAX_MAP_SIZE).contains(v),
+        "an integer in 16..=16384",
+    )?;
+    world.insert_resource(ShadowSettings { map_size });
+    Ok(())
 }
 
 /// Inserts the resources every pipeline reads, keeping those already present.
@@ -178,6 +213,8 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
     world.init_resource::<bsp::BspTree>();
     world.init_resource::<foley_engine::report::Convergence>();
+    world.init_resource::<ShadowSettings>();
+    world.init_resource::<ShadowMaps>();
     radiosity::prepare_world(world);
     ray_trace::prepare_world(world);
 }

@@ -25,6 +25,7 @@ use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
 use foley_engine::shading::polygons::merge_coplanar_triangles;
 use foley_engine::shading::rasterize_colors;
+use foley_engine::shadow::build_shadow_maps;
 use foley_engine::stage::StageSystems::*;
 
 /// Shading frequency of a z-buffer pipeline.
@@ -67,7 +68,8 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 "reject_outside_view_volume",
                 reject_outside_view_volume::<3>,
             );
-            // 4. Lighting in world coordinates.
+            // 4. Lighting in world coordinates, after the shadow maps it reads.
+            add_shadow_maps(&mut r, features);
             if shading == Shading::Flat {
                 r.add(
                     Lighting,
@@ -113,6 +115,8 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 "light_vertices",
                 "Phong shading lights per pixel in rasterize",
             );
+            // 4. Lighting: only the shadow maps, read per pixel in rasterize.
+            add_shadow_maps(&mut r, features);
             r.add(ViewingTransform, "attach_normals", attach_normals);
             r.add(
                 ViewingTransform,
@@ -170,6 +174,23 @@ pub fn add_traverse_database(r: &mut Recipe, features: &SceneFeatures) {
         "sample_area_lights",
         sample_area_lights,
         "no emissive surface to sample as an area light",
+    );
+}
+
+/// Stage 4, lighting: the shadow maps (Williams 1978) when a light asks for shadows and the
+/// method is `map`, before any system that shades.
+pub fn add_shadow_maps(r: &mut Recipe, features: &SceneFeatures) {
+    let reason = if features.shadows {
+        "--set shadows=off: every S_i is 1"
+    } else {
+        "no light asks for shadows"
+    };
+    r.add_if(
+        features.shadow_maps(),
+        Lighting,
+        "build_shadow_maps",
+        build_shadow_maps,
+        reason,
     );
 }
 

@@ -7,11 +7,12 @@ use glam::Vec3;
 
 use super::polygons::Polygons;
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
+use crate::lighting::{SceneLights, SurfacePoint};
 use crate::par;
 use crate::raster::stages::ViewBatch;
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
+use crate::shadow::{ShadowMaps, illuminate_scene_shadowed};
 
 /// Lighting (flat): one colour per polygon, attached to each of its accepted triangles.
 pub fn light_polygons(
@@ -20,10 +21,12 @@ pub fn light_polygons(
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
     polygons: Res<Polygons>,
+    shadow_maps: Option<Res<ShadowMaps>>,
     mut batch: ResMut<ViewBatch<3>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let shadow_maps = shadow_maps.as_deref();
     let b = &mut *batch;
     let (view, world, lights) = (&*view, &*world, &*lights);
     b.clip.attrs.clear();
@@ -45,7 +48,7 @@ pub fn light_polygons(
                 normal,
                 to_eye: view.to_eye(centroid),
             };
-            illuminate_scene(model, &point, ambient, lights).to_array()
+            illuminate_scene_shadowed(model, &point, ambient, lights, shadow_maps).to_array()
         },
     );
     for (k, tri) in b.clip.triangles.iter_mut().enumerate() {

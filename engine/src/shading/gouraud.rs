@@ -5,11 +5,12 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene};
+use crate::lighting::{SceneLights, SurfacePoint};
 use crate::par;
 use crate::raster::stages::{ViewBatch, visible_len};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, View};
+use crate::shadow::{ShadowMaps, illuminate_scene_shadowed};
 
 /// Lighting (Gouraud): a colour per vertex of the accepted objects; for double-sided surfaces
 /// seen from the back, a second colour with the normal flipped (attributes `n + v`).
@@ -18,10 +19,12 @@ pub fn light_vertices(
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
+    shadow_maps: Option<Res<ShadowMaps>>,
     mut batch: ResMut<ViewBatch<3>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let shadow_maps = shadow_maps.as_deref();
     let b = &mut *batch;
     let (view, world, lights) = (&*view, &*world, &*lights);
     let n = world.positions.len();
@@ -52,7 +55,7 @@ pub fn light_vertices(
                 normal: side * world.normals[i],
                 to_eye: view.to_eye(p),
             };
-            illuminate_scene(model, &point, ambient, lights).to_array()
+            illuminate_scene_shadowed(model, &point, ambient, lights, shadow_maps).to_array()
         };
         par::for_each_mut(stage, &mut front[r.clone()], |k, c| {
             *c = shade(r.start + k, 1.0)

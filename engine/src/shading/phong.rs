@@ -7,13 +7,14 @@ use glam::Vec3;
 
 use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
 use crate::batch::WorldBatch;
-use crate::lighting::{SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed};
+use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
 use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
+use crate::shadow::{ShadowMaps, illuminate_scene_shadowed};
 
 /// Payload of Phong shading: world position (3) and normal (3).
 pub const PHONG_ATTRIBUTES: usize = 6;
@@ -44,6 +45,7 @@ pub struct PhongInputs<'w, 's> {
     world: Res<'w, WorldBatch>,
     lights: Res<'w, SceneLights>,
     ambient: Option<Res<'w, Ambient>>,
+    shadow_maps: Option<Res<'w, ShadowMaps>>,
     batch: Res<'w, ViewBatch<PHONG_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
@@ -72,6 +74,7 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         params.visibility = Visibility::ListPriority;
     }
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
+    let maps = inputs.shadow_maps.as_deref().filter(|m| m.is_active());
     let (view, world, lights, batch, counts) = (
         &*inputs.view,
         &*inputs.world,
@@ -87,13 +90,14 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         // Inlined into the tile pass, in its AVX2 build too.
         #[inline(always)]
         |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
-            shade_phong_span(span, view, world, lights, ambient, out);
+            shade_phong_span(span, view, world, lights, (ambient, maps), out);
         },
     );
 }
 
-/// [`shade_phong`] at every lane of `span`. Without a specular term the area-light samples'
-/// sum runs across the lanes at once (the same arithmetic per lane, so the same bits).
+/// [`shade_phong`] at every lane of `span`. Without a specular term (and without shadow maps)
+/// the area-light samples' sum runs across the lanes at once (the same arithmetic per lane, so
+/// the same bits).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
 fn shade_phong_span(
@@ -101,7 +105,7 @@ fn shade_phong_span(
     view: &View,
     world: &WorldBatch,
     lights: &SceneLights,
-    ambient: Vec3,
+    (ambient, maps): (Vec3, Option<&ShadowMaps>),
     out: &mut [Vec3],
 ) {
     let model = world.triangle_material(span.source);
@@ -110,10 +114,10 @@ fn shade_phong_span(
         return;
     }
     let batch = match &lights.area_batch {
-        Some(batch) if !model.has_specular => batch,
+        Some(batch) if !model.has_specular && maps.is_none() => batch,
         _ => {
             for (l, o) in out.iter_mut().enumerate() {
-                *o = shade_phong(&span.fragment(l), view, world, lights, ambient);
+                *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, maps));
             }
             return;
         }
@@ -177,7 +181,7 @@ fn shade_phong(
     view: &View,
     world: &WorldBatch,
     lights: &SceneLights,
-    ambient: Vec3,
+    (ambient, maps): (Vec3, Option<&ShadowMaps>),
 ) -> Vec3 {
     let model = world.triangle_material(f.source);
     if f.back && !model.double_sided {
@@ -193,7 +197,7 @@ fn shade_phong(
         normal: if f.back { -normal } else { normal },
         to_eye: view.to_eye(position),
     };
-    illuminate_scene(model, &point, ambient, lights)
+    illuminate_scene_shadowed(model, &point, ambient, lights, maps)
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by
@@ -226,6 +230,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = Visibility::ListPriority;
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
+    let maps = inputs.shadow_maps.as_deref().filter(|m| m.is_active());
     let (view, world, lights, batch) = (
         &*inputs.view,
         &*inputs.world,
@@ -239,7 +244,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
         &params,
         |f| {
             (
-                shade_phong(f, view, world, lights, ambient),
+                shade_phong(f, view, world, lights, (ambient, maps)),
                 triangle_coverage(world, f.source),
             )
         },

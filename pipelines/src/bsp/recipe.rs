@@ -146,6 +146,8 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "Phong shading lights per pixel in rasterize",
     );
     // 5. Viewing transform over the tree's vertices (split vertices included).
+    // The shadow maps, read per pixel when the painter shades.
+    crate::zbuffer::add_shadow_maps(&mut r, features);
     r.add(ViewingTransform, "attach_tree_normals", attach_tree_normals);
     r.add(
         ViewingTransform,
@@ -214,12 +216,6 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "rasterize_phong",
         "list priority: painted back to front, no z-buffer",
     );
-    if features.shadows {
-        r.leave_out(
-            "shadow_volumes",
-            "bsp-phong does not compute S_i yet (S_i = 1): shadows are a later issue",
-        );
-    }
     // 9. Display: overflow control.
     r.add(Display, "apply_overflow_control", apply_overflow_control);
     r

@@ -1,0 +1,86 @@
+//! Shadows for the local pipelines: the shadow factor S_i of the illumination equation
+//! (FvDFH 16.4), by shadow maps, the two-pass z-buffer of Williams (1978).
+//!
+//! [`build_shadow_maps`] draws a depth map per light that asks for shadows; shading reads them
+//! through [`illuminate_scene_shadowed`], wherever its frequency evaluates the equation (per
+//! polygon, per vertex, per pixel).
+
+pub mod depth_map;
+pub mod fitting;
+pub mod maps;
+pub mod shadow_factor;
+
+use bevy_ecs::prelude::*;
+use serde::Serialize;
+
+pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
+pub use shadow_factor::illuminate_scene_shadowed;
+
+/// How a local pipeline computes S_i (`--set shadows=...`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize)]
+pub enum ShadowMethod {
+    /// Shadow maps (Williams 1978): the default of every local pipeline.
+    #[default]
+    Map,
+    /// No shadows: S_i = 1.
+    Off,
+}
+
+impl ShadowMethod {
+    /// The `--set shadows=` value.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Map => "map",
+            Self::Off => "off",
+        }
+    }
+
+    /// The method named `s`, if known.
+    #[must_use]
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "map" => Some(Self::Map),
+            "off" => Some(Self::Off),
+            _ => None,
+        }
+    }
+}
+
+/// Shadow-map resolution (`--set shadow_map_size=N`).
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ShadowSettings {
+    /// Texels across the single face of a directional or Warn (spot) light's map. Point
+    /// lights' cube faces get half of it, area-light samples' faces a quarter (16 of them share
+    /// an emitter, and their penumbra is the samples' own).
+    pub map_size: u32,
+}
+
+impl ShadowSettings {
+    /// The default `shadow_map_size`.
+    pub const DEFAULT_MAP_SIZE: u32 = 2048;
+    /// The smallest accepted size.
+    pub const MIN_MAP_SIZE: u32 = 16;
+    /// The largest accepted size.
+    pub const MAX_MAP_SIZE: u32 = 16384;
+
+    /// Texels across a point light's cube face.
+    #[must_use]
+    pub fn cube_size(&self) -> u32 {
+        (self.map_size / 2).max(Self::MIN_MAP_SIZE)
+    }
+
+    /// Texels across an area-light sample's face.
+    #[must_use]
+    pub fn area_size(&self) -> u32 {
+        (self.map_size / 4).max(Self::MIN_MAP_SIZE)
+    }
+}
+
+impl Default for ShadowSettings {
+    fn default() -> Self {
+        Self {
+            map_size: Self::DEFAULT_MAP_SIZE,
+        }
+    }
+}

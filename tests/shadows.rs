@@ -1,0 +1,406 @@
+//! Shadows in the local pipelines (issue 12): shadow maps (Williams 1978) against the ray
+//! tracer's shadow rays, the reference for S_i. Hard shadows from a point, a directional and
+//! a Warn light over a plane with a box occluder; stiff cases (grazing light, a tiny occluder
+//! resting on the floor, tiny and huge scenes); the Cornell box's area light; the schedule
+//! (left out without shadows, maps reused when only the camera moves).
+
+mod common;
+
+use bevy_ecs::prelude::*;
+use common::{ortho_camera, render_with, scheduled_builtin, spawn_mesh};
+use foley::RenderOptions;
+use foley::engine::glam::Vec3;
+use foley::engine::io::primitives::{cuboid, grid_plane};
+use foley::engine::metrics::compare_masked;
+use foley::engine::scene::{
+    Attenuation, Camera, DirectionalLight, Flaps, Framebuffer, Material, PointLight, Projection,
+    Transform, WarnLight,
+};
+use foley::pipelines::PipelineName;
+
+const PHONG: PipelineName = PipelineName::ZBufferPhong;
+const RT: PipelineName = PipelineName::RayTrace;
+
+/// Which light shines on the test scene.
+#[derive(Clone, Copy, Debug)]
+enum Light {
+    Point,
+    Directional,
+    Warn,
+}
+
+/// A floor 8 x 8 (times `scale`) with a box held over it (or resting on it), lit by `light`,
+/// seen from straight above by an orthographic camera `half` metres (times `scale`) across
+/// half the image, `size` pixels square.
+fn box_over_plane(light: Light, scale: f32, size: u32) -> World {
+    let mut world = World::new();
+    spawn_mesh(
+        &mut world,
+        grid_plane(8.0 * scale, 8.0 * scale, 4, 4),
+        Transform::default(),
+        Material::lambertian(Vec3::splat(0.8)),
+    );
+    // The box: its shadow is about a quarter of the image.
+    spawn_mesh(
+        &mut world,
+        cuboid(Vec3::new(1.0, 0.25, 1.0) * scale),
+        Transform::from_translation(Vec3::new(-0.3, 1.5, -0.2) * scale),
+        Material::lambertian(Vec3::splat(0.5)),
+    );
+    let at = |p: Vec3| p * scale;
+    match light {
+        Light::Point => {
+            world.spawn((
+                Transform::from_translation(at(Vec3::new(0.4, 4.0, 0.3))),
+                PointLight {
+                    intensity: Vec3::splat(16.0 * scale * scale),
+                    attenuation: Attenuation::InverseSquare,
+                    shadows: true,
+                },
+            ));
+        }
+        Light::Directional => {
+            world.spawn((
+                Transform::looking_at(at(Vec3::new(3.0, 4.0, 1.0)), Vec3::ZERO, Vec3::Z),
+                DirectionalLight {
+                    irradiance: Vec3::splat(2.0),
+                    shadows: true,
+                },
+            ));
+        }
+        Light::Warn => {
+            world.spawn((
+                Transform::looking_at(
+                    at(Vec3::new(0.5, 5.0, 0.2)),
+                    at(Vec3::new(0.0, 0.0, 0.3)),
+                    Vec3::Z,
+                ),
+                WarnLight {
+                    intensity: Vec3::splat(25.0 * scale * scale),
+                    p: 2.0,
+                    cone: Some(40f32.to_radians()),
+                    smooth_cone: None,
+                    flaps: Flaps::default(),
+                    attenuation: Attenuation::InverseSquare,
+                    shadows: true,
+                    one_sided: false,
+                },
+            ));
+        }
+    }
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 10.0, 0.0) * scale, Vec3::ZERO, Vec3::NEG_Z),
+        Camera {
+            projection: Projection::Orthographic {
+                xmag: 3.0 * scale,
+                ymag: 3.0 * scale,
+                znear: 0.1 * scale,
+                zfar: 20.0 * scale,
+            },
+            width: size,
+            height: size,
+            order: 0,
+        },
+    ));
+    world
+}
+
+/// Renders `world` with `pipeline` and extra `--set` pairs.
+fn render(world: World, pipeline: PipelineName, spp: u32, set: &[(&str, &str)]) -> Framebuffer {
+    let mut o = RenderOptions::new("shadow test", pipeline);
+    o.spp = spp;
+    for (k, v) in set {
+        o.settings.insert((*k).into(), (*v).into());
+    }
+    render_with(world, &o).framebuffer().clone()
+}
+
+/// Pixels within one pixel of a shadow edge of `reference`: a 3x3 neighbourhood whose values
+/// differ by more than `contrast` of the image's maximum (edges of the box too).
+fn edge_band(reference: &Framebuffer, contrast: f32) -> Vec<bool> {
+    let (w, h) = (reference.width as i32, reference.height as i32);
+    let max = reference
+        .color
+        .iter()
+        .fold(0.0f32, |m, c| m.max(c.max_element()));
+    let at = |x: i32, y: i32| reference.color[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+    let mut jump = vec![false; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let c = at(x, y);
+            jump[(y * w + x) as usize] = [(1, 0), (0, 1), (1, 1), (1, -1)]
+                .iter()
+                .any(|(dx, dy)| (at(x + dx, y + dy) - c).abs().max_element() > contrast * max);
+        }
+    }
+    // Dilated by one pixel.
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    xx >= 0 && yy >= 0 && xx < w && yy < h && jump[(yy * w + xx) as usize]
+                })
+            })
+        })
+        .collect()
+}
+
+/// The fraction of pixels outside `band` where `image` agrees with `reference` to 2% of the
+/// reference's maximum, and the fraction the reference has in shadow (below a tenth of its
+/// maximum) there.
+fn agreement(image: &Framebuffer, reference: &Framebuffer, band: &[bool]) -> (f64, f64) {
+    let max = reference
+        .color
+        .iter()
+        .fold(0.0f32, |m, c| m.max(c.max_element()));
+    let (mut kept, mut agree, mut dark) = (0usize, 0usize, 0usize);
+    for ((a, b), edge) in image.color.iter().zip(&reference.color).zip(band) {
+        if *edge {
+            continue;
+        }
+        kept += 1;
+        agree += usize::from((*a - *b).abs().max_element() <= 0.02 * max);
+        dark += usize::from(b.max_element() < 0.1 * max);
+    }
+    (agree as f64 / kept as f64, dark as f64 / kept as f64)
+}
+
+/// Hard shadows from a point, a directional and a Warn light: the maps agree with the ray
+/// tracer's shadow rays on at least 99.5% of the pixels outside a 1-pixel band around edges,
+/// at the default map size and filter, for a shadow of about a quarter of a 256^2 image.
+#[test]
+fn hard_shadows_agree_with_the_ray_tracer() {
+    for light in [Light::Point, Light::Directional, Light::Warn] {
+        let traced = render(box_over_plane(light, 1.0, 256), RT, 1, &[]);
+        let mapped = render(box_over_plane(light, 1.0, 256), PHONG, 1, &[]);
+        let band = edge_band(&traced, 0.05);
+        let (agree, dark) = agreement(&mapped, &traced, &band);
+        eprintln!(
+            "{light:?}: {:.3}% agree, {:.1}% in shadow",
+            agree * 100.0,
+            dark * 100.0
+        );
+        assert!(
+            dark > 0.05,
+            "{light:?}: the shadow covers {dark} of the image"
+        );
+        assert!(agree >= 0.995, "{light:?}: {agree} of the pixels agree");
+        // Without shadows the same pixels do not agree (the test can fail).
+        let unshadowed = render(
+            box_over_plane(light, 1.0, 256),
+            PHONG,
+            1,
+            &[("shadows", "off")],
+        );
+        let (off, _) = agreement(&unshadowed, &traced, &band);
+        assert!(off < 0.95, "{light:?}: {off} agree with shadows off");
+    }
+}
+
+/// The same at 1e-4 m and 1e6 m across: the bias is in texels and in the scene's own units.
+#[test]
+fn hard_shadows_hold_at_any_scale() {
+    for scale in [1.25e-5f32, 1.25e5] {
+        for light in [Light::Point, Light::Directional] {
+            let traced = render(box_over_plane(light, scale, 128), RT, 1, &[]);
+            let mapped = render(box_over_plane(light, scale, 128), PHONG, 1, &[]);
+            let band = edge_band(&traced, 0.05);
+            let (agree, dark) = agreement(&mapped, &traced, &band);
+            eprintln!("{scale} {light:?}: {:.3}% agree", agree * 100.0);
+            assert!(dark > 0.05, "{scale} {light:?}: shadow {dark}");
+            assert!(agree >= 0.995, "{scale} {light:?}: {agree} agree");
+        }
+    }
+}
+
+/// A directional light grazing the floor at 89.9 degrees from its normal: no acne, the floor
+/// as lit as the ray tracer says everywhere outside the box's own shadow and edges.
+#[test]
+fn grazing_light_leaves_no_acne() {
+    let grazing = |pipeline| {
+        let mut world = World::new();
+        spawn_mesh(
+            &mut world,
+            grid_plane(8.0, 8.0, 8, 8),
+            Transform::default(),
+            Material::lambertian(Vec3::splat(0.8)),
+        );
+        let theta = 89.9f32.to_radians();
+        let towards_light = Vec3::new(theta.sin(), theta.cos(), 0.3 * theta.sin()).normalize();
+        world.spawn((
+            Transform::looking_at(towards_light * 10.0, Vec3::ZERO, Vec3::Y),
+            DirectionalLight {
+                irradiance: Vec3::splat(1000.0),
+                shadows: true,
+            },
+        ));
+        ortho_camera(
+            &mut world,
+            Vec3::new(0.0, 10.0, 0.0),
+            Vec3::ZERO,
+            Vec3::NEG_Z,
+            3.0,
+            128,
+            128,
+        );
+        render(world, pipeline, 1, &[])
+    };
+    let traced = grazing(RT);
+    let mapped = grazing(PHONG);
+    let max = traced
+        .color
+        .iter()
+        .fold(0.0f32, |m, c| m.max(c.max_element()));
+    assert!(max > 0.1, "the grazing light lights the floor: {max}");
+    let acne = mapped
+        .color
+        .iter()
+        .zip(&traced.color)
+        .filter(|(a, b)| (**a - **b).abs().max_element() > 0.01 * max)
+        .count();
+    assert_eq!(acne, 0, "{acne} pixels differ from the ray tracer");
+}
+
+/// A cube 1e-3 of the floor's size resting on it, under a directional light at 45 degrees,
+/// seen at four times the magnification (its shadow a few pixels long): the map agrees with
+/// the tracer outside a 1-pixel band (no light leaking under it wider than that).
+#[test]
+fn tiny_occluder_resting_on_the_floor_does_not_leak() {
+    let scene = |pipeline| {
+        let mut world = World::new();
+        spawn_mesh(
+            &mut world,
+            grid_plane(8.0, 8.0, 1, 1),
+            Transform::default(),
+            Material::lambertian(Vec3::splat(0.8)),
+        );
+        let side = 8e-3;
+        spawn_mesh(
+            &mut world,
+            cuboid(Vec3::splat(0.5 * side)),
+            Transform::from_translation(Vec3::new(0.0, 0.5 * side, 0.0)),
+            Material::lambertian(Vec3::splat(0.5)),
+        );
+        world.spawn((
+            Transform::looking_at(Vec3::new(1.0, 1.0, 0.3), Vec3::ZERO, Vec3::Y),
+            DirectionalLight {
+                irradiance: Vec3::splat(2.0),
+                shadows: true,
+            },
+        ));
+        ortho_camera(
+            &mut world,
+            Vec3::new(0.0, 10.0, 0.0),
+            Vec3::ZERO,
+            Vec3::NEG_Z,
+            0.05,
+            128,
+            128,
+        );
+        render(world, pipeline, 1, &[])
+    };
+    let traced = scene(RT);
+    let mapped = scene(PHONG);
+    let band = edge_band(&traced, 0.05);
+    let (agree, dark) = agreement(&mapped, &traced, &band);
+    eprintln!(
+        "tiny occluder: {:.3}% agree, {:.2}% dark",
+        agree * 100.0,
+        dark * 100.0
+    );
+    assert!(agree >= 0.995, "{agree} agree");
+}
+
+/// Pixels of the Cornell box at least one pixel away from any showing the emitter (a radiance
+/// above any lit surface's) in `fb`.
+fn outside_emitter(fb: &Framebuffer) -> Vec<bool> {
+    let (w, h) = (fb.width as i32, fb.height as i32);
+    let bright = |x: i32, y: i32| {
+        x >= 0 && y >= 0 && x < w && y < h && fb.color[(y * w + x) as usize].max_element() >= 1.0
+    };
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| !(-1..=1).any(|dy| (-1..=1).any(|dx| bright(x + dx, y + dy))))
+        .collect()
+}
+
+/// The Cornell box's area light (16 Warn samples, a hemicube of maps each): `zbuffer-phong`
+/// against `raytrace`, relative L2 outside the emitter (and a pixel around it). Measured at
+/// 64^2, phong 4 spp against raytrace 16 spp: 6.1% with maps, 29.7% with `shadows=off`.
+#[test]
+fn cornell_box_area_shadows_are_close_to_the_ray_tracer() {
+    let size = 64u32;
+    let cornell = |pipeline, spp| {
+        let mut o = RenderOptions::new("cornell-box", pipeline);
+        o.width = Some(size);
+        o.height = Some(size);
+        o.spp = spp;
+        foley::render(&o)
+            .expect("cornell box renders")
+            .framebuffer()
+            .clone()
+    };
+    let traced = cornell(RT, 16);
+    let mask = outside_emitter(&traced);
+    let mapped = cornell(PHONG, 4);
+    let e = compare_masked(&mapped.color, &traced.color, &mask);
+    let mut o = RenderOptions::new("cornell-box", PHONG);
+    o.width = Some(size);
+    o.height = Some(size);
+    o.spp = 4;
+    o.settings.insert("shadows".into(), "off".into());
+    let off = foley::render(&o).expect("renders").framebuffer().clone();
+    let e_off = compare_masked(&off.color, &traced.color, &mask);
+    eprintln!(
+        "cornell: rel L2 {:.4} with maps, {:.4} without",
+        e.rel_l2, e_off.rel_l2
+    );
+    assert!(e.rel_l2 < 0.10, "rel L2 {}", e.rel_l2);
+    assert!(
+        e_off.rel_l2 > 2.0 * e.rel_l2,
+        "shadows off {}",
+        e_off.rel_l2
+    );
+}
+
+/// The schedule: `build_shadow_maps` runs in the Lighting stage when a light asks for shadows,
+/// is left out with a reason otherwise, and a camera move reuses the maps.
+#[test]
+fn maps_are_reused_when_only_the_camera_moves() {
+    let (mut world, mut recipe) = scheduled_builtin("cornell-box", PHONG, 32);
+    assert!(
+        recipe
+            .system_names()
+            .contains(&"build_shadow_maps".to_owned())
+    );
+    recipe.run(&mut world);
+    let built = world
+        .resource::<foley::engine::report::RenderCounts>()
+        .get("shadow_maps_built");
+    assert!(built >= 16, "one map per area sample: {built}");
+    for mut t in world
+        .query_filtered::<&mut Transform, With<Camera>>()
+        .iter_mut(&mut world)
+    {
+        t.translation.x += 0.1;
+    }
+    recipe.run(&mut world);
+    let counts = world.resource::<foley::engine::report::RenderCounts>();
+    assert_eq!(counts.get("shadow_maps_built"), 0);
+    assert_eq!(counts.get("shadow_maps_reused"), built);
+
+    // Without shadows the system is left out, with the reason.
+    let mut o = RenderOptions::new("cornell-box", PHONG);
+    o.width = Some(16);
+    o.settings.insert("shadows".into(), "off".into());
+    let out = foley::render(&o).expect("renders");
+    assert!(!out.report.systems.iter().any(|s| s == "build_shadow_maps"));
+    assert!(
+        out.report
+            .left_out
+            .iter()
+            .any(|l| l.system == "build_shadow_maps")
+    );
+}
