@@ -8,7 +8,7 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
-use foley_engine::io::{LoadedScene, image_io, load_scene, load_scene_with};
+use foley_engine::io::{LoadedScene, image_io, load_scene_with};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
@@ -168,7 +168,8 @@ pub fn render(opts: &RenderOptions) -> Result<RenderOutput, FoleyError> {
     render_world(world, &loaded, opts)
 }
 
-/// Renders a world already holding a scene (loaded by [`load_scene`] or built by hand).
+/// Renders a world already holding a scene (loaded by [`foley_engine::io::load_scene`] or built
+/// by hand).
 pub fn render_world(
     mut world: World,
     loaded: &LoadedScene,

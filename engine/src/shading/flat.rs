@@ -19,9 +19,8 @@ pub fn light_polygons(
     view: Res<View>,
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
+    (ambient, shadow_maps): (Option<Res<Ambient>>, Option<Res<ShadowMaps>>),
     polygons: Res<Polygons>,
-    shadow_maps: Option<Res<ShadowMaps>>,
     mut batch: ResMut<ViewBatch<3>>,
     mut counts: ResMut<RenderCounts>,
 ) {
