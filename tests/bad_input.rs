@@ -506,7 +506,8 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
     assert!(seconds > 0.0);
     let stages = json["stages"].as_array().expect("stages");
     let names: Vec<&str> = stages.iter().map(|s| s["name"].as_str().unwrap()).collect();
-    // Only the stages holding systems: Phong lights per pixel in rasterize, no lighting stage.
+    // Only the stages holding systems: Phong lights per pixel in rasterize; its lighting stage
+    // holds only the shadow maps (the Cornell box's area light casts shadows).
     assert_eq!(
         names,
         [
@@ -514,6 +515,7 @@ fn render_without_a_scene_renders_the_cornell_box_and_reports() {
             "traverse_database",
             "modeling_transform",
             "trivial_accept_reject",
+            "lighting",
             "viewing_transform",
             "clip",
             "divide_and_viewport",
