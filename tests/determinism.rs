@@ -230,7 +230,8 @@ fn running_the_schedule_again_recomputes_only_what_moved() {
 
             // A mesh moved: rebuilt, and the image changes.
             let mesh = p.first::<Mesh>();
-            p.nudge(mesh, Vec3::new(0.0, 0.05, 0.0));
+            // Down: the first mesh may be the emitter, and above the ceiling it would be shadowed.
+            p.nudge(mesh, Vec3::new(0.0, -0.05, 0.0));
             let (moved, rebuilt) = p.run();
             assert_eq!(rebuilt, 1, "{what}: a mesh moved without a rebuild");
             assert_ne!(
