@@ -200,6 +200,14 @@ fn painter_equals_zbuffer(what: &str, make: &dyn Fn() -> World, lit_tol: f32) ->
             if id {
                 make_id_world(&mut w);
             }
+            // Visibility, not S_i: split polygons shade a rounding apart, which can fall on
+            // either side of a shadow map's filtered edge.
+            for mut area in w
+                .query::<&mut foley::engine::scene::AreaLight>()
+                .iter_mut(&mut w)
+            {
+                area.shadows = false;
+            }
             let o = render(w, p);
             if p == BSP {
                 let tree = o.world.resource::<BspTree>();
