@@ -205,20 +205,6 @@ pub fn render_world(
             loaded.name
         ));
     }
-    // Only the ray tracer computes S_i so far.
-    let unshadowed = matches!(
-        opts.pipeline,
-        PipelineName::ZBufferFlat
-            | PipelineName::ZBufferGouraud
-            | PipelineName::ZBufferPhong
-            | PipelineName::BspPhong
-    );
-    if features.shadows && unshadowed {
-        warnings.push(format!(
-            "{}: lights ask for shadows, but {} computes none yet (S_i = 1)",
-            loaded.name, opts.pipeline
-        ));
-    }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
     world.insert_resource(features.clone());
     prepare_world(&mut world);

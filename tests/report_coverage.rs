@@ -7,10 +7,11 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use bevy_ecs::prelude::*;
 use foley::engine::features::SceneFeatures;
+use foley::engine::shadow::ShadowMethod;
 use foley::pipelines::{PipelineName, build_recipe};
 
 /// Number of feature bits [`features`] reads.
-const FEATURE_BITS: u32 = 11;
+const FEATURE_BITS: u32 = 12;
 
 /// The features of combination `bits`: each count 0 or 1, each flag off or on. The literal names
 /// every field, so a new feature does not compile until it is enumerated here.
@@ -29,6 +30,11 @@ fn features(bits: u32) -> SceneFeatures {
         reflective: on(8),
         shadows: on(9),
         depth_cue: on(10),
+        shadow_method: if on(11) {
+            ShadowMethod::Off
+        } else {
+            ShadowMethod::Map
+        },
     }
 }
 

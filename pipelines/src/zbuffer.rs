@@ -29,6 +29,7 @@ use foley_engine::shading::textured::{
     COLOR_DETAIL_ATTRIBUTES, DETAIL_ATTRIBUTES, attach_surface_detail, light_polygons_textured,
     light_vertices_textured, rasterize_colors_textured, rasterize_phong_textured,
 };
+use foley_engine::shadow::build_shadow_maps;
 use foley_engine::stage::StageSystems::*;
 
 /// Shading frequency of a z-buffer pipeline.
@@ -76,8 +77,9 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             } else {
                 r.add(TrivialAcceptReject, reject_outside_view_volume::<3>);
             }
-            // 4. Lighting in world coordinates; textured, the part the texture modulates is
-            // kept apart from the rest.
+            // 4. Lighting in world coordinates, after the shadow maps it reads; textured, the
+            // part the texture modulates is kept apart from the rest.
+            add_shadow_maps(&mut r, features);
             let untextured = "no textured material";
             let split = "textured: the modulated part is kept apart";
             if shading == Shading::Flat {
@@ -137,6 +139,8 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             r.leave_out_variant(rasterize_phong_textured::<true>, DepthCued, why);
         }
         Shading::Phong => {
+            // 4. Lighting happens per pixel; the shadow maps it reads are drawn here.
+            add_shadow_maps(&mut r, features);
             let why = "Phong shading lights per pixel in rasterize";
             r.leave_out(merge_coplanar_triangles, why);
             r.leave_out(light_polygons, why);
@@ -194,6 +198,17 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     // 9. Display: overflow control.
     r.add(Display, apply_overflow_control);
     r
+}
+
+/// The two-pass z-buffer's first pass (Williams 1978): one depth map per shadow-casting light,
+/// before anything is lit; left out when no light asks for shadows or `--set shadows=off`.
+pub fn add_shadow_maps(r: &mut Recipe, features: &SceneFeatures) {
+    let reason = if features.shadows {
+        "--set shadows=off: every S_i is 1"
+    } else {
+        "no light asks for shadows"
+    };
+    r.add_if(features.shadow_maps(), Lighting, build_shadow_maps, reason);
 }
 
 /// Stage 1, traverse database, shared by every local pipeline: walk the hierarchy (composite

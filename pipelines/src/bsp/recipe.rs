@@ -186,6 +186,8 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         light_vertices,
         "Phong shading lights per pixel in rasterize",
     );
+    // The shadow maps, read per pixel when the painter shades.
+    crate::zbuffer::add_shadow_maps(&mut r, features);
     // 5. Viewing transform over the tree's vertices (split vertices included).
     if textured {
         r.add(ViewingTransform, attach_tree_detail);
