@@ -1,4 +1,4 @@
-//! Form factors against closed forms (Howell's catalogue; `shared/scenes/analytic.json`):
+//! Form factors against closed forms (Howell's catalogue; `tests/fixtures/analytic.json`):
 //! parallel unit squares (C-11), perpendicular rectangles sharing an edge (C-14) and a
 //! differential area to a coaxial disk (B-13), by the hemicube against its resolution and by
 //! ray casting against its sample count, through the pipeline's own meshing.
