@@ -104,9 +104,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             // interpolation (and the texture per pixel).
             if textured {
                 const N: usize = COLOR_DETAIL_ATTRIBUTES;
-                r.add(ViewingTransform, transform_to_clip::<N>);
-                r.add(Clip, clip_triangles::<N>);
-                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                add_clip_and_viewport::<N>(&mut r);
                 r.add_depth_cued(
                     features.depth_cue,
                     Rasterize,
@@ -117,9 +115,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 r.leave_out(rasterize_colors::<false>, why);
                 r.leave_out_variant(rasterize_colors::<true>, DepthCued, why);
             } else {
-                r.add(ViewingTransform, transform_to_clip::<3>);
-                r.add(Clip, clip_triangles::<3>);
-                r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
+                add_clip_and_viewport::<3>(&mut r);
                 r.add_depth_cued(
                     features.depth_cue,
                     Rasterize,
@@ -155,9 +151,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                     attach_normals,
                     "textured: attach_surface_detail attaches normals with the texture coordinates",
                 );
-                r.add(ViewingTransform, transform_to_clip::<N>);
-                r.add(Clip, clip_triangles::<N>);
-                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                add_clip_and_viewport::<N>(&mut r);
                 // 8. Rasterize: z-buffer, interpolation, texture filtering and the equation
                 // per pixel.
                 r.add_depth_cued(
@@ -174,9 +168,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
                 r.add(TrivialAcceptReject, reject_outside_view_volume::<N>);
                 r.add(ViewingTransform, attach_normals);
                 r.leave_out(attach_surface_detail, "no textured material");
-                r.add(ViewingTransform, transform_to_clip::<N>);
-                r.add(Clip, clip_triangles::<N>);
-                r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
+                add_clip_and_viewport::<N>(&mut r);
                 // 8. Rasterize: z-buffer, normal interpolation, the equation per pixel.
                 r.add_depth_cued(
                     features.depth_cue,
@@ -198,6 +190,14 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     // 9. Display: overflow control.
     r.add(Display, apply_overflow_control);
     r
+}
+
+/// Stages 5-7 over the world batch with a payload of `N` floats: viewing transform, clip,
+/// divide by w and map to the viewport (after any step that attaches the payload).
+fn add_clip_and_viewport<const N: usize>(r: &mut Recipe) {
+    r.add(ViewingTransform, transform_to_clip::<N>);
+    r.add(Clip, clip_triangles::<N>);
+    r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
 }
 
 /// The two-pass z-buffer's first pass (Williams 1978): one depth map per shadow-casting light,

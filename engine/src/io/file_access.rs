@@ -158,8 +158,9 @@ impl FileAccess {
         Ok(UriTarget::File(canonical))
     }
 
-    /// Reads the file `uri` names, at most `max_bytes` of it; a `data:` URI is decoded (and
-    /// must decode to at most `max_bytes`). Errors name `element` of `source`.
+    /// Reads the file `uri` names, at most `max_bytes` of it; a `data:` URI is decoded whole
+    /// (its bytes are already in the scene file, which bounds them). Errors name `element` of
+    /// `source`.
     pub fn read(
         &self,
         uri: &str,
