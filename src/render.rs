@@ -13,6 +13,7 @@ use foley_engine::memory::{MemoryLimit, RenderSize};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
+use foley_engine::scene::precision::{check_camera_frames, precision_warning};
 use foley_engine::scene::radiometry::{check_radiometry, first_non_finite};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
 use foley_pipelines::{PipelineError, PipelineName, build_recipe, configure, prepare_world};
@@ -185,6 +186,8 @@ pub fn render_world(
     let loaded_at = Instant::now();
     apply_options(&mut world, opts)?;
     check_radiometry(&mut world).map_err(|m| FoleyError::Usage(format!("{}: {m}", opts.scene)))?;
+    check_camera_frames(&mut world)
+        .map_err(|m| FoleyError::Usage(format!("{}: {m}", opts.scene)))?;
     // Before anything large is allocated: refused with one line, not aborted.
     let limit = opts
         .max_memory
@@ -196,6 +199,9 @@ pub fn render_world(
     world.insert_resource(limit);
     let features = scene_features(&mut world);
     let mut warnings = loaded.warnings.clone();
+    if let Some(warning) = precision_warning(&mut world) {
+        warnings.push(format!("{}: {warning}", loaded.name));
+    }
     let ambient = world
         .get_resource::<Ambient>()
         .map_or(0.0, |a| a.0.max_element());

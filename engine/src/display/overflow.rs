@@ -90,15 +90,19 @@ pub fn scale_factor(image: &[Vec3]) -> f32 {
 #[must_use]
 #[inline]
 pub fn tonemap(c: Vec3, exposure_stops: f32) -> Vec3 {
-    let exposed = c * exposure_stops.exp2();
+    // `k c / (1 + k L)` written as `c / (1/k + L)`: `k = 2^exposure` overflows to inf from 128
+    // stops on (and inf / inf made every pixel black), while `1/k` only flushes to 0 there,
+    // which is the limit `c / L`; at -128 stops and below `1/k` is inf and the pixel 0, as it
+    // should be.
+    let inv_k = (-exposure_stops).exp2();
     // Negative channels (not radiance) count as 0 in the luminance, so 1 + L >= 1.
-    let luminance = exposed.max(Vec3::ZERO).dot(LUMINANCE);
-    let mapped = exposed / (1.0 + luminance);
+    let luminance = c.max(Vec3::ZERO).dot(LUMINANCE);
+    let mapped = c / (inv_k + luminance);
     // NaN compares false: a non-finite colour falls through to `clamp`, which zeroes it.
     let max = mapped.max_element();
     let mapped = if max > 1.0 {
-        // mapped / max, with one rounding fewer.
-        exposed / exposed.max_element()
+        // mapped / max, which no longer depends on the exposure.
+        c / c.max_element()
     } else {
         mapped
     };
@@ -374,11 +378,36 @@ mod tests {
     #[test]
     fn tonemap_exposure_is_in_stops() {
         let c = Vec3::new(0.3, 0.2, 0.1);
-        assert_eq!(tonemap(c, 1.0), tonemap(2.0 * c, 0.0));
-        assert_eq!(tonemap(c, -2.0), tonemap(0.25 * c, 0.0));
+        let near = |a: Vec3, b: Vec3| (a - b).abs().max_element() < 1e-6;
+        assert!(near(tonemap(c, 1.0), tonemap(2.0 * c, 0.0)));
+        assert!(near(tonemap(c, -2.0), tonemap(0.25 * c, 0.0)));
         // Grey: L' = L / (1 + L).
         let grey = tonemap(Vec3::splat(3.0), 0.0);
         assert!((grey - Vec3::splat(0.75)).abs().max_element() < 1e-6);
+    }
+
+    #[test]
+    fn tonemap_holds_at_extreme_exposures() {
+        // 2^128 overflows f32: the limit there is c / L, not black (issue 15, item 5).
+        let c = Vec3::new(0.3, 0.2, 0.1);
+        let limit = c / c.dot(LUMINANCE);
+        let limit = limit / limit.max_element().max(1.0);
+        for stops in [127.0, 128.0, 200.0, f32::MAX] {
+            let out = tonemap(c, stops);
+            assert!((out - limit).abs().max_element() < 1e-5, "{stops}: {out}");
+        }
+        // A dim pixel at 128 stops is far above 1 once exposed: near the limit too.
+        let dim = tonemap(c * 1e-30, 128.0);
+        assert!((dim - limit).abs().max_element() < 1e-3, "{dim}");
+        // Deep underexposure is black, never NaN.
+        for stops in [-127.0, -128.0, -500.0, f32::MIN] {
+            let out = tonemap(c, stops);
+            assert!(
+                out.is_finite() && out.max_element() < 1e-30,
+                "{stops}: {out}"
+            );
+        }
+        assert_eq!(tonemap(Vec3::ZERO, 200.0), Vec3::ZERO);
     }
 
     #[test]

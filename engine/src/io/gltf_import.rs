@@ -515,6 +515,26 @@ impl<'d> Importer<'d> {
         invalid(self.source, element, message)
     }
 
+    /// A node on the cycle above node `start`, which no root reaches: following any parent
+    /// upward from there never ends at a root, so it repeats a node, and that node is on a cycle.
+    fn cycle_above(&self, start: usize) -> usize {
+        let mut parent = vec![None; self.document.nodes().len()];
+        for node in self.document.nodes() {
+            for child in node.children() {
+                parent[child.index()].get_or_insert(node.index());
+            }
+        }
+        let mut seen = vec![false; parent.len()];
+        let mut at = start;
+        while !std::mem::replace(&mut seen[at], true) {
+            match parent[at] {
+                Some(p) => at = p,
+                None => break, // a root: not reached when called as documented
+            }
+        }
+        at
+    }
+
     fn plan(&mut self) -> Result<ScenePlan, SceneError> {
         let document = self.document;
         let scene = document
@@ -568,6 +588,25 @@ impl<'d> Importer<'d> {
             nodes.push(plan);
             let children: Vec<_> = node.children().collect();
             stack.extend(children.into_iter().rev().map(|c| (c, Some(index))));
+        }
+        if scene.is_none() {
+            // Every node is somebody's child or a root, so a node no root reaches hangs below a
+            // cycle (a node listing itself, or a ring): say so instead of dropping it.
+            if let Some(start) = visited.iter().position(|v| !v) {
+                let cycle = self.cycle_above(start);
+                return Err(malformed(
+                    self.source,
+                    format!(
+                        "{} is in a cycle of the node hierarchy (the file has no scene, so the \
+                         roots are the nodes that are nobody's child, and no root reaches it)",
+                        named(
+                            "nodes",
+                            cycle,
+                            document.nodes().nth(cycle).and_then(|n| n.name())
+                        )
+                    ),
+                ));
+            }
         }
 
         let (ambient, depth_cue, overflow) = match &scene {

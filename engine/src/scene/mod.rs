@@ -8,6 +8,7 @@ pub mod light;
 pub mod material;
 pub mod mesh;
 pub mod patch;
+pub mod precision;
 pub mod radiometry;
 pub mod settings;
 pub mod transform;

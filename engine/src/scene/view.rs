@@ -102,6 +102,13 @@ pub fn select_view(
     let (scale, rotation, translation) = global.0.to_scale_rotation_translation();
     let s = (scale.x * scale.y * scale.z).abs().cbrt();
     let s = if s.is_finite() && s > 0.0 { s } else { 1.0 };
+    // A singular node (scale 0) has no rotation either: keep the image finite (the CLI refuses
+    // such a camera, see `precision::check_camera_frames`).
+    let rotation = if rotation.is_finite() {
+        rotation
+    } else {
+        glam::Quat::IDENTITY
+    };
     let camera = camera.scaled(s);
     let camera = &camera;
     // Relative to the world origin (see `WorldOrigin`): the eye's offset is formed first.
