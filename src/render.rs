@@ -13,7 +13,7 @@ use foley_engine::memory::{MemoryLimit, RenderSize};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
-use foley_engine::scene::precision::{check_camera_frames, precision_warning};
+use foley_engine::scene::precision::{check_camera_frames, precision_warnings};
 use foley_engine::scene::radiometry::{check_radiometry, first_non_finite};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
 use foley_pipelines::{PipelineError, PipelineName, build_recipe, configure, prepare_world};
@@ -199,7 +199,7 @@ pub fn render_world(
     world.insert_resource(limit);
     let features = scene_features(&mut world);
     let mut warnings = loaded.warnings.clone();
-    if let Some(warning) = precision_warning(&mut world) {
+    for warning in precision_warnings(&mut world) {
         warnings.push(format!("{}: {warning}", loaded.name));
     }
     let ambient = world

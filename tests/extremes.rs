@@ -199,6 +199,66 @@ fn a_scene_1e10_m_from_the_origin_is_warned_about() {
 }
 
 #[test]
+fn a_scene_1e10_m_across_is_warned_about_and_1e9_m_renders_as_at_1_m() {
+    // Scaled by 1e10, cross products of edges (1e20) have squared lengths past f32's range.
+    // Up to 1e9 every normal is found (flat and the ray tracer lost their face normals at
+    // 1e10 before `unit_normal`), and the image is the 1 m box's.
+    let dir = tempfile::tempdir().unwrap();
+    let reference = dir.path().join("reference.exr");
+    let out = run(&[
+        "render",
+        CORNELL,
+        "-o",
+        s(&reference),
+        "--width",
+        "16",
+        "--pipeline",
+        "zbuffer-flat",
+    ]);
+    assert!(out.status.success());
+    for (scale, warned) in [(1e10, true), (1e9, false)] {
+        let mut root = cornell_json();
+        let nodes = root["nodes"].as_array_mut().unwrap();
+        nodes.push(json!({"name": "big", "scale": [scale, scale, scale],
+            "children": [0, 1, 2, 3, 4, 5, 6, 7, 8]}));
+        root["scenes"][0]["nodes"] = json!([9]);
+        let scene = dir.path().join("scene.gltf");
+        std::fs::write(&scene, serde_json::to_vec(&root).unwrap()).unwrap();
+        let report = dir.path().join("report.json");
+        let image = dir.path().join("out.exr");
+        let out = run(&[
+            "render",
+            s(&scene),
+            "-o",
+            s(&image),
+            "--width",
+            "16",
+            "--pipeline",
+            "zbuffer-flat",
+            "--reference",
+            s(&reference),
+            "--report",
+            s(&report),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        assert_eq!(
+            stderr.contains("m across"),
+            warned,
+            "scale {scale}: {stderr}"
+        );
+        if !warned {
+            let report: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+            let rel_l2 = report["error"]["rel_l2"].as_f64().unwrap();
+            assert!(
+                rel_l2 < 1e-3,
+                "scale {scale}: rel L2 {rel_l2} against the 1 m box"
+            );
+        }
+    }
+}
+
+#[test]
 fn nodes_in_a_cycle_without_a_scene_are_an_error() {
     let dir = tempfile::tempdir().unwrap();
     for cycle in [

@@ -146,6 +146,33 @@ impl WorldBatch {
     }
 }
 
+/// `n` scaled to unit length, or zero if it has no direction. Unlike `normalize_or_zero` it
+/// holds for any finite `n`: a cross product of 1e10 m edges is 1e20, whose squared length
+/// overflows f32 (so the triangle would count as degenerate), hence the division by the
+/// largest component first.
+#[must_use]
+#[inline]
+pub fn unit_normal(n: Vec3) -> Vec3 {
+    let largest = n.abs().max_element();
+    if largest > 0.0 && largest.is_finite() {
+        (n / largest).normalize_or_zero()
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// The length of `n`, finite for any finite `n` (see [`unit_normal`]).
+#[must_use]
+#[inline]
+pub fn robust_length(n: Vec3) -> f32 {
+    let largest = n.abs().max_element();
+    if largest > 0.0 && largest.is_finite() {
+        largest * (n / largest).length()
+    } else {
+        largest
+    }
+}
+
 /// The matrix that carries normals under the linear map `m`: its cofactor matrix, `det(m)
 /// m^-T` up to the determinant's sign. Unlike the inverse transpose it stays finite for a
 /// singular `m` (a node scaled by 0 on one axis flattens its mesh, whose normals then point

@@ -5,7 +5,7 @@ use bevy_ecs::prelude::*;
 use glam::{Mat3, Vec3};
 
 use super::warn::warn_factor;
-use crate::batch::WorldOrigin;
+use crate::batch::{WorldOrigin, unit_normal};
 use crate::scene::{
     AreaLight, Attenuation, DirectionalLight, Flaps, GlobalTransform, Material, Mesh, PointLight,
     WarnLight,
@@ -192,7 +192,7 @@ impl AreaEmitter {
         let templates = triangles
             .iter()
             .flat_map(|t| {
-                let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                let n = unit_normal((t[1] - t[0]).cross(t[2] - t[0]));
                 let n = if mirrored { -n } else { n };
                 sides.iter().map(move |side| {
                     area_sample_light(t[0], n * *side, emission * share, shadows, entity)
@@ -440,7 +440,7 @@ pub fn area_samples_rotated(
             (target - below) / areas[tri].max(f32::MIN_POSITIVE),
             (0.5 + rotation.1 + k as f32 * 0.618_034).fract(),
         );
-        let normal = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+        let normal = unit_normal((t[1] - t[0]).cross(t[2] - t[0]));
         out.push((position, normal));
     }
     out

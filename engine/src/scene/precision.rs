@@ -22,6 +22,12 @@ use super::{Camera, GlobalTransform, Mesh, propagate_transforms};
 /// speaks: 1e-3 moves a camera 4 m from a 1 m model by 1 mm per metre, about a pixel at 1024^2.
 pub const MAX_RELATIVE_SPACING: f64 = 1e-3;
 
+/// The largest scene, m, the pipelines light correctly: a triangle's edge cross product is
+/// about edge^2 and its squared length edge^4, which must stay below f32's 3.4e38 (edges up to
+/// about 4e9 m; measured on the Cornell box scaled up: right at 1e9 (5.7e9 m across with the
+/// camera), black in the ray tracer at 1e10).
+pub const MAX_SCENE_SIZE: f64 = 1e10;
+
 /// Brings every `GlobalTransform` up to date (the checks read them before any schedule ran).
 fn propagate(world: &mut World) {
     // The system's parameters always exist, so running it cannot fail.
@@ -61,9 +67,10 @@ fn f32_spacing(x: f64) -> f64 {
     f64::from(f32::from_bits(x.to_bits() + 1)) - f64::from(x)
 }
 
-/// A warning when f32's spacing at the scene's largest world coordinate exceeds
-/// [`MAX_RELATIVE_SPACING`] of the scene's size (the box around every mesh and camera, in f64).
-pub fn precision_warning(world: &mut World) -> Option<String> {
+/// Warnings when f32's spacing at the scene's largest world coordinate exceeds
+/// [`MAX_RELATIVE_SPACING`] of the scene's size (the box around every mesh and camera, in f64),
+/// and when that size exceeds [`MAX_SCENE_SIZE`].
+pub fn precision_warnings(world: &mut World) -> Vec<String> {
     propagate(world);
     let mut lo = DVec3::INFINITY;
     let mut hi = DVec3::NEG_INFINITY;
@@ -101,21 +108,30 @@ pub fn precision_warning(world: &mut World) -> Option<String> {
     }
     let size = (hi - lo).length();
     if !size.is_finite() || size <= 0.0 || !farthest.is_finite() {
-        return None;
+        return Vec::new();
     }
+    let mut warnings = Vec::new();
     let spacing = f32_spacing(farthest);
-    (spacing > MAX_RELATIVE_SPACING * size).then(|| {
+    if spacing > MAX_RELATIVE_SPACING * size {
         let share = if spacing < size {
             format!("{:.2}% of the scene's {size:.3e} m", 100.0 * spacing / size)
         } else {
             format!("more than the scene's {size:.3e} m")
         };
-        format!(
+        warnings.push(format!(
             "the scene lies {farthest:.3e} m from the origin, where f32 spaces positions \
              {spacing:.3e} m apart, {share}: node and camera positions snap to that grid, so \
              the image may be wrong; move the scene towards the origin"
-        )
-    })
+        ));
+    }
+    if size > MAX_SCENE_SIZE {
+        warnings.push(format!(
+            "the scene is {size:.3e} m across, above the {MAX_SCENE_SIZE:.0e} m where squared \
+             areas and distances overflow f32 in the illumination equation, so parts of the \
+             image may be black; scale the scene down (a root node's scale)"
+        ));
+    }
+    warnings
 }
 
 #[cfg(test)]
@@ -169,16 +185,30 @@ mod tests {
     #[test]
     fn a_scene_far_from_the_origin_is_warned_about_and_a_near_one_is_not() {
         // 4 m across at 1e4 m: spacing 1e-3 m, 0.02 % of the size: silent.
-        assert_eq!(
-            precision_warning(&mut world_at(Vec3::splat(1e4), Vec3::ONE)),
-            None
-        );
+        assert!(precision_warnings(&mut world_at(Vec3::splat(1e4), Vec3::ONE)).is_empty());
         // At 1e10 m the spacing is 1,024 m.
-        let warning = precision_warning(&mut world_at(Vec3::splat(1e10), Vec3::ONE))
-            .expect("a warning at 1e10 m");
-        assert!(warning.contains("1.024e3 m apart"), "{warning}");
+        let warnings = precision_warnings(&mut world_at(Vec3::splat(1e10), Vec3::ONE));
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].contains("1.024e3 m apart"), "{warnings:?}");
         // At 1e6 m the spacing is 6 cm, 1.5 % of the 4 m scene: above the threshold.
-        assert!(precision_warning(&mut world_at(Vec3::splat(1e6), Vec3::ONE)).is_some());
+        assert_eq!(
+            precision_warnings(&mut world_at(Vec3::splat(1e6), Vec3::ONE)).len(),
+            1
+        );
+    }
+
+    #[test]
+    fn a_scene_too_large_for_f32_products_is_warned_about() {
+        let mut world = world_at(Vec3::ZERO, Vec3::ONE);
+        for mut t in world.query::<&mut Transform>().iter_mut(&mut world) {
+            t.scale = Vec3::splat(1e10);
+            t.translation *= 1e10;
+        }
+        let warnings = precision_warnings(&mut world);
+        assert!(
+            warnings.iter().any(|w| w.contains("m across")),
+            "{warnings:?}"
+        );
     }
 
     #[test]

@@ -6,7 +6,7 @@ use bevy_ecs::system::SystemParam;
 use glam::Vec3;
 
 use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
-use crate::batch::WorldBatch;
+use crate::batch::{WorldBatch, unit_normal};
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
@@ -142,7 +142,7 @@ fn shade_phong_span(
         // Interpolation cancelled the normal: the face normal, as the scalar path.
         let l = degenerate.trailing_zeros() as usize;
         degenerate &= degenerate - 1;
-        let n = side * world.face_normal(span.source).normalize_or_zero();
+        let n = side * unit_normal(world.face_normal(span.source));
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
     let sum = batch.diffuse_sum_lanes(&position, &normal);
@@ -191,7 +191,7 @@ fn shade_phong(
     let position = Vec3::new(a[0], a[1], a[2]);
     let normal = Vec3::new(a[3], a[4], a[5])
         .try_normalize()
-        .unwrap_or_else(|| world.face_normal(f.source).normalize_or_zero());
+        .unwrap_or_else(|| unit_normal(world.face_normal(f.source)));
     let point = SurfacePoint {
         position,
         normal: if f.back { -normal } else { normal },

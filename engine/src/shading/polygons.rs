@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use std::sync::Arc;
 
-use crate::batch::WorldBatch;
+use crate::batch::{WorldBatch, robust_length, unit_normal};
 use crate::report::RenderCounts;
 use crate::scene::{Mesh, MeshData};
 
@@ -55,7 +55,7 @@ pub fn coplanar_groups(positions: &[Vec3], triangles: &[[u32; 3]]) -> (Vec<u32>,
         .par_iter()
         .map(|t| {
             let [a, b, c] = t.map(|i| positions[i as usize]);
-            (b - a).cross(c - a).normalize_or_zero()
+            unit_normal((b - a).cross(c - a))
         })
         .collect();
     // Every edge as (lo, hi) vertex indices, sorted so the triangles sharing it meet.
@@ -114,7 +114,7 @@ fn assemble(world: &WorldBatch, groups: &[(&[u32], u32)]) -> Polygons {
     for (t, &p) in of_triangle.iter().enumerate() {
         let [a, b, c] = world.triangles[t].map(|i| world.positions[i as usize]);
         let face = world.face_normal(t as u32);
-        let w = 0.5 * face.length();
+        let w = 0.5 * robust_length(face);
         let p = p as usize;
         weighted[p] += w * (a + b + c) / 3.0;
         normal_sum[p] += face;
@@ -134,7 +134,7 @@ fn assemble(world: &WorldBatch, groups: &[(&[u32], u32)]) -> Polygons {
         generation: world.generation,
         of_triangle,
         centroid,
-        normal: normal_sum.iter().map(|n| n.normalize_or_zero()).collect(),
+        normal: normal_sum.iter().map(|n| unit_normal(*n)).collect(),
         by_mesh: Vec::new(),
     }
 }

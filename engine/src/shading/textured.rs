@@ -18,7 +18,7 @@ use bevy_ecs::system::SystemParam;
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
 use super::rasterize::{RasterTarget, raster_params};
-use crate::batch::{WorldBatch, WorldOrigin};
+use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
 use crate::lighting::{
     LocalModel, SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed,
 };
@@ -204,7 +204,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 let n = side
                     * Vec3::new(a[3][l], a[4][l], a[5][l])
                         .try_normalize()
-                        .unwrap_or_else(|| world.face_normal(span.source).normalize_or_zero());
+                        .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
                 (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
             }
             // Without a specular term the area-light samples' sum runs across the lanes at

@@ -16,7 +16,7 @@
 use std::borrow::Cow;
 use std::time::Instant;
 
-use foley_engine::batch::WorldBatch;
+use foley_engine::batch::{WorldBatch, robust_length, unit_normal};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
@@ -514,7 +514,9 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
             .map(|&i| world.positions[i as usize])
             .sum::<Vec3>()
             / 3.0;
-        let Some(normal) = n.try_normalize().filter(|_| n.length() > eps * eps) else {
+        let normal = unit_normal(n);
+        let Some(normal) = (normal != Vec3::ZERO && robust_length(n) > eps * eps).then_some(normal)
+        else {
             stats.degenerate += 1;
             continue;
         };
@@ -670,7 +672,7 @@ mod tests {
             ..WorldBatch::default()
         };
         for t in tris {
-            let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+            let n = unit_normal((t[1] - t[0]).cross(t[2] - t[0]));
             let base = b.positions.len() as u32;
             b.positions.extend_from_slice(t);
             b.normals.extend([n; 3]);

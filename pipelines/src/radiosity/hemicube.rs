@@ -8,6 +8,7 @@
 //! top-left triangle setup (`EdgeSetup`), so patches that share an edge cover every cell once.
 //! Only the fill is specialised: a depth and an id per cell, no attributes, no shading.
 
+use foley_engine::batch::unit_normal;
 use foley_engine::raster::clip::clip_triangle_positions;
 use foley_engine::raster::{EdgeSetup, SUBPIXEL_BITS, ScreenVertex, outcode};
 use glam::{Vec3, Vec4};
@@ -120,7 +121,7 @@ impl<'a> HemicubeScene<'a> {
             .iter()
             .map(|t| {
                 let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
-                (b - a).cross(c - a).normalize_or_zero()
+                unit_normal((b - a).cross(c - a))
             })
             .collect();
         let triangle_double_sided = mesh

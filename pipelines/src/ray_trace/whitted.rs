@@ -6,7 +6,7 @@
 //! Greenberg's adaptive tree depth).
 
 use foley_engine::accel::{Hit, Ray, SceneBvh, offset_ray_origin, point_error};
-use foley_engine::batch::WorldBatch;
+use foley_engine::batch::{WorldBatch, unit_normal};
 use foley_engine::lighting::{
     Incident, LightSource, SceneLights, SurfacePoint, illuminate, light_terms, unlit_intensity,
 };
@@ -293,7 +293,7 @@ impl<'a> Tracer<'a> {
         // The point from the triangle (not origin + t d): its error bound is known.
         let position = p[0] * w0 + p[1] * w1 + p[2] * w2;
         let error = point_error(p, hit.barycentric);
-        let geometric = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+        let geometric = unit_normal((p[1] - p[0]).cross(p[2] - p[0]));
         let front = geometric.dot(ray.direction) < 0.0;
         let transmissive = optics.kt > 0.0 && self.kinds.transmission;
         // One-sided surfaces seen from behind occlude and are black; a transmitting surface is
