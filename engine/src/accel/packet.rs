@@ -12,8 +12,7 @@
 //! the same triangle unless two triangles are hit at exactly the same `t` (a ray through a
 //! shared edge or vertex), where traversal order decides.
 
-use std::mem::MaybeUninit;
-
+use arrayvec::ArrayVec;
 use glam::Vec3;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::node::CwBvhNode;
@@ -41,54 +40,44 @@ struct Entry {
 
 const LEAF: u32 = 1 << 31;
 
-/// The traversal stack, left uninitialised: zeroing its 4.6 KB for every packet cost more
-/// instructions than the traversal of a primary packet itself.
-struct Stack {
-    entries: [MaybeUninit<Entry>; STACK],
-    len: usize,
-}
+/// The traversal stack. `ArrayVec` leaves its slots uninitialised: zeroing 4.6 KB for every
+/// packet cost more instructions than the traversal of a primary packet itself.
+struct Stack(ArrayVec<Entry, STACK>);
 
 impl Stack {
     #[inline(always)]
     fn new() -> Self {
-        Self {
-            entries: [const { MaybeUninit::uninit() }; STACK],
-            len: 0,
-        }
+        Self(ArrayVec::new())
     }
 
-    /// Entry `i` (below `len`).
     #[inline(always)]
-    #[allow(unsafe_code)]
-    fn get(&self, i: usize) -> Entry {
-        assert!(i < self.len);
-        // SAFETY: every slot below `len` was written (push only appends or moves written ones).
-        unsafe { self.entries[i].assume_init() }
+    fn len(&self) -> usize {
+        self.0.len()
     }
 
     #[inline(always)]
     fn pop(&mut self) -> Option<Entry> {
-        let top = self.len.checked_sub(1)?;
-        let e = self.get(top);
-        self.len = top;
-        Some(e)
+        self.0.pop()
     }
 
     /// Pushes `e` into the run of entries from `base` up, kept farthest first (so the nearest
     /// is popped next).
     #[inline(always)]
     fn insert_sorted(&mut self, base: usize, e: Entry) {
-        let mut j = self.len;
-        self.len += 1;
+        // Insertion by moving entries up one by one, merged with the comparison: `insert`'s
+        // memmove measured 20 % slower on packet shadow rays.
+        let mut j = self.0.len();
+        self.0.push(e);
+        let s = self.0.as_mut_slice();
         while j > base {
-            let below = self.get(j - 1);
+            let below = s[j - 1];
             if below.near >= e.near {
                 break;
             }
-            self.entries[j] = MaybeUninit::new(below);
+            s[j] = below;
             j -= 1;
         }
-        self.entries[j] = MaybeUninit::new(e);
+        s[j] = e;
     }
 }
 
@@ -471,7 +460,7 @@ fn push_children<const N: usize>(
     for (c, rays) in child_rays.iter().enumerate() {
         any |= u32::from(*rays != 0) << c;
     }
-    let base = stack.len;
+    let base = stack.len();
     let mut m = any;
     while m != 0 {
         let c = m.trailing_zeros() as usize;
