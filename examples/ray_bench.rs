@@ -40,6 +40,7 @@ fn terrain() -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: Vec::new(),
     };
     for j in 0..=n {

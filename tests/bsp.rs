@@ -31,6 +31,7 @@ fn triangle_mesh(t: [Vec3; 3]) -> MeshData {
         uvs: vec![Vec2::ZERO, Vec2::X, Vec2::Y],
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: vec![0, 1, 2],
     }
 }
@@ -471,6 +472,7 @@ fn quad_at(x0: f32, y0: f32, x1: f32, y1: f32, z: f32) -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: vec![0, 1, 2, 0, 2, 3],
     }
 }

@@ -34,6 +34,7 @@ fn polygon(corners: &[Vec3]) -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: (1..corners.len() as u32 - 1)
             .flat_map(|k| [0, k, k + 1])
             .collect(),
@@ -620,6 +621,7 @@ fn stiff_and_degenerate_scenes_stay_finite() {
             uvs: Vec::new(),
             uvs1: Vec::new(),
             colors: Vec::new(),
+            tangents: Vec::new(),
             indices: vec![0, 1, 2, 0, 0, 3],
         };
         spawn_mesh(&mut world, sliver, Transform::default(), material(0.5, 0.0));

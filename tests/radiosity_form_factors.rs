@@ -27,6 +27,7 @@ fn polygon(corners: &[Vec3]) -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: (1..corners.len() as u32 - 1)
             .flat_map(|k| [0, k, k + 1])
             .collect(),

@@ -636,6 +636,7 @@ fn mesh_of_only_degenerate_triangles_renders_nothing() {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: vec![0, 1, 2, 0, 2, 3, 1, 1, 1],
     };
     for pipeline in ZBUFFER {

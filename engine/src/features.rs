@@ -25,7 +25,7 @@ pub struct SceneFeatures {
     /// Any material has a texture map or a solid texture, or any mesh has vertex colours
     /// (surface detail is interpolated and sampled per pixel).
     pub textured: bool,
-    /// Any material is bump-mapped.
+    /// Any material is bump-mapped (Blinn's height map or a normal map): implies `textured`.
     pub bump_mapped: bool,
     /// Any material transmits (k_t > 0).
     pub transparent: bool,
@@ -78,6 +78,7 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         f.transparent |= material.kt > 0.0;
         f.reflective |= material.kr > 0.0;
         f.textured |= material.textures.any();
+        f.bump_mapped |= material.textures.bump_mapped();
     }
     // An unknown value is the pipeline's `configure` error; here it keeps the default.
     f.shadow_method = world

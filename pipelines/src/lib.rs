@@ -210,6 +210,7 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<Overflow>();
     world.init_resource::<ViewBatch<3>>();
     world.init_resource::<foley_engine::shading::polygons::Polygons>();
+    world.init_resource::<foley_engine::shading::bumped::TangentFrames>();
     world.init_resource::<ViewBatch<PHONG_ATTRIBUTES>>();
     world.init_resource::<ViewBatch<{ foley_engine::shading::textured::DETAIL_ATTRIBUTES }>>();
     world

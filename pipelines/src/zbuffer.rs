@@ -20,6 +20,7 @@ use foley_engine::raster::stages::{
 };
 use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::scene::{propagate_transforms, select_view};
+use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::flat::light_polygons;
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{PHONG_ATTRIBUTES, attach_normals, rasterize_phong};
@@ -64,6 +65,13 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     add_traverse_database(&mut r, features);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, transform_to_world);
+    // The uv frames bump and normal maps perturb the normal in (after the batch they read).
+    r.add_if(
+        features.bump_mapped,
+        ModelingTransform,
+        build_tangent_frames,
+        "no bump-mapped material",
+    );
     let textured = features.textured;
     match shading {
         Shading::Flat | Shading::Gouraud => {

@@ -137,6 +137,7 @@ pub fn quad_z(side: f32, facing_z: bool) -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices,
     }
 }

@@ -350,6 +350,7 @@ fn checker_cells(size: f32, cells: u32, parity: u32) -> MeshData {
         uvs: Vec::new(),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: Vec::new(),
     };
     let step = size / cells as f32;

@@ -53,6 +53,20 @@ pub struct MaterialExtras {
     /// [[r, g, b], [r, g, b]] (default black and white)}`, a solid texture of the object-space
     /// point.
     pub solid: Option<SolidTexture>,
+    /// `bump`: `{texture: <index into the file's textures>, scale (metres per texel value,
+    /// finite, default 1), texCoord (0 or 1, default 0)}`, Blinn's height map.
+    pub bump: Option<BumpExtras>,
+}
+
+/// `bump` inside a material's `extras.foley`: the height map B = `scale` x texel (red).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BumpExtras {
+    /// Index into the glTF file's `textures` (checked by the importer, which knows how many).
+    pub texture: usize,
+    /// Metres per unit texel value, finite.
+    pub scale: f32,
+    /// Texture coordinate set, 0 or 1.
+    pub tex_coord: u32,
 }
 
 /// `warn` inside a light's `extras.foley`: Warn's spotlight controls.
@@ -152,6 +166,26 @@ pub fn parse_material_extras(
                         .unwrap_or([Vec3::ZERO, Vec3::ONE]),
                 };
                 solid.warn_unknown(warnings);
+                Some(parsed)
+            }
+        },
+        bump: match foley.object("bump")? {
+            None => None,
+            Some(mut bump) => {
+                let texture = bump.required("texture", Foley::index)?;
+                let tex_coord = bump.index("texCoord")?.unwrap_or(0);
+                if tex_coord > 1 {
+                    return Err(bump.invalid(
+                        "texCoord",
+                        format!("TEXCOORD_{tex_coord} is not supported (0 and 1 are)"),
+                    ));
+                }
+                let parsed = BumpExtras {
+                    texture,
+                    scale: bump.number("scale")?.unwrap_or(1.0),
+                    tex_coord: tex_coord as u32,
+                };
+                bump.warn_unknown(warnings);
                 Some(parsed)
             }
         },
@@ -440,6 +474,18 @@ impl<'a> Foley<'a> {
             ));
         }
         Ok(slab)
+    }
+
+    /// A non-negative integer (an index).
+    fn index(&mut self, key: &str) -> Result<Option<usize>, SceneError> {
+        match self.map.remove(key) {
+            None => Ok(None),
+            Some(value) => value
+                .as_u64()
+                .and_then(|i| usize::try_from(i).ok())
+                .map(Some)
+                .ok_or_else(|| self.wrong_type(key, "an integer >= 0", &value)),
+        }
     }
 
     fn boolean(&mut self, key: &str) -> Result<Option<bool>, SceneError> {

@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use bevy_ecs::name::Name;
 use bevy_ecs::prelude::*;
-use glam::{Mat4, Quat, Vec2, Vec3};
+use glam::{Mat4, Quat, Vec2, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::json;
 use gltf::mesh::Mode;
@@ -34,7 +34,7 @@ use crate::scene::{
     MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
-    Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform, Wrap,
+    BumpMap, NormalMap, Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform, Wrap,
 };
 
 /// Render-target width given to an imported camera, pixels; the height follows its aspect.
@@ -1067,16 +1067,30 @@ impl<'d> Importer<'d> {
             )?);
             textures.occlusion_strength = info.strength().clamp(0.0, 1.0);
         }
+        if let Some(info) = material.normal_texture() {
+            let scale = info.scale();
+            if !scale.is_finite() {
+                return Err(self.invalid(
+                    format!("{element} normalTexture.scale"),
+                    format!("must be finite, got {scale}"),
+                ));
+            }
+            textures.normal = Some(NormalMap {
+                map: self.texture_map(
+                    &info.texture(),
+                    info.tex_coord(),
+                    info.extensions(),
+                    &format!("{element} normalTexture"),
+                    TexelEncoding::Linear,
+                )?,
+                scale,
+            });
+        }
         let unused = [
             (
                 "metallicRoughnessTexture",
                 "not part of the chapter's model",
                 pbr.metallic_roughness_texture().is_some(),
-            ),
-            (
-                "normalTexture",
-                "not supported yet",
-                material.normal_texture().is_some(),
             ),
             (
                 "transmissionTexture",
@@ -1117,6 +1131,29 @@ impl<'d> Importer<'d> {
             &element,
             &mut self.warnings.list,
         )?;
+        if let Some(bump) = foley.bump {
+            let key = format!("{element} extras.foley.bump");
+            let count = self.document.textures().len();
+            let Some(texture) = self.document.textures().nth(bump.texture) else {
+                return Err(self.invalid(
+                    format!("{key}.texture"),
+                    format!(
+                        "texture index {} is out of range: the file has {count} textures",
+                        bump.texture
+                    ),
+                ));
+            };
+            textures.bump = Some(BumpMap {
+                map: self.texture_map(
+                    &texture,
+                    bump.tex_coord,
+                    None,
+                    &key,
+                    TexelEncoding::Linear,
+                )?,
+                scale: bump.scale,
+            });
+        }
         let ks = foley.ks.unwrap_or(0.0);
         let built = Material {
             name: material.name().unwrap_or_default().to_owned(),
@@ -1355,6 +1392,21 @@ impl<'d> Importer<'d> {
                 Some(normals)
             }
         };
+        // glTF 2.0, 3.7.2.1: without NORMAL the normals are computed and TANGENT is ignored.
+        let tangents = match (&normals, primitive.get(&gltf::Semantic::Tangents)) {
+            (Some(_), Some(accessor)) => {
+                let key = format!("{element} TANGENT");
+                let tangents: Vec<Vec4> = self
+                    .read_floats::<4>(&accessor, &key)?
+                    .into_iter()
+                    .map(Vec4::from_array)
+                    .collect();
+                self.check_count(tangents.len(), vertex_count, element, "TANGENT")?;
+                self.check_finite(&tangents, element, "TANGENT", |t| t.is_finite())?;
+                tangents
+            }
+            _ => Vec::new(),
+        };
         let uvs = self.read_uvs(primitive, 0, vertex_count, element)?;
         let uvs1 = self.read_uvs(primitive, 1, vertex_count, element)?;
         let colors = match primitive.get(&gltf::Semantic::Colors(0)) {
@@ -1439,6 +1491,7 @@ impl<'d> Importer<'d> {
             uvs,
             uvs1,
             colors,
+            tangents,
             indices,
         };
         match normals {
@@ -1447,6 +1500,21 @@ impl<'d> Importer<'d> {
                 normals::repair_vertex_normals(&mut data);
             }
             None => normals::compute_vertex_normals(&mut data, DEFAULT_CREASE_ANGLE),
+        }
+        // A normal map needs tangents: MikkTSpace over the normal map's uv set, as the tools
+        // that bake normal maps make them (glTF 2.0, 3.7.2.1).
+        if data.tangents.is_empty()
+            && let Some(info) = primitive.material().normal_texture()
+        {
+            let set = info.tex_coord();
+            if !generate_tangents(&mut data, set) {
+                self.warnings.once("tangents", || {
+                    format!(
+                        "{element}: no tangents for its normal map (no TEXCOORD_{set}, or \
+                         MikkTSpace failed): tangents follow dP/du per triangle"
+                    )
+                });
+            }
         }
         Ok(Some(data))
     }
@@ -1809,4 +1877,61 @@ mod tests {
         assert_eq!(side(f32::INFINITY), None);
         assert_eq!(side(f32::NAN), None);
     }
+}
+
+/// MikkTSpace tangents (Mikkelsen 2008) of `mesh` for its uv set `set` (0 or 1) into
+/// `mesh.tangents`, in glTF's convention (w the sign of the bitangent `w (N x T)`, which points
+/// up the image). MikkTSpace, like the tools that bake normal maps, has v up the image: glTF's
+/// v runs down, so it is given `1 - v`. Returns whether tangents were made.
+pub fn generate_tangents(mesh: &mut MeshData, set: u32) -> bool {
+    struct Geometry<'m> {
+        mesh: &'m MeshData,
+        uvs: &'m [Vec2],
+        tangents: Vec<Vec4>,
+    }
+    impl bevy_mikktspace::Geometry for Geometry<'_> {
+        fn num_faces(&self) -> usize {
+            self.mesh.triangle_count()
+        }
+        fn num_vertices_of_face(&self, _face: usize) -> usize {
+            3
+        }
+        fn position(&self, face: usize, vert: usize) -> [f32; 3] {
+            self.mesh.positions[self.mesh.indices[3 * face + vert] as usize].to_array()
+        }
+        fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
+            self.mesh.normals[self.mesh.indices[3 * face + vert] as usize].to_array()
+        }
+        fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
+            let uv = self.uvs[self.mesh.indices[3 * face + vert] as usize];
+            [uv.x, 1.0 - uv.y]
+        }
+        fn set_tangent(
+            &mut self,
+            tangent_space: Option<bevy_mikktspace::TangentSpace>,
+            face: usize,
+            vert: usize,
+        ) {
+            if let Some(t) = tangent_space {
+                let v = self.mesh.indices[3 * face + vert] as usize;
+                self.tangents[v] = Vec4::from_array(t.tangent_encoded());
+            }
+        }
+    }
+    let uvs = if set == 0 { &mesh.uvs } else { &mesh.uvs1 };
+    let n = mesh.positions.len();
+    if uvs.len() != n || mesh.normals.len() != n {
+        return false;
+    }
+    let mut geometry = Geometry {
+        mesh,
+        uvs,
+        tangents: vec![Vec4::ZERO; n],
+    };
+    if bevy_mikktspace::generate_tangents(&mut geometry).is_err() {
+        return false;
+    }
+    let tangents = geometry.tangents;
+    mesh.tangents = tangents;
+    true
 }

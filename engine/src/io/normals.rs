@@ -138,6 +138,7 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
     let has_uvs = mesh.uvs.len() == vertex_count;
     let has_uvs1 = mesh.uvs1.len() == vertex_count;
     let has_colors = mesh.colors.len() == vertex_count;
+    let has_tangents = mesh.tangents.len() == vertex_count;
     for t in (0..triangle_count).filter(|&t| valid(t)) {
         for k in 0..3 {
             let vertex = mesh.indices[3 * t + k];
@@ -163,6 +164,9 @@ pub fn compute_vertex_normals(mesh: &mut MeshData, crease_angle: f32) {
                         }
                         if has_colors {
                             mesh.colors.push(mesh.colors[v]);
+                        }
+                        if has_tangents {
+                            mesh.tangents.push(mesh.tangents[v]);
                         }
                         copy
                     }),
@@ -244,6 +248,7 @@ mod tests {
             uvs: Vec::new(),
             uvs1: Vec::new(),
             colors: Vec::new(),
+            tangents: Vec::new(),
             indices,
         }
     }
@@ -350,6 +355,7 @@ mod tests {
             uvs: Vec::new(),
             uvs1: Vec::new(),
             colors: Vec::new(),
+            tangents: Vec::new(),
             // A real triangle, a collinear sliver sharing an edge, a point triangle.
             indices: vec![0, 1, 2, 0, 1, 3, 4, 4, 4],
         };
@@ -408,6 +414,7 @@ mod tests {
             uvs: Vec::new(),
             uvs1: Vec::new(),
             colors: Vec::new(),
+            tangents: Vec::new(),
             indices: vec![0, 1, 2],
         };
         assert_eq!(repair_vertex_normals(&mut mesh), 2);

@@ -87,6 +87,7 @@ pub fn uv_sphere(radius: f32, stacks: u32, slices: u32) -> MeshData {
         uvs,
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices,
     }
 }
@@ -130,6 +131,7 @@ pub fn grid_plane(size_x: f32, size_z: f32, nx: u32, nz: u32) -> MeshData {
         uvs,
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices,
     }
 }
@@ -166,6 +168,7 @@ pub fn cuboid(half_extents: Vec3) -> MeshData {
         uvs: Vec::with_capacity(24),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: Vec::with_capacity(36),
     };
     for (face, &(normal, u_axis, v_axis)) in FACES.iter().enumerate() {

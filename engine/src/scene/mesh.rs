@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 
 /// Vertex data in the mesh's local frame. Triangles are counter-clockwise seen from the front.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -18,6 +18,10 @@ pub struct MeshData {
     pub uvs1: Vec<Vec2>,
     /// Linear RGB vertex colours multiplying O_d (glTF `COLOR_0`), empty or one per position.
     pub colors: Vec<Vec3>,
+    /// Unit tangents along +u with the bitangent's sign in w (glTF `TANGENT`: bitangent =
+    /// `w (normal x tangent)`), empty or one per position. Read from the file, else made by
+    /// MikkTSpace for a material with a normal map.
+    pub tangents: Vec<Vec4>,
     /// Three indices per triangle into the vertex arrays.
     pub indices: Vec<u32>,
 }

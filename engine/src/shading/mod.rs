@@ -2,6 +2,7 @@
 //! per polygon; Gouraud: at vertices, colours interpolated; Phong: normals interpolated, the
 //! equation per pixel. The model itself is [`crate::lighting`].
 
+pub mod bumped;
 pub mod flat;
 pub mod gouraud;
 pub mod phong;

@@ -27,7 +27,10 @@ use crate::raster::stages::ViewBatch;
 use crate::raster::{LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
-use crate::texture::{Footprint, SurfaceSample, SurfaceTextures, TextureFilter, textured_model};
+use super::bumped::{TangentFrames, vertex_footprints};
+use crate::texture::{
+    Footprint, SurfaceSample, SurfaceTextures, TextureFilter, perturbed_normal, textured_model,
+};
 
 /// Payload of textured Phong shading: world position (0..3), normal (3..6), uv set 0 (6..8),
 /// uv set 1 (8..10), vertex colour (10..13), object-space point (13..16).
@@ -141,10 +144,13 @@ pub struct DetailInputs<'w, 's> {
     batch: Res<'w, ViewBatch<DETAIL_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
+    /// Present when the scene is bump-mapped ([`super::bumped::build_tangent_frames`]).
+    frames: Option<Res<'w, TangentFrames>>,
 }
 
 /// Rasterize (textured Phong): as [`super::phong::rasterize_phong`], with the material's maps
-/// filtered over each pixel's footprint and folded into the coefficients before lighting.
+/// filtered over each pixel's footprint and folded into the coefficients before lighting, and
+/// the interpolated normal perturbed per pixel by its bump or normal map (FvDFH 16.3.3).
 pub fn rasterize_phong_textured<const DEPTH_CUE: bool>(inputs: DetailInputs) {
     rasterize_phong_textured_with::<DEPTH_CUE>(inputs, Visibility::ZBuffer);
 }
@@ -176,6 +182,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         &*inputs.batch,
         &mut *inputs.counts,
     );
+    let frames = inputs.frames.as_deref().filter(|f| f.generation.is_some());
     record_texture_counts(world, counts);
     inputs.target.draw_spans(
         camera,
@@ -201,10 +208,23 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     object_point: Vec3::new(a[13][l], a[14][l], a[15][l]),
                 };
                 models[l] = textured_model(model, textures, filter, &sample);
-                let n = side
-                    * Vec3::new(a[3][l], a[4][l], a[5][l])
-                        .try_normalize()
-                        .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
+                let mut n = Vec3::new(a[3][l], a[4][l], a[5][l])
+                    .try_normalize()
+                    .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
+                // Bump mapping: the front normal perturbed, then turned to the side seen.
+                if let Some(frames) = frames.filter(|_| textures.bump_mapped()) {
+                    let position = Vec3::new(a[0][l], a[1][l], a[2][l]);
+                    let frame = frames.at_point(world, span.source, position);
+                    n = perturbed_normal(
+                        textures.normal.as_ref(),
+                        textures.bump.as_ref(),
+                        filter,
+                        &sample.uv,
+                        n,
+                        &frame,
+                    );
+                }
+                let n = side * n;
                 (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
             }
             // Without a specular term the area-light samples' sum runs across the lanes at
@@ -294,20 +314,26 @@ pub fn split_illumination(
 }
 
 /// Lighting (textured Gouraud): as [`super::gouraud::light_vertices`], each vertex's light
-/// split by [`split_illumination`], with its uvs and object-space point attached.
+/// split by [`split_illumination`], with its uvs and object-space point attached. A bump or
+/// normal map perturbs the vertex normal, the map filtered over the vertex's share of the mesh
+/// ([`vertex_footprints`]): bumps smaller than the polygons are lost between the vertices.
 #[allow(clippy::too_many_arguments)]
 pub fn light_vertices_textured(
     view: Res<View>,
+    settings: Res<RenderSettings>,
     world: Res<WorldBatch>,
     origin: Res<WorldOrigin>,
     globals: Query<&GlobalTransform>,
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
+    frames: Option<Res<TangentFrames>>,
     mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
-    let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
+    let filter = texture_filter(&settings);
+    let frames = frames.as_deref().filter(|f| f.generation.is_some());
+    let object_frame = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let b = &mut *batch;
     let (view, world, lights) = (&*view, &*world, &*lights);
     let n = world.positions.len();
@@ -321,13 +347,26 @@ pub fn light_vertices_textured(
     for &o in &b.visible_objects {
         let object = &world.objects[o as usize];
         let model = &world.materials[object.material as usize];
-        let frame = frames[o as usize];
+        let textures = &world.source_materials[object.material as usize].textures;
+        let bump = frames.filter(|_| textures.bump_mapped());
+        let frame = object_frame[o as usize];
         let r = object.vertices.start as usize..object.vertices.end as usize;
         let shade = |i: usize, side: f32| {
             let p = world.positions[i];
+            let normal = match bump {
+                Some(f) => perturbed_normal(
+                    textures.normal.as_ref(),
+                    textures.bump.as_ref(),
+                    filter,
+                    &vertex_footprints(world, f, i),
+                    world.normals[i],
+                    &f.at_vertex(i),
+                ),
+                None => world.normals[i],
+            };
             let point = SurfacePoint {
                 position: p,
-                normal: side * world.normals[i],
+                normal: side * normal,
                 to_eye: view.to_eye(p),
             };
             let (d, s) = split_illumination(model, world.colors[i], &point, ambient, lights);
@@ -360,20 +399,28 @@ pub fn light_vertices_textured(
 
 /// Lighting (textured flat): as [`super::flat::light_polygons`], once per polygon at its
 /// centroid with its true normal, the light split by [`split_illumination`]; each triangle
-/// corner gets the polygon's two parts with its own uvs and object-space point.
+/// corner gets the polygon's two parts with its own uvs and object-space point. A bump or
+/// normal map perturbs the polygon's normal once, at its centroid, the map filtered over the
+/// triangle's extent in uv ([`polygon_bump_normal`]).
 #[allow(clippy::too_many_arguments)]
 pub fn light_polygons_textured(
     view: Res<View>,
+    settings: Res<RenderSettings>,
     world: Res<WorldBatch>,
     origin: Res<WorldOrigin>,
     globals: Query<&GlobalTransform>,
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
     polygons: Res<super::polygons::Polygons>,
+    tangent_frames: Option<Res<TangentFrames>>,
     mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let filter = texture_filter(&settings);
+    let tangent_frames = tangent_frames
+        .as_deref()
+        .filter(|f| f.generation.is_some());
     let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let b = &mut *batch;
     let (view, world, lights, polygons) = (&*view, &*world, &*lights, &*polygons);
@@ -389,7 +436,12 @@ pub fn light_polygons_textured(
                 (Vec3::ZERO, Vec3::ZERO)
             } else {
                 let polygon = polygons.of_triangle[tri.source as usize] as usize;
-                let (centroid, n) = (polygons.centroid[polygon], polygons.normal[polygon]);
+                let (centroid, mut n) = (polygons.centroid[polygon], polygons.normal[polygon]);
+                let textures = &world.source_materials[world.objects[object].material as usize]
+                    .textures;
+                if let Some(f) = tangent_frames.filter(|_| textures.bump_mapped()) {
+                    n = polygon_bump_normal(world, f, textures, filter, tri.source, centroid, n);
+                }
                 let point = SurfacePoint {
                     position: centroid,
                     normal: if tri.back { -n } else { n },
@@ -422,6 +474,44 @@ pub fn light_polygons_textured(
         lit[polygons.of_triangle[t.source as usize] as usize] = true;
     }
     counts.set("polygons_lit", lit.iter().filter(|l| **l).count() as u64);
+}
+
+/// Flat shading's bump: the unit normal `n` of the polygon through batch triangle `t`,
+/// perturbed at its `centroid` (uvs from the triangle's parametrisation there), the map
+/// filtered over the triangle's mean uv edge.
+#[must_use]
+pub fn polygon_bump_normal(
+    world: &WorldBatch,
+    frames: &TangentFrames,
+    textures: &SurfaceTextures,
+    filter: TextureFilter,
+    t: u32,
+    centroid: Vec3,
+    n: Vec3,
+) -> Vec3 {
+    let v = world.triangles[t as usize].map(|i| i as usize);
+    let w = super::bumped::barycentric(v.map(|i| world.positions[i]), centroid);
+    let footprint = |uvs: &[Vec2]| {
+        let uv = v.map(|i| uvs[i]);
+        let extent = ((uv[1] - uv[0]).length()
+            + (uv[2] - uv[1]).length()
+            + (uv[0] - uv[2]).length())
+            / 3.0;
+        Footprint {
+            uv: uv[0] * w[0] + uv[1] * w[1] + uv[2] * w[2],
+            ddx: Vec2::new(extent, 0.0),
+            ddy: Vec2::new(0.0, extent),
+        }
+    };
+    let sets = [footprint(&world.uvs), footprint(&world.uvs1)];
+    perturbed_normal(
+        textures.normal.as_ref(),
+        textures.bump.as_ref(),
+        filter,
+        &sets,
+        n,
+        &frames.at(world, t, w),
+    )
 }
 
 /// What the textured colour rasterize system reads and writes.

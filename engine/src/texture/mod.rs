@@ -3,8 +3,10 @@
 //! Textures are world data: decoded once at load ([`image::Texture`], 8-bit texels and a mip
 //! chain), shared between materials through `Arc` ([`TextureMap`]), sampled over the pixel's
 //! footprint ([`footprint`]). A material's maps live in [`SurfaceTextures`]; at a shaded point
-//! [`detail::textured_model`] folds them into the illumination equation's coefficients.
+//! [`detail::textured_model`] folds them into the illumination equation's coefficients, and
+//! [`bump::perturbed_normal`] tilts the shading normal (Blinn's bumps, glTF's normal maps).
 
+pub mod bump;
 pub mod detail;
 pub mod encoding;
 pub mod footprint;
@@ -17,6 +19,7 @@ use std::sync::Arc;
 
 use glam::Vec4;
 
+pub use bump::{BumpMap, NormalMap, TangentFrame, perturbed_normal};
 pub use detail::{SurfaceSample, textured_model};
 pub use encoding::TexelEncoding;
 pub use footprint::{Footprint, TextureFilter, sample_footprint};
@@ -91,6 +94,10 @@ pub struct SurfaceTextures {
     pub occlusion_strength: f32,
     /// A 3-D texture of the object-space point replacing O_d (Peachey 1985, Perlin 1985).
     pub solid: Option<SolidTexture>,
+    /// Blinn's height map (`extras.foley.bump`).
+    pub bump: Option<BumpMap>,
+    /// glTF's tangent-space normal map (`normalTexture`).
+    pub normal: Option<NormalMap>,
 }
 
 impl SurfaceTextures {
@@ -101,6 +108,13 @@ impl SurfaceTextures {
             || self.emissive.is_some()
             || self.occlusion.is_some()
             || self.solid.is_some()
+            || self.bump_mapped()
+    }
+
+    /// Whether a bump or normal map perturbs the shading normal.
+    #[must_use]
+    pub fn bump_mapped(&self) -> bool {
+        self.bump.is_some() || self.normal.is_some()
     }
 
     /// The distinct textures, each once.
@@ -108,6 +122,8 @@ impl SurfaceTextures {
         [&self.base_color, &self.emissive, &self.occlusion]
             .into_iter()
             .flatten()
+            .chain(self.bump.as_ref().map(|b| &b.map))
+            .chain(self.normal.as_ref().map(|n| &n.map))
             .map(|m| &m.texture)
     }
 }

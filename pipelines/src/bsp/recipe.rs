@@ -31,6 +31,7 @@ use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, attach_normals, rasterize_phong, rasterize_phong_composited,
     rasterize_phong_list_priority, triangle_coverage,
 };
+use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::textured::{
     DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
@@ -171,6 +172,14 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     crate::zbuffer::add_traverse_database(&mut r, features);
     // 2. Modeling transform, then the first pass: the tree over the world-space polygons.
     r.add(ModelingTransform, transform_to_world);
+    // The uv frames bump and normal maps perturb the normal in (textured opaque scenes: the
+    // compositing path has no surface detail).
+    r.add_if(
+        textured && features.bump_mapped,
+        ModelingTransform,
+        build_tangent_frames,
+        "no bump-mapped opaque material",
+    );
     r.add(ModelingTransform, build_bsp_tree);
     // 3. Trivial accept/reject: back-to-front traversal from the eye.
     if textured {

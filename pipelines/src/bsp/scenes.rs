@@ -36,6 +36,7 @@ pub fn soup(n: usize, seed: u64) -> MeshData {
         uvs: Vec::with_capacity(3 * n),
         uvs1: Vec::new(),
         colors: Vec::new(),
+        tangents: Vec::new(),
         indices: Vec::with_capacity(3 * n),
     };
     for _ in 0..n {

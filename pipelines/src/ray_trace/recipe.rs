@@ -14,6 +14,7 @@ use foley_engine::raster::sampling::hash64;
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{Ambient, DepthCue, Framebuffer, GlobalTransform, RenderSettings, View};
+use foley_engine::shading::bumped::{TangentFrames, build_tangent_frames};
 use foley_engine::shading::textured::{object_frames, record_texture_counts, texture_filter};
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
@@ -49,6 +50,13 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(RayTrace);
     add_traverse_database(&mut r, features);
     r.add(ModelingTransform, transform_to_world);
+    // The uv frames bump and normal maps perturb the normal in (after the batch they read).
+    r.add_if(
+        features.bump_mapped,
+        ModelingTransform,
+        build_tangent_frames,
+        "no bump-mapped material",
+    );
     // First pass: the BVH, rebuilt only when the batch changed.
     r.add(ModelingTransform, build_scene_bvh);
     r.add(StageSystems::RayTrace, trace_rays);
@@ -84,6 +92,8 @@ pub struct TraceInputs<'w, 's> {
     framebuffers: Query<'w, 's, &'static mut Framebuffer>,
     origin: Res<'w, WorldOrigin>,
     globals: Query<'w, 's, &'static GlobalTransform>,
+    /// Present when the scene is bump-mapped.
+    tangent_frames: Option<Res<'w, TangentFrames>>,
 }
 
 /// A primary ray through a pixel position, traced, depth-cued at its first hit.
@@ -202,6 +212,14 @@ pub fn trace_rays(mut inputs: TraceInputs) {
         tracer.with_surface_detail(texture_filter(&inputs.settings), frames, scale)
     } else {
         tracer
+    };
+    let tracer = match inputs
+        .tangent_frames
+        .as_deref()
+        .filter(|f| f.generation.is_some())
+    {
+        Some(frames) if textured => tracer.with_tangent_frames(frames),
+        _ => tracer,
     };
     let sampler = Camera {
         seed: inputs.settings.seed,

@@ -12,7 +12,8 @@ use foley_engine::lighting::{
 };
 use foley_engine::raster::sampling::hash64;
 use foley_engine::scene::TransparencyMode;
-use foley_engine::texture::{TextureFilter, textured_model};
+use foley_engine::shading::bumped::TangentFrames;
+use foley_engine::texture::{TextureFilter, perturbed_normal, textured_model};
 use glam::{Affine3A, Vec3};
 
 use super::differentials::{Neighbours, hit_sample};
@@ -106,6 +107,8 @@ pub struct Tracer<'a> {
     pub limits: TreeLimits,
     optics: Vec<Optics>,
     detail: Option<SurfaceDetail>,
+    /// The uv frames of bump-mapped objects (bump-mapped scenes only).
+    tangent_frames: Option<&'a TangentFrames>,
 }
 
 /// How the tracer samples textures, when the scene has any.
@@ -194,7 +197,17 @@ impl<'a> Tracer<'a> {
             limits,
             optics,
             detail: None,
+            tangent_frames: None,
         }
+    }
+
+    /// Perturbs the shading normal at each hit by its material's bump or normal map, in the
+    /// uv frames `frames` ([`foley_engine::shading::bumped::build_tangent_frames`]); needs
+    /// [`Self::with_surface_detail`] too.
+    #[must_use]
+    pub fn with_tangent_frames(mut self, frames: &'a TangentFrames) -> Self {
+        self.tangent_frames = Some(frames);
+        self
     }
 
     /// Samples the materials' textures with `filter`, the footprint of a primary ray scaled by
@@ -303,10 +316,11 @@ impl<'a> Tracer<'a> {
         }
         // Texture mapping: the maps filtered over the ray's footprint fold into the model.
         let textured;
+        let mut sample = None;
         let model = match &self.detail {
             Some(detail) => {
                 let textures = &b.source_materials[material].textures;
-                let sample = hit_sample(
+                let s = hit_sample(
                     b,
                     &detail.frames,
                     tri,
@@ -315,15 +329,30 @@ impl<'a> Tracer<'a> {
                     neighbours,
                     detail.scale,
                 );
-                textured = textured_model(model, textures, detail.filter, &sample);
+                textured = textured_model(model, textures, detail.filter, &s);
+                sample = Some((detail.filter, s));
                 &textured
             }
             None => model,
         };
         let n = idx.map(|i| b.normals[i as usize]);
-        let shading = (n[0] * w0 + n[1] * w1 + n[2] * w2)
+        let mut shading = (n[0] * w0 + n[1] * w1 + n[2] * w2)
             .try_normalize()
             .unwrap_or(geometric);
+        // Bump mapping: the front shading normal perturbed over the ray's footprint.
+        let textures = &b.source_materials[material].textures;
+        if let (Some(frames), Some((filter, s)), true) =
+            (self.tangent_frames, &sample, textures.bump_mapped())
+        {
+            shading = perturbed_normal(
+                textures.normal.as_ref(),
+                textures.bump.as_ref(),
+                *filter,
+                &s.uv,
+                shading,
+                &frames.at(b, tri, hit.barycentric),
+            );
+        }
         let (normal, geometric_seen) = if front {
             (shading, geometric)
         } else {
