@@ -19,7 +19,7 @@ use crate::scene::{
     Overflow, PointLight, Projection, SpecularModel, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
-    SolidKind, SolidTexture, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
+    BumpMap, SolidKind, SolidTexture, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
 };
 
 /// Built-in scene names.
@@ -30,6 +30,7 @@ pub const NAMES: &[&str] = &[
     "glass-and-mirror",
     "textured-checker",
     "solid-textures",
+    "bump-sphere",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -73,6 +74,10 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
         }
         "solid-textures" => {
             spawn_solid_textures(world);
+            Ok(Some(builtin_loaded(name)))
+        }
+        "bump-sphere" => {
+            spawn_bump_sphere(world);
             Ok(Some(builtin_loaded(name)))
         }
         _ => Ok(None),
@@ -634,6 +639,90 @@ pub fn spawn_solid_textures(world: &mut World) {
     world.remove_resource::<DepthCue>();
 }
 
+// ---------------------------------------------------------------------------------------------
+// bump-sphere (FvDFH 16.3.3)
+
+/// Texels (u, v) of the `bump-sphere` height map (the sphere's longitude and latitude).
+pub const BUMP_SPHERE_TEXELS: (u32, u32) = (512, 256);
+
+/// Bumps around the `bump-sphere` (along u) and from pole to pole (along v).
+pub const BUMP_SPHERE_BUMPS: (u32, u32) = (24, 12);
+
+/// Metres per unit texel of the `bump-sphere` height map: bumps 3 cm high on a 1 m sphere,
+/// slopes up to about 20 degrees at the equator.
+pub const BUMP_SPHERE_SCALE: f32 = 0.03;
+
+/// Tessellation (stacks, slices) of the `bump-sphere`: two vertices per bump around the
+/// equator, so Gouraud and flat shading, which perturb the normal only at vertices or once per
+/// polygon, cannot show the bumps Phong shading shows per pixel.
+pub const BUMP_SPHERE_TESSELLATION: (u32, u32) = (24, 48);
+
+/// The `bump-sphere` height map: an egg crate, `0.5 + 0.5 sin(2 pi 24 u) sin(2 pi 12 v)`, in
+/// linear 8-bit codes.
+#[must_use]
+pub fn bump_sphere_height_map() -> Texture {
+    let (w, h) = BUMP_SPHERE_TEXELS;
+    let (bu, bv) = BUMP_SPHERE_BUMPS;
+    let texels = (0..w * h)
+        .map(|i| {
+            let u = ((i % w) as f32 + 0.5) / w as f32;
+            let v = ((i / w) as f32 + 0.5) / h as f32;
+            let t = std::f32::consts::TAU;
+            let b = 0.5 + 0.5 * (t * bu as f32 * u).sin() * (t * bv as f32 * v).sin();
+            let c = (255.0 * b).round().clamp(0.0, 255.0) as u8;
+            [c, c, c, 255]
+        })
+        .collect();
+    Texture::from_rgba8("bump-sphere height", w, h, texels, TexelEncoding::Linear)
+}
+
+/// Blinn's bump mapping on a sphere: an egg-crate height map over its uvs, a point light from
+/// the upper left front and a specular highlight the bumps break up.
+pub fn spawn_bump_sphere(world: &mut World) {
+    let (stacks, slices) = BUMP_SPHERE_TESSELLATION;
+    world.spawn((
+        Transform::IDENTITY,
+        Mesh::new(uv_sphere(1.0, stacks, slices)),
+        Material {
+            name: "bumpy".to_owned(),
+            ks: 0.35,
+            n: 40.0,
+            textures: SurfaceTextures {
+                bump: Some(BumpMap {
+                    map: TextureMap::new(Arc::new(bump_sphere_height_map())),
+                    scale: BUMP_SPHERE_SCALE,
+                }),
+                ..SurfaceTextures::default()
+            },
+            ..Material::lambertian(Vec3::new(0.85, 0.5, 0.3))
+        },
+    ));
+    world.spawn((
+        Transform::from_translation(Vec3::new(-3.0, 4.0, 5.0)),
+        PointLight {
+            intensity: Vec3::splat(150.0),
+            attenuation: Attenuation::InverseSquare,
+            shadows: false,
+        },
+    ));
+    world.spawn((
+        Transform::looking_at(Vec3::new(0.0, 0.8, 4.2), Vec3::ZERO, Vec3::Y),
+        Camera {
+            projection: Projection::Perspective {
+                yfov: 35f32.to_radians(),
+                znear: 0.05,
+                zfar: Some(100.0),
+            },
+            width: 400,
+            height: 400,
+            order: 0,
+        },
+    ));
+    world.insert_resource(Ambient(Vec3::splat(0.03)));
+    world.insert_resource(Overflow::default());
+    world.remove_resource::<DepthCue>();
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -676,7 +765,8 @@ mod tests {
                 "warn-lights",
                 "glass-and-mirror",
                 "textured-checker",
-                "solid-textures"
+                "solid-textures",
+                "bump-sphere"
             ]
         );
         for name in NAMES {
