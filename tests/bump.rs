@@ -499,3 +499,40 @@ fn a_bump_texture_index_out_of_range_is_one_clear_error() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("TEXCOORD_2"));
 }
+
+// ---------------------------------------------------------------------------------------------
+// The chapter's point: bump mapping needs per-pixel normals
+
+/// `bump-sphere` with `pipeline` at 96 x 96, with its bumps or with their height scaled to 0.
+fn bump_sphere(pipeline: PipelineName, bumps: bool) -> Framebuffer {
+    let mut world = World::new();
+    foley::engine::io::builtin::spawn_bump_sphere(&mut world);
+    if !bumps {
+        for mut m in world.query::<&mut Material>().iter_mut(&mut world) {
+            if let Some(b) = &mut m.textures.bump {
+                b.scale = 0.0;
+            }
+        }
+    }
+    let mut opts = RenderOptions::new("bump-sphere", pipeline);
+    (opts.width, opts.height) = (Some(96), Some(96));
+    common::render_with(world, &opts).framebuffer().clone()
+}
+
+#[test]
+fn only_per_pixel_shading_shows_bumps_smaller_than_the_polygons() {
+    let rmse = |a: &Framebuffer, b: &Framebuffer| {
+        foley::engine::metrics::compare(&a.color, &b.color).rmse
+    };
+    let difference = |pipeline| {
+        rmse(&bump_sphere(pipeline, true), &bump_sphere(pipeline, false))
+    };
+    let phong = difference(PipelineName::ZBufferPhong);
+    let traced = difference(PipelineName::RayTrace);
+    let gouraud = difference(PipelineName::ZBufferGouraud);
+    let flat = difference(PipelineName::ZBufferFlat);
+    eprintln!("rmse bumps vs none: phong {phong:.4}, raytrace {traced:.4}, gouraud {gouraud:.4}, flat {flat:.4}");
+    // The bumps change the per-pixel images a lot, the vertex and polygon images little.
+    assert!(phong > 0.03 && traced > 0.03, "{phong} {traced}");
+    assert!(gouraud < phong / 4.0 && flat < phong / 4.0, "{gouraud} {flat} vs {phong}");
+}
