@@ -17,9 +17,7 @@ use foley::engine::glam::{Vec2, Vec3, Vec4};
 use foley::engine::io::load_scene;
 use foley::engine::io::primitives::grid_plane;
 use foley::engine::scene::{DirectionalLight, Framebuffer, Material, Mesh, Transform};
-use foley::engine::texture::{
-    BumpMap, SurfaceTextures, TexelEncoding, Texture, TextureMap, Wrap,
-};
+use foley::engine::texture::{BumpMap, SurfaceTextures, TexelEncoding, Texture, TextureMap, Wrap};
 use foley::pipelines::PipelineName;
 use foley::{RenderOptions, render as render_options};
 use serde_json::{Value, json};
@@ -123,7 +121,12 @@ fn a_linear_ramp_tilts_the_normal_by_the_closed_form() {
             (got - Vec3::splat(want)).abs().max_element() < 0.01 * want,
             "{pipeline}: {got}, want {want} (untilted {flat})"
         );
-        assert!(out.report.systems.iter().any(|s| s == "build_tangent_frames"));
+        assert!(
+            out.report
+                .systems
+                .iter()
+                .any(|s| s == "build_tangent_frames")
+        );
     }
 }
 
@@ -146,7 +149,10 @@ fn a_zero_bump_changes_nothing() {
         let bumped = render(ramp_world(Some(zero)), pipeline);
         let (a, b) = (plain.framebuffer(), bumped.framebuffer());
         for (p, q) in a.color.iter().zip(&b.color) {
-            assert!((*p - *q).abs().max_element() < 1e-5, "{pipeline}: {p} vs {q}");
+            assert!(
+                (*p - *q).abs().max_element() < 1e-5,
+                "{pipeline}: {p} vs {q}"
+            );
         }
     }
 }
@@ -289,7 +295,10 @@ fn a_flat_normal_map_changes_nothing() {
         let plain = render_centre(&quad_gltf(flat, json!({}), light), pipeline);
         let got = render_centre(&quad_gltf(flat, mapped.clone(), light), pipeline);
         // Lambert with the unperturbed normal: N.L.
-        assert!((plain - Vec3::splat(light.z)).abs().max_element() < 1e-3, "{plain}");
+        assert!(
+            (plain - Vec3::splat(light.z)).abs().max_element() < 1e-3,
+            "{plain}"
+        );
         // Code 128 is 1/255 off 0.5 in x and y: within 2/255 of the unmapped value.
         assert!(
             (got - plain).abs().max_element() < 2.0 / 255.0,
@@ -309,8 +318,8 @@ fn a_tilted_normal_map_turns_the_normal_along_the_tangent_frame() {
     ] {
         let texel = normal_texel(tangent_space);
         // What the 8-bit texel decodes to, in the world frame.
-        let decoded = Vec3::new(texel[0] as f32, texel[1] as f32, texel[2] as f32) / 127.5
-            - Vec3::ONE;
+        let decoded =
+            Vec3::new(texel[0] as f32, texel[1] as f32, texel[2] as f32) / 127.5 - Vec3::ONE;
         let want = decoded.normalize().dot(light);
         assert!(
             (world.normalize().dot(light) - want).abs() < 0.01,
@@ -331,11 +340,20 @@ fn a_tilted_normal_map_turns_the_normal_along_the_tangent_frame() {
 // ---------------------------------------------------------------------------------------------
 // MikkTSpace against TANGENT
 
+/// Positions, normals, uvs, tangents and indices of a mesh.
+type Cylinder = (
+    Vec<[f32; 3]>,
+    Vec<[f32; 3]>,
+    Vec<[f32; 2]>,
+    Vec<[f32; 4]>,
+    Vec<u16>,
+);
+
 /// A quarter cylinder of radius 1 about +Y, 6 x 3 vertices, normals outwards, u along the arc
 /// (reversed when `mirrored`), v down the image (y up); `TANGENT` analytic: along +u, w the
 /// sign that points `w (N x T)` up (+y). MikkTSpace's tangents at the vertices are these
 /// (each face's dP/du projected on the vertex's tangent plane is along the arc).
-fn cylinder(mirrored: bool) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[f32; 2]>, Vec<[f32; 4]>, Vec<u16>) {
+fn cylinder(mirrored: bool) -> Cylinder {
     let (nu, nv) = (6u16, 3u16);
     let (mut p, mut n, mut uv, mut t) = (vec![], vec![], vec![], vec![]);
     for j in 0..nv {
@@ -347,7 +365,8 @@ fn cylinder(mirrored: bool) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[f32; 2]>, Vec
             n.push([theta.sin(), 0.0, theta.cos()]);
             let u = if mirrored { 1.0 - s } else { s };
             uv.push([u, 1.0 - (y + 1.0) / 2.0]);
-            let along = Vec3::new(theta.cos(), 0.0, -theta.sin()) * if mirrored { -1.0 } else { 1.0 };
+            let along =
+                Vec3::new(theta.cos(), 0.0, -theta.sin()) * if mirrored { -1.0 } else { 1.0 };
             let w = if Vec3::new(theta.sin(), 0.0, theta.cos()).cross(along).y > 0.0 {
                 1.0
             } else {
@@ -359,7 +378,12 @@ fn cylinder(mirrored: bool) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[f32; 2]>, Vec
     let mut indices = vec![];
     for j in 0..nv - 1 {
         for i in 0..nu - 1 {
-            let (a, b, c, d) = (j * nu + i, j * nu + i + 1, (j + 1) * nu + i + 1, (j + 1) * nu + i);
+            let (a, b, c, d) = (
+                j * nu + i,
+                j * nu + i + 1,
+                (j + 1) * nu + i + 1,
+                (j + 1) * nu + i,
+            );
             indices.extend_from_slice(&[a, b, c, a, c, d]);
         }
     }
@@ -379,13 +403,13 @@ fn cylinders_gltf(with_tangents: bool) -> Value {
             views.push(json!({"buffer": 0, "byteOffset": bytes.len(), "byteLength": data.len()}));
             let mut a = json!({"bufferView": views.len() - 1, "componentType": component,
                                "count": count, "type": kind});
-            if kind == "VEC3" && accessors.len() % 5 == 0 {
+            if kind == "VEC3" && accessors.len().is_multiple_of(5) {
                 a["min"] = json!([0, -1, 0]);
                 a["max"] = json!([1, 1, 1]);
             }
             accessors.push(a);
             bytes.extend(data);
-            while bytes.len() % 4 != 0 {
+            while !bytes.len().is_multiple_of(4) {
                 bytes.push(0);
             }
             accessors.len() - 1
@@ -450,7 +474,11 @@ fn mikktspace_tangents_match_the_files_tangent() {
         let (_, _, _, analytic, _) = cylinder(k == 1);
         assert_eq!(file.len(), analytic.len());
         for (v, ((f, m), a)) in file.iter().zip(made).zip(&analytic).enumerate() {
-            assert_eq!(*f, Vec4::from_array(*a), "the file's TANGENT is read as written");
+            assert_eq!(
+                *f,
+                Vec4::from_array(*a),
+                "the file's TANGENT is read as written"
+            );
             assert!(
                 m.abs_diff_eq(*f, 1e-4),
                 "mesh {k} vertex {v}: MikkTSpace {m}, TANGENT {f}"
@@ -473,8 +501,14 @@ fn a_bump_texture_index_out_of_range_is_one_clear_error() {
         Vec3::Z,
     );
     let path = scratch.scene(&gltf);
-    let out = run(&["render", s(&path), "--pipeline", "zbuffer-phong", "-o",
-                    s(&scratch.0.path().join("out.png"))]);
+    let out = run(&[
+        "render",
+        s(&path),
+        "--pipeline",
+        "zbuffer-phong",
+        "-o",
+        s(&scratch.0.path().join("out.png")),
+    ]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
@@ -494,8 +528,14 @@ fn a_bump_texture_index_out_of_range_is_one_clear_error() {
         Vec3::Z,
     );
     let path = scratch.scene(&gltf);
-    let out = run(&["render", s(&path), "--pipeline", "zbuffer-phong", "-o",
-                    s(&scratch.0.path().join("out.png"))]);
+    let out = run(&[
+        "render",
+        s(&path),
+        "--pipeline",
+        "zbuffer-phong",
+        "-o",
+        s(&scratch.0.path().join("out.png")),
+    ]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("TEXCOORD_2"));
 }
@@ -521,18 +561,20 @@ fn bump_sphere(pipeline: PipelineName, bumps: bool) -> Framebuffer {
 
 #[test]
 fn only_per_pixel_shading_shows_bumps_smaller_than_the_polygons() {
-    let rmse = |a: &Framebuffer, b: &Framebuffer| {
-        foley::engine::metrics::compare(&a.color, &b.color).rmse
-    };
-    let difference = |pipeline| {
-        rmse(&bump_sphere(pipeline, true), &bump_sphere(pipeline, false))
-    };
+    let rmse =
+        |a: &Framebuffer, b: &Framebuffer| foley::engine::metrics::compare(&a.color, &b.color).rmse;
+    let difference = |pipeline| rmse(&bump_sphere(pipeline, true), &bump_sphere(pipeline, false));
     let phong = difference(PipelineName::ZBufferPhong);
     let traced = difference(PipelineName::RayTrace);
     let gouraud = difference(PipelineName::ZBufferGouraud);
     let flat = difference(PipelineName::ZBufferFlat);
-    eprintln!("rmse bumps vs none: phong {phong:.4}, raytrace {traced:.4}, gouraud {gouraud:.4}, flat {flat:.4}");
+    eprintln!(
+        "rmse bumps vs none: phong {phong:.4}, raytrace {traced:.4}, gouraud {gouraud:.4}, flat {flat:.4}"
+    );
     // The bumps change the per-pixel images a lot, the vertex and polygon images little.
     assert!(phong > 0.03 && traced > 0.03, "{phong} {traced}");
-    assert!(gouraud < phong / 4.0 && flat < phong / 4.0, "{gouraud} {flat} vs {phong}");
+    assert!(
+        gouraud < phong / 4.0 && flat < phong / 4.0,
+        "{gouraud} {flat} vs {phong}"
+    );
 }

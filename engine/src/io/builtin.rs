@@ -19,7 +19,8 @@ use crate::scene::{
     Overflow, PointLight, Projection, SpecularModel, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
-    BumpMap, SolidKind, SolidTexture, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
+    BumpMap, SolidKind, SolidTexture, SurfaceTextures, TexelEncoding, Texture, TextureMap,
+    UvTransform,
 };
 
 /// Built-in scene names.

@@ -27,6 +27,7 @@ use super::LoadedScene;
 use super::extras::{self, MaterialExtras};
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
+use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
 use crate::error::SceneError;
 use crate::scene::{
@@ -34,7 +35,8 @@ use crate::scene::{
     MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
-    BumpMap, NormalMap, Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform, Wrap,
+    BumpMap, NormalMap, Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
+    Wrap,
 };
 
 /// Render-target width given to an imported camera, pixels; the height follows its aspect.
@@ -1507,7 +1509,7 @@ impl<'d> Importer<'d> {
             && let Some(info) = primitive.material().normal_texture()
         {
             let set = info.tex_coord();
-            if !generate_tangents(&mut data, set) {
+            if !tangents::generate_tangents(&mut data, set) {
                 self.warnings.once("tangents", || {
                     format!(
                         "{element}: no tangents for its normal map (no TEXCOORD_{set}, or \
@@ -1877,61 +1879,4 @@ mod tests {
         assert_eq!(side(f32::INFINITY), None);
         assert_eq!(side(f32::NAN), None);
     }
-}
-
-/// MikkTSpace tangents (Mikkelsen 2008) of `mesh` for its uv set `set` (0 or 1) into
-/// `mesh.tangents`, in glTF's convention (w the sign of the bitangent `w (N x T)`, which points
-/// up the image). MikkTSpace, like the tools that bake normal maps, has v up the image: glTF's
-/// v runs down, so it is given `1 - v`. Returns whether tangents were made.
-pub fn generate_tangents(mesh: &mut MeshData, set: u32) -> bool {
-    struct Geometry<'m> {
-        mesh: &'m MeshData,
-        uvs: &'m [Vec2],
-        tangents: Vec<Vec4>,
-    }
-    impl bevy_mikktspace::Geometry for Geometry<'_> {
-        fn num_faces(&self) -> usize {
-            self.mesh.triangle_count()
-        }
-        fn num_vertices_of_face(&self, _face: usize) -> usize {
-            3
-        }
-        fn position(&self, face: usize, vert: usize) -> [f32; 3] {
-            self.mesh.positions[self.mesh.indices[3 * face + vert] as usize].to_array()
-        }
-        fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
-            self.mesh.normals[self.mesh.indices[3 * face + vert] as usize].to_array()
-        }
-        fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
-            let uv = self.uvs[self.mesh.indices[3 * face + vert] as usize];
-            [uv.x, 1.0 - uv.y]
-        }
-        fn set_tangent(
-            &mut self,
-            tangent_space: Option<bevy_mikktspace::TangentSpace>,
-            face: usize,
-            vert: usize,
-        ) {
-            if let Some(t) = tangent_space {
-                let v = self.mesh.indices[3 * face + vert] as usize;
-                self.tangents[v] = Vec4::from_array(t.tangent_encoded());
-            }
-        }
-    }
-    let uvs = if set == 0 { &mesh.uvs } else { &mesh.uvs1 };
-    let n = mesh.positions.len();
-    if uvs.len() != n || mesh.normals.len() != n {
-        return false;
-    }
-    let mut geometry = Geometry {
-        mesh,
-        uvs,
-        tangents: vec![Vec4::ZERO; n],
-    };
-    if bevy_mikktspace::generate_tangents(&mut geometry).is_err() {
-        return false;
-    }
-    let tangents = geometry.tangents;
-    mesh.tangents = tangents;
-    true
 }

@@ -9,6 +9,7 @@ pub mod image_io;
 pub mod normals;
 pub mod output_file;
 pub mod primitives;
+pub mod tangents;
 pub mod texture_decode;
 
 use std::path::Path;

@@ -83,7 +83,7 @@ pub fn barycentric(p: [Vec3; 3], q: Vec3) -> [f32; 3] {
     let (e1, e2, d) = (p[1] - p[0], p[2] - p[0], q - p[0]);
     let (a11, a12, a22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
     let det = a11 * a22 - a12 * a12;
-    if !(det.abs() > f32::MIN_POSITIVE) {
+    if det.is_nan() || det.abs() <= f32::MIN_POSITIVE {
         return [1.0 / 3.0; 3];
     }
     let (b1, b2) = (d.dot(e1), d.dot(e2));
@@ -177,7 +177,11 @@ pub fn build_tangent_frames(
             && mesh.0.tangents.len() == object.vertices.len()
         {
             let linear = Mat3::from(global.0.matrix3);
-            let sign = if linear.determinant() < 0.0 { -1.0 } else { 1.0 };
+            let sign = if linear.determinant() < 0.0 {
+                -1.0
+            } else {
+                1.0
+            };
             let start = object.vertices.start as usize;
             for (k, t) in mesh.0.tangents.iter().enumerate() {
                 let along = (linear * t.truncate()).normalize_or_zero();

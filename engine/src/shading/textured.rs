@@ -17,6 +17,7 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemParam;
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
+use super::bumped::{TangentFrames, vertex_footprints};
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
 use crate::lighting::{
@@ -27,7 +28,6 @@ use crate::raster::stages::ViewBatch;
 use crate::raster::{LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
-use super::bumped::{TangentFrames, vertex_footprints};
 use crate::texture::{
     Footprint, SurfaceSample, SurfaceTextures, TextureFilter, perturbed_normal, textured_model,
 };
@@ -418,9 +418,7 @@ pub fn light_polygons_textured(
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
     let filter = texture_filter(&settings);
-    let tangent_frames = tangent_frames
-        .as_deref()
-        .filter(|f| f.generation.is_some());
+    let tangent_frames = tangent_frames.as_deref().filter(|f| f.generation.is_some());
     let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let b = &mut *batch;
     let (view, world, lights, polygons) = (&*view, &*world, &*lights, &*polygons);
@@ -437,8 +435,8 @@ pub fn light_polygons_textured(
             } else {
                 let polygon = polygons.of_triangle[tri.source as usize] as usize;
                 let (centroid, mut n) = (polygons.centroid[polygon], polygons.normal[polygon]);
-                let textures = &world.source_materials[world.objects[object].material as usize]
-                    .textures;
+                let textures =
+                    &world.source_materials[world.objects[object].material as usize].textures;
                 if let Some(f) = tangent_frames.filter(|_| textures.bump_mapped()) {
                     n = polygon_bump_normal(world, f, textures, filter, tri.source, centroid, n);
                 }
@@ -493,10 +491,8 @@ pub fn polygon_bump_normal(
     let w = super::bumped::barycentric(v.map(|i| world.positions[i]), centroid);
     let footprint = |uvs: &[Vec2]| {
         let uv = v.map(|i| uvs[i]);
-        let extent = ((uv[1] - uv[0]).length()
-            + (uv[2] - uv[1]).length()
-            + (uv[0] - uv[2]).length())
-            / 3.0;
+        let extent =
+            ((uv[1] - uv[0]).length() + (uv[2] - uv[1]).length() + (uv[0] - uv[2]).length()) / 3.0;
         Footprint {
             uv: uv[0] * w[0] + uv[1] * w[1] + uv[2] * w[2],
             ddx: Vec2::new(extent, 0.0),

@@ -235,8 +235,16 @@ mod tests {
 
     #[test]
     fn uv_derivatives_solve_the_parametrisation() {
-        let p = [Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 3.0, 0.0)];
-        let uv = [Vec2::new(0.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 0.0)];
+        let p = [
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 3.0, 0.0),
+        ];
+        let uv = [
+            Vec2::new(0.0, 1.0),
+            Vec2::new(1.0, 1.0),
+            Vec2::new(0.0, 0.0),
+        ];
         let (du, dv) = uv_derivatives(p, uv).expect("regular");
         assert!(du.abs_diff_eq(Vec3::new(2.0, 0.0, 0.0), 1e-6));
         assert!(dv.abs_diff_eq(Vec3::new(0.0, -3.0, 0.0), 1e-6));
@@ -288,7 +296,10 @@ mod tests {
             map: flat([200, 0, 0, 255]),
             scale: 3.0,
         };
-        assert_eq!(perturbed_normal(None, Some(&constant), f, &sets, n, &frame), n);
+        assert_eq!(
+            perturbed_normal(None, Some(&constant), f, &sets, n, &frame),
+            n
+        );
         // (0.5, 0.5, 1): codes 128 are 1/255 off 0.5 (glTF's 8-bit encoding).
         let normal = NormalMap {
             map: flat([128, 128, 255, 255]),
@@ -305,7 +316,9 @@ mod tests {
         // Along +x in tangent space is along the tangent; +y along w (n x T) = +y.
         assert!(normal_mapped(n, t, Vec3::X).abs_diff_eq(Vec3::X, 1e-6));
         assert!(normal_mapped(n, t, Vec3::Y).abs_diff_eq(Vec3::Y, 1e-6));
-        assert!(normal_mapped(n, t * Vec4::new(1., 1., 1., -1.), Vec3::Y).abs_diff_eq(-Vec3::Y, 1e-6));
+        assert!(
+            normal_mapped(n, t * Vec4::new(1., 1., 1., -1.), Vec3::Y).abs_diff_eq(-Vec3::Y, 1e-6)
+        );
         // A derived tangent points the bitangent up the image (-dP/dv).
         let frame = TangentFrame {
             dp_du: Vec3::X,

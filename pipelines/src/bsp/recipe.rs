@@ -26,12 +26,12 @@ use foley_engine::raster::stages::{
 use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{GlobalTransform, RenderSettings, View};
+use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, attach_normals, rasterize_phong, rasterize_phong_composited,
     rasterize_phong_list_priority, triangle_coverage,
 };
-use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::textured::{
     DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
