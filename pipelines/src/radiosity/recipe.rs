@@ -31,6 +31,7 @@ use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{
     Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
 };
+use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::{self, *};
@@ -489,6 +490,10 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     // 2. Modeling transform; then the first pass, the seed's "cálculo de intensidad de vértices
     // usando el método de radiosidad" (each step a no-op unless it must rerun).
     r.add(ModelingTransform, transform_to_world);
+    r.leave_out(
+        build_tangent_frames,
+        "radiosity is not bump-mapped: patches exchange light with their polygons' normals",
+    );
     r.add(StageSystems::Radiosity, mesh_into_patches);
     r.add(StageSystems::Radiosity, compute_form_factors);
     r.add_if(
