@@ -151,6 +151,7 @@ mod tests {
             uvs: Vec::new(),
             uvs1: Vec::new(),
             colors: Vec::new(),
+            tangents: Vec::new(),
             indices: vec![0, 1, 2],
         };
         world.spawn((Transform::from_translation(offset), Mesh::new(quad)));

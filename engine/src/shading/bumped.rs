@@ -12,7 +12,7 @@
 use bevy_ecs::prelude::*;
 use glam::{Mat3, Vec2, Vec3, Vec4};
 
-use crate::batch::WorldBatch;
+use crate::batch::{WorldBatch, robust_length};
 use crate::scene::{GlobalTransform, Mesh};
 use crate::texture::bump::uv_derivatives;
 use crate::texture::{Footprint, SurfaceTextures, TangentFrame};
@@ -163,7 +163,7 @@ pub fn build_tangent_frames(
             };
             f.dp_du[t] = du;
             f.dp_dv[t] = dv;
-            let area = (p[1] - p[0]).cross(p[2] - p[0]).length();
+            let area = robust_length((p[1] - p[0]).cross(p[2] - p[0]));
             for (k, &i) in v.iter().enumerate() {
                 f.vertex_dp_du[i] += area * du;
                 f.vertex_dp_dv[i] += area * dv;

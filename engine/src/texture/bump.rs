@@ -126,13 +126,20 @@ pub fn blinn_normal(n: Vec3, dp_du: Vec3, dp_dv: Vec3, gradient: Vec2) -> Vec3 {
     if gradient == Vec2::ZERO {
         return n;
     }
+    // Scaled by their largest component k first, so the cross product of a scene 1e10 m
+    // across does not overflow: (n x P_v) / |P_u x P_v| = k (n x P_v/k) / |P_u/k x P_v/k|.
+    let k = dp_du.abs().max_element().max(dp_dv.abs().max_element());
+    if !(k > 0.0 && k.is_finite()) {
+        return n;
+    }
+    let (dp_du, dp_dv) = (dp_du / k, dp_dv / k);
     let cross = dp_du.cross(dp_dv);
     let area = cross.length();
     if !(area > f32::MIN_POSITIVE && area.is_finite()) {
         return n;
     }
     let s = if n.dot(cross) < 0.0 { -1.0 } else { 1.0 };
-    let d = (gradient.x * n.cross(dp_dv) - gradient.y * n.cross(dp_du)) * (s / area);
+    let d = (gradient.x * n.cross(dp_dv) - gradient.y * n.cross(dp_du)) * (s / (k * area));
     (n + d).try_normalize().unwrap_or(n)
 }
 
@@ -231,6 +238,10 @@ mod tests {
         // Along v: B = a y.
         let n = blinn_normal(Vec3::Z, dp_du, -dp_dv, Vec2::new(0.0, -a * 2.0));
         assert!(n.abs_diff_eq(Vec3::new(0.0, -a, 1.0).normalize(), 1e-6));
+        // A plane 1e12 m across per unit uv: the same tilt (no overflow in P_u x P_v).
+        let big = 1e12;
+        let n = blinn_normal(Vec3::Z, dp_du * big, dp_dv * big, g * big);
+        assert!(n.abs_diff_eq(expected, 1e-6), "{n}");
     }
 
     #[test]
