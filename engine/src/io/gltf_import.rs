@@ -18,7 +18,7 @@ use std::sync::Arc;
 
 use bevy_ecs::name::Name;
 use bevy_ecs::prelude::*;
-use glam::{Mat4, Quat, Vec2, Vec3};
+use glam::{Mat4, Quat, Vec2, Vec3, Vec4};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::json;
 use gltf::mesh::Mode;
@@ -27,6 +27,7 @@ use super::LoadedScene;
 use super::extras::{self, MaterialExtras};
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
+use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
 use crate::error::SceneError;
 use crate::scene::{
@@ -34,7 +35,8 @@ use crate::scene::{
     MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
-    Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform, Wrap,
+    BumpMap, NormalMap, Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
+    Wrap,
 };
 
 /// Render-target width given to an imported camera, pixels; the height follows its aspect.
@@ -1067,16 +1069,30 @@ impl<'d> Importer<'d> {
             )?);
             textures.occlusion_strength = info.strength().clamp(0.0, 1.0);
         }
+        if let Some(info) = material.normal_texture() {
+            let scale = info.scale();
+            if !scale.is_finite() {
+                return Err(self.invalid(
+                    format!("{element} normalTexture.scale"),
+                    format!("must be finite, got {scale}"),
+                ));
+            }
+            textures.normal = Some(NormalMap {
+                map: self.texture_map(
+                    &info.texture(),
+                    info.tex_coord(),
+                    info.extensions(),
+                    &format!("{element} normalTexture"),
+                    TexelEncoding::Linear,
+                )?,
+                scale,
+            });
+        }
         let unused = [
             (
                 "metallicRoughnessTexture",
                 "not part of the chapter's model",
                 pbr.metallic_roughness_texture().is_some(),
-            ),
-            (
-                "normalTexture",
-                "not supported yet",
-                material.normal_texture().is_some(),
             ),
             (
                 "transmissionTexture",
@@ -1117,6 +1133,29 @@ impl<'d> Importer<'d> {
             &element,
             &mut self.warnings.list,
         )?;
+        if let Some(bump) = foley.bump {
+            let key = format!("{element} extras.foley.bump");
+            let count = self.document.textures().len();
+            let Some(texture) = self.document.textures().nth(bump.texture) else {
+                return Err(self.invalid(
+                    format!("{key}.texture"),
+                    format!(
+                        "texture index {} is out of range: the file has {count} textures",
+                        bump.texture
+                    ),
+                ));
+            };
+            textures.bump = Some(BumpMap {
+                map: self.texture_map(
+                    &texture,
+                    bump.tex_coord,
+                    None,
+                    &key,
+                    TexelEncoding::Linear,
+                )?,
+                scale: bump.scale,
+            });
+        }
         let ks = foley.ks.unwrap_or(0.0);
         let built = Material {
             name: material.name().unwrap_or_default().to_owned(),
@@ -1355,6 +1394,21 @@ impl<'d> Importer<'d> {
                 Some(normals)
             }
         };
+        // glTF 2.0, 3.7.2.1: without NORMAL the normals are computed and TANGENT is ignored.
+        let tangents = match (&normals, primitive.get(&gltf::Semantic::Tangents)) {
+            (Some(_), Some(accessor)) => {
+                let key = format!("{element} TANGENT");
+                let tangents: Vec<Vec4> = self
+                    .read_floats::<4>(&accessor, &key)?
+                    .into_iter()
+                    .map(Vec4::from_array)
+                    .collect();
+                self.check_count(tangents.len(), vertex_count, element, "TANGENT")?;
+                self.check_finite(&tangents, element, "TANGENT", |t| t.is_finite())?;
+                tangents
+            }
+            _ => Vec::new(),
+        };
         let uvs = self.read_uvs(primitive, 0, vertex_count, element)?;
         let uvs1 = self.read_uvs(primitive, 1, vertex_count, element)?;
         let colors = match primitive.get(&gltf::Semantic::Colors(0)) {
@@ -1439,6 +1493,7 @@ impl<'d> Importer<'d> {
             uvs,
             uvs1,
             colors,
+            tangents,
             indices,
         };
         match normals {
@@ -1447,6 +1502,21 @@ impl<'d> Importer<'d> {
                 normals::repair_vertex_normals(&mut data);
             }
             None => normals::compute_vertex_normals(&mut data, DEFAULT_CREASE_ANGLE),
+        }
+        // A normal map needs tangents: MikkTSpace over the normal map's uv set, as the tools
+        // that bake normal maps make them (glTF 2.0, 3.7.2.1).
+        if data.tangents.is_empty()
+            && let Some(info) = primitive.material().normal_texture()
+        {
+            let set = info.tex_coord();
+            if !tangents::generate_tangents(&mut data, set) {
+                self.warnings.once("tangents", || {
+                    format!(
+                        "{element}: no tangents for its normal map (no TEXCOORD_{set}, or \
+                         MikkTSpace failed): tangents follow dP/du per triangle"
+                    )
+                });
+            }
         }
         Ok(Some(data))
     }
