@@ -41,10 +41,17 @@ pub struct SceneFeatures {
 
 impl SceneFeatures {
     /// Whether the local pipelines draw shadow maps: a light asks for shadows and the method
-    /// is `map`.
+    /// is `map`, or `volume` (maps for the lights the volumes do not take).
     #[must_use]
     pub fn shadow_maps(&self) -> bool {
-        self.shadows && self.shadow_method == ShadowMethod::Map
+        self.shadows && self.shadow_method != ShadowMethod::Off
+    }
+
+    /// Whether the local pipelines that count per pixel build shadow volumes: a light asks
+    /// for shadows and the method is `volume`.
+    #[must_use]
+    pub fn shadow_volumes(&self) -> bool {
+        self.shadows && self.shadow_method == ShadowMethod::Volume
     }
 
     /// Number of punctual lights (point, directional, Warn).

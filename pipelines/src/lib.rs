@@ -18,7 +18,7 @@ use foley_engine::recipe::{Recipe, StageClock};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{Ambient, Overflow, RenderSettings, View};
 use foley_engine::shading::phong::PHONG_ATTRIBUTES;
-use foley_engine::shadow::{ShadowMaps, ShadowMethod, ShadowSettings};
+use foley_engine::shadow::{ShadowMaps, ShadowMethod, ShadowSettings, ShadowVolumes};
 
 /// The pipelines, by their CLI names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -168,8 +168,8 @@ pub fn configure(pipeline: PipelineName, world: &mut World) -> Result<(), Pipeli
     }
 }
 
-/// The `--set` keys of the local pipelines' shadows: `shadows` (`map` or `off`; default `map`)
-/// and `shadow_map_size` (texels across a single face, default 2048).
+/// The `--set` keys of the local pipelines' shadows: `shadows` (`map`, `volume` or `off`;
+/// default `map`) and `shadow_map_size` (texels across a single face, default 2048).
 pub const SHADOW_SETTING_KEYS: &[&str] = &["shadows", "shadow_map_size"];
 
 /// Reads `shadows` and `shadow_map_size` into [`ShadowSettings`].
@@ -183,7 +183,7 @@ fn configure_shadows(
         return Err(PipelineError::setting(
             "shadows",
             v,
-            "expected map or off (volume and svbsp are not built yet)",
+            "expected map, volume or off (svbsp is not built yet)",
         ));
     }
     let map_size = parse_setting(
@@ -218,6 +218,7 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<foley_engine::report::Convergence>();
     world.init_resource::<ShadowSettings>();
     world.init_resource::<ShadowMaps>();
+    world.init_resource::<ShadowVolumes>();
     radiosity::prepare_world(world);
     ray_trace::prepare_world(world);
 }

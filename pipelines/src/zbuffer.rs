@@ -29,7 +29,7 @@ use foley_engine::shading::textured::{
     COLOR_DETAIL_ATTRIBUTES, DETAIL_ATTRIBUTES, attach_surface_detail, light_polygons_textured,
     light_vertices_textured, rasterize_colors_textured, rasterize_phong_textured,
 };
-use foley_engine::shadow::build_shadow_maps;
+use foley_engine::shadow::{ShadowMethod, build_shadow_maps, build_shadow_volumes};
 use foley_engine::stage::StageSystems::*;
 
 /// Shading frequency of a z-buffer pipeline.
@@ -79,7 +79,11 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             }
             // 4. Lighting in world coordinates, after the shadow maps it reads; textured, the
             // part the texture modulates is kept apart from the rest.
-            add_shadow_maps(&mut r, features);
+            add_shadows(
+                &mut r,
+                features,
+                Err("flat and Gouraud shading light before rasterization, where no per-pixel counter exists yet: shadows=volume uses the maps"),
+            );
             let untextured = "no textured material";
             let split = "textured: the modulated part is kept apart";
             if shading == Shading::Flat {
@@ -135,8 +139,14 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             r.leave_out_variant(rasterize_phong_textured::<true>, DepthCued, why);
         }
         Shading::Phong => {
-            // 4. Lighting happens per pixel; the shadow maps it reads are drawn here.
-            add_shadow_maps(&mut r, features);
+            // 4. Lighting happens per pixel; the shadow volumes and maps it reads are built
+            // here (the textured rasterizer reads neither yet).
+            let volumes = if textured {
+                Err("textured: rasterize_phong_textured does not read S_i")
+            } else {
+                Ok(())
+            };
+            add_shadows(&mut r, features, volumes);
             let why = "Phong shading lights per pixel in rasterize";
             r.leave_out(merge_coplanar_triangles, why);
             r.leave_out(light_polygons, why);
@@ -200,15 +210,31 @@ fn add_clip_and_viewport<const N: usize>(r: &mut Recipe) {
     r.add(DivideAndViewport, divide_and_map_to_viewport::<N>);
 }
 
-/// The two-pass z-buffer's first pass (Williams 1978): one depth map per shadow-casting light,
-/// before anything is lit; left out when no light asks for shadows or `--set shadows=off`.
-pub fn add_shadow_maps(r: &mut Recipe, features: &SceneFeatures) {
-    let reason = if features.shadows {
+/// The shadow systems, before anything is lit: with `--set shadows=volume` and a rasterizer
+/// that counts them (`counted` is `Ok`, else the reason it cannot), the shadow volumes of
+/// every shadow-casting light (Crow 1977); then the two-pass z-buffer's first pass (Williams
+/// 1978), a depth map per shadow-casting light the volumes do not take. Each is left out
+/// with its reason: no light asks for shadows, `--set shadows=off`, or not `volume`.
+pub fn add_shadows(r: &mut Recipe, features: &SceneFeatures, counted: Result<(), &str>) {
+    let off = if features.shadows {
         "--set shadows=off: every S_i is 1"
     } else {
         "no light asks for shadows"
     };
-    r.add_if(features.shadow_maps(), Lighting, build_shadow_maps, reason);
+    let volumes = match counted {
+        _ if !features.shadows || features.shadow_method == ShadowMethod::Off => off,
+        _ if features.shadow_method == ShadowMethod::Map => "--set shadows=map",
+        Err(why) => why,
+        Ok(()) => "",
+    };
+    r.add_if(
+        features.shadow_volumes() && counted.is_ok(),
+        Lighting,
+        build_shadow_volumes,
+        volumes,
+    );
+    // After the volumes: a map only for the lights they do not take.
+    r.add_if(features.shadow_maps(), Lighting, build_shadow_maps, off);
 }
 
 /// Stage 1, traverse database, shared by every local pipeline: walk the hierarchy (composite

@@ -157,6 +157,7 @@ where
                                 view_depth,
                                 x,
                                 y,
+                                shadowed: 0,
                             };
                             let (mut i, coverage) = shade(&fragment);
                             if let Some(cue) = &params.depth_cue {

@@ -7,6 +7,10 @@
 //! filter): the z-buffer algorithm with deferred shading, so overdraw costs no lighting.
 //! Shading runs on [`Span`]s, up to [`LANES`] neighbouring samples of one triangle in
 //! structure-of-arrays form, so interpolation and lighting vectorise across pixels.
+//!
+//! Between the depth test and the resolve, a tile can also count shadow-volume faces
+//! ([`CounterFaces`], Crow 1977) against its z-buffer: one counter per light per sample, so
+//! shading knows which lights each visible sample is hidden from.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -81,6 +85,9 @@ pub struct Fragment<const N: usize> {
     pub x: u32,
     /// Pixel row.
     pub y: u32,
+    /// Bit k set when the sample lies inside light k's shadow volumes (0 without
+    /// [`CounterFaces`]).
+    pub shadowed: u64,
 }
 
 /// Up to [`LANES`] visible samples of one triangle, consecutive along a tile row, as a span
@@ -106,6 +113,9 @@ pub struct Span<const N: usize> {
     pub source: u32,
     /// The eye sees the back side.
     pub back: bool,
+    /// Per lane, bit k set when the sample lies inside light k's shadow volumes (0 without
+    /// [`CounterFaces`]).
+    pub shadowed: [u64; LANES],
 }
 
 impl<const N: usize> Default for Span<N> {
@@ -120,6 +130,7 @@ impl<const N: usize> Default for Span<N> {
             y: 0,
             source: 0,
             back: false,
+            shadowed: [0; LANES],
         }
     }
 }
@@ -138,6 +149,7 @@ impl<const N: usize> Span<N> {
             view_depth: self.view_depth[l],
             x: self.x[l],
             y: self.y,
+            shadowed: self.shadowed[l],
         }
     }
 }
@@ -166,6 +178,32 @@ impl std::ops::AddAssign for RasterCounts {
         self.samples_covered += o.samples_covered;
         self.samples_shaded += o.samples_shaded;
     }
+}
+
+/// Shadow-volume faces to count against the z-buffer, per sample and per light (Crow 1977;
+/// FvDFH 16.4.3): the seed's per-pixel counters.
+///
+/// The count is z-fail (Carmack's reverse, also Bilodeau and Songy 1999), always: a face
+/// *behind* the visible surface adds 1 seen from inside (back-facing) and takes 1 seen from
+/// outside (front-facing), so a sample's counter is the number of volumes that hold it,
+/// wherever the eye is. Z-pass (counting the faces in front) would need a per-light test of
+/// whether the eye lies inside a volume and breaks where the near plane cuts a volume; z-fail
+/// needs caps instead, and an infinite far plane, which here costs nothing: the faces are not
+/// clipped at the far plane (past it the depth z/w keeps decreasing monotonically, and the
+/// tile pass does not clamp it). A face counts as behind unless it is nearer than the surface
+/// by more than the tolerance `tolerance[0] + tolerance[1] z` (a small fraction of the view
+/// distance), so a surface is not shadowed by its own cap.
+#[derive(Clone, Copy, Debug)]
+pub struct CounterFaces<'a> {
+    /// Screen vertices of the faces.
+    pub vertices: &'a [ScreenVertex],
+    /// The faces, wound counter-clockwise seen from outside their volume; `source` is the
+    /// light's index (below 64).
+    pub faces: &'a [ViewTriangle],
+    /// One more than the greatest light index.
+    pub lights: usize,
+    /// The depth tolerance `k0 + k1 z`, in z/w units.
+    pub tolerance: [f32; 2],
 }
 
 /// Scan-converts `triangles` (corners index `vertices` and `attrs`) into `color`
@@ -213,6 +251,7 @@ where
     let out = Output {
         color,
         display: None,
+        volumes: None,
     };
     rasterize_spans_with(
         vertices,
@@ -229,6 +268,8 @@ where
 /// tile is in cache (the image is then not read a second time): writes `display` (the same
 /// length as `color`) as [`crate::display::overflow::apply_overflow`] would, and returns
 /// `false` without writing it in scale mode, which needs the whole image's maximum first.
+/// With `volumes`, each tile counts their faces between its depth test and its resolve, and
+/// the spans carry the result ([`Span::shadowed`]).
 pub fn rasterize_spans_and_display<const N: usize, F>(
     vertices: &[ScreenVertex],
     attrs: &[[f32; N]],
@@ -236,6 +277,7 @@ pub fn rasterize_spans_and_display<const N: usize, F>(
     params: &RasterParams,
     shade: F,
     (color, display, overflow): (&mut [Vec3], &mut [Vec3], &Overflow),
+    volumes: Option<CounterFaces<'_>>,
 ) -> (RasterCounts, bool)
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
@@ -245,6 +287,7 @@ where
     let out = Output {
         color,
         display: fused.then_some((display, *overflow)),
+        volumes,
     };
     let counts = rasterize_spans_with(
         vertices,
@@ -262,6 +305,7 @@ where
 struct Output<'a> {
     color: &'a mut [Vec3],
     display: Option<(&'a mut [Vec3], Overflow)>,
+    volumes: Option<CounterFaces<'a>>,
 }
 
 /// [`rasterize_spans`], the tile pass compiled for `isa`: with AVX2 the lane loops of
@@ -278,7 +322,11 @@ fn rasterize_spans_with<const N: usize, F>(
 where
     F: Fn(&Span<N>, &mut [Vec3]) + Sync,
 {
-    let Output { color, display } = out;
+    let Output {
+        color,
+        display,
+        volumes,
+    } = out;
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
     if w == 0 || h == 0 {
@@ -293,12 +341,25 @@ where
     let centres = params.spp <= 1;
     let (bins, bin_start, [degenerate, between_centres]) =
         bin_triangles(vertices, triangles, [w, h], [tiles_x, tiles_y], centres);
+    let volume_bins = volumes.map(|v| {
+        let (bins, start, _) =
+            bin_triangles(v.vertices, v.faces, [w, h], [tiles_x, tiles_y], centres);
+        (bins, start)
+    });
     let input = TileInput {
         vertices,
         attrs,
         triangles,
         params,
         overflow: display.as_ref().map(|d| d.1),
+        volumes: volumes.zip(volume_bins.as_ref()).map(|(faces, (bins, start))| VolumeInput {
+            faces,
+            bins: Bins {
+                triangles: bins,
+                start,
+                tiles_x,
+            },
+        }),
     };
     let bins = Bins {
         triangles: &bins,
@@ -372,7 +433,11 @@ where
         let tile = (band * bins.tiles_x + tile_x) as usize;
         let bin = &bins.triangles[bins.start[tile] as usize..bins.start[tile + 1] as usize];
         let [tx, w] = [tile_x * TILE, input.params.width];
-        counts += raster_tile(input, bin, shade, [tx, ty], scratch, pixels);
+        let volume_bin = input.volumes.as_ref().map(|v| {
+            let b = &v.bins;
+            &b.triangles[b.start[tile] as usize..b.start[tile + 1] as usize]
+        });
+        counts += raster_tile(input, (bin, volume_bin), shade, [tx, ty], scratch, pixels);
         if let (Some(display), Some(overflow)) = (display.as_deref_mut(), &input.overflow) {
             // Display while the tile's rows are still in cache.
             let tw = TILE.min(w - tx) as usize;
@@ -479,6 +544,14 @@ struct TileInput<'a, const N: usize> {
     params: &'a RasterParams,
     /// Overflow control per tile into the display rows, when fused.
     overflow: Option<Overflow>,
+    /// Shadow-volume faces to count, binned like the triangles.
+    volumes: Option<VolumeInput<'a>>,
+}
+
+/// Shadow-volume faces and their tile bins.
+struct VolumeInput<'a> {
+    faces: CounterFaces<'a>,
+    bins: Bins<'a>,
 }
 
 /// A band's rows (full image width) of the image and, when fused, of its displayable version.
@@ -502,6 +575,10 @@ struct TileScratch<const N: usize> {
     offsets: Vec<(f32, f32)>,
     /// Colours of one row's samples (more than 1 spp), before the box filter.
     row_colors: Vec<Vec3>,
+    /// Per light and sample, the shadow-volume counter (light-major).
+    counters: Vec<i16>,
+    /// Per sample, the lights whose counter is not zero.
+    shadowed: Vec<u64>,
     span: Span<N>,
 }
 
@@ -515,6 +592,8 @@ impl<const N: usize> Default for TileScratch<N> {
             samples: Vec::new(),
             offsets: Vec::new(),
             row_colors: Vec::new(),
+            counters: Vec::new(),
+            shadowed: Vec::new(),
             span: Span::default(),
         }
     }
@@ -524,7 +603,7 @@ impl<const N: usize> Default for TileScratch<N> {
 #[inline(always)]
 fn raster_tile<const N: usize, F>(
     input: &TileInput<'_, N>,
-    bin: &[u32],
+    (bin, volume_bin): (&[u32], Option<&[u32]>),
     shade: &F,
     [tx, ty]: [u32; 2],
     scratch: &mut TileScratch<N>,
@@ -563,6 +642,8 @@ where
         samples,
         offsets,
         row_colors,
+        counters,
+        shadowed,
         span,
     } = scratch;
     samples.clear();
@@ -707,6 +788,21 @@ where
         }
     }
 
+    // Shadow volumes: count their faces behind each sample's visible surface.
+    let counted = match (&input.volumes, volume_bin) {
+        (Some(v), Some(vbin)) => {
+            let tile = CounterTile {
+                origin: [tx, ty],
+                size: [tw, th],
+                spp,
+                samples,
+                depth,
+            };
+            count_volume_faces(&v.faces, vbin, params, &tile, counters, shadowed);
+            true
+        }
+        _ => false,
+    };
     // Resolve: shade each visible sample once, in spans of one triangle along a row, then
     // box-filter the pixel. Attributes come from screen-space planes of a/w and 1/w (affine in
     // screen space), set up once per triangle shown.
@@ -777,6 +873,10 @@ where
             span.y = y;
             span.source = tri.source;
             span.back = tri.back;
+            if counted {
+                let at = row * row_len + s;
+                span.shadowed[..len].copy_from_slice(&shadowed[at..at + len]);
+            }
             plane.eval(&dx, &dy, span, params.derivatives, step);
             let out = &mut colors[s..e];
             shade(span, out);
@@ -796,6 +896,118 @@ where
         }
     }
     counts
+}
+
+/// What [`count_volume_faces`] reads of one tile.
+struct CounterTile<'a> {
+    origin: [u32; 2],
+    size: [u32; 2],
+    spp: usize,
+    /// Sample positions, fixed point (more than one sample per pixel).
+    samples: &'a [(i64, i64)],
+    /// The tile's z-buffer.
+    depth: &'a [f32],
+}
+
+/// Counts the shadow-volume faces of `bin` behind each sample's visible surface (z-fail, see
+/// [`CounterFaces`]) and writes, per sample, the lights whose counter ended non-zero.
+#[inline(always)]
+fn count_volume_faces(
+    faces: &CounterFaces<'_>,
+    bin: &[u32],
+    params: &RasterParams,
+    tile: &CounterTile<'_>,
+    counters: &mut Vec<i16>,
+    shadowed: &mut Vec<u64>,
+) {
+    let ([tx, ty], [tw, th], spp) = (tile.origin, tile.size, tile.spp);
+    let n = (tw * th) as usize * spp;
+    counters.clear();
+    counters.resize(n * faces.lights, 0);
+    shadowed.clear();
+    shadowed.resize(n + LANES, 0);
+    if bin.is_empty() {
+        return;
+    }
+    let (w, h) = (params.width, params.height);
+    let one = 1i64 << SUBPIXEL_BITS;
+    let step = one as f32;
+    let origin = ((tx as i64) << SUBPIXEL_BITS, (ty as i64) << SUBPIXEL_BITS);
+    let [k0, k1] = faces.tolerance;
+    let depth = tile.depth;
+    // Whether a face at depth zf counts at sample s: behind the surface there, or in front of
+    // it by less than the tolerance; never where no surface is (depth -inf).
+    let behind = |zf: f32, s: usize| {
+        let zs = depth[s];
+        zf <= zs + (k0 + k1 * zs)
+    };
+    for &f in bin {
+        let face = &faces.faces[f as usize];
+        let v = face.v.map(|i| &faces.vertices[i as usize]);
+        let Some(setup) = EdgeSetup::new(v, w, h) else {
+            continue;
+        };
+        // Wound counter-clockwise seen from outside, a face the eye sees from outside appears
+        // counter-clockwise on screen with y up: negative area with y down, i.e. `flipped`.
+        let sign: i16 = if setup.flipped { -1 } else { 1 };
+        let light = face.source as usize;
+        debug_assert!(light < faces.lights && light < 64);
+        let c = &mut counters[light * n..(light + 1) * n];
+        let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
+        let bounds = if spp == 1 { setup.centres } else { setup.bbox };
+        let x0 = bounds[0].max(tx as i32);
+        let x1 = bounds[2].min((tx + tw) as i32);
+        let y0 = bounds[1].max(ty as i32);
+        let y1 = bounds[3].min((ty + th) as i32);
+        if x0 >= x1 || y0 >= y1 {
+            continue;
+        }
+        let (x0, x1, y0, y1) = (x0 as u32, x1 as u32, y0 as u32, y1 as u32);
+        if spp == 1 {
+            let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
+            for y in y0..y1 {
+                let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
+                let px = ((x0 as i64) << SUBPIXEL_BITS) + one / 2;
+                let e = setup.edges(px, py);
+                let z_row = z_o + zy * (py - origin.1) as f32;
+                let dx0 = (px - origin.0) as f32;
+                let row = ((y - ty) * tw) as usize;
+                let Some((k_lo, k_hi)) = covered_span(e, da, x1 - x0) else {
+                    continue;
+                };
+                for k in k_lo..k_hi {
+                    let s = row + (x0 + k - tx) as usize;
+                    let zf = z_row + zx * (dx0 + k as f32 * step);
+                    if behind(zf, s) {
+                        c[s] += sign;
+                    }
+                }
+            }
+        } else {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let base = (((y - ty) * tw + (x - tx)) as usize) * spp;
+                    for s in base..base + spp {
+                        let (px, py) = tile.samples[s];
+                        let e = setup.edges(px, py);
+                        if (e[0] | e[1] | e[2]) < 0 {
+                            continue;
+                        }
+                        let zf = z_o + zy * (py - origin.1) as f32 + zx * (px - origin.0) as f32;
+                        if behind(zf, s) {
+                            c[s] += sign;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    for light in 0..faces.lights {
+        let c = &counters[light * n..(light + 1) * n];
+        for (m, &count) in shadowed.iter_mut().zip(c) {
+            *m |= u64::from(count != 0) << light;
+        }
+    }
 }
 
 /// Depth test of the samples `depth`/`visible` of one row, at offsets `dx0 + i step` from the
@@ -1311,6 +1523,7 @@ mod tests {
                 let out = Output {
                     color: &mut color,
                     display: None,
+                    volumes: None,
                 };
                 rasterize_spans_with(&verts, &attrs, &tris, &p, shade, out, isa);
                 color
@@ -1364,6 +1577,7 @@ mod tests {
                 &p,
                 spans,
                 (&mut fused_color, &mut display, &overflow),
+                None,
             );
             let bits = |c: &[Vec3]| -> Vec<[u32; 3]> {
                 c.iter().map(|v| v.to_array().map(f32::to_bits)).collect()

@@ -14,7 +14,7 @@ use crate::raster::stages::ViewBatch;
 use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
-use crate::shadow::{ShadowMaps, illuminate_scene_shadowed};
+use crate::shadow::{ShadowMaps, ShadowVolumes, Shadowing, illuminate_scene_with_shadows};
 
 /// Payload of Phong shading: world position (3) and normal (3).
 pub const PHONG_ATTRIBUTES: usize = 6;
@@ -46,13 +46,16 @@ pub struct PhongInputs<'w, 's> {
     lights: Res<'w, SceneLights>,
     ambient: Option<Res<'w, Ambient>>,
     shadow_maps: Option<Res<'w, ShadowMaps>>,
+    shadow_volumes: Option<Res<'w, ShadowVolumes>>,
     batch: Res<'w, ViewBatch<PHONG_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
 }
 
 /// Rasterize (Phong): z-buffer, perspective-correct interpolation of position and normal, the
-/// illumination equation per visible sample.
+/// illumination equation per visible sample. With shadow volumes, their faces go through the
+/// viewing transform, clip and divide by w here, and each tile counts them per sample before
+/// it shades.
 pub fn rasterize_phong<const DEPTH_CUE: bool>(inputs: PhongInputs) {
     rasterize_phong_with::<DEPTH_CUE, false>(inputs);
 }
@@ -82,20 +85,34 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &*inputs.batch,
         &mut *inputs.counts,
     );
+    let volumes = inputs.shadow_volumes.as_deref().filter(|v| v.covered() != 0);
+    let screen = volumes.map(|v| v.project(view));
+    counts.set(
+        "shadow_volume_faces_drawn",
+        screen.as_ref().map_or(0, |s| s.faces.len() as u64),
+    );
+    let shadowing = Shadowing {
+        maps,
+        volumes: volumes.map_or(0, ShadowVolumes::covered),
+        in_shadow: 0,
+    };
     inputs.target.draw_spans(
         camera,
         batch,
         &params,
         counts,
-        // Inlined into the tile pass, in its AVX2 build too.
-        #[inline(always)]
-        |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
-            shade_phong_span(span, view, world, lights, (ambient, maps), out);
-        },
+        (
+            // Inlined into the tile pass, in its AVX2 build too.
+            #[inline(always)]
+            |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
+                shade_phong_span(span, view, world, lights, (ambient, &shadowing), out);
+            },
+            screen.as_ref().map(|s| s.counter_faces()),
+        ),
     );
 }
 
-/// [`shade_phong`] at every lane of `span`. Without a specular term (and without shadow maps)
+/// [`shade_phong`] at every lane of `span`. Without a specular term (and without shadows)
 /// the area-light samples' sum runs across the lanes at once (the same arithmetic per lane, so
 /// the same bits).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
@@ -105,7 +122,7 @@ fn shade_phong_span(
     view: &View,
     world: &WorldBatch,
     lights: &SceneLights,
-    (ambient, maps): (Vec3, Option<&ShadowMaps>),
+    (ambient, shadowing): (Vec3, &Shadowing),
     out: &mut [Vec3],
 ) {
     let model = world.triangle_material(span.source);
@@ -114,10 +131,10 @@ fn shade_phong_span(
         return;
     }
     let batch = match &lights.area_batch {
-        Some(batch) if !model.has_specular && maps.is_none() => batch,
+        Some(batch) if !model.has_specular && shadowing.is_none() => batch,
         _ => {
             for (l, o) in out.iter_mut().enumerate() {
-                *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, maps));
+                *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, shadowing));
             }
             return;
         }
@@ -174,14 +191,15 @@ fn shade_phong_span(
     }
 }
 
-/// The illumination equation at a Phong fragment (black on the back of a one-sided surface).
+/// The illumination equation at a Phong fragment (black on the back of a one-sided surface),
+/// S_i from the fragment's volume counters for the lights `shadowing` has volumes of.
 #[inline]
 fn shade_phong(
     f: &Fragment<PHONG_ATTRIBUTES>,
     view: &View,
     world: &WorldBatch,
     lights: &SceneLights,
-    (ambient, maps): (Vec3, Option<&ShadowMaps>),
+    (ambient, shadowing): (Vec3, &Shadowing),
 ) -> Vec3 {
     let model = world.triangle_material(f.source);
     if f.back && !model.double_sided {
@@ -197,7 +215,11 @@ fn shade_phong(
         normal: if f.back { -normal } else { normal },
         to_eye: view.to_eye(position),
     };
-    illuminate_scene_shadowed(model, &point, ambient, lights, maps)
+    let shadowing = Shadowing {
+        in_shadow: f.shadowed,
+        ..*shadowing
+    };
+    illuminate_scene_with_shadows(model, &point, ambient, lights, &shadowing)
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by
@@ -230,7 +252,10 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = Visibility::ListPriority;
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
-    let maps = inputs.shadow_maps.as_deref().filter(|m| m.is_active());
+    let shadowing = Shadowing {
+        maps: inputs.shadow_maps.as_deref().filter(|m| m.is_active()),
+        ..Shadowing::default()
+    };
     let (view, world, lights, batch) = (
         &*inputs.view,
         &*inputs.world,
@@ -244,7 +269,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
         &params,
         |f| {
             (
-                shade_phong(f, view, world, lights, (ambient, maps)),
+                shade_phong(f, view, world, lights, (ambient, &shadowing)),
                 triangle_coverage(world, f.source),
             )
         },

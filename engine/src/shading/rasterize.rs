@@ -7,7 +7,7 @@ use glam::Vec3;
 use crate::batch::WorldBatch;
 use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
-use crate::raster::tiles::rasterize_spans_and_display;
+use crate::raster::tiles::{CounterFaces, rasterize_spans_and_display};
 use crate::raster::{LANES, RasterParams, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
@@ -53,14 +53,15 @@ pub struct RasterTarget<'w, 's> {
 impl RasterTarget<'_, '_> {
     /// The z-buffer tile pass over `batch` into `camera`'s framebuffer (its display sized like
     /// its image and written in the same pass, then marked written), shading spans with
-    /// `shade`; records the raster counts.
+    /// `shade`; records the raster counts. With `volumes`, the tiles count their faces and
+    /// the spans carry which lights each sample is in the shadow of.
     pub fn draw_spans<const N: usize, F>(
         &mut self,
         camera: Entity,
         batch: &ViewBatch<N>,
         params: &RasterParams,
         counts: &mut RenderCounts,
-        shade: F,
+        (shade, volumes): (F, Option<CounterFaces<'_>>),
     ) where
         F: Fn(&Span<N>, &mut [Vec3]) + Sync,
     {
@@ -80,6 +81,7 @@ impl RasterTarget<'_, '_> {
             params,
             shade,
             (&mut fb.color, &mut fb.display, &overflow),
+            volumes,
         );
         record_raster_counts(counts, c);
         mark_display_written(
@@ -110,17 +112,21 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
         &batch,
         &params,
         &mut counts,
-        // Inlined into the tile pass, in its AVX2 build too.
-        #[inline(always)]
-        |span: &Span<3>, out: &mut [Vec3]| {
-            if span.back && !world.triangle_material(span.source).double_sided {
-                out.fill(Vec3::ZERO);
-            } else {
-                let [r, g, b] = &span.attrs;
-                // A whole span's worth, then the valid lanes: fixed-size work vectorises.
-                let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
-                out.copy_from_slice(&lanes[..out.len()]);
-            }
-        },
+        (
+            // Inlined into the tile pass, in its AVX2 build too.
+            #[inline(always)]
+            |span: &Span<3>, out: &mut [Vec3]| {
+                if span.back && !world.triangle_material(span.source).double_sided {
+                    out.fill(Vec3::ZERO);
+                } else {
+                    let [r, g, b] = &span.attrs;
+                    // A whole span's worth, then the valid lanes: fixed-size work vectorises.
+                    let lanes: [Vec3; LANES] =
+                        std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
+                    out.copy_from_slice(&lanes[..out.len()]);
+                }
+            },
+            None,
+        ),
     );
 }

@@ -182,7 +182,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         batch,
         &params,
         counts,
-        |span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+        (|span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
             let (model, textures) = surface(world, span.source);
             if span.back && !model.double_sided {
                 out.fill(Vec3::ZERO);
@@ -232,6 +232,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 };
             }
         },
+        None,
+        ),
     );
 }
 
@@ -455,7 +457,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
         batch,
         &params,
         counts,
-        |span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+        (|span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
             let (model, textures) = surface(world, span.source);
             if span.back && !model.double_sided {
                 out.fill(Vec3::ZERO);
@@ -479,5 +481,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                 *o = d * m.kd_od + s + m.emission;
             }
         },
+        None,
+        ),
     );
 }

@@ -6,7 +6,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::ShadowSettings;
+use super::{ShadowSettings, ShadowVolumes};
 use super::depth_map::DepthFace;
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
 use crate::batch::WorldBatch;
@@ -118,27 +118,39 @@ pub fn draw_shadow_map(
     })
 }
 
-/// Lighting (shadows): draws the shadow map of every light that asks for shadows, redrawing
-/// only those whose light changed since the last frame, or all when the geometry (the world
-/// batch's generation) or the map settings changed.
+/// Lighting (shadows): draws the shadow map of every light that asks for shadows and has no
+/// shadow volume (`build_shadow_volumes` runs first where the pipeline counts volumes),
+/// redrawing only those whose light changed since the last frame, or all when the geometry
+/// (the world batch's generation) or the map settings changed.
 pub fn build_shadow_maps(
-    settings: Res<ShadowSettings>,
+    (settings, volumes): (Res<ShadowSettings>, Option<Res<ShadowVolumes>>),
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     mut maps: ResMut<ShadowMaps>,
     mut counts: ResMut<RenderCounts>,
 ) {
+    // The lights whose S_i the volumes give (of this geometry) need no map.
+    let taken = |k: usize| {
+        volumes
+            .as_deref()
+            .is_some_and(|v| v.generation == world.generation && v.covers(k))
+    };
     let geometry_changed =
         maps.generation != world.generation || maps.settings.as_ref() != Some(&*settings);
     let all: Vec<&LightSource> = lights.iter().collect();
+    let wants: Vec<bool> = all
+        .iter()
+        .enumerate()
+        .map(|(k, light)| light.shadows && !taken(k))
+        .collect();
     let stale: Vec<bool> = all
         .iter()
         .enumerate()
         .map(|(k, light)| {
             geometry_changed
                 || match maps.maps.get(k) {
-                    Some(Some(m)) => m.light != **light,
-                    Some(None) => light.shadows,
+                    Some(Some(m)) => m.light != **light || !wants[k],
+                    Some(None) => wants[k],
                     None => true,
                 }
         })
@@ -152,9 +164,15 @@ pub fn build_shadow_maps(
         maps.maps
             .par_iter_mut()
             .zip(&all)
-            .zip(&stale)
-            .filter(|(_, stale)| **stale)
-            .for_each(|((map, light), _)| *map = draw_shadow_map(light, world, settings));
+            .zip(stale.par_iter().zip(&wants))
+            .filter(|(_, (stale, _))| **stale)
+            .for_each(|((map, light), (_, wants))| {
+                *map = if *wants {
+                    draw_shadow_map(light, world, settings)
+                } else {
+                    None
+                }
+            });
         maps.generation = world.generation;
         maps.settings = Some(*settings);
     }

@@ -1,20 +1,25 @@
 //! Shadows for the local pipelines: the shadow factor S_i of the illumination equation
-//! (FvDFH 16.4), by shadow maps, the two-pass z-buffer of Williams (1978).
+//! (FvDFH 16.4), by shadow maps, the two-pass z-buffer of Williams (1978), or by shadow
+//! volumes with per-pixel counters (Crow 1977).
 //!
 //! [`build_shadow_maps`] draws a depth map per light that asks for shadows; shading reads them
 //! through [`illuminate_scene_shadowed`], wherever its frequency evaluates the equation (per
-//! polygon, per vertex, per pixel).
+//! polygon, per vertex, per pixel). [`build_shadow_volumes`] builds each light's volumes; the
+//! Phong rasterizers count them per sample in the tile pass and read the counters through
+//! [`illuminate_scene_with_shadows`] (lights without a volume keep their map).
 
 pub mod depth_map;
 pub mod fitting;
 pub mod maps;
 pub mod shadow_factor;
+pub mod volumes;
 
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
 pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
-pub use shadow_factor::illuminate_scene_shadowed;
+pub use shadow_factor::{Shadowing, illuminate_scene_shadowed, illuminate_scene_with_shadows};
+pub use volumes::{ShadowVolumes, build_shadow_volumes};
 
 /// How a local pipeline computes S_i (`--set shadows=...`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize)]
@@ -22,6 +27,11 @@ pub enum ShadowMethod {
     /// Shadow maps (Williams 1978): the default of every local pipeline.
     #[default]
     Map,
+    /// Shadow volumes (Crow 1977) counted per pixel: `zbuffer-phong` and `bsp-phong` (opaque,
+    /// untextured); the lights it does not take (area samples beyond 64 lights, volumes over
+    /// the face budget, every light of flat and Gouraud shading, which light before
+    /// rasterization) keep their maps.
+    Volume,
     /// No shadows: S_i = 1.
     Off,
 }
@@ -32,6 +42,7 @@ impl ShadowMethod {
     pub fn name(self) -> &'static str {
         match self {
             Self::Map => "map",
+            Self::Volume => "volume",
             Self::Off => "off",
         }
     }
@@ -41,6 +52,7 @@ impl ShadowMethod {
     pub fn from_name(s: &str) -> Option<Self> {
         match s {
             "map" => Some(Self::Map),
+            "volume" => Some(Self::Volume),
             "off" => Some(Self::Off),
             _ => None,
         }

@@ -1,11 +1,33 @@
-//! The illumination equation with S_i from the shadow maps (FvDFH 16.4): the hook every
-//! shading frequency calls in place of the unshadowed sum.
+//! The illumination equation with S_i from the shadow maps or the shadow volumes' counters
+//! (FvDFH 16.4): the hook every shading frequency calls in place of the unshadowed sum.
 
 use glam::Vec3;
 
 use super::ShadowMaps;
 use crate::lighting::unlit_intensity;
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_scene, light_terms};
+
+/// Where S_i comes from at one shading point: the lights in `volumes` (bit k for light k of
+/// [`SceneLights::iter`]) from the counters of their shadow volumes, which hold the point for
+/// the lights in `in_shadow`; the other lights from `maps`, where they have one.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Shadowing<'a> {
+    /// The shadow maps (the lights without a volume).
+    pub maps: Option<&'a ShadowMaps>,
+    /// Lights whose S_i comes from their volumes.
+    pub volumes: u64,
+    /// Of those, the lights whose volumes hold the point (S_i = 0).
+    pub in_shadow: u64,
+}
+
+impl Shadowing<'_> {
+    /// Whether every S_i is 1 (no map drawn, no volume).
+    #[must_use]
+    #[inline]
+    pub fn is_none(&self) -> bool {
+        self.volumes == 0 && !self.maps.is_some_and(ShadowMaps::is_active)
+    }
+}
 
 /// `I = L_e + I_a k_a O_d + sum_i S_i f_att,i I_p,i [...]` over every light of the scene, S_i
 /// read from `maps` for the lights that have one; without maps (none given, or none drawn),
@@ -19,9 +41,28 @@ pub fn illuminate_scene_shadowed(
     lights: &SceneLights,
     maps: Option<&ShadowMaps>,
 ) -> Vec3 {
-    let Some(maps) = maps.filter(|m| m.is_active()) else {
-        return illuminate_scene(model, point, ambient, lights);
+    let shadowing = Shadowing {
+        maps,
+        ..Shadowing::default()
     };
+    illuminate_scene_with_shadows(model, point, ambient, lights, &shadowing)
+}
+
+/// As [`illuminate_scene_shadowed`], S_i from the volumes' counters for the lights in
+/// `shadowing.volumes` and from the maps for the rest.
+#[must_use]
+#[inline]
+pub fn illuminate_scene_with_shadows(
+    model: &LocalModel,
+    point: &SurfacePoint,
+    ambient: Vec3,
+    lights: &SceneLights,
+    shadowing: &Shadowing,
+) -> Vec3 {
+    if shadowing.is_none() {
+        return illuminate_scene(model, point, ambient, lights);
+    }
+    let maps = shadowing.maps.filter(|m| m.is_active());
     let mut intensity = unlit_intensity(model, ambient);
     for (k, light) in lights.iter().enumerate() {
         light_terms(
@@ -29,7 +70,12 @@ pub fn illuminate_scene_shadowed(
             point,
             std::iter::once(light),
             |light, incident, reflected| {
-                let s = if light.shadows {
+                let bit = if k < 64 { 1u64 << k } else { 0 };
+                let s = if !light.shadows {
+                    1.0
+                } else if shadowing.volumes & bit != 0 {
+                    if shadowing.in_shadow & bit != 0 { 0.0 } else { 1.0 }
+                } else if let Some(maps) = maps {
                     let n_dot_l = point.normal.dot(incident.to_light);
                     maps.visibility(k, point.position, point.normal, n_dot_l)
                 } else {

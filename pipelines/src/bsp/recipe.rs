@@ -186,8 +186,16 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         light_vertices,
         "Phong shading lights per pixel in rasterize",
     );
-    // The shadow maps, read per pixel when the painter shades.
-    crate::zbuffer::add_shadow_maps(&mut r, features);
+    // The shadow volumes (opaque, untextured: the tile pass counts them) and maps, read per
+    // pixel when the painter shades.
+    let volumes = if features.transparent {
+        Err("transparent: rasterize_phong_composited paints without the tile pass's counters")
+    } else if textured {
+        Err("textured: rasterize_phong_textured_list_priority does not read S_i")
+    } else {
+        Ok(())
+    };
+    crate::zbuffer::add_shadows(&mut r, features, volumes);
     // 5. Viewing transform over the tree's vertices (split vertices included).
     if textured {
         r.add(ViewingTransform, attach_tree_detail);
