@@ -404,3 +404,195 @@ fn maps_are_reused_when_only_the_camera_moves() {
             .any(|l| l.system == "build_shadow_maps")
     );
 }
+
+// Shadow volumes (Crow 1977), counted per pixel: `--set shadows=volume`.
+
+const VOLUME: &[(&str, &str)] = &[("shadows", "volume")];
+
+/// The pixels outside `band` where `image` and `reference` differ by more than 2% of the
+/// reference's maximum.
+fn disagreeing(image: &Framebuffer, reference: &Framebuffer, band: &[bool]) -> usize {
+    let (agree, _) = agreement(image, reference, band);
+    let kept = band.iter().filter(|b| !**b).count();
+    ((1.0 - agree) * kept as f64).round() as usize
+}
+
+/// Hard shadows from a point, a directional and a Warn light at the default settings: the
+/// volumes' counters agree with the ray tracer's shadow rays on every pixel outside a 1-pixel
+/// band around edges, in `zbuffer-phong` and in `bsp-phong`.
+#[test]
+fn volumes_agree_with_the_ray_tracer_on_every_pixel() {
+    for light in [Light::Point, Light::Directional, Light::Warn] {
+        let traced = render(box_over_plane(light, 1.0, 128), RT, 1, &[]);
+        let band = edge_band(&traced, 0.05);
+        for pipeline in [PHONG, PipelineName::BspPhong] {
+            let counted = render(box_over_plane(light, 1.0, 128), pipeline, 1, VOLUME);
+            let (agree, dark) = agreement(&counted, &traced, &band);
+            let wrong = disagreeing(&counted, &traced, &band);
+            eprintln!(
+                "{light:?} {pipeline}: {:.3}% agree ({wrong} pixels differ), {:.1}% in shadow",
+                agree * 100.0,
+                dark * 100.0
+            );
+            assert!(dark > 0.05, "{light:?}: the shadow covers {dark}");
+            assert_eq!(wrong, 0, "{light:?} {pipeline}: {agree} agree");
+        }
+    }
+}
+
+/// A perspective scene: the floor and the box of [`box_over_plane`] under a point light at
+/// `light`, seen from `eye` looking at `target`.
+fn perspective_box_scene(light: Vec3, eye: Vec3, target: Vec3) -> World {
+    let mut world = box_over_plane(Light::Point, 1.0, 128);
+    let cameras: Vec<Entity> = world
+        .query_filtered::<Entity, With<Camera>>()
+        .iter(&world)
+        .collect();
+    for c in cameras {
+        world.despawn(c);
+    }
+    for mut t in world
+        .query_filtered::<&mut Transform, With<PointLight>>()
+        .iter_mut(&mut world)
+    {
+        t.translation = light;
+    }
+    common::perspective_camera(&mut world, eye, target, Vec3::Y, 1.2, 0.01, 128, 128);
+    world
+}
+
+/// The camera inside a shadow volume (under the box, in its shadow, looking across the floor
+/// out of it) and a light behind the camera: z-fail counting is exact wherever the eye is.
+#[test]
+fn volumes_hold_with_the_camera_inside_one_and_the_light_behind_it() {
+    let cases = [
+        (
+            "camera inside the box's volume",
+            Vec3::new(0.4, 4.0, 0.3),
+            Vec3::new(-0.3, 0.6, -0.2),
+            Vec3::new(2.5, 0.0, 2.0),
+        ),
+        (
+            "light behind the camera",
+            Vec3::new(-4.0, 4.0, 7.0),
+            Vec3::new(0.0, 3.5, 4.5),
+            Vec3::new(-0.3, 0.0, -0.5),
+        ),
+    ];
+    for (what, light, eye, target) in cases {
+        let traced = render(perspective_box_scene(light, eye, target), RT, 1, &[]);
+        let counted = render(perspective_box_scene(light, eye, target), PHONG, 1, VOLUME);
+        let band = edge_band(&traced, 0.05);
+        let (agree, dark) = agreement(&counted, &traced, &band);
+        let wrong = disagreeing(&counted, &traced, &band);
+        eprintln!(
+            "{what}: {:.3}% agree ({wrong} differ), {:.1}% in shadow",
+            agree * 100.0,
+            dark * 100.0
+        );
+        assert!(dark > 0.02, "{what}: the shadow covers {dark}");
+        assert_eq!(wrong, 0, "{what}: {agree} agree");
+        let off = render(
+            perspective_box_scene(light, eye, target),
+            PHONG,
+            1,
+            &[("shadows", "off")],
+        );
+        assert!(disagreeing(&off, &traced, &band) > 50, "{what}: the test can fail");
+    }
+}
+
+/// An occluder resting on the floor (1e-3 of the floor's size): no light leaks under it, the
+/// counters agree with the tracer on every pixel outside a 1-pixel band.
+#[test]
+fn volumes_do_not_leak_under_an_occluder_resting_on_the_floor() {
+    let scene = |pipeline, set: &[(&str, &str)]| {
+        let mut world = World::new();
+        spawn_mesh(
+            &mut world,
+            grid_plane(8.0, 8.0, 1, 1),
+            Transform::default(),
+            Material::lambertian(Vec3::splat(0.8)),
+        );
+        let side = 8e-3;
+        spawn_mesh(
+            &mut world,
+            cuboid(Vec3::splat(0.5 * side)),
+            Transform::from_translation(Vec3::new(0.0, 0.5 * side, 0.0)),
+            Material::lambertian(Vec3::splat(0.5)),
+        );
+        world.spawn((
+            Transform::looking_at(Vec3::new(1.0, 1.0, 0.3), Vec3::ZERO, Vec3::Y),
+            DirectionalLight {
+                irradiance: Vec3::splat(2.0),
+                shadows: true,
+            },
+        ));
+        ortho_camera(
+            &mut world,
+            Vec3::new(0.0, 10.0, 0.0),
+            Vec3::ZERO,
+            Vec3::NEG_Z,
+            0.05,
+            128,
+            128,
+        );
+        render(world, pipeline, 1, set)
+    };
+    let traced = scene(RT, &[]);
+    let counted = scene(PHONG, VOLUME);
+    let band = edge_band(&traced, 0.05);
+    let (agree, dark) = agreement(&counted, &traced, &band);
+    let wrong = disagreeing(&counted, &traced, &band);
+    eprintln!(
+        "resting occluder: {:.3}% agree ({wrong} differ), {:.2}% dark",
+        agree * 100.0,
+        dark * 100.0
+    );
+    assert!(dark > 0.002, "the shadow shows: {dark}");
+    assert_eq!(wrong, 0, "{agree} agree");
+    let off = scene(PHONG, &[("shadows", "off")]);
+    assert!(disagreeing(&off, &traced, &band) > 20, "the test can fail");
+}
+
+/// The schedule: `build_shadow_volumes` runs before `build_shadow_maps` in `zbuffer-phong` with
+/// `shadows=volume`, a camera move reuses the volumes, and the maps are drawn only for the
+/// lights the volumes do not take; flat shading leaves the volumes out with its reason.
+#[test]
+fn volumes_are_scheduled_and_reused_when_only_the_camera_moves() {
+    let mut world = box_over_plane(Light::Point, 1.0, 32);
+    let mut settings = foley::engine::scene::RenderSettings::default();
+    settings.extra.insert("shadows".into(), "volume".into());
+    world.insert_resource(settings);
+    let features = foley::render::features_of(&mut world);
+    let mut recipe = foley::pipelines::build_recipe(PHONG, &features).expect("a recipe");
+    foley::pipelines::prepare_world(&mut world);
+    recipe.schedule.initialize(&mut world).expect("builds");
+    let names = recipe.system_names();
+    let at = |n: &str| names.iter().position(|s| s == n).expect(n);
+    assert!(at("build_shadow_volumes") < at("build_shadow_maps"));
+    recipe.run(&mut world);
+    let counts = world.resource::<foley::engine::report::RenderCounts>();
+    assert_eq!(counts.get("shadow_volumes_built"), 1);
+    assert_eq!(counts.get("shadow_maps_built"), 0, "the volume takes the light");
+    assert!(counts.get("shadow_volume_faces_drawn") > 0);
+    for mut t in world
+        .query_filtered::<&mut Transform, With<Camera>>()
+        .iter_mut(&mut world)
+    {
+        t.translation.x += 0.1;
+    }
+    recipe.run(&mut world);
+    let counts = world.resource::<foley::engine::report::RenderCounts>();
+    assert_eq!(counts.get("shadow_volumes_built"), 0);
+    assert_eq!(counts.get("shadow_volumes_reused"), 1);
+
+    let flat = foley::pipelines::build_recipe(PipelineName::ZBufferFlat, &features).unwrap();
+    assert!(flat.system_names().contains(&"build_shadow_maps".to_owned()));
+    let left = flat
+        .left_out
+        .iter()
+        .find(|l| l.system == "build_shadow_volumes")
+        .expect("left out");
+    assert!(left.reason.contains("before rasterization"), "{}", left.reason);
+}

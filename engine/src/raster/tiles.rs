@@ -202,6 +202,10 @@ pub struct CounterFaces<'a> {
     pub faces: &'a [ViewTriangle],
     /// One more than the greatest light index.
     pub lights: usize,
+    /// Per light, what every counter starts from: the faces every view ray crosses behind
+    /// any surface (an orthographic view's rays all end at one point at infinity, which a far
+    /// cap at infinity may hold, while it covers no pixel).
+    pub base: &'a [i16],
     /// The depth tolerance `k0 + k1 z`, in z/w units.
     pub tolerance: [f32; 2],
 }
@@ -923,12 +927,12 @@ fn count_volume_faces(
     let ([tx, ty], [tw, th], spp) = (tile.origin, tile.size, tile.spp);
     let n = (tw * th) as usize * spp;
     counters.clear();
-    counters.resize(n * faces.lights, 0);
+    for light in 0..faces.lights {
+        let base = faces.base.get(light).copied().unwrap_or(0);
+        counters.extend(std::iter::repeat_n(base, n));
+    }
     shadowed.clear();
     shadowed.resize(n + LANES, 0);
-    if bin.is_empty() {
-        return;
-    }
     let (w, h) = (params.width, params.height);
     let one = 1i64 << SUBPIXEL_BITS;
     let step = one as f32;

@@ -270,7 +270,18 @@ impl ShadowVolumes {
                     ScreenVertex::default()
                 }
             }));
+            out.base.resize(k + 1, 0);
             for f in &volume.faces {
+                if view.orthographic && f.iter().all(|&i| volume.vertices[i as usize].w == 0.0) {
+                    // A far cap at infinity covers no pixel of a parallel view, but every view
+                    // ray ends at the point at infinity ahead: if the cap holds it, each ray
+                    // leaves the volume there, behind every surface.
+                    let d = f.map(|i| volume.vertices[i as usize].truncate());
+                    if direction_in_cone(view.forward, d) {
+                        out.base[k] += 1;
+                    }
+                    continue;
+                }
                 let c = f.map(|i| codes[i as usize]);
                 if c[0] & c[1] & c[2] != 0 {
                     continue;
@@ -317,6 +328,25 @@ impl ShadowVolumes {
     }
 }
 
+/// Whether direction `f` lies in the cone spanned by `d` (`f = a d0 + b d1 + c d2`, all of
+/// a, b, c >= 0, ties on one side only so that neighbouring cones do not both hold it).
+fn direction_in_cone(f: Vec3, d: [Vec3; 3]) -> bool {
+    let whole = d[0].dot(d[1].cross(d[2]));
+    if whole == 0.0 {
+        return false;
+    }
+    let part = [
+        f.dot(d[1].cross(d[2])),
+        d[0].dot(f.cross(d[2])),
+        d[0].dot(d[1].cross(f)),
+    ];
+    // Each part has the whole's sign where f is inside: strictly, or zero on the first edges.
+    part.iter().enumerate().all(|(k, &p)| {
+        let p = p * whole.signum();
+        p > 0.0 || (p == 0.0 && k < 2)
+    }) && f.dot(d[0] + d[1] + d[2]) > 0.0
+}
+
 /// The volumes' faces of one view, in screen space.
 #[derive(Clone, Debug, Default)]
 pub struct ScreenVolumes {
@@ -326,6 +356,8 @@ pub struct ScreenVolumes {
     pub faces: Vec<ViewTriangle>,
     /// One more than the greatest light index with a volume.
     pub lights: usize,
+    /// Per light, where its counters start ([`CounterFaces::base`]).
+    pub base: Vec<i16>,
     /// The depth tolerance `k0 + k1 z` (see [`DEPTH_TOLERANCE`]).
     pub tolerance: [f32; 2],
 }
@@ -338,6 +370,7 @@ impl ScreenVolumes {
             vertices: &self.vertices,
             faces: &self.faces,
             lights: self.lights,
+            base: &self.base,
             tolerance: self.tolerance,
         }
     }
