@@ -206,6 +206,17 @@ pub fn render_world(
         ));
     }
     let mut recipe = build_recipe(opts.pipeline, &features)?;
+    if let Some(why) = recipe
+        .left_out
+        .iter()
+        .find(|l| l.system == "build_shadow_volumes")
+        .filter(|_| features.shadow_volumes())
+    {
+        warnings.push(format!(
+            "{}: --set shadows=volume: {} uses shadow maps ({})",
+            loaded.name, opts.pipeline, why.reason
+        ));
+    }
     world.insert_resource(features.clone());
     prepare_world(&mut world);
     // A value the pipeline refuses in the scene (e.g. rho >= 1 for radiosity) names the file.
@@ -243,6 +254,15 @@ pub fn render_world(
     let start = Instant::now();
     pool.install(|| recipe.run(&mut world));
     let finish = Instant::now();
+    if let Some(volumes) = world.get_resource::<foley_engine::shadow::ShadowVolumes>() {
+        for (light, faces) in &volumes.over_budget {
+            warnings.push(format!(
+                "{}: light {light}'s shadow volumes need {faces} faces, more than {}: it uses a shadow map",
+                loaded.name,
+                foley_engine::shadow::volumes::MAX_VOLUME_FACES
+            ));
+        }
+    }
     let seconds = finish.duration_since(loaded_at).as_secs_f64();
 
     let camera = world
