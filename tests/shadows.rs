@@ -498,7 +498,10 @@ fn volumes_hold_with_the_camera_inside_one_and_the_light_behind_it() {
             1,
             &[("shadows", "off")],
         );
-        assert!(disagreeing(&off, &traced, &band) > 50, "{what}: the test can fail");
+        assert!(
+            disagreeing(&off, &traced, &band) > 50,
+            "{what}: the test can fail"
+        );
     }
 }
 
@@ -574,7 +577,11 @@ fn volumes_are_scheduled_and_reused_when_only_the_camera_moves() {
     recipe.run(&mut world);
     let counts = world.resource::<foley::engine::report::RenderCounts>();
     assert_eq!(counts.get("shadow_volumes_built"), 1);
-    assert_eq!(counts.get("shadow_maps_built"), 0, "the volume takes the light");
+    assert_eq!(
+        counts.get("shadow_maps_built"),
+        0,
+        "the volume takes the light"
+    );
     assert!(counts.get("shadow_volume_faces_drawn") > 0);
     for mut t in world
         .query_filtered::<&mut Transform, With<Camera>>()
@@ -588,11 +595,18 @@ fn volumes_are_scheduled_and_reused_when_only_the_camera_moves() {
     assert_eq!(counts.get("shadow_volumes_reused"), 1);
 
     let flat = foley::pipelines::build_recipe(PipelineName::ZBufferFlat, &features).unwrap();
-    assert!(flat.system_names().contains(&"build_shadow_maps".to_owned()));
+    assert!(
+        flat.system_names()
+            .contains(&"build_shadow_maps".to_owned())
+    );
     let left = flat
         .left_out
         .iter()
         .find(|l| l.system == "build_shadow_volumes")
         .expect("left out");
-    assert!(left.reason.contains("before rasterization"), "{}", left.reason);
+    assert!(
+        left.reason.contains("before rasterization"),
+        "{}",
+        left.reason
+    );
 }

@@ -82,7 +82,9 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             add_shadows(
                 &mut r,
                 features,
-                Err("flat and Gouraud shading light before rasterization, where no per-pixel counter exists yet: shadows=volume uses the maps"),
+                Err(
+                    "flat and Gouraud shading light before rasterization, where no per-pixel counter exists yet: shadows=volume uses the maps",
+                ),
             );
             let untextured = "no textured material";
             let split = "textured: the modulated part is kept apart";

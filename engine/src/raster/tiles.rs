@@ -356,14 +356,16 @@ where
         triangles,
         params,
         overflow: display.as_ref().map(|d| d.1),
-        volumes: volumes.zip(volume_bins.as_ref()).map(|(faces, (bins, start))| VolumeInput {
-            faces,
-            bins: Bins {
-                triangles: bins,
-                start,
-                tiles_x,
-            },
-        }),
+        volumes: volumes
+            .zip(volume_bins.as_ref())
+            .map(|(faces, (bins, start))| VolumeInput {
+                faces,
+                bins: Bins {
+                    triangles: bins,
+                    start,
+                    tiles_x,
+                },
+            }),
     };
     let bins = Bins {
         triangles: &bins,

@@ -85,7 +85,10 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &*inputs.batch,
         &mut *inputs.counts,
     );
-    let volumes = inputs.shadow_volumes.as_deref().filter(|v| v.covered() != 0);
+    let volumes = inputs
+        .shadow_volumes
+        .as_deref()
+        .filter(|v| v.covered() != 0);
     let screen = volumes.map(|v| v.project(view));
     counts.set(
         "shadow_volume_faces_drawn",

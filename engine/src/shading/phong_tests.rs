@@ -197,10 +197,22 @@ fn span_shader_gives_the_scalar_bits() {
                 }
                 let ambient = Vec3::new(0.3, 0.2, 0.1) * (k % 2) as f32;
                 let mut out = vec![Vec3::splat(f32::NAN); span.len];
-                shade_phong_span(&span, view, &world, &lights, (ambient, &Default::default()), &mut out);
+                shade_phong_span(
+                    &span,
+                    view,
+                    &world,
+                    &lights,
+                    (ambient, &Default::default()),
+                    &mut out,
+                );
                 for (l, got) in out.iter().enumerate() {
-                    let want =
-                        shade_phong(&span.fragment(l), view, &world, &lights, (ambient, &Default::default()));
+                    let want = shade_phong(
+                        &span.fragment(l),
+                        view,
+                        &world,
+                        &lights,
+                        (ambient, &Default::default()),
+                    );
                     assert_eq!(
                         got.to_array().map(f32::to_bits),
                         want.to_array().map(f32::to_bits),

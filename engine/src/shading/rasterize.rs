@@ -121,8 +121,7 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
                 } else {
                     let [r, g, b] = &span.attrs;
                     // A whole span's worth, then the valid lanes: fixed-size work vectorises.
-                    let lanes: [Vec3; LANES] =
-                        std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
+                    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
                     out.copy_from_slice(&lanes[..out.len()]);
                 }
             },

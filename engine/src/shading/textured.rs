@@ -182,57 +182,58 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         batch,
         &params,
         counts,
-        (|span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
-            let (model, textures) = surface(world, span.source);
-            if span.back && !model.double_sided {
-                out.fill(Vec3::ZERO);
-                return;
-            }
-            let a = &span.attrs;
-            let side = if span.back { -1.0 } else { 1.0 };
-            // The coefficients at every lane, then the unit normals on the side seen.
-            let mut models = [*model; LANES];
-            let mut normal = [[0.0f32; LANES]; 3];
-            #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-            for l in 0..out.len() {
-                let sample = SurfaceSample {
-                    uv: footprints(span, 6, l, scale),
-                    color: Vec3::new(a[10][l], a[11][l], a[12][l]),
-                    object_point: Vec3::new(a[13][l], a[14][l], a[15][l]),
-                };
-                models[l] = textured_model(model, textures, filter, &sample);
-                let n = side
-                    * Vec3::new(a[3][l], a[4][l], a[5][l])
-                        .try_normalize()
-                        .unwrap_or_else(|| world.face_normal(span.source).normalize_or_zero());
-                (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
-            }
-            // Without a specular term the area-light samples' sum runs across the lanes at
-            // once, as in untextured Phong; k_d O_d (textured) multiplies it per lane.
-            let area = match &lights.area_batch {
-                Some(batch) if !model.has_specular => {
-                    Some(batch.diffuse_sum_lanes(&[a[0], a[1], a[2]], &normal))
+        (
+            |span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+                let (model, textures) = surface(world, span.source);
+                if span.back && !model.double_sided {
+                    out.fill(Vec3::ZERO);
+                    return;
                 }
-                _ => None,
-            };
-            for (l, o) in out.iter_mut().enumerate() {
-                let position = Vec3::new(a[0][l], a[1][l], a[2][l]);
-                let point = SurfacePoint {
-                    position,
-                    normal: Vec3::new(normal[0][l], normal[1][l], normal[2][l]),
-                    to_eye: view.to_eye(position),
-                };
-                let m = &models[l];
-                *o = match &area {
-                    Some(sum) => {
-                        illuminate_unshadowed(m, &point, ambient, lights.punctual.iter())
-                            + m.kd_od * Vec3::new(sum[0][l], sum[1][l], sum[2][l])
+                let a = &span.attrs;
+                let side = if span.back { -1.0 } else { 1.0 };
+                // The coefficients at every lane, then the unit normals on the side seen.
+                let mut models = [*model; LANES];
+                let mut normal = [[0.0f32; LANES]; 3];
+                #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+                for l in 0..out.len() {
+                    let sample = SurfaceSample {
+                        uv: footprints(span, 6, l, scale),
+                        color: Vec3::new(a[10][l], a[11][l], a[12][l]),
+                        object_point: Vec3::new(a[13][l], a[14][l], a[15][l]),
+                    };
+                    models[l] = textured_model(model, textures, filter, &sample);
+                    let n = side
+                        * Vec3::new(a[3][l], a[4][l], a[5][l])
+                            .try_normalize()
+                            .unwrap_or_else(|| world.face_normal(span.source).normalize_or_zero());
+                    (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+                }
+                // Without a specular term the area-light samples' sum runs across the lanes at
+                // once, as in untextured Phong; k_d O_d (textured) multiplies it per lane.
+                let area = match &lights.area_batch {
+                    Some(batch) if !model.has_specular => {
+                        Some(batch.diffuse_sum_lanes(&[a[0], a[1], a[2]], &normal))
                     }
-                    None => illuminate_scene(m, &point, ambient, lights),
+                    _ => None,
                 };
-            }
-        },
-        None,
+                for (l, o) in out.iter_mut().enumerate() {
+                    let position = Vec3::new(a[0][l], a[1][l], a[2][l]);
+                    let point = SurfacePoint {
+                        position,
+                        normal: Vec3::new(normal[0][l], normal[1][l], normal[2][l]),
+                        to_eye: view.to_eye(position),
+                    };
+                    let m = &models[l];
+                    *o = match &area {
+                        Some(sum) => {
+                            illuminate_unshadowed(m, &point, ambient, lights.punctual.iter())
+                                + m.kd_od * Vec3::new(sum[0][l], sum[1][l], sum[2][l])
+                        }
+                        None => illuminate_scene(m, &point, ambient, lights),
+                    };
+                }
+            },
+            None,
         ),
     );
 }
@@ -457,31 +458,32 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
         batch,
         &params,
         counts,
-        (|span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
-            let (model, textures) = surface(world, span.source);
-            if span.back && !model.double_sided {
-                out.fill(Vec3::ZERO);
-                return;
-            }
-            let unit = LocalModel {
-                kd_od: Vec3::ONE,
-                ka_od: Vec3::ONE,
-                ..*model
-            };
-            let a = &span.attrs;
-            for (l, o) in out.iter_mut().enumerate() {
-                let sample = SurfaceSample {
-                    uv: footprints(span, 6, l, scale),
-                    color: Vec3::ONE,
-                    object_point: Vec3::new(a[10][l], a[11][l], a[12][l]),
+        (
+            |span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
+                let (model, textures) = surface(world, span.source);
+                if span.back && !model.double_sided {
+                    out.fill(Vec3::ZERO);
+                    return;
+                }
+                let unit = LocalModel {
+                    kd_od: Vec3::ONE,
+                    ka_od: Vec3::ONE,
+                    ..*model
                 };
-                let m = textured_model(&unit, textures, filter, &sample);
-                let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
-                let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
-                *o = d * m.kd_od + s + m.emission;
-            }
-        },
-        None,
+                let a = &span.attrs;
+                for (l, o) in out.iter_mut().enumerate() {
+                    let sample = SurfaceSample {
+                        uv: footprints(span, 6, l, scale),
+                        color: Vec3::ONE,
+                        object_point: Vec3::new(a[10][l], a[11][l], a[12][l]),
+                    };
+                    let m = textured_model(&unit, textures, filter, &sample);
+                    let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
+                    let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
+                    *o = d * m.kd_od + s + m.emission;
+                }
+            },
+            None,
         ),
     );
 }

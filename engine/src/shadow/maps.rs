@@ -6,9 +6,9 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::{ShadowSettings, ShadowVolumes};
 use super::depth_map::DepthFace;
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
+use super::{ShadowSettings, ShadowVolumes};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
 use crate::report::RenderCounts;

@@ -74,7 +74,11 @@ pub fn illuminate_scene_with_shadows(
                 let s = if !light.shadows {
                     1.0
                 } else if shadowing.volumes & bit != 0 {
-                    if shadowing.in_shadow & bit != 0 { 0.0 } else { 1.0 }
+                    if shadowing.in_shadow & bit != 0 {
+                        0.0
+                    } else {
+                        1.0
+                    }
                 } else if let Some(maps) = maps {
                     let n_dot_l = point.normal.dot(incident.to_light);
                     maps.visibility(k, point.position, point.normal, n_dot_l)

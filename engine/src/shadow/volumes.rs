@@ -64,19 +64,20 @@ fn object_edges(world: &WorldBatch, object: usize) -> ObjectEdges {
     let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
     let id = |v: u32, weld: &mut HashMap<[u32; 3], u32>| {
         let p = world.positions[v as usize];
-        *weld.entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).or_insert(v)
+        *weld
+            .entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .or_insert(v)
     };
-    let welded: Vec<[u32; 3]> = tris
-        .iter()
-        .map(|t| t.map(|v| id(v, &mut weld)))
-        .collect();
+    let welded: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| id(v, &mut weld))).collect();
     let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * tris.len());
     let mut closed = true;
     for (k, t) in welded.iter().enumerate() {
         for e in 0..3 {
             let (a, b) = (t[e], t[(e + 1) % 3]);
             closed &= a != b;
-            closed &= directed.insert((a, b), o.triangles.start + k as u32).is_none();
+            closed &= directed
+                .insert((a, b), o.triangles.start + k as u32)
+                .is_none();
         }
     }
     let across: Vec<[u32; 3]> = welded
@@ -131,7 +132,12 @@ fn light_volume(
     if directional {
         v.push(travel.extend(0.0));
     } else {
-        v.extend(world.positions.iter().map(|p| (*p - light.position).extend(0.0)));
+        v.extend(
+            world
+                .positions
+                .iter()
+                .map(|p| (*p - light.position).extend(0.0)),
+        );
     }
     let far = |i: u32| if directional { n } else { n + i };
     let faces = &mut volume.faces;
@@ -148,9 +154,8 @@ fn light_volume(
             continue;
         }
         let (lo, hi) = object.bounds;
-        let inside_bounds = !directional
-            && light.position.cmpge(lo).all()
-            && light.position.cmple(hi).all();
+        let inside_bounds =
+            !directional && light.position.cmpge(lo).all() && light.position.cmple(hi).all();
         let silhouette = edges[k].closed && !inside_bounds;
         let range = object.triangles.start..object.triangles.end;
         for t in range.clone() {
@@ -172,7 +177,8 @@ fn light_volume(
                 let across = &edges[k].across[(t - range.start) as usize];
                 for e in 0..3 {
                     let m = across[e];
-                    let [q0, q1, q2] = world.triangles[m as usize].map(|i| world.positions[i as usize]);
+                    let [q0, q1, q2] =
+                        world.triangles[m as usize].map(|i| world.positions[i as usize]);
                     let lit = world.face_normal(m).dot(to_light((q0 + q1 + q2) / 3.0)) > 0.0;
                     if !lit {
                         side(faces, tri[e], tri[(e + 1) % 3]);
@@ -302,7 +308,8 @@ impl ShadowVolumes {
                     continue;
                 }
                 let first = out.vertices.len() as u32;
-                out.vertices.extend(poly[..len].iter().map(|p| to_screen(*p)));
+                out.vertices
+                    .extend(poly[..len].iter().map(|p| to_screen(*p)));
                 for j in 1..len as u32 - 1 {
                     out.faces.push(ViewTriangle {
                         v: [first, first + j, first + j + 1],
@@ -319,7 +326,9 @@ impl ShadowVolumes {
         // z = (far - d) r; the tolerance is DEPTH_TOLERANCE d |dz/dd|.
         let clip_from_view = view.view_from_clip.inverse();
         out.tolerance = match view.depth_from_clip {
-            DepthFromClip::Perspective => [DEPTH_TOLERANCE * clip_from_view.z_axis.z, DEPTH_TOLERANCE],
+            DepthFromClip::Perspective => {
+                [DEPTH_TOLERANCE * clip_from_view.z_axis.z, DEPTH_TOLERANCE]
+            }
             DepthFromClip::Orthographic { .. } => {
                 [DEPTH_TOLERANCE * clip_from_view.w_axis.z, -DEPTH_TOLERANCE]
             }
@@ -424,7 +433,8 @@ pub fn build_shadow_volumes(
             (k, r)
         })
         .collect();
-    v.over_budget.retain(|(k, _)| !stale.get(*k).copied().unwrap_or(true));
+    v.over_budget
+        .retain(|(k, _)| !stale.get(*k).copied().unwrap_or(true));
     let mut rebuilt = 0u64;
     for (k, r) in built {
         rebuilt += 1;
@@ -496,7 +506,11 @@ mod tests {
             // Finite representatives: points at infinity pushed far out.
             let p = f.map(|i| {
                 let q = v.vertices[i as usize];
-                if q.w == 0.0 { q.truncate() * 1e4 } else { q.truncate() }
+                if q.w == 0.0 {
+                    q.truncate() * 1e4
+                } else {
+                    q.truncate()
+                }
             });
             let n = (p[1] - p[0]).cross(p[2] - p[0]);
             let denom = n.dot(dir);
@@ -546,11 +560,20 @@ mod tests {
             assert!(v.faces.len() <= 4 * 2 + 2 * 2, "{}", v.faces.len());
             // Below the cube: inside (one more exit than entries along any ray).
             let below = Vec3::new(0.0, -2.0, 0.0);
-            assert_eq!(crossings(&v, below, Vec3::new(0.1, -1.0, 0.2).normalize()), 1);
-            assert_eq!(crossings(&v, below, Vec3::new(0.3, 1.0, 0.1).normalize()), 1);
+            assert_eq!(
+                crossings(&v, below, Vec3::new(0.1, -1.0, 0.2).normalize()),
+                1
+            );
+            assert_eq!(
+                crossings(&v, below, Vec3::new(0.3, 1.0, 0.1).normalize()),
+                1
+            );
             // Beside it: outside.
             let beside = Vec3::new(3.0, -2.0, 0.0);
-            assert_eq!(crossings(&v, beside, Vec3::new(-1.0, 0.1, 0.05).normalize()), 0);
+            assert_eq!(
+                crossings(&v, beside, Vec3::new(-1.0, 0.1, 0.05).normalize()),
+                0
+            );
         }
     }
 }
