@@ -438,6 +438,11 @@ fn volumes_agree_with_the_ray_tracer_on_every_pixel() {
             assert_eq!(wrong, 0, "{light:?} {pipeline}: {agree} agree");
         }
     }
+    // Several samples per pixel: one counter per sample.
+    let traced = render(box_over_plane(Light::Point, 1.0, 64), RT, 4, &[]);
+    let counted = render(box_over_plane(Light::Point, 1.0, 64), PHONG, 4, VOLUME);
+    let band = edge_band(&traced, 0.05);
+    assert_eq!(disagreeing(&counted, &traced, &band), 0, "4 spp");
 }
 
 /// A perspective scene: the floor and the box of [`box_over_plane`] under a point light at
@@ -609,4 +614,44 @@ fn volumes_are_scheduled_and_reused_when_only_the_camera_moves() {
         "{}",
         left.reason
     );
+}
+
+/// An open occluder (a single quad held over the floor, wound away from the light: turned to
+/// face it) casts one volume per triangle: hard shadows from a point and a directional light
+/// agree with the ray tracer on every pixel outside a 1-pixel band.
+#[test]
+fn an_open_occluder_casts_a_volume_per_triangle() {
+    for light in [Light::Point, Light::Directional] {
+        let scene = |pipeline, set: &[(&str, &str)]| {
+            let mut world = box_over_plane(light, 1.0, 128);
+            let boxes: Vec<Entity> = world
+                .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+                .iter(&world)
+                .collect();
+            // The second mesh spawned is the box: replace it with a quad, upside down.
+            world.despawn(boxes[1]);
+            spawn_mesh(
+                &mut world,
+                grid_plane(2.0, 1.5, 3, 2),
+                Transform {
+                    rotation: foley::engine::glam::Quat::from_rotation_x(3.0),
+                    ..Transform::from_translation(Vec3::new(-0.3, 1.5, -0.2))
+                },
+                Material::lambertian(Vec3::splat(0.5)),
+            );
+            render(world, pipeline, 1, set)
+        };
+        let traced = scene(RT, &[]);
+        let counted = scene(PHONG, VOLUME);
+        let band = edge_band(&traced, 0.05);
+        let (agree, dark) = agreement(&counted, &traced, &band);
+        let wrong = disagreeing(&counted, &traced, &band);
+        eprintln!(
+            "open occluder, {light:?}: {:.3}% agree ({wrong} differ), {:.1}% in shadow",
+            agree * 100.0,
+            dark * 100.0
+        );
+        assert!(dark > 0.03, "{light:?}: the shadow covers {dark}");
+        assert_eq!(wrong, 0, "{light:?}: {agree} agree");
+    }
 }

@@ -140,6 +140,22 @@ fn light_volume(
         );
     }
     let far = |i: u32| if directional { n } else { n + i };
+    // A triangle's own volume lies behind its plane (seen from the light): when no corner of
+    // the scene's bounds does, it holds no receiver and is not built (a floor under
+    // everything, the walls of a room).
+    let (lo, hi) = super::maps::scene_bounds(world);
+    let tolerance = 1e-6 * (hi - lo).max_element();
+    let corners: [Vec3; 8] = std::array::from_fn(|k| {
+        Vec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        )
+    });
+    let shadows_something = |p0: Vec3, normal: Vec3| {
+        let unit = normal.normalize_or_zero();
+        corners.iter().any(|c| unit.dot(*c - p0) < -tolerance)
+    };
     let faces = &mut volume.faces;
     // One side of the volume through edge (a, b) of a light-facing triangle wound a b c.
     let side = |faces: &mut Vec<[u32; 3]>, a: u32, b: u32| {
@@ -190,6 +206,9 @@ fn light_volume(
                 }
                 if facing < 0.0 {
                     tri.swap(1, 2);
+                }
+                if !shadows_something(p0, world.face_normal(t) * facing.signum()) {
+                    continue;
                 }
                 for e in 0..3 {
                     side(faces, tri[e], tri[(e + 1) % 3]);
