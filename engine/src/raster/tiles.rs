@@ -918,6 +918,7 @@ struct CounterTile<'a> {
 /// Counts the shadow-volume faces of `bin` behind each sample's visible surface (z-fail, see
 /// [`CounterFaces`]) and writes, per sample, the lights whose counter ended non-zero.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // samples index the counters, depths and positions alike
 fn count_volume_faces(
     faces: &CounterFaces<'_>,
     bin: &[u32],

@@ -323,7 +323,7 @@ impl ShadowVolumes {
                 }
                 let corners = f.map(|i| clip[i as usize]);
                 let (poly, len) = clip_triangle_positions(corners, c[0] | c[1] | c[2]);
-                if len < 3 || poly[..len].iter().any(|p| !(p.w > 0.0)) {
+                if len < 3 || poly[..len].iter().any(|p| p.w.is_nan() || p.w <= 0.0) {
                     continue;
                 }
                 let first = out.vertices.len() as u32;
