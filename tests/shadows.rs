@@ -655,3 +655,30 @@ fn an_open_occluder_casts_a_volume_per_triangle() {
         assert_eq!(wrong, 0, "{light:?}: {agree} agree");
     }
 }
+
+/// The counters are integers summed per tile: the image is the same bytes for any thread
+/// count (the Cornell box: 16 area samples, one counter each).
+#[test]
+fn volumes_give_the_same_bytes_for_any_thread_count() {
+    let render_with_threads = |threads| {
+        let mut o = RenderOptions::new("cornell-box", PHONG);
+        o.width = Some(48);
+        o.height = Some(48);
+        o.threads = Some(threads);
+        o.settings.insert("shadows".into(), "volume".into());
+        let out = foley::render(&o).expect("renders");
+        assert!(
+            out.report
+                .systems
+                .contains(&"build_shadow_volumes".to_owned())
+        );
+        let bits: Vec<[u32; 3]> = out
+            .framebuffer()
+            .color
+            .iter()
+            .map(|c| c.to_array().map(f32::to_bits))
+            .collect();
+        bits
+    };
+    assert_eq!(render_with_threads(1), render_with_threads(2));
+}
