@@ -8,6 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
+use common::data_uri::base64;
 use common::*;
 use foley::RenderOptions;
 use foley::engine::display::srgb::encode_srgb8;
@@ -103,27 +104,6 @@ fn fails(scene: Option<&Path>, extra: &[&str], names: &[&str]) -> String {
 // ---------------------------------------------------------------------------------------------
 // A hand-written glTF with an embedded buffer
 
-fn base64(bytes: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::new();
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            chunk.get(1).copied().unwrap_or(0),
-            chunk.get(2).copied().unwrap_or(0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for k in 0..4 {
-            if k <= chunk.len() {
-                out.push(ALPHABET[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
-}
-
 /// One triangle: `positions` (f32 VEC3) then `indices` (u16) in one base64 buffer.
 struct TinyGltf {
     positions: Vec<[f32; 3]>,
@@ -186,15 +166,6 @@ impl TinyGltf {
     fn write(&self, scratch: &Scratch, name: &str) -> PathBuf {
         scratch.write(name, self.json())
     }
-}
-
-#[test]
-fn base64_encoder_matches_rfc_4648() {
-    assert_eq!(base64(b""), "");
-    assert_eq!(base64(b"f"), "Zg==");
-    assert_eq!(base64(b"fo"), "Zm8=");
-    assert_eq!(base64(b"foo"), "Zm9v");
-    assert_eq!(base64(b"foobar"), "Zm9vYmFy");
 }
 
 #[test]

@@ -7,12 +7,11 @@
 mod common;
 
 use std::f32::consts::{FRAC_PI_2, PI};
-use std::io::Cursor;
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
-use common::{ortho_camera, render, run, s, spawn_mesh, world_with_ambient};
+use common::data_uri::{buffer_uri, png, png_uri};
+use common::{Scratch, ortho_camera, render, run, s, spawn_mesh, world_with_ambient};
 use foley::engine::glam::{Vec2, Vec3, Vec4};
 use foley::engine::io::load_scene;
 use foley::engine::io::primitives::grid_plane;
@@ -160,40 +159,9 @@ fn a_zero_bump_changes_nothing() {
 // ---------------------------------------------------------------------------------------------
 // glTF normal maps
 
-fn base64(bytes: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::new();
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for k in 0..4 {
-            if k <= chunk.len() {
-                out.push(ALPHABET[(n >> (18 - 6 * k)) as usize & 63] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
-}
-
 /// A 1 x 1 PNG of `rgba`, as a data URI.
-fn png_uri(rgba: [u8; 4]) -> String {
-    let mut out = Vec::new();
-    image::write_buffer_with_format(
-        &mut Cursor::new(&mut out),
-        &rgba,
-        1,
-        1,
-        image::ColorType::Rgba8,
-        image::ImageFormat::Png,
-    )
-    .expect("encode png");
-    format!("data:image/png;base64,{}", base64(&out))
+fn texel_uri(rgba: [u8; 4]) -> String {
+    png_uri(&png(1, 1, &[rgba]))
 }
 
 /// The texel of a tangent-space normal (glTF: `c = (n + 1) / 2`).
@@ -242,9 +210,9 @@ fn quad_gltf(texel: [u8; 4], material: Value, light: Vec3) -> Value {
             "indices": 3, "material": 0}]}],
         "materials": [m],
         "textures": [{"source": 0}],
-        "images": [{"uri": png_uri(texel)}],
+        "images": [{"uri": texel_uri(texel)}],
         "buffers": [{"byteLength": bytes.len(),
-                     "uri": format!("data:application/octet-stream;base64,{}", base64(&bytes))}],
+                     "uri": buffer_uri(&bytes)}],
         "bufferViews": [
             {"buffer": 0, "byteOffset": 0, "byteLength": 48},
             {"buffer": 0, "byteOffset": 48, "byteLength": 48},
@@ -259,20 +227,6 @@ fn quad_gltf(texel: [u8; 4], material: Value, light: Vec3) -> Value {
             {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}
         ]
     })
-}
-
-struct Scratch(tempfile::TempDir);
-
-impl Scratch {
-    fn new() -> Self {
-        Self(tempfile::tempdir().expect("temp dir"))
-    }
-
-    fn scene(&self, gltf: &Value) -> PathBuf {
-        let path = self.0.path().join("scene.gltf");
-        std::fs::write(&path, gltf.to_string()).expect("write");
-        path
-    }
 }
 
 /// The centre pixel of `gltf` rendered with `pipeline` at 16 x 16.
@@ -440,9 +394,9 @@ fn cylinders_gltf(with_tangents: bool) -> Value {
         "meshes": [{"primitives": primitives}],
         "materials": [{"normalTexture": {"index": 0}}],
         "textures": [{"source": 0}],
-        "images": [{"uri": png_uri([128, 128, 255, 255])}],
+        "images": [{"uri": texel_uri([128, 128, 255, 255])}],
         "buffers": [{"byteLength": bytes.len(),
-                     "uri": format!("data:application/octet-stream;base64,{}", base64(&bytes))}],
+                     "uri": buffer_uri(&bytes)}],
         "bufferViews": views,
         "accessors": accessors
     })

@@ -5,10 +5,11 @@
 
 mod common;
 
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
 use bevy_ecs::prelude::*;
+use common::Scratch;
+use common::data_uri::{buffer_uri, png, png_uri};
 use foley::engine::glam::Vec3;
 use foley::engine::io::load_scene;
 use foley::engine::metrics::compare;
@@ -19,42 +20,6 @@ use serde_json::{Value, json};
 
 // ---------------------------------------------------------------------------------------------
 // A textured quad as glTF
-
-fn base64(bytes: &[u8]) -> String {
-    const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::new();
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        for k in 0..4 {
-            if k <= chunk.len() {
-                out.push(ALPHABET[(n >> (18 - 6 * k)) as usize & 63] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
-}
-
-fn png(width: u32, height: u32, rgba: &[[u8; 4]]) -> Vec<u8> {
-    let mut out = Vec::new();
-    let flat: Vec<u8> = rgba.iter().flatten().copied().collect();
-    image::write_buffer_with_format(
-        &mut Cursor::new(&mut out),
-        &flat,
-        width,
-        height,
-        image::ColorType::Rgba8,
-        image::ImageFormat::Png,
-    )
-    .expect("encode png");
-    out
-}
 
 const RED: [u8; 4] = [255, 0, 0, 255];
 const GREEN: [u8; 4] = [0, 255, 0, 255];
@@ -95,7 +60,7 @@ fn quad_gltf(image_uri: &str) -> Value {
         "samplers": [{"magFilter": 9728}],
         "images": [{"uri": image_uri}],
         "buffers": [{"byteLength": bytes.len(),
-                     "uri": format!("data:application/octet-stream;base64,{}", base64(&bytes))}],
+                     "uri": buffer_uri(&bytes)}],
         "bufferViews": [
             {"buffer": 0, "byteOffset": 0, "byteLength": 48},
             {"buffer": 0, "byteOffset": 48, "byteLength": 32},
@@ -110,28 +75,6 @@ fn quad_gltf(image_uri: &str) -> Value {
             {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}
         ]
     })
-}
-
-fn data_uri(bytes: &[u8]) -> String {
-    format!("data:image/png;base64,{}", base64(bytes))
-}
-
-struct Scratch(tempfile::TempDir);
-
-impl Scratch {
-    fn new() -> Self {
-        Self(tempfile::tempdir().expect("temp dir"))
-    }
-
-    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let path = self.0.path().join(name);
-        std::fs::write(&path, bytes).expect("write");
-        path
-    }
-
-    fn scene(&self, gltf: &Value) -> PathBuf {
-        self.write("scene.gltf", gltf.to_string().as_bytes())
-    }
 }
 
 fn render_file(path: &Path, pipeline: PipelineName, size: u32) -> Framebuffer {
@@ -174,7 +117,7 @@ fn assert_quadrants(fb: &Framebuffer, want: [Vec3; 4], what: &str) {
 #[test]
 fn texels_land_where_the_uvs_say_in_every_zbuffer_pipeline() {
     let scratch = Scratch::new();
-    let scene = scratch.scene(&quad_gltf(&data_uri(&quadrants_png())));
+    let scene = scratch.scene(&quad_gltf(&png_uri(&quadrants_png())));
     for pipeline in [
         PipelineName::ZBufferPhong,
         PipelineName::ZBufferGouraud,
@@ -199,7 +142,7 @@ fn image_files_next_to_the_scene_are_read() {
 #[test]
 fn tex_coord_one_and_texture_transform() {
     let scratch = Scratch::new();
-    let mut gltf = quad_gltf(&data_uri(&quadrants_png()));
+    let mut gltf = quad_gltf(&png_uri(&quadrants_png()));
     // Set 1 mirrors u.
     gltf["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["texCoord"] = json!(1);
     let fb = render_file(&scratch.scene(&gltf), PipelineName::ZBufferPhong, 64);
@@ -222,7 +165,7 @@ fn tex_coord_one_and_texture_transform() {
 #[test]
 fn clamp_and_mirror_wrap_outside_the_unit_square() {
     let scratch = Scratch::new();
-    let mut gltf = quad_gltf(&data_uri(&quadrants_png()));
+    let mut gltf = quad_gltf(&png_uri(&quadrants_png()));
     // Scale uv by 2: the quad's right half reads u in [1, 2].
     gltf["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"scale": [2, 1]}});
@@ -246,7 +189,7 @@ fn clamp_and_mirror_wrap_outside_the_unit_square() {
 #[test]
 fn vertex_colours_multiply_and_od_replaces_the_texture() {
     let scratch = Scratch::new();
-    let mut gltf = quad_gltf(&data_uri(&quadrants_png()));
+    let mut gltf = quad_gltf(&png_uri(&quadrants_png()));
     gltf["materials"][0]["extras"] = json!({"foley": {"od": [0.25, 0.5, 0.75]}});
     let fb = render_file(&scratch.scene(&gltf), PipelineName::ZBufferPhong, 64);
     let od = Vec3::new(0.25, 0.5, 0.75);
@@ -369,14 +312,14 @@ fn bad_textures_are_one_clear_error() {
         corrupt.contains("images[0]") && corrupt.contains("bad.png"),
         "{corrupt}"
     );
-    let mut gltf = quad_gltf(&data_uri(&quadrants_png()));
+    let mut gltf = quad_gltf(&png_uri(&quadrants_png()));
     gltf["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["index"] = json!(3);
     let out_of_range = load_error(&gltf, &[]);
     assert!(
         out_of_range.contains("scene.gltf") && out_of_range.contains("baseColorTexture.index"),
         "{out_of_range}"
     );
-    let mut gltf = quad_gltf(&data_uri(&quadrants_png()));
+    let mut gltf = quad_gltf(&png_uri(&quadrants_png()));
     gltf["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["texCoord"] = json!(2);
     let set = load_error(&gltf, &[]);
     assert!(set.contains("TEXCOORD_2"), "{set}");

@@ -2,6 +2,8 @@
 
 #![allow(dead_code)]
 
+pub mod data_uri;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -245,4 +247,25 @@ pub fn cornell_world(wrap: Option<Transform>, camera_z: Option<f32>) -> World {
         wrap_roots(&mut world, transform);
     }
     world
+}
+
+/// A temporary folder for the files a test writes (removed when dropped).
+pub struct Scratch(pub tempfile::TempDir);
+
+impl Scratch {
+    pub fn new() -> Self {
+        Self(tempfile::tempdir().expect("temp dir"))
+    }
+
+    /// Writes `bytes` as `name` in the folder; its path.
+    pub fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
+        let path = self.0.path().join(name);
+        std::fs::write(&path, bytes).expect("write");
+        path
+    }
+
+    /// Writes `gltf` as `scene.gltf`; its path.
+    pub fn scene(&self, gltf: &serde_json::Value) -> PathBuf {
+        self.write("scene.gltf", gltf.to_string().as_bytes())
+    }
 }
