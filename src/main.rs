@@ -189,6 +189,10 @@ struct RenderArgs {
     /// memory or of the cgroup's limit, whichever is lower).
     #[arg(long, value_name = "SIZE")]
     max_memory: Option<String>,
+    /// Keep a scene with no light black, instead of lighting it with the default rig (a
+    /// directional key light from the camera's upper left and a little ambient).
+    #[arg(long)]
+    no_default_lights: bool,
 }
 
 /// The image and the report can be written, and neither overwrites the scene, the reference
@@ -230,6 +234,7 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
         progressive: args.progressive || args.time_budget.is_some(),
         time_budget: args.time_budget,
         allow_outside_paths: args.allow_outside_paths,
+        default_lights: !args.no_default_lights,
         max_memory: args
             .max_memory
             .as_deref()

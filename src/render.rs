@@ -13,6 +13,7 @@ use foley_engine::memory::{MemoryLimit, RenderSize};
 use foley_engine::metrics::compare;
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
+use foley_engine::scene::default_lights::spawn_default_lights;
 use foley_engine::scene::precision::{check_camera_frames, precision_warnings};
 use foley_engine::scene::radiometry::{check_radiometry, first_non_finite};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
@@ -71,6 +72,9 @@ pub struct RenderOptions {
     pub allow_outside_paths: bool,
     /// The most memory the render may use, bytes (else [`MemoryLimit::detect`]).
     pub max_memory: Option<u64>,
+    /// A scene with no light gets the default rig
+    /// ([`spawn_default_lights`](foley_engine::scene::default_lights::spawn_default_lights)).
+    pub default_lights: bool,
 }
 
 impl RenderOptions {
@@ -91,6 +95,7 @@ impl RenderOptions {
             progressive: false,
             time_budget: None,
             allow_outside_paths: false,
+            default_lights: true,
             max_memory: None,
         }
     }
@@ -197,7 +202,7 @@ pub fn render_world(
         .check(&size.describe(), size.bytes())
         .map_err(|m| FoleyError::Usage(format!("{}: {m}", opts.scene)))?;
     world.insert_resource(limit);
-    let features = scene_features(&mut world);
+    let mut features = scene_features(&mut world);
     let mut warnings = loaded.warnings.clone();
     for warning in precision_warnings(&mut world) {
         warnings.push(format!("{}: {warning}", loaded.name));
@@ -205,7 +210,18 @@ pub fn render_world(
     let ambient = world
         .get_resource::<Ambient>()
         .map_or(0.0, |a| a.0.max_element());
-    if features.punctual_lights() == 0 && !features.emissive && ambient <= 0.0 {
+    let unlit = features.punctual_lights() == 0 && !features.emissive && ambient <= 0.0;
+    let default_lights = unlit && opts.default_lights;
+    if default_lights {
+        spawn_default_lights(&mut world);
+        features = scene_features(&mut world);
+        warnings.push(format!(
+            "{}: no light (no KHR_lights_punctual light, no emissive surface, ambient 0): \
+             lit by the default rig (a directional key light of pi W/m^2 from the camera's \
+             upper left, I_a = 0.05); --no-default-lights keeps it black",
+            loaded.name
+        ));
+    } else if unlit {
         warnings.push(format!(
             "{}: no light (no KHR_lights_punctual light, no emissive surface, ambient 0): the image is black",
             loaded.name
@@ -225,7 +241,7 @@ pub fn render_world(
     }
     world.insert_resource(features.clone());
     prepare_world(&mut world);
-    // A value the pipeline refuses in the scene (e.g. rho >= 1 for radiosity) names the file.
+    // A value the pipeline refuses in the scene (e.g. rho > 1 for radiosity) names the file.
     configure(opts.pipeline, &mut world).map_err(|e| match e {
         PipelineError::Scene(m) => PipelineError::Scene(format!("{}: {m}", opts.scene)),
         other => other,
@@ -295,12 +311,31 @@ pub fn render_world(
             last.seconds += t;
         }
     }
-    let counts = world
+    let counts: BTreeMap<String, u64> = world
         .resource::<RenderCounts>()
         .0
         .iter()
         .map(|(k, v)| ((*k).to_owned(), *v))
         .collect();
+    // An unconverged first pass is too dark (up to 82 % in a closed white room): said, not
+    // silent. A time budget the user set is their choice, not a warning.
+    if counts.get("radiosity_converged") == Some(&0)
+        && counts.get("radiosity_time_budget") != Some(&1)
+    {
+        let residual = counts.get("radiosity_residual_ppm").map_or(0, |r| *r);
+        warnings.push(format!(
+            "{}: radiosity did not converge (relative residual {:.2e} after {} iterations{}): \
+             the image is darker than the solution; raise --set max_iterations or lower rho",
+            loaded.name,
+            residual as f64 * 1e-6,
+            counts.get("iterations").map_or(0, |i| *i),
+            if counts.get("radiosity_diverged") == Some(&1) {
+                ", diverging"
+            } else {
+                ""
+            },
+        ));
+    }
     let fb = world
         .get::<Framebuffer>(camera)
         .expect("rendered camera has a framebuffer");
@@ -342,6 +377,7 @@ pub fn render_world(
         convergence: world.resource::<Convergence>().points.clone(),
         error,
         features: features.clone(),
+        default_lights,
         warnings,
     };
     Ok(RenderOutput {

@@ -628,11 +628,23 @@ fn reference_equal_to_the_render_has_zero_error() {
 }
 
 #[test]
-fn reflectance_of_one_is_refused_by_radiosity_naming_the_file() {
-    // glTF's default material is white: rho = pi k_d O_d = 1, which would create energy.
+fn reflectance_above_one_is_refused_by_radiosity_naming_the_file() {
+    // glTF's default material is white: rho = pi k_d O_d = 1, accepted (an open scene
+    // converges with it), and the default light rig lights the unlit file.
     let scratch = Scratch::new();
     let scene = TinyGltf::triangle().write(&scratch, "white.gltf");
     let out = scratch.render(Some(&scene), &["--pipeline", "radiosity"]);
-    assert_one_line_failure(&out, &["white.gltf", "rho"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.contains("default rig"), "{stderr}");
+    // k_d = 0.5 makes rho = pi / 2: it would create energy.
+    let mut json: Value = serde_json::from_str(&TinyGltf::triangle().json()).unwrap();
+    json["materials"] = serde_json::json!([{"name": "hot", "extras": {"foley": {"kd": 0.5}}}]);
+    json["meshes"][0]["primitives"][0]["material"] = 0.into();
+    let scene = scratch.write("hot.gltf", json.to_string());
+    std::fs::remove_file(scratch.path("out.png")).ok();
+    std::fs::remove_file(scratch.path("report.json")).ok();
+    let out = scratch.render(Some(&scene), &["--pipeline", "radiosity"]);
+    assert_one_line_failure(&out, &["hot.gltf", "\"hot\"", "rho", "1.5708"]);
     scratch.assert_no_output();
 }

@@ -151,6 +151,9 @@ pub struct RenderReport {
     pub error: Option<ErrorMetrics>,
     /// What the scene needs.
     pub features: SceneFeatures,
+    /// The scene had no light and was lit by the default rig (`--no-default-lights` keeps it
+    /// black).
+    pub default_lights: bool,
     /// Loader warnings (unsupported features).
     pub warnings: Vec<String>,
 }

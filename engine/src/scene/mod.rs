@@ -3,6 +3,7 @@
 //! Components stay the source of truth; pipelines extract flat batches from them.
 
 pub mod camera;
+pub mod default_lights;
 pub mod framebuffer;
 pub mod light;
 pub mod material;

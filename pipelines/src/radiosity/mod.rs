@@ -346,7 +346,7 @@ impl RadiositySolution {
 }
 
 /// Reads the `--set` keys of `radiosity` into [`RadiositySettings`], and refuses what the
-/// first pass cannot solve: a material with `rho = pi k_d O_d >= 1` (it would create energy),
+/// first pass cannot solve: a material with `rho = pi k_d O_d > 1` (it would create energy),
 /// or a patch size whose dense form factors would not fit the [`MemoryLimit`].
 pub fn configure(
     world: &mut World,
@@ -356,11 +356,13 @@ pub fn configure(
         .get_resource::<RenderSettings>()
         .is_some_and(|s| s.progressive);
     let s = RadiositySettings::from_settings(settings, progressive)?;
-    // rho < 1 in every channel, with the material named.
+    // 0 <= rho <= 1 in every channel, with the material named.
     let mut query = world.query::<&Material>();
     for material in query.iter(world) {
         let rho = material.reflectance();
-        if !(rho.is_finite() && rho.max_element() < 1.0 && rho.min_element() >= 0.0) {
+        // rho = 1 (glTF's default white) is accepted: an open scene converges with it, and a
+        // closed one that does not is reported after the solve.
+        if !(rho.is_finite() && rho.max_element() <= 1.0 && rho.min_element() >= 0.0) {
             let name = if material.name.is_empty() {
                 "(unnamed)"
             } else {
@@ -368,7 +370,7 @@ pub fn configure(
             };
             return Err(PipelineError::Scene(format!(
                 "material {name:?}: rho = pi k_d O_d = ({:.4}, {:.4}, {:.4}); radiosity needs \
-                 0 <= rho < 1 in every channel (rho >= 1 would create energy)",
+                 0 <= rho <= 1 in every channel (rho > 1 would create energy)",
                 rho.x, rho.y, rho.z
             )));
         }
