@@ -149,14 +149,9 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
             r.leave_out_variant(rasterize_phong_textured::<true>, DepthCued, why);
         }
         Shading::Phong => {
-            // 4. Lighting happens per pixel; the shadow volumes and maps it reads are built
-            // here (the textured rasterizer reads neither yet).
-            let volumes = if textured {
-                Err("textured: rasterize_phong_textured does not read S_i")
-            } else {
-                Ok(())
-            };
-            add_shadows(&mut r, features, volumes);
+            // 4. Lighting happens per pixel; the shadow volumes and maps it reads (textured
+            // or not) are built here.
+            add_shadows(&mut r, features, Ok(()));
             let why = "Phong shading lights per pixel in rasterize";
             r.leave_out(merge_coplanar_triangles, why);
             r.leave_out(light_polygons, why);

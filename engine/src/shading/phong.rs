@@ -14,7 +14,9 @@ use crate::raster::stages::ViewBatch;
 use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
-use crate::shadow::{ShadowMaps, ShadowVolumes, Shadowing, illuminate_scene_with_shadows};
+use crate::shadow::{
+    ShadowMaps, ShadowVolumes, Shadowing, ViewShadows, illuminate_scene_with_shadows,
+};
 
 /// Payload of Phong shading: world position (3) and normal (3).
 pub const PHONG_ATTRIBUTES: usize = 6;
@@ -77,7 +79,6 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         params.visibility = Visibility::ListPriority;
     }
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
-    let maps = inputs.shadow_maps.as_deref().filter(|m| m.is_active());
     let (view, world, lights, batch, counts) = (
         &*inputs.view,
         &*inputs.world,
@@ -85,20 +86,13 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         &*inputs.batch,
         &mut *inputs.counts,
     );
-    let volumes = inputs
-        .shadow_volumes
-        .as_deref()
-        .filter(|v| v.covered() != 0);
-    let screen = volumes.map(|v| v.project(view));
-    counts.set(
-        "shadow_volume_faces_drawn",
-        screen.as_ref().map_or(0, |s| s.faces.len() as u64),
+    let shadows = ViewShadows::new(
+        inputs.shadow_maps.as_deref(),
+        inputs.shadow_volumes.as_deref(),
+        view,
+        counts,
     );
-    let shadowing = Shadowing {
-        maps,
-        volumes: volumes.map_or(0, ShadowVolumes::covered),
-        in_shadow: 0,
-    };
+    let shadowing = shadows.shadowing;
     inputs.target.draw_spans(
         camera,
         batch,
@@ -110,7 +104,7 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
             |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
                 shade_phong_span(span, view, world, lights, (ambient, &shadowing), out);
             },
-            screen.as_ref().map(|s| s.counter_faces()),
+            shadows.counter_faces(),
         ),
     );
 }
@@ -218,11 +212,7 @@ fn shade_phong(
         normal: if f.back { -normal } else { normal },
         to_eye: view.to_eye(position),
     };
-    let shadowing = Shadowing {
-        in_shadow: f.shadowed,
-        ..*shadowing
-    };
-    illuminate_scene_with_shadows(model, &point, ambient, lights, &shadowing)
+    illuminate_scene_with_shadows(model, &point, ambient, lights, &shadowing.at(f.shadowed))
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by

@@ -20,14 +20,16 @@ use glam::{Affine3A, Vec2, Vec3, Vec3A};
 use super::bumped::{TangentFrames, vertex_footprints};
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
-use crate::lighting::{
-    LocalModel, SceneLights, SurfacePoint, illuminate_scene, illuminate_unshadowed,
-};
+use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::stages::ViewBatch;
 use crate::raster::{LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
+use crate::shadow::{
+    ShadowMaps, ShadowVolumes, ViewShadows, illuminate_scene_shadowed,
+    illuminate_scene_with_shadows,
+};
 use crate::texture::{
     Footprint, SurfaceSample, SurfaceTextures, TextureFilter, perturbed_normal, textured_model,
 };
@@ -141,6 +143,8 @@ pub struct DetailInputs<'w, 's> {
     world: Res<'w, WorldBatch>,
     lights: Res<'w, SceneLights>,
     ambient: Option<Res<'w, Ambient>>,
+    shadow_maps: Option<Res<'w, ShadowMaps>>,
+    shadow_volumes: Option<Res<'w, ShadowVolumes>>,
     batch: Res<'w, ViewBatch<DETAIL_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
@@ -150,7 +154,8 @@ pub struct DetailInputs<'w, 's> {
 
 /// Rasterize (textured Phong): as [`super::phong::rasterize_phong`], with the material's maps
 /// filtered over each pixel's footprint and folded into the coefficients before lighting, and
-/// the interpolated normal perturbed per pixel by its bump or normal map (FvDFH 16.3.3).
+/// the interpolated normal perturbed per pixel by its bump or normal map (FvDFH 16.3.3). S_i
+/// per sample as there: from the shadow maps, or from the shadow volumes the tile pass counts.
 pub fn rasterize_phong_textured<const DEPTH_CUE: bool>(inputs: DetailInputs) {
     rasterize_phong_textured_with::<DEPTH_CUE>(inputs, Visibility::ZBuffer);
 }
@@ -184,6 +189,13 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
     );
     let frames = inputs.frames.as_deref().filter(|f| f.generation.is_some());
     record_texture_counts(world, counts);
+    let shadows = ViewShadows::new(
+        inputs.shadow_maps.as_deref(),
+        inputs.shadow_volumes.as_deref(),
+        view,
+        counts,
+    );
+    let shadowing = shadows.shadowing;
     inputs.target.draw_spans(
         camera,
         batch,
@@ -228,10 +240,11 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     let n = side * n;
                     (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
                 }
-                // Without a specular term the area-light samples' sum runs across the lanes at
-                // once, as in untextured Phong; k_d O_d (textured) multiplies it per lane.
+                // Without a specular term (and without shadows) the area-light samples' sum
+                // runs across the lanes at once, as in untextured Phong; k_d O_d (textured)
+                // multiplies it per lane.
                 let area = match &lights.area_batch {
-                    Some(batch) if !model.has_specular => {
+                    Some(batch) if !model.has_specular && shadowing.is_none() => {
                         Some(batch.diffuse_sum_lanes(&[a[0], a[1], a[2]], &normal))
                     }
                     _ => None,
@@ -249,11 +262,17 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                             illuminate_unshadowed(m, &point, ambient, lights.punctual.iter())
                                 + m.kd_od * Vec3::new(sum[0][l], sum[1][l], sum[2][l])
                         }
-                        None => illuminate_scene(m, &point, ambient, lights),
+                        None => illuminate_scene_with_shadows(
+                            m,
+                            &point,
+                            ambient,
+                            lights,
+                            &shadowing.at(span.shadowed[l]),
+                        ),
                     };
                 }
             },
-            None,
+            shadows.counter_faces(),
         ),
     );
 }
@@ -288,7 +307,8 @@ pub fn record_texture_counts(world: &WorldBatch, counts: &mut RenderCounts) {
 /// The two parts of the illumination equation texture mapping treats apart at a vertex or
 /// polygon lit before rasterization: what O_d multiplies (`I_a k_a O_d + sum f_att I_p k_d O_d
 /// N.L`, with the vertex colour but without the texture) and the rest (the specular terms;
-/// L_e is added per pixel, times its own map).
+/// L_e is added per pixel, times its own map). S_i from `maps` where a light has one, as
+/// [`illuminate_scene_shadowed`] gives it to untextured flat and Gouraud shading.
 #[must_use]
 #[inline]
 pub fn split_illumination(
@@ -296,7 +316,7 @@ pub fn split_illumination(
     color: Vec3,
     point: &SurfacePoint,
     ambient: Vec3,
-    lights: &SceneLights,
+    (lights, maps): (&SceneLights, Option<&ShadowMaps>),
 ) -> (Vec3, Vec3) {
     let mut base = *model;
     base.kd_od *= color;
@@ -307,9 +327,9 @@ pub fn split_illumination(
         has_specular: false,
         ..base
     };
-    let modulated = illuminate_scene(&diffuse, point, ambient, lights);
+    let modulated = illuminate_scene_shadowed(&diffuse, point, ambient, lights, maps);
     let rest = if model.has_specular {
-        (illuminate_scene(&base, point, ambient, lights) - modulated).max(Vec3::ZERO)
+        (illuminate_scene_shadowed(&base, point, ambient, lights, maps) - modulated).max(Vec3::ZERO)
     } else {
         Vec3::ZERO
     };
@@ -328,12 +348,13 @@ pub fn light_vertices_textured(
     origin: Res<WorldOrigin>,
     globals: Query<&GlobalTransform>,
     lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
+    (ambient, shadow_maps): (Option<Res<Ambient>>, Option<Res<ShadowMaps>>),
     frames: Option<Res<TangentFrames>>,
     mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let shadow_maps = shadow_maps.as_deref();
     let filter = texture_filter(&settings);
     let frames = frames.as_deref().filter(|f| f.generation.is_some());
     let object_frame = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
@@ -372,7 +393,13 @@ pub fn light_vertices_textured(
                 normal: side * normal,
                 to_eye: view.to_eye(p),
             };
-            let (d, s) = split_illumination(model, world.colors[i], &point, ambient, lights);
+            let (d, s) = split_illumination(
+                model,
+                world.colors[i],
+                &point,
+                ambient,
+                (lights, shadow_maps),
+            );
             let (t0, t1) = (world.uvs[i], world.uvs1[i]);
             let q = frame.transform_point3(p);
             [
@@ -413,13 +440,14 @@ pub fn light_polygons_textured(
     origin: Res<WorldOrigin>,
     globals: Query<&GlobalTransform>,
     lights: Res<SceneLights>,
-    ambient: Option<Res<Ambient>>,
+    (ambient, shadow_maps): (Option<Res<Ambient>>, Option<Res<ShadowMaps>>),
     polygons: Res<super::polygons::Polygons>,
     tangent_frames: Option<Res<TangentFrames>>,
     mut batch: ResMut<ViewBatch<COLOR_DETAIL_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
+    let shadow_maps = shadow_maps.as_deref();
     let filter = texture_filter(&settings);
     let tangent_frames = tangent_frames.as_deref().filter(|f| f.generation.is_some());
     let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
@@ -454,7 +482,7 @@ pub fn light_polygons_textured(
                     .iter()
                     .sum::<Vec3>()
                     / 3.0;
-                split_illumination(model, c, &point, ambient, lights)
+                split_illumination(model, c, &point, ambient, (lights, shadow_maps))
             };
             world.triangles[tri.source as usize].map(|v| {
                 let v = v as usize;

@@ -18,7 +18,9 @@ use bevy_ecs::prelude::*;
 use serde::Serialize;
 
 pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
-pub use shadow_factor::{Shadowing, illuminate_scene_shadowed, illuminate_scene_with_shadows};
+pub use shadow_factor::{
+    Shadowing, ViewShadows, illuminate_scene_shadowed, illuminate_scene_with_shadows,
+};
 pub use volumes::{ShadowVolumes, build_shadow_volumes};
 
 /// How a local pipeline computes S_i (`--set shadows=...`).
@@ -28,7 +30,7 @@ pub enum ShadowMethod {
     #[default]
     Map,
     /// Shadow volumes (Crow 1977) counted per pixel: `zbuffer-phong` and `bsp-phong` (opaque,
-    /// untextured); the lights it does not take (area samples beyond 64 lights, volumes over
+    /// textured or not); the lights it does not take (area samples beyond 64 lights, volumes over
     /// the face budget, every light of flat and Gouraud shading, which light before
     /// rasterization) keep their maps.
     Volume,

@@ -3,9 +3,13 @@
 
 use glam::Vec3;
 
-use super::ShadowMaps;
+use super::volumes::ScreenVolumes;
+use super::{ShadowMaps, ShadowVolumes};
 use crate::lighting::unlit_intensity;
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_scene, light_terms};
+use crate::raster::tiles::CounterFaces;
+use crate::report::RenderCounts;
+use crate::scene::View;
 
 /// Where S_i comes from at one shading point: the lights in `volumes` (bit k for light k of
 /// [`SceneLights::iter`]) from the counters of their shadow volumes, which hold the point for
@@ -26,6 +30,58 @@ impl Shadowing<'_> {
     #[inline]
     pub fn is_none(&self) -> bool {
         self.volumes == 0 && !self.maps.is_some_and(ShadowMaps::is_active)
+    }
+
+    /// This shadowing at a sample whose volume counters hold it for the lights in `in_shadow`
+    /// ([`crate::raster::Span::shadowed`]).
+    #[must_use]
+    #[inline]
+    pub fn at(&self, in_shadow: u64) -> Self {
+        Self { in_shadow, ..*self }
+    }
+}
+
+/// S_i's sources for one view of a per-pixel rasterizer (untextured and textured Phong, in
+/// z-buffer and list-priority order alike): the maps drawn, and the shadow volumes projected to
+/// the view for the tile pass to count per sample.
+#[derive(Debug, Default)]
+pub struct ViewShadows<'a> {
+    /// The lights' sources; `in_shadow` is 0 until a sample's counters give it ([`Shadowing::at`]).
+    pub shadowing: Shadowing<'a>,
+    /// The volumes' faces in screen space, when any light has a volume.
+    pub screen: Option<ScreenVolumes>,
+}
+
+impl<'a> ViewShadows<'a> {
+    /// The maps that were drawn and the volumes that cover a light, projected through `view`;
+    /// records `shadow_volume_faces_drawn`.
+    #[must_use]
+    pub fn new(
+        maps: Option<&'a ShadowMaps>,
+        volumes: Option<&ShadowVolumes>,
+        view: &View,
+        counts: &mut RenderCounts,
+    ) -> Self {
+        let volumes = volumes.filter(|v| v.covered() != 0);
+        let screen = volumes.map(|v| v.project(view));
+        counts.set(
+            "shadow_volume_faces_drawn",
+            screen.as_ref().map_or(0, |s| s.faces.len() as u64),
+        );
+        Self {
+            shadowing: Shadowing {
+                maps: maps.filter(|m| m.is_active()),
+                volumes: volumes.map_or(0, ShadowVolumes::covered),
+                in_shadow: 0,
+            },
+            screen,
+        }
+    }
+
+    /// What the tile pass counts, if any light has a volume.
+    #[must_use]
+    pub fn counter_faces(&self) -> Option<CounterFaces<'_>> {
+        self.screen.as_ref().map(ScreenVolumes::counter_faces)
     }
 }
 

@@ -195,12 +195,10 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         light_vertices,
         "Phong shading lights per pixel in rasterize",
     );
-    // The shadow volumes (opaque, untextured: the tile pass counts them) and maps, read per
-    // pixel when the painter shades.
+    // The shadow volumes (opaque, textured or not: the tile pass counts them) and maps, read
+    // per pixel when the painter shades.
     let volumes = if features.transparent {
         Err("transparent: rasterize_phong_composited paints without the tile pass's counters")
-    } else if textured {
-        Err("textured: rasterize_phong_textured_list_priority does not read S_i")
     } else {
         Ok(())
     };
