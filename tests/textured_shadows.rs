@@ -75,14 +75,19 @@ fn scene(textured: bool, size: u32) -> World {
     world
 }
 
-/// Renders `world` with `pipeline` and `--set shadows=<shadows>`; the image and how many
-/// shadow-volume faces the tile pass counted.
-fn render(world: World, pipeline: PipelineName, shadows: &str) -> (Framebuffer, u64) {
+/// Renders `world` with `pipeline` and `--set shadows=<shadows>`; the image, how many
+/// shadow-volume faces the tile pass counted, and whether a textured system ran.
+fn render(world: World, pipeline: PipelineName, shadows: &str) -> (Framebuffer, u64, bool) {
     let mut o = RenderOptions::new("textured shadow test", pipeline);
     o.settings.insert("shadows".into(), shadows.into());
     let out = render_with(world, &o);
     let faces = out.report.counts.get("shadow_volume_faces_drawn");
-    (out.framebuffer().clone(), faces.copied().unwrap_or(0))
+    let textured = out.report.systems.iter().any(|s| s.contains("textured"));
+    (
+        out.framebuffer().clone(),
+        faces.copied().unwrap_or(0),
+        textured,
+    )
 }
 
 /// The largest per-channel difference between `a` and `b` relative to `1e-2 + |b|`, and where.
@@ -122,13 +127,17 @@ fn textured_surfaces_shadow_as_untextured_ones() {
         PipelineName::ZBufferFlat,
     ];
     for pipeline in pipelines {
-        let (off, _) = render(scene(true, SIZE), pipeline, "off");
-        let (plain_off, _) = render(scene(false, SIZE), pipeline, "off");
+        let (off, _, _) = render(scene(true, SIZE), pipeline, "off");
+        let (plain_off, _, _) = render(scene(false, SIZE), pipeline, "off");
         let (e, x, y) = worst(&off, &plain_off);
         assert!(e < 1e-3, "{pipeline} shadows=off: {e} at ({x}, {y})");
         for method in ["map", "volume"] {
-            let (textured, faces) = render(scene(true, SIZE), pipeline, method);
-            let (plain, _) = render(scene(false, SIZE), pipeline, method);
+            let (textured, faces, textured_path) = render(scene(true, SIZE), pipeline, method);
+            let (plain, _, plain_textured) = render(scene(false, SIZE), pipeline, method);
+            assert!(
+                textured_path && !plain_textured,
+                "{pipeline}: textured systems"
+            );
             let (e, x, y) = worst(&textured, &plain);
             let shadowed = darker(&textured, &off);
             eprintln!(
