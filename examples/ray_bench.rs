@@ -277,7 +277,6 @@ fn main() {
         // Refit after a move (same topology) against the build.
         let mut world = out.world;
         let mut batch = world.resource::<WorldBatch>().clone();
-        batch.generation += 1;
         for p in &mut batch.positions {
             *p += Vec3::new(0.01, 0.0, 0.0);
         }

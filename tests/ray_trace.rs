@@ -364,7 +364,6 @@ fn batch_of(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> WorldBatch {
         normals: vec![Vec3::Z; positions.len()],
         positions,
         triangles,
-        generation: 1,
         ..WorldBatch::default()
     }
 }

@@ -109,8 +109,6 @@ pub struct WorldBatch {
     pub materials: Vec<LocalModel>,
     /// The source materials, one per object.
     pub source_materials: Vec<Material>,
-    /// Incremented on every rebuild (caches downstream compare it).
-    pub generation: u64,
 }
 
 impl WorldBatch {
@@ -191,7 +189,9 @@ pub fn normal_matrix(m: Mat3) -> Mat3 {
     }
 }
 
-/// Modeling transform: (re)builds [`WorldBatch`] when geometry changed.
+/// Modeling transform: (re)builds [`WorldBatch`] when geometry changed. The resource is
+/// borrowed mutably only then, so it is marked changed exactly when it was rebuilt: the caches
+/// downstream (BSP tree, BVH, shadow maps...) rebuild on `Res<WorldBatch>::is_changed()`.
 #[allow(clippy::type_complexity)]
 pub fn transform_to_world(
     origin: Res<WorldOrigin>,
@@ -208,7 +208,8 @@ pub fn transform_to_world(
     mut removed: RemovedComponents<Mesh>,
 ) {
     let removed_any = removed.read().count() > 0;
-    let stale = batch.generation == 0
+    // Added since this system last ran: a fresh world, or a schedule running for the first time.
+    let stale = batch.is_added()
         || removed_any
         || !changed.is_empty()
         || meshes.iter().len() != batch.objects.len();
@@ -305,7 +306,6 @@ pub fn transform_to_world(
             bounds,
         });
     }
-    b.generation += 1;
 }
 
 #[cfg(test)]

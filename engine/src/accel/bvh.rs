@@ -1,6 +1,6 @@
 //! [`SceneBvh`]: a CWBVH (obvhs's PLOC build with reinsertion, collapsed to eight-wide nodes by
 //! [`super::collapse`]) over every triangle of the [`WorldBatch`], with the triangles copied in
-//! the BVH's leaf order so a leaf reads contiguous memory. Rebuilt only when the batch's generation changed (a camera move does not touch it).
+//! the BVH's leaf order so a leaf reads contiguous memory. Rebuilt only when the batch changed (bevy's change detection: a camera move does not touch it).
 //!
 //! CWBVH over BVH2 by measurement: on the 1M-triangle sphere it traces primary rays about 1.6x
 //! faster (see `examples/ray_bench.rs`).
@@ -46,8 +46,6 @@ pub struct SceneBvh {
     triangle: Vec<u32>,
     /// Levels of the CWBVH (the packet traversal's stack bound).
     depth: usize,
-    /// The [`WorldBatch::generation`] it was built from (0: never built).
-    pub generation: u64,
     /// Seconds the last build took.
     pub build_seconds: f64,
     /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
@@ -113,7 +111,6 @@ impl SceneBvh {
             positions,
             triangle,
             depth,
-            generation: batch.generation,
             build_seconds: start.elapsed().as_secs_f64(),
             topology: batch.triangles.clone(),
             built_cost,
@@ -125,13 +122,13 @@ impl SceneBvh {
     /// same vertex indices: objects moved or deformed): new leaf positions and every child box
     /// recomputed bottom-up, about a twentieth of a build. Returns `false`, leaving the tree
     /// as it was, when the topology differs or the refitted tree's surface-area proxy exceeds
-    /// [`REFIT_COST_LIMIT`] times the built one (then rebuild).
+    /// [`REFIT_COST_LIMIT`] times the built one (then rebuild). A tree never built has no
+    /// triangles: it refits only to an empty batch, which is what a build would give.
     pub fn refit(&mut self, batch: &WorldBatch) -> bool {
-        if self.generation == 0 || batch.triangles != self.topology {
+        if batch.triangles != self.topology {
             return false;
         }
         let Some(bvh) = self.bvh.as_mut() else {
-            self.generation = batch.generation;
             return true;
         };
         let start = Instant::now();
@@ -151,7 +148,6 @@ impl SceneBvh {
         }
         *bvh = refitted;
         self.positions = positions;
-        self.generation = batch.generation;
         self.build_seconds = start.elapsed().as_secs_f64();
         true
     }
@@ -591,7 +587,8 @@ fn each_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     finished
 }
 
-/// First pass of `raytrace` (modeling transform): when the world batch changed, refits the
+/// First pass of `raytrace` (modeling transform): when the world batch changed since this system
+/// last ran (bevy's change detection; a schedule's first run counts as a change), refits the
 /// [`SceneBvh`] if only positions moved and the refit keeps its quality, else rebuilds it;
 /// reports `bvh_rebuilt` and `bvh_refit` (0 or 1), its size and the seconds the last one took.
 pub fn build_scene_bvh(
@@ -599,8 +596,9 @@ pub fn build_scene_bvh(
     mut bvh: ResMut<SceneBvh>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    let stale = bvh.generation == 0 || bvh.generation != batch.generation;
-    let refit = stale && bvh.refit(&batch);
+    let stale = batch.is_changed();
+    // A tree inserted since this system last ran was never built here: build, not refit.
+    let refit = stale && !bvh.is_added() && bvh.refit(&batch);
     let rebuild = stale && !refit;
     counts.set("bvh_rebuilt", rebuild as u64);
     counts.set("bvh_refit", refit as u64);

@@ -531,7 +531,6 @@ mod tests {
         WorldBatch {
             positions,
             triangles,
-            generation: 1,
             ..WorldBatch::default()
         }
     }

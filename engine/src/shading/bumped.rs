@@ -20,8 +20,6 @@ use crate::texture::{Footprint, SurfaceTextures, TangentFrame};
 /// The uv frames of the bump-mapped objects of the [`WorldBatch`] (zero elsewhere).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct TangentFrames {
-    /// The `WorldBatch::generation` these were built from (`None`: never built).
-    pub generation: Option<u64>,
     /// dP/du of each triangle, world space, in the uv set of its material's bump map (else of
     /// its normal map).
     pub dp_du: Vec<Vec3>,
@@ -39,6 +37,13 @@ pub struct TangentFrames {
 }
 
 impl TangentFrames {
+    /// Whether `build_tangent_frames` has built them (it sizes them to the batch's triangles;
+    /// a batch without triangles has no pixel to read them).
+    #[must_use]
+    pub fn is_built(&self) -> bool {
+        !self.dp_du.is_empty()
+    }
+
     /// The frame at barycentric coordinates `w` of batch triangle `t`.
     #[must_use]
     #[inline]
@@ -116,13 +121,14 @@ pub fn vertex_footprints(world: &WorldBatch, frames: &TangentFrames, v: usize) -
 }
 
 /// Modeling transform (bump-mapped scenes): the uv frames of every bump- or normal-mapped
-/// object in world space, rebuilt when the world batch was.
+/// object in world space, rebuilt when the world batch was (bevy's change detection: a
+/// schedule's first run counts as a change).
 pub fn build_tangent_frames(
     world: Res<WorldBatch>,
     meshes: Query<(&Mesh, &GlobalTransform)>,
     mut frames: ResMut<TangentFrames>,
 ) {
-    if frames.generation == Some(world.generation) {
+    if !world.is_changed() {
         return;
     }
     let w = &*world;
@@ -199,7 +205,6 @@ pub fn build_tangent_frames(
             f.vertex_extent[i] /= edges[i] as f32;
         }
     }
-    f.generation = Some(w.generation);
 }
 
 #[cfg(test)]

@@ -79,7 +79,6 @@ fn world() -> WorldBatch {
         triangles,
         objects,
         materials,
-        generation: 1,
         ..WorldBatch::default()
     }
 }

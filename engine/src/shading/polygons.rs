@@ -17,8 +17,6 @@ use crate::scene::{Mesh, MeshData};
 /// and unit normal.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Polygons {
-    /// The `WorldBatch::generation` these were built from.
-    pub generation: u64,
     /// Polygon index of each triangle.
     pub of_triangle: Vec<u32>,
     /// Centroid of each polygon (origin-relative world space).
@@ -131,7 +129,6 @@ fn assemble(world: &WorldBatch, groups: &[(&[u32], u32)]) -> Polygons {
         })
         .collect();
     Polygons {
-        generation: world.generation,
         of_triangle,
         centroid,
         normal: normal_sum.iter().map(|n| unit_normal(*n)).collect(),
@@ -163,8 +160,7 @@ pub fn merge_coplanar_triangles(
     mut polygons: ResMut<Polygons>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    if polygons.generation != world.generation
-        || polygons.of_triangle.len() != world.triangles.len()
+    if world.is_changed() || polygons.of_triangle.len() != world.triangles.len()
     {
         let mut cache = std::mem::take(&mut polygons.by_mesh);
         // Drop groupings of meshes no longer held by anyone but the cache.
@@ -221,7 +217,6 @@ mod tests {
             triangles,
             triangle_object: vec![0; n],
             materials: vec![LocalModel::from_material(&Material::default())],
-            generation: 1,
             ..WorldBatch::default()
         }
     }

@@ -182,7 +182,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         &*inputs.batch,
         &mut *inputs.counts,
     );
-    let frames = inputs.frames.as_deref().filter(|f| f.generation.is_some());
+    let frames = inputs.frames.as_deref().filter(|f| f.is_built());
     record_texture_counts(world, counts);
     inputs.target.draw_spans(
         camera,
@@ -335,7 +335,7 @@ pub fn light_vertices_textured(
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
     let filter = texture_filter(&settings);
-    let frames = frames.as_deref().filter(|f| f.generation.is_some());
+    let frames = frames.as_deref().filter(|f| f.is_built());
     let object_frame = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let b = &mut *batch;
     let (view, world, lights) = (&*view, &*world, &*lights);
@@ -421,7 +421,7 @@ pub fn light_polygons_textured(
 ) {
     let ambient = ambient.map_or(Vec3::ZERO, |a| a.0);
     let filter = texture_filter(&settings);
-    let tangent_frames = tangent_frames.as_deref().filter(|f| f.generation.is_some());
+    let tangent_frames = tangent_frames.as_deref().filter(|f| f.is_built());
     let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let b = &mut *batch;
     let (view, world, lights, polygons) = (&*view, &*world, &*lights, &*polygons);

@@ -3,6 +3,7 @@
 //! geometry changed (a camera move reuses them).
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemChangeTick;
 use glam::Vec3;
 use rayon::prelude::*;
 
@@ -51,9 +52,8 @@ impl ShadowMap {
 pub struct ShadowMaps {
     /// Per light.
     pub maps: Vec<Option<ShadowMap>>,
-    /// The world batch generation the maps were drawn from.
-    pub generation: u64,
-    /// The settings they were drawn with.
+    /// The settings they were drawn with (`None`: never drawn). Compared by value, since a
+    /// settings resource re-inserted with the same values must not redraw.
     pub settings: Option<ShadowSettings>,
 }
 
@@ -121,22 +121,27 @@ pub fn draw_shadow_map(
 /// Lighting (shadows): draws the shadow map of every light that asks for shadows and has no
 /// shadow volume (`build_shadow_volumes` runs first where the pipeline counts volumes),
 /// redrawing only those whose light changed since the last frame, or all when the geometry
-/// (the world batch's generation) or the map settings changed.
+/// (the world batch, by bevy's change detection) or the map settings (by value) changed.
 pub fn build_shadow_maps(
-    (settings, volumes): (Res<ShadowSettings>, Option<Res<ShadowVolumes>>),
+    (settings, volumes, ticks): (
+        Res<ShadowSettings>,
+        Option<Res<ShadowVolumes>>,
+        SystemChangeTick,
+    ),
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     mut maps: ResMut<ShadowMaps>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    // The lights whose S_i the volumes give (of this geometry) need no map.
-    let taken = |k: usize| {
-        volumes
-            .as_deref()
-            .is_some_and(|v| v.generation == world.generation && v.covers(k))
-    };
-    let geometry_changed =
-        maps.generation != world.generation || maps.settings.as_ref() != Some(&*settings);
+    // The lights whose S_i the volumes give need no map, if the volumes are of this geometry:
+    // `build_shadow_volumes` brings them up to date every time it runs, so they are when it
+    // wrote them after the batch last changed.
+    let current = volumes.as_ref().is_some_and(|v| {
+        v.last_changed()
+            .is_newer_than(world.last_changed(), ticks.this_run())
+    });
+    let taken = |k: usize| current && volumes.as_deref().is_some_and(|v| v.covers(k));
+    let geometry_changed = world.is_changed() || maps.settings.as_ref() != Some(&*settings);
     let all: Vec<&LightSource> = lights.iter().collect();
     let wants: Vec<bool> = all
         .iter()
@@ -173,7 +178,6 @@ pub fn build_shadow_maps(
                     None
                 }
             });
-        maps.generation = world.generation;
         maps.settings = Some(*settings);
     }
     for (map, stale) in maps.maps.iter().zip(&stale) {

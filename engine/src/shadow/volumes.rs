@@ -234,9 +234,7 @@ fn light_volume(
 pub struct ShadowVolumes {
     /// Per light.
     pub volumes: Vec<Option<LightVolume>>,
-    /// The world batch generation the volumes were built from.
-    pub generation: u64,
-    /// Welded adjacency per object of that generation.
+    /// Welded adjacency per object of the world batch they were built from.
     edges: Vec<ObjectEdges>,
     /// Lights that needed more faces than [`MAX_VOLUME_FACES`] (index, faces).
     pub over_budget: Vec<(usize, usize)>,
@@ -406,7 +404,7 @@ impl ScreenVolumes {
 
 /// Lighting (shadows): builds the shadow volumes of every light that asks for shadows (up to
 /// [`MAX_VOLUME_LIGHTS`]), rebuilding only those whose light changed since the last frame, or
-/// all when the geometry (the world batch's generation) changed. A light over
+/// all when the geometry (the world batch, by bevy's change detection) changed. A light over
 /// [`MAX_VOLUME_FACES`] gets none and is left to `build_shadow_maps`.
 pub fn build_shadow_volumes(
     world: Res<WorldBatch>,
@@ -414,7 +412,7 @@ pub fn build_shadow_volumes(
     mut volumes: ResMut<ShadowVolumes>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    let geometry_changed = volumes.generation != world.generation || volumes.edges.is_empty();
+    let geometry_changed = world.is_changed() || volumes.edges.is_empty();
     let v = &mut *volumes;
     if geometry_changed {
         v.edges = (0..world.objects.len())
@@ -465,7 +463,6 @@ pub fn build_shadow_volumes(
             }
         }
     }
-    v.generation = world.generation;
     let present = v.volumes.iter().flatten().count() as u64;
     let faces: usize = v.volumes.iter().flatten().map(|l| l.faces.len()).sum();
     counts.set("shadow_volumes_built", rebuilt.min(present));

@@ -560,7 +560,6 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
         normals: [vertices.shared_normals, &vertices.normals].concat(),
         uvs: [vertices.shared_uvs, &vertices.uvs].concat(),
         tolerance: eps,
-        generation: world.generation,
         ..BspTree::default()
     };
     stats.depth = u64::from(depth);
@@ -667,10 +666,7 @@ mod tests {
 
     /// A batch of separate triangles (flat normals, no objects: the tree only reads geometry).
     pub(crate) fn batch(tris: &[[Vec3; 3]]) -> WorldBatch {
-        let mut b = WorldBatch {
-            generation: 1,
-            ..WorldBatch::default()
-        };
+        let mut b = WorldBatch::default();
         for t in tris {
             let n = unit_normal((t[1] - t[0]).cross(t[2] - t[0]));
             let base = b.positions.len() as u32;
@@ -897,11 +893,11 @@ mod tests {
             t.validate(&b),
             Err(BspError::NotCoplanar { .. } | BspError::WrongSide { .. })
         ));
+        // A tree checked against a batch it was not built from (the geometry moved) fails.
         let mut stale = b.clone();
-        stale.generation += 1;
-        assert!(matches!(
-            build_tree(&b).validate(&stale),
-            Err(BspError::Stale { .. })
-        ));
+        for p in &mut stale.positions {
+            *p *= 1.5;
+        }
+        assert!(build_tree(&b).validate(&stale).is_err());
     }
 }

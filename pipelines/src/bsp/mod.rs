@@ -83,7 +83,7 @@ pub struct BspStats {
     pub build_microseconds: u64,
 }
 
-/// The tree (a resource rebuilt when [`WorldBatch::generation`] changes).
+/// The tree (a resource rebuilt when the [`WorldBatch`] changed).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct BspTree {
     /// Nodes; the root is node 0 (the tree is empty when there are none). Children come after
@@ -101,8 +101,6 @@ pub struct BspTree {
     pub uvs: Vec<Vec2>,
     /// Classification tolerance, metres (scaled to the scene's extent).
     pub tolerance: f32,
-    /// The [`WorldBatch::generation`] the tree was built from (0: never built).
-    pub generation: u64,
     /// What the build did.
     pub stats: BspStats,
 }
@@ -158,14 +156,6 @@ pub enum BspError {
         /// Area of the fragments, m^2.
         fragments: f64,
     },
-    /// Not built from this world batch.
-    #[error("tree built from batch generation {tree}, batch is at {batch}")]
-    Stale {
-        /// The tree's generation.
-        tree: u64,
-        /// The batch's.
-        batch: u64,
-    },
 }
 
 /// The half-spaces of a path from the root: (ancestor node, its plane, +1 front / -1 back).
@@ -196,12 +186,6 @@ impl BspTree {
     /// up to its area (relative 1e-4 plus a few f32 ulps of the scene's extent along each
     /// fragment's edges, and relative 1e-5 over the scene).
     pub fn validate(&self, world: &WorldBatch) -> Result<(), BspError> {
-        if self.generation != world.generation {
-            return Err(BspError::Stale {
-                tree: self.generation,
-                batch: world.generation,
-            });
-        }
         let tol = 2.0 * self.tolerance;
         let n_vertices = self.positions.len();
         for (i, p) in self.polygons.iter().enumerate() {

@@ -47,14 +47,17 @@ use super::traverse::order_polygons;
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 pub struct BspPhong;
 
-/// First pass: (re)builds the [`BspTree`] when the world batch changed (its generation), and
-/// reports `bsp_rebuilt` (0 or 1) and the tree's size, depth, splits and build time.
+/// First pass: (re)builds the [`BspTree`] when the world batch changed since this system last
+/// ran (bevy's change detection: `transform_to_world` marks it changed only when it rebuilt it;
+/// on a schedule's first run everything counts as changed), and reports `bsp_rebuilt` (0 or 1)
+/// and the tree's size, depth, splits and build time. It runs every frame (no run condition) so
+/// the counts describe this run.
 pub fn build_bsp_tree(
     world: Res<WorldBatch>,
     mut tree: ResMut<BspTree>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    let stale = tree.generation == 0 || tree.generation != world.generation;
+    let stale = world.is_changed();
     counts.set("bsp_rebuilt", stale as u64);
     if stale {
         *tree = build_tree(&world);

@@ -307,7 +307,6 @@ mod tests {
     fn leaving_out_hidden_polygons_changes_no_sample() {
         let mesh = soup(1500, 3);
         let world = WorldBatch {
-            generation: 1,
             triangles: mesh
                 .indices
                 .chunks_exact(3)

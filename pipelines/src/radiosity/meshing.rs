@@ -692,7 +692,6 @@ pub(crate) mod tests {
                 bounds: (Vec3::splat(-10.0), Vec3::splat(10.0)),
             });
         }
-        b.generation = 1;
         b
     }
 

@@ -275,11 +275,10 @@ impl RadiositySettings {
     }
 }
 
-/// What the first pass depends on: it reruns when any of it changes.
+/// What the first pass depends on besides the world batch (geometry and materials, followed by
+/// bevy's change detection): it reruns when any of it changes, compared by value.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FirstPassKey {
-    /// `WorldBatch::generation` (geometry and materials).
-    pub generation: u64,
     /// The settings.
     pub settings: RadiositySettings,
     /// The punctual lights, in world space.

@@ -71,7 +71,8 @@ fn extent(mesh: &PatchMesh) -> f32 {
     }
 }
 
-/// First pass, step 1: decides whether the first pass runs (what it depends on changed), and
+/// First pass, step 1: decides whether the first pass runs (the world batch changed since this
+/// system last ran, or the settings or punctual lights differ from the last run's), and
 /// if so cuts the surfaces into patches and elements with their rho and E. Reports
 /// `radiosity_first_pass` (0 or 1) and `radiosity_first_pass_runs` (so far).
 pub fn mesh_into_patches(
@@ -82,12 +83,11 @@ pub fn mesh_into_patches(
     mut counts: ResMut<RenderCounts>,
 ) {
     let key = FirstPassKey {
-        generation: world.generation,
         settings: settings.clone(),
         lights: lights.punctual.clone(),
     };
     let s = &mut *solution;
-    s.stale = s.key.as_ref() != Some(&key);
+    s.stale = world.is_changed() || s.key.as_ref() != Some(&key);
     counts.set("radiosity_first_pass", u64::from(s.stale));
     if s.stale {
         s.runs += 1;

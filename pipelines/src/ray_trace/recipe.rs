@@ -216,7 +216,7 @@ pub fn trace_rays(mut inputs: TraceInputs) {
     let tracer = match inputs
         .tangent_frames
         .as_deref()
-        .filter(|f| f.generation.is_some())
+        .filter(|f| f.is_built())
     {
         Some(frames) if textured => tracer.with_tangent_frames(frames),
         _ => tracer,
