@@ -267,6 +267,54 @@ fn running_the_schedule_again_recomputes_only_what_moved() {
     }
 }
 
+/// Change detection end to end, for every first-pass cache: the world batch is marked changed
+/// only when `transform_to_world` rebuilt it, and the caches rebuild on that change alone. So
+/// running again with nothing moved, or with only the camera moved, rebuilds neither the BSP
+/// tree nor the shadow maps nor the BVH, and a mesh move rebuilds (or refits) each of them. A
+/// batch flagged on every run, or a cache blind to the flag, breaks a count below.
+#[test]
+fn first_pass_caches_rebuild_on_a_mesh_move_only() {
+    let cases: [(PipelineName, &[&[&str]]); 2] = [
+        (
+            PipelineName::BspPhong,
+            &[&["bsp_rebuilt"], &["shadow_maps_built"]],
+        ),
+        (PipelineName::RayTrace, &[&["bvh_rebuilt", "bvh_refit"]]),
+    ];
+    for (pipeline, caches) in cases {
+        let mut p = Prepared::new("cornell-box", pipeline);
+        let rebuilt = |p: &mut Prepared| -> Vec<u64> {
+            p.run();
+            let counts = p.world.resource::<RenderCounts>();
+            std::iter::once(counts.get("world_batch_rebuilt"))
+                .chain(
+                    caches
+                        .iter()
+                        .map(|keys| keys.iter().map(|k| counts.get(k)).sum()),
+                )
+                .collect()
+        };
+        let first = rebuilt(&mut p);
+        assert!(
+            first.iter().all(|n| *n > 0),
+            "{pipeline}: the first run builds every cache {caches:?}: {first:?}"
+        );
+        let none = vec![0; first.len()];
+        assert_eq!(rebuilt(&mut p), none, "{pipeline}: nothing moved");
+        let camera = p.first::<Camera>();
+        p.nudge(camera, Vec3::new(0.05, 0.0, 0.0));
+        assert_eq!(rebuilt(&mut p), none, "{pipeline}: only the camera moved");
+        let mesh = p.first::<Mesh>();
+        p.nudge(mesh, Vec3::new(0.0, -0.05, 0.0));
+        let moved = rebuilt(&mut p);
+        assert!(
+            moved.iter().all(|n| *n > 0),
+            "{pipeline}: a mesh moved, {caches:?} kept: {moved:?}"
+        );
+        assert_eq!(rebuilt(&mut p), none, "{pipeline}: again after the move");
+    }
+}
+
 #[test]
 fn moving_a_light_relights_without_rebuilding_geometry() {
     for pipeline in ZBUFFER {

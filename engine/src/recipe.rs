@@ -7,7 +7,10 @@ use std::collections::HashSet;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
-use bevy_ecs::schedule::{ApplyDeferred, LogLevel, ScheduleBuildSettings, ScheduleLabel};
+use bevy_ecs::schedule::{
+    ApplyDeferred, LogLevel, ScheduleBuildSettings, ScheduleConfigs, ScheduleLabel,
+};
+use bevy_ecs::system::ScheduleSystem;
 use serde::Serialize;
 
 use crate::stage::StageSystems;
@@ -197,7 +200,21 @@ impl Recipe {
     /// added).
     pub fn add<M>(&mut self, stage: StageSystems, system: impl IntoSystem<(), (), M>) -> &mut Self {
         let name = step_name(&system, None);
-        self.add_step(stage, name, system)
+        self.add_step(stage, name, system, |c| c)
+    }
+
+    /// Adds the system function `system` as [`Recipe::add`] does, run only on the runs where
+    /// `condition` holds: for a system that only rebuilds a cache and reports nothing per run,
+    /// e.g. `resource_changed::<WorldBatch>` (bevy's change detection; a schedule's first run
+    /// counts as a change).
+    pub fn add_run_if<M, C>(
+        &mut self,
+        stage: StageSystems,
+        system: impl IntoSystem<(), (), M>,
+        condition: impl SystemCondition<C>,
+    ) -> &mut Self {
+        let name = step_name(&system, None);
+        self.add_step(stage, name, system, |c| c.run_if(condition))
     }
 
     /// Adds `variant` of the generic system function `system` (e.g. `rasterize_phong::<true>`
@@ -209,7 +226,7 @@ impl Recipe {
         variant: Variant,
     ) -> &mut Self {
         let name = step_name(&system, Some(variant));
-        self.add_step(stage, name, system)
+        self.add_step(stage, name, system, |c| c)
     }
 
     fn add_step<M>(
@@ -217,6 +234,7 @@ impl Recipe {
         stage: StageSystems,
         name: String,
         system: impl IntoSystem<(), (), M>,
+        configure: impl FnOnce(ScheduleConfigs<ScheduleSystem>) -> ScheduleConfigs<ScheduleSystem>,
     ) -> &mut Self {
         let system = IntoSystem::into_system(system);
         let system_type = system.system_type();
@@ -226,10 +244,12 @@ impl Recipe {
             .rev()
             .find(|(s, _)| *s == stage)
             .map(|(_, n)| n.clone());
-        let configs = system
-            .in_set(stage)
-            .in_set(Step(name.clone()))
-            .after(StageStart(stage));
+        let configs = configure(
+            system
+                .in_set(stage)
+                .in_set(Step(name.clone()))
+                .after(StageStart(stage)),
+        );
         match previous {
             // Each step reads what the previous one of its stage wrote.
             Some(prev) => self.schedule.add_systems(configs.after(Step(prev))),
@@ -463,6 +483,37 @@ mod tests {
         assert_eq!(left, ["traverse", "unused"]);
         let clock = world.resource::<StageClock>();
         assert_eq!(clock.stage_seconds().len(), StageSystems::ORDER.len());
+    }
+
+    #[derive(Resource, Default)]
+    struct Source(u32);
+
+    fn rebuild(mut l: ResMut<Log>) {
+        l.0.push("rebuild");
+    }
+
+    #[test]
+    fn a_run_condition_step_runs_only_when_its_input_changed() {
+        let mut world = World::new();
+        world.init_resource::<Log>();
+        world.init_resource::<Source>();
+        let mut recipe = Recipe::new(TestSchedule);
+        recipe.add_run_if(
+            StageSystems::ModelingTransform,
+            rebuild,
+            resource_changed::<Source>,
+        );
+        recipe.schedule.initialize(&mut world).expect("builds");
+        // The condition is not a step: the recipe still names exactly the schedule's systems.
+        assert_eq!(recipe.validate(), Ok(()));
+        let runs = |world: &World| world.resource::<Log>().0.len();
+        recipe.run(&mut world);
+        assert_eq!(runs(&world), 1, "the first run counts as a change");
+        recipe.run(&mut world);
+        assert_eq!(runs(&world), 1, "ran with its input unchanged");
+        world.resource_mut::<Source>().0 += 1;
+        recipe.run(&mut world);
+        assert_eq!(runs(&world), 2, "did not run after its input changed");
     }
 
     #[test]

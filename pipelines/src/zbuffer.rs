@@ -11,7 +11,8 @@
 //! 9. Display.
 
 use bevy_ecs::schedule::ScheduleLabel;
-use foley_engine::batch::{choose_world_origin, transform_to_world};
+use bevy_ecs::schedule::common_conditions::resource_changed;
+use foley_engine::batch::{WorldBatch, choose_world_origin, transform_to_world};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
@@ -66,12 +67,15 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, transform_to_world);
     // The uv frames bump and normal maps perturb the normal in (after the batch they read).
-    r.add_if(
-        features.bump_mapped,
-        ModelingTransform,
-        build_tangent_frames,
-        "no bump-mapped material",
-    );
+    if features.bump_mapped {
+        r.add_run_if(
+            ModelingTransform,
+            build_tangent_frames,
+            resource_changed::<WorldBatch>,
+        );
+    } else {
+        r.leave_out(build_tangent_frames, "no bump-mapped material");
+    }
     let textured = features.textured;
     match shading {
         Shading::Flat | Shading::Gouraud => {

@@ -121,16 +121,14 @@ pub fn vertex_footprints(world: &WorldBatch, frames: &TangentFrames, v: usize) -
 }
 
 /// Modeling transform (bump-mapped scenes): the uv frames of every bump- or normal-mapped
-/// object in world space, rebuilt when the world batch was (bevy's change detection: a
-/// schedule's first run counts as a change).
+/// object in world space. It rebuilds them whenever it runs: recipes schedule it with the run
+/// condition `resource_changed::<WorldBatch>` (bevy's change detection: a schedule's first run
+/// counts as a change), so it runs only when the world batch was rebuilt.
 pub fn build_tangent_frames(
     world: Res<WorldBatch>,
     meshes: Query<(&Mesh, &GlobalTransform)>,
     mut frames: ResMut<TangentFrames>,
 ) {
-    if !world.is_changed() {
-        return;
-    }
     let w = &*world;
     let f = &mut *frames;
     let (nt, nv) = (w.triangles.len(), w.positions.len());

@@ -160,8 +160,7 @@ pub fn merge_coplanar_triangles(
     mut polygons: ResMut<Polygons>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    if world.is_changed() || polygons.of_triangle.len() != world.triangles.len()
-    {
+    if world.is_changed() || polygons.of_triangle.len() != world.triangles.len() {
         let mut cache = std::mem::take(&mut polygons.by_mesh);
         // Drop groupings of meshes no longer held by anyone but the cache.
         cache.retain(|(mesh, _)| Arc::strong_count(mesh) > 1);

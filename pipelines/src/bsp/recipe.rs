@@ -177,12 +177,15 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(ModelingTransform, transform_to_world);
     // The uv frames bump and normal maps perturb the normal in (textured opaque scenes: the
     // compositing path has no surface detail).
-    r.add_if(
-        textured && features.bump_mapped,
-        ModelingTransform,
-        build_tangent_frames,
-        "no bump-mapped opaque material",
-    );
+    if textured && features.bump_mapped {
+        r.add_run_if(
+            ModelingTransform,
+            build_tangent_frames,
+            resource_changed::<WorldBatch>,
+        );
+    } else {
+        r.leave_out(build_tangent_frames, "no bump-mapped opaque material");
+    }
     r.add(ModelingTransform, build_bsp_tree);
     // 3. Trivial accept/reject: back-to-front traversal from the eye.
     if textured {

@@ -51,12 +51,15 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     add_traverse_database(&mut r, features);
     r.add(ModelingTransform, transform_to_world);
     // The uv frames bump and normal maps perturb the normal in (after the batch they read).
-    r.add_if(
-        features.bump_mapped,
-        ModelingTransform,
-        build_tangent_frames,
-        "no bump-mapped material",
-    );
+    if features.bump_mapped {
+        r.add_run_if(
+            ModelingTransform,
+            build_tangent_frames,
+            resource_changed::<WorldBatch>,
+        );
+    } else {
+        r.leave_out(build_tangent_frames, "no bump-mapped material");
+    }
     // First pass: the BVH, rebuilt only when the batch changed.
     r.add(ModelingTransform, build_scene_bvh);
     r.add(StageSystems::RayTrace, trace_rays);
@@ -213,11 +216,7 @@ pub fn trace_rays(mut inputs: TraceInputs) {
     } else {
         tracer
     };
-    let tracer = match inputs
-        .tangent_frames
-        .as_deref()
-        .filter(|f| f.is_built())
-    {
+    let tracer = match inputs.tangent_frames.as_deref().filter(|f| f.is_built()) {
         Some(frames) if textured => tracer.with_tangent_frames(frames),
         _ => tracer,
     };
