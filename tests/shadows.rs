@@ -264,43 +264,46 @@ fn grazing_light_leaves_no_acne() {
 }
 
 /// A cube 1e-3 of the floor's size resting on it, under a directional light at 45 degrees,
-/// seen at four times the magnification (its shadow a few pixels long): the map agrees with
-/// the tracer outside a 1-pixel band (no light leaking under it wider than that).
+/// seen from above at four times the magnification (its shadow a few pixels long).
+fn resting_occluder_world() -> World {
+    let mut world = World::new();
+    spawn_mesh(
+        &mut world,
+        grid_plane(8.0, 8.0, 1, 1),
+        Transform::default(),
+        Material::lambertian(Vec3::splat(0.8)),
+    );
+    let side = 8e-3;
+    spawn_mesh(
+        &mut world,
+        cuboid(Vec3::splat(0.5 * side)),
+        Transform::from_translation(Vec3::new(0.0, 0.5 * side, 0.0)),
+        Material::lambertian(Vec3::splat(0.5)),
+    );
+    world.spawn((
+        Transform::looking_at(Vec3::new(1.0, 1.0, 0.3), Vec3::ZERO, Vec3::Y),
+        DirectionalLight {
+            irradiance: Vec3::splat(2.0),
+            shadows: true,
+        },
+    ));
+    ortho_camera(
+        &mut world,
+        Vec3::new(0.0, 10.0, 0.0),
+        Vec3::ZERO,
+        Vec3::NEG_Z,
+        0.05,
+        128,
+        128,
+    );
+    world
+}
+
+/// [`resting_occluder_world`]: the map agrees with the tracer outside a 1-pixel band (no light
+/// leaking under the cube wider than that).
 #[test]
 fn tiny_occluder_resting_on_the_floor_does_not_leak() {
-    let scene = |pipeline| {
-        let mut world = World::new();
-        spawn_mesh(
-            &mut world,
-            grid_plane(8.0, 8.0, 1, 1),
-            Transform::default(),
-            Material::lambertian(Vec3::splat(0.8)),
-        );
-        let side = 8e-3;
-        spawn_mesh(
-            &mut world,
-            cuboid(Vec3::splat(0.5 * side)),
-            Transform::from_translation(Vec3::new(0.0, 0.5 * side, 0.0)),
-            Material::lambertian(Vec3::splat(0.5)),
-        );
-        world.spawn((
-            Transform::looking_at(Vec3::new(1.0, 1.0, 0.3), Vec3::ZERO, Vec3::Y),
-            DirectionalLight {
-                irradiance: Vec3::splat(2.0),
-                shadows: true,
-            },
-        ));
-        ortho_camera(
-            &mut world,
-            Vec3::new(0.0, 10.0, 0.0),
-            Vec3::ZERO,
-            Vec3::NEG_Z,
-            0.05,
-            128,
-            128,
-        );
-        render(world, pipeline, 1, &[])
-    };
+    let scene = |pipeline| render(resting_occluder_world(), pipeline, 1, &[]);
     let traced = scene(RT);
     let mapped = scene(PHONG);
     let band = edge_band(&traced, 0.05);
@@ -514,39 +517,7 @@ fn volumes_hold_with_the_camera_inside_one_and_the_light_behind_it() {
 /// counters agree with the tracer on every pixel outside a 1-pixel band.
 #[test]
 fn volumes_do_not_leak_under_an_occluder_resting_on_the_floor() {
-    let scene = |pipeline, set: &[(&str, &str)]| {
-        let mut world = World::new();
-        spawn_mesh(
-            &mut world,
-            grid_plane(8.0, 8.0, 1, 1),
-            Transform::default(),
-            Material::lambertian(Vec3::splat(0.8)),
-        );
-        let side = 8e-3;
-        spawn_mesh(
-            &mut world,
-            cuboid(Vec3::splat(0.5 * side)),
-            Transform::from_translation(Vec3::new(0.0, 0.5 * side, 0.0)),
-            Material::lambertian(Vec3::splat(0.5)),
-        );
-        world.spawn((
-            Transform::looking_at(Vec3::new(1.0, 1.0, 0.3), Vec3::ZERO, Vec3::Y),
-            DirectionalLight {
-                irradiance: Vec3::splat(2.0),
-                shadows: true,
-            },
-        ));
-        ortho_camera(
-            &mut world,
-            Vec3::new(0.0, 10.0, 0.0),
-            Vec3::ZERO,
-            Vec3::NEG_Z,
-            0.05,
-            128,
-            128,
-        );
-        render(world, pipeline, 1, set)
-    };
+    let scene = |pipeline, set: &[(&str, &str)]| render(resting_occluder_world(), pipeline, 1, set);
     let traced = scene(RT, &[]);
     let counted = scene(PHONG, VOLUME);
     let band = edge_band(&traced, 0.05);
