@@ -66,16 +66,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
     add_traverse_database(&mut r, features);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, transform_to_world);
-    // The uv frames bump and normal maps perturb the normal in (after the batch they read).
-    if features.bump_mapped {
-        r.add_run_if(
-            ModelingTransform,
-            build_tangent_frames,
-            resource_changed::<WorldBatch>,
-        );
-    } else {
-        r.leave_out(build_tangent_frames, "no bump-mapped material");
-    }
+    add_tangent_frames(&mut r, features.bump_mapped, "no bump-mapped material");
     let textured = features.textured;
     match shading {
         Shading::Flat | Shading::Gouraud => {
@@ -244,6 +235,21 @@ pub fn add_shadows(r: &mut Recipe, features: &SceneFeatures, counted: Result<(),
     );
     // After the volumes: a map only for the lights they do not take.
     r.add_if(features.shadow_maps(), Lighting, build_shadow_maps, off);
+}
+
+/// The uv frames bump and normal maps perturb the normal in, after the batch they read and
+/// rebuilt only when it changed; left out for `reason` unless `wanted`. Shared by the z-buffer,
+/// BSP and ray-tracing recipes.
+pub fn add_tangent_frames(r: &mut Recipe, wanted: bool, reason: &'static str) {
+    if wanted {
+        r.add_run_if(
+            ModelingTransform,
+            build_tangent_frames,
+            resource_changed::<WorldBatch>,
+        );
+    } else {
+        r.leave_out(build_tangent_frames, reason);
+    }
 }
 
 /// Stage 1, traverse database, shared by every local pipeline: walk the hierarchy (composite

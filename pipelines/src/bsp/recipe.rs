@@ -26,7 +26,6 @@ use foley_engine::raster::stages::{
 use foley_engine::recipe::{Recipe, Variant::DepthCued};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{GlobalTransform, RenderSettings, View};
-use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
 use foley_engine::shading::phong::{
     PHONG_ATTRIBUTES, attach_normals, rasterize_phong, rasterize_phong_composited,
@@ -175,17 +174,12 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     crate::zbuffer::add_traverse_database(&mut r, features);
     // 2. Modeling transform, then the first pass: the tree over the world-space polygons.
     r.add(ModelingTransform, transform_to_world);
-    // The uv frames bump and normal maps perturb the normal in (textured opaque scenes: the
-    // compositing path has no surface detail).
-    if textured && features.bump_mapped {
-        r.add_run_if(
-            ModelingTransform,
-            build_tangent_frames,
-            resource_changed::<WorldBatch>,
-        );
-    } else {
-        r.leave_out(build_tangent_frames, "no bump-mapped opaque material");
-    }
+    // Textured opaque scenes only: the compositing path has no surface detail.
+    crate::zbuffer::add_tangent_frames(
+        &mut r,
+        textured && features.bump_mapped,
+        "no bump-mapped opaque material",
+    );
     r.add(ModelingTransform, build_bsp_tree);
     // 3. Trivial accept/reject: back-to-front traversal from the eye.
     if textured {

@@ -14,7 +14,7 @@ use foley_engine::raster::sampling::hash64;
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{Ambient, DepthCue, Framebuffer, GlobalTransform, RenderSettings, View};
-use foley_engine::shading::bumped::{TangentFrames, build_tangent_frames};
+use foley_engine::shading::bumped::TangentFrames;
 use foley_engine::shading::textured::{object_frames, record_texture_counts, texture_filter};
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
@@ -24,7 +24,7 @@ use super::image::{PixelSampler, render_adaptive, render_progressive, render_str
 use super::primary::PrimaryRays;
 use super::refraction::Media;
 use super::whitted::{RayCounts, RayKinds, Tracer, TreeLimits};
-use crate::zbuffer::add_traverse_database;
+use crate::zbuffer::{add_tangent_frames, add_traverse_database};
 
 /// Schedule label of `raytrace`.
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
@@ -50,16 +50,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(RayTrace);
     add_traverse_database(&mut r, features);
     r.add(ModelingTransform, transform_to_world);
-    // The uv frames bump and normal maps perturb the normal in (after the batch they read).
-    if features.bump_mapped {
-        r.add_run_if(
-            ModelingTransform,
-            build_tangent_frames,
-            resource_changed::<WorldBatch>,
-        );
-    } else {
-        r.leave_out(build_tangent_frames, "no bump-mapped material");
-    }
+    add_tangent_frames(&mut r, features.bump_mapped, "no bump-mapped material");
     // First pass: the BVH, rebuilt only when the batch changed.
     r.add(ModelingTransform, build_scene_bvh);
     r.add(StageSystems::RayTrace, trace_rays);
