@@ -420,6 +420,26 @@ fn disagreeing(image: &Framebuffer, reference: &Framebuffer, band: &[bool]) -> u
     ((1.0 - agree) * kept as f64).round() as usize
 }
 
+/// `counted` against `traced` outside `band`: prints the agreement, and asserts that more than
+/// `min_dark` of the kept pixels are in shadow and that none of them differs.
+fn assert_counters_agree(
+    counted: &Framebuffer,
+    traced: &Framebuffer,
+    band: &[bool],
+    min_dark: f64,
+    what: &str,
+) {
+    let (agree, dark) = agreement(counted, traced, band);
+    let wrong = disagreeing(counted, traced, band);
+    eprintln!(
+        "{what}: {:.3}% agree ({wrong} differ), {:.1}% in shadow",
+        agree * 100.0,
+        dark * 100.0
+    );
+    assert!(dark > min_dark, "{what}: the shadow covers {dark}");
+    assert_eq!(wrong, 0, "{what}: {agree} agree");
+}
+
 /// Hard shadows from a point, a directional and a Warn light at the default settings: the
 /// volumes' counters agree with the ray tracer's shadow rays on every pixel outside a 1-pixel
 /// band around edges, in `zbuffer-phong` and in `bsp-phong`.
@@ -430,15 +450,13 @@ fn volumes_agree_with_the_ray_tracer_on_every_pixel() {
         let band = edge_band(&traced, 0.05);
         for pipeline in [PHONG, PipelineName::BspPhong] {
             let counted = render(box_over_plane(light, 1.0, 128), pipeline, 1, VOLUME);
-            let (agree, dark) = agreement(&counted, &traced, &band);
-            let wrong = disagreeing(&counted, &traced, &band);
-            eprintln!(
-                "{light:?} {pipeline}: {:.3}% agree ({wrong} pixels differ), {:.1}% in shadow",
-                agree * 100.0,
-                dark * 100.0
+            assert_counters_agree(
+                &counted,
+                &traced,
+                &band,
+                0.05,
+                &format!("{light:?} {pipeline}"),
             );
-            assert!(dark > 0.05, "{light:?}: the shadow covers {dark}");
-            assert_eq!(wrong, 0, "{light:?} {pipeline}: {agree} agree");
         }
     }
     // Several samples per pixel: one counter per sample.
@@ -491,15 +509,7 @@ fn volumes_hold_with_the_camera_inside_one_and_the_light_behind_it() {
         let traced = render(perspective_box_scene(light, eye, target), RT, 1, &[]);
         let counted = render(perspective_box_scene(light, eye, target), PHONG, 1, VOLUME);
         let band = edge_band(&traced, 0.05);
-        let (agree, dark) = agreement(&counted, &traced, &band);
-        let wrong = disagreeing(&counted, &traced, &band);
-        eprintln!(
-            "{what}: {:.3}% agree ({wrong} differ), {:.1}% in shadow",
-            agree * 100.0,
-            dark * 100.0
-        );
-        assert!(dark > 0.02, "{what}: the shadow covers {dark}");
-        assert_eq!(wrong, 0, "{what}: {agree} agree");
+        assert_counters_agree(&counted, &traced, &band, 0.02, what);
         let off = render(
             perspective_box_scene(light, eye, target),
             PHONG,
@@ -521,15 +531,7 @@ fn volumes_do_not_leak_under_an_occluder_resting_on_the_floor() {
     let traced = scene(RT, &[]);
     let counted = scene(PHONG, VOLUME);
     let band = edge_band(&traced, 0.05);
-    let (agree, dark) = agreement(&counted, &traced, &band);
-    let wrong = disagreeing(&counted, &traced, &band);
-    eprintln!(
-        "resting occluder: {:.3}% agree ({wrong} differ), {:.2}% dark",
-        agree * 100.0,
-        dark * 100.0
-    );
-    assert!(dark > 0.002, "the shadow shows: {dark}");
-    assert_eq!(wrong, 0, "{agree} agree");
+    assert_counters_agree(&counted, &traced, &band, 0.002, "resting occluder");
     let off = scene(PHONG, &[("shadows", "off")]);
     assert!(disagreeing(&off, &traced, &band) > 20, "the test can fail");
 }
@@ -615,15 +617,13 @@ fn an_open_occluder_casts_a_volume_per_triangle() {
         let traced = scene(RT, &[]);
         let counted = scene(PHONG, VOLUME);
         let band = edge_band(&traced, 0.05);
-        let (agree, dark) = agreement(&counted, &traced, &band);
-        let wrong = disagreeing(&counted, &traced, &band);
-        eprintln!(
-            "open occluder, {light:?}: {:.3}% agree ({wrong} differ), {:.1}% in shadow",
-            agree * 100.0,
-            dark * 100.0
+        assert_counters_agree(
+            &counted,
+            &traced,
+            &band,
+            0.03,
+            &format!("open occluder, {light:?}"),
         );
-        assert!(dark > 0.03, "{light:?}: the shadow covers {dark}");
-        assert_eq!(wrong, 0, "{light:?}: {agree} agree");
     }
 }
 
