@@ -15,6 +15,10 @@
 //! `--textured` gives every non-emissive material the built-in `textured-checker` texture
 //! (repeated 8 times across the uvs, anisotropic filtering): the textured systems' cost
 //! against the same run without the flag.
+//! `--shadows off|map|volume` sets `--set shadows=MODE` and gives the sphere a floor 1 m below it
+//! and a point light with shadows above it instead of the directional light (`off` draws the same
+//! scene with S_i = 1, the frame the shadowed one is compared against); the Cornell box's light
+//! casts shadows in every mode.
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
 
@@ -24,12 +28,12 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use foley_engine::features::scene_features;
 use foley_engine::io::load_scene;
-use foley_engine::io::primitives::uv_sphere;
+use foley_engine::io::primitives::{grid_plane, uv_sphere};
 use foley_engine::recipe::{Recipe, StageClock};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{
-    Ambient, AreaLight, Camera, DirectionalLight, Framebuffer, Material, Mesh, Overflow,
-    Projection, RenderSettings, Transform,
+    Ambient, AreaLight, Attenuation, Camera, DirectionalLight, Framebuffer, Material, Mesh,
+    Overflow, PointLight, Projection, RenderSettings, Transform,
 };
 use foley_engine::stage::StageSystems;
 use foley_pipelines::{PipelineName, build_recipe, prepare_world};
@@ -96,7 +100,7 @@ fn schedstat_ns() -> (u64, u64) {
         .fold((0, 0), |(a, b), (c, d)| (a + c, b + d))
 }
 
-fn spawn_sphere(world: &mut World, sphere: &Mesh) {
+fn spawn_sphere(world: &mut World, sphere: &Mesh, shadowed: bool) {
     world.spawn((
         Transform::IDENTITY,
         sphere.clone(),
@@ -109,13 +113,34 @@ fn spawn_sphere(world: &mut World, sphere: &Mesh) {
         },
     ));
     let to_light = Vec3::new(1.0, 1.0, 2.0).normalize();
-    world.spawn((
-        Transform::looking_at(to_light, Vec3::ZERO, Vec3::Y),
-        DirectionalLight {
-            irradiance: Vec3::splat(3.0),
-            shadows: false,
-        },
-    ));
+    if shadowed {
+        // A floor the sphere's shadow falls on, and a point light above and in front.
+        world.spawn((
+            Transform::from_translation(Vec3::new(0.0, -1.0, 0.0)),
+            Mesh::new(grid_plane(8.0, 8.0, 1, 1)),
+            Material {
+                name: "floor".into(),
+                od: Vec3::splat(0.7),
+                ..Material::default()
+            },
+        ));
+        world.spawn((
+            Transform::from_translation(3.0 * to_light + Vec3::Y),
+            PointLight {
+                intensity: Vec3::splat(30.0),
+                attenuation: Attenuation::InverseSquare,
+                shadows: true,
+            },
+        ));
+    } else {
+        world.spawn((
+            Transform::looking_at(to_light, Vec3::ZERO, Vec3::Y),
+            DirectionalLight {
+                irradiance: Vec3::splat(3.0),
+                shadows: false,
+            },
+        ));
+    }
     world.spawn((
         Transform::looking_at(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y),
         Camera {
@@ -140,6 +165,7 @@ fn build<'a>(
     sphere: impl FnOnce() -> &'a Mesh,
     area_samples: Option<u32>,
     textured: bool,
+    shadows: Option<&str>,
 ) -> (World, Recipe, Entity, Transform, usize) {
     let mut world = World::new();
     match case.scene {
@@ -151,7 +177,7 @@ fn build<'a>(
                 }
             }
         }
-        SceneKind::Sphere => spawn_sphere(&mut world, sphere()),
+        SceneKind::Sphere => spawn_sphere(&mut world, sphere(), shadows.is_some()),
     }
     for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
         (camera.width, camera.height) = (case.width, case.height);
@@ -170,7 +196,11 @@ fn build<'a>(
             }
         }
     }
-    world.insert_resource(RenderSettings::default());
+    let mut settings = RenderSettings::default();
+    if let Some(mode) = shadows {
+        settings.extra.insert("shadows".into(), mode.into());
+    }
+    world.insert_resource(settings);
     let features = scene_features(&mut world);
     let mut recipe = build_recipe(case.pipeline, &features).expect("z-buffer pipelines exist");
     prepare_world(&mut world);
@@ -278,6 +308,7 @@ fn main() {
     let mut only: Option<String> = None;
     let mut area_samples: Option<u32> = None;
     let mut textured = false;
+    let mut shadows: Option<String> = None;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -294,9 +325,14 @@ fn main() {
                 assert!(area_samples.is_some(), "--area-samples N: an integer");
             }
             "--textured" => textured = true,
+            "--shadows" => {
+                shadows = args.next().filter(|m| ["off", "map", "volume"].contains(&m.as_str()));
+                assert!(shadows.is_some(), "--shadows off|map|volume");
+            }
             "--bench" => {}
             other => panic!(
-                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N, --textured)"
+                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N, \
+                 --textured, --shadows MODE)"
             ),
         }
     }
@@ -319,12 +355,14 @@ fn main() {
             height: 1080,
         });
     }
-    cases.push(Case {
-        scene: SceneKind::Sphere,
-        pipeline: ZBufferGouraud,
-        width: 1024,
-        height: 1024,
-    });
+    for pipeline in [ZBufferGouraud, ZBufferPhong] {
+        cases.push(Case {
+            scene: SceneKind::Sphere,
+            pipeline,
+            width: 1024,
+            height: 1024,
+        });
+    }
     for pipeline in [ZBufferFlat, ZBufferGouraud, ZBufferPhong] {
         cases.push(Case {
             scene: SceneKind::CornellBox,
@@ -363,7 +401,7 @@ fn main() {
     );
     for case in &cases {
         let (mut world, mut recipe, moved, rest, triangles) =
-            build(case, || &*sphere, area_samples, textured);
+            build(case, || &*sphere, area_samples, textured, shadows.as_deref());
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",
