@@ -326,7 +326,9 @@ fn main() {
             }
             "--textured" => textured = true,
             "--shadows" => {
-                shadows = args.next().filter(|m| ["off", "map", "volume"].contains(&m.as_str()));
+                shadows = args
+                    .next()
+                    .filter(|m| ["off", "map", "volume"].contains(&m.as_str()));
                 assert!(shadows.is_some(), "--shadows off|map|volume");
             }
             "--bench" => {}
@@ -400,8 +402,13 @@ fn main() {
         "---:|".repeat(StageSystems::ORDER.len())
     );
     for case in &cases {
-        let (mut world, mut recipe, moved, rest, triangles) =
-            build(case, || &*sphere, area_samples, textured, shadows.as_deref());
+        let (mut world, mut recipe, moved, rest, triangles) = build(
+            case,
+            || &*sphere,
+            area_samples,
+            textured,
+            shadows.as_deref(),
+        );
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",

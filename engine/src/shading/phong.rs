@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
 use crate::batch::{WorldBatch, unit_normal};
+use crate::lighting::area_batch::AreaBatch;
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
@@ -14,6 +15,7 @@ use crate::raster::stages::ViewBatch;
 use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
+use crate::shadow::depth_map::ShadowLanes;
 use crate::shadow::{
     ShadowMaps, ShadowVolumes, Shadowing, ViewShadows, illuminate_scene_with_shadows,
 };
@@ -127,8 +129,13 @@ fn shade_phong_span(
         out.fill(Vec3::ZERO);
         return;
     }
+    // With S_i from the maps alone, the lanes' sum takes S_i per area sample; the punctual
+    // lights then take the unshadowed sum, so only when none of them casts shadows.
+    let maps = shadowing
+        .maps_only()
+        .filter(|_| lights.punctual.iter().all(|l| !l.shadows));
     let batch = match &lights.area_batch {
-        Some(batch) if !model.has_specular && shadowing.is_none() => batch,
+        Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => batch,
         _ => {
             for (l, o) in out.iter_mut().enumerate() {
                 *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, shadowing));
@@ -159,7 +166,10 @@ fn shade_phong_span(
         let n = side * unit_normal(world.face_normal(span.source));
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
-    let sum = batch.diffuse_sum_lanes(&position, &normal);
+    let sum = match maps {
+        Some(maps) => area_sum_shadowed(batch, maps, lights, (&position, &normal), span.len),
+        None => batch.diffuse_sum_lanes(&position, &normal),
+    };
     let kd = model.kd_od;
     if lights.punctual.is_empty() {
         // I = L_e + I_a k_a O_d + k_d O_d sum, with the first two the same at every lane.
@@ -186,6 +196,44 @@ fn shade_phong_span(
         let base = illuminate_unshadowed(model, &point, ambient, lights.punctual.iter());
         *o = base + kd * Vec3::new(sum[0][l], sum[1][l], sum[2][l]);
     }
+}
+
+/// The area samples' diffuse sum over the first `len` lanes with S_i of each sample from its
+/// shadow map (lanes facing away from a sample are not looked up: their weight is 0).
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub(crate) fn area_sum_shadowed(
+    batch: &AreaBatch,
+    maps: &ShadowMaps,
+    lights: &SceneLights,
+    (position, normal): (&[[f32; LANES]; 3], &[[f32; LANES]; 3]),
+    len: usize,
+) -> [[f32; LANES]; 3] {
+    let first = lights.punctual.len();
+    let valid = (1u32 << len) - 1;
+    batch.diffuse_sum_lanes_shadowed(
+        position,
+        normal,
+        #[inline(always)]
+        |k, d, s| {
+            if !lights.area[k].shadows {
+                return;
+            }
+            let mut n_dot_l = [0.0f32; LANES];
+            let mut facing = 0u32;
+            for l in 0..LANES {
+                let (dx, dy, dz) = (d[0][l], d[1][l], d[2][l]);
+                let n_dot_d = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
+                n_dot_l[l] = n_dot_d / (dx * dx + dy * dy + dz * dz).sqrt();
+                facing |= u32::from(n_dot_d > 0.0) << l;
+            }
+            let lanes = ShadowLanes {
+                point: position,
+                normal,
+                n_dot_l: &n_dot_l,
+            };
+            maps.visibility_lanes(first + k, &lanes, facing & valid, s);
+        },
+    )
 }
 
 /// The illumination equation at a Phong fragment (black on the back of a one-sided surface),

@@ -18,6 +18,7 @@ use bevy_ecs::system::SystemParam;
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
 use super::bumped::{TangentFrames, vertex_footprints};
+use super::phong::area_sum_shadowed;
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
@@ -240,13 +241,27 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     let n = side * n;
                     (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
                 }
-                // Without a specular term (and without shadows) the area-light samples' sum
-                // runs across the lanes at once, as in untextured Phong; k_d O_d (textured)
-                // multiplies it per lane.
+                // Without a specular term (and without shadows, or with S_i from the maps
+                // alone) the area-light samples' sum runs across the lanes at once, as in
+                // untextured Phong; k_d O_d (textured) multiplies it per lane.
+                let maps = shadowing
+                    .maps_only()
+                    .filter(|_| lights.punctual.iter().all(|l| !l.shadows));
+                let position = [a[0], a[1], a[2]];
                 let area = match &lights.area_batch {
-                    Some(batch) if !model.has_specular && shadowing.is_none() => {
-                        Some(batch.diffuse_sum_lanes(&[a[0], a[1], a[2]], &normal))
-                    }
+                    Some(batch) if !model.has_specular => match maps {
+                        Some(maps) => Some(area_sum_shadowed(
+                            batch,
+                            maps,
+                            lights,
+                            (&position, &normal),
+                            out.len(),
+                        )),
+                        None if shadowing.is_none() => {
+                            Some(batch.diffuse_sum_lanes(&position, &normal))
+                        }
+                        None => None,
+                    },
                     _ => None,
                 };
                 for (l, o) in out.iter_mut().enumerate() {

@@ -13,7 +13,7 @@ use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
 use crate::raster::clip::clip_triangle_positions;
-use crate::raster::{EdgeSetup, SUBPIXEL_BITS, ScreenVertex, outcode};
+use crate::raster::{EdgeSetup, LANES, SUBPIXEL_BITS, ScreenVertex, outcode};
 
 /// Normal offset of the shading point, in texels: the bilinear filter reads a 2-texel footprint,
 /// and a point lifted by that footprint (times sin theta) clears its own surface at any angle.
@@ -228,8 +228,10 @@ impl DepthFace {
         let s = self.size as f32;
         let fx = (x + 1.0) * 0.5 * s - 0.5;
         let fy = (1.0 - y) * 0.5 * s - 0.5;
-        let (x0, y0) = (fx.floor(), fy.floor());
-        let (wx, wy) = (fx - x0, fy - y0);
+        // floor by truncation: fx, fy >= -0.5 here, so +1 keeps them positive (without SSE4.1,
+        // `floor` is a call into libm, 6% of a shadowed frame).
+        let (x0, y0) = ((fx + 1.0) as i32 - 1, (fy + 1.0) as i32 - 1);
+        let (wx, wy) = (fx - x0 as f32, fy - y0 as f32);
         let last = self.size as i32 - 1;
         let at = |xi: i32, yi: i32| {
             let (xi, yi) = (xi.clamp(0, last), yi.clamp(0, last));
@@ -237,11 +239,106 @@ impl DepthFace {
             // Lit unless something in the map is nearer the light than the point.
             if occluder > c { 0.0 } else { 1.0 }
         };
-        let (x0, y0) = (x0 as i32, y0 as i32);
         let top = at(x0, y0) * (1.0 - wx) + at(x0 + 1, y0) * wx;
         let bottom = at(x0, y0 + 1) * (1.0 - wx) + at(x0 + 1, y0 + 1) * wx;
         top * (1.0 - wy) + bottom * wy
     }
+
+    /// [`Self::visibility`] at every lane of `lanes` whose bit is set in `mask`, written to
+    /// `s[lane]` (the other lanes keep theirs): the same arithmetic lane by lane, in three
+    /// passes so that the two of pure arithmetic run in vector registers in a rasterizer's
+    /// AVX2 build (the projection is chosen by selects, not branches), and only the texel
+    /// reads between them go lane by lane.
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+    pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
+        let m = self.light_from_world;
+        let o = self.origin;
+        let size = self.size as f32;
+        let (perspective, scale, near, centre, ortho_near, range) = match self.projection {
+            FaceProjection::Perspective { scale, near } => (true, scale, near, [0.0; 2], 0.0, 1.0),
+            FaceProjection::Orthographic {
+                centre,
+                scale,
+                near,
+                range,
+            } => (false, scale, f32::NEG_INFINITY, centre, near, range),
+        };
+        // Pass 1: each lane's texel coordinates, bilinear weights and biased closeness.
+        let (mut fx, mut fy, mut c) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+        let mut inside = [false; LANES];
+        for l in 0..LANES {
+            let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
+            let normal = Vec3::new(lanes.normal[0][l], lanes.normal[1][l], lanes.normal[2][l]);
+            let n_dot_l = lanes.n_dot_l[l];
+            let local = m * (p - o);
+            let reach = if perspective { local.length() } else { 1.0 };
+            let texel = 2.0 * reach / (scale * size);
+            let sin_theta = (1.0 - n_dot_l * n_dot_l).max(0.0).sqrt();
+            let lifted = p + normal * (NORMAL_OFFSET_TEXELS * texel * sin_theta.max(0.25));
+            let q = m * (lifted - o);
+            let (x, y) = if perspective {
+                (scale * q.x / q.z, scale * q.y / q.z)
+            } else {
+                (scale * (q.x - centre[0]), scale * (q.y - centre[1]))
+            };
+            inside[l] = q.z > near && x.abs() <= 1.0 && y.abs() <= 1.0;
+            let tan_theta = (sin_theta / n_dot_l.max(1e-6)).min(MAX_SLOPE);
+            let bias = texel * (DEPTH_BIAS_TEXELS + SLOPE_BIAS_TEXELS * tan_theta)
+                + RELATIVE_BIAS * q.z.abs();
+            let w = q.z - bias;
+            c[l] = if perspective {
+                near / w
+            } else {
+                1.0 - (w - ortho_near) / range
+            };
+            // Outside the face the coordinates are clamped to it and the result discarded.
+            fx[l] = ((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * size - 0.5).max(-0.5);
+            fy[l] = ((1.0 - y.clamp(-1.0, 1.0)) * 0.5 * size - 0.5).max(-0.5);
+        }
+        // Pass 2: the depth test at the four texels around each lane's point.
+        let last = self.size as usize - 1;
+        let mut lit = [[0.0f32; 4]; LANES];
+        for l in 0..LANES {
+            // floor by truncation (fx, fy >= -0.5): without SSE4.1 `floor` is a libm call.
+            let (x0, y0) = ((fx[l] + 1.0) as usize, (fy[l] + 1.0) as usize);
+            let xs = [x0.saturating_sub(1), x0.min(last)];
+            let ys = [y0.saturating_sub(1), y0.min(last)];
+            for (j, (xi, yi)) in [(0, 0), (1, 0), (0, 1), (1, 1)].into_iter().enumerate() {
+                let occluder = self.closeness[ys[yi] * (last + 1) + xs[xi]];
+                // Lit unless something in the map is nearer the light than the point.
+                lit[l][j] = if occluder > c[l] { 0.0 } else { 1.0 };
+            }
+        }
+        // Pass 3: percentage-closer filtering, bilinearly weighted.
+        for l in 0..LANES {
+            let (x0, y0) = ((fx[l] + 1.0) as i32 - 1, (fy[l] + 1.0) as i32 - 1);
+            let (wx, wy) = (fx[l] - x0 as f32, fy[l] - y0 as f32);
+            let [a, b, d, e] = lit[l];
+            let top = a * (1.0 - wx) + b * wx;
+            let bottom = d * (1.0 - wx) + e * wx;
+            let v = if inside[l] {
+                top * (1.0 - wy) + bottom * wy
+            } else {
+                1.0
+            };
+            if mask & (1 << l) != 0 {
+                s[l] = v;
+            }
+        }
+    }
+}
+
+/// Shading points at the lanes of a span, as the shadow maps read them: positions, unit
+/// normals on the lit side and `N.L` toward the light looked up (`point[axis][lane]`).
+#[derive(Clone, Copy, Debug)]
+pub struct ShadowLanes<'a> {
+    /// World positions.
+    pub point: &'a [[f32; LANES]; 3],
+    /// Unit normals.
+    pub normal: &'a [[f32; LANES]; 3],
+    /// `N.L`, > 0 on the lanes looked up.
+    pub n_dot_l: &'a [f32; LANES],
 }
 
 /// Divide by w and map to the face's texels (y down).
@@ -340,6 +437,65 @@ mod tests {
             // The occluder's own top is lit (no acne).
             let top = Vec3::new(0.1 * scale, 1.0 * scale, 0.0);
             assert_eq!(face.visibility(top, Vec3::Y, 1.0), 1.0, "{scale}");
+        }
+    }
+
+    #[test]
+    fn lanes_give_the_scalar_visibility() {
+        // A perspective face and an orthographic one, over an occluder's shadow edge.
+        let mut faces = vec![down_face(2.0, 64)];
+        let m = Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y).transpose();
+        faces.push(DepthFace::new(
+            Vec3::new(0.0, 3.0, 0.0),
+            m,
+            FaceProjection::Orthographic {
+                centre: [0.0, 0.0],
+                scale: 1.0,
+                near: 0.0,
+                range: 4.0,
+            },
+            64,
+        ));
+        let (p, t) = quad(1.0, 0.25);
+        for face in &mut faces {
+            face.draw(&p, &t, |_| true);
+        }
+        let mut state = 12345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        for face in &faces {
+            for _ in 0..64 {
+                let mut point = [[0.0; LANES]; 3];
+                let mut normal = [[0.0; LANES]; 3];
+                let mut n_dot_l = [0.0; LANES];
+                for l in 0..LANES {
+                    // Floor points across the shadow's edge (|x| = 0.5), some outside the face.
+                    (point[0][l], point[1][l], point[2][l]) =
+                        (3.0 * next() - 1.5, 0.2 * next(), 3.0 * next() - 1.5);
+                    let n = Vec3::new(next() - 0.5, 1.0, next() - 0.5).normalize();
+                    (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+                    n_dot_l[l] = 0.05 + 0.95 * next();
+                }
+                let lanes = ShadowLanes {
+                    point: &point,
+                    normal: &normal,
+                    n_dot_l: &n_dot_l,
+                };
+                let mut s = [-1.0; LANES];
+                face.visibility_lanes(&lanes, 0b1011_1111, &mut s);
+                for l in 0..LANES {
+                    let p = Vec3::new(point[0][l], point[1][l], point[2][l]);
+                    let n = Vec3::new(normal[0][l], normal[1][l], normal[2][l]);
+                    let expected = if l == 6 {
+                        -1.0
+                    } else {
+                        face.visibility(p, n, n_dot_l[l])
+                    };
+                    assert_eq!(s[l], expected, "lane {l} at {p}");
+                }
+            }
         }
     }
 

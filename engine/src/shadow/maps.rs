@@ -7,11 +7,12 @@ use bevy_ecs::system::SystemChangeTick;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::depth_map::DepthFace;
+use super::depth_map::{DepthFace, ShadowLanes};
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
 use super::{ShadowSettings, ShadowVolumes};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
+use crate::raster::LANES;
 use crate::report::RenderCounts;
 
 /// The shadow map of one light.
@@ -36,6 +37,42 @@ impl ShadowMap {
             Some(Some(face)) => face.visibility(p, normal, n_dot_l),
             // A hemicube's missing back face: the light sends nothing there.
             _ => 1.0,
+        }
+    }
+
+    /// [`Self::visibility`] at the lanes of `lanes` in `mask`, into `s` (the rest keep theirs).
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+    pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
+        match &self.faces.layout {
+            MapLayout::Single => match self.faces.faces.first() {
+                Some(Some(face)) => face.visibility_lanes(lanes, mask, s),
+                _ => set_lanes(s, mask, 1.0),
+            },
+            MapLayout::Cube { origin, frame } => {
+                // The face of each lane, then each face over its lanes (neighbouring pixels
+                // mostly share one).
+                let mut face_of = [0u8; LANES];
+                for l in 0..LANES {
+                    let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
+                    face_of[l] = cube_face(*origin, frame, p) as u8;
+                }
+                let mut left = mask;
+                while left != 0 {
+                    let k = face_of[left.trailing_zeros() as usize];
+                    let mut on_face = 0u32;
+                    for l in 0..LANES {
+                        on_face |= u32::from(face_of[l] == k) << l;
+                    }
+                    on_face &= left;
+                    left &= !on_face;
+                    match self.faces.faces.get(usize::from(k)) {
+                        Some(Some(face)) => face.visibility_lanes(lanes, on_face, s),
+                        // A hemicube's missing back face: the light sends nothing there.
+                        _ => set_lanes(s, on_face, 1.0),
+                    }
+                }
+            }
         }
     }
 
@@ -64,6 +101,22 @@ impl ShadowMaps {
         self.maps.iter().any(Option::is_some)
     }
 
+    /// S_i of light `index` at the lanes of `lanes` in `mask`, into `s` (1 for a light without
+    /// a map; the other lanes keep theirs).
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    pub fn visibility_lanes(
+        &self,
+        index: usize,
+        lanes: &ShadowLanes,
+        mask: u32,
+        s: &mut [f32; LANES],
+    ) {
+        match self.maps.get(index) {
+            Some(Some(map)) => map.visibility_lanes(lanes, mask, s),
+            _ => set_lanes(s, mask, 1.0),
+        }
+    }
+
     /// S_i of light `index` at `p` (1 for a light without a map).
     #[must_use]
     #[inline]
@@ -71,6 +124,16 @@ impl ShadowMaps {
         match self.maps.get(index) {
             Some(Some(map)) => map.visibility(p, normal, n_dot_l),
             _ => 1.0,
+        }
+    }
+}
+
+/// `s[lane] = value` at the lanes in `mask`.
+#[inline(always)]
+fn set_lanes(s: &mut [f32; LANES], mask: u32, value: f32) {
+    for (l, s) in s.iter_mut().enumerate() {
+        if mask & (1 << l) != 0 {
+            *s = value;
         }
     }
 }

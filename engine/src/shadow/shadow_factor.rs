@@ -32,6 +32,14 @@ impl Shadowing<'_> {
         self.volumes == 0 && !self.maps.is_some_and(ShadowMaps::is_active)
     }
 
+    /// The maps, when every S_i comes from them (no light has a volume): the case the
+    /// rasterizers' batched area-light sums take with S_i per sample.
+    #[must_use]
+    #[inline]
+    pub fn maps_only(&self) -> Option<&ShadowMaps> {
+        self.maps.filter(|_| self.volumes == 0)
+    }
+
     /// This shadowing at a sample whose volume counters hold it for the lights in `in_shadow`
     /// ([`crate::raster::Span::shadowed`]).
     #[must_use]
