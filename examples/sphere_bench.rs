@@ -19,6 +19,7 @@
 //! and a point light with shadows above it instead of the directional light (`off` draws the same
 //! scene with S_i = 1, the frame the shadowed one is compared against); the Cornell box's light
 //! casts shadows in every mode.
+//! `--set KEY=VALUE` passes a render setting (e.g. `shadow_map_size=1024`), as the CLI's `--set`.
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
 
@@ -166,6 +167,7 @@ fn build<'a>(
     area_samples: Option<u32>,
     textured: bool,
     shadows: Option<&str>,
+    set: &[(String, String)],
 ) -> (World, Recipe, Entity, Transform, usize) {
     let mut world = World::new();
     match case.scene {
@@ -200,6 +202,7 @@ fn build<'a>(
     if let Some(mode) = shadows {
         settings.extra.insert("shadows".into(), mode.into());
     }
+    settings.extra.extend(set.iter().cloned());
     world.insert_resource(settings);
     let features = scene_features(&mut world);
     let mut recipe = build_recipe(case.pipeline, &features).expect("z-buffer pipelines exist");
@@ -309,6 +312,7 @@ fn main() {
     let mut area_samples: Option<u32> = None;
     let mut textured = false;
     let mut shadows: Option<String> = None;
+    let mut set = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -331,10 +335,15 @@ fn main() {
                     .filter(|m| ["off", "map", "volume"].contains(&m.as_str()));
                 assert!(shadows.is_some(), "--shadows off|map|volume");
             }
+            "--set" => {
+                let kv = args.next().unwrap_or_default();
+                let (k, v) = kv.split_once('=').expect("--set KEY=VALUE");
+                set.push((k.to_string(), v.to_string()));
+            }
             "--bench" => {}
             other => panic!(
                 "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N, \
-                 --textured, --shadows MODE)"
+                 --textured, --shadows MODE, --set KEY=VALUE)"
             ),
         }
     }
@@ -408,6 +417,7 @@ fn main() {
             area_samples,
             textured,
             shadows.as_deref(),
+            &set,
         );
         let scene = match case.scene {
             SceneKind::CornellBox => "cornell-box",
