@@ -285,6 +285,16 @@ pub fn render_world(
             ));
         }
     }
+    if let Some(polygons) = world
+        .get_resource::<foley_engine::shadow::SvbspShadows>()
+        .and_then(|s| s.over_budget)
+    {
+        warnings.push(format!(
+            "{}: --set shadows=svbsp: {polygons} polygons, more than {}: the lights use shadow maps",
+            loaded.name,
+            foley_engine::shadow::svbsp::MAX_SVBSP_POLYGONS
+        ));
+    }
     let seconds = finish.duration_since(loaded_at).as_secs_f64();
 
     let camera = world

@@ -31,9 +31,10 @@ fn features(bits: u32) -> SceneFeatures {
         shadows: on(9),
         depth_cue: on(10),
         shadow_method: match (on(11), on(12)) {
-            (false, false) => ShadowMethod::Map,
-            (true, false) => ShadowMethod::Off,
-            _ => ShadowMethod::Volume,
+            (false, false) => None,
+            (true, false) => Some(ShadowMethod::Off),
+            (false, true) => Some(ShadowMethod::Volume),
+            (true, true) => Some(ShadowMethod::Svbsp),
         },
     }
 }

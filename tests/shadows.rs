@@ -653,3 +653,214 @@ fn volumes_give_the_same_bytes_for_any_thread_count() {
     };
     assert_eq!(render_with_threads(1), render_with_threads(2));
 }
+
+// Chin and Feiner's shadow-volume BSP trees in `bsp-phong` (its default, `--set shadows=svbsp`).
+
+const BSP: PipelineName = PipelineName::BspPhong;
+const SVBSP: &[(&str, &str)] = &[("shadows", "svbsp")];
+
+/// Hard shadows from a point, a directional and a Warn light: `bsp-phong`'s lit and shadowed
+/// fragments (by default, and by name) agree with the ray tracer's shadow rays on every pixel
+/// outside a 1-pixel band around edges; with shadows off they do not.
+#[test]
+fn svbsp_agrees_with_the_ray_tracer_on_every_pixel() {
+    for light in [Light::Point, Light::Directional, Light::Warn] {
+        let traced = render(box_over_plane(light, 1.0, 128), RT, 1, &[]);
+        let band = edge_band(&traced, 0.05);
+        let split = render(box_over_plane(light, 1.0, 128), BSP, 1, &[]);
+        assert_counters_agree(&split, &traced, &band, 0.05, &format!("svbsp {light:?}"));
+        let named = render(box_over_plane(light, 1.0, 128), BSP, 1, SVBSP);
+        assert_eq!(named.color, split.color, "svbsp is bsp-phong's default");
+        let off = render(box_over_plane(light, 1.0, 128), BSP, 1, &[("shadows", "off")]);
+        assert!(disagreeing(&off, &traced, &band) > 100, "{light:?}: the test can fail");
+    }
+}
+
+/// Scenes 1e-4 m and 1e6 m across, and a point light 1e6 m away from a 1 m scene: the
+/// tolerance is relative to the scene's size, the planes are f64.
+#[test]
+fn svbsp_holds_at_any_scale_and_with_a_light_far_away() {
+    for scale in [1.25e-5f32, 1.25e5] {
+        for light in [Light::Point, Light::Directional] {
+            let traced = render(box_over_plane(light, scale, 128), RT, 1, &[]);
+            let split = render(box_over_plane(light, scale, 128), BSP, 1, &[]);
+            let band = edge_band(&traced, 0.05);
+            assert_counters_agree(&split, &traced, &band, 0.05, &format!("{scale} {light:?}"));
+        }
+    }
+    let far = || {
+        let mut world = box_over_plane(Light::Point, 1.0, 128);
+        for (mut t, mut l) in world
+            .query::<(&mut Transform, &mut PointLight)>()
+            .iter_mut(&mut world)
+        {
+            t.translation = Vec3::new(0.4, 4.0, 0.3) * 2.5e5;
+            l.intensity = Vec3::splat(16.0 * 2.5e5 * 2.5e5);
+        }
+        world
+    };
+    let traced = render(far(), RT, 1, &[]);
+    let split = render(far(), BSP, 1, &[]);
+    let band = edge_band(&traced, 0.05);
+    assert_counters_agree(&split, &traced, &band, 0.05, "light 1e6 m away");
+}
+
+/// The camera in the box's shadow (under it, looking out across the floor) and a light behind
+/// the camera: the fragments are view independent, so exact wherever the eye is.
+#[test]
+fn svbsp_holds_with_the_camera_inside_a_shadow() {
+    let cases = [
+        (
+            "camera in the box's shadow",
+            Vec3::new(0.4, 4.0, 0.3),
+            Vec3::new(-0.3, 0.6, -0.2),
+            Vec3::new(2.5, 0.0, 2.0),
+        ),
+        (
+            "light behind the camera",
+            Vec3::new(-4.0, 4.0, 7.0),
+            Vec3::new(0.0, 3.5, 4.5),
+            Vec3::new(-0.3, 0.0, -0.5),
+        ),
+    ];
+    for (what, light, eye, target) in cases {
+        let traced = render(perspective_box_scene(light, eye, target), RT, 1, &[]);
+        let split = render(perspective_box_scene(light, eye, target), BSP, 1, &[]);
+        let band = edge_band(&traced, 0.05);
+        assert_counters_agree(&split, &traced, &band, 0.02, what);
+    }
+    // Resting on the floor: no light leaks under the occluder.
+    let traced = render(resting_occluder_world(), RT, 1, &[]);
+    let split = render(resting_occluder_world(), BSP, 1, &[]);
+    let band = edge_band(&traced, 0.05);
+    assert_counters_agree(&split, &traced, &band, 0.002, "resting occluder");
+}
+
+/// A transparent quad (k_t = 0.5, O_t = (1, 0.5, 0.25)) held over the floor under a slanted
+/// directional light, its shadow clear of its own footprint: inside the shadow, `bsp-phong`
+/// and the ray tracer are k_t O_t = (0.5, 0.25, 0.125) times the unshadowed image, per
+/// channel, and they agree on every pixel outside a 1-pixel band.
+#[test]
+fn a_transparent_occluder_lets_kt_ot_through() {
+    let kt_ot = Vec3::new(0.5, 0.25, 0.125);
+    let scene = |pipeline, set: &[(&str, &str)]| {
+        let mut world = box_over_plane(Light::Directional, 1.0, 128);
+        let meshes: Vec<Entity> = world
+            .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+            .iter(&world)
+            .collect();
+        world.despawn(meshes[1]);
+        let mut glass = Material::lambertian(Vec3::splat(0.5));
+        glass.kt = 0.5;
+        glass.ot = Vec3::new(1.0, 0.5, 0.25);
+        spawn_mesh(
+            &mut world,
+            grid_plane(0.8, 0.8, 1, 1),
+            Transform::from_translation(Vec3::new(-1.2, 1.0, 0.0)),
+            glass,
+        );
+        for mut t in world
+            .query_filtered::<&mut Transform, With<DirectionalLight>>()
+            .iter_mut(&mut world)
+        {
+            *t = Transform::looking_at(Vec3::new(4.0, 2.0, 0.3), Vec3::ZERO, Vec3::Z);
+        }
+        render(world, pipeline, 1, set)
+    };
+    let traced = scene(RT, &[]);
+    let unlit = scene(BSP, &[("shadows", "off")]);
+    let split = scene(BSP, &[]);
+    let band = edge_band(&traced, 0.02);
+    for (image, what) in [(&split, "svbsp"), (&traced, "raytrace")] {
+        let mut inside = 0;
+        for ((a, b), edge) in image.color.iter().zip(&unlit.color).zip(&band) {
+            if *edge || (*a - *b).abs().max_element() <= 0.02 * b.max_element() {
+                continue;
+            }
+            inside += 1;
+            let expected = *b * kt_ot;
+            assert!(
+                (*a - expected).abs().max_element() <= 0.02 * b.max_element(),
+                "{what}: {a} where k_t O_t times {b} is {expected}"
+            );
+        }
+        eprintln!("{what}: {inside} pixels in the transparent shadow");
+        // The shadow: 0.8 m square on a 6 m view of 128 pixels, less its band.
+        assert!(inside > 100, "{what}: {inside} pixels in the shadow");
+    }
+    assert_eq!(disagreeing(&split, &traced, &band), 0, "svbsp against raytrace");
+}
+
+/// The schedule: `build_svbsp` runs in the Lighting stage before `build_shadow_maps`, takes
+/// every light (no map drawn), and a camera move reuses every tree; with `shadows=map` it is
+/// left out with the reason, and `zbuffer-phong` refuses `svbsp` with one clear error.
+#[test]
+fn svbsp_is_scheduled_and_reused_when_only_the_camera_moves() {
+    let (mut world, mut recipe) = scheduled_builtin("cornell-box", BSP, 16);
+    let names = recipe.system_names();
+    let at = |n: &str| names.iter().position(|s| s == n).expect(n);
+    assert!(at("build_bsp_tree") < at("build_svbsp"));
+    assert!(at("build_svbsp") < at("build_shadow_maps"));
+    recipe.run(&mut world);
+    let counts = world.resource::<foley::engine::report::RenderCounts>();
+    let built = counts.get("svbsp_built");
+    assert!(built >= 16, "one tree per area sample: {built}");
+    assert_eq!(counts.get("shadow_maps_built"), 0, "the trees take every light");
+    assert!(counts.get("svbsp_fragments_shadowed") > 0);
+    for mut t in world
+        .query_filtered::<&mut Transform, With<Camera>>()
+        .iter_mut(&mut world)
+    {
+        t.translation.x += 0.1;
+    }
+    recipe.run(&mut world);
+    let counts = world.resource::<foley::engine::report::RenderCounts>();
+    assert_eq!(counts.get("svbsp_built"), 0);
+    assert_eq!(counts.get("svbsp_reused"), built);
+
+    let mut o = RenderOptions::new("cornell-box", BSP);
+    o.width = Some(16);
+    o.settings.insert("shadows".into(), "map".into());
+    let out = foley::render(&o).expect("renders");
+    let left = out.report.left_out.iter().find(|l| l.system == "build_svbsp");
+    assert_eq!(left.map(|l| l.reason.as_str()), Some("--set shadows=map"));
+
+    let mut o = RenderOptions::new("cornell-box", PHONG);
+    o.width = Some(16);
+    o.settings.insert("shadows".into(), "svbsp".into());
+    let e = foley::render(&o).err().expect("zbuffer-phong has no BSP tree").to_string();
+    assert!(e.contains("shadows") && e.contains("svbsp"), "{e}");
+}
+
+/// The Cornell box (16 area samples, a shadow tree each): `bsp-phong` at 16 spp against
+/// `raytrace` at 256 spp, relative L2 outside the emitter within 5%, and far from it with
+/// shadows off. At 32^2 to keep the test fast.
+#[test]
+fn cornell_box_svbsp_is_within_five_percent_of_the_ray_tracer() {
+    let size = 32u32;
+    let cornell = |pipeline, spp, set: &[(&str, &str)]| {
+        let mut o = RenderOptions::new("cornell-box", pipeline);
+        o.width = Some(size);
+        o.height = Some(size);
+        o.spp = spp;
+        for (k, v) in set {
+            o.settings.insert((*k).into(), (*v).into());
+        }
+        foley::render(&o)
+            .expect("cornell box renders")
+            .framebuffer()
+            .clone()
+    };
+    let traced = cornell(RT, 256, &[]);
+    let mask = outside_emitter(&traced);
+    let split = cornell(BSP, 16, &[]);
+    let e = compare_masked(&split.color, &traced.color, &mask);
+    let off = cornell(BSP, 16, &[("shadows", "off")]);
+    let e_off = compare_masked(&off.color, &traced.color, &mask);
+    eprintln!(
+        "cornell {size}^2: rel L2 {:.4} with svbsp, {:.4} without shadows",
+        e.rel_l2, e_off.rel_l2
+    );
+    assert!(e.rel_l2 < 0.05, "rel L2 {}", e.rel_l2);
+    assert!(e_off.rel_l2 > 2.0 * e.rel_l2, "shadows off {}", e_off.rel_l2);
+}

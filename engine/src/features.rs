@@ -33,25 +33,49 @@ pub struct SceneFeatures {
     pub reflective: bool,
     /// Any light asks for shadows.
     pub shadows: bool,
-    /// How the local pipelines compute S_i (`--set shadows=`, read off [`RenderSettings`]).
-    pub shadow_method: ShadowMethod,
+    /// How the local pipelines compute S_i (`--set shadows=`, read off [`RenderSettings`]);
+    /// `None` when not set: each pipeline has its default ([`Self::with_default_shadows`]).
+    pub shadow_method: Option<ShadowMethod>,
     /// The scene has a depth cue.
     pub depth_cue: bool,
 }
 
 impl SceneFeatures {
+    /// The shadow method: the one set, else [`ShadowMethod::default`] (maps).
+    #[must_use]
+    pub fn shadow_method(&self) -> ShadowMethod {
+        self.shadow_method.unwrap_or_default()
+    }
+
+    /// These features with `method` where `--set shadows=` was not given (a pipeline's own
+    /// default: `svbsp` for `bsp-phong`).
+    #[must_use]
+    pub fn with_default_shadows(&self, method: ShadowMethod) -> Self {
+        Self {
+            shadow_method: Some(self.shadow_method.unwrap_or(method)),
+            ..self.clone()
+        }
+    }
+
     /// Whether the local pipelines draw shadow maps: a light asks for shadows and the method
-    /// is `map`, or `volume` (maps for the lights the volumes do not take).
+    /// is `map`, or `volume` or `svbsp` (maps for the lights those do not take).
     #[must_use]
     pub fn shadow_maps(&self) -> bool {
-        self.shadows && self.shadow_method != ShadowMethod::Off
+        self.shadows && self.shadow_method() != ShadowMethod::Off
     }
 
     /// Whether the local pipelines that count per pixel build shadow volumes: a light asks
     /// for shadows and the method is `volume`.
     #[must_use]
     pub fn shadow_volumes(&self) -> bool {
-        self.shadows && self.shadow_method == ShadowMethod::Volume
+        self.shadows && self.shadow_method() == ShadowMethod::Volume
+    }
+
+    /// Whether `bsp-phong` builds shadow-volume BSP trees: a light asks for shadows and the
+    /// method is `svbsp`.
+    #[must_use]
+    pub fn svbsp(&self) -> bool {
+        self.shadows && self.shadow_method() == ShadowMethod::Svbsp
     }
 
     /// Number of punctual lights (point, directional, Warn).
@@ -91,8 +115,7 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
     f.shadow_method = world
         .get_resource::<RenderSettings>()
         .and_then(|s| s.extra.get("shadows"))
-        .and_then(|v| ShadowMethod::from_name(v))
-        .unwrap_or_default();
+        .and_then(|v| ShadowMethod::from_name(v));
     f.textured |= world
         .query::<&crate::scene::Mesh>()
         .iter(world)

@@ -164,27 +164,38 @@ pub fn configure(pipeline: PipelineName, world: &mut World) -> Result<(), Pipeli
         PipelineName::ZBufferFlat
         | PipelineName::ZBufferGouraud
         | PipelineName::ZBufferPhong
-        | PipelineName::BspPhong => configure_shadows(world, &extra),
+        | PipelineName::BspPhong => configure_shadows(world, &extra, pipeline),
     }
 }
 
-/// The `--set` keys of the local pipelines' shadows: `shadows` (`map`, `volume` or `off`;
-/// default `map`) and `shadow_map_size` (texels across a single face, default 2048).
+/// The `--set` keys of the local pipelines' shadows: `shadows` (`map`, `volume`, `svbsp` or
+/// `off`; default `svbsp` for `bsp-phong`, `map` for the z-buffer pipelines) and `shadow_map_size` (texels across a single face, default 2048).
 pub const SHADOW_SETTING_KEYS: &[&str] = &["shadows", "shadow_map_size"];
 
 /// Reads `shadows` and `shadow_map_size` into [`ShadowSettings`].
 fn configure_shadows(
     world: &mut World,
     s: &std::collections::BTreeMap<String, String>,
+    pipeline: PipelineName,
 ) -> Result<(), PipelineError> {
-    if let Some(v) = s.get("shadows")
-        && ShadowMethod::from_name(v).is_none()
-    {
-        return Err(PipelineError::setting(
-            "shadows",
-            v,
-            "expected map, volume or off (svbsp is not built yet)",
-        ));
+    if let Some(v) = s.get("shadows") {
+        match ShadowMethod::from_name(v) {
+            None => {
+                return Err(PipelineError::setting(
+                    "shadows",
+                    v,
+                    "expected map, volume, svbsp or off",
+                ));
+            }
+            Some(ShadowMethod::Svbsp) if pipeline != PipelineName::BspPhong => {
+                return Err(PipelineError::setting(
+                    "shadows",
+                    v,
+                    "svbsp splits the polygons of bsp-phong's BSP tree: expected map, volume or off",
+                ));
+            }
+            Some(_) => {}
+        }
     }
     let map_size = parse_setting(
         s,
@@ -220,6 +231,7 @@ pub fn prepare_world(world: &mut World) {
     world.init_resource::<ShadowSettings>();
     world.init_resource::<ShadowMaps>();
     world.init_resource::<ShadowVolumes>();
+    world.init_resource::<foley_engine::shadow::SvbspShadows>();
     radiosity::prepare_world(world);
     ray_trace::prepare_world(world);
 }

@@ -222,8 +222,9 @@ pub fn add_shadows(r: &mut Recipe, features: &SceneFeatures, counted: Result<(),
         "no light asks for shadows"
     };
     let volumes = match counted {
-        _ if !features.shadows || features.shadow_method == ShadowMethod::Off => off,
-        _ if features.shadow_method == ShadowMethod::Map => "--set shadows=map",
+        _ if !features.shadows || features.shadow_method() == ShadowMethod::Off => off,
+        _ if features.shadow_method() == ShadowMethod::Map => "--set shadows=map",
+        _ if features.shadow_method() == ShadowMethod::Svbsp => "--set shadows=svbsp",
         Err(why) => why,
         Ok(()) => "",
     };

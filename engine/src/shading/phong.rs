@@ -15,7 +15,8 @@ use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 use crate::shadow::{
-    ShadowMaps, ShadowVolumes, Shadowing, ViewShadows, illuminate_scene_with_shadows,
+    ShadowMaps, ShadowVolumes, Shadowing, SvbspShadows, ViewShadows,
+    illuminate_scene_with_shadows,
 };
 
 /// Payload of Phong shading: world position (3) and normal (3).
@@ -49,6 +50,7 @@ pub struct PhongInputs<'w, 's> {
     ambient: Option<Res<'w, Ambient>>,
     shadow_maps: Option<Res<'w, ShadowMaps>>,
     shadow_volumes: Option<Res<'w, ShadowVolumes>>,
+    svbsp: Option<Res<'w, SvbspShadows>>,
     batch: Res<'w, ViewBatch<PHONG_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
@@ -91,7 +93,8 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
         inputs.shadow_volumes.as_deref(),
         view,
         counts,
-    );
+    )
+    .with_svbsp(inputs.svbsp.as_deref());
     let shadowing = shadows.shadowing;
     inputs.target.draw_spans(
         camera,
@@ -212,7 +215,8 @@ fn shade_phong(
         normal: if f.back { -normal } else { normal },
         to_eye: view.to_eye(position),
     };
-    illuminate_scene_with_shadows(model, &point, ambient, lights, &shadowing.at(f.shadowed))
+    let shadowing = shadowing.at(f.shadowed).on(f.source);
+    illuminate_scene_with_shadows(model, &point, ambient, lights, &shadowing)
 }
 
 /// How the source material of triangle `t` composites: opaque without transmission, else by
@@ -247,6 +251,7 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
     let shadowing = Shadowing {
         maps: inputs.shadow_maps.as_deref().filter(|m| m.is_active()),
+        svbsp: inputs.svbsp.as_deref().filter(|s| s.is_active()),
         ..Shadowing::default()
     };
     let (view, world, lights, batch) = (

@@ -27,7 +27,7 @@ use crate::raster::{LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
 use crate::shadow::{
-    ShadowMaps, ShadowVolumes, ViewShadows, illuminate_scene_shadowed,
+    ShadowMaps, ShadowVolumes, SvbspShadows, ViewShadows, illuminate_scene_shadowed,
     illuminate_scene_with_shadows,
 };
 use crate::texture::{
@@ -145,6 +145,7 @@ pub struct DetailInputs<'w, 's> {
     ambient: Option<Res<'w, Ambient>>,
     shadow_maps: Option<Res<'w, ShadowMaps>>,
     shadow_volumes: Option<Res<'w, ShadowVolumes>>,
+    svbsp: Option<Res<'w, SvbspShadows>>,
     batch: Res<'w, ViewBatch<DETAIL_ATTRIBUTES>>,
     counts: ResMut<'w, RenderCounts>,
     target: RasterTarget<'w, 's>,
@@ -194,7 +195,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         inputs.shadow_volumes.as_deref(),
         view,
         counts,
-    );
+    )
+    .with_svbsp(inputs.svbsp.as_deref());
     let shadowing = shadows.shadowing;
     inputs.target.draw_spans(
         camera,
@@ -267,7 +269,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                             &point,
                             ambient,
                             lights,
-                            &shadowing.at(span.shadowed[l]),
+                            &shadowing.at(span.shadowed[l]).on(span.source),
                         ),
                     };
                 }

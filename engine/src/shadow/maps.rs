@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::depth_map::DepthFace;
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
-use super::{ShadowSettings, ShadowVolumes};
+use super::{ShadowSettings, ShadowVolumes, SvbspShadows};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
 use crate::report::RenderCounts;
@@ -119,13 +119,15 @@ pub fn draw_shadow_map(
 }
 
 /// Lighting (shadows): draws the shadow map of every light that asks for shadows and has no
-/// shadow volume (`build_shadow_volumes` runs first where the pipeline counts volumes),
+/// shadow volume nor shadow tree (`build_shadow_volumes` and `build_svbsp` run first where the
+/// pipeline has them),
 /// redrawing only those whose light changed since the last frame, or all when the geometry
 /// (the world batch, by bevy's change detection) or the map settings (by value) changed.
 pub fn build_shadow_maps(
-    (settings, volumes, ticks): (
+    (settings, volumes, svbsp, ticks): (
         Res<ShadowSettings>,
         Option<Res<ShadowVolumes>>,
+        Option<Res<SvbspShadows>>,
         SystemChangeTick,
     ),
     world: Res<WorldBatch>,
@@ -140,7 +142,14 @@ pub fn build_shadow_maps(
         v.last_changed()
             .is_newer_than(world.last_changed(), ticks.this_run())
     });
-    let taken = |k: usize| current && volumes.as_deref().is_some_and(|v| v.covers(k));
+    let trees = svbsp.as_ref().is_some_and(|s| {
+        s.last_changed()
+            .is_newer_than(world.last_changed(), ticks.this_run())
+    });
+    let taken = |k: usize| {
+        (current && volumes.as_deref().is_some_and(|v| v.covers(k)))
+            || (trees && svbsp.as_deref().is_some_and(|s| s.covers(k)))
+    };
     let geometry_changed = world.is_changed() || maps.settings.as_ref() != Some(&*settings);
     let all: Vec<&LightSource> = lights.iter().collect();
     let wants: Vec<bool> = all

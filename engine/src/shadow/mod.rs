@@ -6,12 +6,15 @@
 //! through [`illuminate_scene_shadowed`], wherever its frequency evaluates the equation (per
 //! polygon, per vertex, per pixel). [`build_shadow_volumes`] builds each light's volumes; the
 //! Phong rasterizers count them per sample in the tile pass and read the counters through
-//! [`illuminate_scene_with_shadows`] (lights without a volume keep their map).
+//! [`illuminate_scene_with_shadows`] (lights without a volume keep their map). `bsp-phong`
+//! splits its polygons into lit and shadowed fragments per light with Chin and Feiner's
+//! shadow-volume BSP tree ([`svbsp`]).
 
 pub mod depth_map;
 pub mod fitting;
 pub mod maps;
 pub mod shadow_factor;
+pub mod svbsp;
 pub mod volumes;
 
 use bevy_ecs::prelude::*;
@@ -21,6 +24,7 @@ pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
 pub use shadow_factor::{
     Shadowing, ViewShadows, illuminate_scene_shadowed, illuminate_scene_with_shadows,
 };
+pub use svbsp::SvbspShadows;
 pub use volumes::{ShadowVolumes, build_shadow_volumes};
 
 /// How a local pipeline computes S_i (`--set shadows=...`).
@@ -34,6 +38,10 @@ pub enum ShadowMethod {
     /// the face budget, every light of flat and Gouraud shading, which light before
     /// rasterization) keep their maps.
     Volume,
+    /// Chin and Feiner's shadow-volume BSP trees: `bsp-phong` only (its default), its polygons
+    /// split into lit and shadowed fragments per light once, view independent; over
+    /// [`svbsp::MAX_SVBSP_POLYGONS`] the maps take over.
+    Svbsp,
     /// No shadows: S_i = 1.
     Off,
 }
@@ -45,6 +53,7 @@ impl ShadowMethod {
         match self {
             Self::Map => "map",
             Self::Volume => "volume",
+            Self::Svbsp => "svbsp",
             Self::Off => "off",
         }
     }
@@ -55,6 +64,7 @@ impl ShadowMethod {
         match s {
             "map" => Some(Self::Map),
             "volume" => Some(Self::Volume),
+            "svbsp" => Some(Self::Svbsp),
             "off" => Some(Self::Off),
             _ => None,
         }

@@ -4,7 +4,7 @@
 use glam::Vec3;
 
 use super::volumes::ScreenVolumes;
-use super::{ShadowMaps, ShadowVolumes};
+use super::{ShadowMaps, ShadowVolumes, SvbspShadows};
 use crate::lighting::unlit_intensity;
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_scene, light_terms};
 use crate::raster::tiles::CounterFaces;
@@ -13,9 +13,14 @@ use crate::scene::View;
 
 /// Where S_i comes from at one shading point: the lights in `volumes` (bit k for light k of
 /// [`SceneLights::iter`]) from the counters of their shadow volumes, which hold the point for
-/// the lights in `in_shadow`; the other lights from `maps`, where they have one.
+/// the lights in `in_shadow`; the lights `svbsp` has a shadow tree of from the fragment of
+/// triangle `source` holding the point; the other lights from `maps`, where they have one.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Shadowing<'a> {
+    /// The shadow trees' fragments (`bsp-phong`).
+    pub svbsp: Option<&'a SvbspShadows>,
+    /// The triangle the shading point is on (read with `svbsp`).
+    pub source: u32,
     /// The shadow maps (the lights without a volume).
     pub maps: Option<&'a ShadowMaps>,
     /// Lights whose S_i comes from their volumes.
@@ -29,7 +34,9 @@ impl Shadowing<'_> {
     #[must_use]
     #[inline]
     pub fn is_none(&self) -> bool {
-        self.volumes == 0 && !self.maps.is_some_and(ShadowMaps::is_active)
+        self.volumes == 0
+            && !self.maps.is_some_and(ShadowMaps::is_active)
+            && !self.svbsp.is_some_and(SvbspShadows::is_active)
     }
 
     /// This shadowing at a sample whose volume counters hold it for the lights in `in_shadow`
@@ -38,6 +45,13 @@ impl Shadowing<'_> {
     #[inline]
     pub fn at(&self, in_shadow: u64) -> Self {
         Self { in_shadow, ..*self }
+    }
+
+    /// This shadowing at a point of triangle `source` (the fragments [`Self::svbsp`] reads).
+    #[must_use]
+    #[inline]
+    pub fn on(&self, source: u32) -> Self {
+        Self { source, ..*self }
     }
 }
 
@@ -73,9 +87,17 @@ impl<'a> ViewShadows<'a> {
                 maps: maps.filter(|m| m.is_active()),
                 volumes: volumes.map_or(0, ShadowVolumes::covered),
                 in_shadow: 0,
+                ..Shadowing::default()
             },
             screen,
         }
+    }
+
+    /// These sources with the shadow trees' fragments (`bsp-phong`, `--set shadows=svbsp`).
+    #[must_use]
+    pub fn with_svbsp(mut self, svbsp: Option<&'a SvbspShadows>) -> Self {
+        self.shadowing.svbsp = svbsp.filter(|s| s.is_active());
+        self
     }
 
     /// What the tile pass counts, if any light has a volume.
@@ -104,8 +126,9 @@ pub fn illuminate_scene_shadowed(
     illuminate_scene_with_shadows(model, point, ambient, lights, &shadowing)
 }
 
-/// As [`illuminate_scene_shadowed`], S_i from the volumes' counters for the lights in
-/// `shadowing.volumes` and from the maps for the rest.
+/// As [`illuminate_scene_shadowed`], S_i (per channel: transparent occluders let `k_t O_t`
+/// through) from the shadow trees' fragments for the lights `shadowing.svbsp` covers, from the
+/// volumes' counters for the lights in `shadowing.volumes`, and from the maps for the rest.
 #[must_use]
 #[inline]
 pub fn illuminate_scene_with_shadows(
@@ -128,18 +151,23 @@ pub fn illuminate_scene_with_shadows(
             |light, incident, reflected| {
                 let bit = if k < 64 { 1u64 << k } else { 0 };
                 let s = if !light.shadows {
-                    1.0
+                    Vec3::ONE
+                } else if let Some(t) = shadowing
+                    .svbsp
+                    .and_then(|s| s.transmittance(k, shadowing.source, point.position))
+                {
+                    t
                 } else if shadowing.volumes & bit != 0 {
                     if shadowing.in_shadow & bit != 0 {
-                        0.0
+                        Vec3::ZERO
                     } else {
-                        1.0
+                        Vec3::ONE
                     }
                 } else if let Some(maps) = maps {
                     let n_dot_l = point.normal.dot(incident.to_light);
-                    maps.visibility(k, point.position, point.normal, n_dot_l)
+                    Vec3::splat(maps.visibility(k, point.position, point.normal, n_dot_l))
                 } else {
-                    1.0
+                    Vec3::ONE
                 };
                 intensity += s * incident.attenuated_intensity * reflected;
             },

@@ -10,6 +10,7 @@ pub mod build;
 pub mod coverage;
 pub mod recipe;
 pub mod scenes;
+pub mod svbsp;
 pub mod traverse;
 
 use std::ops::Range;

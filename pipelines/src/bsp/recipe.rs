@@ -34,12 +34,14 @@ use foley_engine::shading::phong::{
 use foley_engine::shading::textured::{
     DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
+use foley_engine::shadow::ShadowMethod;
 use foley_engine::stage::StageSystems::*;
 use glam::Vec4;
 use rayon::prelude::*;
 
 use super::BspTree;
 use super::build::build_tree;
+use super::svbsp::build_svbsp;
 use super::traverse::order_polygons;
 
 /// Schedule label of `bsp-phong`.
@@ -166,6 +168,8 @@ pub fn transform_tree_to_clip<const N: usize>(
 /// untextured compositing path).
 #[must_use]
 pub fn recipe(features: &SceneFeatures) -> Recipe {
+    // Chin and Feiner's shadow trees unless `--set shadows=` says otherwise.
+    let features = &features.with_default_shadows(ShadowMethod::Svbsp);
     const N: usize = PHONG_ATTRIBUTES;
     const D: usize = DETAIL_ATTRIBUTES;
     let textured = features.textured && !features.transparent;
@@ -202,6 +206,15 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     } else {
         Ok(())
     };
+    // Chin and Feiner's shadow trees first: the maps then draw only the lights they do not take.
+    let no_svbsp = match features.shadow_method() {
+        _ if !features.shadows => "no light asks for shadows",
+        ShadowMethod::Off => "--set shadows=off: every S_i is 1",
+        ShadowMethod::Map => "--set shadows=map",
+        ShadowMethod::Volume => "--set shadows=volume",
+        ShadowMethod::Svbsp => "",
+    };
+    r.add_if(features.svbsp(), Lighting, build_svbsp, no_svbsp);
     crate::zbuffer::add_shadows(&mut r, features, volumes);
     // 5. Viewing transform over the tree's vertices (split vertices included).
     if textured {
