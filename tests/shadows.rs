@@ -694,8 +694,9 @@ fn svbsp_holds_at_any_scale_and_with_a_light_far_away() {
             .query::<(&mut Transform, &mut PointLight)>()
             .iter_mut(&mut world)
         {
-            t.translation = Vec3::new(0.4, 4.0, 0.3) * 2.5e5;
-            l.intensity = Vec3::splat(16.0 * 2.5e5 * 2.5e5);
+            // Slanted, so the box does not hide its shadow from the camera above.
+            t.translation = Vec3::new(3.0, 4.0, 1.0) * 2e5;
+            l.intensity = Vec3::splat(2.0 * t.translation.length_squared());
         }
         world
     };
@@ -737,7 +738,7 @@ fn svbsp_holds_with_the_camera_inside_a_shadow() {
 }
 
 /// A transparent quad (k_t = 0.5, O_t = (1, 0.5, 0.25)) held over the floor under a slanted
-/// directional light, its shadow clear of its own footprint: inside the shadow, `bsp-phong`
+/// directional light (from +x: the shadow falls 2 m towards -x, clear of the quad's footprint): inside the shadow, `bsp-phong`
 /// and the ray tracer are k_t O_t = (0.5, 0.25, 0.125) times the unshadowed image, per
 /// channel, and they agree on every pixel outside a 1-pixel band.
 #[test]
@@ -756,7 +757,7 @@ fn a_transparent_occluder_lets_kt_ot_through() {
         spawn_mesh(
             &mut world,
             grid_plane(0.8, 0.8, 1, 1),
-            Transform::from_translation(Vec3::new(-1.2, 1.0, 0.0)),
+            Transform::from_translation(Vec3::new(1.2, 1.0, 0.0)),
             glass,
         );
         for mut t in world
