@@ -671,8 +671,16 @@ fn svbsp_agrees_with_the_ray_tracer_on_every_pixel() {
         assert_counters_agree(&split, &traced, &band, 0.05, &format!("svbsp {light:?}"));
         let named = render(box_over_plane(light, 1.0, 128), BSP, 1, SVBSP);
         assert_eq!(named.color, split.color, "svbsp is bsp-phong's default");
-        let off = render(box_over_plane(light, 1.0, 128), BSP, 1, &[("shadows", "off")]);
-        assert!(disagreeing(&off, &traced, &band) > 100, "{light:?}: the test can fail");
+        let off = render(
+            box_over_plane(light, 1.0, 128),
+            BSP,
+            1,
+            &[("shadows", "off")],
+        );
+        assert!(
+            disagreeing(&off, &traced, &band) > 100,
+            "{light:?}: the test can fail"
+        );
     }
 }
 
@@ -789,7 +797,11 @@ fn a_transparent_occluder_lets_kt_ot_through() {
         // The shadow: 0.8 m square on a 6 m view of 128 pixels, less its band.
         assert!(inside > 100, "{what}: {inside} pixels in the shadow");
     }
-    assert_eq!(disagreeing(&split, &traced, &band), 0, "svbsp against raytrace");
+    assert_eq!(
+        disagreeing(&split, &traced, &band),
+        0,
+        "svbsp against raytrace"
+    );
 }
 
 /// The schedule: `build_svbsp` runs in the Lighting stage before `build_shadow_maps`, takes
@@ -806,7 +818,11 @@ fn svbsp_is_scheduled_and_reused_when_only_the_camera_moves() {
     let counts = world.resource::<foley::engine::report::RenderCounts>();
     let built = counts.get("svbsp_built");
     assert!(built >= 16, "one tree per area sample: {built}");
-    assert_eq!(counts.get("shadow_maps_built"), 0, "the trees take every light");
+    assert_eq!(
+        counts.get("shadow_maps_built"),
+        0,
+        "the trees take every light"
+    );
     assert!(counts.get("svbsp_fragments_shadowed") > 0);
     for mut t in world
         .query_filtered::<&mut Transform, With<Camera>>()
@@ -823,13 +839,20 @@ fn svbsp_is_scheduled_and_reused_when_only_the_camera_moves() {
     o.width = Some(16);
     o.settings.insert("shadows".into(), "map".into());
     let out = foley::render(&o).expect("renders");
-    let left = out.report.left_out.iter().find(|l| l.system == "build_svbsp");
+    let left = out
+        .report
+        .left_out
+        .iter()
+        .find(|l| l.system == "build_svbsp");
     assert_eq!(left.map(|l| l.reason.as_str()), Some("--set shadows=map"));
 
     let mut o = RenderOptions::new("cornell-box", PHONG);
     o.width = Some(16);
     o.settings.insert("shadows".into(), "svbsp".into());
-    let e = foley::render(&o).err().expect("zbuffer-phong has no BSP tree").to_string();
+    let e = foley::render(&o)
+        .err()
+        .expect("zbuffer-phong has no BSP tree")
+        .to_string();
     assert!(e.contains("shadows") && e.contains("svbsp"), "{e}");
 }
 
@@ -863,5 +886,9 @@ fn cornell_box_svbsp_is_within_five_percent_of_the_ray_tracer() {
         e.rel_l2, e_off.rel_l2
     );
     assert!(e.rel_l2 < 0.05, "rel L2 {}", e.rel_l2);
-    assert!(e_off.rel_l2 > 2.0 * e.rel_l2, "shadows off {}", e_off.rel_l2);
+    assert!(
+        e_off.rel_l2 > 2.0 * e.rel_l2,
+        "shadows off {}",
+        e_off.rel_l2
+    );
 }

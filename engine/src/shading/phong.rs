@@ -15,8 +15,7 @@ use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 use crate::shadow::{
-    ShadowMaps, ShadowVolumes, Shadowing, SvbspShadows, ViewShadows,
-    illuminate_scene_with_shadows,
+    ShadowMaps, ShadowVolumes, Shadowing, SvbspShadows, ViewShadows, illuminate_scene_with_shadows,
 };
 
 /// Payload of Phong shading: world position (3) and normal (3).

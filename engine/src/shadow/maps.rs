@@ -124,12 +124,8 @@ pub fn draw_shadow_map(
 /// redrawing only those whose light changed since the last frame, or all when the geometry
 /// (the world batch, by bevy's change detection) or the map settings (by value) changed.
 pub fn build_shadow_maps(
-    (settings, volumes, svbsp, ticks): (
-        Res<ShadowSettings>,
-        Option<Res<ShadowVolumes>>,
-        Option<Res<SvbspShadows>>,
-        SystemChangeTick,
-    ),
+    (settings, ticks): (Res<ShadowSettings>, SystemChangeTick),
+    (volumes, svbsp): (Option<Res<ShadowVolumes>>, Option<Res<SvbspShadows>>),
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     mut maps: ResMut<ShadowMaps>,

@@ -245,11 +245,8 @@ impl ShadowTree {
             let outside = self.nodes.len() as u32;
             self.nodes.push(Node::Cell(t));
             let inside = outside + 1;
-            self.nodes.push(Node::Cell(if k + 1 == planes.len() {
-                t * lets
-            } else {
-                t
-            }));
+            self.nodes
+                .push(Node::Cell(if k + 1 == planes.len() { t * lets } else { t }));
             self.nodes[at as usize] = Node::Split {
                 plane: *plane,
                 outside,

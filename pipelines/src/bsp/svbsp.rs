@@ -147,18 +147,12 @@ pub fn build_svbsp(
     }
     let present: Vec<_> = svbsp.lights.iter().flatten().collect();
     counts.set("svbsp_built", built);
-    counts.set(
-        "svbsp_reused",
-        (present.len() as u64).saturating_sub(built),
-    );
+    counts.set("svbsp_reused", (present.len() as u64).saturating_sub(built));
     counts.set(
         "svbsp_fragments_shadowed",
         present.iter().map(|f| f.fragments.len() as u64).sum(),
     );
-    counts.set(
-        "svbsp_fragments_lit",
-        present.iter().map(|f| f.lit).sum(),
-    );
+    counts.set("svbsp_fragments_lit", present.iter().map(|f| f.lit).sum());
     counts.set("svbsp_nodes", present.iter().map(|f| f.nodes).sum());
     counts.set(
         "svbsp_build_microseconds",
