@@ -270,14 +270,15 @@ fn running_the_schedule_again_recomputes_only_what_moved() {
 /// Change detection end to end, for every first-pass cache: the world batch is marked changed
 /// only when `transform_to_world` rebuilt it, and the caches rebuild on that change alone. So
 /// running again with nothing moved, or with only the camera moved, rebuilds neither the BSP
-/// tree nor the shadow maps nor the BVH, and a mesh move rebuilds (or refits) each of them. A
+/// tree nor its shadow trees nor the BVH, and a mesh move rebuilds (or refits) each of them. A
 /// batch flagged on every run, or a cache blind to the flag, breaks a count below.
 #[test]
 fn first_pass_caches_rebuild_on_a_mesh_move_only() {
     let cases: [(PipelineName, &[&[&str]]); 2] = [
         (
             PipelineName::BspPhong,
-            &[&["bsp_rebuilt"], &["shadow_maps_built"]],
+            // Its default shadows: the shadow-volume BSP trees.
+            &[&["bsp_rebuilt"], &["svbsp_built"]],
         ),
         (PipelineName::RayTrace, &[&["bvh_rebuilt", "bvh_refit"]]),
     ];
