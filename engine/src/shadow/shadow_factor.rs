@@ -39,12 +39,13 @@ impl Shadowing<'_> {
             && !self.svbsp.is_some_and(SvbspShadows::is_active)
     }
 
-    /// The maps, when every S_i comes from them (no light has a volume): the case the
-    /// rasterizers' batched area-light sums take with S_i per sample.
+    /// The maps, when every S_i comes from them (no light has a volume or a shadow tree): the
+    /// case the rasterizers' batched area-light sums take with S_i per sample.
     #[must_use]
     #[inline]
     pub fn maps_only(&self) -> Option<&ShadowMaps> {
-        self.maps.filter(|_| self.volumes == 0)
+        self.maps
+            .filter(|_| self.volumes == 0 && !self.svbsp.is_some_and(SvbspShadows::is_active))
     }
 
     /// This shadowing at a sample whose volume counters hold it for the lights in `in_shadow`
