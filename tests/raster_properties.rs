@@ -37,6 +37,7 @@ fn render(triangles: &[[(Vec3, [f32; 3]); 3]], affine: bool) -> Vec<Vec3> {
         }
         batch.triangles.push(ViewTriangle {
             door: 0,
+            detail: foley_engine::scene::DetailRank::NONE,
             v: [base, base + 1, base + 2],
             a: [base, base + 1, base + 2],
             source: k as u32,

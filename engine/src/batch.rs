@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use crate::lighting::LocalModel;
 use crate::par;
 use crate::report::RenderCounts;
-use crate::scene::{GlobalTransform, Material, Mesh};
+use crate::scene::{DetailOf, DetailRank, GlobalTransform, Material, Mesh, detail::detail_ranks};
 
 /// The point every pipeline-internal world position is relative to (see the module docs).
 #[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
@@ -84,6 +84,8 @@ pub struct BatchObject {
     pub triangles: Range<u32>,
     /// World-space bounds (min, max).
     pub bounds: (Vec3, Vec3),
+    /// Its place among coplanar detail polygons ([`DetailRank::NONE`] outside any).
+    pub detail: DetailRank,
 }
 
 /// World-space geometry of the whole scene.
@@ -133,6 +135,19 @@ impl WorldBatch {
     pub fn object_door(&self, o: u32) -> u8 {
         let object = &self.objects[o as usize];
         crate::raster::clip::screen_door_level(&self.source_materials[object.material as usize])
+    }
+
+    /// The detail rank of triangle `t`'s object.
+    #[must_use]
+    #[inline]
+    pub fn triangle_detail(&self, t: u32) -> DetailRank {
+        self.objects[self.triangle_object[t as usize] as usize].detail
+    }
+
+    /// Whether any object is a detail polygon (or a base of one).
+    #[must_use]
+    pub fn has_details(&self) -> bool {
+        self.objects.iter().any(|o| o.detail.priority > 0)
     }
 
     /// Geometric (face) normal of triangle `t`, unnormalised (length = twice the area).
@@ -197,7 +212,7 @@ pub fn transform_to_world(
     origin: Res<WorldOrigin>,
     mut batch: ResMut<WorldBatch>,
     mut counts: ResMut<RenderCounts>,
-    meshes: Query<(Entity, &Mesh, &Material, &GlobalTransform)>,
+    meshes: Query<(Entity, &Mesh, &Material, &GlobalTransform, Option<&ChildOf>)>,
     changed: Query<
         (),
         (
@@ -205,13 +220,17 @@ pub fn transform_to_world(
             Or<(Changed<Mesh>, Changed<GlobalTransform>, Changed<Material>)>,
         ),
     >,
+    details: Query<&DetailOf>,
+    changed_details: Query<(), Changed<DetailOf>>,
     mut removed: RemovedComponents<Mesh>,
+    mut removed_details: RemovedComponents<DetailOf>,
 ) {
-    let removed_any = removed.read().count() > 0;
+    let removed_any = removed.read().count() > 0 || removed_details.read().count() > 0;
     // Added since this system last ran: a fresh world, or a schedule running for the first time.
     let stale = batch.is_added()
         || removed_any
         || !changed.is_empty()
+        || !changed_details.is_empty()
         || meshes.iter().len() != batch.objects.len();
     counts.set("world_batch_rebuilt", stale as u64);
     if !stale {
@@ -237,7 +256,25 @@ pub fn transform_to_world(
         .iter()
         .map(|(_, m, ..)| m.0.indices.len() / 3)
         .sum();
-    for (entity, mesh, material, global) in instances {
+    // Detail polygons: the target of the object's own `DetailOf`, else its parent node's.
+    let entities: Vec<Entity> = instances.iter().map(|(e, ..)| *e).collect();
+    let parents: Vec<Option<Entity>> = instances
+        .iter()
+        .map(|(.., c)| c.map(ChildOf::parent))
+        .collect();
+    let targets: Vec<Option<Entity>> = entities
+        .iter()
+        .zip(&parents)
+        .map(|(e, p)| {
+            details
+                .get(*e)
+                .ok()
+                .or_else(|| p.and_then(|p| details.get(p).ok()))
+                .map(|d| d.0)
+        })
+        .collect();
+    let ranks = detail_ranks(&entities, &parents, &targets);
+    for ((entity, mesh, material, global, _), detail) in instances.into_iter().zip(ranks) {
         let data = &mesh.0;
         let base = b.positions.len() as u32;
         let tri_base = b.triangles.len() as u32;
@@ -304,6 +341,7 @@ pub fn transform_to_world(
             vertices: base..b.positions.len() as u32,
             triangles: tri_base..b.triangles.len() as u32,
             bounds,
+            detail,
         });
     }
 }

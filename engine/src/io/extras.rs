@@ -1,8 +1,8 @@
 //! The chapter's parameters carried in glTF `extras`, under the key `"foley"` (DESIGN 6).
 //!
 //! Materials (`materials[i].extras.foley`), lights
-//! (`extensions.KHR_lights_punctual.lights[i].extras.foley`) and scenes
-//! (`scenes[i].extras.foley`). Every key is optional; this module only reads what is written and
+//! (`extensions.KHR_lights_punctual.lights[i].extras.foley`), nodes (`nodes[i].extras.foley`)
+//! and scenes (`scenes[i].extras.foley`). Every key is optional; this module only reads what is written and
 //! validates it. What an absent key means (the defaults of DESIGN 6's table) is decided by the
 //! importer, which knows the glTF values they fall back to.
 //!
@@ -241,6 +241,36 @@ pub fn parse_light_extras(
         shadows,
         warn,
     })
+}
+
+/// `nodes[i].extras.foley`: each field is `None` when the key is absent.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct NodeExtras {
+    /// `detail_of`: the name of the node whose coplanar polygons this node's mesh polygons
+    /// are detail polygons of (FvDFH 16.3.1); the importer resolves and checks it.
+    pub detail_of: Option<String>,
+}
+
+/// Reads a node's `extras.foley` (`element` names the node, `nodes[2] "door"`).
+///
+/// # Errors
+/// A non-string or empty `detail_of`, or malformed JSON.
+pub fn parse_node_extras(
+    extras: Option<&str>,
+    source: &Path,
+    element: &str,
+    warnings: &mut Vec<String>,
+) -> Result<NodeExtras, SceneError> {
+    let Some(mut foley) = Foley::parse(extras, source, element)? else {
+        return Ok(NodeExtras::default());
+    };
+    let detail_of = match foley.map.remove("detail_of") {
+        None => None,
+        Some(Value::String(name)) if !name.is_empty() => Some(name),
+        Some(other) => return Err(foley.wrong_type("detail_of", "a node name", &other)),
+    };
+    foley.warn_unknown(warnings);
+    Ok(NodeExtras { detail_of })
 }
 
 /// Reads a scene's `extras.foley` (`element` names the scene, `scenes[0] "cornell_box"`).

@@ -24,6 +24,7 @@ use gltf::json;
 use gltf::mesh::Mode;
 
 use super::LoadedScene;
+use super::detail_check::{DetailNode, resolve_detail_of};
 use super::extras::{self, MaterialExtras};
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
@@ -31,8 +32,8 @@ use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
 use crate::error::SceneError;
 use crate::scene::{
-    Ambient, AreaLight, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh,
-    MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
+    Ambient, AreaLight, Attenuation, Camera, DepthCue, DetailOf, DirectionalLight, Flaps, Material,
+    Mesh, MeshData, Overflow, PointLight, Projection, Transform, TransparencyMode, WarnLight,
 };
 use crate::texture::{
     BumpMap, NormalMap, Sampler, SurfaceTextures, TexelEncoding, Texture, TextureMap, UvTransform,
@@ -401,6 +402,14 @@ struct NodePlan {
     camera: Option<Camera>,
     light: Option<LightPlan>,
     primitives: Vec<(Arc<MeshData>, Material)>,
+    /// glTF's own name (`None` when unnamed), which `detail_of` refers to.
+    gltf_name: Option<String>,
+    /// `nodes[i] "name"`, for messages.
+    element: String,
+    /// `extras.foley.detail_of`, as written.
+    detail_of: Option<String>,
+    /// The planned node it names, once resolved.
+    detail_base: Option<usize>,
 }
 
 #[derive(Clone, Copy)]
@@ -420,6 +429,12 @@ struct ScenePlan {
 impl ScenePlan {
     fn spawn(self, world: &mut World) {
         let mut entities: Vec<Entity> = Vec::with_capacity(self.nodes.len());
+        let details: Vec<(usize, usize)> = self
+            .nodes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, n)| n.detail_base.map(|b| (i, b)))
+            .collect();
         for node in self.nodes {
             let mut entity = world.spawn((node.transform, Name::new(node.name)));
             if let Some(parent) = node.parent {
@@ -454,6 +469,12 @@ impl ScenePlan {
                 }
             }
         }
+        // After every node is spawned: a detail may come before its base.
+        for (detail, base) in details {
+            world
+                .entity_mut(entities[detail])
+                .insert(DetailOf(entities[base]));
+        }
         world.insert_resource(self.ambient);
         world.insert_resource(self.overflow);
         match self.depth_cue {
@@ -463,6 +484,38 @@ impl ScenePlan {
             }
         }
     }
+}
+
+/// Resolves every node's `extras.foley.detail_of` into `detail_base` ([`detail_check`]).
+fn resolve_details(source: &Path, nodes: &mut [NodePlan]) -> Result<(), SceneError> {
+    if nodes.iter().all(|n| n.detail_of.is_none()) {
+        return Ok(());
+    }
+    // Parents are planned before their children.
+    let mut world_from_local = Vec::with_capacity(nodes.len());
+    for n in nodes.iter() {
+        let local = n.transform.to_affine();
+        let m = n
+            .parent
+            .map_or(local, |p: usize| world_from_local[p] * local);
+        world_from_local.push(m);
+    }
+    let views: Vec<DetailNode<'_>> = nodes
+        .iter()
+        .zip(&world_from_local)
+        .map(|(n, m)| DetailNode {
+            element: &n.element,
+            name: n.gltf_name.as_deref(),
+            detail_of: n.detail_of.as_deref(),
+            world_from_local: *m,
+            meshes: n.primitives.iter().map(|(mesh, _)| &**mesh).collect(),
+        })
+        .collect();
+    let bases = resolve_detail_of(source, &views)?;
+    for (n, b) in nodes.iter_mut().zip(bases) {
+        n.detail_base = b;
+    }
+    Ok(())
 }
 
 /// Warnings, one per kind of unsupported feature.
@@ -611,6 +664,7 @@ impl<'d> Importer<'d> {
             }
         }
 
+        resolve_details(self.source, &mut nodes)?;
         let (ambient, depth_cue, overflow) = match &scene {
             Some(scene) => {
                 let element = named("scenes", scene.index(), scene.name());
@@ -660,6 +714,12 @@ impl<'d> Importer<'d> {
             Some(light) => Some(self.light(&light)?),
             None => None,
         };
+        let foley = extras::parse_node_extras(
+            raw(node.extras()),
+            self.source,
+            &element,
+            &mut self.warnings.list,
+        )?;
         let mut primitives = Vec::new();
         if let Some(mesh) = node.mesh() {
             for primitive in mesh.primitives() {
@@ -678,6 +738,10 @@ impl<'d> Importer<'d> {
             camera,
             light,
             primitives,
+            gltf_name: node.name().map(str::to_owned),
+            element,
+            detail_of: foley.detail_of,
+            detail_base: None,
         })
     }
 

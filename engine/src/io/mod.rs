@@ -1,6 +1,7 @@
 //! Scenes in and images out: glTF import, built-in scenes, PNG/EXR output, references.
 
 pub mod builtin;
+pub mod detail_check;
 pub mod extras;
 pub mod file_access;
 pub mod framing;

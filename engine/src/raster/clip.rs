@@ -22,6 +22,8 @@ pub struct ViewTriangle {
     /// Screen-door transparency: this many sixteenths of the samples let what is behind show
     /// through (0 is opaque); see [`screen_door_level`].
     pub door: u8,
+    /// Its object's place among coplanar detail polygons (the depth test's priority).
+    pub detail: crate::scene::DetailRank,
 }
 
 /// The screen-door level of a material: its k_t in sixteenths when its transparency is
@@ -176,6 +178,7 @@ fn cut_triangle<const N: usize>(
     for k in 1..len as u32 - 1 {
         out.push(ViewTriangle {
             door: tri.door,
+            detail: tri.detail,
             v: [base_v, base_v + k, base_v + k + 1],
             a: [base_a, base_a + k, base_a + k + 1],
             source: tri.source,
@@ -273,6 +276,7 @@ mod tests {
             attrs: vec![[0.0], [1.0], [2.0]],
             triangles: vec![ViewTriangle {
                 door: 0,
+                detail: crate::scene::DetailRank::NONE,
                 v: [0, 1, 2],
                 a: [0, 1, 2],
                 source: 0,
@@ -295,6 +299,7 @@ mod tests {
             triangles: vec![
                 ViewTriangle {
                     door: 0,
+                    detail: crate::scene::DetailRank::NONE,
                     v: [0, 1, 2],
                     a: [0, 1, 2],
                     source: 7,
@@ -302,6 +307,7 @@ mod tests {
                 },
                 ViewTriangle {
                     door: 0,
+                    detail: crate::scene::DetailRank::NONE,
                     v: [0, 3, 2],
                     a: [0, 3, 2],
                     source: 8,

@@ -92,12 +92,14 @@ pub fn reject_outside_view_volume<const N: usize>(
     for &o in &b.visible_objects {
         let range = world.objects[o as usize].triangles.clone();
         let door = world.object_door(o);
+        let detail = world.objects[o as usize].detail;
         let (view, world) = (&*view, &*world);
         par::extend_range(stage, &mut b.clip.triangles, range, |t| {
             let v = world.triangles[t as usize];
             let back = !view.sees_front(world.positions[v[0] as usize], world.face_normal(t));
             ViewTriangle {
                 door,
+                detail,
                 v,
                 a: v,
                 source: t,

@@ -21,7 +21,7 @@ use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
 use super::viewport::ScreenVertex;
 use crate::display::overflow::apply_pointwise;
 use crate::lighting::apply_depth_cue;
-use crate::scene::{DepthCue, Overflow, OverflowMode};
+use crate::scene::{DepthCue, DetailRank, Overflow, OverflowMode};
 use crate::simd::Isa;
 
 /// Tile edge, pixels.
@@ -696,6 +696,41 @@ where
         let y1 = bounds[3].min((ty + th) as i32) as u32;
         // Depth is affine in screen space: z = z_o + zx (px - ox) + zy (py - oy), fixed-point px.
         let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], origin);
+        if tri.detail.is_ranked() && !painter {
+            // A base or detail polygon: its group's priority decides between coplanar
+            // fragments, so every sample is tested against what it holds.
+            let tol = detail_tolerance(zx, zy, v.map(|v| v.z));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let base = (((y - ty) * tw + (x - tx)) as usize) * spp;
+                    for s in base..base + spp {
+                        let (px, py) = if spp == 1 {
+                            (
+                                ((x as i64) << SUBPIXEL_BITS) + one / 2,
+                                ((y as i64) << SUBPIXEL_BITS) + one / 2,
+                            )
+                        } else {
+                            samples[s]
+                        };
+                        let e = setup.edges(px, py);
+                        if (e[0] | e[1] | e[2]) < 0 || screened(door, x, y, s - base) {
+                            continue;
+                        }
+                        counts.samples_covered += 1;
+                        let z = z_o + zy * (py - origin.1) as f32 + zx * (px - origin.0) as f32;
+                        let held = match visible[s] {
+                            NONE => DetailRank::NONE,
+                            j => triangles[bin[j as usize] as usize].detail,
+                        };
+                        if detail_wins(z, tri.detail, tol, depth[s], held) {
+                            depth[s] = z;
+                            visible[s] = k;
+                        }
+                    }
+                }
+            }
+            continue;
+        }
         if spp == 1 {
             let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
             // Each edge's least and greatest value over the pixel centres of x0..x1, y0..y1
@@ -1017,6 +1052,30 @@ fn count_volume_faces(
     }
 }
 
+/// The depth difference below which two fragments of one detail group count as coplanar:
+/// both planes come from vertices snapped to the subpixel grid (up to half a unit each way,
+/// so `|zx| + |zy|` per plane, with a margin for the plane setup's rounding), and from f32
+/// depths (a relative error of a few ulps, here 2^-16).
+#[must_use]
+#[inline]
+pub fn detail_tolerance(zx: f32, zy: f32, z: [f32; 3]) -> f32 {
+    16.0 * (zx.abs() + zy.abs()) + z.map(f32::abs).into_iter().fold(0.0, f32::max) / 65536.0
+}
+
+/// The z-buffer test with detail priority: `rank`'s fragment at depth `z` replaces the held
+/// one (depth `held_z`, rank `held`) when it is nearer, except that between fragments of one
+/// detail group within `tol` of each other the higher priority wins. Anything else nearer
+/// than the tolerance keeps its sample.
+#[must_use]
+#[inline]
+pub fn detail_wins(z: f32, rank: DetailRank, tol: f32, held_z: f32, held: DetailRank) -> bool {
+    if rank.related(held) && (z - held_z).abs() <= tol && rank.priority != held.priority {
+        rank.priority > held.priority
+    } else {
+        z > held_z
+    }
+}
+
 /// Depth test of the samples `depth`/`visible` of one row, at offsets `dx0 + i step` from the
 /// tile origin: triangle `k` takes those it is nearer at (all, when `painter`).
 #[allow(clippy::too_many_arguments)]
@@ -1269,6 +1328,7 @@ mod tests {
                     let v = if k == 0 { q } else { [q[0], q[2], q[1]] };
                     tris.push(ViewTriangle {
                         door: 0,
+                        detail: crate::scene::DetailRank::NONE,
                         v,
                         a: [0, 0, 0],
                         source: tris.len() as u32,
@@ -1311,6 +1371,7 @@ mod tests {
         let verts: Vec<ScreenVertex> = far.iter().chain(near.iter()).copied().collect();
         let tri = |o: u32, s: u32| ViewTriangle {
             door: 0,
+            detail: crate::scene::DetailRank::NONE,
             v: [o, o + 1, o + 2],
             a: [s; 3],
             source: s,
@@ -1357,6 +1418,7 @@ mod tests {
         let tris: Vec<ViewTriangle> = (0..4)
             .map(|t| ViewTriangle {
                 door: 0,
+                detail: crate::scene::DetailRank::NONE,
                 v: [3 * t, 3 * t + 1, 3 * t + 2],
                 a: [t; 3],
                 source: t,
@@ -1400,6 +1462,7 @@ mod tests {
         let attrs = [[0.0f32, 0.0], [1.0, 0.0], [0.0, 2.0]];
         let tri = [ViewTriangle {
             door: 0,
+            detail: crate::scene::DetailRank::NONE,
             v: [0, 1, 2],
             a: [0, 1, 2],
             source: 0,
@@ -1435,6 +1498,7 @@ mod tests {
         let attrs = [[0.0f32], [1.0], [0.0]];
         let tri = [ViewTriangle {
             door: 0,
+            detail: crate::scene::DetailRank::NONE,
             v: [0, 1, 2],
             a: [0, 1, 2],
             source: 0,

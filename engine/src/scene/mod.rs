@@ -4,6 +4,7 @@
 
 pub mod camera;
 pub mod default_lights;
+pub mod detail;
 pub mod framebuffer;
 pub mod light;
 pub mod material;
@@ -16,6 +17,7 @@ pub mod transform;
 pub mod view;
 
 pub use camera::{Camera, Projection};
+pub use detail::{DetailOf, DetailRank};
 pub use framebuffer::Framebuffer;
 pub use light::{AreaLight, Attenuation, DirectionalLight, Flaps, PointLight, WarnLight};
 pub use material::{Material, SpecularModel, TransparencyMode};

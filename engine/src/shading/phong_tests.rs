@@ -70,6 +70,7 @@ fn world() -> WorldBatch {
             vertices: v..v + 3,
             triangles: m as u32..m as u32 + 1,
             bounds: (Vec3::splat(-1.0), Vec3::splat(3.0)),
+            detail: crate::scene::DetailRank::NONE,
         });
     }
     WorldBatch {

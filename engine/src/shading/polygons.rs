@@ -208,6 +208,7 @@ mod tests {
             vertices: 0..positions.len() as u32,
             triangles: 0..n as u32,
             bounds: (Vec3::ZERO, Vec3::ONE),
+            detail: crate::scene::DetailRank::NONE,
         };
         WorldBatch {
             objects: vec![object],

@@ -316,6 +316,7 @@ impl ShadowVolumes {
                         source: k as u32,
                         back: false,
                         door: 0,
+                        detail: crate::scene::DetailRank::NONE,
                     });
                     continue;
                 }
@@ -334,6 +335,7 @@ impl ShadowVolumes {
                         source: k as u32,
                         back: false,
                         door: 0,
+                        detail: crate::scene::DetailRank::NONE,
                     });
                 }
             }
@@ -487,6 +489,7 @@ mod tests {
                 vertices: 0..positions.len() as u32,
                 triangles: 0..triangles.len() as u32,
                 bounds: (lo, hi),
+                detail: crate::scene::DetailRank::NONE,
             }],
             triangle_object: vec![0; triangles.len()],
             positions,

@@ -242,6 +242,7 @@ pub fn order_polygons(
             let v = [corners[0], corners[k], corners[k + 1]];
             out.push(ViewTriangle {
                 door: 0,
+                detail: foley_engine::scene::DetailRank::NONE,
                 v,
                 a: v,
                 source: p.source,

@@ -51,6 +51,7 @@ fn visible_triangles(
                     source: polygon.source,
                     back,
                     door: 0,
+                    detail: foley_engine::scene::DetailRank::NONE,
                 })
             }),
     );

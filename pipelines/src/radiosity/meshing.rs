@@ -690,6 +690,7 @@ pub(crate) mod tests {
                 vertices: v0..b.positions.len() as u32,
                 triangles: t0..b.triangles.len() as u32,
                 bounds: (Vec3::splat(-10.0), Vec3::splat(10.0)),
+                detail: foley_engine::scene::DetailRank::NONE,
             });
         }
         b
