@@ -16,6 +16,7 @@ use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
+use super::detail::DetailHits;
 use super::collapse::{collapse, levels};
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
@@ -54,6 +55,8 @@ pub struct SceneBvh {
     built_cost: f64,
     /// The instruction set traversals are compiled for ([`Isa::detect`]; tests set both).
     isa: Isa,
+    /// Detail polygons, preferred over their base at the same `t`.
+    details: DetailHits,
 }
 
 /// A refit is kept while the tree's surface-area proxy stays within this factor of the built
@@ -115,6 +118,7 @@ impl SceneBvh {
             topology: batch.triangles.clone(),
             built_cost,
             isa: Isa::detect(),
+            details: DetailHits::new(batch),
         }
     }
 
@@ -148,6 +152,7 @@ impl SceneBvh {
         }
         *bvh = refitted;
         self.positions = positions;
+        self.details = DetailHits::new(batch);
         self.build_seconds = start.elapsed().as_secs_f64();
         true
     }
@@ -182,7 +187,8 @@ impl SceneBvh {
     pub fn closest_hit(&self, ray: &Ray, skip: Option<u32>) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        with_axes!(pre.k, closest_hit_dispatch, self, bvh, &pre, ray, skip)
+        let hit = with_axes!(pre.k, closest_hit_dispatch, self, bvh, &pre, ray, skip)?;
+        Some(self.details.prefer(ray, hit, skip))
     }
 
     /// [`Self::closest_hit`] of each of `rays` into `hits` (`hits[i]` for `rays[i]`; the two
@@ -221,11 +227,14 @@ impl SceneBvh {
                 &mut packet,
                 &mut closest
             );
-            for (hit, best) in hits.iter_mut().zip(closest.0) {
-                *hit = best.map(|(slot, h)| Hit {
-                    t: h.t,
-                    triangle: self.triangle[slot as usize],
-                    barycentric: h.barycentric,
+            for ((hit, best), ray) in hits.iter_mut().zip(closest.0).zip(rays) {
+                *hit = best.map(|(slot, h)| {
+                    let hit = Hit {
+                        t: h.t,
+                        triangle: self.triangle[slot as usize],
+                        barycentric: h.barycentric,
+                    };
+                    self.details.prefer(ray, hit, skip)
                 });
             }
         }

@@ -8,6 +8,7 @@
 
 pub mod bvh;
 pub mod collapse;
+pub mod detail;
 pub mod node;
 pub mod offset;
 pub mod packet;

@@ -533,6 +533,12 @@ pub fn build_tree(world: &WorldBatch) -> BspTree {
         });
     }
 
+    // Detail polygons (FvDFH 16.3.1) after every polygon of lower priority: partitioning
+    // keeps the order, and a detail lies in its base's plane, so in the node that holds both
+    // the detail follows its base in the coplanar list and is painted over it.
+    if world.has_details() {
+        polys.sort_by_key(|p| world.triangle_detail(p.source).priority);
+    }
     // Partition the top of the tree in order, down to subtrees of TASK_POLYGONS.
     let mut tasks = Vec::new();
     let root = Pending {
