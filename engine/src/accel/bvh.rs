@@ -16,8 +16,8 @@ use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
-use super::detail::DetailHits;
 use super::collapse::{collapse, levels};
+use super::detail::DetailHits;
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;

@@ -329,6 +329,10 @@ fn merge_polygons(
     let mut out = Vec::new();
     let min_area2 = (extent * 1e-6).powi(2);
     for (o, object) in world.objects.iter().enumerate() {
+        // Detail polygons are not patches: they change their base's elements' rho and E.
+        if object.detail.priority > 0 {
+            continue;
+        }
         let tris: Vec<u32> = object.triangles.clone().collect();
         let corners: Vec<[(Key, Vec3); 3]> = tris
             .iter()

@@ -9,6 +9,7 @@
 //! per view ([`display`]): the elements' triangles through the z-buffer with the radiance
 //! `L = B / pi` interpolated, no lighting stage. [`recipe`] assembles both.
 
+pub mod detail_cover;
 pub mod display;
 pub mod form_factor;
 pub mod hemicube;
@@ -318,8 +319,11 @@ pub struct RadiositySolution {
     pub patch_form_factors: Option<FormFactorMatrix>,
     /// The row checks of the patch matrix.
     pub checks: RowChecks,
-    /// rho per patch.
+    /// rho per patch (the area-weighted mean of its elements').
     pub patch_reflectance: Vec<Vec3>,
+    /// rho per element: the patch's material's, or the mix with the detail polygons covering
+    /// it ([`detail_cover`]).
+    pub element_reflectance: Vec<Vec3>,
     /// E per element (with the punctual lights' reflected direct light).
     pub element_emission: Vec<Vec3>,
     /// E per patch (area-weighted from its elements).

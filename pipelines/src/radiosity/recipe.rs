@@ -38,6 +38,7 @@ use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::detail_cover::element_materials;
 use super::display::{list_elements_in_view, preview_image, transform_elements_to_clip};
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
@@ -95,21 +96,21 @@ pub fn mesh_into_patches(
         s.mesh = mesh_surfaces(&world, settings.patch_size, settings.element_size());
         s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
         let mesh = &s.mesh;
-        s.patch_reflectance = (0..mesh.patch_count())
-            .map(|p| {
-                world.source_materials
-                    [world.objects[mesh.patch_object(p) as usize].material as usize]
-                    .reflectance()
-            })
-            .collect();
+        let (rho, emission) = element_materials(&world, mesh);
+        // A patch reflects the area-weighted mean of its elements' rho.
+        let mut patch_rho = vec![Vec3::ZERO; mesh.patch_count()];
+        for (e, &p) in mesh.element_patch.iter().enumerate() {
+            patch_rho[p as usize] += rho[e] * mesh.element_area[e];
+        }
+        for (r, a) in patch_rho.iter_mut().zip(&mesh.patch_area) {
+            *r /= *a;
+        }
+        s.patch_reflectance = patch_rho;
+        s.element_reflectance = rho;
         // A patch emits E = pi L_e (one-sided, from its front).
-        s.element_emission = mesh
-            .element_patch
-            .iter()
-            .map(|&p| {
-                let o = &world.objects[mesh.patch_object(p as usize) as usize];
-                std::f32::consts::PI * world.source_materials[o.material as usize].emission
-            })
+        s.element_emission = emission
+            .into_iter()
+            .map(|l| std::f32::consts::PI * l)
             .collect();
         s.key = Some(key);
         s.seconds.meshing = start.elapsed().as_secs_f64();
@@ -198,7 +199,7 @@ pub fn shoot_punctual_lights(
     let bvh = visibility_of(&world);
     let reflected = reflected_direct_light(
         &s.mesh,
-        &s.patch_reflectance,
+        &s.element_reflectance,
         &lights.punctual,
         1e-4 * size,
         1e3 * size,
@@ -229,7 +230,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
     (0..s.mesh.element_count())
         .into_par_iter()
         .map(|e| {
-            let rho = s.patch_reflectance[s.mesh.element_patch[e] as usize];
+            let rho = s.element_reflectance[e];
             s.element_emission[e] + rho * dot_row_f32(f.row(e), patch_b)
         })
         .collect()
