@@ -32,6 +32,7 @@ pub const NAMES: &[&str] = &[
     "textured-checker",
     "solid-textures",
     "bump-sphere",
+    "detail-house",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -79,6 +80,10 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
         }
         "bump-sphere" => {
             spawn_bump_sphere(world);
+            Ok(Some(builtin_loaded(name)))
+        }
+        "detail-house" => {
+            super::detail_house::spawn_detail_house(world);
             Ok(Some(builtin_loaded(name)))
         }
         _ => Ok(None),
@@ -767,7 +772,8 @@ mod tests {
                 "glass-and-mirror",
                 "textured-checker",
                 "solid-textures",
-                "bump-sphere"
+                "bump-sphere",
+                "detail-house"
             ]
         );
         for name in NAMES {

@@ -2,6 +2,7 @@
 
 pub mod builtin;
 pub mod detail_check;
+pub mod detail_house;
 pub mod extras;
 pub mod file_access;
 pub mod framing;
