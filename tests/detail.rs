@@ -53,6 +53,8 @@ struct ViewCase {
     distance: f32,
     angle_deg: f32,
     occluder: bool,
+    /// The detail is spawned (so batched, drawn and built) before its base.
+    detail_first: bool,
 }
 
 impl ViewCase {
@@ -70,7 +72,9 @@ impl ViewCase {
         let a = self.angle_deg.to_radians();
         // Half angles of the base's extent seen from the eye (2 scales away, so 0.25 rad wide).
         let h_half = (0.6 * SIDE / 2.0f32).atan();
-        let v_half = (0.6 * SIDE * a.cos() / (2.0 - 0.6 * SIDE * a.sin())).atan().max(1e-3);
+        let v_half = (0.6 * SIDE * a.cos() / (2.0 - 0.6 * SIDE * a.sin()))
+            .atan()
+            .max(1e-3);
         let width = 192;
         let height = ((width as f32 * v_half.tan() / h_half.tan()).round() as u32).clamp(24, 192);
         (2.0 * v_half, width, height)
@@ -80,15 +84,21 @@ impl ViewCase {
         let k = self.scale();
         let mut world = World::new();
         let h = 0.5 * SIDE * k;
-        let base = world
-            .spawn((
-                Transform::IDENTITY,
-                Mesh::new(rect(-h, -h, h, h, 0.0)),
-                Material::lambertian(BASE),
-            ))
-            .id();
+        // Entity order is batch order: the first spawned is drawn first.
+        let first = world.spawn_empty().id();
+        let second = world.spawn_empty().id();
+        let (detail, base) = if self.detail_first {
+            (first, second)
+        } else {
+            (second, first)
+        };
+        world.entity_mut(base).insert((
+            Transform::IDENTITY,
+            Mesh::new(rect(-h, -h, h, h, 0.0)),
+            Material::lambertian(BASE),
+        ));
         let d = DETAIL_HALF * k;
-        world.spawn((
+        world.entity_mut(detail).insert((
             Transform::IDENTITY,
             Mesh::new(rect(-d, -d, d, d, 0.0)),
             Material::lambertian(DETAIL),
@@ -233,10 +243,17 @@ fn check(case: ViewCase, pipeline: PipelineName) -> (usize, usize) {
 }
 
 fn check_all(case: ViewCase, min_inside: usize) {
-    for pipeline in ALL {
+    for (pipeline, detail_first) in ALL.into_iter().flat_map(|p| [(p, false), (p, true)]) {
+        let case = ViewCase {
+            detail_first,
+            ..case
+        };
         let (inside, checked) = check(case, pipeline);
         eprintln!("{pipeline} {case:?}: {inside} detail pixels of {checked} checked");
-        assert!(inside >= min_inside, "{pipeline} {case:?}: only {inside} detail pixels checked");
+        assert!(
+            inside >= min_inside,
+            "{pipeline} {case:?}: only {inside} detail pixels checked"
+        );
     }
 }
 
@@ -247,6 +264,7 @@ fn the_detail_shows_everywhere_it_lies_a_millimetre_from_the_camera() {
             distance: 1e-3,
             angle_deg,
             occluder: false,
+            detail_first: false,
         };
         check_all(case, 40);
     }
@@ -259,6 +277,7 @@ fn the_detail_shows_everywhere_it_lies_ten_kilometres_from_the_camera() {
             distance: 1e4,
             angle_deg,
             occluder: false,
+            detail_first: false,
         };
         check_all(case, 40);
     }
@@ -271,6 +290,7 @@ fn a_detail_behind_an_occluder_stays_hidden() {
             distance: 3.0,
             angle_deg,
             occluder: true,
+            detail_first: false,
         };
         check_all(case, 40);
     }
@@ -287,6 +307,7 @@ fn radiosity_elements_take_the_area_weighted_rho_of_the_detail() {
         distance: 4.0,
         angle_deg: 0.0,
         occluder: false,
+        detail_first: true,
     };
     let k = case.scale();
     let mut opts = RenderOptions::new("detail", PipelineName::Radiosity);
@@ -300,7 +321,11 @@ fn radiosity_elements_take_the_area_weighted_rho_of_the_detail() {
         .world
         .get_resource::<foley::pipelines::radiosity::RadiositySolution>()
         .expect("the radiosity solution");
-    assert_eq!(s.mesh.element_count(), 9, "one base quad of 3 x 3 elements, no detail patch");
+    assert_eq!(
+        s.mesh.element_count(),
+        9,
+        "one base quad of 3 x 3 elements, no detail patch"
+    );
     let rho = |od: Vec3| od; // pi k_d O_d with k_d = 1/pi
     for e in 0..9 {
         let c = s.mesh.element_centre[e] / k;
@@ -341,12 +366,18 @@ fn gltf_scene(nodes: &[(&str, f32, f32, Option<&str>)]) -> serde_json::Value {
         }
         views.push(serde_json::json!({"buffer": 0, "byteOffset": offset, "byteLength": 48}));
         views.push(serde_json::json!({"buffer": 0, "byteOffset": offset + 48, "byteLength": 12}));
-        accessors.push(serde_json::json!({"bufferView": 2 * i, "componentType": 5126, "count": 4,
-            "type": "VEC3", "min": [-h, -h, z], "max": [h, h, z]}));
-        accessors.push(serde_json::json!({"bufferView": 2 * i + 1, "componentType": 5123,
-            "count": 6, "type": "SCALAR"}));
-        meshes.push(serde_json::json!({"primitives": [{"attributes": {"POSITION": 2 * i},
-            "indices": 2 * i + 1}]}));
+        accessors.push(
+            serde_json::json!({"bufferView": 2 * i, "componentType": 5126, "count": 4,
+            "type": "VEC3", "min": [-h, -h, z], "max": [h, h, z]}),
+        );
+        accessors.push(
+            serde_json::json!({"bufferView": 2 * i + 1, "componentType": 5123,
+            "count": 6, "type": "SCALAR"}),
+        );
+        meshes.push(
+            serde_json::json!({"primitives": [{"attributes": {"POSITION": 2 * i},
+            "indices": 2 * i + 1}]}),
+        );
     }
     let nodes_json: Vec<_> = nodes
         .iter()
@@ -419,7 +450,13 @@ fn gltf_detail_of_errors_name_the_node() {
         "{off}"
     );
     let cycle = load_error(&[("a", 0.0, 1.0, Some("b")), ("b", 0.0, 0.5, Some("a"))]);
-    assert!(cycle.contains("extras.foley.detail_of") && cycle.contains("cycle"), "{cycle}");
+    assert!(
+        cycle.contains("extras.foley.detail_of") && cycle.contains("cycle"),
+        "{cycle}"
+    );
     let own = load_error(&[("a", 0.0, 1.0, Some("a"))]);
-    assert!(own.contains(r#""a" extras.foley.detail_of"#) && own.contains("cycle"), "{own}");
+    assert!(
+        own.contains(r#""a" extras.foley.detail_of"#) && own.contains("cycle"),
+        "{own}"
+    );
 }

@@ -115,7 +115,11 @@ pub fn spawn_detail_house(world: &mut World) {
         if side > 0.0 {
             corners.reverse();
         }
-        world.spawn((Transform::IDENTITY, Mesh::new(polygon(&corners)), roof.clone()));
+        world.spawn((
+            Transform::IDENTITY,
+            Mesh::new(polygon(&corners)),
+            roof.clone(),
+        ));
     }
     // The lawn.
     world.spawn((
