@@ -358,7 +358,7 @@ fn gltf_scene(nodes: &[(&str, f32, f32, Option<&str>)]) -> serde_json::Value {
         let offset = bytes.len();
         for p in [[-h, -h, *z], [*h, -h, *z], [*h, *h, *z], [-h, *h, *z]] {
             for c in p {
-                bytes.extend_from_slice(&(c as f32).to_le_bytes());
+                bytes.extend_from_slice(&c.to_le_bytes());
             }
         }
         for index in [0u16, 1, 2, 0, 2, 3] {

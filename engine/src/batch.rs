@@ -207,7 +207,7 @@ pub fn normal_matrix(m: Mat3) -> Mat3 {
 /// Modeling transform: (re)builds [`WorldBatch`] when geometry changed. The resource is
 /// borrowed mutably only then, so it is marked changed exactly when it was rebuilt: the caches
 /// downstream (BSP tree, BVH, shadow maps...) rebuild on `Res<WorldBatch>::is_changed()`.
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)] // a system's parameters
 pub fn transform_to_world(
     origin: Res<WorldOrigin>,
     mut batch: ResMut<WorldBatch>,
