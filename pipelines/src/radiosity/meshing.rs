@@ -329,6 +329,10 @@ fn merge_polygons(
     let mut out = Vec::new();
     let min_area2 = (extent * 1e-6).powi(2);
     for (o, object) in world.objects.iter().enumerate() {
+        // Detail polygons are not patches: they change their base's elements' rho and E.
+        if object.detail.priority > 0 {
+            continue;
+        }
         let tris: Vec<u32> = object.triangles.clone().collect();
         let corners: Vec<[(Key, Vec3); 3]> = tris
             .iter()
@@ -690,6 +694,7 @@ pub(crate) mod tests {
                 vertices: v0..b.positions.len() as u32,
                 triangles: t0..b.triangles.len() as u32,
                 bounds: (Vec3::splat(-10.0), Vec3::splat(10.0)),
+                detail: foley_engine::scene::DetailRank::NONE,
             });
         }
         b
