@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
+use foley_engine::bezier::TessellationTolerance;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
 use foley_engine::io::{LoadedScene, image_io, load_scene_with};
@@ -122,7 +123,12 @@ impl RenderOutput {
 }
 
 /// Settings keys every pipeline understands.
-const COMMON_KEYS: &[&str] = &["area_samples", "texture_filter"];
+const COMMON_KEYS: &[&str] = &[
+    "area_samples",
+    "texture_filter",
+    "tessellation_pixels",
+    "tessellation_tolerance",
+];
 
 fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
     for (flag, v) in [("--width", opts.width), ("--height", opts.height)] {
@@ -421,6 +427,24 @@ fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyErr
             area.samples = n;
         }
     }
+    let positive = |key: &str| -> Result<Option<f32>, FoleyError> {
+        opts.settings
+            .get(key)
+            .map(|v| {
+                v.parse::<f32>()
+                    .ok()
+                    .filter(|x| x.is_finite() && *x > 0.0)
+                    .ok_or_else(|| {
+                        FoleyError::Usage(format!("--set {key}={v}: expected a number > 0"))
+                    })
+            })
+            .transpose()
+    };
+    let defaults = TessellationTolerance::default();
+    world.insert_resource(TessellationTolerance {
+        pixels: positive("tessellation_pixels")?.unwrap_or(defaults.pixels),
+        world: positive("tessellation_tolerance")?,
+    });
     world.insert_resource(RenderSettings {
         spp: opts.spp,
         seed: opts.seed,

@@ -37,6 +37,8 @@ pub struct SceneFeatures {
     pub shadow_method: ShadowMethod,
     /// The scene has a depth cue.
     pub depth_cue: bool,
+    /// Number of Bezier surfaces (entities with bicubic patches to tessellate).
+    pub bezier_surfaces: usize,
 }
 
 impl SceneFeatures {
@@ -68,6 +70,10 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         directional_lights: world.query::<&DirectionalLight>().iter(world).count(),
         warn_lights: world.query::<&WarnLight>().iter(world).count(),
         depth_cue: world.contains_resource::<DepthCue>(),
+        bezier_surfaces: world
+            .query::<&crate::bezier::BezierSurface>()
+            .iter(world)
+            .count(),
         ..SceneFeatures::default()
     };
     f.shadows = world.query::<&PointLight>().iter(world).any(|l| l.shadows)

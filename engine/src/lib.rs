@@ -7,6 +7,7 @@
 
 pub mod accel;
 pub mod batch;
+pub mod bezier;
 pub mod display;
 pub mod error;
 pub mod features;

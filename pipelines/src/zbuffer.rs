@@ -13,6 +13,7 @@
 use bevy_ecs::schedule::ScheduleLabel;
 use bevy_ecs::schedule::common_conditions::resource_changed;
 use foley_engine::batch::{WorldBatch, choose_world_origin, transform_to_world};
+use foley_engine::bezier::{tessellate_bezier_for_view, tessellate_bezier_to_tolerance};
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
@@ -64,6 +65,7 @@ pub fn recipe(shading: Shading, features: &SceneFeatures) -> Recipe {
         Shading::Phong => Recipe::new(ZBufferPhong),
     };
     add_traverse_database(&mut r, features);
+    add_tessellation(&mut r, features, true);
     // 2. Modeling transform: primitives to world coordinates (cached while geometry is still).
     r.add(ModelingTransform, transform_to_world);
     add_tangent_frames(&mut r, features.bump_mapped, "no bump-mapped material");
@@ -249,6 +251,28 @@ pub fn add_tangent_frames(r: &mut Recipe, wanted: bool, reason: &'static str) {
         );
     } else {
         r.leave_out(build_tangent_frames, reason);
+    }
+}
+
+/// Stage 1's curved surfaces, after the view is known and before the modeling transform reads
+/// the meshes: tessellated by projected size when `per_view` (the z-buffer pipelines), else
+/// once to a world tolerance (the pipelines whose first pass is view independent). Left out
+/// when the scene has no Bezier surface.
+pub fn add_tessellation(r: &mut Recipe, features: &SceneFeatures, per_view: bool) {
+    let none = "no Bezier surface in the scene";
+    let wanted = features.bezier_surfaces > 0;
+    if per_view {
+        r.add_if(wanted, TraverseDatabase, tessellate_bezier_for_view, none);
+        r.leave_out(
+            tessellate_bezier_to_tolerance,
+            "the z-buffer tessellates per view, by projected size",
+        );
+    } else {
+        r.add_if(wanted, TraverseDatabase, tessellate_bezier_to_tolerance, none);
+        r.leave_out(
+            tessellate_bezier_for_view,
+            "the first pass is view independent: tessellated once to a world tolerance",
+        );
     }
 }
 

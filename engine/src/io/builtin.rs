@@ -32,6 +32,7 @@ pub const NAMES: &[&str] = &[
     "textured-checker",
     "solid-textures",
     "bump-sphere",
+    "teapot",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -81,6 +82,7 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
             spawn_bump_sphere(world);
             Ok(Some(builtin_loaded(name)))
         }
+        "teapot" => Ok(Some(super::teapot::load_teapot(world))),
         _ => Ok(None),
     }
 }

@@ -15,6 +15,7 @@ use std::path::Path;
 use glam::Vec3;
 use serde_json::{Map, Value};
 
+use crate::bezier::BezierSurface;
 use crate::error::SceneError;
 use crate::scene::{Attenuation, DepthCue, Flaps, OverflowMode, SpecularModel, TransparencyMode};
 use crate::texture::{SolidKind, SolidTexture};
@@ -296,6 +297,42 @@ pub fn parse_scene_extras(
     })
 }
 
+/// `nodes[i].extras.foley`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NodeExtras {
+    /// `bezier: {control_points: [[x, y, z], ...], patches: [[16 indices], ...]}`: bicubic
+    /// Bezier patches in the node's frame (each patch row-major, P_ij at `4 i + j`; front on
+    /// the side of P_u x P_v), drawn with the material `material` (an index into the file's
+    /// materials, default glTF's default material).
+    pub bezier: Option<(BezierSurface, Option<usize>)>,
+}
+
+/// Reads a node's `extras.foley` (`element` names the node, `nodes[2] "pot"`).
+pub fn parse_node_extras(
+    extras: Option<&str>,
+    source: &Path,
+    element: &str,
+    warnings: &mut Vec<String>,
+) -> Result<NodeExtras, SceneError> {
+    let Some(mut foley) = Foley::parse(extras, source, element)? else {
+        return Ok(NodeExtras::default());
+    };
+    let bezier = match foley.object("bezier")? {
+        None => None,
+        Some(mut bezier) => {
+            let points = bezier.required("control_points", Foley::points)?;
+            let patches = bezier.required("patches", Foley::patches)?;
+            let material = bezier.index("material")?;
+            let surface = BezierSurface::new(points, patches)
+                .map_err(|m| bezier.invalid("patches", m))?;
+            bezier.warn_unknown(warnings);
+            Some((surface, material))
+        }
+    };
+    foley.warn_unknown(warnings);
+    Ok(NodeExtras { bezier })
+}
+
 /// One JSON object of foley parameters being read: keys are removed as they are read, so what is
 /// left at the end is unknown.
 struct Foley<'a> {
@@ -474,6 +511,54 @@ impl<'a> Foley<'a> {
             ));
         }
         Ok(slab)
+    }
+
+    /// A non-empty array of points `[x, y, z]`, each finite.
+    fn points(&mut self, key: &str) -> Result<Option<Vec<Vec3>>, SceneError> {
+        let Some(value) = self.map.remove(key) else {
+            return Ok(None);
+        };
+        let Some(items) = value.as_array().filter(|a| !a.is_empty()) else {
+            return Err(self.wrong_type(key, "a non-empty array of [x, y, z]", &value));
+        };
+        let mut out = Vec::with_capacity(items.len());
+        for (k, item) in items.iter().enumerate() {
+            let name = format!("{key}[{k}]");
+            let mut one = Foley {
+                map: Map::from_iter([(name.clone(), item.clone())]),
+                element: self.element.clone(),
+                source: self.source,
+            };
+            out.push(Vec3::from_array(one.numbers::<3>(&name)?.unwrap_or_default()));
+        }
+        Ok(Some(out))
+    }
+
+    /// A non-empty array of patches, each 16 integers >= 0 (range checked by the caller).
+    fn patches(&mut self, key: &str) -> Result<Option<Vec<[u32; 16]>>, SceneError> {
+        let Some(value) = self.map.remove(key) else {
+            return Ok(None);
+        };
+        let Some(items) = value.as_array().filter(|a| !a.is_empty()) else {
+            return Err(self.wrong_type(key, "a non-empty array of patches", &value));
+        };
+        let mut out = Vec::with_capacity(items.len());
+        for (k, item) in items.iter().enumerate() {
+            let expected = "an array of 16 control point indices (integers >= 0)";
+            let indices: Option<Vec<u32>> = item
+                .as_array()
+                .filter(|a| a.len() == 16)
+                .and_then(|a| {
+                    a.iter()
+                        .map(|i| i.as_u64().and_then(|i| u32::try_from(i).ok()))
+                        .collect()
+                });
+            match indices.and_then(|i| <[u32; 16]>::try_from(i).ok()) {
+                Some(patch) => out.push(patch),
+                None => return Err(self.wrong_type(&format!("{key}[{k}]"), expected, item)),
+            }
+        }
+        Ok(Some(out))
     }
 
     /// A non-negative integer (an index).

@@ -25,6 +25,7 @@ use gltf::mesh::Mode;
 
 use super::LoadedScene;
 use super::extras::{self, MaterialExtras};
+use crate::bezier::BezierSurface;
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use super::tangents;
@@ -401,6 +402,7 @@ struct NodePlan {
     camera: Option<Camera>,
     light: Option<LightPlan>,
     primitives: Vec<(Arc<MeshData>, Material)>,
+    bezier: Option<(BezierSurface, Material)>,
 }
 
 #[derive(Clone, Copy)]
@@ -442,6 +444,9 @@ impl ScenePlan {
             }
             let id = entity.id();
             entities.push(id);
+            if let Some((surface, material)) = node.bezier {
+                world.spawn((Transform::IDENTITY, ChildOf(id), material, surface.bundle()));
+            }
             for (mesh, material) in node.primitives {
                 let emissive = material.is_emissive();
                 let mut child =
@@ -669,9 +674,32 @@ impl<'d> Importer<'d> {
                 }
             }
         }
+        let foley = extras::parse_node_extras(
+            raw(node.extras()),
+            self.source,
+            &element,
+            &mut self.warnings.list,
+        )?;
+        let bezier = match foley.bezier {
+            None => None,
+            Some((surface, None)) => Some((surface, Material::default())),
+            Some((surface, Some(index))) => {
+                let Some(material) = self.document.materials().nth(index) else {
+                    return Err(self.invalid(
+                        format!("{element} extras.foley.bezier.material"),
+                        format!(
+                            "index {index} is out of range ({} materials)",
+                            self.document.materials().len()
+                        ),
+                    ));
+                };
+                Some((surface, self.material(&material)?))
+            }
+        };
         Ok(NodePlan {
             parent,
             transform,
+            bezier,
             name: node
                 .name()
                 .map_or_else(|| format!("nodes[{}]", node.index()), str::to_owned),

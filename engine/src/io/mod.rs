@@ -10,6 +10,7 @@ pub mod normals;
 pub mod output_file;
 pub mod primitives;
 pub mod tangents;
+pub mod teapot;
 pub mod texture_decode;
 
 use std::path::Path;

@@ -93,7 +93,7 @@ pub fn select_view(
         .and_then(|a| cameras.get(a.0).ok())
         .or_else(|| cameras.iter().min_by_key(|(e, c, _, _)| (c.order, *e)));
     let Some((entity, camera, global, framebuffer)) = chosen else {
-        *view = View::default();
+        view.set_if_neq(View::default());
         return;
     };
     // The camera's rigid frame: scale on a camera node must not distort the view, but a
@@ -121,7 +121,9 @@ pub fn select_view(
             (true, DepthFromClip::Orthographic { znear, zfar })
         }
     };
-    *view = View {
+    // Written only when it differs, so `Res<View>::is_changed()` says the view moved (the
+    // per-view tessellation of curved surfaces waits for that).
+    view.set_if_neq(View {
         camera: Some(entity),
         width: camera.width,
         height: camera.height,
@@ -132,7 +134,7 @@ pub fn select_view(
         forward: (rotation * Vec3::NEG_Z).normalize(),
         orthographic,
         depth_from_clip,
-    };
+    });
     if framebuffer.is_none_or(|f| f.width != camera.width || f.height != camera.height) {
         commands
             .entity(entity)

@@ -172,6 +172,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(BspPhong);
     // 1. Traverse database, as in the z-buffer pipelines.
     crate::zbuffer::add_traverse_database(&mut r, features);
+    crate::zbuffer::add_tessellation(&mut r, features, false);
     // 2. Modeling transform, then the first pass: the tree over the world-space polygons.
     r.add(ModelingTransform, transform_to_world);
     // Textured opaque scenes only: the compositing path has no surface detail.

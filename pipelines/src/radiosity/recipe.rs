@@ -487,6 +487,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         sample_area_lights,
         "emissive surfaces are radiosity emitters (patches with E = pi L_e)",
     );
+    crate::zbuffer::add_tessellation(&mut r, features, false);
     // 2. Modeling transform; then the first pass, the seed's "cálculo de intensidad de vértices
     // usando el método de radiosidad" (each step a no-op unless it must rerun).
     r.add(ModelingTransform, transform_to_world);

@@ -49,6 +49,7 @@ pub fn ray_kinds(features: &SceneFeatures) -> RayKinds {
 pub fn recipe(features: &SceneFeatures) -> Recipe {
     let mut r = Recipe::new(RayTrace);
     add_traverse_database(&mut r, features);
+    crate::zbuffer::add_tessellation(&mut r, features, false);
     r.add(ModelingTransform, transform_to_world);
     add_tangent_frames(&mut r, features.bump_mapped, "no bump-mapped material");
     // First pass: the BVH, rebuilt only when the batch changed.
