@@ -66,7 +66,10 @@ fn flat_quad_tessellates_to_its_plane_exactly() {
         })
         .sum();
     let expected = (b - a).cross(c - a).length();
-    assert!((area - expected).abs() < 1e-4 * expected, "{area} vs {expected}");
+    assert!(
+        (area - expected).abs() < 1e-4 * expected,
+        "{area} vs {expected}"
+    );
 }
 
 /// A quarter cylinder of radius r from the standard cubic arc (inner control points at
@@ -75,29 +78,42 @@ fn flat_quad_tessellates_to_its_plane_exactly() {
 /// every triangle's centroid is within the chord tolerance (plus that error) of it.
 #[test]
 fn cylinder_patch_matches_its_evaluation() {
-    let (r, h, k) = (2.0_f32, 3.0_f32, 4.0 / 3.0 * (std::f32::consts::PI / 8.0).tan());
+    let (r, h, k) = (
+        2.0_f32,
+        3.0_f32,
+        4.0 / 3.0 * (std::f32::consts::PI / 8.0).tan(),
+    );
     let arc = [
         Vec3::new(r, 0.0, 0.0),
         Vec3::new(r, r * k, 0.0),
         Vec3::new(r * k, r, 0.0),
         Vec3::new(0.0, r, 0.0),
     ];
-    // u along the axis (z), v around it: P_u x P_v = z x tangent points outwards.
+    // u around the axis, v along it (z): P_u x P_v = tangent x z points outwards.
     let patch = BicubicPatch {
-        points: std::array::from_fn(|m| arc[m % 4] + Vec3::Z * (h * (m / 4) as f32 / 3.0)),
+        points: std::array::from_fn(|m| arc[m / 4] + Vec3::Z * (h * (m % 4) as f32 / 3.0)),
     };
     let tolerance = 1e-3;
     let level = levels(&[patch], tolerance);
     let mesh = tessellate_patches(&[patch], &level);
-    assert!(level[0].n_v > 4, "{:?}", level[0]);
+    assert!(level[0].n_u > 4, "{:?}", level[0]);
     let radial_error = 2.8e-4 * r;
     for ((p, n), uv) in mesh.positions.iter().zip(&mesh.normals).zip(&mesh.uvs) {
         let evaluated = patch.evaluate(uv.x, uv.y);
-        assert!((*p - evaluated.position).length() < 1e-6, "{p} vs {}", evaluated.position);
+        assert!(
+            (*p - evaluated.position).length() < 1e-6,
+            "{p} vs {}",
+            evaluated.position
+        );
         let radius = p.truncate().length();
         assert!((radius - r).abs() < radial_error, "radius {radius}");
+        // Perpendicular to the axis, and radial up to the cubic arc's tangent error (its
+        // direction strays from the circle's by up to ~1.3e-3 rad).
         let radial = Vec3::new(p.x, p.y, 0.0).normalize();
-        assert!((*n - radial).length() < 1e-3, "{n} vs {radial}");
+        assert!(
+            n.z.abs() < 1e-6 && (*n - radial).length() < 2e-3,
+            "{n} vs {radial}"
+        );
     }
     for [p, q, s] in triangles(&mesh) {
         let centroid = (p + q + s) / 3.0;
@@ -118,7 +134,9 @@ fn patch_edges(patches: &[BicubicPatch]) -> HashMap<[[u32; 3]; 4], usize> {
             if b.iter().all(|x| *x == b[0]) {
                 continue; // collapsed to a point (lid knob, bottom centre)
             }
-            let key = canonical_curve(&b).0.map(|x| x.to_array().map(f32::to_bits));
+            let key = canonical_curve(&b)
+                .0
+                .map(|x| x.to_array().map(f32::to_bits));
             *uses.entry(key).or_insert(0) += 1;
         }
     }
@@ -138,7 +156,10 @@ fn teapot_tessellation_has_no_cracks() {
     let teapot = utah_teapot();
     let patches = teapot.local_patches();
     let uses = patch_edges(&patches);
-    assert!(uses.values().all(|n| *n <= 2), "a patch edge shared by three patches");
+    assert!(
+        uses.values().all(|n| *n <= 2),
+        "a patch edge shared by three patches"
+    );
     let open: Vec<[Vec3; 4]> = patches
         .iter()
         .flat_map(|p| [p.row(0), p.row(3), p.column(0), p.column(3)])
@@ -149,7 +170,11 @@ fn teapot_tessellation_has_no_cracks() {
         .collect();
     // Newell's data: 12 shared-by-one curves (lid rim 4, body rim 4, spout tip 2... ) vary by
     // how the spout and handle meet the body; what matters is that they exist and are few.
-    assert!(!open.is_empty() && open.len() < 40, "{} open curves", open.len());
+    assert!(
+        !open.is_empty() && open.len() < 40,
+        "{} open curves",
+        open.len()
+    );
     for tolerance in [3e-2, 1e-2, 2e-3] {
         let level = levels(&patches, tolerance);
         let mesh = tessellate_patches(&patches, &level);
@@ -157,7 +182,9 @@ fn teapot_tessellation_has_no_cracks() {
         for [a, b, c] in triangles(&mesh) {
             for (p, q) in [(a, b), (b, c), (c, a)] {
                 let (p, q) = (bits(p), bits(q));
-                *edges.entry(if p < q { (p, q) } else { (q, p) }).or_insert(0) += 1;
+                *edges
+                    .entry(if p < q { (p, q) } else { (q, p) })
+                    .or_insert(0) += 1;
             }
         }
         // The vertices the open curves get at their level.
@@ -239,7 +266,10 @@ fn normals_are_unit_at_the_collapsed_corners() {
     for tolerance in [5e-2, 5e-3] {
         let mesh = tessellate_patches(&patches, &levels(&patches, tolerance));
         for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
-            assert!(n.is_finite() && (n.length() - 1.0).abs() < 1e-4, "{n} at {p}");
+            assert!(
+                n.is_finite() && (n.length() - 1.0).abs() < 1e-4,
+                "{n} at {p}"
+            );
             if (*p - Vec3::new(0.0, 3.15, 0.0)).length() < 1e-6 {
                 assert!((*n - Vec3::Y).length() < 1e-3, "knob {n}");
                 knob += 1;
@@ -281,7 +311,10 @@ fn triangle_count_follows_the_projected_size() {
         recipe.run(&mut world);
         let (triangles, retessellated) = counts(&world);
         assert_eq!(retessellated, 1, "{distance}");
-        assert!(triangles > previous, "{distance}: {triangles} after {previous}");
+        assert!(
+            triangles > previous,
+            "{distance}: {triangles} after {previous}"
+        );
         previous = triangles;
     }
     recipe.run(&mut world);
@@ -349,6 +382,7 @@ fn bezier_extras_load_and_bad_ones_name_the_node() {
         .map(|s| s.patches.len())
         .collect();
     assert_eq!(surfaces, [1]);
+    let zeros = vec![0u32; 16];
     let cases = [
         (
             json!({"control_points": quad_points(), "patches": [(1..17).collect::<Vec<u32>>()]}),
@@ -359,14 +393,14 @@ fn bezier_extras_load_and_bad_ones_name_the_node() {
             "patches[0]",
         ),
         (
-            json!({"control_points": [[0.0, 1.0]], "patches": [[0; 16]]}),
+            json!({"control_points": [[0.0, 1.0]], "patches": [zeros]}),
             "control_points[0]",
         ),
         (
-            json!({"control_points": [[0.0, 1e39, 0.0]], "patches": [[0; 16]]}),
+            json!({"control_points": [[0.0, 1e39, 0.0]], "patches": [zeros]}),
             "finite",
         ),
-        (json!({"patches": [[0; 16]]}), "control_points"),
+        (json!({"patches": [zeros]}), "control_points"),
         (
             json!({"control_points": quad_points(), "patches": [(0..16).collect::<Vec<u32>>()], "material": 3}),
             "material",

@@ -268,7 +268,12 @@ pub fn add_tessellation(r: &mut Recipe, features: &SceneFeatures, per_view: bool
             "the z-buffer tessellates per view, by projected size",
         );
     } else {
-        r.add_if(wanted, TraverseDatabase, tessellate_bezier_to_tolerance, none);
+        r.add_if(
+            wanted,
+            TraverseDatabase,
+            tessellate_bezier_to_tolerance,
+            none,
+        );
         r.leave_out(
             tessellate_bezier_for_view,
             "the first pass is view independent: tessellated once to a world tolerance",

@@ -42,6 +42,9 @@ impl BezierSurface {
     /// # Errors
     /// What is wrong, naming the patch, index or point.
     pub fn new(control_points: Vec<Vec3>, patches: Vec<[u32; 16]>) -> Result<Self, String> {
+        // -0 + 0 is +0: one zero, so equal points have equal bits (shared edges are matched
+        // and evaluated by their bits).
+        let control_points = control_points.into_iter().map(|p| p + Vec3::ZERO).collect();
         let surface = Self {
             control_points,
             patches,
@@ -95,7 +98,11 @@ impl BezierSurface {
 
     /// Every patch in world space relative to `origin`, through `global`.
     #[must_use]
-    pub fn world_patches(&self, origin: &WorldOrigin, global: &GlobalTransform) -> Vec<BicubicPatch> {
+    pub fn world_patches(
+        &self,
+        origin: &WorldOrigin,
+        global: &GlobalTransform,
+    ) -> Vec<BicubicPatch> {
         (0..self.patches.len())
             .map(|k| self.patch_with(k, |p| origin.transform_point(global, p)))
             .collect()

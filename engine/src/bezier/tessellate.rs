@@ -81,14 +81,26 @@ pub fn patch_levels(patch: &BicubicPatch, level_of: &impl Fn(&[Vec3; 4]) -> u32)
         edge(patch.column(3)),
     ];
     let inner = |b: [Vec3; 4]| level_of(&b).clamp(1, MAX_LEVEL);
-    let n_u = [edges[2], edges[3], inner(patch.column(1)), inner(patch.column(2)), 2]
-        .into_iter()
-        .max()
-        .unwrap_or(2);
-    let n_v = [edges[0], edges[1], inner(patch.row(1)), inner(patch.row(2)), 2]
-        .into_iter()
-        .max()
-        .unwrap_or(2);
+    let n_u = [
+        edges[2],
+        edges[3],
+        inner(patch.column(1)),
+        inner(patch.column(2)),
+        2,
+    ]
+    .into_iter()
+    .max()
+    .unwrap_or(2);
+    let n_v = [
+        edges[0],
+        edges[1],
+        inner(patch.row(1)),
+        inner(patch.row(2)),
+        2,
+    ]
+    .into_iter()
+    .max()
+    .unwrap_or(2);
     PatchLevels { edges, n_u, n_v }
 }
 

@@ -42,11 +42,7 @@ pub fn metres_per_pixel(view: &View, b: &[Vec3; 4]) -> Option<f32> {
 
 /// The levels of every patch of `patches` (world space) for `view` at `pixels` of chord error.
 #[must_use]
-pub fn view_levels(
-    view: &View,
-    patches: &[super::BicubicPatch],
-    pixels: f32,
-) -> Vec<PatchLevels> {
+pub fn view_levels(view: &View, patches: &[super::BicubicPatch], pixels: f32) -> Vec<PatchLevels> {
     let level_of = |b: &[Vec3; 4]| match metres_per_pixel(view, b) {
         Some(mpp) => flatness_level(b, pixels * mpp),
         None => 1,

@@ -54,8 +54,7 @@ pub fn tessellate_bezier_to_tolerance(
                 .iter()
                 .map(|p| patch_levels(p, &|b| flatness_level(b, metres)))
                 .collect();
-            if levels != tessellation.levels || tessellation.mode != mode || surface.is_changed()
-            {
+            if levels != tessellation.levels || tessellation.mode != mode || surface.is_changed() {
                 *mesh = Mesh::new(tessellate_patches(&surface.local_patches(), &levels));
                 *tessellation = BezierTessellation { mode, levels };
                 retessellated += 1;

@@ -323,8 +323,8 @@ pub fn parse_node_extras(
             let points = bezier.required("control_points", Foley::points)?;
             let patches = bezier.required("patches", Foley::patches)?;
             let material = bezier.index("material")?;
-            let surface = BezierSurface::new(points, patches)
-                .map_err(|m| bezier.invalid("patches", m))?;
+            let surface =
+                BezierSurface::new(points, patches).map_err(|m| bezier.invalid("patches", m))?;
             bezier.warn_unknown(warnings);
             Some((surface, material))
         }
@@ -529,7 +529,9 @@ impl<'a> Foley<'a> {
                 element: self.element.clone(),
                 source: self.source,
             };
-            out.push(Vec3::from_array(one.numbers::<3>(&name)?.unwrap_or_default()));
+            out.push(Vec3::from_array(
+                one.numbers::<3>(&name)?.unwrap_or_default(),
+            ));
         }
         Ok(Some(out))
     }
@@ -545,10 +547,8 @@ impl<'a> Foley<'a> {
         let mut out = Vec::with_capacity(items.len());
         for (k, item) in items.iter().enumerate() {
             let expected = "an array of 16 control point indices (integers >= 0)";
-            let indices: Option<Vec<u32>> = item
-                .as_array()
-                .filter(|a| a.len() == 16)
-                .and_then(|a| {
+            let indices: Option<Vec<u32>> =
+                item.as_array().filter(|a| a.len() == 16).and_then(|a| {
                     a.iter()
                         .map(|i| i.as_u64().and_then(|i| u32::try_from(i).ok()))
                         .collect()

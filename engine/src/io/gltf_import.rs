@@ -25,11 +25,11 @@ use gltf::mesh::Mode;
 
 use super::LoadedScene;
 use super::extras::{self, MaterialExtras};
-use crate::bezier::BezierSurface;
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
+use crate::bezier::BezierSurface;
 use crate::error::SceneError;
 use crate::scene::{
     Ambient, AreaLight, Attenuation, Camera, DepthCue, DirectionalLight, Flaps, Material, Mesh,

@@ -54,16 +54,17 @@ pub fn utah_teapot() -> BezierSurface {
 /// to the left, a little ambient, and a camera looking down at it.
 pub fn spawn_teapot(world: &mut World) {
     let teapot = utah_teapot();
-    world.spawn((
-        Transform::IDENTITY,
-        Material {
-            name: "teapot".to_owned(),
-            ks: 0.4,
-            n: 60.0,
-            ..Material::lambertian(Vec3::new(0.75, 0.18, 0.12))
-        },
-    ))
-    .insert(teapot.bundle());
+    world
+        .spawn((
+            Transform::IDENTITY,
+            Material {
+                name: "teapot".to_owned(),
+                ks: 0.4,
+                n: 60.0,
+                ..Material::lambertian(Vec3::new(0.75, 0.18, 0.12))
+            },
+        ))
+        .insert(teapot.bundle());
     world.spawn((
         Transform::IDENTITY,
         Mesh::new(grid_plane(14.0, 14.0, 1, 1)),
