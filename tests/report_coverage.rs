@@ -11,7 +11,7 @@ use foley::engine::shadow::ShadowMethod;
 use foley::pipelines::{PipelineName, build_recipe};
 
 /// Number of feature bits [`features`] reads.
-const FEATURE_BITS: u32 = 13;
+const FEATURE_BITS: u32 = 14;
 
 /// The features of combination `bits`: each count 0 or 1, each flag off or on. The literal names
 /// every field, so a new feature does not compile until it is enumerated here.
@@ -30,6 +30,7 @@ fn features(bits: u32) -> SceneFeatures {
         reflective: on(8),
         shadows: on(9),
         depth_cue: on(10),
+        bezier_surfaces: count(13),
         shadow_method: match (on(11), on(12)) {
             (false, false) => ShadowMethod::Map,
             (true, false) => ShadowMethod::Off,

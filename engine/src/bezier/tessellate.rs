@@ -118,6 +118,10 @@ pub fn edge_points(b: &[Vec3; 4], n: u32) -> Vec<Vec3> {
     points
 }
 
+/// One side of a patch for stitching: its control curve, its level, where its running
+/// parameter is in (u, v), and the grid's vertices along it.
+type Side = ([Vec3; 4], u32, fn(f32) -> (f32, f32), Vec<u32>);
+
 /// Appends one patch's triangles to `mesh`: vertices carry the analytic normal and `(u, v)`
 /// as texture coordinates; triangles run counter-clockwise seen from the side P_u x P_v
 /// points to. Triangles with two corners at one position (along an edge collapsed to a
@@ -156,29 +160,29 @@ pub fn tessellate_patch(patch: &BicubicPatch, levels: &PatchLevels, mesh: &mut M
     }
     // The four sides: the edge's own vertices (outer) zipped to the grid's outer ring (inner),
     // both in increasing running parameter.
-    let sides: [([Vec3; 4], u32, Box<dyn Fn(f32) -> (f32, f32)>, Vec<u32>); 4] = [
+    let sides: [Side; 4] = [
         (
             patch.row(0),
             levels.edges[0],
-            Box::new(|s| (0.0, s)),
+            |s| (0.0, s),
             (1..n_v).map(|j| at(1, j)).collect(),
         ),
         (
             patch.row(3),
             levels.edges[1],
-            Box::new(|s| (1.0, s)),
+            |s| (1.0, s),
             (1..n_v).map(|j| at(n_u - 1, j)).collect(),
         ),
         (
             patch.column(0),
             levels.edges[2],
-            Box::new(|s| (s, 0.0)),
+            |s| (s, 0.0),
             (1..n_u).map(|i| at(i, 1)).collect(),
         ),
         (
             patch.column(3),
             levels.edges[3],
-            Box::new(|s| (s, 1.0)),
+            |s| (s, 1.0),
             (1..n_u).map(|i| at(i, n_v - 1)).collect(),
         ),
     ];
