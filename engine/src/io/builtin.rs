@@ -33,6 +33,7 @@ pub const NAMES: &[&str] = &[
     "solid-textures",
     "bump-sphere",
     "detail-house",
+    "teapot",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -86,6 +87,7 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
             super::detail_house::spawn_detail_house(world);
             Ok(Some(builtin_loaded(name)))
         }
+        "teapot" => Ok(Some(super::teapot::load_teapot(world))),
         _ => Ok(None),
     }
 }

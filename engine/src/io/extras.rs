@@ -15,6 +15,7 @@ use std::path::Path;
 use glam::Vec3;
 use serde_json::{Map, Value};
 
+use crate::bezier::BezierSurface;
 use crate::error::SceneError;
 use crate::scene::{Attenuation, DepthCue, Flaps, OverflowMode, SpecularModel, TransparencyMode};
 use crate::texture::{SolidKind, SolidTexture};
@@ -243,36 +244,6 @@ pub fn parse_light_extras(
     })
 }
 
-/// `nodes[i].extras.foley`: each field is `None` when the key is absent.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct NodeExtras {
-    /// `detail_of`: the name of the node whose coplanar polygons this node's mesh polygons
-    /// are detail polygons of (FvDFH 16.3.1); the importer resolves and checks it.
-    pub detail_of: Option<String>,
-}
-
-/// Reads a node's `extras.foley` (`element` names the node, `nodes[2] "door"`).
-///
-/// # Errors
-/// A non-string or empty `detail_of`, or malformed JSON.
-pub fn parse_node_extras(
-    extras: Option<&str>,
-    source: &Path,
-    element: &str,
-    warnings: &mut Vec<String>,
-) -> Result<NodeExtras, SceneError> {
-    let Some(mut foley) = Foley::parse(extras, source, element)? else {
-        return Ok(NodeExtras::default());
-    };
-    let detail_of = match foley.map.remove("detail_of") {
-        None => None,
-        Some(Value::String(name)) if !name.is_empty() => Some(name),
-        Some(other) => return Err(foley.wrong_type("detail_of", "a node name", &other)),
-    };
-    foley.warn_unknown(warnings);
-    Ok(NodeExtras { detail_of })
-}
-
 /// Reads a scene's `extras.foley` (`element` names the scene, `scenes[0] "cornell_box"`).
 pub fn parse_scene_extras(
     extras: Option<&str>,
@@ -324,6 +295,53 @@ pub fn parse_scene_extras(
         overflow,
         exposure,
     })
+}
+
+/// `nodes[i].extras.foley`: each field is `None` when the key is absent.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NodeExtras {
+    /// `detail_of`: the name of the node whose coplanar polygons this node's mesh polygons
+    /// are detail polygons of (FvDFH 16.3.1); the importer resolves and checks it.
+    pub detail_of: Option<String>,
+    /// `bezier: {control_points: [[x, y, z], ...], patches: [[16 indices], ...]}`: bicubic
+    /// Bezier patches in the node's frame (each patch row-major, P_ij at `4 i + j`; front on
+    /// the side of P_u x P_v), drawn with the material `material` (an index into the file's
+    /// materials, default glTF's default material).
+    pub bezier: Option<(BezierSurface, Option<usize>)>,
+}
+
+/// Reads a node's `extras.foley` (`element` names the node, `nodes[2] "door"`).
+///
+/// # Errors
+/// A non-string or empty `detail_of`, a malformed `bezier`, or malformed JSON.
+pub fn parse_node_extras(
+    extras: Option<&str>,
+    source: &Path,
+    element: &str,
+    warnings: &mut Vec<String>,
+) -> Result<NodeExtras, SceneError> {
+    let Some(mut foley) = Foley::parse(extras, source, element)? else {
+        return Ok(NodeExtras::default());
+    };
+    let detail_of = match foley.map.remove("detail_of") {
+        None => None,
+        Some(Value::String(name)) if !name.is_empty() => Some(name),
+        Some(other) => return Err(foley.wrong_type("detail_of", "a node name", &other)),
+    };
+    let bezier = match foley.object("bezier")? {
+        None => None,
+        Some(mut bezier) => {
+            let points = bezier.required("control_points", Foley::points)?;
+            let patches = bezier.required("patches", Foley::patches)?;
+            let material = bezier.index("material")?;
+            let surface =
+                BezierSurface::new(points, patches).map_err(|m| bezier.invalid("patches", m))?;
+            bezier.warn_unknown(warnings);
+            Some((surface, material))
+        }
+    };
+    foley.warn_unknown(warnings);
+    Ok(NodeExtras { detail_of, bezier })
 }
 
 /// One JSON object of foley parameters being read: keys are removed as they are read, so what is
@@ -504,6 +522,54 @@ impl<'a> Foley<'a> {
             ));
         }
         Ok(slab)
+    }
+
+    /// A non-empty array of points `[x, y, z]`, each finite.
+    fn points(&mut self, key: &str) -> Result<Option<Vec<Vec3>>, SceneError> {
+        let Some(value) = self.map.remove(key) else {
+            return Ok(None);
+        };
+        let Some(items) = value.as_array().filter(|a| !a.is_empty()) else {
+            return Err(self.wrong_type(key, "a non-empty array of [x, y, z]", &value));
+        };
+        let mut out = Vec::with_capacity(items.len());
+        for (k, item) in items.iter().enumerate() {
+            let name = format!("{key}[{k}]");
+            let mut one = Foley {
+                map: Map::from_iter([(name.clone(), item.clone())]),
+                element: self.element.clone(),
+                source: self.source,
+            };
+            out.push(Vec3::from_array(
+                one.numbers::<3>(&name)?.unwrap_or_default(),
+            ));
+        }
+        Ok(Some(out))
+    }
+
+    /// A non-empty array of patches, each 16 integers >= 0 (range checked by the caller).
+    fn patches(&mut self, key: &str) -> Result<Option<Vec<[u32; 16]>>, SceneError> {
+        let Some(value) = self.map.remove(key) else {
+            return Ok(None);
+        };
+        let Some(items) = value.as_array().filter(|a| !a.is_empty()) else {
+            return Err(self.wrong_type(key, "a non-empty array of patches", &value));
+        };
+        let mut out = Vec::with_capacity(items.len());
+        for (k, item) in items.iter().enumerate() {
+            let expected = "an array of 16 control point indices (integers >= 0)";
+            let indices: Option<Vec<u32>> =
+                item.as_array().filter(|a| a.len() == 16).and_then(|a| {
+                    a.iter()
+                        .map(|i| i.as_u64().and_then(|i| u32::try_from(i).ok()))
+                        .collect()
+                });
+            match indices.and_then(|i| <[u32; 16]>::try_from(i).ok()) {
+                Some(patch) => out.push(patch),
+                None => return Err(self.wrong_type(&format!("{key}[{k}]"), expected, item)),
+            }
+        }
+        Ok(Some(out))
     }
 
     /// A non-negative integer (an index).

@@ -30,6 +30,7 @@ use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
+use crate::bezier::BezierSurface;
 use crate::error::SceneError;
 use crate::scene::{
     Ambient, AreaLight, Attenuation, Camera, DepthCue, DetailOf, DirectionalLight, Flaps, Material,
@@ -410,6 +411,7 @@ struct NodePlan {
     detail_of: Option<String>,
     /// The planned node it names, once resolved.
     detail_base: Option<usize>,
+    bezier: Option<(BezierSurface, Material)>,
 }
 
 #[derive(Clone, Copy)]
@@ -457,6 +459,9 @@ impl ScenePlan {
             }
             let id = entity.id();
             entities.push(id);
+            if let Some((surface, material)) = node.bezier {
+                world.spawn((Transform::IDENTITY, ChildOf(id), material, surface.bundle()));
+            }
             for (mesh, material) in node.primitives {
                 let emissive = material.is_emissive();
                 let mut child =
@@ -729,9 +734,26 @@ impl<'d> Importer<'d> {
                 }
             }
         }
+        let bezier = match foley.bezier {
+            None => None,
+            Some((surface, None)) => Some((surface, Material::default())),
+            Some((surface, Some(index))) => {
+                let Some(material) = self.document.materials().nth(index) else {
+                    return Err(self.invalid(
+                        format!("{element} extras.foley.bezier.material"),
+                        format!(
+                            "index {index} is out of range ({} materials)",
+                            self.document.materials().len()
+                        ),
+                    ));
+                };
+                Some((surface, self.material(&material)?))
+            }
+        };
         Ok(NodePlan {
             parent,
             transform,
+            bezier,
             name: node
                 .name()
                 .map_or_else(|| format!("nodes[{}]", node.index()), str::to_owned),
