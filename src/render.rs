@@ -276,6 +276,13 @@ pub fn render_world(
     let start = Instant::now();
     pool.install(|| recipe.run(&mut world));
     let finish = Instant::now();
+    // What radiosity's first pass refused once the elements existed (a texture's rho > 1).
+    if let Some(why) = world
+        .get_resource::<foley_pipelines::radiosity::RadiositySolution>()
+        .and_then(|s| s.refused.clone())
+    {
+        return Err(PipelineError::Scene(format!("{}: {why}", opts.scene)).into());
+    }
     if let Some(volumes) = world.get_resource::<foley_engine::shadow::ShadowVolumes>() {
         for (light, faces) in &volumes.over_budget {
             warnings.push(format!(

@@ -1,6 +1,9 @@
 //! The second pass (FvDFH 16.13.1): the elements' triangles through the shared z-buffer stages
-//! with the vertex radiance `L = B / pi` interpolated (Gouraud), no lighting stage. The same
-//! steps as plain functions make progressive refinement's preview images.
+//! with the vertex radiance `L = B / pi` interpolated (Gouraud), no lighting stage. A textured
+//! surface shows its texture per pixel: the payload is `L / T` (T the base colour texture's
+//! mean at the vertex, from the elements') and both uv sets, and each pixel multiplies by the
+//! texture filtered over its footprint ([`super::texture`]). The same steps as plain functions
+//! make progressive refinement's preview images (untextured: `L` itself).
 
 use bevy_ecs::prelude::*;
 use foley_engine::batch::WorldBatch;
@@ -8,12 +11,19 @@ use foley_engine::raster::clip::{ClipBatch, ViewTriangle, clip_triangles_in_batc
 use foley_engine::raster::stages::{ViewBatch, box_outside_view_volume};
 use foley_engine::raster::{RasterParams, Visibility, map_to_viewport, rasterize};
 use foley_engine::report::RenderCounts;
-use foley_engine::scene::{RenderSettings, View};
-use glam::{Vec3, Vec4};
+use foley_engine::raster::{LANES, Span};
+use foley_engine::scene::{DepthCue, RenderSettings, View};
+use foley_engine::shading::rasterize::{RasterTarget, raster_params};
+use foley_engine::shading::textured::texture_filter;
+use foley_engine::texture::Footprint;
+use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::RadiositySolution;
 use super::meshing::PatchMesh;
+
+/// Payload of the display: `L / T` (0..3), uv set 0 (3..5), uv set 1 (5..7).
+pub const RADIANCE_ATTRIBUTES: usize = 7;
 
 /// The display triangles of the objects not wholly outside the view volume, with the side the
 /// eye sees; `source` is the world triangle (its material decides one-sidedness).
@@ -62,7 +72,7 @@ pub fn list_elements_in_view(
     view: Res<View>,
     world: Res<WorldBatch>,
     solution: Res<RadiositySolution>,
-    mut batch: ResMut<ViewBatch<3>>,
+    mut batch: ResMut<ViewBatch<RADIANCE_ATTRIBUTES>>,
     mut counts: ResMut<RenderCounts>,
 ) {
     let b = &mut *batch;
@@ -74,11 +84,12 @@ pub fn list_elements_in_view(
     counts.set("triangles_accepted", b.clip.triangles.len() as u64);
 }
 
-/// Viewing transform: the display vertices to clip space, each carrying its radiance.
+/// Viewing transform: the display vertices to clip space, each carrying its radiance over
+/// its texture mean and its uv.
 pub fn transform_elements_to_clip(
     view: Res<View>,
     solution: Res<RadiositySolution>,
-    mut batch: ResMut<ViewBatch<3>>,
+    mut batch: ResMut<ViewBatch<RADIANCE_ATTRIBUTES>>,
 ) {
     let b = &mut *batch;
     let clip_from_world = view.clip_from_world;
@@ -90,9 +101,18 @@ pub fn transform_elements_to_clip(
             .map(|p| clip_from_world * p.extend(1.0)),
     );
     b.clip.attrs.clear();
-    b.clip
-        .attrs
-        .extend(solution.vertex_radiance.iter().map(|l| l.to_array()));
+    b.clip.attrs.extend(
+        solution
+            .vertex_radiance
+            .iter()
+            .zip(&solution.vertex_texture)
+            .zip(&solution.vertex_uv)
+            .map(|((l, t), [uv0, uv1])| {
+                // A channel the texture blacks out has no light to spread: keep L there.
+                let q = Vec3::select(t.cmpgt(Vec3::splat(1e-4)), *l / *t, *l);
+                [q.x, q.y, q.z, uv0.x, uv0.y, uv1.x, uv1.y]
+            }),
+    );
     debug_assert!(b.clip.clip.iter().all(|c: &Vec4| !c.is_nan()));
 }
 
@@ -155,4 +175,58 @@ pub fn preview_image(
         &mut image,
     );
     image
+}
+
+/// Rasterize: z-buffer and the interpolated `L / T`, times the base colour texture filtered
+/// over the pixel's footprint (one without a texture); black on the back of one-sided
+/// surfaces; the display's overflow control per tile.
+pub fn rasterize_radiance<const DEPTH_CUE: bool>(
+    view: Res<View>,
+    settings: Res<RenderSettings>,
+    cue: Option<Res<DepthCue>>,
+    world: Res<WorldBatch>,
+    batch: Res<ViewBatch<RADIANCE_ATTRIBUTES>>,
+    mut counts: ResMut<RenderCounts>,
+    mut target: RasterTarget,
+) {
+    let Some(camera) = view.camera else { return };
+    let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
+    params.derivatives = world.source_materials.iter().any(|m| m.textures.base_color.is_some());
+    let filter = texture_filter(&settings);
+    // Derivatives per sample: 1/sqrt(spp) of the pixel's side.
+    let scale = 1.0 / (params.spp as f32).sqrt();
+    let world = &*world;
+    target.draw_spans(
+        camera,
+        &batch,
+        &params,
+        &mut counts,
+        (
+            |span: &Span<RADIANCE_ATTRIBUTES>, out: &mut [Vec3]| {
+                let material = &world.source_materials
+                    [world.objects[world.triangle_object[span.source as usize] as usize].material
+                        as usize];
+                if span.back && !material.double_sided {
+                    out.fill(Vec3::ZERO);
+                    return;
+                }
+                let (a, dx, dy) = (&span.attrs, &span.ddx, &span.ddy);
+                let q: [Vec3; LANES] =
+                    std::array::from_fn(|l| Vec3::new(a[0][l], a[1][l], a[2][l]));
+                let Some(map) = &material.textures.base_color else {
+                    out.copy_from_slice(&q[..out.len()]);
+                    return;
+                };
+                for (l, o) in out.iter_mut().enumerate() {
+                    let sets = [3, 5].map(|k| Footprint {
+                        uv: Vec2::new(a[k][l], a[k + 1][l]),
+                        ddx: scale * Vec2::new(dx[k][l], dx[k + 1][l]),
+                        ddy: scale * Vec2::new(dy[k][l], dy[k + 1][l]),
+                    });
+                    *o = q[l] * map.sample(filter, &sets).truncate();
+                }
+            },
+            None,
+        ),
+    );
 }

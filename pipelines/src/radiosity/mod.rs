@@ -18,6 +18,7 @@ pub mod punctual;
 pub mod ray_cast;
 pub mod recipe;
 pub mod solve;
+pub mod texture;
 pub mod vertex_radiosity;
 
 use std::collections::BTreeMap;
@@ -318,8 +319,19 @@ pub struct RadiositySolution {
     pub patch_form_factors: Option<FormFactorMatrix>,
     /// The row checks of the patch matrix.
     pub checks: RowChecks,
-    /// rho per patch.
+    /// rho per patch (the area-weighted mean of its elements').
     pub patch_reflectance: Vec<Vec3>,
+    /// rho per element, with the base colour texture's mean over it and the vertex colour
+    /// ([`texture::element_detail`]).
+    pub element_reflectance: Vec<Vec3>,
+    /// uv sets 0 and 1 at each display vertex.
+    pub vertex_uv: Vec<[glam::Vec2; 2]>,
+    /// The base colour texture's mean at each display vertex (one without a texture), from
+    /// the elements' as the vertex radiosities are: the display divides by it.
+    pub vertex_texture: Vec<Vec3>,
+    /// Why the first pass refused the scene (an element with rho > 1 from its texture); the
+    /// render returns it as an error.
+    pub refused: Option<String>,
     /// E per element (with the punctual lights' reflected direct light).
     pub element_emission: Vec<Vec3>,
     /// E per patch (area-weighted from its elements).
@@ -358,6 +370,11 @@ pub fn configure(
     // 0 <= rho <= 1 in every channel, with the material named.
     let mut query = world.query::<&Material>();
     for material in query.iter(world) {
+        // A textured material's rho is the texture's mean per element, checked when the
+        // elements exist ([`texture::element_detail`]).
+        if material.textures.base_color.is_some() {
+            continue;
+        }
         let rho = material.reflectance();
         // rho = 1 (glTF's default white) is accepted: an open scene converges with it, and a
         // closed one that does not is reported after the solve.
@@ -439,6 +456,7 @@ pub fn configure(
 pub fn prepare_world(world: &mut World) {
     world.init_resource::<RadiositySettings>();
     world.init_resource::<RadiositySolution>();
+    world.init_resource::<foley_engine::raster::stages::ViewBatch<{ display::RADIANCE_ATTRIBUTES }>>();
 }
 
 /// The schedule of `radiosity`.

@@ -9,7 +9,8 @@ use rayon::prelude::*;
 
 use super::meshing::PatchMesh;
 
-/// The radiosity `rho_e H_e` each element reflects of the punctual lights' direct light.
+/// The radiosity `rho_e H_e` each element reflects of the punctual lights' direct light
+/// (`reflectance` per element).
 /// `unoccluded(a, b)` is the shadow test for lights that cast shadows; ends are lifted off the
 /// surface by `offset`; a directional light is tested towards a point `far` metres away.
 #[must_use]
@@ -49,7 +50,7 @@ where
                 }
                 h += inc.attenuated_intensity * cos;
             }
-            reflectance[mesh.element_patch[e] as usize] * h
+            reflectance[e] * h
         })
         .collect()
 }

@@ -33,16 +33,19 @@ use foley_engine::scene::{
 };
 use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
-use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::display::{list_elements_in_view, preview_image, transform_elements_to_clip};
+use super::display::{
+    RADIANCE_ATTRIBUTES, list_elements_in_view, preview_image, rasterize_radiance,
+    transform_elements_to_clip,
+};
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
 use super::punctual::reflected_direct_light;
+use super::texture::{element_detail, patch_reflectance};
 use super::ray_cast::ray_cast_form_factors;
 use super::solve::progressive::ambient_term;
 use super::solve::{
@@ -95,13 +98,30 @@ pub fn mesh_into_patches(
         s.mesh = mesh_surfaces(&world, settings.patch_size, settings.element_size());
         s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
         let mesh = &s.mesh;
-        s.patch_reflectance = (0..mesh.patch_count())
-            .map(|p| {
-                world.source_materials
-                    [world.objects[mesh.patch_object(p) as usize].material as usize]
-                    .reflectance()
-            })
-            .collect();
+        match element_detail(&world, mesh) {
+            Ok(detail) => {
+                s.patch_reflectance = patch_reflectance(mesh, &detail.element_reflectance);
+                s.vertex_texture = vertex_radiosities(mesh, &s.around, &detail.element_texture);
+                s.element_reflectance = detail.element_reflectance;
+                s.vertex_uv = detail.vertex_uv;
+                s.refused = None;
+            }
+            Err(why) => {
+                // Nothing to solve or draw; the render returns `why`.
+                s.refused = Some(why);
+                s.stale = false;
+                s.mesh = PatchMesh::default();
+                s.around = vertex_neighbourhood(&s.mesh, 0.0);
+                s.patch_reflectance.clear();
+                s.element_reflectance.clear();
+                s.vertex_uv.clear();
+                s.vertex_texture.clear();
+                s.element_radiosity.clear();
+                s.vertex_radiance.clear();
+                s.solution = None;
+            }
+        }
+        let mesh = &s.mesh;
         // A patch emits E = pi L_e (one-sided, from its front).
         s.element_emission = mesh
             .element_patch
@@ -198,7 +218,7 @@ pub fn shoot_punctual_lights(
     let bvh = visibility_of(&world);
     let reflected = reflected_direct_light(
         &s.mesh,
-        &s.patch_reflectance,
+        &s.element_reflectance,
         &lights.punctual,
         1e-4 * size,
         1e3 * size,
@@ -229,8 +249,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
     (0..s.mesh.element_count())
         .into_par_iter()
         .map(|e| {
-            let rho = s.patch_reflectance[s.mesh.element_patch[e] as usize];
-            s.element_emission[e] + rho * dot_row_f32(f.row(e), patch_b)
+            s.element_emission[e] + s.element_reflectance[e] * dot_row_f32(f.row(e), patch_b)
         })
         .collect()
 }
@@ -507,7 +526,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     // 3. Trivial accept/reject over the elements.
     let why = "the radiosity elements, not the world triangles, are drawn";
     r.add(TrivialAcceptReject, list_elements_in_view);
-    r.leave_out(reject_outside_view_volume::<3>, why);
+    r.leave_out(reject_outside_view_volume::<RADIANCE_ATTRIBUTES>, why);
     // 4. No lighting stage.
     r.leave_out(
         light_vertices,
@@ -515,15 +534,15 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     );
     // 5-7. Viewing transform, clip, divide by w.
     r.add(ViewingTransform, transform_elements_to_clip);
-    r.leave_out(transform_to_clip::<3>, why);
-    r.add(Clip, clip_triangles::<3>);
-    r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
-    // 8. Rasterize: z-buffer and radiance interpolation.
+    r.leave_out(transform_to_clip::<RADIANCE_ATTRIBUTES>, why);
+    r.add(Clip, clip_triangles::<RADIANCE_ATTRIBUTES>);
+    r.add(DivideAndViewport, divide_and_map_to_viewport::<RADIANCE_ATTRIBUTES>);
+    // 8. Rasterize: z-buffer and radiance interpolation, the texture's detail per pixel.
     r.add_depth_cued(
         features.depth_cue,
         Rasterize,
-        rasterize_colors::<false>,
-        rasterize_colors::<true>,
+        rasterize_radiance::<false>,
+        rasterize_radiance::<true>,
     );
     // 9. Display.
     r.add(Display, apply_overflow_control);
