@@ -8,7 +8,7 @@ mod common;
 use bevy_ecs::prelude::*;
 use foley::engine::batch::WorldBatch;
 use foley::engine::glam::{Vec2, Vec3, Vec4Swizzles};
-use foley::engine::io::load_gltf_file;
+use foley::engine::io::gltf_import::load_gltf_file;
 use foley::engine::scene::{Framebuffer, Material, Mesh, View};
 use foley::engine::texture::Texture;
 use foley::pipelines::PipelineName;

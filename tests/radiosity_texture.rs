@@ -217,7 +217,9 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
         Transform::default(),
         textured("checkered floor", Vec3::ONE, &texture, Vec3::ZERO),
     );
-    const SIDE: u32 = 64;
+    // 9 pixels a texel: a texel's centre is a pixel's centre (bilinear magnification gives
+    // the texel itself there).
+    const SIDE: u32 = 72;
     ortho_camera(
         &mut world,
         Vec3::new(0.5, 0.5, 3.0),
@@ -241,8 +243,7 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
         for i in 0..8u32 {
             // Square (i, j) of the texture: texel column i, row j from the top (v = 0), shown
             // at x = (i + 0.5) / 8, y = 1 - (j + 0.5) / 8 on the floor.
-            let px = ((i as f32 + 0.5) / 8.0 * SIDE as f32) as u32;
-            let py = ((j as f32 + 0.5) / 8.0 * SIDE as f32) as u32;
+            let (px, py) = (9 * i + 4, 9 * j + 4);
             let colour = fb.color[(py * SIDE + px) as usize];
             if (i + j) % 2 == 0 {
                 darks.push(colour);
