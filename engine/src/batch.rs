@@ -112,6 +112,32 @@ pub struct WorldBatch {
 }
 
 impl WorldBatch {
+    /// Barycentric coordinates of `p` in the plane of triangle `t` (outside it too, extended
+    /// affinely): how the pipelines that cut or re-mesh triangles carry the vertex attributes
+    /// (uv, colour) to their new points. A degenerate triangle gives its first corner.
+    #[must_use]
+    pub fn barycentric(&self, t: u32, p: Vec3) -> Vec3 {
+        let [a, b, c] = self.triangles[t as usize].map(|v| self.positions[v as usize]);
+        let (e1, e2, d) = (b - a, c - a, p - a);
+        let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+        let (d20, d21) = (d.dot(e1), d.dot(e2));
+        let denom = d00 * d11 - d01 * d01;
+        if !(denom.is_finite() && denom.abs() > f32::MIN_POSITIVE) {
+            return Vec3::X;
+        }
+        let v = (d11 * d20 - d01 * d21) / denom;
+        let w = (d00 * d21 - d01 * d20) / denom;
+        Vec3::new(1.0 - v - w, v, w)
+    }
+
+    /// The vertex colour at `p` on triangle `t` (`COLOR_0`, white without), interpolated.
+    #[must_use]
+    pub fn color_at(&self, t: u32, p: Vec3) -> Vec3 {
+        let l = self.barycentric(t, p);
+        let [a, b, c] = self.triangles[t as usize].map(|v| self.colors[v as usize]);
+        l.x * a + l.y * b + l.z * c
+    }
+
     /// The folded material of triangle `t`.
     #[must_use]
     #[inline]

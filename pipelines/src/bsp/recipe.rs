@@ -35,7 +35,7 @@ use foley_engine::shading::textured::{
     DETAIL_ATTRIBUTES, object_frames, rasterize_phong_textured_list_priority,
 };
 use foley_engine::stage::StageSystems::*;
-use glam::Vec4;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::BspTree;
@@ -114,7 +114,7 @@ pub fn attach_tree_normals(tree: Res<BspTree>, mut batch: ResMut<ViewBatch<PHONG
 }
 
 /// Viewing transform (textured Phong over the tree): position, normal, the uvs (the tree keeps
-/// set 0, which stands for set 1 too), white vertex colour and the object-space point of every
+/// set 0, which stands for set 1 too), the vertex colour and the object-space point of every
 /// tree vertex.
 pub fn attach_tree_detail(
     tree: Res<BspTree>,
@@ -125,10 +125,14 @@ pub fn attach_tree_detail(
 ) {
     let frames = object_frames(&world, &origin, |e| globals.get(e).ok().map(|g| g.0));
     let mut object = vec![0u32; tree.positions.len()];
+    // COLOR_0 at each tree vertex from its polygon's source triangle (split vertices lie on
+    // it; a shared vertex gets the same colour from every triangle holding it).
+    let mut colour = vec![Vec3::ONE; tree.positions.len()];
     for p in &tree.polygons {
         let o = world.triangle_object[p.source as usize];
         for &c in &tree.corners[p.corners.start as usize..p.corners.end as usize] {
             object[c as usize] = o;
+            colour[c as usize] = world.color_at(p.source, tree.positions[c as usize]);
         }
     }
     let b = &mut *batch;
@@ -136,10 +140,10 @@ pub fn attach_tree_detail(
     b.clip
         .attrs
         .par_extend((0..tree.positions.len()).into_par_iter().map(|i| {
-            let (p, n, t) = (tree.positions[i], tree.normals[i], tree.uvs[i]);
+            let (p, n, t, c) = (tree.positions[i], tree.normals[i], tree.uvs[i], colour[i]);
             let q = frames[object[i] as usize].transform_point3(p);
             [
-                p.x, p.y, p.z, n.x, n.y, n.z, t.x, t.y, t.x, t.y, 1.0, 1.0, 1.0, q.x, q.y, q.z,
+                p.x, p.y, p.z, n.x, n.y, n.z, t.x, t.y, t.x, t.y, c.x, c.y, c.z, q.x, q.y, q.z,
             ]
         }));
 }

@@ -9,6 +9,7 @@
 //! per view ([`display`]): the elements' triangles through the z-buffer with the radiance
 //! `L = B / pi` interpolated, no lighting stage. [`recipe`] assembles both.
 
+pub mod ambient;
 pub mod display;
 pub mod form_factor;
 pub mod hemicube;
@@ -284,6 +285,8 @@ pub struct FirstPassKey {
     pub settings: RadiositySettings,
     /// The punctual lights, in world space.
     pub lights: Vec<LightSource>,
+    /// The ambient `I_a` (the open environment's radiance, [`ambient`]).
+    pub ambient: Vec3,
 }
 
 /// Seconds spent in each step of the last first pass.

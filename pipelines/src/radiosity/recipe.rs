@@ -29,7 +29,7 @@ use foley_engine::raster::stages::{
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{
-    Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
+    Ambient, Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
 };
 use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
@@ -44,6 +44,7 @@ use super::display::{
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
+use super::ambient::reflected_ambient_light;
 use super::punctual::reflected_direct_light;
 use super::texture::{element_detail, patch_reflectance};
 use super::ray_cast::ray_cast_form_factors;
@@ -81,6 +82,7 @@ fn extent(mesh: &PatchMesh) -> f32 {
 pub fn mesh_into_patches(
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
     settings: Res<RadiositySettings>,
     mut solution: ResMut<RadiositySolution>,
     mut counts: ResMut<RenderCounts>,
@@ -88,6 +90,7 @@ pub fn mesh_into_patches(
     let key = FirstPassKey {
         settings: settings.clone(),
         lights: lights.punctual.clone(),
+        ambient: ambient.map_or(Vec3::ZERO, |a| a.0),
     };
     let s = &mut *solution;
     s.stale = world.is_changed() || s.key.as_ref() != Some(&key);
@@ -228,6 +231,21 @@ pub fn shoot_punctual_lights(
         *e += r;
     }
     s.seconds.lights = start.elapsed().as_secs_f64();
+}
+
+/// First pass, step 3b: what the elements reflect of the ambient light `I_a` arriving from
+/// the open environment (the share of their hemisphere no patch covers) joins E.
+pub fn receive_ambient_light(mut solution: ResMut<RadiositySolution>) {
+    let s = &mut *solution;
+    let ambient = s.key.as_ref().map_or(Vec3::ZERO, |k| k.ambient);
+    if !s.stale || ambient == Vec3::ZERO {
+        return;
+    }
+    let reflected =
+        reflected_ambient_light(&s.element_form_factors, &s.element_reflectance, ambient);
+    for (e, r) in s.element_emission.iter_mut().zip(reflected) {
+        *e += r;
+    }
 }
 
 /// Patch emission from element emission, area-weighted.
@@ -521,6 +539,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         shoot_punctual_lights,
         "no punctual light to shoot onto the patches",
     );
+    r.add(StageSystems::Radiosity, receive_ambient_light);
     r.add(StageSystems::Radiosity, solve_radiosity);
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.

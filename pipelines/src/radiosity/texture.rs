@@ -29,20 +29,6 @@ pub struct ElementDetail {
     pub element_reflectance: Vec<Vec3>,
 }
 
-/// Barycentric coordinates of `p` in the plane of triangle `abc` (outside it too).
-fn barycentric(p: Vec3, [a, b, c]: [Vec3; 3]) -> Vec3 {
-    let (e1, e2, d) = (b - a, c - a, p - a);
-    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-    let (d20, d21) = (d.dot(e1), d.dot(e2));
-    let denom = d00 * d11 - d01 * d01;
-    if denom.abs() <= f32::MIN_POSITIVE || !denom.is_finite() {
-        return Vec3::new(1.0, 0.0, 0.0);
-    }
-    let v = (d11 * d20 - d01 * d21) / denom;
-    let w = (d00 * d21 - d01 * d20) / denom;
-    Vec3::new(1.0 - v - w, v, w)
-}
-
 /// The footprint of an element (its corners' uv) in texture space: centre and the two sides.
 fn element_footprint(uv: &[Vec2]) -> Footprint {
     if uv.len() == 4 {
@@ -71,13 +57,12 @@ pub fn element_detail(world: &WorldBatch, mesh: &PatchMesh) -> Result<ElementDet
     for (v, p) in mesh.positions.iter().enumerate() {
         let polygon = &mesh.polygons[mesh.vertex_polygon[v] as usize];
         let t = world.triangles[polygon.source as usize];
-        let l = barycentric(*p, t.map(|i| world.positions[i as usize]));
+        let l = world.barycentric(polygon.source, *p);
         let at = |values: &[Vec2]| {
             l.x * values[t[0] as usize] + l.y * values[t[1] as usize] + l.z * values[t[2] as usize]
         };
         vertex_uv.push([at(&world.uvs), at(&world.uvs1)]);
-        let c = t.map(|i| world.colors[i as usize]);
-        colour.push(l.x * c[0] + l.y * c[1] + l.z * c[2]);
+        colour.push(world.color_at(polygon.source, *p));
     }
     let mut element_texture = Vec::with_capacity(mesh.element_count());
     let mut element_reflectance = Vec::with_capacity(mesh.element_count());
@@ -153,15 +138,6 @@ pub fn patch_reflectance(mesh: &PatchMesh, element: &[Vec3]) -> Vec<Vec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn barycentric_reproduces_the_corners_and_extends_affinely() {
-        let t = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        assert_eq!(barycentric(Vec3::X, t), Vec3::new(0.0, 1.0, 0.0));
-        // The fourth corner of the unit square, outside the triangle.
-        let l = barycentric(Vec3::new(1.0, 1.0, 0.0), t);
-        assert!((l - Vec3::new(-1.0, 1.0, 1.0)).length() < 1e-6, "{l}");
-    }
 
     #[test]
     fn a_quad_element_footprint_spans_its_sides() {
