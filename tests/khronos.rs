@@ -62,7 +62,11 @@ fn object_pixels(out: &RenderOutput) -> Vec<bool> {
         .collect();
     let mut covered = vec![false; (w * h) as usize];
     for t in &batch.triangles {
-        let Some(t) = t.map(|v| screen[v as usize]).into_iter().collect::<Option<Vec<_>>>() else {
+        let Some(t) = t
+            .map(|v| screen[v as usize])
+            .into_iter()
+            .collect::<Option<Vec<_>>>()
+        else {
             continue;
         };
         let t = [t[0], t[1], t[2]];
@@ -101,7 +105,9 @@ fn the_eight_khronos_samples_render_lit_in_all_six_pipelines() {
             assert!(out.report.default_lights, "{model} {pipeline}: no rig");
             let fb = out.framebuffer();
             assert!(
-                fb.color.iter().all(|c| c.is_finite() && c.min_element() >= 0.0),
+                fb.color
+                    .iter()
+                    .all(|c| c.is_finite() && c.min_element() >= 0.0),
                 "{model} {pipeline}: a NaN, infinite or negative pixel"
             );
             let covered = object_pixels(&out);
@@ -112,7 +118,10 @@ fn the_eight_khronos_samples_render_lit_in_all_six_pipelines() {
                 .zip(&covered)
                 .filter(|(c, inside)| **inside && c.max_element() > 0.01)
                 .count();
-            assert!(area >= 40, "{model} {pipeline}: the object covers {area} pixels");
+            assert!(
+                area >= 40,
+                "{model} {pipeline}: the object covers {area} pixels"
+            );
             // Silhouette pixels may be missed by either the pipeline or this test's own
             // coverage; the rest of the object is lit.
             assert!(
@@ -143,7 +152,11 @@ fn box_vertex_colors_shows_its_color_0_where_the_vertices_are() {
             .filter(|t| t.iter().all(|v| batch.positions[*v as usize].z == z_face))
             .copied()
             .collect();
-        assert_eq!(front.len(), 2, "{pipeline}: the face z = 1 is two triangles");
+        assert_eq!(
+            front.len(),
+            2,
+            "{pipeline}: the face z = 1 is two triangles"
+        );
         // The point a pixel shows on the plane of that face.
         let point_at = |x: u32, y: u32| {
             let n = ndc(x, y, fb.width, fb.height);
@@ -226,8 +239,7 @@ fn texture_coordinate_test_squares_show_the_texels_their_uvs_name() {
             height: Some(SIDE),
             ..RenderOptions::new("TextureCoordinateTest", pipeline)
         };
-        let out = render_world(world, &loaded, &opts)
-            .unwrap_or_else(|e| panic!("{pipeline}: {e}"));
+        let out = render_world(world, &loaded, &opts).unwrap_or_else(|e| panic!("{pipeline}: {e}"));
         assert!(out.report.default_lights);
         let fb = out.framebuffer();
         for sq in &squares {
@@ -269,9 +281,12 @@ fn textured_squares(world: &mut World) -> Vec<Square> {
 /// The uv at world point `p` of an axis-aligned square: bilinear in its corners (exact here,
 /// the uv map is affine in x and y).
 fn uv_at(sq: &Square, p: Vec2) -> Vec2 {
-    let (lo, hi) = sq.corners.iter().fold((Vec2::MAX, Vec2::MIN), |(lo, hi), (c, _)| {
-        (lo.min(*c), hi.max(*c))
-    });
+    let (lo, hi) = sq
+        .corners
+        .iter()
+        .fold((Vec2::MAX, Vec2::MIN), |(lo, hi), (c, _)| {
+            (lo.min(*c), hi.max(*c))
+        });
     let corner = |x: f32, y: f32| {
         sq.corners
             .iter()
@@ -315,9 +330,12 @@ fn texture_brightness(t: &Texture, uv: Vec2, radius_texels: f32) -> f32 {
 
 fn check_square(fb: &Framebuffer, sq: &Square, half: f32, pipeline: PipelineName) {
     let (w, h) = (fb.width, fb.height);
-    let (lo, hi) = sq.corners.iter().fold((Vec2::MAX, Vec2::MIN), |(lo, hi), (c, _)| {
-        (lo.min(*c), hi.max(*c))
-    });
+    let (lo, hi) = sq
+        .corners
+        .iter()
+        .fold((Vec2::MAX, Vec2::MIN), |(lo, hi), (c, _)| {
+            (lo.min(*c), hi.max(*c))
+        });
     // Orthographic from -Z looking +Z with up +Y: image x grows toward world -X.
     let world_at = |x: u32, y: u32| {
         let n = ndc(x, y, w, h);
@@ -350,7 +368,12 @@ fn check_square(fb: &Framebuffer, sq: &Square, half: f32, pipeline: PipelineName
             samples.push((p, c));
         }
     }
-    assert!(samples.len() > 1000, "{}: {} pixels", sq.name, samples.len());
+    assert!(
+        samples.len() > 1000,
+        "{}: {} pixels",
+        sq.name,
+        samples.len()
+    );
     // The square's colour is its factor's: chromaticity at its bright pixels.
     let mut bright: Vec<f32> = samples.iter().map(|(_, c)| c[channel]).collect();
     bright.sort_by(f32::total_cmp);
@@ -358,7 +381,11 @@ fn check_square(fb: &Framebuffer, sq: &Square, half: f32, pipeline: PipelineName
     assert!(white > 0.05, "{pipeline} {}: unlit ({white})", sq.name);
     let (_, at_white) = samples
         .iter()
-        .min_by(|a, b| (a.1[channel] - white).abs().total_cmp(&(b.1[channel] - white).abs()))
+        .min_by(|a, b| {
+            (a.1[channel] - white)
+                .abs()
+                .total_cmp(&(b.1[channel] - white).abs())
+        })
         .expect("samples");
     let hue = (*at_white / at_white[channel] - sq.factor / sq.factor[channel]).abs();
     assert!(
@@ -370,7 +397,10 @@ fn check_square(fb: &Framebuffer, sq: &Square, half: f32, pipeline: PipelineName
     // Mean brightness error against the texture at the model's uv, and against the texture
     // mirrored within the square.
     let radius = 0.5 * pixel_metres * texels_per_metre;
-    let (ulo, uhi) = (uv_at(sq, lo).min(uv_at(sq, hi)), uv_at(sq, lo).max(uv_at(sq, hi)));
+    let (ulo, uhi) = (
+        uv_at(sq, lo).min(uv_at(sq, hi)),
+        uv_at(sq, lo).max(uv_at(sq, hi)),
+    );
     let error = |mirror_u: bool, mirror_v: bool| {
         samples
             .iter()
@@ -392,6 +422,11 @@ fn check_square(fb: &Framebuffer, sq: &Square, half: f32, pipeline: PipelineName
     let right = error(false, false);
     let flipped_u = error(true, false);
     let flipped_v = error(false, true);
+    eprintln!(
+        "{pipeline} {}: colour {at_white}, brightness error {right:.4} (mirrored u {flipped_u:.4}, \
+         v {flipped_v:.4})",
+        sq.name
+    );
     assert!(
         right < 0.08 && right * 2.5 < flipped_u && right * 2.5 < flipped_v,
         "{pipeline} {}: mean brightness error {right:.4} at the model's uv, {flipped_u:.4} \

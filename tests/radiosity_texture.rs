@@ -127,7 +127,12 @@ fn a_textured_closed_furnace_reaches_e_over_one_minus_the_texture_mean() {
     let k = 4.0; // elements per side at patch_size 0.25
     let mut world = World::new();
     for f in cube_faces_inward() {
-        let uv = [Vec2::ZERO, Vec2::new(k, 0.0), Vec2::new(k, k), Vec2::new(0.0, k)];
+        let uv = [
+            Vec2::ZERO,
+            Vec2::new(k, 0.0),
+            Vec2::new(k, k),
+            Vec2::new(0.0, k),
+        ];
         spawn_mesh(
             &mut world,
             quad(f, uv),
@@ -182,7 +187,10 @@ fn a_textured_closed_furnace_reaches_e_over_one_minus_the_texture_mean() {
             // rho off by q moves B by E q / (1 - rho)^2.
             let bound = e * quantum[c] / (1.0 - m[c]).powi(2) + 1e-3 * exact;
             let err = (b[c] - exact).abs();
-            assert!(err <= bound, "B {b} channel {c}: closed form {exact}, bound {bound}");
+            assert!(
+                err <= bound,
+                "B {b} channel {c}: closed form {exact}, bound {bound}"
+            );
             worst = worst.max(err / exact);
         }
     }
@@ -235,7 +243,9 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
     let (lo, hi) = s
         .element_reflectance
         .iter()
-        .fold((f32::MAX, f32::MIN), |(lo, hi), r| (lo.min(r.x), hi.max(r.x)));
+        .fold((f32::MAX, f32::MIN), |(lo, hi), r| {
+            (lo.min(r.x), hi.max(r.x))
+        });
     assert!(hi - lo > 0.05, "element rho from {lo} to {hi}");
     let fb = out.framebuffer();
     let (mut darks, mut lights) = (Vec::new(), Vec::new());
@@ -267,7 +277,10 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
     }
     // Every light square alike (the element means do not show through).
     for l in &lights {
-        assert!(((*l - light_mean) / light_mean).abs().max_element() < 0.01, "{l}");
+        assert!(
+            ((*l - light_mean) / light_mean).abs().max_element() < 0.01,
+            "{l}"
+        );
     }
 }
 
@@ -275,7 +288,8 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
 /// mean per element. rho = 2 x 0.25 passes, 2 x 0.75 is refused naming material and texture.
 #[test]
 fn rho_over_one_from_a_texture_is_refused_by_name() {
-    let grey = |code: u8, name: &str| checker(name, 4, [code, code, code, 255], [code, code, code, 255]);
+    let grey =
+        |code: u8, name: &str| checker(name, 4, [code, code, code, 255], [code, code, code, 255]);
     // Codes whose linear values are about 0.25 and 0.75.
     let (dim, bright) = (137u8, 225u8);
     assert!((linear(dim) - 0.25).abs() < 0.01 && (linear(bright) - 0.75).abs() < 0.01);
@@ -292,7 +306,12 @@ fn rho_over_one_from_a_texture_is_refused_by_name() {
             &mut world,
             quad(c, uv),
             Transform::default(),
-            textured("Overbright", Vec3::splat(2.0), &grey(code, name), Vec3::ZERO),
+            textured(
+                "Overbright",
+                Vec3::splat(2.0),
+                &grey(code, name),
+                Vec3::ZERO,
+            ),
         );
         ortho_camera(
             &mut world,
@@ -307,13 +326,19 @@ fn rho_over_one_from_a_texture_is_refused_by_name() {
         if refused {
             let e = result.err().expect("rho 1.5 is refused");
             assert!(
-                e.contains("\"Overbright\"") && e.contains(&format!("{name:?}")) && e.contains("rho"),
+                e.contains("\"Overbright\"")
+                    && e.contains(&format!("{name:?}"))
+                    && e.contains("rho"),
                 "{e}"
             );
         } else {
             let out = result.unwrap_or_else(|e| panic!("rho 0.5 renders: {e}"));
             let s = out.world.resource::<RadiositySolution>();
-            assert!(s.element_reflectance.iter().all(|r| (r.x - 2.0 * linear(code)).abs() < 0.01));
+            assert!(
+                s.element_reflectance
+                    .iter()
+                    .all(|r| (r.x - 2.0 * linear(code)).abs() < 0.01)
+            );
         }
     }
 }

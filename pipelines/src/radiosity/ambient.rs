@@ -11,7 +11,8 @@ use rayon::prelude::*;
 
 use super::matrix::FormFactorMatrix;
 
-/// The radiosity `rho_e pi I_a (1 - sum_j F_ej)` each element reflects of the environment.
+/// The radiosity `rho_e pi I_a (1 - sum_j F_ej)` each element reflects of the environment
+/// (`reflectance` per element, `form_factors` element-to-patch).
 #[must_use]
 pub fn reflected_ambient_light(
     form_factors: &FormFactorMatrix,
@@ -22,7 +23,10 @@ pub fn reflected_ambient_light(
         .into_par_iter()
         .map(|e| {
             let seen: f32 = form_factors.row(e).iter().sum();
+            // A closed room's rows sum to 1 within rounding (and the hemicube's cells): a
+            // deficit below a thousandth is no opening.
             let open = (1.0 - seen).clamp(0.0, 1.0);
+            let open = if open < 1e-3 { 0.0 } else { open };
             reflectance[e] * std::f32::consts::PI * ambient * open
         })
         .collect()

@@ -9,9 +9,9 @@ use bevy_ecs::prelude::*;
 use foley_engine::batch::WorldBatch;
 use foley_engine::raster::clip::{ClipBatch, ViewTriangle, clip_triangles_in_batch};
 use foley_engine::raster::stages::{ViewBatch, box_outside_view_volume};
+use foley_engine::raster::{LANES, Span};
 use foley_engine::raster::{RasterParams, Visibility, map_to_viewport, rasterize};
 use foley_engine::report::RenderCounts;
-use foley_engine::raster::{LANES, Span};
 use foley_engine::scene::{DepthCue, RenderSettings, View};
 use foley_engine::shading::rasterize::{RasterTarget, raster_params};
 use foley_engine::shading::textured::texture_filter;
@@ -191,7 +191,10 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
 ) {
     let Some(camera) = view.camera else { return };
     let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
-    params.derivatives = world.source_materials.iter().any(|m| m.textures.base_color.is_some());
+    params.derivatives = world
+        .source_materials
+        .iter()
+        .any(|m| m.textures.base_color.is_some());
     let filter = texture_filter(&settings);
     // Derivatives per sample: 1/sqrt(spp) of the pixel's side.
     let scale = 1.0 / (params.spp as f32).sqrt();
@@ -203,9 +206,9 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
         &mut counts,
         (
             |span: &Span<RADIANCE_ATTRIBUTES>, out: &mut [Vec3]| {
-                let material = &world.source_materials
-                    [world.objects[world.triangle_object[span.source as usize] as usize].material
-                        as usize];
+                let material = &world.source_materials[world.objects
+                    [world.triangle_object[span.source as usize] as usize]
+                    .material as usize];
                 if span.back && !material.double_sided {
                     out.fill(Vec3::ZERO);
                     return;

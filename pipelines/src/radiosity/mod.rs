@@ -459,7 +459,9 @@ pub fn configure(
 pub fn prepare_world(world: &mut World) {
     world.init_resource::<RadiositySettings>();
     world.init_resource::<RadiositySolution>();
-    world.init_resource::<foley_engine::raster::stages::ViewBatch<{ display::RADIANCE_ATTRIBUTES }>>();
+    world
+        .init_resource::<foley_engine::raster::stages::ViewBatch<{ display::RADIANCE_ATTRIBUTES }>>(
+        );
 }
 
 /// The schedule of `radiosity`.

@@ -37,6 +37,7 @@ use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::ambient::reflected_ambient_light;
 use super::display::{
     RADIANCE_ATTRIBUTES, list_elements_in_view, preview_image, rasterize_radiance,
     transform_elements_to_clip,
@@ -44,15 +45,14 @@ use super::display::{
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
-use super::ambient::reflected_ambient_light;
 use super::punctual::reflected_direct_light;
-use super::texture::{element_detail, patch_reflectance};
 use super::ray_cast::ray_cast_form_factors;
 use super::solve::progressive::ambient_term;
 use super::solve::{
     RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
     solve_jacobi, solve_progressive,
 };
+use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
 
@@ -266,9 +266,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
     let f = &s.element_form_factors;
     (0..s.mesh.element_count())
         .into_par_iter()
-        .map(|e| {
-            s.element_emission[e] + s.element_reflectance[e] * dot_row_f32(f.row(e), patch_b)
-        })
+        .map(|e| s.element_emission[e] + s.element_reflectance[e] * dot_row_f32(f.row(e), patch_b))
         .collect()
 }
 
@@ -555,7 +553,10 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(ViewingTransform, transform_elements_to_clip);
     r.leave_out(transform_to_clip::<RADIANCE_ATTRIBUTES>, why);
     r.add(Clip, clip_triangles::<RADIANCE_ATTRIBUTES>);
-    r.add(DivideAndViewport, divide_and_map_to_viewport::<RADIANCE_ATTRIBUTES>);
+    r.add(
+        DivideAndViewport,
+        divide_and_map_to_viewport::<RADIANCE_ATTRIBUTES>,
+    );
     // 8. Rasterize: z-buffer and radiance interpolation, the texture's detail per pixel.
     r.add_depth_cued(
         features.depth_cue,

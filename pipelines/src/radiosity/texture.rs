@@ -75,13 +75,17 @@ pub fn element_detail(world: &WorldBatch, mesh: &PatchMesh) -> Result<ElementDet
         let object = mesh.patch_object(mesh.element_patch[e] as usize) as usize;
         let material = &world.source_materials[world.objects[object].material as usize];
         let c = corners.iter().map(|&v| colour[v]).sum::<Vec3>() / corners.len() as f32;
-        let texture = material.textures.base_color.as_ref().map_or(Vec3::ONE, |map| {
-            let sets = [0, 1].map(|k| {
-                let uv: Vec<Vec2> = corners.iter().map(|&v| vertex_uv[v][k]).collect();
-                element_footprint(&uv)
+        let texture = material
+            .textures
+            .base_color
+            .as_ref()
+            .map_or(Vec3::ONE, |map| {
+                let sets = [0, 1].map(|k| {
+                    let uv: Vec<Vec2> = corners.iter().map(|&v| vertex_uv[v][k]).collect();
+                    element_footprint(&uv)
+                });
+                map.sample(TextureFilter::Anisotropic, &sets).truncate()
             });
-            map.sample(TextureFilter::Anisotropic, &sets).truncate()
-        });
         let rho = material.reflectance() * c * texture;
         if !(rho.is_finite() && rho.max_element() <= 1.0 && rho.min_element() >= 0.0) {
             let name = if material.name.is_empty() {
