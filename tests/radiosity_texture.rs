@@ -21,7 +21,7 @@ use foley::{RenderOptions, render_world};
 fn checker(name: &str, side: u32, dark: [u8; 4], light: [u8; 4]) -> Arc<Texture> {
     let texels = (0..side * side)
         .map(|k| {
-            if (k % side + k / side) % 2 == 0 {
+            if (k % side + k / side).is_multiple_of(2) {
                 dark
             } else {
                 light
@@ -255,7 +255,7 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
             // at x = (i + 0.5) / 8, y = 1 - (j + 0.5) / 8 on the floor.
             let (px, py) = (9 * i + 4, 9 * j + 4);
             let colour = fb.color[(py * SIDE + px) as usize];
-            if (i + j) % 2 == 0 {
+            if (i + j).is_multiple_of(2) {
                 darks.push(colour);
             } else {
                 lights.push(colour);
