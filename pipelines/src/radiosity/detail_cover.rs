@@ -28,14 +28,19 @@ struct Detail {
 /// Per element, `rho` and `L_e` with the detail polygons that cover it: `base + sum f_d
 /// (detail - under)` over the details in increasing priority, `f_d` the covered fraction and
 /// `under` what the detail lies on (the base, or the detail of one priority less holding its
-/// centroid). Exact for details inside their bases that do not overlap their siblings.
+/// centroid). `base_rho` is each element's own rho (its material's, with its texture's mean
+/// over it). Exact for details inside their bases that do not overlap their siblings.
 #[must_use]
-pub fn element_materials(world: &WorldBatch, mesh: &PatchMesh) -> (Vec<Vec3>, Vec<Vec3>) {
+pub fn element_materials(
+    world: &WorldBatch,
+    mesh: &PatchMesh,
+    base_rho: &[Vec3],
+) -> (Vec<Vec3>, Vec<Vec3>) {
     let material_of = |o: u32| &world.source_materials[world.objects[o as usize].material as usize];
     let base: Vec<(Vec3, Vec3)> = (0..mesh.element_count())
         .map(|e| {
             let m = material_of(mesh.patch_object(mesh.element_patch[e] as usize));
-            (m.reflectance(), m.emission)
+            (base_rho[e], m.emission)
         })
         .collect();
     let (mut rho, mut emission): (Vec<Vec3>, Vec<Vec3>) = base.iter().copied().unzip();

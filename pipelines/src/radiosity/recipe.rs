@@ -29,17 +29,20 @@ use foley_engine::raster::stages::{
 use foley_engine::recipe::Recipe;
 use foley_engine::report::{Convergence, Reference, RenderCounts};
 use foley_engine::scene::{
-    Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
+    Ambient, Framebuffer, Overflow, Patch, RenderSettings, View, propagate_transforms, select_view,
 };
 use foley_engine::shading::bumped::build_tangent_frames;
 use foley_engine::shading::gouraud::light_vertices;
-use foley_engine::shading::rasterize_colors;
 use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::ambient::reflected_ambient_light;
 use super::detail_cover::element_materials;
-use super::display::{list_elements_in_view, preview_image, transform_elements_to_clip};
+use super::display::{
+    RADIANCE_ATTRIBUTES, list_elements_in_view, preview_image, rasterize_radiance,
+    transform_elements_to_clip,
+};
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
@@ -50,6 +53,7 @@ use super::solve::{
     RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
     solve_jacobi, solve_progressive,
 };
+use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
 
@@ -79,6 +83,7 @@ fn extent(mesh: &PatchMesh) -> f32 {
 pub fn mesh_into_patches(
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
+    ambient: Option<Res<Ambient>>,
     settings: Res<RadiositySettings>,
     mut solution: ResMut<RadiositySolution>,
     mut counts: ResMut<RenderCounts>,
@@ -86,6 +91,7 @@ pub fn mesh_into_patches(
     let key = FirstPassKey {
         settings: settings.clone(),
         lights: lights.punctual.clone(),
+        ambient: ambient.map_or(Vec3::ZERO, |a| a.0),
     };
     let s = &mut *solution;
     s.stale = world.is_changed() || s.key.as_ref() != Some(&key);
@@ -96,22 +102,36 @@ pub fn mesh_into_patches(
         s.mesh = mesh_surfaces(&world, settings.patch_size, settings.element_size());
         s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
         let mesh = &s.mesh;
-        let (rho, emission) = element_materials(&world, mesh);
-        // A patch reflects the area-weighted mean of its elements' rho.
-        let mut patch_rho = vec![Vec3::ZERO; mesh.patch_count()];
-        for (e, &p) in mesh.element_patch.iter().enumerate() {
-            patch_rho[p as usize] += rho[e] * mesh.element_area[e];
+        match element_detail(&world, mesh) {
+            Ok(detail) => {
+                let (rho, emission) = element_materials(&world, mesh, &detail.element_reflectance);
+                s.patch_reflectance = patch_reflectance(mesh, &rho);
+                s.vertex_texture = vertex_radiosities(mesh, &s.around, &detail.element_texture);
+                s.element_reflectance = rho;
+                // A patch emits E = pi L_e (one-sided, from its front).
+                s.element_emission = emission
+                    .into_iter()
+                    .map(|l| std::f32::consts::PI * l)
+                    .collect();
+                s.vertex_uv = detail.vertex_uv;
+                s.refused = None;
+            }
+            Err(why) => {
+                // Nothing to solve or draw; the render returns `why`.
+                s.refused = Some(why);
+                s.stale = false;
+                s.mesh = PatchMesh::default();
+                s.around = vertex_neighbourhood(&s.mesh, 0.0);
+                s.patch_reflectance.clear();
+                s.element_reflectance.clear();
+                s.element_emission.clear();
+                s.vertex_uv.clear();
+                s.vertex_texture.clear();
+                s.element_radiosity.clear();
+                s.vertex_radiance.clear();
+                s.solution = None;
+            }
         }
-        for (r, a) in patch_rho.iter_mut().zip(&mesh.patch_area) {
-            *r /= *a;
-        }
-        s.patch_reflectance = patch_rho;
-        s.element_reflectance = rho;
-        // A patch emits E = pi L_e (one-sided, from its front).
-        s.element_emission = emission
-            .into_iter()
-            .map(|l| std::f32::consts::PI * l)
-            .collect();
         s.key = Some(key);
         s.seconds.meshing = start.elapsed().as_secs_f64();
     }
@@ -211,6 +231,21 @@ pub fn shoot_punctual_lights(
     s.seconds.lights = start.elapsed().as_secs_f64();
 }
 
+/// First pass, step 3b: what the elements reflect of the ambient light `I_a` arriving from
+/// the open environment (the share of their hemisphere no patch covers) joins E.
+pub fn receive_ambient_light(mut solution: ResMut<RadiositySolution>) {
+    let s = &mut *solution;
+    let ambient = s.key.as_ref().map_or(Vec3::ZERO, |k| k.ambient);
+    if !s.stale || ambient == Vec3::ZERO {
+        return;
+    }
+    let reflected =
+        reflected_ambient_light(&s.element_form_factors, &s.element_reflectance, ambient);
+    for (e, r) in s.element_emission.iter_mut().zip(reflected) {
+        *e += r;
+    }
+}
+
 /// Patch emission from element emission, area-weighted.
 fn patch_emission(mesh: &PatchMesh, element: &[Vec3]) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; mesh.patch_count()];
@@ -229,10 +264,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
     let f = &s.element_form_factors;
     (0..s.mesh.element_count())
         .into_par_iter()
-        .map(|e| {
-            let rho = s.element_reflectance[e];
-            s.element_emission[e] + rho * dot_row_f32(f.row(e), patch_b)
-        })
+        .map(|e| s.element_emission[e] + s.element_reflectance[e] * dot_row_f32(f.row(e), patch_b))
         .collect()
 }
 
@@ -504,12 +536,13 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         shoot_punctual_lights,
         "no punctual light to shoot onto the patches",
     );
+    r.add(StageSystems::Radiosity, receive_ambient_light);
     r.add(StageSystems::Radiosity, solve_radiosity);
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
     let why = "the radiosity elements, not the world triangles, are drawn";
     r.add(TrivialAcceptReject, list_elements_in_view);
-    r.leave_out(reject_outside_view_volume::<3>, why);
+    r.leave_out(reject_outside_view_volume::<RADIANCE_ATTRIBUTES>, why);
     // 4. No lighting stage.
     r.leave_out(
         light_vertices,
@@ -517,15 +550,18 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     );
     // 5-7. Viewing transform, clip, divide by w.
     r.add(ViewingTransform, transform_elements_to_clip);
-    r.leave_out(transform_to_clip::<3>, why);
-    r.add(Clip, clip_triangles::<3>);
-    r.add(DivideAndViewport, divide_and_map_to_viewport::<3>);
-    // 8. Rasterize: z-buffer and radiance interpolation.
+    r.leave_out(transform_to_clip::<RADIANCE_ATTRIBUTES>, why);
+    r.add(Clip, clip_triangles::<RADIANCE_ATTRIBUTES>);
+    r.add(
+        DivideAndViewport,
+        divide_and_map_to_viewport::<RADIANCE_ATTRIBUTES>,
+    );
+    // 8. Rasterize: z-buffer and radiance interpolation, the texture's detail per pixel.
     r.add_depth_cued(
         features.depth_cue,
         Rasterize,
-        rasterize_colors::<false>,
-        rasterize_colors::<true>,
+        rasterize_radiance::<false>,
+        rasterize_radiance::<true>,
     );
     // 9. Display.
     r.add(Display, apply_overflow_control);
