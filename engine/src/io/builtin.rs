@@ -775,7 +775,8 @@ mod tests {
                 "textured-checker",
                 "solid-textures",
                 "bump-sphere",
-                "detail-house"
+                "detail-house",
+                "teapot"
             ]
         );
         for name in NAMES {
