@@ -65,6 +65,10 @@ pub struct DepthFace {
     pub size: u32,
     /// Closeness per texel, row-major, y down; `-inf` where nothing was drawn.
     pub closeness: Vec<f32>,
+    /// A cube map's face: a point that its normal offset carries past the face's edge (into
+    /// the neighbour's field) reads the edge's texels instead of counting as lit, which left a
+    /// dotted lit seam across shadows.
+    pub seamless: bool,
 }
 
 impl DepthFace {
@@ -83,6 +87,7 @@ impl DepthFace {
             projection,
             size,
             closeness: vec![f32::NEG_INFINITY; (size * size) as usize],
+            seamless: false,
         }
     }
 
@@ -218,8 +223,11 @@ impl DepthFace {
             }
         };
         if !(x.abs() <= 1.0 && y.abs() <= 1.0) {
-            return 1.0;
+            if !self.seamless || x.is_nan() || y.is_nan() {
+                return 1.0;
+            }
         }
+        let (x, y) = (x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0));
         // Slope-scaled depth bias: a texel spans tan(theta) texels of depth on the surface.
         let tan_theta = (sin_theta / n_dot_l.max(1e-6)).min(MAX_SLOPE);
         let bias =
@@ -282,7 +290,9 @@ impl DepthFace {
             } else {
                 (scale * (q.x - centre[0]), scale * (q.y - centre[1]))
             };
-            inside[l] = q.z > near && x.abs() <= 1.0 && y.abs() <= 1.0;
+            inside[l] = q.z > near
+                && ((x.abs() <= 1.0 && y.abs() <= 1.0)
+                    || (self.seamless && !x.is_nan() && !y.is_nan()));
             let tan_theta = (sin_theta / n_dot_l.max(1e-6)).min(MAX_SLOPE);
             let bias = texel * (DEPTH_BIAS_TEXELS + SLOPE_BIAS_TEXELS * tan_theta)
                 + RELATIVE_BIAS * q.z.abs();
@@ -456,6 +466,10 @@ mod tests {
             },
             64,
         ));
+        // And a cube map's face, which clamps to its edge instead of lighting what is past it.
+        let mut seamless = down_face(2.0, 64);
+        seamless.seamless = true;
+        faces.push(seamless);
         let (p, t) = quad(1.0, 0.25);
         for face in &mut faces {
             face.draw(&p, &t, |_| true);
@@ -497,6 +511,20 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_cube_face_reads_its_edge_past_the_edge() {
+        // An occluder covering the whole face: a point just past the face's edge is lit for a
+        // single face (outside the light's field) and shadowed for a cube map's face (its
+        // normal offset carried it across the seam; the neighbour face would shadow it).
+        let mut face = down_face(2.0, 64);
+        let (p, t) = quad(1.0, 2.0);
+        face.draw(&p, &t, |_| true);
+        let past = Vec3::new(2.02, 0.0, 0.0);
+        assert_eq!(face.visibility(past, Vec3::Y, 0.7), 1.0);
+        face.seamless = true;
+        assert_eq!(face.visibility(past, Vec3::Y, 0.7), 0.0);
     }
 
     #[test]

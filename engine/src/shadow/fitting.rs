@@ -156,7 +156,7 @@ fn cube(origin: Vec3, frame: Mat3, bounds: Bounds, size: u32, one_sided: bool) -
             let w = sign * frame.col(axis);
             let u = frame.col((axis + 1) % 3);
             let v = frame.col((axis + 2) % 3);
-            Some(DepthFace::new(
+            let mut face = DepthFace::new(
                 origin,
                 Mat3::from_cols(u, v, w).transpose(),
                 FaceProjection::Perspective {
@@ -164,7 +164,9 @@ fn cube(origin: Vec3, frame: Mat3, bounds: Bounds, size: u32, one_sided: bool) -
                     near,
                 },
                 size,
-            ))
+            );
+            face.seamless = true;
+            Some(face)
         })
         .collect();
     Some(MapFaces {
