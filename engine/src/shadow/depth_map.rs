@@ -222,10 +222,8 @@ impl DepthFace {
                 (scale * (l.x - centre[0]), scale * (l.y - centre[1]))
             }
         };
-        if !(x.abs() <= 1.0 && y.abs() <= 1.0) {
-            if !self.seamless || x.is_nan() || y.is_nan() {
-                return 1.0;
-            }
+        if !(x.abs() <= 1.0 && y.abs() <= 1.0) && (!self.seamless || x.is_nan() || y.is_nan()) {
+            return 1.0;
         }
         let (x, y) = (x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0));
         // Slope-scaled depth bias: a texel spans tan(theta) texels of depth on the surface.
