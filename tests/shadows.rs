@@ -487,25 +487,28 @@ fn perspective_box_scene(light: Vec3, eye: Vec3, target: Vec3) -> World {
     world
 }
 
+/// (what, light, eye, target): the camera under the box, in its shadow, looking across the
+/// floor out of it; and a light behind the camera.
+const CAMERA_IN_SHADOW: [(&str, Vec3, Vec3, Vec3); 2] = [
+    (
+        "camera in the box's shadow",
+        Vec3::new(0.4, 4.0, 0.3),
+        Vec3::new(-0.3, 0.6, -0.2),
+        Vec3::new(2.5, 0.0, 2.0),
+    ),
+    (
+        "light behind the camera",
+        Vec3::new(-4.0, 4.0, 7.0),
+        Vec3::new(0.0, 3.5, 4.5),
+        Vec3::new(-0.3, 0.0, -0.5),
+    ),
+];
+
 /// The camera inside a shadow volume (under the box, in its shadow, looking across the floor
 /// out of it) and a light behind the camera: z-fail counting is exact wherever the eye is.
 #[test]
 fn volumes_hold_with_the_camera_inside_one_and_the_light_behind_it() {
-    let cases = [
-        (
-            "camera inside the box's volume",
-            Vec3::new(0.4, 4.0, 0.3),
-            Vec3::new(-0.3, 0.6, -0.2),
-            Vec3::new(2.5, 0.0, 2.0),
-        ),
-        (
-            "light behind the camera",
-            Vec3::new(-4.0, 4.0, 7.0),
-            Vec3::new(0.0, 3.5, 4.5),
-            Vec3::new(-0.3, 0.0, -0.5),
-        ),
-    ];
-    for (what, light, eye, target) in cases {
+    for (what, light, eye, target) in CAMERA_IN_SHADOW {
         let traced = render(perspective_box_scene(light, eye, target), RT, 1, &[]);
         let counted = render(perspective_box_scene(light, eye, target), PHONG, 1, VOLUME);
         let band = edge_band(&traced, 0.05);
@@ -718,21 +721,7 @@ fn svbsp_holds_at_any_scale_and_with_a_light_far_away() {
 /// the camera: the fragments are view independent, so exact wherever the eye is.
 #[test]
 fn svbsp_holds_with_the_camera_inside_a_shadow() {
-    let cases = [
-        (
-            "camera in the box's shadow",
-            Vec3::new(0.4, 4.0, 0.3),
-            Vec3::new(-0.3, 0.6, -0.2),
-            Vec3::new(2.5, 0.0, 2.0),
-        ),
-        (
-            "light behind the camera",
-            Vec3::new(-4.0, 4.0, 7.0),
-            Vec3::new(0.0, 3.5, 4.5),
-            Vec3::new(-0.3, 0.0, -0.5),
-        ),
-    ];
-    for (what, light, eye, target) in cases {
+    for (what, light, eye, target) in CAMERA_IN_SHADOW {
         let traced = render(perspective_box_scene(light, eye, target), RT, 1, &[]);
         let split = render(perspective_box_scene(light, eye, target), BSP, 1, &[]);
         let band = edge_band(&traced, 0.05);
