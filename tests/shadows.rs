@@ -216,7 +216,7 @@ fn hard_shadows_hold_at_any_scale() {
 }
 
 /// A directional light grazing the floor at 89.9 degrees from its normal: no acne, the floor
-/// as lit as the ray tracer says everywhere outside the box's own shadow and edges.
+/// as lit as the ray tracer says everywhere, with maps and with shadow-volume BSP trees.
 #[test]
 fn grazing_light_leaves_no_acne() {
     let grazing = |pipeline| {
@@ -248,19 +248,25 @@ fn grazing_light_leaves_no_acne() {
         render(world, pipeline, 1, &[])
     };
     let traced = grazing(RT);
-    let mapped = grazing(PHONG);
     let max = traced
         .color
         .iter()
         .fold(0.0f32, |m, c| m.max(c.max_element()));
     assert!(max > 0.1, "the grazing light lights the floor: {max}");
-    let acne = mapped
-        .color
-        .iter()
-        .zip(&traced.color)
-        .filter(|(a, b)| (**a - **b).abs().max_element() > 0.01 * max)
-        .count();
-    assert_eq!(acne, 0, "{acne} pixels differ from the ray tracer");
+    // zbuffer-phong's default is the map, bsp-phong's the shadow-volume BSP tree.
+    for (method, pipeline) in [("map", PHONG), ("svbsp", BSP)] {
+        let shadowed = grazing(pipeline);
+        let acne = shadowed
+            .color
+            .iter()
+            .zip(&traced.color)
+            .filter(|(a, b)| (**a - **b).abs().max_element() > 0.01 * max)
+            .count();
+        assert_eq!(
+            acne, 0,
+            "{method}: {acne} pixels differ from the ray tracer"
+        );
+    }
 }
 
 /// A cube 1e-3 of the floor's size resting on it, under a directional light at 45 degrees,
