@@ -130,10 +130,10 @@ impl AreaBatch {
     }
 
     /// [`Self::diffuse_sum_lanes`] with each sample's contribution scaled by S_i per lane:
-    /// `visibility(k, to_sample, s)` fills `s[lane]` for sample k, given the unnormalised
-    /// directions from the points to it (`to_sample[axis][lane]`), before the lanes' sum runs.
-    /// Lanes facing away from a sample get weight 0 whatever S_i is, so `visibility` may skip
-    /// them (`s` holds 1 when it is called).
+    /// `visibility(k, n_dot_d, d2, s)` fills `s[lane]` for sample k, given per lane `N.d` and
+    /// `|d|^2` of the unnormalised direction d from the point to the sample (as the weights use
+    /// them), before the lanes' sum runs. Lanes with `N.d <= 0` get weight 0 whatever S_i is,
+    /// so `visibility` may skip them (`s` holds 1 when it is called).
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
@@ -141,7 +141,7 @@ impl AreaBatch {
         &self,
         point: &[[f32; LANES]; 3],
         normal: &[[f32; LANES]; 3],
-        mut visibility: impl FnMut(usize, &[[f32; LANES]; 3], &mut [f32; LANES]),
+        mut visibility: impl FnMut(usize, &[f32; LANES], &[f32; LANES], &mut [f32; LANES]),
     ) -> [[f32; LANES]; 3] {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
         let inv_min_d2 = 1.0 / min_d2;
@@ -150,19 +150,18 @@ impl AreaBatch {
             let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
             let (bx, by, bz) = (self.bx[k], self.by[k], self.bz[k]);
             let (ir, ig, ib) = (self.ir[k], self.ig[k], self.ib[k]);
-            let mut d = [[0.0f32; LANES]; 3];
+            let (mut n_dot_d, mut d2) = ([0.0f32; LANES], [0.0f32; LANES]);
             let mut w = [0.0f32; LANES];
             for l in 0..LANES {
                 let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
-                (d[0][l], d[1][l], d[2][l]) = (dx, dy, dz);
-                let d2 = dx * dx + dy * dy + dz * dz;
-                let n_dot_d = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
+                d2[l] = dx * dx + dy * dy + dz * dz;
+                n_dot_d[l] = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
                 let b_dot_d = -(bx * dx + by * dy + bz * dz);
-                w[l] = weight(d2, n_dot_d, b_dot_d, min_d2, inv_min_d2);
+                w[l] = weight(d2[l], n_dot_d[l], b_dot_d, min_d2, inv_min_d2);
             }
             let mut s = [1.0f32; LANES];
             if w.iter().any(|w| *w > 0.0) {
-                visibility(k, &d, &mut s);
+                visibility(k, &n_dot_d, &d2, &mut s);
             }
             for l in 0..LANES {
                 let w = w[l] * s[l];

@@ -131,11 +131,7 @@ fn shade_phong_span(
         out.fill(Vec3::ZERO);
         return;
     }
-    // With S_i from the maps alone, the lanes' sum takes S_i per area sample; the punctual
-    // lights then take the unshadowed sum, so only when none of them casts shadows.
-    let maps = shadowing
-        .maps_only()
-        .filter(|_| lights.punctual.iter().all(|l| !l.shadows));
+    let maps = batched_area_maps(shadowing, lights);
     let batch = match &lights.area_batch {
         Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => batch,
         _ => {
@@ -200,6 +196,18 @@ fn shade_phong_span(
     }
 }
 
+/// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the
+/// punctual lights then take the unshadowed sum, so only when none of them casts shadows.
+#[inline(always)]
+pub(crate) fn batched_area_maps<'a>(
+    shadowing: &Shadowing<'a>,
+    lights: &SceneLights,
+) -> Option<&'a ShadowMaps> {
+    shadowing
+        .maps_only()
+        .filter(|_| lights.punctual.iter().all(|l| !l.shadows))
+}
+
 /// The area samples' diffuse sum over the first `len` lanes with S_i of each sample from its
 /// shadow map (lanes facing away from a sample are not looked up: their weight is 0).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
@@ -216,17 +224,15 @@ pub(crate) fn area_sum_shadowed(
         position,
         normal,
         #[inline(always)]
-        |k, d, s| {
+        |k, n_dot_d, d2, s| {
             if !lights.area[k].shadows {
                 return;
             }
             let mut n_dot_l = [0.0f32; LANES];
             let mut facing = 0u32;
             for l in 0..LANES {
-                let (dx, dy, dz) = (d[0][l], d[1][l], d[2][l]);
-                let n_dot_d = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
-                n_dot_l[l] = n_dot_d / (dx * dx + dy * dy + dz * dz).sqrt();
-                facing |= u32::from(n_dot_d > 0.0) << l;
+                n_dot_l[l] = n_dot_d[l] / d2[l].sqrt();
+                facing |= u32::from(n_dot_d[l] > 0.0) << l;
             }
             let lanes = ShadowLanes {
                 point: position,

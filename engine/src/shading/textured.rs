@@ -18,7 +18,7 @@ use bevy_ecs::system::SystemParam;
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
 use super::bumped::{TangentFrames, vertex_footprints};
-use super::phong::area_sum_shadowed;
+use super::phong::{area_sum_shadowed, batched_area_maps};
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
@@ -246,9 +246,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 // Without a specular term (and without shadows, or with S_i from the maps
                 // alone) the area-light samples' sum runs across the lanes at once, as in
                 // untextured Phong; k_d O_d (textured) multiplies it per lane.
-                let maps = shadowing
-                    .maps_only()
-                    .filter(|_| lights.punctual.iter().all(|l| !l.shadows));
+                let maps = batched_area_maps(&shadowing, lights);
                 let position = [a[0], a[1], a[2]];
                 let area = match &lights.area_batch {
                     Some(batch) if !model.has_specular => match maps {

@@ -29,7 +29,7 @@ pub struct Shadowing<'a> {
     pub in_shadow: u64,
 }
 
-impl Shadowing<'_> {
+impl<'a> Shadowing<'a> {
     /// Whether every S_i is 1 (no map drawn, no volume).
     #[must_use]
     #[inline]
@@ -43,7 +43,7 @@ impl Shadowing<'_> {
     /// case the rasterizers' batched area-light sums take with S_i per sample.
     #[must_use]
     #[inline]
-    pub fn maps_only(&self) -> Option<&ShadowMaps> {
+    pub fn maps_only(&self) -> Option<&'a ShadowMaps> {
         self.maps
             .filter(|_| self.volumes == 0 && !self.svbsp.is_some_and(SvbspShadows::is_active))
     }
