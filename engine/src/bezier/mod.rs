@@ -22,6 +22,7 @@ pub use view_tessellation::tessellate_bezier_for_view;
 pub use world_tessellation::tessellate_bezier_to_tolerance;
 
 use crate::batch::WorldOrigin;
+use crate::report::RenderCounts;
 use crate::scene::{GlobalTransform, Mesh};
 
 /// Bicubic Bezier patches sharing control points where they share edges: each patch is 16
@@ -169,6 +170,41 @@ pub struct BezierTessellation {
     pub mode: TessellationMode,
     /// Levels per patch (empty before the first tessellation).
     pub levels: Vec<PatchLevels>,
+}
+
+impl BezierTessellation {
+    /// The most segments along any patch side.
+    #[must_use]
+    pub fn max_level(&self) -> u32 {
+        self.levels
+            .iter()
+            .map(|l| l.n_u.max(l.n_v))
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// What a tessellation system did this frame, summed over the surfaces.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct TessellationCounts {
+    pub triangles: u64,
+    pub retessellated: u64,
+    pub max_level: u32,
+}
+
+impl TessellationCounts {
+    /// Adds one surface's mesh and levels.
+    pub fn add(&mut self, mesh: &Mesh, tessellation: &BezierTessellation) {
+        self.triangles += mesh.0.triangle_count() as u64;
+        self.max_level = self.max_level.max(tessellation.max_level());
+    }
+
+    /// `bezier_triangles`, `bezier_retessellated`, `bezier_max_level`.
+    pub fn record(&self, counts: &mut RenderCounts) {
+        counts.set("bezier_triangles", self.triangles);
+        counts.set("bezier_retessellated", self.retessellated);
+        counts.set("bezier_max_level", u64::from(self.max_level));
+    }
 }
 
 /// Tessellation tolerances (`--set tessellation_pixels=P`, `--set tessellation_tolerance=M`).

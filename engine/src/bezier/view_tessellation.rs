@@ -7,8 +7,8 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 
 use super::{
-    BezierSurface, BezierTessellation, PatchLevels, TessellationMode, TessellationTolerance,
-    changed_enough, flatness_level, patch_levels, tessellate_patches,
+    BezierSurface, BezierTessellation, PatchLevels, TessellationCounts, TessellationMode,
+    TessellationTolerance, changed_enough, flatness_level, patch_levels, tessellate_patches,
 };
 use crate::batch::WorldOrigin;
 use crate::report::RenderCounts;
@@ -72,7 +72,7 @@ pub fn tessellate_bezier_for_view(
     let view_changed = view.is_changed()
         || origin.is_changed()
         || tolerance.as_ref().is_some_and(|t| t.is_changed());
-    let (mut triangles, mut retessellated, mut max_level) = (0, 0, 0);
+    let mut done = TessellationCounts::default();
     for (surface, global, mut mesh, mut tessellation) in &mut surfaces {
         let stale = tessellation.mode != mode || surface.is_changed() || global.is_changed();
         if view.camera.is_some() && (stale || view_changed) {
@@ -81,17 +81,10 @@ pub fn tessellate_bezier_for_view(
             if stale || changed_enough(&tessellation.levels, &levels) {
                 *mesh = Mesh::new(tessellate_patches(&surface.local_patches(), &levels));
                 *tessellation = BezierTessellation { mode, levels };
-                retessellated += 1;
+                done.retessellated += 1;
             }
         }
-        triangles += mesh.0.triangle_count() as u64;
-        max_level = tessellation
-            .levels
-            .iter()
-            .map(|l| l.n_u.max(l.n_v))
-            .fold(max_level, u32::max);
+        done.add(&mesh, &tessellation);
     }
-    counts.set("bezier_triangles", triangles);
-    counts.set("bezier_retessellated", retessellated);
-    counts.set("bezier_max_level", u64::from(max_level));
+    done.record(&mut counts);
 }

@@ -7,8 +7,8 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 
 use super::{
-    BezierSurface, BezierTessellation, TessellationMode, TessellationTolerance, flatness_level,
-    patch_levels, tessellate_patches,
+    BezierSurface, BezierTessellation, TessellationCounts, TessellationMode, TessellationTolerance,
+    flatness_level, patch_levels, tessellate_patches,
 };
 use crate::batch::WorldOrigin;
 use crate::report::RenderCounts;
@@ -44,7 +44,7 @@ pub fn tessellate_bezier_to_tolerance(
     )>,
 ) {
     let given = tolerance.as_ref().and_then(|t| t.world);
-    let (mut triangles, mut retessellated, mut max_level) = (0, 0, 0);
+    let mut done = TessellationCounts::default();
     for (surface, global, mut mesh, mut tessellation) in &mut surfaces {
         let world = surface.world_patches(&origin, &global);
         let metres = world_tolerance(given, &world);
@@ -57,17 +57,10 @@ pub fn tessellate_bezier_to_tolerance(
             if levels != tessellation.levels || tessellation.mode != mode || surface.is_changed() {
                 *mesh = Mesh::new(tessellate_patches(&surface.local_patches(), &levels));
                 *tessellation = BezierTessellation { mode, levels };
-                retessellated += 1;
+                done.retessellated += 1;
             }
         }
-        triangles += mesh.0.triangle_count() as u64;
-        max_level = tessellation
-            .levels
-            .iter()
-            .map(|l| l.n_u.max(l.n_v))
-            .fold(max_level, u32::max);
+        done.add(&mesh, &tessellation);
     }
-    counts.set("bezier_triangles", triangles);
-    counts.set("bezier_retessellated", retessellated);
-    counts.set("bezier_max_level", u64::from(max_level));
+    done.record(&mut counts);
 }
