@@ -11,7 +11,7 @@ use foley::engine::shadow::ShadowMethod;
 use foley::pipelines::{PipelineName, build_recipe};
 
 /// Number of feature bits [`features`] reads.
-const FEATURE_BITS: u32 = 14;
+const FEATURE_BITS: u32 = 15;
 
 /// The features of combination `bits`: each count 0 or 1, each flag off or on. The literal names
 /// every field, so a new feature does not compile until it is enumerated here.
@@ -31,6 +31,7 @@ fn features(bits: u32) -> SceneFeatures {
         shadows: on(9),
         depth_cue: on(10),
         bezier_surfaces: count(13),
+        displaced: count(14),
         shadow_method: match (on(11), on(12)) {
             (false, false) => None,
             (true, false) => Some(ShadowMethod::Off),

@@ -40,6 +40,8 @@ pub struct SceneFeatures {
     pub depth_cue: bool,
     /// Number of Bezier surfaces (entities with bicubic patches to tessellate).
     pub bezier_surfaces: usize,
+    /// Number of displacement-mapped meshes.
+    pub displaced: usize,
 }
 
 impl SceneFeatures {
@@ -96,6 +98,10 @@ pub fn scene_features(world: &mut World) -> SceneFeatures {
         depth_cue: world.contains_resource::<DepthCue>(),
         bezier_surfaces: world
             .query::<&crate::bezier::BezierSurface>()
+            .iter(world)
+            .count(),
+        displaced: world
+            .query::<&crate::displacement::Displacement>()
             .iter(world)
             .count(),
         ..SceneFeatures::default()

@@ -8,6 +8,7 @@
 pub mod accel;
 pub mod batch;
 pub mod bezier;
+pub mod displacement;
 pub mod display;
 pub mod error;
 pub mod features;

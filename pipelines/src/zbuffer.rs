@@ -14,6 +14,7 @@ use bevy_ecs::schedule::ScheduleLabel;
 use bevy_ecs::schedule::common_conditions::resource_changed;
 use foley_engine::batch::{WorldBatch, choose_world_origin, transform_to_world};
 use foley_engine::bezier::{tessellate_bezier_for_view, tessellate_bezier_to_tolerance};
+use foley_engine::displacement::displace_surfaces;
 use foley_engine::display::overflow::apply_overflow_control;
 use foley_engine::features::SceneFeatures;
 use foley_engine::lighting::{collect_lights, sources::sample_area_lights};
@@ -257,9 +258,19 @@ pub fn add_tangent_frames(r: &mut Recipe, wanted: bool, reason: &'static str) {
 
 /// Stage 1's curved surfaces, after the view is known and before the modeling transform reads
 /// the meshes: tessellated by projected size when `per_view` (the z-buffer pipelines), else
-/// once to a world tolerance (the pipelines whose first pass is view independent). Left out
-/// when the scene has no Bezier surface.
+/// once to a world tolerance (the pipelines whose first pass is view independent), then
+/// displacement-mapped. Each left out when the scene has no Bezier surface or no displacement.
 pub fn add_tessellation(r: &mut Recipe, features: &SceneFeatures, per_view: bool) {
+    add_curved_surfaces(r, features, per_view);
+    r.add_if(
+        features.displaced > 0,
+        TraverseDatabase,
+        displace_surfaces,
+        "no displacement map in the scene",
+    );
+}
+
+fn add_curved_surfaces(r: &mut Recipe, features: &SceneFeatures, per_view: bool) {
     let none = "no Bezier surface in the scene";
     let wanted = features.bezier_surfaces > 0;
     if per_view {

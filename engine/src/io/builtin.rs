@@ -34,6 +34,7 @@ pub const NAMES: &[&str] = &[
     "bump-sphere",
     "detail-house",
     "teapot",
+    "displaced-sphere",
 ];
 
 /// The Cornell box as glTF (Mitsuba 3's `cornell_box()`, exported with its camera).
@@ -88,6 +89,10 @@ pub fn load_builtin(world: &mut World, name: &str) -> Result<Option<LoadedScene>
             Ok(Some(builtin_loaded(name)))
         }
         "teapot" => Ok(Some(super::teapot::load_teapot(world))),
+        "displaced-sphere" => {
+            super::displaced_sphere::spawn_displaced_sphere(world);
+            Ok(Some(builtin_loaded(name)))
+        }
         _ => Ok(None),
     }
 }
@@ -776,7 +781,8 @@ mod tests {
                 "solid-textures",
                 "bump-sphere",
                 "detail-house",
-                "teapot"
+                "teapot",
+                "displaced-sphere"
             ]
         );
         for name in NAMES {

@@ -16,6 +16,7 @@ use glam::Vec3;
 use serde_json::{Map, Value};
 
 use crate::bezier::BezierSurface;
+use crate::displacement::MAX_SUBDIVIDE;
 use crate::error::SceneError;
 use crate::scene::{Attenuation, DepthCue, Flaps, OverflowMode, SpecularModel, TransparencyMode};
 use crate::texture::{SolidKind, SolidTexture};
@@ -57,6 +58,10 @@ pub struct MaterialExtras {
     /// `bump`: `{texture: <index into the file's textures>, scale (metres per texel value,
     /// finite, default 1), texCoord (0 or 1, default 0)}`, Blinn's height map.
     pub bump: Option<BumpExtras>,
+    /// `displacement`: `{texture, scale (mesh units per texel value, finite, default 1),
+    /// texCoord (0 or 1, default 0), subdivide (0 to 6 midpoint subdivision levels, default
+    /// 0)}`: the surface moved along its normal (not only its shading normal, as `bump` does).
+    pub displacement: Option<DisplacementExtras>,
 }
 
 /// `bump` inside a material's `extras.foley`: the height map B = `scale` x texel (red).
@@ -68,6 +73,16 @@ pub struct BumpExtras {
     pub scale: f32,
     /// Texture coordinate set, 0 or 1.
     pub tex_coord: u32,
+}
+
+/// `displacement` inside a material's `extras.foley`: D = `scale` x texel (red), along the
+/// normal, after `subdivide` midpoint subdivisions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DisplacementExtras {
+    /// The height map, read as `bump`'s is.
+    pub height: BumpExtras,
+    /// Midpoint subdivision levels, 0 to [`MAX_SUBDIVIDE`].
+    pub subdivide: u32,
 }
 
 /// `warn` inside a light's `extras.foley`: Warn's spotlight controls.
@@ -173,21 +188,30 @@ pub fn parse_material_extras(
         bump: match foley.object("bump")? {
             None => None,
             Some(mut bump) => {
-                let texture = bump.required("texture", Foley::index)?;
-                let tex_coord = bump.index("texCoord")?.unwrap_or(0);
-                if tex_coord > 1 {
-                    return Err(bump.invalid(
-                        "texCoord",
-                        format!("TEXCOORD_{tex_coord} is not supported (0 and 1 are)"),
-                    ));
-                }
-                let parsed = BumpExtras {
-                    texture,
-                    scale: bump.number("scale")?.unwrap_or(1.0),
-                    tex_coord: tex_coord as u32,
-                };
+                let parsed = bump.height_map()?;
                 bump.warn_unknown(warnings);
                 Some(parsed)
+            }
+        },
+        displacement: match foley.object("displacement")? {
+            None => None,
+            Some(mut displacement) => {
+                let height = displacement.height_map()?;
+                let subdivide = displacement.index("subdivide")?.unwrap_or(0);
+                if subdivide > MAX_SUBDIVIDE as usize {
+                    return Err(displacement.invalid(
+                        "subdivide",
+                        format!(
+                            "{subdivide} levels: at most {MAX_SUBDIVIDE} (each multiplies the \
+                             triangles by 4)"
+                        ),
+                    ));
+                }
+                displacement.warn_unknown(warnings);
+                Some(DisplacementExtras {
+                    height,
+                    subdivide: subdivide as u32,
+                })
             }
         },
     };
@@ -611,6 +635,23 @@ impl<'a> Foley<'a> {
             .and_then(|s| options.iter().find(|(name, _)| *name == s))
             .map(|&(_, t)| Some(t))
             .ok_or_else(|| self.wrong_type(key, &expected, &value))
+    }
+
+    /// A height map's `{texture, scale, texCoord}` (`bump` and `displacement`).
+    fn height_map(&mut self) -> Result<BumpExtras, SceneError> {
+        let texture = self.required("texture", Foley::index)?;
+        let tex_coord = self.index("texCoord")?.unwrap_or(0);
+        if tex_coord > 1 {
+            return Err(self.invalid(
+                "texCoord",
+                format!("TEXCOORD_{tex_coord} is not supported (0 and 1 are)"),
+            ));
+        }
+        Ok(BumpExtras {
+            texture,
+            scale: self.number("scale")?.unwrap_or(1.0),
+            tex_coord: tex_coord as u32,
+        })
     }
 
     /// A nested object, read with the same rules.

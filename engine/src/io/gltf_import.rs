@@ -25,12 +25,13 @@ use gltf::mesh::Mode;
 
 use super::LoadedScene;
 use super::detail_check::{DetailNode, resolve_detail_of};
-use super::extras::{self, MaterialExtras};
+use super::extras::{self, BumpExtras, MaterialExtras};
 use super::file_access::FileAccess;
 use super::normals::{self, DEFAULT_CREASE_ANGLE};
 use super::tangents;
 use super::texture_decode::{MAX_IMAGE_BYTES, decode_texture};
 use crate::bezier::BezierSurface;
+use crate::displacement::Displacement;
 use crate::error::SceneError;
 use crate::scene::{
     Ambient, AreaLight, Attenuation, Camera, DepthCue, DetailOf, DirectionalLight, Flaps, Material,
@@ -121,6 +122,7 @@ fn import(
         warnings: Warnings::default(),
         meshes: HashMap::new(),
         materials: HashMap::new(),
+        displacements: HashMap::new(),
         lights: HashMap::new(),
         access,
         textures: HashMap::new(),
@@ -402,7 +404,7 @@ struct NodePlan {
     name: String,
     camera: Option<Camera>,
     light: Option<LightPlan>,
-    primitives: Vec<(Arc<MeshData>, Material)>,
+    primitives: Vec<(Arc<MeshData>, Material, Option<Displacement>)>,
     /// glTF's own name (`None` when unnamed), which `detail_of` refers to.
     gltf_name: Option<String>,
     /// `nodes[i] "name"`, for messages.
@@ -411,7 +413,7 @@ struct NodePlan {
     detail_of: Option<String>,
     /// The planned node it names, once resolved.
     detail_base: Option<usize>,
-    bezier: Option<(BezierSurface, Material)>,
+    bezier: Option<(BezierSurface, Material, Option<Displacement>)>,
 }
 
 #[derive(Clone, Copy)]
@@ -459,13 +461,20 @@ impl ScenePlan {
             }
             let id = entity.id();
             entities.push(id);
-            if let Some((surface, material)) = node.bezier {
-                world.spawn((Transform::IDENTITY, ChildOf(id), material, surface.bundle()));
+            if let Some((surface, material, displacement)) = node.bezier {
+                let mut child =
+                    world.spawn((Transform::IDENTITY, ChildOf(id), material, surface.bundle()));
+                if let Some(displacement) = displacement {
+                    child.insert(displacement);
+                }
             }
-            for (mesh, material) in node.primitives {
+            for (mesh, material, displacement) in node.primitives {
                 let emissive = material.is_emissive();
                 let mut child =
                     world.spawn((Transform::IDENTITY, ChildOf(id), Mesh(mesh), material));
+                if let Some(displacement) = displacement {
+                    child.insert(displacement);
+                }
                 if emissive {
                     child.insert(AreaLight {
                         samples: AREA_LIGHT_SAMPLES,
@@ -513,7 +522,7 @@ fn resolve_details(source: &Path, nodes: &mut [NodePlan]) -> Result<(), SceneErr
             name: n.gltf_name.as_deref(),
             detail_of: n.detail_of.as_deref(),
             world_from_local: *m,
-            meshes: n.primitives.iter().map(|(mesh, _)| &**mesh).collect(),
+            meshes: n.primitives.iter().map(|(mesh, _, _)| &**mesh).collect(),
         })
         .collect();
     let bases = resolve_detail_of(source, &views)?;
@@ -563,6 +572,8 @@ struct Importer<'d> {
     meshes: HashMap<(usize, usize), Option<Arc<MeshData>>>,
     /// Built materials by index (`None` is glTF's default material).
     materials: HashMap<Option<usize>, Material>,
+    /// Displacement maps by material index (`extras.foley.displacement`), filled with them.
+    displacements: HashMap<Option<usize>, Displacement>,
     lights: HashMap<usize, LightPlan>,
     /// Reads image files next to the scene (the buffers' confinement).
     access: &'d FileAccess,
@@ -730,13 +741,14 @@ impl<'d> Importer<'d> {
             for primitive in mesh.primitives() {
                 if let Some(data) = self.primitive(&mesh, &primitive)? {
                     let material = self.material(&primitive.material())?;
-                    primitives.push((data, material));
+                    let displacement = self.displacement_of(&primitive, &data)?;
+                    primitives.push((data, material, displacement));
                 }
             }
         }
         let bezier = match foley.bezier {
             None => None,
-            Some((surface, None)) => Some((surface, Material::default())),
+            Some((surface, None)) => Some((surface, Material::default(), None)),
             Some((surface, Some(index))) => {
                 let Some(material) = self.document.materials().nth(index) else {
                     return Err(self.invalid(
@@ -747,7 +759,18 @@ impl<'d> Importer<'d> {
                         ),
                     ));
                 };
-                Some((surface, self.material(&material)?))
+                let built = self.material(&material)?;
+                let displacement = self.displacements.get(&Some(index)).cloned();
+                if displacement.as_ref().is_some_and(|d| d.map.tex_coord != 0) {
+                    return Err(self.invalid(
+                        format!(
+                            "{} extras.foley.displacement.texCoord",
+                            named("materials", index, material.name())
+                        ),
+                        "a Bezier surface has only TEXCOORD_0 (its patches' u, v)".to_owned(),
+                    ));
+                }
+                Some((surface, built, displacement))
             }
         };
         Ok(NodePlan {
@@ -1221,26 +1244,22 @@ impl<'d> Importer<'d> {
         )?;
         if let Some(bump) = foley.bump {
             let key = format!("{element} extras.foley.bump");
-            let count = self.document.textures().len();
-            let Some(texture) = self.document.textures().nth(bump.texture) else {
-                return Err(self.invalid(
-                    format!("{key}.texture"),
-                    format!(
-                        "texture index {} is out of range: the file has {count} textures",
-                        bump.texture
-                    ),
-                ));
-            };
             textures.bump = Some(BumpMap {
-                map: self.texture_map(
-                    &texture,
-                    bump.tex_coord,
-                    None,
-                    &key,
-                    TexelEncoding::Linear,
-                )?,
+                map: self.height_map(&bump, &key)?,
                 scale: bump.scale,
             });
+        }
+        if let Some(displacement) = foley.displacement {
+            let key = format!("{element} extras.foley.displacement");
+            let map = self.height_map(&displacement.height, &key)?;
+            self.displacements.insert(
+                material.index(),
+                Displacement {
+                    map,
+                    scale: displacement.height.scale,
+                    subdivide: displacement.subdivide,
+                },
+            );
         }
         let ks = foley.ks.unwrap_or(0.0);
         let built = Material {
@@ -1278,6 +1297,21 @@ impl<'d> Importer<'d> {
         }
         self.materials.insert(material.index(), built.clone());
         Ok(built)
+    }
+
+    /// The linear texture of a height map (`bump`, `displacement`), its index checked.
+    fn height_map(&mut self, height: &BumpExtras, key: &str) -> Result<TextureMap, SceneError> {
+        let count = self.document.textures().len();
+        let Some(texture) = self.document.textures().nth(height.texture) else {
+            return Err(self.invalid(
+                format!("{key}.texture"),
+                format!(
+                    "texture index {} is out of range: the file has {count} textures",
+                    height.texture
+                ),
+            ));
+        };
+        self.texture_map(&texture, height.tex_coord, None, key, TexelEncoding::Linear)
     }
 
     /// A material's texture reference: the (shared) decoded image, its sampler, `texCoord` and
@@ -1404,6 +1438,34 @@ impl<'d> Importer<'d> {
         let label = image.name().map_or_else(|| name.clone(), str::to_owned);
         decode_texture(&bytes, &label, encoding)
             .map_err(|why| self.invalid(image_element, format!("{name}: {why}")))
+    }
+
+    /// The displacement map of `primitive`'s material, checked against the mesh: the map needs
+    /// the texture coordinates it names.
+    fn displacement_of(
+        &mut self,
+        primitive: &gltf::Primitive<'d>,
+        mesh: &MeshData,
+    ) -> Result<Option<Displacement>, SceneError> {
+        let Some(displacement) = self.displacements.get(&primitive.material().index()) else {
+            return Ok(None);
+        };
+        let set = displacement.map.tex_coord;
+        let uvs = if set == 0 { &mesh.uvs } else { &mesh.uvs1 };
+        if uvs.is_empty() {
+            let material = primitive.material();
+            let element = match material.index() {
+                Some(i) => named("materials", i, material.name()),
+                None => "the default material".to_owned(),
+            };
+            return Err(self.invalid(
+                format!("{element} extras.foley.displacement"),
+                format!(
+                    "a primitive using it has no TEXCOORD_{set}: nothing says where the map lies"
+                ),
+            ));
+        }
+        Ok(Some(displacement.clone()))
     }
 
     /// Builds (or reuses) the triangle mesh of one primitive; `None` if it has no triangles.

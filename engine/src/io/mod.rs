@@ -3,6 +3,7 @@
 pub mod builtin;
 pub mod detail_check;
 pub mod detail_house;
+pub mod displaced_sphere;
 pub mod extras;
 pub mod file_access;
 pub mod framing;

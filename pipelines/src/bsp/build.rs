@@ -283,36 +283,34 @@ impl<'a> Builder<'a> {
     }
 
     /// Cuts a straddling convex polygon into its front and back parts (Sutherland-Hodgman
-    /// against one plane; corners within `eps` of the plane go to both parts), appended to
-    /// the arena.
+    /// against one plane), appended to the arena. `eps` decided that the polygon straddles;
+    /// the cut itself goes by the corners' exact sides (a corner exactly on the plane goes to
+    /// both parts), since a plane at a grazing angle to the polygon can pass within `eps` of
+    /// corners far from where it cuts: giving those to both parts would make them overlap.
     fn split(&mut self, p: &Work, plane: &Plane) -> (Work, Work) {
-        let eps = self.eps;
-        let side = |x: f32| {
-            if x > eps {
+        let n = p.len as usize;
+        let corner = |b: &Self, i: usize| b.arena[p.start as usize + i];
+        let side = |b: &Self, i: usize| {
+            let d = plane.distance(b.vertices.position(corner(b, i)));
+            if d > 0.0 {
                 1
-            } else if x < -eps {
+            } else if d < 0.0 {
                 -1
             } else {
                 0
             }
         };
-        let n = p.len as usize;
         let (mut front, mut back) = (
             std::mem::take(&mut self.front_corners),
             std::mem::take(&mut self.back_corners),
         );
         front.clear();
         back.clear();
-        let corner = |b: &Self, i: usize| b.arena[p.start as usize + i];
-        let first = side(plane.distance(self.vertices.position(corner(self, 0))));
+        let first = side(self, 0);
         let mut si = first;
         for i in 0..n {
             let j = (i + 1) % n;
-            let sj = if j == 0 {
-                first
-            } else {
-                side(plane.distance(self.vertices.position(corner(self, j))))
-            };
+            let sj = if j == 0 { first } else { side(self, j) };
             let ci = corner(self, i);
             if si >= 0 {
                 front.push(ci);
