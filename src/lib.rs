@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod key_value;
 pub mod render;
 
 pub use foley_engine as engine;

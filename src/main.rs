@@ -6,6 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use foley::bench::BenchReport;
+use foley::bench::counter::Counter;
+use foley::bench::shard::Shard;
 use foley::engine::io::{image_io, output_file};
 use foley::pipelines::PipelineName;
 use foley::{FoleyError, RenderOptions, render};
@@ -35,48 +38,83 @@ enum Command {
 }
 
 #[derive(Parser)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct BenchArgs {
+    #[command(subcommand)]
+    command: Option<BenchCommand>,
     /// The suite file (JSON: name, repeats, tolerance, cases).
-    #[arg(long)]
-    suite: PathBuf,
-    /// Output folder (bench.json).
+    #[arg(long, required = true)]
+    suite: Option<PathBuf>,
+    /// Output folder (bench.json, bencher.json).
     #[arg(long, default_value = "bench")]
     out: PathBuf,
     /// An earlier bench.json to compare against.
     #[arg(long)]
     baseline: Option<PathBuf>,
+    /// An earlier foley binary, run in alternation with this one (repeat by repeat); each
+    /// case gets the ratio of the medians with a paired bootstrap interval, a regression only
+    /// when the interval lies above 1 + tolerance.
+    #[arg(long, value_name = "PATH")]
+    baseline_bin: Option<PathBuf>,
+    /// What a repeat measures: wall time, or the instructions the render process retires
+    /// (perf events, else valgrind's callgrind).
+    #[arg(long, value_enum, default_value_t = Counter::WallTime)]
+    counter: Counter,
+    /// Run only shard I of N (case k goes to shard k mod N + 1); join them with
+    /// `foley bench merge`.
+    #[arg(long, value_name = "I/N", value_parser = Shard::parse)]
+    shard: Option<Shard>,
+    /// Append one JSON line (commit, date, machine, medians) to this file.
+    #[arg(long, value_name = "FILE.jsonl")]
+    history: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Join the shards' output folders (or bench.json files) into one bench.json and
+    /// bencher.json, as the unsharded run writes them.
+    Merge(MergeArgs),
+}
+
+#[derive(Parser)]
+struct MergeArgs {
+    /// The shards' output folders or their bench.json files.
+    #[arg(required = true, value_name = "OUT")]
+    shards: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Append one JSON line of the merged medians to this file.
+    #[arg(long, value_name = "FILE.jsonl")]
+    history: Option<PathBuf>,
 }
 
 /// Exit code of `foley bench` when a case regressed.
 const EXIT_REGRESSION: u8 = 3;
 
-fn run_bench(args: BenchArgs) -> Result<ExitCode, FoleyError> {
-    let suite = foley::bench::read_suite(&args.suite)?;
-    let baseline = args
-        .baseline
-        .as_deref()
-        .map(foley::bench::read_baseline)
-        .transpose()?;
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| FoleyError::Usage(format!("{}: cannot create: {e}", args.out.display())))?;
-    let terminal = std::io::stderr().is_terminal();
-    let report = foley::bench::run_suite(&suite, &args.suite, baseline.as_ref(), |c| {
-        if terminal {
-            let ratio = c
-                .ratio
-                .map_or(String::new(), |r| format!("  x{r:.3} of baseline"));
-            eprintln!(
-                "{:>24}: {:9.2} ms median of {}{ratio}",
-                c.name,
-                c.median_seconds * 1e3,
-                c.repeats
-            );
-        }
-    })?;
-    let path = args.out.join("bench.json");
-    let json = serde_json::to_string_pretty(&report).expect("the report serialises");
-    std::fs::write(&path, json)
+/// Writes `bench.json` and `bencher.json` into `out`, appends to the history, and lists the
+/// regressions.
+fn write_bench_outputs(
+    report: &BenchReport,
+    out: &Path,
+    history: Option<&Path>,
+) -> Result<ExitCode, FoleyError> {
+    let bencher = foley::bench::bencher::bencher_json(report);
+    for (name, json) in [
+        ("bench.json", serde_json::to_string_pretty(report)),
+        ("bencher.json", serde_json::to_string_pretty(&bencher)),
+    ] {
+        let path = out.join(name);
+        let json = json.expect("the report serialises");
+        output_file::write_atomically(&path, |w| {
+            w.write_all(json.as_bytes()).map_err(|e| e.to_string())
+        })
         .map_err(|e| FoleyError::Usage(format!("{}: cannot write: {e}", path.display())))?;
+    }
+    if let Some(path) = history {
+        let line = foley::bench::history::history_line(report);
+        foley::bench::history::append(path, &line).map_err(FoleyError::Usage)?;
+    }
     for name in &report.regressions {
         eprintln!(
             "regression: {name} is more than {:.0} % slower than the baseline",
@@ -88,6 +126,96 @@ fn run_bench(args: BenchArgs) -> Result<ExitCode, FoleyError> {
     } else {
         ExitCode::from(EXIT_REGRESSION)
     })
+}
+
+fn create_folder(path: &Path) -> Result<(), FoleyError> {
+    std::fs::create_dir_all(path)
+        .map_err(|e| FoleyError::Usage(format!("{}: cannot create: {e}", path.display())))
+}
+
+fn run_bench(args: BenchArgs) -> Result<ExitCode, FoleyError> {
+    if let Some(BenchCommand::Merge(merge)) = args.command {
+        return run_bench_merge(merge);
+    }
+    let suite_path = args
+        .suite
+        .expect("clap requires --suite without a subcommand");
+    let suite = foley::bench::read_suite(&suite_path)?;
+    let baseline = args
+        .baseline
+        .as_deref()
+        .map(foley::bench::read_baseline)
+        .transpose()?;
+    if let (Some(b), Some(path)) = (&baseline, &args.baseline) {
+        if b.counter != args.counter {
+            return Err(FoleyError::Usage(format!(
+                "--baseline {}: it measured {:?}, this run --counter {:?}",
+                path.display(),
+                b.counter,
+                args.counter
+            )));
+        }
+    }
+    if let Some(bin) = &args.baseline_bin
+        && !bin.is_file()
+    {
+        return Err(FoleyError::Usage(format!(
+            "--baseline-bin {}: no such file",
+            bin.display()
+        )));
+    }
+    create_folder(&args.out)?;
+    let scratch = foley::bench::child::Scratch::new(&args.out).map_err(FoleyError::Usage)?;
+    let run = foley::bench::RunOptions {
+        baseline,
+        baseline_bin: args.baseline_bin.clone(),
+        counter: args.counter,
+        shard: args.shard,
+        scratch: scratch.0.clone(),
+    };
+    let terminal = std::io::stderr().is_terminal();
+    let report = foley::bench::run_suite(&suite, &suite_path, &run, |c| {
+        if terminal {
+            let ratio = c
+                .ratio
+                .map_or(String::new(), |r| format!("  x{r:.3} of baseline"));
+            let paired = c.paired.as_ref().map_or(String::new(), |p| {
+                format!(
+                    "  x{:.3} [{:.3}, {:.3}] of baseline-bin: {:?}",
+                    p.ratio, p.ratio_low, p.ratio_high, p.verdict
+                )
+            });
+            let instructions = c.instructions.as_ref().map_or(String::new(), |i| {
+                format!("  {:.4e} instructions", i.median)
+            });
+            eprintln!(
+                "{:>24}: {:9.2} ms median of {}{instructions}{ratio}{paired}",
+                c.name,
+                c.median_seconds * 1e3,
+                c.repeats
+            );
+        }
+    })?;
+    drop(scratch);
+    write_bench_outputs(&report, &args.out, args.history.as_deref())
+}
+
+fn run_bench_merge(args: MergeArgs) -> Result<ExitCode, FoleyError> {
+    let reports = args
+        .shards
+        .iter()
+        .map(|p| {
+            let file = if p.is_dir() {
+                p.join("bench.json")
+            } else {
+                p.clone()
+            };
+            foley::bench::read_baseline(&file).map(|r| (file, r))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let report = foley::bench::shard::merge(reports).map_err(FoleyError::Usage)?;
+    create_folder(&args.out)?;
+    write_bench_outputs(&report, &args.out, args.history.as_deref())
 }
 
 #[derive(Parser)]
@@ -141,9 +269,9 @@ struct RenderArgs {
     /// A .gltf/.glb file or a built-in scene (cornell-box, phong-spheres, warn-lights, glass-and-mirror).
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong, radiosity, raytrace.
-    #[arg(long, default_value = "zbuffer-phong")]
-    pipeline: String,
+    /// The pipeline.
+    #[arg(long, value_enum, default_value_t = PipelineName::ZBufferPhong)]
+    pipeline: PipelineName,
     /// Output image: .png (sRGB after overflow control) or .exr (linear radiance).
     #[arg(short, long, default_value = "out.png")]
     output: PathBuf,
@@ -169,8 +297,8 @@ struct RenderArgs {
     #[arg(long)]
     reference: Option<PathBuf>,
     /// Pipeline settings, KEY=VALUE (z-buffer pipelines: area_samples).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
+    set: Vec<(String, String)>,
     /// Interpolate affinely in screen space (shows the perspective-distortion artefact).
     #[arg(long)]
     affine: bool,
@@ -214,16 +342,10 @@ fn check_render_outputs(args: &RenderArgs) -> Result<(), FoleyError> {
 }
 
 fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
-    let pipeline: PipelineName = args.pipeline.parse()?;
+    let pipeline = args.pipeline;
     image_io::check_output_format(&args.output)?;
     check_render_outputs(&args)?;
-    let mut settings = BTreeMap::new();
-    for kv in &args.set {
-        let (k, v) = kv
-            .split_once('=')
-            .ok_or_else(|| FoleyError::Usage(format!("--set {kv}: expected KEY=VALUE")))?;
-        settings.insert(k.trim().to_owned(), v.trim().to_owned());
-    }
+    let settings: BTreeMap<String, String> = args.set.iter().cloned().collect();
     let opts = RenderOptions {
         width: args.width,
         height: args.height,

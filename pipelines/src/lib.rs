@@ -60,6 +60,37 @@ impl PipelineName {
             Self::RayTrace => "raytrace",
         }
     }
+
+    /// One line on what the pipeline does (the CLI's help for its `--pipeline` value).
+    #[must_use]
+    pub fn summary(self) -> &'static str {
+        match self {
+            Self::ZBufferFlat => "lighting once per polygon, z-buffer",
+            Self::ZBufferGouraud => "lighting at vertices, z-buffer, colour interpolation",
+            Self::ZBufferPhong => "z-buffer, normal interpolation, lighting per pixel",
+            Self::BspPhong => "BSP tree painted back to front, Phong shading",
+            Self::Radiosity => "two-pass radiosity, z-buffer display",
+            Self::RayTrace => "Whitted ray tracing",
+        }
+    }
+
+    /// Every CLI name, comma separated (for messages).
+    #[must_use]
+    pub fn names() -> String {
+        Self::ALL.map(Self::name).join(", ")
+    }
+}
+
+/// `--pipeline` values and their help come from [`PipelineName::ALL`], the one list.
+#[cfg(feature = "clap")]
+impl clap::ValueEnum for PipelineName {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Self::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()).help(self.summary()))
+    }
 }
 
 impl fmt::Display for PipelineName {
@@ -72,9 +103,7 @@ impl fmt::Display for PipelineName {
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
     /// Not a pipeline name.
-    #[error(
-        "unknown pipeline {0:?} (known: zbuffer-flat, zbuffer-gouraud, zbuffer-phong, bsp-phong, radiosity, raytrace)"
-    )]
+    #[error("unknown pipeline {0:?} (known: {known})", known = PipelineName::names())]
     Unknown(String),
     /// Named in the design but not built yet.
     #[error("pipeline {0} is not implemented yet")]

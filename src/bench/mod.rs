@@ -12,6 +12,18 @@
 //!                "reference": "refs/cornell.exr" } ] }
 //! ```
 //! Relative `scene` and `reference` paths are read from the suite file's folder.
+//!
+//! For scheduled runs: `bencher.json` ([`bencher`]), `--history` ([`history`]), an earlier
+//! binary run in alternation ([`paired`], [`child`]), instruction counts ([`counter`]) and
+//! shards with their merge ([`shard`]).
+
+pub mod bencher;
+pub mod child;
+pub mod counter;
+pub mod history;
+pub mod paired;
+pub mod sample;
+pub mod shard;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,6 +32,11 @@ use foley_engine::metrics::ErrorMetrics;
 use foley_pipelines::PipelineName;
 use serde::{Deserialize, Serialize};
 
+use self::child::ChildRenderer;
+use self::counter::{Counter, InstructionTool};
+use self::paired::{PairedComparison, Verdict, median_of};
+use self::sample::Sample;
+use self::shard::Shard;
 use crate::render::{FoleyError, RenderOptions, render};
 
 /// Largest `repeats` a suite may ask for.
@@ -81,11 +98,25 @@ fn default_spp() -> u32 {
     1
 }
 
+/// Median, fewest and most instructions of a case's repeats.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InstructionCounts {
+    /// Median over the repeats.
+    pub median: f64,
+    /// Fewest.
+    pub min: f64,
+    /// Most.
+    pub max: f64,
+}
+
 /// One case's measurements.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CaseResult {
     /// Case name.
     pub name: String,
+    /// Position in the suite file (0-based; shards are merged back in this order).
+    #[serde(default)]
+    pub index: usize,
     /// Pipeline.
     pub pipeline: String,
     /// Scene.
@@ -102,15 +133,23 @@ pub struct CaseResult {
     pub min_seconds: f64,
     /// Slowest render.
     pub max_seconds: f64,
+    /// Instructions retired per render process (`--counter instructions`).
+    #[serde(default)]
+    pub instructions: Option<InstructionCounts>,
     /// Median seconds per stage.
     pub stages: BTreeMap<String, f64>,
     /// Counters of the last render.
     pub counts: BTreeMap<String, u64>,
     /// Error against the reference.
     pub error: Option<ErrorMetrics>,
-    /// Against the baseline: `median / baseline median` (absent without one).
+    /// Against the `--baseline` file: `median / baseline median` of the measured counter
+    /// (absent without one).
     pub ratio: Option<f64>,
-    /// Slower than the baseline by more than the tolerance.
+    /// Against the `--baseline-bin` binary, run in alternation with this one.
+    #[serde(default)]
+    pub paired: Option<PairedComparison>,
+    /// Slower than the baseline file by more than the tolerance, or a `regression` verdict
+    /// against the baseline binary.
     pub regression: bool,
 }
 
@@ -123,10 +162,41 @@ pub struct BenchReport {
     pub threads: usize,
     /// The tolerance used.
     pub tolerance: f64,
-    /// Every case.
+    /// What each repeat measured.
+    #[serde(default)]
+    pub counter: Counter,
+    /// The instruction counter's tool (`perf`, `valgrind-callgrind`).
+    #[serde(default)]
+    pub counter_tool: Option<String>,
+    /// The earlier binary of `--baseline-bin`.
+    #[serde(default)]
+    pub baseline_bin: Option<PathBuf>,
+    /// Cases in the suite file (a shard holds some of them).
+    #[serde(default)]
+    pub suite_cases: usize,
+    /// The shard this run measured (absent for a whole or merged suite).
+    #[serde(default)]
+    pub shard: Option<Shard>,
+    /// Every case (of the shard).
     pub cases: Vec<CaseResult>,
     /// Names of the regressed cases.
     pub regressions: Vec<String>,
+}
+
+/// How `run_suite` measures.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// An earlier `bench.json` to compare with.
+    pub baseline: Option<BenchReport>,
+    /// An earlier `foley` binary, run in alternation with this one.
+    pub baseline_bin: Option<PathBuf>,
+    /// What each repeat measures.
+    pub counter: Counter,
+    /// Only this shard's cases.
+    pub shard: Option<Shard>,
+    /// A folder for child processes' images and reports (`--counter instructions`,
+    /// `--baseline-bin`).
+    pub scratch: PathBuf,
 }
 
 fn usage(path: &Path, what: impl std::fmt::Display) -> FoleyError {
@@ -193,22 +263,31 @@ pub fn read_baseline(path: &Path) -> Result<BenchReport, FoleyError> {
 }
 
 fn median(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    median_of(&mut sorted.to_vec())
+}
+
+/// Renders one repeat: in this process, or as a child when counting instructions or beside
+/// a baseline binary (so both pay the same process costs).
+fn measure(opts: &RenderOptions, child: Option<&ChildRenderer>) -> Result<Sample, String> {
+    match child {
+        Some(c) => c.render(opts),
+        None => {
+            let out = render(opts).map_err(|e| e.to_string())?;
+            let report = serde_json::to_value(&out.report).expect("the report serialises");
+            Sample::from_report(&report)
+        }
     }
 }
 
-/// Runs `suite` (read from `suite_path`, for relative paths), compared with `baseline`.
+/// Runs `suite` (read from `suite_path`, for relative paths) as `run` says.
 ///
 /// # Errors
-/// The first case that fails to render, named.
+/// No instruction counter when one is asked for; the first case that fails to render, named
+/// (with the binary when a child failed).
 pub fn run_suite(
     suite: &Suite,
     suite_path: &Path,
-    baseline: Option<&BenchReport>,
+    run: &RunOptions,
     mut progress: impl FnMut(&CaseResult),
 ) -> Result<BenchReport, FoleyError> {
     let folder = suite_path.parent().unwrap_or(Path::new("."));
@@ -219,8 +298,35 @@ pub fn run_suite(
             folder.join(p)
         }
     };
+    let tool = match run.counter {
+        Counter::WallTime => None,
+        Counter::Instructions => {
+            Some(InstructionTool::detect(&run.scratch).map_err(FoleyError::Usage)?)
+        }
+    };
+    let current_exe = || {
+        std::env::current_exe()
+            .map_err(|e| FoleyError::Usage(format!("cannot find this foley binary: {e}")))
+    };
+    let child = |program: PathBuf| ChildRenderer {
+        program,
+        counter: tool,
+        scratch: run.scratch.clone(),
+    };
+    let baseline_child = run.baseline_bin.clone().map(child);
+    let current_child = if tool.is_some() || baseline_child.is_some() {
+        Some(child(current_exe()?))
+    } else {
+        None
+    };
+    let instructions_of = |s: &[Sample]| -> Option<Vec<f64>> {
+        s.iter().map(|s| s.instructions.map(|n| n as f64)).collect()
+    };
     let mut cases = Vec::new();
-    for case in &suite.cases {
+    for (index, case) in suite.cases.iter().enumerate() {
+        if run.shard.is_some_and(|s| !s.holds(index)) {
+            continue;
+        }
         let pipeline: PipelineName = case.pipeline.parse()?;
         let scene = if crate::render::is_builtin(&case.scene) {
             case.scene.clone()
@@ -236,41 +342,81 @@ pub fn run_suite(
             reference: case.reference.as_deref().map(resolve),
             ..RenderOptions::new(&scene, pipeline)
         };
+        let failed = |e: String| {
+            FoleyError::Usage(format!(
+                "{}: case {:?}: {e}",
+                suite_path.display(),
+                case.name
+            ))
+        };
         let repeats = case.repeats.unwrap_or(suite.repeats);
-        let mut seconds = Vec::new();
-        let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-        let mut last = None;
+        let mut samples = Vec::new();
+        let mut baseline_samples = Vec::new();
+        // Baseline, this, baseline, this: a slow moment of the machine hits a pair.
         for _ in 0..repeats {
-            let out = render(&opts).map_err(|e| {
-                FoleyError::Usage(format!(
-                    "{}: case {:?}: {e}",
-                    suite_path.display(),
-                    case.name
-                ))
-            })?;
-            seconds.push(out.report.seconds);
-            for s in &out.report.stages {
-                stages.entry(s.name.clone()).or_default().push(s.seconds);
+            if let Some(b) = &baseline_child {
+                baseline_samples.push(measure(&opts, Some(b)).map_err(failed)?);
             }
-            last = Some(out.report);
+            samples.push(measure(&opts, current_child.as_ref()).map_err(failed)?);
         }
-        let report = last.expect("repeats >= 1");
+        let mut seconds: Vec<f64> = samples.iter().map(|s| s.seconds).collect();
         seconds.sort_by(f64::total_cmp);
         let median_seconds = median(&seconds);
-        let ratio = baseline
+        let instructions = instructions_of(&samples).map(|mut n| {
+            n.sort_by(f64::total_cmp);
+            InstructionCounts {
+                median: median(&n),
+                min: n[0],
+                max: n[n.len() - 1],
+            }
+        });
+        // The measured counter: instructions when counted, else seconds.
+        let (measure_name, measured, baseline_measured) = match tool {
+            Some(_) => (
+                "instructions",
+                instructions_of(&samples).unwrap_or_default(),
+                instructions_of(&baseline_samples).unwrap_or_default(),
+            ),
+            None => (
+                "seconds",
+                samples.iter().map(|s| s.seconds).collect(),
+                baseline_samples
+                    .iter()
+                    .map(|s| s.seconds)
+                    .collect::<Vec<_>>(),
+            ),
+        };
+        let paired = (!baseline_measured.is_empty())
+            .then(|| paired::compare(measure_name, &measured, &baseline_measured, suite.tolerance));
+        let ratio = run
+            .baseline
+            .as_ref()
             .and_then(|b| b.cases.iter().find(|c| c.name == case.name))
-            .filter(|b| b.median_seconds > 0.0)
-            .map(|b| median_seconds / b.median_seconds);
+            .and_then(|b| match &instructions {
+                Some(i) => Some((i.median, b.instructions.as_ref()?.median)),
+                None => Some((median_seconds, b.median_seconds)),
+            })
+            .filter(|(_, b)| *b > 0.0)
+            .map(|(m, b)| m / b);
+        let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        for s in &samples {
+            for (name, t) in &s.stages {
+                stages.entry(name.clone()).or_default().push(*t);
+            }
+        }
+        let last = samples.last().expect("repeats >= 1");
         let result = CaseResult {
             name: case.name.clone(),
-            pipeline: report.pipeline.clone(),
-            scene: report.scene.clone(),
-            width: report.width,
-            height: report.height,
+            index,
+            pipeline: last.pipeline.clone(),
+            scene: last.scene.clone(),
+            width: last.width,
+            height: last.height,
             repeats,
             median_seconds,
             min_seconds: seconds[0],
             max_seconds: seconds[seconds.len() - 1],
+            instructions,
             stages: stages
                 .into_iter()
                 .map(|(k, mut v)| {
@@ -278,10 +424,14 @@ pub fn run_suite(
                     (k, median(&v))
                 })
                 .collect(),
-            counts: report.counts.clone(),
-            error: report.error,
+            counts: last.counts.clone(),
+            error: last.error,
             ratio,
-            regression: ratio.is_some_and(|r| r > 1.0 + suite.tolerance),
+            regression: ratio.is_some_and(|r| r > 1.0 + suite.tolerance)
+                || paired
+                    .as_ref()
+                    .is_some_and(|p| p.verdict == Verdict::Regression),
+            paired,
         };
         progress(&result);
         cases.push(result);
@@ -290,6 +440,11 @@ pub fn run_suite(
         suite: suite.name.clone(),
         threads: rayon::current_num_threads(),
         tolerance: suite.tolerance,
+        counter: run.counter,
+        counter_tool: tool.map(|t| t.name().to_owned()),
+        baseline_bin: run.baseline_bin.clone(),
+        suite_cases: suite.cases.len(),
+        shard: run.shard,
         regressions: cases
             .iter()
             .filter(|c| c.regression)
