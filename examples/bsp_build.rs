@@ -76,23 +76,35 @@ fn frames(mesh: MeshData, size: u32, pipeline: PipelineName, frames: usize) -> F
     }
 }
 
+/// The command line (see the module doc).
+#[derive(clap::Parser)]
+struct Args {
+    /// Frames per pipeline and scene (the median is kept).
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u64).range(1..))]
+    frames: u64,
+    /// Image side in pixels.
+    #[arg(long, default_value_t = 512)]
+    size: u32,
+    /// Add the median milliseconds per stage of each pipeline's frame.
+    #[arg(long)]
+    stages: bool,
+    /// Keep the rows whose "KIND N " label contains ROW (e.g. "soup 10000 ").
+    #[arg(long, value_name = "ROW", default_value = "")]
+    only: String,
+    /// One z-buffer frame only, to profile the second pass alone.
+    #[arg(long)]
+    bsp_only: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str, default: usize| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-            .map_or(default, |v| v.parse().expect("a number"))
-    };
-    let n_frames = arg("--frames", 9).max(1);
-    let size = arg("--size", 512) as u32;
-    let show_stages = args.iter().any(|a| a == "--stages");
-    let only = args
-        .iter()
-        .position(|a| a == "--only")
-        .and_then(|i| args.get(i + 1))
-        .cloned()
-        .unwrap_or_default();
+    let Args {
+        frames: n_frames,
+        size,
+        stages: show_stages,
+        only,
+        bsp_only,
+    } = clap::Parser::parse();
+    let n_frames = n_frames as usize;
     println!(
         "| scene | triangles | build ms | splits | depth | nodes | fragments | bsp frame ms (min) | zbuffer frame ms (min) |"
     );
@@ -114,11 +126,7 @@ fn main() {
             let bsp = frames(mesh(), size, PipelineName::BspPhong, n_frames);
             assert_eq!(bsp.first.get("bsp_rebuilt"), 1);
             // `--bsp-only`: one z-buffer frame, to profile the second pass alone.
-            let zb_frames = if args.iter().any(|a| a == "--bsp-only") {
-                1
-            } else {
-                n_frames
-            };
+            let zb_frames = if bsp_only { 1 } else { n_frames };
             let zb = frames(mesh(), size, PipelineName::ZBufferPhong, zb_frames);
             let c = &bsp.first;
             println!(

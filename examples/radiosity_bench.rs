@@ -66,8 +66,16 @@ fn solvers(s: &RadiositySolution) {
     }
 }
 
+/// The command line (see the module doc).
+#[derive(clap::Parser)]
+struct Args {
+    /// Skip the 10,000-patch run (converge the reference at 0.1 m patches).
+    #[arg(long)]
+    quick: bool,
+}
+
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let Args { quick } = clap::Parser::parse();
     let threads = rayon::current_num_threads();
     println!("Cornell box, {SIZE}x{SIZE}, {threads} threads");
     let fine = if quick { "0.1" } else { "0.05" };

@@ -240,17 +240,20 @@ fn throughput(label: &str, world: &World, frames: usize) {
     );
 }
 
+/// The command line (see the module doc).
+#[derive(clap::Parser)]
+struct Args {
+    /// Frames per Whitted case (the median is kept).
+    #[arg(long, default_value_t = 5)]
+    frames: usize,
+    /// Keep the rows whose label contains TEXT.
+    #[arg(long, value_name = "TEXT")]
+    only: Option<String>,
+}
+
 fn main() {
-    let mut frames = 5usize;
-    let args: Vec<String> = std::env::args().collect();
-    let only = args
-        .iter()
-        .position(|a| a == "--only")
-        .and_then(|i| args.get(i + 1).cloned());
+    let Args { frames, only } = clap::Parser::parse();
     let wanted = |label: &str| only.as_deref().is_none_or(|o| label.contains(o));
-    if let Some(i) = args.iter().position(|a| a == "--frames") {
-        frames = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(5);
-    }
     println!(
         "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s | primary per CPU x threads | shadow per CPU x threads | packet primary Mrays/s | packet shadow Mrays/s | packet primary per CPU x threads | packet shadow per CPU x threads |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
         rayon::current_num_threads()

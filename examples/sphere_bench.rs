@@ -306,47 +306,43 @@ fn measure(
     }
 }
 
+/// The command line (see the module doc).
+#[derive(clap::Parser)]
+struct Args {
+    /// Frames per case (the median is kept).
+    #[arg(long, default_value_t = 7, value_parser = clap::value_parser!(u64).range(1..))]
+    frames: u64,
+    /// Keep the cases whose label contains TEXT.
+    #[arg(long, value_name = "TEXT")]
+    only: Option<String>,
+    /// Samples of the Cornell box's area light (16 by default).
+    #[arg(long, value_name = "N")]
+    area_samples: Option<u32>,
+    /// Give every non-emissive material the built-in checker texture.
+    #[arg(long)]
+    textured: bool,
+    /// Shadow method; the sphere gets a floor and a point light.
+    #[arg(long, value_parser = ["off", "map", "volume"])]
+    shadows: Option<String>,
+    /// A render setting, as the CLI's --set.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
+    set: Vec<(String, String)>,
+    /// Passed by `cargo bench`; ignored.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn main() {
-    let mut frames = 7;
-    let mut only: Option<String> = None;
-    let mut area_samples: Option<u32> = None;
-    let mut textured = false;
-    let mut shadows: Option<String> = None;
-    let mut set = Vec::new();
-    let mut args = std::env::args().skip(1);
-    while let Some(arg) = args.next() {
-        match arg.as_str() {
-            "--frames" => {
-                frames = args
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .filter(|n| *n > 0)
-                    .expect("--frames N: a positive integer");
-            }
-            "--only" => only = Some(args.next().expect("--only TEXT: a case label filter")),
-            "--area-samples" => {
-                area_samples = args.next().and_then(|v| v.parse().ok());
-                assert!(area_samples.is_some(), "--area-samples N: an integer");
-            }
-            "--textured" => textured = true,
-            "--shadows" => {
-                shadows = args
-                    .next()
-                    .filter(|m| ["off", "map", "volume"].contains(&m.as_str()));
-                assert!(shadows.is_some(), "--shadows off|map|volume");
-            }
-            "--set" => {
-                let kv = args.next().unwrap_or_default();
-                let (k, v) = kv.split_once('=').expect("--set KEY=VALUE");
-                set.push((k.to_string(), v.to_string()));
-            }
-            "--bench" => {}
-            other => panic!(
-                "unknown argument {other:?} (known: --frames N, --only TEXT, --area-samples N, \
-                 --textured, --shadows MODE, --set KEY=VALUE)"
-            ),
-        }
-    }
+    let Args {
+        frames,
+        only,
+        area_samples,
+        textured,
+        shadows,
+        set,
+        bench: _,
+    } = clap::Parser::parse();
+    let frames = frames as usize;
 
     use PipelineName::*;
     let mut cases = Vec::new();

@@ -360,9 +360,24 @@ fn zero_and_absurd_samples_and_threads() {
     fails(None, &["--threads", "0"], &["--threads 0"]);
 }
 
+/// A command-line error is clap's: it names the argument and the value, exit code 2.
+fn clap_fails(args: &[&str], names: &[&str]) -> String {
+    let out = run(args);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.starts_with("error:"), "{err}");
+    for name in names {
+        assert!(err.contains(name), "{name} missing from {err}");
+    }
+    err
+}
+
 #[test]
 fn unknown_pipeline() {
-    fails(None, &["--pipeline", "zbuffer-nope"], &["zbuffer-nope"]);
+    // clap's error lists the six names, from PipelineName::ALL.
+    let mut names = vec!["--pipeline", "zbuffer-nope"];
+    names.extend(PipelineName::ALL.map(PipelineName::name));
+    clap_fails(&["render", "--pipeline", "zbuffer-nope"], &names);
 }
 
 #[test]
@@ -378,10 +393,10 @@ fn bad_set_values() {
         &["area_samples", "abc"],
     );
     fails(None, &["--set", "area_samples=-1"], &["area_samples", "-1"]);
-    fails(
-        None,
-        &["--set", "area_samples"],
-        &["area_samples", "KEY=VALUE"],
+    // Without '=': clap's error names the argument and the pair.
+    clap_fails(
+        &["render", "--set", "area_samples"],
+        &["--set", "area_samples", "KEY=VALUE"],
     );
 }
 
