@@ -146,15 +146,15 @@ fn run_bench(args: BenchArgs) -> Result<ExitCode, FoleyError> {
         .as_deref()
         .map(foley::bench::read_baseline)
         .transpose()?;
-    if let (Some(b), Some(path)) = (&baseline, &args.baseline) {
-        if b.counter != args.counter {
-            return Err(FoleyError::Usage(format!(
-                "--baseline {}: it measured {:?}, this run --counter {:?}",
-                path.display(),
-                b.counter,
-                args.counter
-            )));
-        }
+    if let (Some(b), Some(path)) = (&baseline, &args.baseline)
+        && b.counter != args.counter
+    {
+        return Err(FoleyError::Usage(format!(
+            "--baseline {}: it measured {}, this run --counter {}",
+            path.display(),
+            b.counter.name(),
+            args.counter.name()
+        )));
     }
     if let Some(bin) = &args.baseline_bin
         && !bin.is_file()

@@ -404,7 +404,8 @@ fn sharded_then_merged_equals_unsharded() {
 }
 
 const ONE_CASE: &str = r#"{ "name": "one", "repeats": 3, "tolerance": 1.0, "cases": [
-  { "name": "flat", "scene": "cornell-box", "pipeline": "zbuffer-flat", "width": 32, "height": 32, "threads": 1 }
+  { "name": "flat", "scene": "cornell-box", "pipeline": "zbuffer-flat", "width": 32, "height": 32, "threads": 1,
+    "settings": { "shadows": "off" } }
 ] }"#;
 
 #[test]

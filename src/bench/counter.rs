@@ -21,6 +21,17 @@ pub enum Counter {
     Instructions,
 }
 
+impl Counter {
+    /// The `--counter` value.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::WallTime => "wall-time",
+            Self::Instructions => "instructions",
+        }
+    }
+}
+
 /// The program that counts instructions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InstructionTool {

@@ -78,7 +78,7 @@ pub fn compare(
     let ratio = ratio_of(&mut current.to_vec(), &mut baseline.to_vec());
     // Resample whole pairs.
     let n = current.len();
-    let mut state = 0x666f_6c65_79u64;
+    let mut state = 0x0066_6f6c_6579_u64; // "foley"
     let (mut c, mut b) = (vec![0.0; n], vec![0.0; n]);
     let mut ratios: Vec<f64> = (0..RESAMPLES)
         .map(|_| {
