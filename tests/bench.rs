@@ -408,11 +408,17 @@ const ONE_CASE: &str = r#"{ "name": "one", "repeats": 3, "tolerance": 1.0, "case
     "settings": { "shadows": "off" } }
 ] }"#;
 
+/// A case long enough (about 0.1 s) that the pairs' ratio is not all process noise.
+const PAIRED_CASE: &str = r#"{ "name": "paired", "repeats": 5, "tolerance": 1.0, "cases": [
+  { "name": "traced", "scene": "glass-and-mirror", "pipeline": "raytrace", "width": 48, "height": 48,
+    "threads": 1 }
+] }"#;
+
 #[test]
 fn a_binary_against_itself_is_no_regression() {
     let dir = tempfile::tempdir().expect("tmp");
     let suite = at(dir.path(), "suite.json");
-    std::fs::write(&suite, ONE_CASE).expect("write suite");
+    std::fs::write(&suite, PAIRED_CASE).expect("write suite");
     // The baseline is this binary behind a script that logs each run.
     let log = at(dir.path(), "runs.log");
     let baseline = at(dir.path(), "baseline.sh");
@@ -443,7 +449,7 @@ fn a_binary_against_itself_is_no_regression() {
             .expect("the baseline ran")
             .lines()
             .count(),
-        3
+        5
     );
     let report = bench_json(&out);
     let p = &report["cases"][0]["paired"];
@@ -465,7 +471,7 @@ fn a_binary_against_itself_is_no_regression() {
             .starts_with(".scratch")
     }));
     let bmf = check_bencher(&out);
-    assert_eq!(bmf["flat"]["baseline-ratio"]["value"], p["ratio"]);
+    assert_eq!(bmf["traced"]["baseline-ratio"]["value"], p["ratio"]);
 }
 
 #[test]
