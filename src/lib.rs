@@ -4,6 +4,9 @@
 
 pub mod bench;
 pub mod compare;
+pub mod embed;
+#[cfg(feature = "plugin")]
+pub mod plugin;
 pub mod render;
 
 pub use foley_engine as engine;

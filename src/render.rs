@@ -130,7 +130,7 @@ const COMMON_KEYS: &[&str] = &[
     "tessellation_tolerance",
 ];
 
-fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
+pub(crate) fn validate(opts: &RenderOptions) -> Result<(), FoleyError> {
     for (flag, v) in [("--width", opts.width), ("--height", opts.height)] {
         if let Some(v) = v
             && !(1..=MAX_SIDE).contains(&v)
@@ -411,7 +411,7 @@ pub fn render_world(
 }
 
 /// Sizes the cameras and inserts the render settings.
-fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyError> {
+pub(crate) fn apply_options(world: &mut World, opts: &RenderOptions) -> Result<(), FoleyError> {
     for mut camera in world.query::<&mut Camera>().iter_mut(world) {
         let aspect = camera.aspect();
         match (opts.width, opts.height) {
