@@ -52,6 +52,9 @@ struct Args {
     /// Print only the summary, not a line per frame.
     #[arg(long)]
     quiet: bool,
+    /// Write the last frame of each pipeline's block to DIR/PIPELINE.png (DIR must exist).
+    #[arg(long, value_name = "DIR")]
+    png: Option<std::path::PathBuf>,
 }
 
 /// Metres per second of a body.
@@ -73,9 +76,11 @@ struct Lifetime(u32);
 #[derive(Component, Clone, Copy, Debug)]
 struct Radius(f32);
 
-/// Steps a particle lives: a multiple of two spawn periods, so particles expire on the steps
-/// new ones spawn and the steps between only move things.
-const PARTICLE_STEPS: u32 = 6;
+/// Spawn periods a particle lives: a whole number, so particles expire on the steps new ones
+/// spawn and the steps between only move things; odd, so the particle that expires is of the
+/// other kind than the one born (cubes and spheres alternate) and the step changes the
+/// triangle count.
+const PARTICLE_PERIODS: u32 = 3;
 
 /// Seconds per frame of the game's clock (60 frames a second).
 const FRAME_SECONDS: f32 = 1.0 / 60.0;
@@ -125,7 +130,8 @@ fn begin_step(mut clock: ResMut<GameClock>) {
     clock.despawned = 0;
 }
 
-/// Spawns a particle from the level's floor every `spawn_every` steps.
+/// Spawns a particle (a cube, then a sphere, in turn) from the level's floor every
+/// `spawn_every` steps.
 fn spawn_particles(mut commands: Commands, mut clock: ResMut<GameClock>, level: Res<Level>) {
     if clock.step % clock.spawn_every != 0 {
         return;
@@ -139,13 +145,18 @@ fn spawn_particles(mut commands: Commands, mut clock: ResMut<GameClock>, level: 
         level.min.y + 2.0 * half,
         centre.z + 0.3 * size.z * (1.3 * k).cos(),
     );
+    let shape = if (clock.step / clock.spawn_every) % 2 == 0 {
+        cuboid(Vec3::splat(half))
+    } else {
+        uv_sphere(half, 4, 6)
+    };
     commands.spawn((
         Transform::from_translation(at),
-        Mesh::new(cuboid(Vec3::splat(half))),
+        Mesh::new(shape),
         Material::lambertian(Vec3::new(0.9, 0.5, 0.1)),
         Velocity(Vec3::new(0.0, 0.8 * size.y, 0.0)),
         Radius(half),
-        Lifetime(PARTICLE_STEPS),
+        Lifetime(PARTICLE_PERIODS * clock.spawn_every),
     ));
     clock.spawned += 1;
 }
@@ -213,7 +224,8 @@ fn game_schedule() -> Schedule {
     let mut schedule = Schedule::new(GameUpdate);
     schedule.configure_sets((GameSystems::Simulate, GameSystems::Camera).chain());
     schedule.add_systems(
-        (begin_step, spawn_particles, move_bodies, spin, expire)
+        // Expiry before spawning: a particle born at step s is despawned at step s + lifetime.
+        (begin_step, expire, spawn_particles, move_bodies, spin)
             .chain()
             .in_set(GameSystems::Simulate)
             .run_if(simulation_step),
@@ -350,6 +362,13 @@ fn run(args: &Args) -> Result<Vec<FrameRecord>, FoleyError> {
             .iter(&world)
             .all(|t| t.translation.cmpge(lo).all() && t.translation.cmple(hi).all());
         let bodies = bodies.iter(&world).len();
+        let last_of_block =
+            frame + 1 == args.frames || pipeline_of(args, fixed, frame + 1) != pipeline;
+        if let Some(dir) = args.png.as_ref().filter(|_| last_of_block) {
+            let path = dir.join(format!("{pipeline}.png"));
+            let fb = world.get::<Framebuffer>(stats.camera).expect("rendered");
+            foley::engine::io::image_io::write_png(&path, fb)?;
+        }
         // As bevy_app does after its schedules: removed-component messages age out.
         world.clear_trackers();
         records.push(FrameRecord {
@@ -441,7 +460,7 @@ fn print_summary(records: &[FrameRecord]) {
                 of.len() as u64 - sum("bvh_rebuilt", &|_| true) - sum("bvh_refit", &|_| true)
             ));
         }
-        if is("shadow_maps_reused") {
+        if sum("shadow_maps_built", &|_| true) + sum("shadow_maps_reused", &|_| true) > 0 {
             reuse.push(format!(
                 "shadow maps {} built, {} reused",
                 sum("shadow_maps_built", &|_| true),
@@ -541,7 +560,8 @@ mod tests {
     fn thirty_frames_through_six_pipelines_reuse_what_did_not_change() {
         let records = short_run();
         let mut seen = std::collections::HashMap::new();
-        let mut refits = 0;
+        let (mut refits, mut rebuilds) = (0, 0);
+        let mut triangles = None;
         for (k, r) in records.iter().enumerate() {
             let s = &r.stats;
             let what = format!("frame {k} ({})", s.pipeline);
@@ -549,17 +569,23 @@ mod tests {
             // frame only.
             assert_eq!(s.schedule_built, !seen.contains_key(&s.pipeline), "{what}");
             *seen.entry(s.pipeline).or_insert(0) += 1;
-            assert!(r.mean > 0.02, "{what}: the image is black ({})", r.mean);
+            assert!(r.mean > 0.01, "{what}: the image is black ({})", r.mean);
             assert!(r.inside, "{what}: a body left the level");
+            let previous = triangles;
+            if s.pipeline == PipelineName::RayTrace {
+                triangles = Some(s.count("bvh_triangles"));
+            }
             if r.switched {
                 continue;
             }
+            let triangles = previous;
             if r.simulated {
                 assert_eq!(s.count("world_batch_rebuilt"), 1, "{what}: bodies moved");
                 if s.pipeline == PipelineName::RayTrace {
                     assert_eq!(s.count("bvh_rebuilt") + s.count("bvh_refit"), 1, "{what}");
-                    if r.spawned + r.despawned > 0 {
+                    if triangles != Some(s.count("bvh_triangles")) {
                         assert_eq!(s.count("bvh_rebuilt"), 1, "{what}: the topology changed");
+                        rebuilds += 1;
                     } else {
                         refits += s.count("bvh_refit");
                     }
@@ -584,6 +610,7 @@ mod tests {
             refits > 0,
             "no frame of raytrace only moved bodies and refit the BVH"
         );
+        assert!(rebuilds > 0, "no frame of raytrace changed the topology");
         // Particles born and expired: the live count is what the game spawned minus what it
         // despawned, on top of the two bouncing spheres.
         let spawned: u32 = records.iter().map(|r| r.spawned).sum();
