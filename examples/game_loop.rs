@@ -120,7 +120,7 @@ enum GameSystems {
 
 /// Whether this frame runs a simulation step.
 fn simulation_step(clock: Res<GameClock>) -> bool {
-    clock.frame % clock.sim_every == 0
+    clock.frame.is_multiple_of(clock.sim_every)
 }
 
 /// Starts the step's bookkeeping.
@@ -133,7 +133,7 @@ fn begin_step(mut clock: ResMut<GameClock>) {
 /// Spawns a particle (a cube, then a sphere, in turn) from the level's floor every
 /// `spawn_every` steps.
 fn spawn_particles(mut commands: Commands, mut clock: ResMut<GameClock>, level: Res<Level>) {
-    if clock.step % clock.spawn_every != 0 {
+    if !clock.step.is_multiple_of(clock.spawn_every) {
         return;
     }
     let k = clock.step as f32;
@@ -145,7 +145,7 @@ fn spawn_particles(mut commands: Commands, mut clock: ResMut<GameClock>, level: 
         level.min.y + 2.0 * half,
         centre.z + 0.3 * size.z * (1.3 * k).cos(),
     );
-    let shape = if (clock.step / clock.spawn_every) % 2 == 0 {
+    let shape = if (clock.step / clock.spawn_every).is_multiple_of(2) {
         cuboid(Vec3::splat(half))
     } else {
         uv_sphere(half, 4, 6)
@@ -345,7 +345,7 @@ fn run(args: &Args) -> Result<Vec<FrameRecord>, FoleyError> {
         renderer.set_pipeline(pipeline);
         game.run(&mut world);
         let clock = world.resource::<GameClock>().clone();
-        let simulated = frame % clock.sim_every == 0;
+        let simulated = frame.is_multiple_of(clock.sim_every);
         let stats = renderer.render(&mut world)?;
         let fb = world
             .get::<Framebuffer>(stats.camera)
