@@ -4,7 +4,10 @@
 
 pub mod bench;
 pub mod compare;
+pub mod embed;
 pub mod key_value;
+#[cfg(feature = "plugin")]
+pub mod plugin;
 pub mod render;
 
 pub use foley_engine as engine;
