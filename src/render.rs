@@ -6,18 +6,20 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
+use foley_engine::batch::WorldBatch;
 use foley_engine::bezier::TessellationTolerance;
 use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
 use foley_engine::io::{LoadedScene, image_io, load_scene_with};
 use foley_engine::memory::{MemoryLimit, RenderSize};
-use foley_engine::metrics::compare;
+use foley_engine::metrics::{compare, compare_outside_emitters};
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
 use foley_engine::scene::default_lights::spawn_default_lights;
 use foley_engine::scene::precision::{check_camera_frames, precision_warnings};
 use foley_engine::scene::radiometry::{check_radiometry, first_non_finite};
 use foley_engine::scene::{Ambient, AreaLight, Camera, Framebuffer, RenderSettings, View};
+use foley_pipelines::emitter_pixels::emitter_pixels;
 use foley_pipelines::{PipelineError, PipelineName, build_recipe, configure, prepare_world};
 
 /// Largest accepted image side, pixels.
@@ -370,7 +372,7 @@ pub fn render_world(
             opts.scene, opts.pipeline
         )));
     }
-    let error = match (reference, &opts.reference) {
+    let (error, error_outside_emitters) = match (reference, &opts.reference) {
         (Some((w, h, pixels)), Some(path)) => {
             if (w, h) != (fb.width, fb.height) {
                 return Err(ImageError::SizeMismatch {
@@ -380,9 +382,14 @@ pub fn render_world(
                 }
                 .into());
             }
-            Some(compare(&fb.color, &pixels))
+            let outside = world.get_resource::<WorldBatch>().and_then(|batch| {
+                let emitter = emitter_pixels(batch, world.resource::<View>());
+                (emitter.len() == pixels.len())
+                    .then(|| compare_outside_emitters(&fb.color, &pixels, &emitter, fb.width))
+            });
+            (Some(compare(&fb.color, &pixels)), outside)
         }
-        _ => None,
+        _ => (None, None),
     };
     let report = RenderReport {
         pipeline: opts.pipeline.name().to_owned(),
@@ -399,6 +406,7 @@ pub fn render_world(
         counts,
         convergence: world.resource::<Convergence>().points.clone(),
         error,
+        error_outside_emitters,
         features: features.clone(),
         default_lights,
         warnings,

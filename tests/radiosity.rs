@@ -985,3 +985,87 @@ fn a_spent_time_budget_is_reported_and_the_image_stays_finite() {
         assert_finite_non_negative(&image(&out), solver);
     }
 }
+
+/// `--reference`'s second figure: the emitter's pixels and a 1-pixel ring are left out. A
+/// reference that differs from the render only on the emitter's pixels has a whole-image error
+/// and none outside; one wrong wall pixel shows outside.
+#[test]
+fn reference_error_outside_the_emitters_leaves_out_the_emitter_and_its_ring() {
+    use foley::engine::io::image_io::write_exr;
+    use foley::engine::metrics::{EMITTER_RING, outside_emitters};
+    use foley::pipelines::emitter_pixels::emitter_pixels;
+    let (_, out) = cornell(&[]);
+    let fb = out.framebuffer().clone();
+    let emitter = emitter_pixels(
+        out.world.resource::<foley::engine::batch::WorldBatch>(),
+        out.world.resource::<View>(),
+    );
+    let n = emitter.len();
+    let lit = emitter.iter().filter(|e| **e).count();
+    // The ceiling light is in view, and small.
+    assert!(lit > 0 && lit < n / 20, "{lit} emitter pixels of {n}");
+    // Every emitter pixel is brighter than every pixel outside the mask (it is the light).
+    let keep = outside_emitters(&emitter, fb.width, EMITTER_RING);
+    let dimmest_emitter = (0..n)
+        .filter(|&i| emitter[i])
+        .map(|i| fb.color[i].max_element())
+        .fold(f32::INFINITY, f32::min);
+    let brightest_outside = (0..n)
+        .filter(|&i| keep[i])
+        .map(|i| fb.color[i].max_element())
+        .fold(0.0, f32::max);
+    assert!(
+        dimmest_emitter > brightest_outside,
+        "{dimmest_emitter} vs {brightest_outside}"
+    );
+
+    let dir = tempfile::tempdir().expect("temp dir");
+    let reference_with = |change: &dyn Fn(&mut Vec<Vec3>)| {
+        let mut r = fb.clone();
+        change(&mut r.color);
+        let path = dir.path().join("reference.exr");
+        write_exr(&path, &r).expect("EXR");
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = options(&[]);
+        (o.width, o.height, o.reference) = (Some(64), Some(64), Some(path));
+        render_with(world, &o).report
+    };
+    // Emitter pixels twice as bright in the reference.
+    let report = reference_with(&|c| {
+        for (p, e) in c.iter_mut().zip(&emitter) {
+            if *e {
+                *p *= 2.0;
+            }
+        }
+    });
+    let (whole, outside) = (
+        report.error.unwrap(),
+        report.error_outside_emitters.unwrap(),
+    );
+    assert!(whole.rel_l2 > 0.1, "{whole:?}");
+    assert_eq!(outside.rel_l2, 0.0, "{outside:?}");
+    assert_eq!(outside.pixels, keep.iter().filter(|k| **k).count());
+    assert!(outside.pixels < n - lit, "the ring is left out too");
+    // One kept pixel 50 % too bright: seen outside, with its closed-form norm.
+    let i = (0..n)
+        .rev()
+        .find(|&i| keep[i] && fb.color[i].max_element() > 0.0)
+        .unwrap();
+    let report = reference_with(&|c| c[i] *= 1.5);
+    let outside = report.error_outside_emitters.unwrap();
+    let norm: f64 = (0..n)
+        .filter(|&j| keep[j])
+        .map(|j| {
+            let r = fb.color[j] * if j == i { 1.5 } else { 1.0 };
+            f64::from(r.length_squared())
+        })
+        .sum::<f64>()
+        .sqrt();
+    let expected = f64::from((fb.color[i] * 0.5).length()) / norm;
+    assert!(
+        (outside.rel_l2 - expected).abs() <= 1e-3 * expected,
+        "{} vs {expected}",
+        outside.rel_l2
+    );
+}

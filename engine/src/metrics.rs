@@ -1,4 +1,5 @@
-//! Error metrics of a rendered image against a reference: RMSE, relative L2, PSNR, MAE, max.
+//! Error metrics of a rendered image against a reference: RMSE, relative L2, PSNR, MAE, max;
+//! over the whole image and outside the emitters ([`compare_outside_emitters`]).
 //!
 //! DESIGN 7-8: with `--reference` the report carries `error: {rmse, rel_l2, psnr, ...}`, the
 //! y axis of the error-against-run-time curves. Both images are linear radiance
@@ -146,6 +147,70 @@ pub fn compare_masked(image: &[Vec3], reference: &[Vec3], mask: &[bool]) -> Erro
     sums.finish()
 }
 
+/// Pixels an emitter's 1-pixel ring reaches: the emitter pixels' neighbours whose samples
+/// straddle its silhouette.
+pub const EMITTER_RING: u32 = 1;
+
+/// The pixels kept when the error is measured outside the emitters: not an emitter pixel and
+/// not within `ring` pixels of one (Chebyshev distance). `emitter` is row-major, `width` wide.
+/// An emitter's own radiance is orders above what it lights, so its pixels (and the
+/// antialiased ring around them) dominate a whole-image L2 norm and hide the error of
+/// everything else.
+///
+/// # Panics
+/// If `emitter.len()` is not a multiple of `width` (a zero width needs an empty mask).
+#[must_use]
+pub fn outside_emitters(emitter: &[bool], width: u32, ring: u32) -> Vec<bool> {
+    let w = width as usize;
+    if emitter.is_empty() {
+        return Vec::new();
+    }
+    assert!(
+        w > 0 && emitter.len() % w == 0,
+        "outside_emitters: the mask is not a whole number of rows"
+    );
+    let h = emitter.len() / w;
+    let r = ring as usize;
+    // Dilate rows, then columns: separable, O(pixels * ring).
+    let mut across = vec![false; emitter.len()];
+    for y in 0..h {
+        let row = &emitter[y * w..(y + 1) * w];
+        for x in 0..w {
+            across[y * w + x] = row[x.saturating_sub(r)..(x + r + 1).min(w)]
+                .iter()
+                .any(|e| *e);
+        }
+    }
+    let mut keep = vec![true; emitter.len()];
+    for y in 0..h {
+        for x in 0..w {
+            let near = (y.saturating_sub(r)..(y + r + 1).min(h)).any(|yy| across[yy * w + x]);
+            keep[y * w + x] = !near;
+        }
+    }
+    keep
+}
+
+/// As [`compare`], outside the emitters: `emitter` marks the pixels whose primary ray sees an
+/// emitting surface; those and an [`EMITTER_RING`]-pixel ring around them are left out
+/// ([`outside_emitters`]). The figure radiosity and the reference renderer are compared by.
+///
+/// # Panics
+/// If `image`, `reference` and `emitter` differ in length, or the length is not whole rows.
+#[must_use]
+pub fn compare_outside_emitters(
+    image: &[Vec3],
+    reference: &[Vec3],
+    emitter: &[bool],
+    width: u32,
+) -> ErrorMetrics {
+    compare_masked(
+        image,
+        reference,
+        &outside_emitters(emitter, width, EMITTER_RING),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -271,5 +336,45 @@ mod tests {
     #[should_panic(expected = "differ in size")]
     fn sizes_must_match() {
         let _ = compare(&[Vec3::ZERO; 2], &[Vec3::ZERO; 3]);
+    }
+
+    #[test]
+    fn emitter_and_its_ring_are_left_out() {
+        // 7x5, one emitter pixel at (3, 2) and one at the corner (0, 0).
+        let (w, h) = (7_usize, 5_usize);
+        let mut emitter = vec![false; w * h];
+        emitter[2 * w + 3] = true;
+        emitter[0] = true;
+        let keep = outside_emitters(&emitter, w as u32, 1);
+        for y in 0..h {
+            for x in 0..w {
+                let near_centre = x.abs_diff(3) <= 1 && y.abs_diff(2) <= 1;
+                let near_corner = x <= 1 && y <= 1;
+                assert_eq!(keep[y * w + x], !(near_centre || near_corner), "({x}, {y})");
+            }
+        }
+        // 9 + 4 pixels masked, and a ring of 0 masks only the emitters.
+        assert_eq!(keep.iter().filter(|k| !**k).count(), 13);
+        let bare = outside_emitters(&emitter, w as u32, 0);
+        assert_eq!(bare.iter().filter(|k| !**k).count(), 2);
+    }
+
+    #[test]
+    fn outside_emitters_ignores_the_emitter_error() {
+        // A bright emitter pixel wrong by 50 % and a dim wall wrong by 25 %: the whole-image
+        // norm is the emitter's, the outside norm the wall's.
+        let (w, h) = (8_usize, 4_usize);
+        let mut reference = vec![Vec3::splat(0.5); w * h];
+        let mut image = vec![Vec3::splat(0.625); w * h];
+        let mut emitter = vec![false; w * h];
+        reference[w + 1] = Vec3::splat(100.0);
+        image[w + 1] = Vec3::splat(150.0);
+        emitter[w + 1] = true;
+        let whole = compare(&image, &reference);
+        let outside = compare_outside_emitters(&image, &reference, &emitter, w as u32);
+        assert!(whole.rel_l2 > 0.4, "{whole:?}");
+        assert!(close(outside.rel_l2, 0.25), "{outside:?}");
+        // The 3x3 block around (1, 1) is gone.
+        assert_eq!(outside.pixels, w * h - 9);
     }
 }

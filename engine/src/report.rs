@@ -147,8 +147,12 @@ pub struct RenderReport {
     pub counts: BTreeMap<String, u64>,
     /// Convergence history (empty where it does not apply).
     pub convergence: Vec<ConvergencePoint>,
-    /// Error against `--reference`.
+    /// Error against `--reference`, over the whole image.
     pub error: Option<ErrorMetrics>,
+    /// Error against `--reference` outside the emitters (their pixels and a 1-pixel ring left
+    /// out, [`crate::metrics::compare_outside_emitters`]): the figure to judge a render by,
+    /// since the emitters' own pixels dominate the whole-image norm.
+    pub error_outside_emitters: Option<ErrorMetrics>,
     /// What the scene needs.
     pub features: SceneFeatures,
     /// The scene had no light and was lit by the default rig (`--no-default-lights` keeps it

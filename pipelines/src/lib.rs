@@ -2,6 +2,7 @@
 //! assembled from the stages of [`foley_engine::stage`] and only the systems a scene needs.
 
 pub mod bsp;
+pub mod emitter_pixels;
 pub mod radiosity;
 pub mod ray_trace;
 pub mod zbuffer;
