@@ -186,10 +186,12 @@ fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho
             );
             let sol = s.solution.as_ref().expect("solved");
             assert_eq!(sol.status, Status::Converged, "rho {rho} {solver}");
-            // Every row of a closed box sums to 1.
-            assert!((s.checks.row_sum_min - 1.0).abs() < 1e-5, "{:?}", s.checks);
-            assert!((s.checks.row_sum_max - 1.0).abs() < 1e-5, "{:?}", s.checks);
-            assert_eq!(s.checks.self_max, 0.0);
+            // Every row of a closed box sums to 1 (progressive refinement keeps no matrix).
+            if solver != "progressive" {
+                assert!((s.checks.row_sum_min - 1.0).abs() < 1e-5, "{:?}", s.checks);
+                assert!((s.checks.row_sum_max - 1.0).abs() < 1e-5, "{:?}", s.checks);
+                assert_eq!(s.checks.self_max, 0.0);
+            }
             let exact = e / (1.0 - rho);
             let worst = sol
                 .radiosity
@@ -198,7 +200,16 @@ fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho
                 .fold(0.0, f64::max);
             // The residual tolerance bounds the error by tol / (1 - rho), plus f32 rounding.
             let bound = 1e-6 / (1.0 - f64::from(rho)) * 4.0 + 2e-4;
-            assert!(worst < bound, "rho {rho} {solver}: error {worst} > {bound}");
+            // Progressive refinement shoots by hemicubes over the patches: F_pe from a patch's
+            // centre, with reciprocity for the elements' share, sums to A_e over the shooters
+            // only within the hemicube's discretisation (a few 1e-3), so B is uniform to that;
+            // shooting conserves energy, so the area mean (the energy balance below) is exact
+            // and that error is not amplified by 1 / (1 - rho).
+            let b_bound = if solver == "progressive" { 5e-3 } else { bound };
+            assert!(
+                worst < b_bound,
+                "rho {rho} {solver}: error {worst} > {b_bound}"
+            );
             // Energy balance: emitted power = absorbed power, sum A E = sum A (1-rho) H.
             let emitted: f64 = s.mesh.patch_area.iter().map(|&a| f64::from(a * e)).sum();
             let absorbed: f64 = (0..s.mesh.patch_count())

@@ -19,15 +19,29 @@ pub fn reflected_ambient_light(
     reflectance: &[Vec3],
     ambient: Vec3,
 ) -> Vec<Vec3> {
-    (0..reflectance.len())
+    let seen: Vec<f32> = (0..reflectance.len())
         .into_par_iter()
-        .map(|e| {
-            let seen: f32 = form_factors.row(e).iter().sum();
+        .map(|e| form_factors.row(e).iter().sum())
+        .collect();
+    reflected_ambient_light_seen(&seen, reflectance, ambient)
+}
+
+/// As [`reflected_ambient_light`], from each element's row sum `seen = sum_j F_ej` (computed
+/// without a matrix by progressive refinement, [`super::shot_rows::element_row_sums`]).
+#[must_use]
+pub fn reflected_ambient_light_seen(
+    seen: &[f32],
+    reflectance: &[Vec3],
+    ambient: Vec3,
+) -> Vec<Vec3> {
+    seen.par_iter()
+        .zip(reflectance)
+        .map(|(&seen, &rho)| {
             // A closed room's rows sum to 1 within rounding (and the hemicube's cells): a
             // deficit below a thousandth is no opening.
             let open = (1.0 - seen).clamp(0.0, 1.0);
             let open = if open < 1e-3 { 0.0 } else { open };
-            reflectance[e] * std::f32::consts::PI * ambient * open
+            rho * std::f32::consts::PI * ambient * open
         })
         .collect()
 }

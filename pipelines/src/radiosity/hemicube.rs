@@ -94,14 +94,17 @@ pub struct HemicubeScene<'a> {
     pub positions: &'a [Vec3],
     /// Triangles (counter-clockwise from the front).
     pub triangles: &'a [[u32; 3]],
-    /// Patch of each triangle.
+    /// Patch of each triangle (the shooting or receiving patch's own are not drawn).
     pub triangle_patch: Vec<u32>,
+    /// The id a cell showing the triangle records: its patch ([`Self::new`]) or its element
+    /// ([`Self::to_elements`], progressive refinement's shots to the elements).
+    pub triangle_id: Vec<u32>,
     /// Unit front normal of each triangle.
     pub triangle_normal: Vec<Vec3>,
     /// Whether the triangle's surface is double-sided: its back is the front of its twin (the
     /// other side's copy, at the same place), so it is not drawn from behind at all.
     pub triangle_double_sided: Vec<bool>,
-    /// Number of patches (the length of a row).
+    /// Number of ids (patches or elements: the length of a row).
     pub patches: usize,
     /// Near plane distance (metres): a small fraction of the scene.
     pub near: f32,
@@ -111,7 +114,7 @@ impl<'a> HemicubeScene<'a> {
     /// The scene of `mesh`, with a near plane at `near` metres.
     #[must_use]
     pub fn new(mesh: &'a PatchMesh, near: f32) -> Self {
-        let triangle_patch = mesh
+        let triangle_patch: Vec<u32> = mesh
             .triangle_element
             .iter()
             .map(|&e| mesh.element_patch[e as usize])
@@ -135,11 +138,23 @@ impl<'a> HemicubeScene<'a> {
         Self {
             positions: &mesh.positions,
             triangles: &mesh.triangles,
+            triangle_id: triangle_patch.clone(),
             triangle_patch,
             triangle_normal,
             triangle_double_sided,
             patches: mesh.patch_count(),
             near,
+        }
+    }
+
+    /// As [`Self::new`], but the cells record elements: a hemicube over a shooting patch gives
+    /// the form factors `F_pe` from the patch to every element (Cohen et al. 1988).
+    #[must_use]
+    pub fn to_elements(mesh: &'a PatchMesh, near: f32) -> Self {
+        Self {
+            triangle_id: mesh.triangle_element.clone(),
+            patches: mesh.element_count(),
+            ..Self::new(mesh, near)
         }
     }
 }
@@ -279,7 +294,7 @@ pub fn hemicube_row(
                 continue;
             }
             let id = if side == 1 {
-                scene.triangle_patch[k]
+                scene.triangle_id[k]
             } else {
                 OCCLUDER
             };

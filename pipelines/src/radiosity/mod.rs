@@ -19,6 +19,7 @@ pub mod meshing;
 pub mod punctual;
 pub mod ray_cast;
 pub mod recipe;
+pub mod shot_rows;
 pub mod solve;
 pub mod texture;
 pub mod vertex_radiosity;
@@ -148,6 +149,13 @@ impl RadiositySettings {
         self.element_size
             .unwrap_or(self.patch_size)
             .min(self.patch_size)
+    }
+
+    /// Whether the solver needs the dense form-factor matrix (Jacobi, Gauss-Seidel); progressive
+    /// refinement computes one row per shot.
+    #[must_use]
+    pub fn dense(&self) -> bool {
+        self.solver != SolverKind::Progressive
     }
 
     /// The iteration cap for `patches` patches.
@@ -419,17 +427,31 @@ pub fn configure(
         .sum();
     let elements = area / f64::from(s.element_size()).powi(2);
     let patches = area / f64::from(s.patch_size).powi(2);
-    // The dense solvers keep an element-by-patch matrix of f32 (and a patch-by-patch one when
-    // elements are finer), plus per-element state.
-    let bytes = 4.0 * elements * patches + 4.0 * patches * patches + 1024.0 * elements;
     let limit = world
         .get_resource::<MemoryLimit>()
         .copied()
         .unwrap_or_else(MemoryLimit::detect);
+    let mut s = s;
+    // The rule for the default solver: Gauss-Seidel while its dense matrix fits the memory
+    // limit, else progressive refinement, whose memory is linear in the elements.
+    if !settings.contains_key("solver")
+        && s.dense()
+        && limit
+            .check("", memory_estimate(&s, elements, patches))
+            .is_err()
+    {
+        s.solver = SolverKind::Progressive;
+    }
+    let bytes = memory_estimate(&s, elements, patches);
     if let Err(message) = limit.check(
         &format!(
             "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches \
-             (dense form factors)"
+             ({})",
+            if s.dense() {
+                "dense form factors"
+            } else {
+                "progressive refinement"
+            }
         ),
         bytes,
     ) {
@@ -455,6 +477,27 @@ pub fn configure(
     }
     world.insert_resource(s);
     Ok(())
+}
+
+/// Bytes the first pass of `settings` needs for `elements` elements in `patches` patches: the
+/// gathering solvers keep an element-by-patch matrix of f32 (and a patch-by-patch one when
+/// elements are finer); progressive refinement one row per shot. Both keep about 1 KB of
+/// per-element state (mesh, display vertices, radiosities, the world batch's share).
+#[must_use]
+pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64) -> f64 {
+    let state = 1024.0 * elements;
+    if settings.dense() {
+        4.0 * elements * patches + 4.0 * patches * patches + state
+    } else {
+        // Two triangles and about one vertex per element.
+        state
+            + shot_rows::shot_bytes(
+                elements,
+                2.0 * elements,
+                elements,
+                settings.hemicube_resolution,
+            )
+    }
 }
 
 /// Inserts the resources of `radiosity`.

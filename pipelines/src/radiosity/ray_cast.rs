@@ -44,6 +44,87 @@ fn point_on(c: &[Vec3; 4], triangle: bool, (u, v): (f32, f32)) -> Vec3 {
     }
 }
 
+/// Source point `k` of `samples` on patch `j` (its centre for one sample), the same for every
+/// receiver.
+#[inline]
+fn source_point(mesh: &PatchMesh, j: usize, k: u32, samples: u32) -> Vec3 {
+    if samples == 1 {
+        mesh.patch_centre[j]
+    } else {
+        let tri = mesh.patch_corner_count[j] == 3;
+        point_on(&mesh.patch_corners[j], tri, unit_sample(k, samples))
+    }
+}
+
+/// The `samples` receiving points of element `e` (its centre for one).
+fn receiving_points(mesh: &PatchMesh, e: usize, samples: u32) -> Vec<Vec3> {
+    let corners = mesh.element_corners[e].map(|v| {
+        if v == NO_CORNER {
+            Vec3::ZERO
+        } else {
+            mesh.positions[v as usize]
+        }
+    });
+    let tri = mesh.element_corners[e][3] == NO_CORNER;
+    (0..samples)
+        .map(|k| {
+            if samples == 1 {
+                mesh.element_centre[e]
+            } else {
+                point_on(&corners, tri, unit_sample(k, samples))
+            }
+        })
+        .collect()
+}
+
+/// `F_ej` from element `e` (its `receivers`, normal `n_e`) to patch `j`: the mean over the
+/// receiving points of the analytic point-to-polygon factor where the ray to a source point
+/// is clear.
+#[allow(clippy::too_many_arguments)]
+fn element_to_patch<V>(
+    mesh: &PatchMesh,
+    e: usize,
+    n_e: Vec3,
+    receivers: &[Vec3],
+    j: usize,
+    samples: u32,
+    offset: f32,
+    unoccluded: &V,
+) -> f32
+where
+    V: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    if j == mesh.element_patch[e] as usize {
+        return 0.0;
+    }
+    let n_j = mesh.patch_normal[j];
+    let polygon = &mesh.patch_corners[j][..mesh.patch_corner_count[j] as usize];
+    // The whole source below the receiver's horizon, or facing away: nothing.
+    if polygon
+        .iter()
+        .all(|c| (*c - mesh.element_centre[e]).dot(n_e) <= 0.0)
+    {
+        return 0.0;
+    }
+    let mut sum = 0.0f32;
+    for (k, x) in receivers.iter().enumerate() {
+        // One-sided sources: the receiver must be in front of the source's plane.
+        if (*x - polygon[0]).dot(n_j) <= 0.0 {
+            continue;
+        }
+        let analytic = point_to_polygon(*x, n_e, polygon);
+        if analytic <= 0.0 {
+            continue;
+        }
+        // Decorrelate which source point each receiver sample aims at.
+        let y = source_point(mesh, j, ((k + e) % samples as usize) as u32, samples);
+        if unoccluded(*x + n_e * offset, y + n_j * offset) {
+            sum += analytic;
+        }
+    }
+    sum / samples as f32
+}
+
 /// The element-to-patch form factors `F_ej` of `mesh` by ray casting with `samples` points per
 /// element (>= 1), rows in parallel. `unoccluded(a, b)` says whether the segment from a to b is
 /// clear; its ends are lifted off their surfaces by `offset` metres along the normals.
@@ -60,74 +141,47 @@ where
     let samples = samples.max(1);
     let (ne, np) = (mesh.element_count(), mesh.patch_count());
     let mut f = FormFactorMatrix::zeros(ne, np);
-    // Source points: per patch and sample, fixed for every receiver.
-    let source_points: Vec<Vec3> = (0..np)
-        .flat_map(|j| {
-            let c = &mesh.patch_corners[j];
-            let tri = mesh.patch_corner_count[j] == 3;
-            (0..samples).map(move |k| {
-                if samples == 1 {
-                    mesh.patch_centre[j]
-                } else {
-                    point_on(c, tri, unit_sample(k, samples))
-                }
-            })
-        })
-        .collect();
     f.data
         .par_chunks_mut(np.max(1))
         .enumerate()
         .for_each(|(e, row)| {
             let n_e = mesh.element_normal(e);
-            let own = mesh.element_patch[e] as usize;
-            let corners = mesh.element_corners[e].map(|v| {
-                if v == NO_CORNER {
-                    Vec3::ZERO
-                } else {
-                    mesh.positions[v as usize]
-                }
-            });
-            let tri = mesh.element_corners[e][3] == NO_CORNER;
-            let receivers: Vec<Vec3> = (0..samples)
-                .map(|k| {
-                    if samples == 1 {
-                        mesh.element_centre[e]
-                    } else {
-                        point_on(&corners, tri, unit_sample(k, samples))
-                    }
-                })
-                .collect();
+            let receivers = receiving_points(mesh, e, samples);
             for (j, out) in row.iter_mut().enumerate() {
-                if j == own {
-                    continue;
-                }
-                let n_j = mesh.patch_normal[j];
-                let polygon = &mesh.patch_corners[j][..mesh.patch_corner_count[j] as usize];
-                // The whole source below the receiver's horizon, or facing away: nothing.
-                if polygon
-                    .iter()
-                    .all(|c| (*c - mesh.element_centre[e]).dot(n_e) <= 0.0)
-                {
-                    continue;
-                }
-                let mut sum = 0.0f32;
-                for (k, x) in receivers.iter().enumerate() {
-                    // One-sided sources: the receiver must be in front of the source's plane.
-                    if (*x - polygon[0]).dot(n_j) <= 0.0 {
-                        continue;
-                    }
-                    let analytic = point_to_polygon(*x, n_e, polygon);
-                    if analytic <= 0.0 {
-                        continue;
-                    }
-                    // Decorrelate which source point each receiver sample aims at.
-                    let y = source_points[j * samples as usize + (k + e) % samples as usize];
-                    if unoccluded(*x + n_e * offset, y + n_j * offset) {
-                        sum += analytic;
-                    }
-                }
-                *out = sum / samples as f32;
+                *out = element_to_patch(mesh, e, n_e, &receivers, j, samples, offset, unoccluded);
             }
         });
     f
+}
+
+/// One column of the ray-cast matrix, `F_ej` for every element `e` and the one patch `j`, into
+/// `column` (one entry per element), elements in parallel: what progressive refinement needs
+/// to shoot patch j without the matrix (the values [`ray_cast_form_factors`] would hold).
+pub fn ray_cast_column<V>(
+    mesh: &PatchMesh,
+    j: usize,
+    samples: u32,
+    offset: f32,
+    unoccluded: &V,
+    column: &mut [f32],
+) where
+    V: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    let samples = samples.max(1);
+    column.par_iter_mut().enumerate().for_each(|(e, out)| {
+        let n_e = mesh.element_normal(e);
+        let polygon = &mesh.patch_corners[j][..mesh.patch_corner_count[j] as usize];
+        // Cheap rejections before the receiving points are made.
+        let below = polygon
+            .iter()
+            .all(|c| (*c - mesh.element_centre[e]).dot(n_e) <= 0.0);
+        let behind =
+            (mesh.element_centre[e] - polygon[0]).dot(mesh.patch_normal[j]) <= 0.0 && samples == 1;
+        *out = if below || behind || j == mesh.element_patch[e] as usize {
+            0.0
+        } else {
+            let receivers = receiving_points(mesh, e, samples);
+            element_to_patch(mesh, e, n_e, &receivers, j, samples, offset, unoccluded)
+        };
+    });
 }

@@ -37,7 +37,7 @@ use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::ambient::reflected_ambient_light;
+use super::ambient::{reflected_ambient_light, reflected_ambient_light_seen};
 use super::detail_cover::element_materials;
 use super::display::{
     RADIANCE_ATTRIBUTES, list_elements_in_view, preview_image, rasterize_radiance,
@@ -48,6 +48,7 @@ use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
 use super::punctual::reflected_direct_light;
 use super::ray_cast::ray_cast_form_factors;
+use super::shot_rows::{element_row_sums, shoot_progressively, shot_bytes};
 use super::solve::progressive::ambient_term;
 use super::solve::{
     RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
@@ -132,6 +133,12 @@ pub fn mesh_into_patches(
                 s.solution = None;
             }
         }
+        if !settings.dense() {
+            // Progressive refinement keeps no matrix: drop the last dense run's.
+            s.element_form_factors = Default::default();
+            s.patch_form_factors = None;
+            s.checks = Default::default();
+        }
         s.key = Some(key);
         s.seconds.meshing = start.elapsed().as_secs_f64();
     }
@@ -147,8 +154,14 @@ fn visibility_of(world: &WorldBatch) -> SceneBvh {
     SceneBvh::build(world)
 }
 
-/// First pass, step 2: the element-to-patch form factors (hemicube or ray cast), the patch
-/// matrix, and the row checks, reported in millionths: `form_factor_self_max_ppm` (F_ii),
+/// Run condition of [`compute_form_factors`]: a gathering solver (Jacobi, Gauss-Seidel) needs
+/// the matrix; progressive refinement computes its rows shot by shot.
+pub fn dense_form_factors(settings: Res<RadiositySettings>) -> bool {
+    settings.dense()
+}
+
+/// First pass, step 2 (gathering solvers only, [`dense_form_factors`]): the element-to-patch
+/// form factors (hemicube or ray cast), the patch matrix, and the row checks, reported in millionths: `form_factor_self_max_ppm` (F_ii),
 /// `form_factor_row_sum_min_ppm`/`_max_ppm`/`_mean_ppm`, `form_factor_reciprocity_ppm`,
 /// `form_factor_invalid`.
 pub fn compute_form_factors(
@@ -233,14 +246,26 @@ pub fn shoot_punctual_lights(
 
 /// First pass, step 3b: what the elements reflect of the ambient light `I_a` arriving from
 /// the open environment (the share of their hemisphere no patch covers) joins E.
-pub fn receive_ambient_light(mut solution: ResMut<RadiositySolution>) {
+pub fn receive_ambient_light(
+    settings: Res<RadiositySettings>,
+    mut solution: ResMut<RadiositySolution>,
+) {
     let s = &mut *solution;
     let ambient = s.key.as_ref().map_or(Vec3::ZERO, |k| k.ambient);
     if !s.stale || ambient == Vec3::ZERO {
         return;
     }
-    let reflected =
-        reflected_ambient_light(&s.element_form_factors, &s.element_reflectance, ambient);
+    let reflected = if settings.dense() {
+        reflected_ambient_light(&s.element_form_factors, &s.element_reflectance, ambient)
+    } else {
+        // No matrix: each element's row sum from a hemicube of its own, summed and dropped.
+        let seen = element_row_sums(
+            &s.mesh,
+            settings.hemicube_resolution,
+            1e-5 * extent(&s.mesh),
+        );
+        reflected_ambient_light_seen(&seen, &s.element_reflectance, ambient)
+    };
     for (e, r) in s.element_emission.iter_mut().zip(reflected) {
         *e += r;
     }
@@ -336,14 +361,23 @@ pub fn solve_radiosity(
                     return;
                 }
                 let mut b = narrow(step.radiosity);
+                // Shooting reports elements; the gathering solvers patches.
+                let (area, rho) = if progressive {
+                    (&s_ref.mesh.element_area[..], &s_ref.element_reflectance[..])
+                } else {
+                    (eq.area, eq.reflectance)
+                };
                 if progressive && settings.ambient {
-                    let ambient =
-                        ambient_term(eq.area, eq.reflectance, step.unshot_radiosity).as_vec3();
-                    for (bi, rho) in b.iter_mut().zip(eq.reflectance) {
+                    let ambient = ambient_term(area, rho, step.unshot_radiosity).as_vec3();
+                    for (bi, rho) in b.iter_mut().zip(rho) {
                         *bi += *rho * ambient;
                     }
                 }
-                let eb = gather_elements(s_ref, &b);
+                let eb = if progressive {
+                    b
+                } else {
+                    gather_elements(s_ref, &b)
+                };
                 let radiance = radiance_at_vertices(s_ref, &eb);
                 let image = preview_image(&view, &render, &world, &s_ref.mesh, &radiance);
                 let error = score.map(|r| {
@@ -363,11 +397,25 @@ pub fn solve_radiosity(
                 }
             };
             let solved = match settings.solver {
-                SolverKind::Jacobi => solve_jacobi(&eq, &stop, &mut observe),
-                SolverKind::GaussSeidel => solve_gauss_seidel(&eq, &stop, &mut observe),
+                SolverKind::Jacobi => Solved::Patches(solve_jacobi(&eq, &stop, &mut observe)),
+                SolverKind::GaussSeidel => {
+                    Solved::Patches(solve_gauss_seidel(&eq, &stop, &mut observe))
+                }
                 SolverKind::Progressive => {
                     let every = (s_ref.mesh.patch_count() as u64 / 4).max(1);
-                    solve_progressive(&eq, &stop, every, &mut observe)
+                    let bvh = (settings.form_factor == FormFactorMethod::RayCast)
+                        .then(|| visibility_of(&world));
+                    Solved::Elements(shoot_progressively(
+                        &s_ref.mesh,
+                        &s_ref.element_reflectance,
+                        &s_ref.element_emission,
+                        &settings,
+                        extent(&s_ref.mesh),
+                        bvh.as_ref(),
+                        &stop,
+                        every,
+                        &mut observe,
+                    ))
                 }
             };
             if dir.is_some() {
@@ -380,20 +428,41 @@ pub fn solve_radiosity(
             }
             solved
         };
-        // The image shows the final solution, with the ambient term if shooting stopped early.
-        let mut shown = solved.radiosity.clone();
-        if progressive && settings.ambient && solved.status != Status::Converged {
-            let unshot = super::solve::widen(&solved.unshot);
-            let ambient = ambient_term(&s.mesh.patch_area, &s.patch_reflectance, &unshot).as_vec3();
-            for (b, rho) in shown.iter_mut().zip(&s.patch_reflectance) {
-                *b += *rho * ambient;
+        let (solved, element_b) = match solved {
+            Solved::Patches(solved) => {
+                let b = gather_elements(s, &solved.radiosity);
+                (solved, b)
             }
-        }
+            Solved::Elements(shot) => {
+                // The image shows the final solution, with the ambient term if shooting
+                // stopped early.
+                let mut b = shot.element_radiosity;
+                if settings.ambient && shot.patches.status != Status::Converged {
+                    let unshot = super::solve::widen(&shot.element_unshot);
+                    let ambient =
+                        ambient_term(&s.mesh.element_area, &s.element_reflectance, &unshot)
+                            .as_vec3();
+                    for (b, rho) in b.iter_mut().zip(&s.element_reflectance) {
+                        *b += *rho * ambient;
+                    }
+                }
+                counts.set(
+                    "form_factor_bytes",
+                    shot_bytes(
+                        s.mesh.element_count() as f64,
+                        s.mesh.triangles.len() as f64,
+                        s.mesh.positions.len() as f64,
+                        settings.hemicube_resolution,
+                    ) as u64,
+                );
+                (shot.patches, b)
+            }
+        };
         s.element_radiosity = if solved.status == Status::Diverged {
             // No meaningful answer: show the emitters only, never NaN.
             s.element_emission.clone()
         } else {
-            gather_elements(s, &shown)
+            element_b
         };
         s.vertex_radiance = radiance_at_vertices(s, &s.element_radiosity);
         s.solution = Some(solved);
@@ -426,6 +495,13 @@ pub fn solve_radiosity(
             (s.seconds.solve * 1e6) as u64,
         );
     }
+}
+
+/// A solver's answer: per patch (gathering; elements gathered from it) or per element
+/// (shooting to the elements).
+enum Solved {
+    Patches(Solution),
+    Elements(super::solve::shooting::ShootingSolution),
 }
 
 /// Writes one intermediate image as an sRGB PNG after the scene's overflow control.
@@ -481,7 +557,9 @@ pub fn publish_patches(
     solution.stale = false;
 }
 
-/// Returns a solved [`Solution`] of the patch system for tests and benches (no world).
+/// Returns a solved [`Solution`] of the patch system for tests and benches (no world), from
+/// the dense matrix of a gathering run (`Progressive` shoots the matrix's columns here: the
+/// same algebra as the pipeline's matrix-free shots).
 #[must_use]
 pub fn solve_with(
     s: &RadiositySolution,
@@ -529,7 +607,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "radiosity is not bump-mapped: patches exchange light with their polygons' normals",
     );
     r.add(StageSystems::Radiosity, mesh_into_patches);
-    r.add(StageSystems::Radiosity, compute_form_factors);
+    r.add_run_if(
+        StageSystems::Radiosity,
+        compute_form_factors,
+        dense_form_factors,
+    );
     r.add_if(
         features.punctual_lights() > 0,
         StageSystems::Radiosity,

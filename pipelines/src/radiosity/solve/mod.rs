@@ -10,6 +10,7 @@
 pub mod gauss_seidel;
 pub mod jacobi;
 pub mod progressive;
+pub mod shooting;
 
 use std::time::Instant;
 
@@ -21,6 +22,7 @@ use super::matrix::FormFactorMatrix;
 pub use gauss_seidel::solve_gauss_seidel;
 pub use jacobi::solve_jacobi;
 pub use progressive::solve_progressive;
+pub use shooting::{ShootingSystem, ShotFactors, solve_shooting};
 
 /// The system, over patches: square `F`, and per patch area, rho and E.
 #[derive(Clone, Copy, Debug)]
