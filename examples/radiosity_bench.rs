@@ -5,6 +5,14 @@
 //! not a path tracer's: it shares the method's bias, see the README).
 //!
 //! `cargo run --release --example radiosity_bench [-- --quick]` (quick: skips 10,000 patches).
+//!
+//! `-- --first-image`: progressive refinement without a matrix at about 10^3, 10^4 and 10^5
+//! elements: seconds to the first image (one shot, with the ambient term; everything from the
+//! scene loaded, 128^2 display), seconds per shot, and the process's peak memory.
+//!
+//! `-- --errors REF.exr`: the Cornell box at the reference's size, 16 spp, for each solver and
+//! setting: seconds (everything) and the relative L2 outside the emitters (and whole-image)
+//! against REF (e.g. `examples/path_reference` at high spp).
 
 use std::time::Instant;
 
@@ -66,7 +74,104 @@ fn solvers(s: &RadiositySolution) {
     }
 }
 
+/// Peak resident memory of this process so far (Linux `VmHWM`), bytes.
+fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Time to the first image of matrix-free progressive refinement, and the cost of its shots.
+fn first_images() {
+    println!("progressive refinement, no matrix, hemicube 64, display {SIZE}x{SIZE}:");
+    // The Cornell box has about 26.1 / patch_size^2 patches.
+    for patch in ["0.16", "0.051", "0.0161"] {
+        let (_, s, first) = run(&[
+            ("solver", "progressive"),
+            ("patch_size", patch),
+            ("max_iterations", "1"),
+        ]);
+        let n = s.mesh.element_count();
+        let peak = peak_memory().map_or(f64::NAN, |b| b as f64 / 1e6);
+        let shots = 64;
+        let (_, s64, seconds) = run(&[
+            ("solver", "progressive"),
+            ("patch_size", patch),
+            ("max_iterations", &shots.to_string()),
+        ]);
+        let per_shot = (s64.seconds.solve - s.seconds.solve) / f64::from(shots - 1);
+        let unshot = s64.solution.as_ref().map_or(f64::NAN, |x| x.residual);
+        println!(
+            "  patch_size {patch:<6} {n:>6} elements: first image {first:.3} s (meshing {:.3} s, \
+             first shot {:.1} ms), {:.2} ms per shot, {shots} shots {seconds:.2} s leave {:.1}% \
+             unshot; peak memory {peak:.0} MB",
+            s.seconds.meshing,
+            s.seconds.solve * 1e3,
+            per_shot * 1e3,
+            unshot * 100.0,
+        );
+    }
+}
+
+/// Error outside the emitters against `reference` for each solver and setting.
+fn errors(reference: &std::path::Path) {
+    let (w, h, _) = foley::engine::io::image_io::read_exr(reference).expect("reference EXR");
+    println!(
+        "Cornell box {w}x{h}, 16 spp, against {}: rel L2 outside the emitters (whole image)",
+        reference.display()
+    );
+    println!("| solver | setting | elements | seconds | outside the emitters | whole image |");
+    println!("|---|---|---|---|---|---|");
+    let cases: &[(&str, &[(&str, &str)])] = &[
+        ("gauss-seidel", &[("patch_size", "0.2")]),
+        ("gauss-seidel", &[("patch_size", "0.1")]),
+        ("gauss-seidel", &[("patch_size", "0.2"), ("element_size", "0.1")]),
+        ("gauss-seidel", &[("patch_size", "0.2"), ("form_factor", "raycast")]),
+        ("gauss-seidel", &[("patch_size", "0.1"), ("form_factor", "raycast")]),
+        ("jacobi", &[("patch_size", "0.2")]),
+        ("progressive", &[("patch_size", "0.2")]),
+        ("progressive", &[("patch_size", "0.1")]),
+        ("progressive", &[("patch_size", "0.2"), ("element_size", "0.1")]),
+        ("progressive", &[("patch_size", "0.1"), ("element_size", "0.05")]),
+        ("progressive", &[("patch_size", "0.2"), ("form_factor", "raycast")]),
+        ("progressive", &[("patch_size", "0.1"), ("form_factor", "raycast")]),
+    ];
+    for (solver, settings) in cases {
+        let mut world = World::new();
+        let loaded: LoadedScene = load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = RenderOptions::new("cornell-box", PipelineName::Radiosity);
+        (o.width, o.height, o.spp) = (Some(w), Some(h), 16);
+        o.reference = Some(reference.to_path_buf());
+        o.settings.insert("solver".into(), (*solver).into());
+        for (k, v) in *settings {
+            o.settings.insert((*k).to_owned(), (*v).to_owned());
+        }
+        let out = render_world(world, &loaded, &o).expect("renders");
+        let r = &out.report;
+        let setting: Vec<String> = settings.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        println!(
+            "| {solver} | {} | {} | {:.2} | {:.2}% ({} px) | {:.2}% |",
+            setting.join(" "),
+            r.counts["elements"],
+            r.seconds,
+            r.error_outside_emitters.map_or(f64::NAN, |e| e.rel_l2 * 100.0),
+            r.error_outside_emitters.map_or(0, |e| e.pixels),
+            r.error.map_or(f64::NAN, |e| e.rel_l2 * 100.0),
+        );
+    }
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--first-image") {
+        first_images();
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--errors") {
+        errors(std::path::Path::new(args.get(i + 1).expect("--errors REF.exr")));
+        return;
+    }
     let quick = std::env::args().any(|a| a == "--quick");
     let threads = rayon::current_num_threads();
     println!("Cornell box, {SIZE}x{SIZE}, {threads} threads");

@@ -1080,3 +1080,100 @@ fn reference_error_outside_the_emitters_leaves_out_the_emitter_and_its_ring() {
         outside.rel_l2
     );
 }
+
+/// Area-weighted relative L2 distance between two element radiosity vectors.
+fn element_distance(s: &RadiositySolution, a: &[Vec3], b: &[Vec3]) -> f64 {
+    let (mut d, mut n) = (0.0f64, 0.0f64);
+    for e in 0..a.len() {
+        let w = f64::from(s.mesh.element_area[e]);
+        d += w * f64::from((a[e] - b[e]).length_squared());
+        n += w * f64::from(b[e].length_squared());
+    }
+    (d / n).sqrt()
+}
+
+/// Progressive refinement as Cohen et al. 1988 wrote it keeps no matrix: each shot computes
+/// its own row. With ray-cast factors its column is the dense matrix's, so it meets
+/// Gauss-Seidel's answer to the tolerance; with hemicubes over the shooters it meets it to the
+/// hemicube's discretisation. Its memory is linear in the elements.
+#[test]
+fn progressive_refinement_shoots_without_a_matrix_and_meets_the_dense_solution() {
+    for (method, bound) in [("raycast", 2e-3), ("hemicube", 0.03)] {
+        let common = [
+            ("form_factor", method),
+            ("ray_samples", "1"),
+            ("patch_size", "0.3"),
+            ("element_size", "0.15"),
+            ("tolerance", "1e-5"),
+        ];
+        let with = |solver: &str| {
+            let mut s = common.to_vec();
+            s.push(("solver", solver));
+            s.push(("max_iterations", "10000000"));
+            cornell(&s)
+        };
+        let (dense, _) = with("gauss-seidel");
+        let (shot, out) = with("progressive");
+        let elements = shot.mesh.element_count();
+        assert!(elements > 2 * shot.mesh.patch_count(), "substructured");
+        assert!(shot.element_form_factors.data.is_empty());
+        assert!(shot.patch_form_factors.is_none());
+        let bytes = out.report.counts["form_factor_bytes"];
+        assert!(
+            bytes < 64 * elements as u64 + (1 << 20),
+            "{method}: {bytes} bytes of rows for {elements} elements"
+        );
+        assert!(dense.element_form_factors.bytes() > 4 * elements * shot.mesh.patch_count() - 1);
+        assert_eq!(out.report.counts["radiosity_converged"], 1, "{method}");
+        let d = element_distance(&dense, &shot.element_radiosity, &dense.element_radiosity);
+        eprintln!(
+            "{method}: {elements} elements, {} shots, rel L2 against Gauss-Seidel {d:.2e}",
+            out.report.counts["iterations"]
+        );
+        assert!(d < bound, "{method}: {d} >= {bound}");
+    }
+}
+
+/// The element cap is a memory estimate per solver: under a limit the dense matrix does not fit
+/// but the shooting rows do, the default solver becomes progressive refinement and an explicit
+/// Gauss-Seidel is refused, naming the size.
+#[test]
+fn the_memory_estimate_picks_the_solver_that_fits() {
+    use foley::pipelines::radiosity::{RadiositySettings, memory_estimate};
+    let s = RadiositySettings::default();
+    // The Cornell box's 16.3 m^2 at patch_size 0.05: about 6,500 elements.
+    let elements = 16.3 / 0.0025;
+    let dense = memory_estimate(&s, elements, elements);
+    let progressive = memory_estimate(
+        &RadiositySettings {
+            solver: SolverKind::Progressive,
+            ..s.clone()
+        },
+        elements,
+        elements,
+    );
+    assert!(progressive * 10.0 < dense, "{progressive} vs {dense}");
+    let limit = ((progressive + dense) / 2.0) as u64;
+    let run = |solver: Option<&str>| {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut settings = vec![("patch_size", "0.05"), ("max_iterations", "1")];
+        if let Some(solver) = solver {
+            settings.push(("solver", solver));
+        }
+        let mut o = options(&settings);
+        (o.width, o.height, o.max_memory) = (Some(16), Some(16), Some(limit));
+        let loaded = foley::engine::io::LoadedScene {
+            name: "cornell-box".into(),
+            warnings: Vec::new(),
+        };
+        foley::render_world(world, &loaded, &o)
+    };
+    let out = run(None).expect("progressive fits");
+    assert_eq!(
+        out.world.resource::<RadiositySettings>().solver,
+        SolverKind::Progressive
+    );
+    let err = run(Some("gauss-seidel")).err().expect("refused").to_string();
+    assert!(err.contains("patch_size") && err.contains("dense"), "{err}");
+}
