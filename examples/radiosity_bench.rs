@@ -126,16 +126,37 @@ fn errors(reference: &std::path::Path) {
     let cases: &[(&str, &[(&str, &str)])] = &[
         ("gauss-seidel", &[("patch_size", "0.2")]),
         ("gauss-seidel", &[("patch_size", "0.1")]),
-        ("gauss-seidel", &[("patch_size", "0.2"), ("element_size", "0.1")]),
-        ("gauss-seidel", &[("patch_size", "0.2"), ("form_factor", "raycast")]),
-        ("gauss-seidel", &[("patch_size", "0.1"), ("form_factor", "raycast")]),
+        (
+            "gauss-seidel",
+            &[("patch_size", "0.2"), ("element_size", "0.1")],
+        ),
+        (
+            "gauss-seidel",
+            &[("patch_size", "0.2"), ("form_factor", "raycast")],
+        ),
+        (
+            "gauss-seidel",
+            &[("patch_size", "0.1"), ("form_factor", "raycast")],
+        ),
         ("jacobi", &[("patch_size", "0.2")]),
         ("progressive", &[("patch_size", "0.2")]),
         ("progressive", &[("patch_size", "0.1")]),
-        ("progressive", &[("patch_size", "0.2"), ("element_size", "0.1")]),
-        ("progressive", &[("patch_size", "0.1"), ("element_size", "0.05")]),
-        ("progressive", &[("patch_size", "0.2"), ("form_factor", "raycast")]),
-        ("progressive", &[("patch_size", "0.1"), ("form_factor", "raycast")]),
+        (
+            "progressive",
+            &[("patch_size", "0.2"), ("element_size", "0.1")],
+        ),
+        (
+            "progressive",
+            &[("patch_size", "0.1"), ("element_size", "0.05")],
+        ),
+        (
+            "progressive",
+            &[("patch_size", "0.2"), ("form_factor", "raycast")],
+        ),
+        (
+            "progressive",
+            &[("patch_size", "0.1"), ("form_factor", "raycast")],
+        ),
     ];
     for (solver, settings) in cases {
         let mut world = World::new();
@@ -155,7 +176,8 @@ fn errors(reference: &std::path::Path) {
             setting.join(" "),
             r.counts["elements"],
             r.seconds,
-            r.error_outside_emitters.map_or(f64::NAN, |e| e.rel_l2 * 100.0),
+            r.error_outside_emitters
+                .map_or(f64::NAN, |e| e.rel_l2 * 100.0),
             r.error_outside_emitters.map_or(0, |e| e.pixels),
             r.error.map_or(f64::NAN, |e| e.rel_l2 * 100.0),
         );
@@ -169,7 +191,9 @@ fn main() {
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--errors") {
-        errors(std::path::Path::new(args.get(i + 1).expect("--errors REF.exr")));
+        errors(std::path::Path::new(
+            args.get(i + 1).expect("--errors REF.exr"),
+        ));
         return;
     }
     let quick = std::env::args().any(|a| a == "--quick");

@@ -1153,7 +1153,8 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
         elements,
     );
     assert!(progressive * 10.0 < dense, "{progressive} vs {dense}");
-    let limit = ((progressive + dense) / 2.0) as u64;
+    // Between the two, with a margin for the scene's true area (the geometric mean).
+    let limit = (progressive * dense).sqrt() as u64;
     let run = |solver: Option<&str>| {
         let mut world = World::new();
         load_scene(&mut world, "cornell-box").expect("built-in");
@@ -1174,6 +1175,9 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
         out.world.resource::<RadiositySettings>().solver,
         SolverKind::Progressive
     );
-    let err = run(Some("gauss-seidel")).err().expect("refused").to_string();
+    let err = run(Some("gauss-seidel"))
+        .err()
+        .expect("refused")
+        .to_string();
     assert!(err.contains("patch_size") && err.contains("dense"), "{err}");
 }

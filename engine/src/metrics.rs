@@ -166,7 +166,7 @@ pub fn outside_emitters(emitter: &[bool], width: u32, ring: u32) -> Vec<bool> {
         return Vec::new();
     }
     assert!(
-        w > 0 && emitter.len() % w == 0,
+        w > 0 && emitter.len().is_multiple_of(w),
         "outside_emitters: the mask is not a whole number of rows"
     );
     let h = emitter.len() / w;
