@@ -1181,3 +1181,81 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
         .to_string();
     assert!(err.contains("patch_size") && err.contains("dense"), "{err}");
 }
+
+/// Stiff geometry for every solver: a scene 10^6 m from the origin gives the same B as at the
+/// origin (positions are rebased on `WorldOrigin` before meshing), and a 1 mm patch 1 m from a
+/// 10 m emitting wall receives `rho E F` with F the closed form (Howell B-3 over the four
+/// quadrants) within 1 %.
+#[test]
+fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
+    let far = Transform::from_translation(Vec3::new(1e6, -1e6, 1e6));
+    for solver in ["gauss-seidel", "progressive"] {
+        let settings = [("patch_size", "0.3"), ("solver", solver)];
+        let here = render_with(cornell_world(None, None), &options(&settings));
+        let there = render_with(cornell_world(Some(far), None), &options(&settings));
+        let (a, b) = (
+            here.world.resource::<RadiositySolution>(),
+            there.world.resource::<RadiositySolution>(),
+        );
+        assert_eq!(a.mesh.element_count(), b.mesh.element_count(), "{solver}");
+        let d = element_distance(a, &b.element_radiosity, &a.element_radiosity);
+        assert!(d < 1e-3, "{solver}: 10^6 m away, rel L2 {d}");
+    }
+
+    // The wall: 10 m square in z = 0 facing +z, emitting E = pi L_e; the patch 1 mm square at
+    // z = 1 facing the wall's centre.
+    let (half, h, side) = (5.0f32, 1.0f32, 1e-3f32);
+    let wall = vec![
+        Vec3::new(-half, -half, 0.0),
+        Vec3::new(half, -half, 0.0),
+        Vec3::new(half, half, 0.0),
+        Vec3::new(-half, half, 0.0),
+    ];
+    let s2 = side / 2.0;
+    let patch = vec![
+        Vec3::new(-s2, -s2, h),
+        Vec3::new(-s2, s2, h),
+        Vec3::new(s2, s2, h),
+        Vec3::new(s2, -s2, h),
+    ];
+    let corner = |a: f64, b: f64, c: f64| {
+        let (x, y) = (a / c, b / c);
+        1.0 / (2.0 * std::f64::consts::PI)
+            * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+                + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+    };
+    let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
+    let (rho, l_e) = (0.5f32, 1.0f32);
+    let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
+    // Progressive refinement by hemicube shoots from the wall's centre, where a 1 mm patch 1 m
+    // away covers a hundredth of a cell: the hemicube's aliasing (Wallace et al. 1989), so it
+    // is shot by ray casting here.
+    for (solver, method) in [
+        ("gauss-seidel", "hemicube"),
+        ("gauss-seidel", "raycast"),
+        ("progressive", "raycast"),
+    ] {
+        let polygons = vec![
+            (wall.clone(), material(0.0, l_e)),
+            (patch.clone(), material(rho, 0.0)),
+        ];
+        let (s, _) = solve(
+            world_of(&polygons),
+            &[
+                ("patch_size", "20"),
+                ("solver", solver),
+                ("form_factor", method),
+                ("ray_samples", "4"),
+                ("hemicube_resolution", "256"),
+            ],
+        );
+        let tiny = (0..s.mesh.element_count())
+            .find(|&e| s.mesh.element_area[e] < 1e-5)
+            .expect("the tiny element");
+        let b = f64::from(s.element_radiosity[tiny].x);
+        assert!(
+            (b / expected - 1.0).abs() < 0.01,
+            "{solver} {method}: B {b} vs rho E F = {expected} (F = {exact})"
+        );
+    }
+}
