@@ -1259,3 +1259,45 @@ fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
         );
     }
 }
+
+/// The ambient `I_a` without a matrix: progressive refinement sums each element's hemicube row
+/// and drops it, so every element receives exactly what the dense matrix's row sums give.
+#[test]
+fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
+    // A floor and a wall meeting at a right angle, open above: the wall hides part of the
+    // floor's sky.
+    let floor = vec![
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 0.0),
+    ];
+    let wall = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+    let with = |solver: &str| {
+        let mut world = world_of(&[
+            (floor.clone(), material(0.6, 0.0)),
+            (wall.clone(), material(0.6, 0.0)),
+        ]);
+        world.insert_resource(foley::engine::scene::Ambient(Vec3::splat(0.2)));
+        solve(world, &[("patch_size", "0.25"), ("solver", solver)]).0
+    };
+    let (dense, shot) = (with("gauss-seidel"), with("progressive"));
+    assert!(shot.element_form_factors.data.is_empty());
+    assert_eq!(dense.element_emission.len(), shot.element_emission.len());
+    let open = std::f32::consts::PI * 0.6 * 0.2;
+    for (e, (a, b)) in dense
+        .element_emission
+        .iter()
+        .zip(&shot.element_emission)
+        .enumerate()
+    {
+        assert_eq!(a, b, "element {e}");
+        // Some sky hidden, never more light than the open sky gives.
+        assert!(a.x > 0.0 && a.x < open, "element {e}: {a}");
+    }
+}
