@@ -186,10 +186,12 @@ fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho
             );
             let sol = s.solution.as_ref().expect("solved");
             assert_eq!(sol.status, Status::Converged, "rho {rho} {solver}");
-            // Every row of a closed box sums to 1.
-            assert!((s.checks.row_sum_min - 1.0).abs() < 1e-5, "{:?}", s.checks);
-            assert!((s.checks.row_sum_max - 1.0).abs() < 1e-5, "{:?}", s.checks);
-            assert_eq!(s.checks.self_max, 0.0);
+            // Every row of a closed box sums to 1 (progressive refinement keeps no matrix).
+            if solver != "progressive" {
+                assert!((s.checks.row_sum_min - 1.0).abs() < 1e-5, "{:?}", s.checks);
+                assert!((s.checks.row_sum_max - 1.0).abs() < 1e-5, "{:?}", s.checks);
+                assert_eq!(s.checks.self_max, 0.0);
+            }
             let exact = e / (1.0 - rho);
             let worst = sol
                 .radiosity
@@ -198,7 +200,16 @@ fn closed_box_reaches_e_over_one_minus_rho_with_iterations_as_ln_tol_over_ln_rho
                 .fold(0.0, f64::max);
             // The residual tolerance bounds the error by tol / (1 - rho), plus f32 rounding.
             let bound = 1e-6 / (1.0 - f64::from(rho)) * 4.0 + 2e-4;
-            assert!(worst < bound, "rho {rho} {solver}: error {worst} > {bound}");
+            // Progressive refinement shoots by hemicubes over the patches: F_pe from a patch's
+            // centre, with reciprocity for the elements' share, sums to A_e over the shooters
+            // only within the hemicube's discretisation (a few 1e-3), so B is uniform to that;
+            // shooting conserves energy, so the area mean (the energy balance below) is exact
+            // and that error is not amplified by 1 / (1 - rho).
+            let b_bound = if solver == "progressive" { 5e-3 } else { bound };
+            assert!(
+                worst < b_bound,
+                "rho {rho} {solver}: error {worst} > {b_bound}"
+            );
             // Energy balance: emitted power = absorbed power, sum A E = sum A (1-rho) H.
             let emitted: f64 = s.mesh.patch_area.iter().map(|&a| f64::from(a * e)).sum();
             let absorbed: f64 = (0..s.mesh.patch_count())
@@ -983,5 +994,310 @@ fn a_spent_time_budget_is_reported_and_the_image_stays_finite() {
         assert_eq!(c["radiosity_time_budget"], 1, "{solver}");
         assert_eq!(c["radiosity_converged"], 0, "{solver}");
         assert_finite_non_negative(&image(&out), solver);
+    }
+}
+
+/// `--reference`'s second figure: the emitter's pixels and a 1-pixel ring are left out. A
+/// reference that differs from the render only on the emitter's pixels has a whole-image error
+/// and none outside; one wrong wall pixel shows outside.
+#[test]
+fn reference_error_outside_the_emitters_leaves_out_the_emitter_and_its_ring() {
+    use foley::engine::io::image_io::write_exr;
+    use foley::engine::metrics::{EMITTER_RING, outside_emitters};
+    use foley::pipelines::emitter_pixels::emitter_pixels;
+    let (_, out) = cornell(&[]);
+    let fb = out.framebuffer().clone();
+    let emitter = emitter_pixels(
+        out.world.resource::<foley::engine::batch::WorldBatch>(),
+        out.world.resource::<View>(),
+    );
+    let n = emitter.len();
+    let lit = emitter.iter().filter(|e| **e).count();
+    // The ceiling light is in view, and small.
+    assert!(lit > 0 && lit < n / 20, "{lit} emitter pixels of {n}");
+    // Every emitter pixel is brighter than every pixel outside the mask (it is the light).
+    let keep = outside_emitters(&emitter, fb.width, EMITTER_RING);
+    let dimmest_emitter = (0..n)
+        .filter(|&i| emitter[i])
+        .map(|i| fb.color[i].max_element())
+        .fold(f32::INFINITY, f32::min);
+    let brightest_outside = (0..n)
+        .filter(|&i| keep[i])
+        .map(|i| fb.color[i].max_element())
+        .fold(0.0, f32::max);
+    assert!(
+        dimmest_emitter > brightest_outside,
+        "{dimmest_emitter} vs {brightest_outside}"
+    );
+
+    let dir = tempfile::tempdir().expect("temp dir");
+    let reference_with = |change: &dyn Fn(&mut Vec<Vec3>)| {
+        let mut r = fb.clone();
+        change(&mut r.color);
+        let path = dir.path().join("reference.exr");
+        write_exr(&path, &r).expect("EXR");
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = options(&[]);
+        (o.width, o.height, o.reference) = (Some(64), Some(64), Some(path));
+        render_with(world, &o).report
+    };
+    // Emitter pixels twice as bright in the reference.
+    let report = reference_with(&|c| {
+        for (p, e) in c.iter_mut().zip(&emitter) {
+            if *e {
+                *p *= 2.0;
+            }
+        }
+    });
+    let (whole, outside) = (
+        report.error.unwrap(),
+        report.error_outside_emitters.unwrap(),
+    );
+    assert!(whole.rel_l2 > 0.1, "{whole:?}");
+    assert_eq!(outside.rel_l2, 0.0, "{outside:?}");
+    assert_eq!(outside.pixels, keep.iter().filter(|k| **k).count());
+    assert!(outside.pixels < n - lit, "the ring is left out too");
+    // One kept pixel 50 % too bright: seen outside, with its closed-form norm.
+    let i = (0..n)
+        .rev()
+        .find(|&i| keep[i] && fb.color[i].max_element() > 0.0)
+        .unwrap();
+    let report = reference_with(&|c| c[i] *= 1.5);
+    let outside = report.error_outside_emitters.unwrap();
+    let norm: f64 = (0..n)
+        .filter(|&j| keep[j])
+        .map(|j| {
+            let r = fb.color[j] * if j == i { 1.5 } else { 1.0 };
+            f64::from(r.length_squared())
+        })
+        .sum::<f64>()
+        .sqrt();
+    let expected = f64::from((fb.color[i] * 0.5).length()) / norm;
+    assert!(
+        (outside.rel_l2 - expected).abs() <= 1e-3 * expected,
+        "{} vs {expected}",
+        outside.rel_l2
+    );
+}
+
+/// Area-weighted relative L2 distance between two element radiosity vectors.
+fn element_distance(s: &RadiositySolution, a: &[Vec3], b: &[Vec3]) -> f64 {
+    let (mut d, mut n) = (0.0f64, 0.0f64);
+    for e in 0..a.len() {
+        let w = f64::from(s.mesh.element_area[e]);
+        d += w * f64::from((a[e] - b[e]).length_squared());
+        n += w * f64::from(b[e].length_squared());
+    }
+    (d / n).sqrt()
+}
+
+/// Progressive refinement as Cohen et al. 1988 wrote it keeps no matrix: each shot computes
+/// its own row. With ray-cast factors its column is the dense matrix's, so it meets
+/// Gauss-Seidel's answer to the tolerance; with hemicubes over the shooters it meets it to the
+/// hemicube's discretisation. Its memory is linear in the elements.
+#[test]
+fn progressive_refinement_shoots_without_a_matrix_and_meets_the_dense_solution() {
+    for (method, bound) in [("raycast", 2e-3), ("hemicube", 0.03)] {
+        let common = [
+            ("form_factor", method),
+            ("ray_samples", "1"),
+            ("patch_size", "0.3"),
+            ("element_size", "0.15"),
+            ("tolerance", "1e-5"),
+        ];
+        let with = |solver: &str| {
+            let mut s = common.to_vec();
+            s.push(("solver", solver));
+            s.push(("max_iterations", "10000000"));
+            cornell(&s)
+        };
+        let (dense, _) = with("gauss-seidel");
+        let (shot, out) = with("progressive");
+        let elements = shot.mesh.element_count();
+        assert!(elements > 2 * shot.mesh.patch_count(), "substructured");
+        assert!(shot.element_form_factors.data.is_empty());
+        assert!(shot.patch_form_factors.is_none());
+        let bytes = out.report.counts["form_factor_bytes"];
+        assert!(
+            bytes < 64 * elements as u64 + (1 << 20),
+            "{method}: {bytes} bytes of rows for {elements} elements"
+        );
+        assert!(dense.element_form_factors.bytes() > 4 * elements * shot.mesh.patch_count() - 1);
+        assert_eq!(out.report.counts["radiosity_converged"], 1, "{method}");
+        let d = element_distance(&dense, &shot.element_radiosity, &dense.element_radiosity);
+        eprintln!(
+            "{method}: {elements} elements, {} shots, rel L2 against Gauss-Seidel {d:.2e}",
+            out.report.counts["iterations"]
+        );
+        assert!(d < bound, "{method}: {d} >= {bound}");
+    }
+}
+
+/// The element cap is a memory estimate per solver: under a limit the dense matrix does not fit
+/// but the shooting rows do, the default solver becomes progressive refinement and an explicit
+/// Gauss-Seidel is refused, naming the size.
+#[test]
+fn the_memory_estimate_picks_the_solver_that_fits() {
+    use foley::pipelines::radiosity::{RadiositySettings, memory_estimate};
+    let s = RadiositySettings::default();
+    // The Cornell box's 16.3 m^2 at patch_size 0.05: about 6,500 elements.
+    let elements = 16.3 / 0.0025;
+    let dense = memory_estimate(&s, elements, elements);
+    let progressive = memory_estimate(
+        &RadiositySettings {
+            solver: SolverKind::Progressive,
+            ..s.clone()
+        },
+        elements,
+        elements,
+    );
+    assert!(progressive * 10.0 < dense, "{progressive} vs {dense}");
+    // Between the two, with a margin for the scene's true area (the geometric mean).
+    let limit = (progressive * dense).sqrt() as u64;
+    let run = |solver: Option<&str>| {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut settings = vec![("patch_size", "0.05"), ("max_iterations", "1")];
+        if let Some(solver) = solver {
+            settings.push(("solver", solver));
+        }
+        let mut o = options(&settings);
+        (o.width, o.height, o.max_memory) = (Some(16), Some(16), Some(limit));
+        let loaded = foley::engine::io::LoadedScene {
+            name: "cornell-box".into(),
+            warnings: Vec::new(),
+        };
+        foley::render_world(world, &loaded, &o)
+    };
+    let out = run(None).expect("progressive fits");
+    assert_eq!(
+        out.world.resource::<RadiositySettings>().solver,
+        SolverKind::Progressive
+    );
+    let err = run(Some("gauss-seidel"))
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("patch_size") && err.contains("dense"), "{err}");
+}
+
+/// Stiff geometry for every solver: a scene 10^6 m from the origin gives the same B as at the
+/// origin (positions are rebased on `WorldOrigin` before meshing), and a 1 mm patch 1 m from a
+/// 10 m emitting wall receives `rho E F` with F the closed form (Howell B-3 over the four
+/// quadrants) within 1 %.
+#[test]
+fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
+    let far = Transform::from_translation(Vec3::new(1e6, -1e6, 1e6));
+    for solver in ["gauss-seidel", "progressive"] {
+        let settings = [("patch_size", "0.3"), ("solver", solver)];
+        let here = render_with(cornell_world(None, None), &options(&settings));
+        let there = render_with(cornell_world(Some(far), None), &options(&settings));
+        let (a, b) = (
+            here.world.resource::<RadiositySolution>(),
+            there.world.resource::<RadiositySolution>(),
+        );
+        assert_eq!(a.mesh.element_count(), b.mesh.element_count(), "{solver}");
+        let d = element_distance(a, &b.element_radiosity, &a.element_radiosity);
+        assert!(d < 1e-3, "{solver}: 10^6 m away, rel L2 {d}");
+    }
+
+    // The wall: 10 m square in z = 0 facing +z, emitting E = pi L_e; the patch 1 mm square at
+    // z = 1 facing the wall's centre.
+    let (half, h, side) = (5.0f32, 1.0f32, 1e-3f32);
+    let wall = vec![
+        Vec3::new(-half, -half, 0.0),
+        Vec3::new(half, -half, 0.0),
+        Vec3::new(half, half, 0.0),
+        Vec3::new(-half, half, 0.0),
+    ];
+    let s2 = side / 2.0;
+    let patch = vec![
+        Vec3::new(-s2, -s2, h),
+        Vec3::new(-s2, s2, h),
+        Vec3::new(s2, s2, h),
+        Vec3::new(s2, -s2, h),
+    ];
+    let corner = |a: f64, b: f64, c: f64| {
+        let (x, y) = (a / c, b / c);
+        1.0 / (2.0 * std::f64::consts::PI)
+            * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+                + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+    };
+    let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
+    let (rho, l_e) = (0.5f32, 1.0f32);
+    let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
+    // Progressive refinement by hemicube shoots from the wall's centre, where a 1 mm patch 1 m
+    // away covers a hundredth of a cell: the hemicube's aliasing (Wallace et al. 1989), so it
+    // is shot by ray casting here.
+    for (solver, method) in [
+        ("gauss-seidel", "hemicube"),
+        ("gauss-seidel", "raycast"),
+        ("progressive", "raycast"),
+    ] {
+        let polygons = vec![
+            (wall.clone(), material(0.0, l_e)),
+            (patch.clone(), material(rho, 0.0)),
+        ];
+        let (s, _) = solve(
+            world_of(&polygons),
+            &[
+                ("patch_size", "20"),
+                ("solver", solver),
+                ("form_factor", method),
+                ("ray_samples", "4"),
+                ("hemicube_resolution", "256"),
+            ],
+        );
+        let tiny = (0..s.mesh.element_count())
+            .find(|&e| s.mesh.element_area[e] < 1e-5)
+            .expect("the tiny element");
+        let b = f64::from(s.element_radiosity[tiny].x);
+        assert!(
+            (b / expected - 1.0).abs() < 0.01,
+            "{solver} {method}: B {b} vs rho E F = {expected} (F = {exact})"
+        );
+    }
+}
+
+/// The ambient `I_a` without a matrix: progressive refinement sums each element's hemicube row
+/// and drops it, so every element receives exactly what the dense matrix's row sums give.
+#[test]
+fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
+    // A floor and a wall meeting at a right angle, open above: the wall hides part of the
+    // floor's sky.
+    let floor = vec![
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 0.0),
+    ];
+    let wall = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+    let with = |solver: &str| {
+        let mut world = world_of(&[
+            (floor.clone(), material(0.6, 0.0)),
+            (wall.clone(), material(0.6, 0.0)),
+        ]);
+        world.insert_resource(foley::engine::scene::Ambient(Vec3::splat(0.2)));
+        solve(world, &[("patch_size", "0.25"), ("solver", solver)]).0
+    };
+    let (dense, shot) = (with("gauss-seidel"), with("progressive"));
+    assert!(shot.element_form_factors.data.is_empty());
+    assert_eq!(dense.element_emission.len(), shot.element_emission.len());
+    let open = std::f32::consts::PI * 0.6 * 0.2;
+    for (e, (a, b)) in dense
+        .element_emission
+        .iter()
+        .zip(&shot.element_emission)
+        .enumerate()
+    {
+        assert_eq!(a, b, "element {e}");
+        // Some sky hidden, never more light than the open sky gives.
+        assert!(a.x > 0.0 && a.x < open, "element {e}: {a}");
     }
 }
