@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod reference;
 pub mod render;
 
 pub use foley_engine as engine;

@@ -95,7 +95,7 @@ struct CompareArgs {
     /// A .gltf/.glb file or a built-in scene.
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// Linear EXR (or PFM) reference (default: zbuffer-phong at 64 spp).
+    /// Linear EXR (or PFM) reference (default: the path-traced reference).
     #[arg(long)]
     reference: Option<PathBuf>,
     /// Output folder.
@@ -110,26 +110,49 @@ struct CompareArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Wall-seconds budget of the path-traced reference.
+    #[arg(long, default_value_t = 30.0)]
+    reference_seconds: f64,
+    /// Relative noise at which the reference stops early.
+    #[arg(long, default_value_t = 0.005)]
+    reference_noise: f64,
+    /// Seed of the reference's samples.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Reference cache folder (default: foley-reference-cache in the OS temp folder).
+    #[arg(long)]
+    cache: Option<PathBuf>,
+    /// Rungs of each pipeline's quality ladder to run (1 to 4).
+    #[arg(long, default_value_t = foley::compare::LEVELS)]
+    levels: usize,
 }
 
 fn run_compare(args: CompareArgs) -> Result<(), FoleyError> {
-    let report = foley::compare::compare(&foley::compare::CompareOptions {
-        scene: args.scene,
-        reference: args.reference,
-        out: args.out.clone(),
-        width: args.width,
-        height: args.height,
-        threads: args.threads,
-    })?;
+    let mut opts = foley::compare::CompareOptions::new(&args.scene);
+    opts.reference = args.reference;
+    opts.out.clone_from(&args.out);
+    opts.width = args.width;
+    opts.height = args.height;
+    opts.threads = args.threads;
+    opts.reference_settings.seconds = args.reference_seconds;
+    opts.reference_settings.target_noise = args.reference_noise;
+    opts.reference_settings.seed = args.seed;
+    if let Some(dir) = args.cache {
+        opts.cache = Some(dir);
+    }
+    opts.levels = args.levels;
+    opts.progress = std::io::stderr().is_terminal();
+    let report = foley::compare::compare(&opts)?;
     if std::io::stderr().is_terminal() {
-        for e in &report.entries {
+        eprintln!("reference: {}", report.reference.source);
+        for f in &report.floors {
             eprintln!(
-                "{:>16} spp {:>2}: {:8.1} ms  rmse {:.5}",
-                e.pipeline,
-                e.spp,
-                e.seconds * 1e3,
-                e.error.rmse
+                "{:>16} floor: {:.4} outside emitters ({:.4} whole image) at {}",
+                f.pipeline, f.rel_l2_outside_emitters, f.rel_l2, f.setting
             );
+        }
+        for f in &report.failures {
+            eprintln!("{:>16} not rendered: {}", f.pipeline, f.reason);
         }
         eprintln!("-> {}", args.out.display());
     }

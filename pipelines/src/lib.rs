@@ -4,6 +4,7 @@
 pub mod bsp;
 pub mod radiosity;
 pub mod ray_trace;
+pub mod reference;
 pub mod zbuffer;
 
 use std::fmt;
