@@ -94,7 +94,7 @@ fn on_the_cornell_box_the_front_below_the_local_floors_is_radiosity() {
     assert!(svg.contains("seconds") && svg.contains("relative l2 error outside the emitters"));
     assert!(svg.contains("24x24, 2 threads"));
     let md = std::fs::read_to_string(out.join("pareto.md")).unwrap();
-    assert_eq!(md.matches("| radiosity |").count() >= below.len(), true);
+    assert!(md.matches("| radiosity |").count() >= below.len());
     // A second run reads the reference from the cache and measures the same errors.
     let again = run("cornell-box", 24, 1, 4.0, dir.path());
     assert!(again.reference.cached);

@@ -121,6 +121,6 @@ mod tests {
     fn text_is_clipped_at_the_right_edge() {
         let mut pixels = vec![Vec3::ZERO; 20 * 10];
         assert_eq!(draw_text(&mut pixels, 20, (0, 0), "abcdef", Vec3::ONE), 3);
-        assert!(pixels.iter().any(|p| *p == Vec3::ONE));
+        assert!(pixels.contains(&Vec3::ONE));
     }
 }

@@ -174,10 +174,20 @@ fn framebuffer(width: u32, height: u32, color: Vec<Vec3>) -> Framebuffer {
     }
 }
 
-/// The reference's pixels, size, emitter mask and description.
-fn make_reference(
-    opts: &CompareOptions,
-) -> Result<(Vec<Vec3>, (u32, u32), Vec<bool>, ReferenceInfo), FoleyError> {
+/// The reference the renders are measured against.
+struct Measured {
+    /// Linear radiance per pixel.
+    color: Vec<Vec3>,
+    /// Width and height.
+    size: (u32, u32),
+    /// Pixels an emitter covers, with a 1-pixel ring.
+    mask: Vec<bool>,
+    /// Where it came from.
+    info: ReferenceInfo,
+}
+
+/// The reference from `--reference`, else the path tracer's (through the cache).
+fn make_reference(opts: &CompareOptions) -> Result<Measured, FoleyError> {
     if let Some(path) = &opts.reference {
         let (w, h, pixels) = image_io::read_exr(path)?;
         if opts.width.is_some_and(|x| x != w) || opts.height.is_some_and(|y| y != h) {
@@ -196,7 +206,12 @@ fn make_reference(
             cache_file: None,
             masked_pixels: mask.iter().filter(|m| **m).count(),
         };
-        return Ok((pixels, (w, h), mask, info));
+        return Ok(Measured {
+            color: pixels,
+            size: (w, h),
+            mask,
+            info,
+        });
     }
     let r = reference(&ReferenceOptions {
         scene: opts.scene.clone(),
@@ -222,7 +237,12 @@ fn make_reference(
         cache_file: r.cache_file.as_ref().map(|p| p.display().to_string()),
         masked_pixels: r.mask.iter().filter(|m| **m).count(),
     };
-    Ok((r.image.color, (r.image.width, r.image.height), r.mask, info))
+    Ok(Measured {
+        color: r.image.color,
+        size: (r.image.width, r.image.height),
+        mask: r.mask,
+        info,
+    })
 }
 
 /// Runs the comparison and writes its files into `opts.out`.
@@ -237,7 +257,12 @@ pub fn compare(opts: &CompareOptions) -> Result<CompareReport, FoleyError> {
     let threads = opts
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
-    let (reference, (width, height), mask, info) = make_reference(opts)?;
+    let Measured {
+        color: reference,
+        size: (width, height),
+        mask,
+        info,
+    } = make_reference(opts)?;
     image_io::write_exr(
         &opts.out.join("reference.exr"),
         &framebuffer(width, height, reference.clone()),
