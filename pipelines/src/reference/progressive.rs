@@ -71,7 +71,8 @@ pub struct ReferenceImage {
     pub height: u32,
     /// Mean radiance per pixel.
     pub color: Vec<Vec3>,
-    /// Standard error of each pixel's mean (mean over R, G, B).
+    /// Standard error of each pixel's mean (mean over R, G, B); NaN for an image read back from
+    /// the cache, which keeps only the image and its [`ReferenceStats`].
     pub standard_error: Vec<f32>,
     /// The statistics.
     pub stats: ReferenceStats,
