@@ -56,7 +56,8 @@ where
     Ok(())
 }
 
-/// The log range covering `values`, widened by a factor 1.6 each way.
+/// The log range covering `values`, out to whole decades: plotters labels a log axis from its
+/// first power of ten, so a range starting at 0.02 would have no tick below 0.1.
 fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = values
         .filter(|v| v.is_finite() && *v > 0.0)
@@ -64,14 +65,21 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
             (lo.min(v), hi.max(v))
         });
     if lo.is_finite() && hi > 0.0 {
-        lo / 1.6..hi * 1.6
+        let (a, b) = (lo.log10().floor(), hi.log10().ceil());
+        10f64.powf(a)..10f64.powf(if b > a { b } else { a + 1.0 })
     } else {
         1e-3..1.0
     }
 }
 
-/// Tick labels with two significant figures and no trailing zeros (0.03, 0.5, 20).
+/// Tick labels 1, 2, 3 and 5 times a power of ten, with two significant figures and no
+/// trailing zeros (0.03, 0.5, 20); the other ticks keep their grid line but no text, so the
+/// labels at the top of a decade do not overlap.
 fn tick(v: &f64) -> String {
+    let leading = (v / 10f64.powf(v.log10().floor())).round() as u32;
+    if ![1, 2, 3, 5, 10].contains(&leading) {
+        return String::new();
+    }
     if *v >= 100.0 {
         return format!("{v:.0}");
     }
@@ -107,8 +115,8 @@ pub fn write_error_plot(path: &Path, report: &CompareReport) -> Result<(), Strin
         .configure_mesh()
         .x_desc("seconds (scene loaded to image ready)")
         .y_desc("relative L2 error outside the emitters")
-        .x_labels(12)
-        .y_labels(20)
+        .x_labels(40)
+        .y_labels(40)
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(0xd8, 0xd8, 0xd8))
         .x_label_formatter(&tick)
@@ -170,4 +178,34 @@ pub fn write_error_plot(path: &Path, report: &CompareReport) -> Result<(), Strin
             .map_err(|e| e.to_string())?;
     }
     root.present().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_are_whole_decades_around_the_data() {
+        let r = log_range([0.0337, 0.57, -1.0, f64::NAN].into_iter());
+        assert!(
+            (r.start - 0.01).abs() < 1e-12 && (r.end - 1.0).abs() < 1e-12,
+            "{r:?}"
+        );
+        let r = log_range([0.002, 43.6].into_iter());
+        assert!(
+            (r.start - 0.001).abs() < 1e-12 && (r.end - 100.0).abs() < 1e-9,
+            "{r:?}"
+        );
+    }
+
+    #[test]
+    fn ticks_print_one_two_three_and_five_per_decade() {
+        assert_eq!(tick(&0.03), "0.03");
+        assert_eq!(tick(&0.5), "0.5");
+        assert_eq!(tick(&20.0), "20");
+        assert_eq!(tick(&1.0), "1");
+        assert_eq!(tick(&0.001), "0.001");
+        assert_eq!(tick(&0.7), "");
+        assert_eq!(tick(&400.0), "");
+    }
 }
