@@ -66,7 +66,9 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
         });
     if lo.is_finite() && hi > 0.0 {
         let (a, b) = (lo.log10().floor(), hi.log10().ceil());
-        10f64.powf(a)..10f64.powf(if b > a { b } else { a + 1.0 })
+        // Just below the power of ten: log10(0.01) rounds to -1.9999999999999996, and plotters
+        // would start the ticks at the next decade.
+        10f64.powf(a) * (1.0 - 1e-9)..10f64.powf(if b > a { b } else { a + 1.0 })
     } else {
         1e-3..1.0
     }
