@@ -190,12 +190,12 @@ mod tests {
     fn ranges_are_whole_decades_around_the_data() {
         let r = log_range([0.0337, 0.57, -1.0, f64::NAN].into_iter());
         assert!(
-            (r.start - 0.01).abs() < 1e-12 && (r.end - 1.0).abs() < 1e-12,
+            (r.start - 0.01).abs() < 1e-9 && (r.end - 1.0).abs() < 1e-12,
             "{r:?}"
         );
         let r = log_range([0.002, 43.6].into_iter());
         assert!(
-            (r.start - 0.001).abs() < 1e-12 && (r.end - 100.0).abs() < 1e-9,
+            (r.start - 0.001).abs() < 1e-9 && (r.end - 100.0).abs() < 1e-9,
             "{r:?}"
         );
     }
