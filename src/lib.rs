@@ -8,6 +8,7 @@ pub mod embed;
 pub mod key_value;
 #[cfg(feature = "plugin")]
 pub mod plugin;
+pub mod reference;
 pub mod render;
 
 pub use foley_engine as engine;

@@ -5,6 +5,7 @@ pub mod bsp;
 pub mod emitter_pixels;
 pub mod radiosity;
 pub mod ray_trace;
+pub mod reference;
 pub mod zbuffer;
 
 use std::fmt;
