@@ -98,7 +98,23 @@ fn on_the_cornell_box_the_front_below_the_local_floors_is_radiosity() {
     // A second run reads the reference from the cache and measures the same errors.
     let again = run("cornell-box", 24, 1, 4.0, dir.path());
     assert!(again.reference.cached);
-    assert_eq!(again.reference.stats, report.reference.stats);
+    // The cache's JSON gives the stored figures back to the last bits serde_json's float
+    // parser keeps (one ulp).
+    let (a, b) = (
+        again.reference.stats.as_ref().expect("stats"),
+        report.reference.stats.as_ref().expect("stats"),
+    );
+    assert_eq!(
+        (a.spp, a.passes, &a.stopped_by),
+        (b.spp, b.passes, &b.stopped_by)
+    );
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
+    assert!(
+        close(a.seconds, b.seconds)
+            && close(a.standard_error, b.standard_error)
+            && close(a.relative_noise, b.relative_noise),
+        "{a:?} against {b:?}"
+    );
 }
 
 #[test]

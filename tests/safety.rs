@@ -189,7 +189,8 @@ fn instancing_amplification_is_refused() {
 #[test]
 fn radiosity_counts_elements_in_world_units() {
     // The Cornell box under a root node scaled by 30: 900 times the area, so a dense solve at
-    // the default patch size would need terabytes.
+    // the default patch size would need terabytes, and progressive refinement over its ~590,000
+    // elements would run for days.
     let dir = scratch();
     let mut root = cornell_json();
     let children: Vec<Value> = root["scenes"][0]["nodes"].as_array().unwrap().clone();
@@ -199,7 +200,7 @@ fn radiosity_counts_elements_in_world_units() {
     root["scenes"][0]["nodes"] = json!([index]);
     let scene = write_json(dir.path(), "scaled.gltf", &root);
     let out = render(dir.path(), &scene, &["--pipeline", "radiosity"]);
-    error_line(&out, &["patch_size", "memory limit", "use a larger size"]);
+    error_line(&out, &["patch_size", "elements", "use a larger size"]);
 }
 
 #[test]

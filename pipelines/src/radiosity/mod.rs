@@ -443,6 +443,23 @@ pub fn configure(
         s.solver = SolverKind::Progressive;
     }
     let bytes = memory_estimate(&s, elements, patches);
+    let key = if s.element_size.is_some() {
+        "element_size"
+    } else {
+        "patch_size"
+    };
+    // Memory linear in the elements is not the only bound: progressive refinement's work grows
+    // with the square of the count, so a scene far past the solvers' range would run for days.
+    if elements > MAX_ELEMENTS {
+        return Err(PipelineError::setting(
+            key,
+            &s.element_size().to_string(),
+            format!(
+                "the scene's {area:.3e} m^2 make about {elements:.0} elements, more than the \
+                 {MAX_ELEMENTS:.0} the solvers finish in minutes: use a larger size"
+            ),
+        ));
+    }
     if let Err(message) = limit.check(
         &format!(
             "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches \
@@ -455,11 +472,6 @@ pub fn configure(
         ),
         bytes,
     ) {
-        let key = if s.element_size.is_some() {
-            "element_size"
-        } else {
-            "patch_size"
-        };
         return Err(PipelineError::setting(
             key,
             &s.element_size().to_string(),
@@ -478,6 +490,10 @@ pub fn configure(
     world.insert_resource(s);
     Ok(())
 }
+
+/// Most elements a scene may be meshed into (the solvers' work, not their memory, bounds it:
+/// 10^5 elements solve in about a minute, progressive refinement's work grows as n^2).
+pub const MAX_ELEMENTS: f64 = 250_000.0;
 
 /// Bytes the first pass of `settings` needs for `elements` elements in `patches` patches: the
 /// gathering solvers keep an element-by-patch matrix of f32 (and a patch-by-patch one when
