@@ -11,8 +11,8 @@ use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
 use common::data_uri::buffer_uri;
-use common::quad_gltf::{quad_gltf, texel_uri};
-use common::{Scratch, ortho_camera, render, run, s, spawn_mesh, world_with_ambient};
+use common::quad_gltf::{quad_gltf, quad_render_error, texel_uri};
+use common::{Scratch, ortho_camera, render, s, spawn_mesh, world_with_ambient};
 use foley::engine::glam::{Vec2, Vec3, Vec4};
 use foley::engine::io::load_scene;
 use foley::engine::io::primitives::grid_plane;
@@ -385,26 +385,10 @@ fn mikktspace_tangents_match_the_files_tangent() {
 
 #[test]
 fn a_bump_texture_index_out_of_range_is_one_clear_error() {
-    let scratch = Scratch::new();
-    let gltf = quad_gltf(
+    let e = quad_render_error(
         [128, 128, 128, 255],
         json!({"extras": {"foley": {"kd": 0.3, "bump": {"texture": 4, "scale": 0.01}}}}),
-        Vec3::Z,
     );
-    let path = scratch.scene(&gltf);
-    let out = run(&[
-        "render",
-        s(&path),
-        "--pipeline",
-        "zbuffer-phong",
-        "-o",
-        s(&scratch.0.path().join("out.png")),
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
-    assert_eq!(errors.len(), 1, "{stderr}");
-    let e = errors[0];
     assert!(
         e.contains("scene.gltf")
             && e.contains("materials[0] \"quad\" extras.foley.bump.texture")
@@ -413,22 +397,11 @@ fn a_bump_texture_index_out_of_range_is_one_clear_error() {
         "{e}"
     );
     // A bump map that is there loads, with its texCoord checked.
-    let gltf = quad_gltf(
+    let e = quad_render_error(
         [128, 128, 128, 255],
         json!({"extras": {"foley": {"bump": {"texture": 0, "texCoord": 2}}}}),
-        Vec3::Z,
     );
-    let path = scratch.scene(&gltf);
-    let out = run(&[
-        "render",
-        s(&path),
-        "--pipeline",
-        "zbuffer-phong",
-        "-o",
-        s(&scratch.0.path().join("out.png")),
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("TEXCOORD_2"));
+    assert!(e.contains("TEXCOORD_2"), "{e}");
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -10,8 +10,8 @@ mod common;
 use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
-use common::quad_gltf::quad_gltf;
-use common::{Scratch, render, run, s, scheduled_builtin};
+use common::quad_gltf::{quad_gltf, quad_render_error};
+use common::{Scratch, render, s, scheduled_builtin};
 use foley::engine::displacement::{Displacement, displace_surfaces, displaced_mesh, subdivide};
 use foley::engine::glam::Vec3;
 use foley::engine::io::builtin::bump_sphere_height_map;
@@ -344,26 +344,10 @@ fn a_displacement_map_read_from_a_file_moves_the_quad() {
 
 /// `foley render` of the quad with `displacement`: the single error line on stderr.
 fn render_error(displacement: serde_json::Value) -> String {
-    let scratch = Scratch::new();
-    let gltf = quad_gltf(
+    quad_render_error(
         [128, 0, 0, 255],
         json!({"extras": {"foley": {"displacement": displacement}}}),
-        Vec3::Z,
-    );
-    let path = scratch.scene(&gltf);
-    let out = run(&[
-        "render",
-        s(&path),
-        "--pipeline",
-        "zbuffer-phong",
-        "-o",
-        s(&scratch.0.path().join("out.png")),
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
-    assert_eq!(errors.len(), 1, "{stderr}");
-    errors[0].to_owned()
+    )
 }
 
 #[test]

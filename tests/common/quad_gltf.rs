@@ -7,6 +7,7 @@ use foley::engine::glam::{Quat, Vec3};
 use serde_json::{Value, json};
 
 use super::data_uri::{buffer_uri, png, png_uri};
+use super::{Scratch, run, s};
 
 /// A 1 x 1 PNG of `rgba`, as a data URI.
 pub fn texel_uri(rgba: [u8; 4]) -> String {
@@ -70,4 +71,24 @@ pub fn quad_gltf(texel: [u8; 4], material: Value, light: Vec3) -> Value {
             {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}
         ]
     })
+}
+
+/// `foley render` of [`quad_gltf`] with `texel` and `material` (lit along +Z), which must fail:
+/// exit code 1 and exactly one `error` line on stderr, returned.
+pub fn quad_render_error(texel: [u8; 4], material: Value) -> String {
+    let scratch = Scratch::new();
+    let path = scratch.scene(&quad_gltf(texel, material, Vec3::Z));
+    let out = run(&[
+        "render",
+        s(&path),
+        "--pipeline",
+        "zbuffer-phong",
+        "-o",
+        s(&scratch.0.path().join("out.png")),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "{stderr}");
+    errors[0].to_owned()
 }
