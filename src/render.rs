@@ -348,9 +348,15 @@ pub fn render_world(
         && counts.get("radiosity_time_budget") != Some(&1)
     {
         let residual = counts.get("radiosity_residual_ppm").map_or(0, |r| *r);
+        let consequence = if counts.get("radiosity_ambient_estimate") == Some(&1) {
+            "the energy not yet shot is shown as the ambient term, an estimate of the \
+             interreflection, not the solution"
+        } else {
+            "the image is darker than the solution"
+        };
         warnings.push(format!(
             "{}: radiosity did not converge (relative residual {:.2e} after {} iterations{}): \
-             the image is darker than the solution; raise --set max_iterations or lower rho",
+             {consequence}; raise --set max_iterations or lower rho",
             loaded.name,
             residual as f64 * 1e-6,
             counts.get("iterations").map_or(0, |i| *i),

@@ -997,6 +997,46 @@ fn a_spent_time_budget_is_reported_and_the_image_stays_finite() {
     }
 }
 
+#[test]
+fn an_unconverged_solve_says_what_its_image_shows() {
+    // Four shots or sweeps leave most of the energy unsolved: the gathering solver's image is
+    // too dark, progressive refinement's carries the unshot energy as the ambient term.
+    for (solver, ambient, says) in [
+        ("gauss-seidel", "on", "darker than the solution"),
+        ("progressive", "off", "darker than the solution"),
+        ("progressive", "on", "ambient term"),
+    ] {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = options(&[
+            ("solver", solver),
+            ("ambient", ambient),
+            ("max_iterations", "4"),
+        ]);
+        o.width = Some(16);
+        o.height = Some(16);
+        let out = render_with(world, &o);
+        assert_eq!(out.report.counts["radiosity_converged"], 0, "{solver}");
+        let warnings: Vec<&String> = out
+            .report
+            .warnings
+            .iter()
+            .filter(|w| w.contains("did not converge"))
+            .collect();
+        assert_eq!(
+            warnings.len(),
+            1,
+            "{solver} ambient {ambient}: {:?}",
+            out.report.warnings
+        );
+        assert!(
+            warnings[0].contains(says),
+            "{solver} ambient {ambient}: {}",
+            warnings[0]
+        );
+    }
+}
+
 /// `--reference`'s second figure: the emitter's pixels and a 1-pixel ring are left out. A
 /// reference that differs from the render only on the emitter's pixels has a whole-image error
 /// and none outside; one wrong wall pixel shows outside.

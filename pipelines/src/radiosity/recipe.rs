@@ -306,6 +306,7 @@ fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) -> Vec<Vec3> 
 /// when one is given, for progressive refinement with its ambient term); then gathers element
 /// radiosities and vertex radiances. Reports `iterations`, `radiosity_converged`,
 /// `radiosity_diverged`, `radiosity_iteration_cap`, `radiosity_time_budget`,
+/// `radiosity_ambient_estimate` (an unconverged progressive image carries the ambient term),
 /// `radiosity_residual_ppm`.
 #[allow(clippy::too_many_arguments)]
 pub fn solve_radiosity(
@@ -485,6 +486,16 @@ pub fn solve_radiosity(
         counts.set(
             "radiosity_time_budget",
             u64::from(sol.status == Status::TimeBudget),
+        );
+        // Progressive refinement stopped early shows its unshot energy as the ambient term:
+        // an estimate of the missing interreflection, not a darker image.
+        counts.set(
+            "radiosity_ambient_estimate",
+            u64::from(
+                settings.ambient
+                    && settings.solver == SolverKind::Progressive
+                    && sol.status != Status::Converged,
+            ),
         );
         counts.set(
             "radiosity_residual_ppm",
