@@ -21,21 +21,19 @@ const SAME_SURFACE_COS: f32 = 0.99;
 /// the map's texture coordinates comes back unchanged (nothing says where the map lies).
 #[must_use]
 pub fn displaced_mesh(mesh: &MeshData, displacement: &Displacement) -> MeshData {
-    let set = displacement.map.tex_coord;
-    let has_uvs = |m: &MeshData| {
-        let uvs = if set == 0 { &m.uvs } else { &m.uvs1 };
-        uvs.len() == m.positions.len() && !uvs.is_empty()
-    };
-    if !has_uvs(mesh) || mesh.normals.len() != mesh.positions.len() {
+    let uvs = mesh.uv_set(displacement.map.tex_coord);
+    if uvs.is_empty() || uvs.len() != mesh.positions.len() || mesh.normals.len() != uvs.len() {
         return mesh.clone();
     }
     let mut out = subdivide(mesh, displacement.levels_for(mesh.triangle_count()));
     let heights = vertex_heights(&out, displacement);
     // Vertices at one position move together (one mean height along their summed normal), so a
     // mesh split at uv seams, poles or creases stays closed: no cracks open between them.
+    // The groups are found once: they move together, so they stay the groups after it.
+    let groups = coincident(&out.positions);
     let moves: Vec<Vec3> = {
         let mut moves = vec![Vec3::ZERO; out.positions.len()];
-        for group in coincident(&out.positions) {
+        for group in &groups {
             let direction = group
                 .iter()
                 .map(|&v| out.normals[v as usize])
@@ -43,17 +41,17 @@ pub fn displaced_mesh(mesh: &MeshData, displacement: &Displacement) -> MeshData 
                 .try_normalize()
                 .unwrap_or(out.normals[group[0] as usize]);
             let d = group.iter().map(|&v| heights[v as usize]).sum::<f32>() / group.len() as f32;
-            for &v in &group {
+            for &v in group {
                 moves[v as usize] = direction * d;
             }
         }
         moves
     };
-    let before = face_normal_sums(&out);
+    let before = face_normal_sums(&out, &groups);
     for (p, m) in out.positions.iter_mut().zip(moves) {
         *p += m;
     }
-    let after = face_normal_sums(&out);
+    let after = face_normal_sums(&out, &groups);
     turn_normals(&mut out, &before, &after);
     out
 }
@@ -77,8 +75,7 @@ fn coincident(positions: &[Vec3]) -> Vec<Vec<u32>> {
 /// D at each vertex: the map filtered over the uv spacing of the vertex's edges (trilinear),
 /// so a vertex does not point-sample detail finer than the mesh can hold (it would alias).
 fn vertex_heights(mesh: &MeshData, displacement: &Displacement) -> Vec<f32> {
-    let set = displacement.map.tex_coord;
-    let uvs = if set == 0 { &mesh.uvs } else { &mesh.uvs1 };
+    let uvs = mesh.uv_set(displacement.map.tex_coord);
     let n = mesh.positions.len();
     let (mut spacing, mut edges) = (vec![0.0f32; n], vec![0u32; n]);
     for t in mesh.indices.chunks_exact(3) {
@@ -114,7 +111,7 @@ fn vertex_heights(mesh: &MeshData, displacement: &Displacement) -> Vec<f32> {
 /// Area-weighted face normals summed per vertex, then per position over the vertices whose
 /// normals agree ([`SAME_SURFACE_COS`]): one smooth surface split only at a uv seam or a pole
 /// gets one sum, a crease keeps its sides apart.
-fn face_normal_sums(mesh: &MeshData) -> Vec<Vec3> {
+fn face_normal_sums(mesh: &MeshData, groups: &[Vec<u32>]) -> Vec<Vec3> {
     let mut sums = vec![Vec3::ZERO; mesh.positions.len()];
     for t in mesh.indices.chunks_exact(3) {
         let [a, b, c] = [t[0], t[1], t[2]].map(|i| mesh.positions[i as usize]);
@@ -125,7 +122,7 @@ fn face_normal_sums(mesh: &MeshData) -> Vec<Vec3> {
         }
     }
     let mut shared = sums.clone();
-    for group in coincident(&mesh.positions).iter().filter(|g| g.len() > 1) {
+    for group in groups.iter().filter(|g| g.len() > 1) {
         for &v in group {
             let n = mesh.normals[v as usize];
             shared[v as usize] = group

@@ -1451,8 +1451,7 @@ impl<'d> Importer<'d> {
             return Ok(None);
         };
         let set = displacement.map.tex_coord;
-        let uvs = if set == 0 { &mesh.uvs } else { &mesh.uvs1 };
-        if uvs.is_empty() {
+        if mesh.uv_set(set).is_empty() {
             let material = primitive.material();
             let element = match material.index() {
                 Some(i) => named("materials", i, material.name()),

@@ -33,6 +33,12 @@ impl MeshData {
         self.indices.len() / 3
     }
 
+    /// Texture coordinate set `set` (0: `TEXCOORD_0`, else `TEXCOORD_1`); empty when absent.
+    #[must_use]
+    pub fn uv_set(&self, set: u8) -> &[Vec2] {
+        if set == 0 { &self.uvs } else { &self.uvs1 }
+    }
+
     /// Corner positions of triangle `t`.
     #[must_use]
     pub fn triangle(&self, t: usize) -> [Vec3; 3] {
