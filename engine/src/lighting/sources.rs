@@ -213,14 +213,28 @@ impl AreaEmitter {
     /// shifted by `rotation` in [0, 1)^2 (Cranley-Patterson rotation: still one sample per
     /// equal-area slot, but at a different place for every shading point).
     pub fn samples_into(&self, rotation: (f32, f32), out: &mut Vec<LightSource>) {
+        self.sample_subset_into(rotation, (0, 1), out);
+    }
+
+    /// The samples `first, first + stride, ...` of [`Self::samples_into`]'s pattern, each
+    /// carrying `stride` times its light: `stride` image samples of one pixel, each taking its
+    /// own subset, together light it with the whole stratified pattern for the rays of one.
+    pub fn sample_subset_into(
+        &self,
+        rotation: (f32, f32),
+        (first, stride): (u32, u32),
+        out: &mut Vec<LightSource>,
+    ) {
         let total = self.total_area;
         if total <= 0.0 || !total.is_finite() || self.samples == 0 || self.triangles.is_empty() {
             return;
         }
         let count = self.samples;
+        let stride = stride.max(1);
+        let scale = stride as f32;
         let mut tri = 0usize;
         let mut below = 0.0f32;
-        for k in 0..count {
+        for k in (first..count).step_by(stride as usize) {
             let target = ((k as f32 + rotation.0) / count as f32).min(1.0) * total;
             while tri + 1 < self.triangles.len() && below + self.areas[tri] < target {
                 below += self.areas[tri];
@@ -234,6 +248,7 @@ impl AreaEmitter {
             for side in 0..self.sides {
                 let mut light = self.templates[tri * self.sides + side];
                 light.position = position;
+                light.intensity *= scale;
                 out.push(light);
             }
         }

@@ -11,8 +11,9 @@ pub fn hash64(mut z: u64) -> u64 {
 }
 
 /// A uniform float in [0, 1) from a hash.
+#[must_use]
 #[inline]
-fn unit(h: u64) -> f32 {
+pub fn unit(h: u64) -> f32 {
     (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
 }
 

@@ -109,6 +109,9 @@ pub struct Span<const N: usize> {
     pub x: [u32; LANES],
     /// Pixel row.
     pub y: u32,
+    /// Index of lane 0's sample within its pixel (lane l's is `(sample + l) % spp`): for
+    /// shading that stratifies its own samples over a pixel's.
+    pub sample: u32,
     /// The source triangle ([`ViewTriangle::source`]).
     pub source: u32,
     /// The eye sees the back side.
@@ -128,6 +131,7 @@ impl<const N: usize> Default for Span<N> {
             view_depth: [0.0; LANES],
             x: [0; LANES],
             y: 0,
+            sample: 0,
             source: 0,
             back: false,
             shadowed: [0; LANES],
@@ -912,6 +916,7 @@ where
             }
             span.len = len;
             span.y = y;
+            span.sample = (s % spp) as u32;
             span.source = tri.source;
             span.back = tri.back;
             if counted {

@@ -19,11 +19,13 @@ use foley_engine::texture::Footprint;
 use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::RadiositySolution;
+use super::final_gather::FinalGather;
 use super::meshing::PatchMesh;
+use super::{RadiositySettings, RadiositySolution};
 
-/// Payload of the display: `L / T` (0..3), uv set 0 (3..5), uv set 1 (5..7).
-pub const RADIANCE_ATTRIBUTES: usize = 7;
+/// Payload of the display: `L / T` (0..3), uv set 0 (3..5), uv set 1 (5..7), the world
+/// position (7..10, for the final pass's direct light).
+pub const RADIANCE_ATTRIBUTES: usize = 10;
 
 /// The display triangles of the objects not wholly outside the view volume, with the side the
 /// eye sees; `source` is the world triangle (its material decides one-sidedness).
@@ -108,10 +110,11 @@ pub fn transform_elements_to_clip(
             .iter()
             .zip(&solution.vertex_texture)
             .zip(&solution.vertex_uv)
-            .map(|((l, t), [uv0, uv1])| {
+            .zip(&mesh.positions)
+            .map(|(((l, t), [uv0, uv1]), p)| {
                 // A channel the texture blacks out has no light to spread: keep L there.
                 let q = Vec3::select(t.cmpgt(Vec3::splat(1e-4)), *l / *t, *l);
-                [q.x, q.y, q.z, uv0.x, uv0.y, uv1.x, uv1.y]
+                [q.x, q.y, q.z, uv0.x, uv0.y, uv1.x, uv1.y, p.x, p.y, p.z]
             }),
     );
     debug_assert!(b.clip.clip.iter().all(|c: &Vec4| !c.is_nan()));
@@ -179,11 +182,15 @@ pub fn preview_image(
 }
 
 /// Rasterize: z-buffer and the interpolated `L / T`, times the base colour texture filtered
-/// over the pixel's footprint (one without a texture); black on the back of one-sided
-/// surfaces; the display's overflow control per tile.
+/// over the pixel's footprint (one without a texture); with the final pass, plus each
+/// sample's direct light `k_d O_d H` ([`FinalGather`]) under the same texture; black on the
+/// back of one-sided surfaces; the display's overflow control per tile.
+#[allow(clippy::too_many_arguments)]
 pub fn rasterize_radiance<const DEPTH_CUE: bool>(
     view: Res<View>,
     settings: Res<RenderSettings>,
+    radiosity: Res<RadiositySettings>,
+    gather: Option<Res<FinalGather>>,
     cue: Option<Res<DepthCue>>,
     world: Res<WorldBatch>,
     batch: Res<ViewBatch<RADIANCE_ATTRIBUTES>>,
@@ -200,6 +207,12 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
     // Derivatives per sample: 1/sqrt(spp) of the pixel's side.
     let scale = 1.0 / (params.spp as f32).sqrt();
     let world = &*world;
+    let lights = gather
+        .as_deref()
+        .filter(|_| radiosity.final_gather)
+        .and_then(|g| g.pixel_lights(params.spp));
+    let eye = view.eye;
+    let spp = params.spp.max(1);
     target.draw_spans(
         camera,
         &batch,
@@ -215,8 +228,20 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
                     return;
                 }
                 let (a, dx, dy) = (&span.attrs, &span.ddx, &span.ddy);
-                let q: [Vec3; LANES] =
+                let mut q: [Vec3; LANES] =
                     std::array::from_fn(|l| Vec3::new(a[0][l], a[1][l], a[2][l]));
+                if let Some(lights) = &lights {
+                    let kd_od = world.materials[world.objects
+                        [world.triangle_object[span.source as usize] as usize]
+                        .material as usize]
+                        .kd_od;
+                    for (l, q) in q.iter_mut().enumerate().take(span.len) {
+                        let p = Vec3::new(a[7][l], a[8][l], a[9][l]);
+                        let k = (span.sample + l as u32) % spp;
+                        let h = lights.irradiance(p, span.source, eye, (span.x[l], span.y), k);
+                        *q += kd_od * h;
+                    }
+                }
                 let Some(map) = &material.textures.base_color else {
                     out.copy_from_slice(&q[..out.len()]);
                     return;

@@ -12,6 +12,7 @@
 pub mod ambient;
 pub mod detail_cover;
 pub mod display;
+pub mod final_gather;
 pub mod form_factor;
 pub mod hemicube;
 pub mod matrix;
@@ -55,6 +56,7 @@ pub const SETTING_KEYS: &[&str] = &[
     "ambient",
     "crease_angle",
     "progressive_images",
+    "final_gather",
 ];
 
 /// How form factors are computed.
@@ -122,6 +124,10 @@ pub struct RadiositySettings {
     /// unless `ambient=off`), or a gathering solver's image after sweeps 0..16 and at powers of
     /// two. Created if missing. Default: none.
     pub progressive_images: Option<std::path::PathBuf>,
+    /// `final_gather`: `on`/`off` (default off). On: the direct light from the emitters and
+    /// punctual lights is computed per pixel in the display ([`final_gather`]), and the first
+    /// pass solves only for the light after its first bounce.
+    pub final_gather: bool,
 }
 
 impl Default for RadiositySettings {
@@ -138,6 +144,7 @@ impl Default for RadiositySettings {
             ambient: true,
             crease_angle_deg: 30.0,
             progressive_images: None,
+            final_gather: false,
         }
     }
 }
@@ -270,7 +277,19 @@ impl RadiositySettings {
             }
             Some(dir) => Some(std::path::PathBuf::from(dir)),
         };
+        let final_gather = match settings.get("final_gather").map(String::as_str) {
+            None | Some("off") => false,
+            Some("on") => true,
+            Some(v) => {
+                return Err(PipelineError::setting(
+                    "final_gather",
+                    v,
+                    "expected on or off",
+                ));
+            }
+        };
         Ok(Self {
+            final_gather,
             progressive_images,
             patch_size,
             element_size,
@@ -520,6 +539,7 @@ pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64
 pub fn prepare_world(world: &mut World) {
     world.init_resource::<RadiositySettings>();
     world.init_resource::<RadiositySolution>();
+    world.init_resource::<final_gather::FinalGather>();
     world
         .init_resource::<foley_engine::raster::stages::ViewBatch<{ display::RADIANCE_ATTRIBUTES }>>(
         );

@@ -31,27 +31,46 @@ where
         .map(|e| {
             let p = mesh.element_centre[e];
             let n = mesh.element_normal(e);
-            let mut h = Vec3::ZERO;
-            for light in lights {
-                let Some(inc) = light.incident(p) else {
-                    continue;
-                };
-                let cos = n.dot(inc.to_light);
-                if cos <= 0.0 {
-                    continue;
-                }
-                if light.shadows {
-                    let target = match light.kind {
-                        LightKind::Directional => p + inc.to_light * far,
-                        _ => light.position,
-                    };
-                    if !unoccluded(p + n * offset, target) {
-                        continue;
-                    }
-                }
-                h += inc.attenuated_intensity * cos;
-            }
-            reflectance[e] * h
+            reflectance[e] * irradiance_at(p, n, lights, offset, far, unoccluded)
         })
         .collect()
+}
+
+/// The irradiance `H = sum_l f_att I_p max(N.L, 0) S_l` at `p` with unit normal `n` from
+/// `lights` (`LightSource::incident`, as the local pipelines light); the shadow test
+/// `unoccluded(a, b)` for lights that cast shadows, from `p` lifted by `offset` along `n`, a
+/// directional light tested towards a point `far` metres away.
+#[inline]
+pub fn irradiance_at<'a, V>(
+    p: Vec3,
+    n: Vec3,
+    lights: impl IntoIterator<Item = &'a LightSource>,
+    offset: f32,
+    far: f32,
+    unoccluded: &V,
+) -> Vec3
+where
+    V: Fn(Vec3, Vec3) -> bool,
+{
+    let mut h = Vec3::ZERO;
+    for light in lights {
+        let Some(inc) = light.incident(p) else {
+            continue;
+        };
+        let cos = n.dot(inc.to_light);
+        if cos <= 0.0 {
+            continue;
+        }
+        if light.shadows {
+            let target = match light.kind {
+                LightKind::Directional => p + inc.to_light * far,
+                _ => light.position,
+            };
+            if !unoccluded(p + n * offset, target) {
+                continue;
+            }
+        }
+        h += inc.attenuated_intensity * cos;
+    }
+    h
 }

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
+use bevy_ecs::schedule::common_conditions::not;
 use foley_engine::accel::SceneBvh;
 use foley_engine::batch::{WorldBatch, WorldOrigin, choose_world_origin, transform_to_world};
 use foley_engine::display::overflow::{apply_overflow, apply_overflow_control};
@@ -43,6 +44,7 @@ use super::display::{
     RADIANCE_ATTRIBUTES, list_elements_in_view, preview_image, rasterize_radiance,
     transform_elements_to_clip,
 };
+use super::final_gather::{final_gather_on, gather_direct_light, separate_direct_light};
 use super::hemicube::hemicube_form_factors;
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
@@ -63,7 +65,7 @@ use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution
 pub struct Radiosity;
 
 /// The scene's extent (largest side of the mesh's bounds), metres; 1 for an empty mesh.
-fn extent(mesh: &PatchMesh) -> f32 {
+pub(super) fn extent(mesh: &PatchMesh) -> f32 {
     let (lo, hi) = mesh
         .positions
         .iter()
@@ -294,7 +296,7 @@ fn gather_elements(s: &RadiositySolution, patch_b: &[Vec3]) -> Vec<Vec3> {
 }
 
 /// Radiance at the display vertices from element radiosities.
-fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) -> Vec<Vec3> {
+pub(super) fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) -> Vec<Vec3> {
     vertex_radiosities(&s.mesh, &s.around, element_b)
         .into_iter()
         .map(|b| b * std::f32::consts::FRAC_1_PI)
@@ -607,7 +609,8 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     );
     r.leave_out(
         sample_area_lights,
-        "emissive surfaces are radiosity emitters (patches with E = pi L_e)",
+        "emissive surfaces are radiosity emitters (patches with E = pi L_e); the final pass \
+         samples the emitting elements themselves",
     );
     crate::zbuffer::add_tessellation(&mut r, features, false);
     // 2. Modeling transform; then the first pass, the seed's "cálculo de intensidad de vértices
@@ -623,14 +626,30 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         compute_form_factors,
         dense_form_factors,
     );
-    r.add_if(
-        features.punctual_lights() > 0,
+    if features.punctual_lights() > 0 {
+        r.add_run_if(
+            StageSystems::Radiosity,
+            shoot_punctual_lights,
+            not(final_gather_on),
+        );
+    } else {
+        r.leave_out(
+            shoot_punctual_lights,
+            "no punctual light to shoot onto the patches",
+        );
+    }
+    r.add_run_if(
         StageSystems::Radiosity,
-        shoot_punctual_lights,
-        "no punctual light to shoot onto the patches",
+        gather_direct_light,
+        final_gather_on,
     );
     r.add(StageSystems::Radiosity, receive_ambient_light);
     r.add(StageSystems::Radiosity, solve_radiosity);
+    r.add_run_if(
+        StageSystems::Radiosity,
+        separate_direct_light,
+        final_gather_on,
+    );
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
     let why = "the radiosity elements, not the world triangles, are drawn";

@@ -1,0 +1,313 @@
+//! The view-dependent final pass (`--set final_gather=on`; Cohen and Wallace 1993, ch. 9.3): the
+//! radiosity solution carries only the light after its first bounce, and the display adds the
+//! direct light of the emitters and punctual lights per pixel, with ray-cast shadows.
+//!
+//! Element radiosities smear a shadow edge over an element and their vertex interpolation
+//! blurs it further: where light changes fastest (the blocks' contact shadows, the light's
+//! penumbrae) the error of the two-pass method is mostly its direct light. Splitting it off:
+//!
+//! - first pass: each element's directly received radiosity `D_e = rho_e H_e` (H its
+//!   irradiance from every light, averaged over the element) becomes the emission the solver
+//!   distributes, in place of `E`; the solution is `X' = D + X`, X the indirect light;
+//! - display: the vertices carry `(X' - D + E) / pi` (the indirect light, the emitters' own
+//!   radiance), and each pixel adds `k_d O_d H(p)`, H from the same [`irradiance_at`] the first
+//!   pass used, at the pixel's point, through the same BVH.
+//!
+//! Nothing is counted twice: D leaves the interpolated part exactly as it entered the solve.
+
+use bevy_ecs::prelude::*;
+use foley_engine::accel::SceneBvh;
+use foley_engine::batch::WorldBatch;
+use foley_engine::lighting::SceneLights;
+use foley_engine::lighting::sources::{AreaEmitter, LightSource};
+use foley_engine::raster::sampling::{hash64, unit};
+use foley_engine::report::RenderCounts;
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::RadiositySettings;
+use super::RadiositySolution;
+use super::form_factor::point_to_polygon;
+use super::meshing::PatchMesh;
+use super::punctual::irradiance_at;
+use super::recipe::extent;
+
+/// Light samples per pixel over all its image samples (each emitter's): the local pipelines'
+/// default `area_samples`.
+pub const SAMPLES_PER_PIXEL: u32 = 16;
+
+/// Each element's triangles are sampled on a `POINTS_SIDE` x `POINTS_SIDE` grid of equal-area
+/// cells (16 points, each with its own placement of the emitters' samples).
+const POINTS_SIDE: usize = 4;
+
+/// The point of triangle `p` at the centre of cell (a, b) of an equal-area grid.
+fn cell_point(p: &[Vec3; 3], a: usize, b: usize) -> Vec3 {
+    let n = POINTS_SIDE as f32;
+    let r = ((a as f32 + 0.5) / n).sqrt();
+    let u = (b as f32 + 0.5) / n;
+    p[0] * (1.0 - r) + p[1] * (r * (1.0 - u)) + p[2] * (r * u)
+}
+
+/// An emitting surface: its unoccluded irradiance is analytic (Lambert's point-to-polygon form
+/// factor per triangle, exact and noise-free at any distance, even beside its edge); only its
+/// visibility is sampled, by shadow rays towards a stratified pattern of points on it.
+struct Emitter {
+    /// Its triangles, counter-clockwise from the side that emits, with their unit normals.
+    triangles: Vec<([Vec3; 3], Vec3)>,
+    /// `E = pi L_e`, W/m^2.
+    exitance: Vec3,
+    /// Where its visibility is sampled ([`SAMPLES_PER_PIXEL`] points a draw).
+    pattern: AreaEmitter,
+}
+
+impl Emitter {
+    /// Its form factor from the differential area at `x` (unit normal `n`), unoccluded.
+    fn form_factor(&self, x: Vec3, n: Vec3) -> f32 {
+        self.triangles
+            .iter()
+            .filter(|(t, m)| (x - t[0]).dot(*m) > 0.0)
+            .map(|(t, _)| point_to_polygon(x, n, t))
+            .sum()
+    }
+}
+
+/// The final pass's state, rebuilt with the first pass.
+#[derive(Resource, Default)]
+pub struct FinalGather {
+    /// The shadow test: the world's triangles.
+    bvh: Option<SceneBvh>,
+    /// The punctual lights.
+    punctual: Vec<LightSource>,
+    /// The emitters.
+    emitters: Vec<Emitter>,
+    /// Each world triangle's front normal (its polygon's).
+    triangle_normal: Vec<Vec3>,
+    /// `D_e = rho_e H_e` per element.
+    pub element_direct: Vec<Vec3>,
+    /// `E_e` per element (the emitters' own radiosity).
+    pub element_emission: Vec<Vec3>,
+    /// Shadow-ray lift and the distance to aim directional lights at, metres.
+    offset: f32,
+    far: f32,
+}
+
+/// Run condition: the final pass is on.
+pub fn final_gather_on(settings: Res<RadiositySettings>) -> bool {
+    settings.final_gather
+}
+
+/// The lights of the display's pixels: a pixel's image samples take interleaved subsets of
+/// one stratified pattern of [`SAMPLES_PER_PIXEL`] samples per emitter (placed per pixel), so
+/// together they see the whole pattern, for the rays of one sample each.
+pub struct PixelLights<'a> {
+    gather: &'a FinalGather,
+    /// Subsets per pattern: the image samples per pixel, at most the pattern's size.
+    stride: u32,
+}
+
+impl PixelLights<'_> {
+    /// The irradiance H at image sample `k` of pixel `pixel` (x, y), at point `p` on world
+    /// triangle `source`, seen from `eye` (the side facing it is lit); the radiance is
+    /// `k_d O_d H`, the local pipelines' Lambert term.
+    #[must_use]
+    pub fn irradiance(&self, p: Vec3, source: u32, eye: Vec3, pixel: (u32, u32), k: u32) -> Vec3 {
+        thread_local! {
+            static AREA: std::cell::RefCell<Vec<LightSource>> =
+                const { std::cell::RefCell::new(Vec::new()) };
+        }
+        let g = self.gather;
+        let Some(n) = g.triangle_normal.get(source as usize) else {
+            return Vec3::ZERO;
+        };
+        let n = if n.dot(eye - p) < 0.0 { -*n } else { *n };
+        let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
+        let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
+        AREA.with_borrow_mut(|area| {
+            g.irradiance(p, n, rotation, (k % self.stride, self.stride), area)
+        })
+    }
+}
+
+impl FinalGather {
+    /// The irradiance at `p` (unit normal `n`, on the lit side): the punctual lights'
+    /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
+    /// analytic and V the share of the samples `subset` of its pattern (placed by `rotation`)
+    /// that `p` sees.
+    fn irradiance(
+        &self,
+        p: Vec3,
+        n: Vec3,
+        rotation: (f32, f32),
+        subset: (u32, u32),
+        area: &mut Vec<LightSource>,
+    ) -> Vec3 {
+        let Some(bvh) = &self.bvh else {
+            return Vec3::ZERO;
+        };
+        let visible = |a: Vec3, b: Vec3| bvh.visible(a, b);
+        let mut h = irradiance_at(p, n, self.punctual.iter(), self.offset, self.far, &visible);
+        let from = p + n * self.offset;
+        for emitter in &self.emitters {
+            let f = emitter.form_factor(p, n);
+            if f <= 0.0 {
+                continue;
+            }
+            area.clear();
+            emitter.pattern.sample_subset_into(rotation, subset, area);
+            if area.is_empty() {
+                continue;
+            }
+            let seen = area.iter().filter(|s| visible(from, s.position)).count();
+            h += emitter.exitance * (f * seen as f32 / area.len() as f32);
+        }
+        h
+    }
+
+    /// The lights for a display at `spp` samples per pixel; `None` before the first pass.
+    #[must_use]
+    pub fn pixel_lights(&self, spp: u32) -> Option<PixelLights<'_>> {
+        self.bvh.as_ref()?;
+        Some(PixelLights {
+            gather: self,
+            stride: spp.clamp(1, SAMPLES_PER_PIXEL),
+        })
+    }
+}
+
+/// `D_e = rho_e H_e`, H averaged over the element's triangles (area-weighted; [`cell_point`]).
+fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) -> Vec<Vec3> {
+    let per_triangle: Vec<(u32, f32, Vec3)> = mesh
+        .triangles
+        .par_iter()
+        .zip(&mesh.triangle_element)
+        .enumerate()
+        .map_init(Vec::new, |area, (t, (tri, &e))| {
+            let p = tri.map(|i| mesh.positions[i as usize]);
+            let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+            let n = mesh.element_normal(e as usize);
+            let mut h = Vec3::ZERO;
+            for k in 0..POINTS_SIDE * POINTS_SIDE {
+                let x = cell_point(&p, k / POINTS_SIDE, k % POINTS_SIDE);
+                let seed = hash64(((t as u64) << 8) | k as u64);
+                let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
+                h += gather.irradiance(x, n, rotation, (0, 1), area);
+            }
+            (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32)
+        })
+        .collect();
+    let mut sum = vec![Vec3::ZERO; mesh.element_count()];
+    let mut weight = vec![0.0f32; mesh.element_count()];
+    for (e, a, h) in per_triangle {
+        sum[e as usize] += a * h;
+        weight[e as usize] += a;
+    }
+    sum.iter()
+        .zip(&weight)
+        .zip(reflectance)
+        .map(|((s, &w), rho)| if w > 0.0 { *rho * (*s / w) } else { Vec3::ZERO })
+        .collect()
+}
+
+/// The emitting elements, one emitter per object: its emitting display triangles
+/// (counter-clockwise from the side that emits) at their area-weighted mean exitance.
+fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
+    let mut by_object: std::collections::BTreeMap<u32, (Vec<[Vec3; 3]>, Vec3, f32)> =
+        std::collections::BTreeMap::new();
+    for (tri, &e) in mesh.triangles.iter().zip(&mesh.triangle_element) {
+        let e = e as usize;
+        if emission[e].max_element() <= 0.0 {
+            continue;
+        }
+        let object = mesh.patch_object(mesh.element_patch[e] as usize);
+        let p = tri.map(|i| mesh.positions[i as usize]);
+        let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+        let entry = by_object.entry(object).or_default();
+        entry.0.push(p);
+        entry.1 += a * emission[e];
+        entry.2 += a;
+    }
+    by_object
+        .into_values()
+        .filter(|(_, _, area)| *area > 0.0)
+        .map(|(triangles, power, area)| {
+            let exitance = power / area;
+            let pattern = AreaEmitter::new(
+                triangles.clone(),
+                exitance * std::f32::consts::FRAC_1_PI,
+                (false, false),
+                true,
+                SAMPLES_PER_PIXEL,
+                None,
+            );
+            let triangles = triangles
+                .into_iter()
+                .map(|t| (t, (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero()))
+                .collect();
+            Emitter {
+                triangles,
+                exitance,
+                pattern,
+            }
+        })
+        .collect()
+}
+
+/// First pass, in place of shooting the punctual lights: each element's directly received
+/// radiosity `D_e` from every light (emitters and punctual lights) becomes the emission to
+/// distribute, and `E` is kept aside for the display. Reports `final_gather_direct_microseconds`.
+pub fn gather_direct_light(
+    world: Res<WorldBatch>,
+    lights: Res<SceneLights>,
+    mut solution: ResMut<RadiositySolution>,
+    mut gather: ResMut<FinalGather>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let s = &mut *solution;
+    if s.stale {
+        let start = std::time::Instant::now();
+        let size = extent(&s.mesh);
+        let g = &mut *gather;
+        g.bvh = Some(SceneBvh::build(&world));
+        g.punctual = lights.punctual.clone();
+        g.emitters = emitters_of(&s.mesh, &s.element_emission);
+        g.offset = 1e-4 * size;
+        g.far = 1e3 * size;
+        g.triangle_normal = vec![Vec3::ZERO; world.triangles.len()];
+        for polygon in &s.mesh.polygons {
+            // A double-sided surface's two copies share the triangle; the display turns the
+            // normal to the side seen.
+            if let Some(n) = g.triangle_normal.get_mut(polygon.source as usize) {
+                *n = polygon.normal;
+            }
+        }
+        let direct = element_direct(g, &s.mesh, &s.element_reflectance);
+        g.element_emission = std::mem::replace(&mut s.element_emission, direct.clone());
+        g.element_direct = direct;
+        s.seconds.lights = start.elapsed().as_secs_f64();
+    }
+    counts.set(
+        "final_gather_direct_microseconds",
+        (s.seconds.lights * 1e6) as u64,
+    );
+}
+
+/// First pass, after the solve: the display's vertex radiances become `(X' - D + E) / pi`
+/// (the indirect light and the emitters' own), and the element radiosities the whole
+/// `B = E + X'`.
+pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<RadiositySolution>) {
+    let s = &mut *solution;
+    if !s.stale || gather.element_direct.len() != s.element_radiosity.len() {
+        return;
+    }
+    let shown: Vec<Vec3> = s
+        .element_radiosity
+        .iter()
+        .zip(&gather.element_direct)
+        .zip(&gather.element_emission)
+        .map(|((x, d), e)| (*x - *d).max(Vec3::ZERO) + *e)
+        .collect();
+    s.vertex_radiance = super::recipe::radiance_at_vertices(s, &shown);
+    for (b, e) in s.element_radiosity.iter_mut().zip(&gather.element_emission) {
+        *b += *e;
+    }
+}

@@ -1,0 +1,238 @@
+//! The radiosity pipeline's view-dependent final pass (`--set final_gather=on`, issue 14.5):
+//! the direct light per pixel is the closed form under a point light (where element radiosities
+//! smear it), a closed furnace still gives L_e / (1 - rho) (nothing counted twice, nothing
+//! lost), the Cornell box keeps its energy, and the setting is checked.
+
+mod common;
+
+use bevy_ecs::prelude::*;
+use common::*;
+use foley::RenderOptions;
+use foley::engine::glam::{Quat, Vec3};
+use foley::engine::io::load_scene;
+use foley::engine::io::primitives::grid_plane;
+use foley::engine::scene::{Attenuation, Material, Mesh, PointLight, Transform};
+use foley::pipelines::PipelineName;
+use foley::pipelines::radiosity::RadiositySolution;
+
+fn options(final_gather: &str, extra: &[(&str, &str)]) -> RenderOptions {
+    let mut o = RenderOptions::new("test", PipelineName::Radiosity);
+    o.settings
+        .insert("final_gather".into(), final_gather.into());
+    for (k, v) in extra {
+        o.settings.insert((*k).into(), (*v).into());
+    }
+    o
+}
+
+/// A Lambert plane (y = 0, 4 m x 4 m, rho 0.8) under a shadow-casting point light, seen from
+/// straight above by a 48 x 48 orthographic camera (half-extent 1.5 m).
+fn plane_under_a_point_light(light: Vec3, ip: f32) -> World {
+    let mut world = World::new();
+    world.spawn((
+        Transform::IDENTITY,
+        Mesh::new(grid_plane(4.0, 4.0, 1, 1)),
+        Material::lambertian(Vec3::splat(0.8)),
+    ));
+    world.spawn((
+        Transform::from_translation(light),
+        PointLight {
+            intensity: Vec3::splat(ip),
+            attenuation: Attenuation::InverseSquare,
+            shadows: true,
+        },
+    ));
+    ortho_camera(
+        &mut world,
+        Vec3::new(0.0, 5.0, 0.0),
+        Vec3::ZERO,
+        Vec3::NEG_Z,
+        1.5,
+        48,
+        48,
+    );
+    world
+}
+
+#[test]
+fn direct_light_is_the_closed_form_in_every_pixel() {
+    let (light, ip, rho) = (Vec3::new(0.3, 0.7, -0.2), 2.0f32, 0.8f32);
+    let size = 48u32;
+    let mut worst = [0.0f32; 2];
+    for (k, fg) in ["on", "off"].into_iter().enumerate() {
+        let out = render_with(
+            plane_under_a_point_light(light, ip),
+            &options(fg, &[("patch_size", "0.5")]),
+        );
+        let fb = image(&out);
+        for j in 0..size {
+            for i in 0..size {
+                // Pixel centre on the plane: x right, -z up in the image.
+                let x = 1.5 * (2.0 * (i as f32 + 0.5) / size as f32 - 1.0);
+                let z = -1.5 * (1.0 - 2.0 * (j as f32 + 0.5) / size as f32);
+                let p = Vec3::new(x, 0.0, z);
+                let d = (light - p).length();
+                let expected = rho / std::f32::consts::PI * ip * light.y / (d * d * d);
+                let got = fb.color[(j * size + i) as usize].x;
+                worst[k] = worst[k].max((got / expected - 1.0).abs());
+            }
+        }
+    }
+    // The final pass evaluates the equation at each pixel's point: exact but for rounding.
+    assert!(
+        worst[0] < 2e-3,
+        "final pass: worst relative error {}",
+        worst[0]
+    );
+    // Without it the light is the elements' mean, interpolated: visibly not the closed form.
+    assert!(
+        worst[1] > 10.0 * worst[0].max(1e-3),
+        "element radiosities: worst {} (final pass {})",
+        worst[1],
+        worst[0]
+    );
+}
+
+/// The six inward faces of the cube [-1, 1]^3, each emitting `le` and reflecting `rho`, seen
+/// from inside.
+fn furnace(rho: f32, le: f32) -> World {
+    let mut world = World::new();
+    let material = Material {
+        emission: Vec3::splat(le),
+        double_sided: false,
+        ..Material::lambertian(Vec3::splat(rho))
+    };
+    for inward in [
+        Vec3::X,
+        Vec3::NEG_X,
+        Vec3::Y,
+        Vec3::NEG_Y,
+        Vec3::Z,
+        Vec3::NEG_Z,
+    ] {
+        world.spawn((
+            Transform {
+                translation: -inward,
+                rotation: Quat::from_rotation_arc(Vec3::Y, inward),
+                scale: Vec3::ONE,
+            },
+            Mesh::new(grid_plane(2.0, 2.0, 1, 1)),
+            material.clone(),
+        ));
+    }
+    perspective_camera(
+        &mut world,
+        Vec3::new(0.3, -0.2, 0.6),
+        Vec3::new(-1.0, 0.4, -1.0),
+        Vec3::Y,
+        1.4,
+        0.01,
+        32,
+        32,
+    );
+    world
+}
+
+#[test]
+fn a_closed_furnace_still_gives_le_over_one_minus_rho() {
+    let (rho, le) = (0.5f32, 0.7f32);
+    let out = render_with(
+        furnace(rho, le),
+        &options("on", &[("patch_size", "0.5"), ("tolerance", "1e-5")]),
+    );
+    let expected = le / (1.0 - rho);
+    // The solution's radiosities are the whole B = E + D + X (pi L per element). D is a
+    // sampled estimate (16 points x 16 light samples per element and emitter), and near an
+    // edge the neighbouring wall's samples are close (1/d^2): single elements scatter by a few
+    // per cent, their area-weighted mean by much less.
+    let s = out.world.resource::<RadiositySolution>();
+    let (mut sum, mut area) = (0.0f64, 0.0f64);
+    for (e, b) in s.element_radiosity.iter().enumerate() {
+        let l = b.x / std::f32::consts::PI;
+        assert!(
+            (l / expected - 1.0).abs() < 0.05,
+            "element {e}: B / pi = {l}, expected {expected}"
+        );
+        sum += f64::from(l * s.mesh.element_area[e]);
+        area += f64::from(s.mesh.element_area[e]);
+    }
+    assert!(
+        (sum / area / f64::from(expected) - 1.0).abs() < 0.01,
+        "area-weighted mean {} vs {expected}",
+        sum / area
+    );
+    // Every pixel: the emitters' own radiance, the gathered direct light and the indirect
+    // light once each. The direct part is 16 light samples per emitter per pixel: noisy near
+    // the edges where a neighbouring wall's samples are close, so the mean is held to 1 % and
+    // each pixel to 10 %.
+    let fb = image(&out);
+    let mean = fb.color.iter().map(|c| f64::from(c.x)).sum::<f64>() / fb.color.len() as f64;
+    assert!(
+        (mean / f64::from(expected) - 1.0).abs() < 0.01,
+        "mean {mean}, expected {expected}"
+    );
+    for (k, c) in fb.color.iter().enumerate() {
+        assert!(
+            (c.x / expected - 1.0).abs() < 0.1,
+            "pixel {k}: {} vs {expected}",
+            c.x
+        );
+    }
+}
+
+/// The Cornell box at 48 x 48, 4 spp.
+fn cornell(final_gather: &str) -> foley::RenderOutput {
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    let mut o = options(final_gather, &[]);
+    o.width = Some(48);
+    o.height = Some(48);
+    o.spp = 4;
+    render_with(world, &o)
+}
+
+#[test]
+fn the_cornell_box_keeps_its_energy_and_reports_the_final_pass() {
+    let (on, off) = (cornell("on"), cornell("off"));
+    let (a, b) = (image(&on), image(&off));
+    let sum = |fb: &foley::engine::scene::Framebuffer| {
+        fb.color
+            .iter()
+            .map(|c| f64::from(c.element_sum()))
+            .sum::<f64>()
+    };
+    // The same light reaches the eye, only placed more exactly: the image sums agree.
+    let ratio = sum(&a) / sum(&b);
+    assert!((ratio - 1.0).abs() < 0.03, "image sum on / off = {ratio}");
+    assert!(
+        a.color
+            .iter()
+            .all(|c| c.is_finite() && c.min_element() >= 0.0)
+    );
+    // The final pass is its own stage, and reported; off, it is not run.
+    assert!(
+        on.report
+            .counts
+            .contains_key("final_gather_direct_microseconds")
+    );
+    assert!(
+        !off.report
+            .counts
+            .contains_key("final_gather_direct_microseconds")
+    );
+}
+
+#[test]
+fn final_gather_takes_on_or_off() {
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    let loaded = foley::engine::io::LoadedScene::default();
+    let err = foley::render_world(world, &loaded, &options("maybe", &[]))
+        .err()
+        .expect("refused");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("final_gather") && msg.contains("maybe"),
+        "{msg}"
+    );
+}
