@@ -14,6 +14,8 @@ pub mod detail_cover;
 pub mod display;
 pub mod form_factor;
 pub mod hemicube;
+pub mod hierarchy;
+pub mod links;
 pub mod matrix;
 pub mod meshing;
 pub mod punctual;
@@ -50,6 +52,8 @@ pub const SETTING_KEYS: &[&str] = &[
     "hemicube_resolution",
     "ray_samples",
     "solver",
+    "link_epsilon",
+    "link_rays",
     "tolerance",
     "max_iterations",
     "ambient",
@@ -75,6 +79,9 @@ pub enum SolverKind {
     GaussSeidel,
     /// `progressive`: shooting, with the ambient term for intermediate images.
     Progressive,
+    /// `hierarchical`: links between the nodes of a quadtree per polygon (Hanrahan, Salzman
+    /// and Aupperle 1991), gathered and pushed-pulled.
+    Hierarchical,
 }
 
 impl SolverKind {
@@ -85,6 +92,7 @@ impl SolverKind {
             Self::Jacobi => "jacobi",
             Self::GaussSeidel => "gauss-seidel",
             Self::Progressive => "progressive",
+            Self::Hierarchical => "hierarchical",
         }
     }
 }
@@ -104,8 +112,14 @@ pub struct RadiositySettings {
     /// `ray_samples`: points per receiving element for `raycast`, 1..=1024. Default 4.
     pub ray_samples: u32,
     /// `solver`: `gauss-seidel` (default; `progressive` with `--progressive`), `jacobi`,
-    /// `progressive`.
+    /// `progressive`, `hierarchical`.
     pub solver: SolverKind,
+    /// `link_epsilon`: hierarchical radiosity's refinement threshold on the unoccluded form
+    /// factor's estimate, (0, 1). Default [`DEFAULT_LINK_EPSILON`].
+    pub link_epsilon: f32,
+    /// `link_rays`: receiving points and visibility rays per hierarchical link, 1..=64.
+    /// Default 4.
+    pub link_rays: u32,
     /// `tolerance`: relative residual to stop at, (0, 1). Default 1e-3.
     pub tolerance: f64,
     /// `max_iterations`: sweeps (shots for progressive). Default 1000 sweeps, or 100 shots per
@@ -133,6 +147,8 @@ impl Default for RadiositySettings {
             hemicube_resolution: 64,
             ray_samples: 4,
             solver: SolverKind::GaussSeidel,
+            link_epsilon: DEFAULT_LINK_EPSILON,
+            link_rays: 4,
             tolerance: 1e-3,
             max_iterations: None,
             ambient: true,
@@ -152,10 +168,10 @@ impl RadiositySettings {
     }
 
     /// Whether the solver needs the dense form-factor matrix (Jacobi, Gauss-Seidel); progressive
-    /// refinement computes one row per shot.
+    /// refinement computes one row per shot, hierarchical radiosity keeps links.
     #[must_use]
     pub fn dense(&self) -> bool {
-        self.solver != SolverKind::Progressive
+        matches!(self.solver, SolverKind::Jacobi | SolverKind::GaussSeidel)
     }
 
     /// The iteration cap for `patches` patches.
@@ -222,14 +238,29 @@ impl RadiositySettings {
             None | Some("gauss-seidel" | "gauss_seidel" | "gs") => SolverKind::GaussSeidel,
             Some("jacobi") => SolverKind::Jacobi,
             Some("progressive") => SolverKind::Progressive,
+            Some("hierarchical") => SolverKind::Hierarchical,
             Some(v) => {
                 return Err(PipelineError::setting(
                     "solver",
                     v,
-                    "expected jacobi, gauss-seidel or progressive",
+                    "expected jacobi, gauss-seidel, progressive or hierarchical",
                 ));
             }
         };
+        let link_epsilon = parse_setting(
+            settings,
+            "link_epsilon",
+            d.link_epsilon,
+            |e: &f32| e.is_finite() && *e > 0.0 && *e < 1.0,
+            "a form factor in (0, 1)",
+        )?;
+        let link_rays = parse_setting(
+            settings,
+            "link_rays",
+            d.link_rays,
+            |r: &u32| (1..=64).contains(r),
+            "a number of rays in 1..=64",
+        )?;
         let tolerance = parse_setting(
             settings,
             "tolerance",
@@ -278,6 +309,8 @@ impl RadiositySettings {
             hemicube_resolution,
             ray_samples,
             solver,
+            link_epsilon,
+            link_rays,
             tolerance,
             max_iterations,
             ambient,
@@ -349,6 +382,10 @@ pub struct RadiositySolution {
     pub element_emission: Vec<Vec3>,
     /// E per patch (area-weighted from its elements).
     pub patch_emission: Vec<Vec3>,
+    /// Hierarchical radiosity's quadtrees (empty for the other solvers).
+    pub hierarchy: hierarchy::ElementHierarchy,
+    /// Hierarchical radiosity's links (empty for the other solvers).
+    pub links: links::Links,
     /// The patch solution.
     pub solution: Option<Solution>,
     /// B per element (gathered from the patch solution).
@@ -464,10 +501,10 @@ pub fn configure(
         &format!(
             "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches \
              ({})",
-            if s.dense() {
-                "dense form factors"
-            } else {
-                "progressive refinement"
+            match s.solver {
+                SolverKind::Progressive => "progressive refinement",
+                SolverKind::Hierarchical => "hierarchical links",
+                _ => "dense form factors",
             }
         ),
         bytes,
@@ -504,6 +541,8 @@ pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64
     let state = 1024.0 * elements;
     if settings.dense() {
         4.0 * elements * patches + 4.0 * patches * patches + state
+    } else if settings.solver == SolverKind::Hierarchical {
+        state + HIERARCHICAL_BYTES_PER_ELEMENT * elements
     } else {
         // Two triangles and about one vertex per element.
         state
@@ -515,6 +554,14 @@ pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64
             )
     }
 }
+
+/// Hierarchical radiosity's default `link_epsilon`.
+pub const DEFAULT_LINK_EPSILON: f32 = 0.01;
+
+/// Bytes per element hierarchical radiosity keeps besides the per-element state: its nodes
+/// (about 4/3 per element, 80 bytes each, and three f64 colours each while solving) and its
+/// links (12 bytes each; measured on the Cornell box at the default `link_epsilon`).
+pub const HIERARCHICAL_BYTES_PER_ELEMENT: f64 = 1024.0;
 
 /// Inserts the resources of `radiosity`.
 pub fn prepare_world(world: &mut World) {

@@ -44,6 +44,8 @@ use super::display::{
     transform_elements_to_clip,
 };
 use super::hemicube::hemicube_form_factors;
+use super::hierarchy::ElementHierarchy;
+use super::links::{LinkSettings, refine_links};
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
 use super::punctual::reflected_direct_light;
@@ -51,8 +53,8 @@ use super::ray_cast::ray_cast_form_factors;
 use super::shot_rows::{element_row_sums, shoot_progressively, shot_bytes};
 use super::solve::progressive::ambient_term;
 use super::solve::{
-    RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
-    solve_jacobi, solve_progressive,
+    HierarchicalSystem, RadiosityEquation, ShootingSystem, Solution, Status, Step, Stopping,
+    dot_row_f32, narrow, solve_gauss_seidel, solve_hierarchical, solve_jacobi, solve_progressive,
 };
 use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
@@ -133,8 +135,12 @@ pub fn mesh_into_patches(
                 s.solution = None;
             }
         }
+        if settings.solver != SolverKind::Hierarchical {
+            s.hierarchy = Default::default();
+            s.links = Default::default();
+        }
         if !settings.dense() {
-            // Progressive refinement keeps no matrix: drop the last dense run's.
+            // Progressive and hierarchical radiosity keep no matrix: drop the last dense run's.
             s.element_form_factors = Default::default();
             s.patch_form_factors = None;
             s.checks = Default::default();
@@ -213,6 +219,46 @@ pub fn compute_form_factors(
         "form_factor_bytes",
         (s.element_form_factors.bytes() + s.patch_form_factors.as_ref().map_or(0, |f| f.bytes()))
             as u64,
+    );
+}
+
+/// Run condition of [`link_elements`]: hierarchical radiosity's links replace the matrix.
+pub fn hierarchical_links(settings: Res<RadiositySettings>) -> bool {
+    settings.solver == SolverKind::Hierarchical
+}
+
+/// First pass, step 2 (hierarchical radiosity only, [`hierarchical_links`]): a quadtree per
+/// polygon down to the elements and the links refined between them (HSA91), visibility by the
+/// scene BVH. Reports `hierarchical_nodes`, `hierarchical_links`, `hierarchical_rays`,
+/// `hierarchical_bytes` (nodes and links) and `form_factor_bytes` (the same).
+pub fn link_elements(
+    world: Res<WorldBatch>,
+    settings: Res<RadiositySettings>,
+    mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let s = &mut *solution;
+    if s.stale {
+        let start = Instant::now();
+        s.hierarchy = ElementHierarchy::new(&s.mesh);
+        let bvh = visibility_of(&world);
+        let link = LinkSettings {
+            epsilon: settings.link_epsilon,
+            rays: settings.link_rays,
+            offset: 1e-4 * extent(&s.mesh),
+        };
+        s.links = refine_links(&s.hierarchy, &s.mesh, link, &|a, b| bvh.visible(a, b));
+        s.seconds.form_factors = start.elapsed().as_secs_f64();
+    }
+    let bytes = (s.hierarchy.bytes() + s.links.bytes()) as u64;
+    counts.set("hierarchical_nodes", s.hierarchy.nodes.len() as u64);
+    counts.set("hierarchical_links", s.links.links.len() as u64);
+    counts.set("hierarchical_rays", s.links.rays);
+    counts.set("hierarchical_bytes", bytes);
+    counts.set("form_factor_bytes", bytes);
+    counts.set(
+        "form_factor_microseconds",
+        (s.seconds.form_factors * 1e6) as u64,
     );
 }
 
@@ -335,6 +381,8 @@ pub fn solve_radiosity(
             deadline,
         };
         let progressive = settings.solver == SolverKind::Progressive;
+        // Shooting and hierarchical radiosity report element radiosities, the others patches'.
+        let per_element = progressive || settings.solver == SolverKind::Hierarchical;
         let solved = {
             let s_ref = &*s;
             let eq = RadiosityEquation {
@@ -363,7 +411,7 @@ pub fn solve_radiosity(
                 }
                 let mut b = narrow(step.radiosity);
                 // Shooting reports elements; the gathering solvers patches.
-                let (area, rho) = if progressive {
+                let (area, rho) = if per_element {
                     (&s_ref.mesh.element_area[..], &s_ref.element_reflectance[..])
                 } else {
                     (eq.area, eq.reflectance)
@@ -374,7 +422,7 @@ pub fn solve_radiosity(
                         *bi += *rho * ambient;
                     }
                 }
-                let eb = if progressive {
+                let eb = if per_element {
                     b
                 } else {
                     gather_elements(s_ref, &b)
@@ -418,6 +466,20 @@ pub fn solve_radiosity(
                         &mut observe,
                     ))
                 }
+                SolverKind::Hierarchical => {
+                    let sys = HierarchicalSystem {
+                        hierarchy: &s_ref.hierarchy,
+                        links: &s_ref.links,
+                        elements: ShootingSystem {
+                            element_area: &s_ref.mesh.element_area,
+                            element_reflectance: &s_ref.element_reflectance,
+                            element_emission: &s_ref.element_emission,
+                            element_patch: &s_ref.mesh.element_patch,
+                            patch_area: &s_ref.mesh.patch_area,
+                        },
+                    };
+                    Solved::Hierarchical(solve_hierarchical(&sys, &stop, &mut observe))
+                }
             };
             if dir.is_some() {
                 counts.set("progressive_images_written", written);
@@ -433,6 +495,10 @@ pub fn solve_radiosity(
             Solved::Patches(solved) => {
                 let b = gather_elements(s, &solved.radiosity);
                 (solved, b)
+            }
+            Solved::Hierarchical(h) => {
+                let b = h.element_radiosity;
+                (h.patches, b)
             }
             Solved::Elements(shot) => {
                 // The image shows the final solution, with the ambient term if shooting
@@ -513,6 +579,8 @@ pub fn solve_radiosity(
 enum Solved {
     Patches(Solution),
     Elements(super::solve::shooting::ShootingSolution),
+    /// Hierarchical radiosity's leaves (elements), no unshot energy.
+    Hierarchical(super::solve::shooting::ShootingSolution),
 }
 
 /// Writes one intermediate image as an sRGB PNG after the scene's overflow control.
@@ -587,7 +655,11 @@ pub fn solve_with(
     match solver {
         SolverKind::Jacobi => solve_jacobi(&eq, stop, observe),
         SolverKind::GaussSeidel => solve_gauss_seidel(&eq, stop, observe),
-        SolverKind::Progressive => solve_progressive(&eq, stop, 0, observe),
+        // The matrix's patches have no hierarchy: shooting its columns is the matrix-free
+        // solvers' algebra.
+        SolverKind::Progressive | SolverKind::Hierarchical => {
+            solve_progressive(&eq, stop, 0, observe)
+        }
     }
 }
 
@@ -622,6 +694,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         StageSystems::Radiosity,
         compute_form_factors,
         dense_form_factors,
+    );
+    r.add_run_if(
+        StageSystems::Radiosity,
+        link_elements,
+        hierarchical_links,
     );
     r.add_if(
         features.punctual_lights() > 0,

@@ -8,6 +8,7 @@
 //! near 1). A scene with no emission has `B = 0`, returned at once.
 
 pub mod gauss_seidel;
+pub mod hierarchical;
 pub mod jacobi;
 pub mod progressive;
 pub mod shooting;
@@ -20,6 +21,7 @@ use rayon::prelude::*;
 use super::matrix::FormFactorMatrix;
 
 pub use gauss_seidel::solve_gauss_seidel;
+pub use hierarchical::{HierarchicalSystem, solve_hierarchical};
 pub use jacobi::solve_jacobi;
 pub use progressive::solve_progressive;
 pub use shooting::{ShootingSystem, ShotFactors, solve_shooting};

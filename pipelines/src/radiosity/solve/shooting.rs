@@ -58,7 +58,7 @@ pub struct ShootingSolution {
 }
 
 /// Area-weighted patch values from element values.
-fn patch_mean(sys: &ShootingSystem, x: &[DVec3]) -> Vec<Vec3> {
+pub(crate) fn patch_mean(sys: &ShootingSystem, x: &[DVec3]) -> Vec<Vec3> {
     let mut out = vec![DVec3::ZERO; sys.patch_area.len()];
     for (e, &p) in sys.element_patch.iter().enumerate() {
         out[p as usize] += x[e] * f64::from(sys.element_area[e]);
