@@ -10,6 +10,9 @@
 //! elements: seconds to the first image (one shot, with the ambient term; everything from the
 //! scene loaded, 128^2 display), seconds per shot, and the process's peak memory.
 //!
+//! `-- --hierarchical EPSILON`: hierarchical radiosity at about 10^4 and 10^5 elements at that
+//! `link_epsilon`: links, nodes, bytes, seconds and peak memory.
+//!
 //! `-- --errors REF.exr`: the Cornell box at the reference's size, 16 spp, for each solver and
 //! setting: seconds (everything) and the relative L2 outside the emitters (and whole-image)
 //! against REF (e.g. `examples/path_reference` at high spp).
@@ -114,6 +117,42 @@ fn first_images() {
     }
 }
 
+/// Hierarchical radiosity at about 4 x 10^3, 10^4 and 10^5 elements: links, nodes and their
+/// bytes, the seconds of the links and of the solve, and the process's peak memory; Gauss-Seidel
+/// on the dense matrix beside it at 4 x 10^3 (where the default rule changes solver).
+fn hierarchical(epsilon: &str) {
+    println!("hierarchical radiosity, link_epsilon {epsilon}, display {SIZE}x{SIZE}:");
+    let (_, s, seconds) = run(&[("solver", "gauss-seidel"), ("patch_size", "0.08")]);
+    println!(
+        "  gauss-seidel, patch_size 0.08: {} elements, total {seconds:.2} s (form factors {:.2} s)",
+        s.mesh.element_count(),
+        s.seconds.form_factors
+    );
+    for patch in ["0.08", "0.051", "0.0161"] {
+        let (_, s, seconds) = run(&[
+            ("solver", "hierarchical"),
+            ("patch_size", patch),
+            ("link_epsilon", epsilon),
+        ]);
+        let peak = peak_memory().map_or(f64::NAN, |b| b as f64 / 1e6);
+        let sol = s.solution.as_ref().expect("solved");
+        println!(
+            "  patch_size {patch:<6} {:>6} elements: {} nodes, {} links, {:.0} MB of nodes and \
+             links; meshing {:.2} s, links {:.2} s, solve {:.2} s ({} sweeps, {}), total \
+             {seconds:.2} s; peak memory {peak:.0} MB",
+            s.mesh.element_count(),
+            s.hierarchy.nodes.len(),
+            s.links.links.len(),
+            (s.hierarchy.bytes() + s.links.bytes()) as f64 / 1e6,
+            s.seconds.meshing,
+            s.seconds.form_factors,
+            s.seconds.solve,
+            sol.iterations,
+            sol.status.name(),
+        );
+    }
+}
+
 /// Error outside the emitters against `reference` for each solver and setting.
 fn errors(reference: &std::path::Path) {
     let (w, h, _) = foley::engine::io::image_io::read_exr(reference).expect("reference EXR");
@@ -197,6 +236,9 @@ struct Args {
     /// (linear EXR).
     #[arg(long, value_name = "REF.exr")]
     errors: Option<std::path::PathBuf>,
+    /// Only time hierarchical radiosity at about 10^4 and 10^5 elements, at this link_epsilon.
+    #[arg(long, value_name = "EPSILON")]
+    hierarchical: Option<String>,
 }
 
 fn main() {
@@ -204,7 +246,12 @@ fn main() {
         quick,
         first_image,
         errors: reference,
+        hierarchical: epsilon,
     } = clap::Parser::parse();
+    if let Some(epsilon) = epsilon {
+        hierarchical(&epsilon);
+        return;
+    }
     if first_image {
         first_images();
         return;

@@ -1175,8 +1175,8 @@ fn progressive_refinement_shoots_without_a_matrix_and_meets_the_dense_solution()
 }
 
 /// The element cap is a memory estimate per solver: under a limit the dense matrix does not fit
-/// but the shooting rows do, the default solver becomes progressive refinement and an explicit
-/// Gauss-Seidel is refused, naming the size.
+/// but the links do, the default solver becomes hierarchical radiosity and an explicit
+/// Gauss-Seidel is refused, naming the size; progressive refinement's rows fit in less still.
 #[test]
 fn the_memory_estimate_picks_the_solver_that_fits() {
     use foley::pipelines::radiosity::{RadiositySettings, memory_estimate};
@@ -1184,21 +1184,32 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
     // The Cornell box's 16.3 m^2 at patch_size 0.05: about 6,500 elements.
     let elements = 16.3 / 0.0025;
     let dense = memory_estimate(&s, elements, elements);
-    let progressive = memory_estimate(
-        &RadiositySettings {
-            solver: SolverKind::Progressive,
-            ..s.clone()
-        },
-        elements,
-        elements,
+    let with = |solver| {
+        memory_estimate(
+            &RadiositySettings {
+                solver,
+                ..s.clone()
+            },
+            elements,
+            elements,
+        )
+    };
+    let (progressive, hierarchical) = (
+        with(SolverKind::Progressive),
+        with(SolverKind::Hierarchical),
     );
-    assert!(progressive * 10.0 < dense, "{progressive} vs {dense}");
+    assert!(progressive < hierarchical, "{progressive} vs {hierarchical}");
+    assert!(hierarchical * 4.0 < dense, "{hierarchical} vs {dense}");
     // Between the two, with a margin for the scene's true area (the geometric mean).
-    let limit = (progressive * dense).sqrt() as u64;
+    let limit = (hierarchical * dense).sqrt() as u64;
     let run = |solver: Option<&str>| {
         let mut world = World::new();
         load_scene(&mut world, "cornell-box").expect("built-in");
-        let mut settings = vec![("patch_size", "0.05"), ("max_iterations", "1")];
+        let mut settings = vec![
+            ("patch_size", "0.05"),
+            ("max_iterations", "1"),
+            ("link_epsilon", "0.05"),
+        ];
         if let Some(solver) = solver {
             settings.push(("solver", solver));
         }
@@ -1210,10 +1221,10 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
         };
         foley::render_world(world, &loaded, &o)
     };
-    let out = run(None).expect("progressive fits");
+    let out = run(None).expect("hierarchical fits");
     assert_eq!(
         out.world.resource::<RadiositySettings>().solver,
-        SolverKind::Progressive
+        SolverKind::Hierarchical
     );
     let err = run(Some("gauss-seidel"))
         .err()
@@ -1340,4 +1351,157 @@ fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
         // Some sky hidden, never more light than the open sky gives.
         assert!(a.x > 0.0 && a.x < open, "element {e}: {a}");
     }
+}
+
+/// Hierarchical radiosity (Hanrahan, Salzman and Aupperle 1991) at `link_epsilon` 0.001 meets
+/// the dense solver on the same ~1,000 elements of the Cornell box within 0.5 % outside the
+/// emitters (the dense matrix by ray casting with as many points: leaf-to-leaf links sample
+/// the same points, so what differs is the hierarchy's coarser links), with links and nodes but
+/// no matrix. (At the default 0.003: 0.76 %; at 0.01: 2.1 %.)
+#[test]
+fn hierarchical_radiosity_meets_the_dense_solution_outside_the_emitters() {
+    use foley::engine::metrics::compare_outside_emitters;
+    let common = [("patch_size", "0.16"), ("tolerance", "1e-4")];
+    let with = |extra: &[(&str, &str)]| {
+        let mut s = common.to_vec();
+        s.extend_from_slice(extra);
+        cornell(&s)
+    };
+    let (dense, dense_out) = with(&[
+        ("solver", "gauss-seidel"),
+        ("form_factor", "raycast"),
+        ("ray_samples", "4"),
+    ]);
+    let (hier, out) = with(&[("solver", "hierarchical"), ("link_epsilon", "0.001")]);
+    let elements = hier.mesh.element_count();
+    assert!((800..1400).contains(&elements), "{elements} elements");
+    assert_eq!(elements, dense.mesh.element_count());
+    assert!(hier.element_form_factors.data.is_empty() && hier.patch_form_factors.is_none());
+    let c = &out.report.counts;
+    assert_eq!(c["radiosity_converged"], 1);
+    let (links, nodes) = (c["hierarchical_links"], c["hierarchical_nodes"]);
+    // The hierarchy: one leaf per element, fewer than 2 nodes per element.
+    assert!(nodes as usize >= elements && (nodes as usize) < 2 * elements, "{nodes}");
+    // Memory: 12 bytes a link and about 100 a node, nothing quadratic.
+    let bytes = c["hierarchical_bytes"];
+    assert!(bytes <= 12 * links + 128 * nodes + 64 * elements as u64, "{bytes} bytes");
+    assert_eq!(c["form_factor_bytes"], bytes);
+    let mask = foley::reference::emitter_mask_of(&out);
+    let e = compare_outside_emitters(
+        &image(&out).color,
+        &image(&dense_out).color,
+        &mask,
+        image(&out).width,
+    );
+    eprintln!(
+        "{elements} elements, {links} links, {nodes} nodes, {bytes} bytes: rel L2 outside the \
+         emitters {:.4} ({} pixels)",
+        e.rel_l2,
+        mask.iter().filter(|m| !**m).count()
+    );
+    assert!(e.rel_l2 < 5e-3, "rel L2 {}", e.rel_l2);
+}
+
+/// The furnace for hierarchical radiosity: a closed box, every face emitting and reflecting,
+/// has B = E / (1 - rho) everywhere; at rho 0.5 within 1 %, at rho 0.999 (Jacobi sweeps need
+/// ln(tol) / ln(rho), about 6,900, over the cap of 1,000) within 1 % or stopped at the cap
+/// with the warning.
+#[test]
+fn hierarchical_radiosity_in_the_furnace_reaches_e_over_one_minus_rho_or_says_it_stopped() {
+    for rho in [0.5f32, 0.999] {
+        let e = 1.0f32;
+        let faces: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+            .into_iter()
+            .map(|f| (f.to_vec(), material(rho, e / std::f32::consts::PI)))
+            .collect();
+        let mut o = options(&[("patch_size", "0.125"), ("solver", "hierarchical")]);
+        (o.width, o.height) = (Some(16), Some(16));
+        let out = render_with(world_of(&faces), &o);
+        let s = out.world.resource::<RadiositySolution>();
+        let exact = e / (1.0 - rho);
+        let worst = s
+            .element_radiosity
+            .iter()
+            .map(|b| (b.x / exact - 1.0).abs())
+            .fold(0.0, f32::max);
+        let status = s.solution.as_ref().expect("solved").status;
+        let warned = out
+            .report
+            .warnings
+            .iter()
+            .any(|w| w.contains("did not converge"));
+        eprintln!(
+            "rho {rho}: {status:?} after {} sweeps, {} links, worst |B / (E/(1-rho)) - 1| = \
+             {worst:.2e}",
+            out.report.counts["iterations"], out.report.counts["hierarchical_links"]
+        );
+        if rho == 0.5 {
+            assert_eq!(status, Status::Converged);
+        }
+        assert!(
+            (status == Status::Converged && worst < 0.01)
+                || (status == Status::IterationCap && warned),
+            "rho {rho}: {status:?}, error {worst}, warned {warned}"
+        );
+    }
+}
+
+/// Stiff geometry for hierarchical radiosity: a 1 mm patch 1 m from a 10 m emitting wall
+/// receives `rho E F` with F the closed form within 1 %, and the Cornell box 10^6 m from the
+/// origin gives the same B.
+#[test]
+fn hierarchical_radiosity_keeps_tiny_patches_and_far_scenes() {
+    let (half, h, side) = (5.0f32, 1.0f32, 1e-3f32);
+    let wall = vec![
+        Vec3::new(-half, -half, 0.0),
+        Vec3::new(half, -half, 0.0),
+        Vec3::new(half, half, 0.0),
+        Vec3::new(-half, half, 0.0),
+    ];
+    let s2 = side / 2.0;
+    let patch = vec![
+        Vec3::new(-s2, -s2, h),
+        Vec3::new(-s2, s2, h),
+        Vec3::new(s2, s2, h),
+        Vec3::new(s2, -s2, h),
+    ];
+    let corner = |a: f64, b: f64, c: f64| {
+        let (x, y) = (a / c, b / c);
+        1.0 / (2.0 * std::f64::consts::PI)
+            * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+                + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+    };
+    let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
+    let (rho, l_e) = (0.5f32, 1.0f32);
+    let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
+    let polygons = vec![
+        (wall, material(0.0, l_e)),
+        (patch, material(rho, 0.0)),
+    ];
+    let (s, _) = solve(
+        world_of(&polygons),
+        &[("patch_size", "20"), ("solver", "hierarchical")],
+    );
+    let tiny = (0..s.mesh.element_count())
+        .find(|&e| s.mesh.element_area[e] < 1e-5)
+        .expect("the tiny element");
+    let b = f64::from(s.element_radiosity[tiny].x);
+    assert!(
+        (b / expected - 1.0).abs() < 0.01,
+        "B {b} vs rho E F = {expected} (F = {exact})"
+    );
+
+    let far = Transform::from_translation(Vec3::new(1e6, -1e6, 1e6));
+    let settings = [("patch_size", "0.3"), ("solver", "hierarchical")];
+    let here = render_with(cornell_world(None, None), &options(&settings));
+    let there = render_with(cornell_world(Some(far), None), &options(&settings));
+    let (a, b) = (
+        here.world.resource::<RadiositySolution>(),
+        there.world.resource::<RadiositySolution>(),
+    );
+    assert_eq!(a.mesh.element_count(), b.mesh.element_count());
+    assert_eq!(a.links.links.len(), b.links.links.len());
+    let d = element_distance(a, &b.element_radiosity, &a.element_radiosity);
+    eprintln!("10^6 m away: rel L2 {d:.2e}");
+    assert!(d < 1e-3, "10^6 m away, rel L2 {d}");
 }

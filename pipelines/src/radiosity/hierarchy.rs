@@ -310,6 +310,25 @@ impl ElementHierarchy {
         }
     }
 
+    /// Per node, the area-weighted mean of `element` (one value per element) over it.
+    #[must_use]
+    pub fn pull(&self, element: &[f32]) -> Vec<f32> {
+        let mut out = vec![0.0f32; self.nodes.len()];
+        for i in (0..self.nodes.len()).rev() {
+            let n = &self.nodes[i];
+            out[i] = if n.is_leaf() {
+                element[self.order[n.first as usize] as usize]
+            } else {
+                let sum: f64 = n
+                    .child_range()
+                    .map(|c| f64::from(out[c]) * f64::from(self.nodes[c].area))
+                    .sum();
+                (sum / f64::from(n.area).max(f64::MIN_POSITIVE)) as f32
+            };
+        }
+        out
+    }
+
     /// Checks the invariants: every element under exactly one leaf, children after their
     /// parent and inside its polygon, areas the sums of the children's. For tests.
     pub fn validate(&self, mesh: &PatchMesh) -> Result<(), String> {

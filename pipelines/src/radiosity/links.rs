@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use super::form_factor::point_to_polygon;
 use super::hierarchy::{ElementHierarchy, Node};
 use super::meshing::PatchMesh;
+use super::ray_cast::{point_on, unit_sample};
 
 /// A partly hidden link is refined while its estimate exceeds `epsilon` times this.
 const PARTLY_HIDDEN: f32 = 0.125;
@@ -110,30 +111,57 @@ struct Refiner<'a, V> {
     h: &'a ElementHierarchy,
     mesh: &'a PatchMesh,
     s: LinkSettings,
+    /// Per node, the brightness that scales the oracle (B·F refinement), or none (F alone).
+    weight: Option<&'a [f32]>,
     visible: &'a V,
 }
 
 impl<V: Fn(Vec3, Vec3) -> bool + Sync> Refiner<'_, V> {
+    /// Point `k` of `n` on the element of leaf `node`, as the ray-cast matrix places it.
+    fn element_point(&self, node: &Node, k: u32, n: u32) -> Vec3 {
+        if n == 1 {
+            return node.centre;
+        }
+        let tri = node.corner_count == 3;
+        point_on(&node.corners, tri, unit_sample(k, n))
+    }
+
     /// The link's form factor, with the rays that found the source hidden and the rays cast.
     fn form_factor(&self, pi: u32, qi: u32, rays: &mut u64) -> (f32, u32, u32) {
         let (p, q) = (&self.h.nodes[pi as usize], &self.h.nodes[qi as usize]);
         let n = self.s.rays;
+        // The receiving points depend on the receiver only: its links then sum, point by
+        // point, to the share of the hemisphere their sources cover (1 in a closed room).
         let seed = mix((u64::from(pi) << 32) | u64::from(qi));
+        let own = mix(u64::from(pi));
         let shift = (seed % u64::from(n)) as u32;
         let (mut sum, mut hidden, mut tried) = (0.0f32, 0, 0);
         for k in 0..n {
-            let [a, b, c] = unit3(mix(seed ^ u64::from(k)));
+            let [a, b, c] = unit3(mix(own ^ u64::from(k)));
             let [d, e, f] = unit3(mix(seed.rotate_left(17) ^ u64::from(k)));
-            let x = self
-                .h
-                .point(self.mesh, p, (k as f32 + a) / n as f32, b, c);
-            let y = self.h.point(
-                self.mesh,
-                q,
-                (((k + shift) % n) as f32 + d) / n as f32,
-                e,
-                f,
-            );
+            // An element receives and sends at the ray-cast matrix's points (a shifted
+            // Hammersley set, its centre for one ray; `ray_cast`), so leaf-to-leaf links hold
+            // the values the dense matrix would; a larger node's are stratified by area.
+            let x = match p.is_leaf() {
+                true => self.element_point(p, k, n),
+                false => self
+                    .h
+                    .point(self.mesh, p, (k as f32 + a) / n as f32, b, c),
+            };
+            let y = match (q.is_leaf(), p.is_leaf()) {
+                (true, true) => {
+                    let receiver = self.h.order[p.first as usize];
+                    self.element_point(q, (k + receiver) % n, n)
+                }
+                (true, false) => self.element_point(q, (k + shift) % n, n),
+                _ => self.h.point(
+                    self.mesh,
+                    q,
+                    (((k + shift) % n) as f32 + d) / n as f32,
+                    e,
+                    f,
+                ),
+            };
             // One-sided sources: the receiving point must be in front of the source.
             if (x - q.centre).dot(q.normal) <= 0.0 {
                 continue;
@@ -173,7 +201,7 @@ impl<V: Fn(Vec3, Vec3) -> bool + Sync> Refiner<'_, V> {
         if !in_front(q, p.centre, p.normal, slack) || !in_front(p, q.centre, q.normal, slack) {
             return;
         }
-        let f_est = estimate(p, q);
+        let f_est = estimate(p, q) * self.weight.map_or(1.0, |w| w[qi as usize]);
         let leaves = p.is_leaf() && q.is_leaf();
         if leaves || f_est <= self.s.epsilon {
             let (f, hidden, tried) = self.form_factor(pi, qi, rays);
@@ -202,13 +230,16 @@ impl<V: Fn(Vec3, Vec3) -> bool + Sync> Refiner<'_, V> {
 }
 
 /// The links of `hierarchy` over `mesh`, every pair of polygons refined (receivers in
-/// parallel, the same links for any thread count). `visible(a, b)` says whether the segment is
-/// clear.
+/// parallel, the same links for any thread count). With `weight` (per node, its radiosity over
+/// the scene's mean), the oracle is HSA91's B·F: the estimate times the source's weight, so
+/// links from bright sources (the emitters) are refined further and from dark ones less.
+/// `visible(a, b)` says whether the segment is clear.
 #[must_use]
 pub fn refine_links<V>(
     hierarchy: &ElementHierarchy,
     mesh: &PatchMesh,
     settings: LinkSettings,
+    weight: Option<&[f32]>,
     visible: &V,
 ) -> Links
 where
@@ -221,6 +252,7 @@ where
             rays: settings.rays.clamp(1, 64),
             ..settings
         },
+        weight,
         visible,
     };
     let per_root: Vec<(Vec<Link>, u64)> = hierarchy

@@ -470,14 +470,16 @@ pub fn configure(
         .unwrap_or_else(MemoryLimit::detect);
     let mut s = s;
     // The rule for the default solver: Gauss-Seidel while its dense matrix fits the memory
-    // limit, else progressive refinement, whose memory is linear in the elements.
+    // limit and has at most DENSE_ENTRIES entries, else hierarchical radiosity, whose memory
+    // is linear in its links (measured faster from about 4,000 elements on; README).
     if !settings.contains_key("solver")
         && s.dense()
-        && limit
-            .check("", memory_estimate(&s, elements, patches))
-            .is_err()
+        && (elements * patches > DENSE_ENTRIES
+            || limit
+                .check("", memory_estimate(&s, elements, patches))
+                .is_err())
     {
-        s.solver = SolverKind::Progressive;
+        s.solver = SolverKind::Hierarchical;
     }
     let bytes = memory_estimate(&s, elements, patches);
     let key = if s.element_size.is_some() {
@@ -555,13 +557,18 @@ pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64
     }
 }
 
+/// Most entries (elements x patches) of the dense matrix the default solver builds: above, the
+/// default is hierarchical radiosity (at 4,000 elements of the Cornell box it is faster).
+pub const DENSE_ENTRIES: f64 = 16e6;
+
 /// Hierarchical radiosity's default `link_epsilon`.
-pub const DEFAULT_LINK_EPSILON: f32 = 0.01;
+pub const DEFAULT_LINK_EPSILON: f32 = 0.003;
 
 /// Bytes per element hierarchical radiosity keeps besides the per-element state: its nodes
-/// (about 4/3 per element, 80 bytes each, and three f64 colours each while solving) and its
-/// links (12 bytes each; measured on the Cornell box at the default `link_epsilon`).
-pub const HIERARCHICAL_BYTES_PER_ELEMENT: f64 = 1024.0;
+/// (about 1.5 per element, 96 bytes each, and three f64 colours each while solving) and its
+/// links (12 bytes each, about 250 per element on the Cornell box at the default
+/// `link_epsilon`: 3.2 KB per element measured at 1.6 x 10^5 elements).
+pub const HIERARCHICAL_BYTES_PER_ELEMENT: f64 = 4096.0;
 
 /// Inserts the resources of `radiosity`.
 pub fn prepare_world(world: &mut World) {

@@ -24,7 +24,7 @@ fn radical_inverse(mut k: u32) -> f32 {
 /// Sample `k` of `n` in the unit square (a shifted Hammersley set: stratified in u, n = 1 is
 /// the centre).
 #[inline]
-fn unit_sample(k: u32, n: u32) -> (f32, f32) {
+pub(crate) fn unit_sample(k: u32, n: u32) -> (f32, f32) {
     let u = (k as f32 + 0.5) / n as f32;
     let v = (radical_inverse(k) + 0.5 / n as f32).fract();
     (u, v)
@@ -32,7 +32,7 @@ fn unit_sample(k: u32, n: u32) -> (f32, f32) {
 
 /// A point of a quad (bilinear) or triangle (`d` unused) at unit-square coordinates.
 #[inline]
-fn point_on(c: &[Vec3; 4], triangle: bool, (u, v): (f32, f32)) -> Vec3 {
+pub(crate) fn point_on(c: &[Vec3; 4], triangle: bool, (u, v): (f32, f32)) -> Vec3 {
     if triangle {
         // Square to triangle, area-uniform.
         let s = u.sqrt();

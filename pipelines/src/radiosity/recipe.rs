@@ -227,10 +227,13 @@ pub fn hierarchical_links(settings: Res<RadiositySettings>) -> bool {
     settings.solver == SolverKind::Hierarchical
 }
 
-/// First pass, step 2 (hierarchical radiosity only, [`hierarchical_links`]): a quadtree per
-/// polygon down to the elements and the links refined between them (HSA91), visibility by the
-/// scene BVH. Reports `hierarchical_nodes`, `hierarchical_links`, `hierarchical_rays`,
-/// `hierarchical_bytes` (nodes and links) and `form_factor_bytes` (the same).
+/// First pass, step 3c (hierarchical radiosity only, [`hierarchical_links`]; after the lights
+/// and the ambient term, as its oracle needs E): a quadtree per polygon down to the elements
+/// and the links between them (HSA91), visibility by the scene BVH. Links are refined twice:
+/// by the form factor alone (at 4 `link_epsilon`), solved to 1e-2, then again by B·F with each
+/// source's radiosity over the scene's mean from that solution. Reports `hierarchical_nodes`,
+/// `hierarchical_links`, `hierarchical_rays` (both refinements), `hierarchical_bytes` (nodes
+/// and links) and `form_factor_bytes` (the same).
 pub fn link_elements(
     world: Res<WorldBatch>,
     settings: Res<RadiositySettings>,
@@ -247,7 +250,55 @@ pub fn link_elements(
             rays: settings.link_rays,
             offset: 1e-4 * extent(&s.mesh),
         };
-        s.links = refine_links(&s.hierarchy, &s.mesh, link, &|a, b| bvh.visible(a, b));
+        let visible = |a: Vec3, b: Vec3| bvh.visible(a, b);
+        // The rough pass at four times the threshold: its B only weighs the oracle.
+        let rough_link = LinkSettings {
+            epsilon: (4.0 * link.epsilon).min(0.5),
+            ..link
+        };
+        let by_form_factor = refine_links(&s.hierarchy, &s.mesh, rough_link, None, &visible);
+        // A rough solution for the B·F oracle.
+        let rough = {
+            let sys = HierarchicalSystem {
+                hierarchy: &s.hierarchy,
+                links: &by_form_factor,
+                elements: ShootingSystem {
+                    element_area: &s.mesh.element_area,
+                    element_reflectance: &s.element_reflectance,
+                    element_emission: &s.element_emission,
+                    element_patch: &s.mesh.element_patch,
+                    patch_area: &s.mesh.patch_area,
+                },
+            };
+            let stop = Stopping {
+                tolerance: 1e-2,
+                max_iterations: 200,
+                deadline: None,
+            };
+            solve_hierarchical(&sys, &stop, &mut |_| {}).element_radiosity
+        };
+        let brightness: Vec<f32> = rough.iter().map(|b| b.x + b.y + b.z).collect();
+        let (power, area) = brightness
+            .iter()
+            .zip(&s.mesh.element_area)
+            .fold((0.0f64, 0.0f64), |(p, a), (b, e)| {
+                (p + f64::from(*b) * f64::from(*e), a + f64::from(*e))
+            });
+        let mean = if area > 0.0 { power / area } else { 0.0 };
+        s.links = if mean > 0.0 && mean.is_finite() {
+            let weight: Vec<f32> = s
+                .hierarchy
+                .pull(&brightness)
+                .iter()
+                .map(|b| (f64::from(*b) / mean) as f32)
+                .collect();
+            let mut by_brightness =
+                refine_links(&s.hierarchy, &s.mesh, link, Some(&weight), &visible);
+            by_brightness.rays += by_form_factor.rays;
+            by_brightness
+        } else {
+            by_form_factor
+        };
         s.seconds.form_factors = start.elapsed().as_secs_f64();
     }
     let bytes = (s.hierarchy.bytes() + s.links.bytes()) as u64;
@@ -695,11 +746,6 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         compute_form_factors,
         dense_form_factors,
     );
-    r.add_run_if(
-        StageSystems::Radiosity,
-        link_elements,
-        hierarchical_links,
-    );
     r.add_if(
         features.punctual_lights() > 0,
         StageSystems::Radiosity,
@@ -707,6 +753,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "no punctual light to shoot onto the patches",
     );
     r.add(StageSystems::Radiosity, receive_ambient_light);
+    r.add_run_if(
+        StageSystems::Radiosity,
+        link_elements,
+        hierarchical_links,
+    );
     r.add(StageSystems::Radiosity, solve_radiosity);
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
