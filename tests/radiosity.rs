@@ -1198,7 +1198,10 @@ fn the_memory_estimate_picks_the_solver_that_fits() {
         with(SolverKind::Progressive),
         with(SolverKind::Hierarchical),
     );
-    assert!(progressive < hierarchical, "{progressive} vs {hierarchical}");
+    assert!(
+        progressive < hierarchical,
+        "{progressive} vs {hierarchical}"
+    );
     assert!(hierarchical * 4.0 < dense, "{hierarchical} vs {dense}");
     // Between the two, with a margin for the scene's true area (the geometric mean).
     let limit = (hierarchical * dense).sqrt() as u64;
@@ -1381,10 +1384,16 @@ fn hierarchical_radiosity_meets_the_dense_solution_outside_the_emitters() {
     assert_eq!(c["radiosity_converged"], 1);
     let (links, nodes) = (c["hierarchical_links"], c["hierarchical_nodes"]);
     // The hierarchy: one leaf per element, fewer than 2 nodes per element.
-    assert!(nodes as usize >= elements && (nodes as usize) < 2 * elements, "{nodes}");
+    assert!(
+        nodes as usize >= elements && (nodes as usize) < 2 * elements,
+        "{nodes}"
+    );
     // Memory: 12 bytes a link and about 100 a node, nothing quadratic.
     let bytes = c["hierarchical_bytes"];
-    assert!(bytes <= 12 * links + 128 * nodes + 64 * elements as u64, "{bytes} bytes");
+    assert!(
+        bytes <= 12 * links + 128 * nodes + 64 * elements as u64,
+        "{bytes} bytes"
+    );
     assert_eq!(c["form_factor_bytes"], bytes);
     let mask = foley::reference::emitter_mask_of(&out);
     let e = compare_outside_emitters(
@@ -1403,9 +1412,11 @@ fn hierarchical_radiosity_meets_the_dense_solution_outside_the_emitters() {
 }
 
 /// The furnace for hierarchical radiosity: a closed box, every face emitting and reflecting,
-/// has B = E / (1 - rho) everywhere; at rho 0.5 within 1 %, at rho 0.999 (Jacobi sweeps need
-/// ln(tol) / ln(rho), about 6,900, over the cap of 1,000) within 1 % or stopped at the cap
-/// with the warning.
+/// has B = E / (1 - rho) everywhere; at rho 0.5 within 1 % on every element, at rho 0.999
+/// (Jacobi sweeps need ln(tol) / ln(rho), about 6,900, over the cap of 1,000) within 1 % or
+/// stopped at the cap with the warning. 1,536 elements at `link_epsilon` 0.001 (coarse links
+/// give a leaf its node's mean form factor: at the default 0.003 the worst element is 2.5 %
+/// off).
 #[test]
 fn hierarchical_radiosity_in_the_furnace_reaches_e_over_one_minus_rho_or_says_it_stopped() {
     for rho in [0.5f32, 0.999] {
@@ -1414,7 +1425,11 @@ fn hierarchical_radiosity_in_the_furnace_reaches_e_over_one_minus_rho_or_says_it
             .into_iter()
             .map(|f| (f.to_vec(), material(rho, e / std::f32::consts::PI)))
             .collect();
-        let mut o = options(&[("patch_size", "0.125"), ("solver", "hierarchical")]);
+        let mut o = options(&[
+            ("patch_size", "0.0625"),
+            ("solver", "hierarchical"),
+            ("link_epsilon", "0.001"),
+        ]);
         (o.width, o.height) = (Some(16), Some(16));
         let out = render_with(world_of(&faces), &o);
         let s = out.world.resource::<RadiositySolution>();
@@ -1474,10 +1489,7 @@ fn hierarchical_radiosity_keeps_tiny_patches_and_far_scenes() {
     let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
     let (rho, l_e) = (0.5f32, 1.0f32);
     let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
-    let polygons = vec![
-        (wall, material(0.0, l_e)),
-        (patch, material(rho, 0.0)),
-    ];
+    let polygons = vec![(wall, material(0.0, l_e)), (patch, material(rho, 0.0))];
     let (s, _) = solve(
         world_of(&polygons),
         &[("patch_size", "20"), ("solver", "hierarchical")],

@@ -206,7 +206,12 @@ impl ElementHierarchy {
         let poly = &mesh.polygons[polygon as usize];
         let vertex =
             |i: u32, j: u32| mesh.positions[(poly.first_vertex + j * (nu + 1) + i) as usize];
-        let corners = [vertex(i0, j0), vertex(i1, j0), vertex(i1, j1), vertex(i0, j1)];
+        let corners = [
+            vertex(i0, j0),
+            vertex(i1, j0),
+            vertex(i1, j1),
+            vertex(i0, j1),
+        ];
         if i1 - i0 == 1 && j1 - j0 == 1 {
             self.make_leaf(mesh, node, poly.first_element + j0 * nu + i0);
             return;
@@ -364,13 +369,12 @@ impl ElementHierarchy {
 /// Sorts `elements` by their centres along the longer axis of their bounds and returns the two
 /// halves.
 fn split_at_median<'a>(mesh: &PatchMesh, elements: &'a mut [u32]) -> [&'a [u32]; 2] {
-    let (lo, hi) = elements.iter().fold(
-        (Vec3::INFINITY, Vec3::NEG_INFINITY),
-        |(lo, hi), &e| {
+    let (lo, hi) = elements
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &e| {
             let c = mesh.element_centre[e as usize];
             (lo.min(c), hi.max(c))
-        },
-    );
+        });
     let d = hi - lo;
     let axis = if d.x >= d.y && d.x >= d.z {
         0

@@ -144,9 +144,7 @@ impl<V: Fn(Vec3, Vec3) -> bool + Sync> Refiner<'_, V> {
             // the values the dense matrix would; a larger node's are stratified by area.
             let x = match p.is_leaf() {
                 true => self.element_point(p, k, n),
-                false => self
-                    .h
-                    .point(self.mesh, p, (k as f32 + a) / n as f32, b, c),
+                false => self.h.point(self.mesh, p, (k as f32 + a) / n as f32, b, c),
             };
             let y = match (q.is_leaf(), p.is_leaf()) {
                 (true, true) => {
@@ -179,7 +177,8 @@ impl<V: Fn(Vec3, Vec3) -> bool + Sync> Refiner<'_, V> {
                     0.0
                 }
             };
-            if !(factor > 0.0) {
+            // (NaN from a degenerate point counts as nothing.)
+            if factor.is_nan() || factor <= 0.0 {
                 continue;
             }
             tried += 1;

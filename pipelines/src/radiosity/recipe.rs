@@ -753,11 +753,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         "no punctual light to shoot onto the patches",
     );
     r.add(StageSystems::Radiosity, receive_ambient_light);
-    r.add_run_if(
-        StageSystems::Radiosity,
-        link_elements,
-        hierarchical_links,
-    );
+    r.add_run_if(StageSystems::Radiosity, link_elements, hierarchical_links);
     r.add(StageSystems::Radiosity, solve_radiosity);
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
