@@ -46,6 +46,8 @@ use super::display::{
 };
 use super::final_gather::{final_gather_on, gather_direct_light, separate_direct_light};
 use super::hemicube::hemicube_form_factors;
+use super::hierarchy::ElementHierarchy;
+use super::links::{LinkSettings, refine_links};
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
 use super::punctual::reflected_direct_light;
@@ -53,8 +55,8 @@ use super::ray_cast::ray_cast_form_factors;
 use super::shot_rows::{element_row_sums, shoot_progressively, shot_bytes};
 use super::solve::progressive::ambient_term;
 use super::solve::{
-    RadiosityEquation, Solution, Status, Step, Stopping, dot_row_f32, narrow, solve_gauss_seidel,
-    solve_jacobi, solve_progressive,
+    HierarchicalSystem, RadiosityEquation, ShootingSystem, Solution, Status, Step, Stopping,
+    dot_row_f32, narrow, solve_gauss_seidel, solve_hierarchical, solve_jacobi, solve_progressive,
 };
 use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
@@ -135,8 +137,12 @@ pub fn mesh_into_patches(
                 s.solution = None;
             }
         }
+        if settings.solver != SolverKind::Hierarchical {
+            s.hierarchy = Default::default();
+            s.links = Default::default();
+        }
         if !settings.dense() {
-            // Progressive refinement keeps no matrix: drop the last dense run's.
+            // Progressive and hierarchical radiosity keep no matrix: drop the last dense run's.
             s.element_form_factors = Default::default();
             s.patch_form_factors = None;
             s.checks = Default::default();
@@ -215,6 +221,97 @@ pub fn compute_form_factors(
         "form_factor_bytes",
         (s.element_form_factors.bytes() + s.patch_form_factors.as_ref().map_or(0, |f| f.bytes()))
             as u64,
+    );
+}
+
+/// Run condition of [`link_elements`]: hierarchical radiosity's links replace the matrix.
+pub fn hierarchical_links(settings: Res<RadiositySettings>) -> bool {
+    settings.solver == SolverKind::Hierarchical
+}
+
+/// First pass, step 3c (hierarchical radiosity only, [`hierarchical_links`]; after the lights
+/// and the ambient term, as its oracle needs E): a quadtree per polygon down to the elements
+/// and the links between them (HSA91), visibility by the scene BVH. Links are refined twice:
+/// by the form factor alone (at 4 `link_epsilon`), solved to 1e-2, then again by B·F with each
+/// source's radiosity over the scene's mean from that solution. Reports `hierarchical_nodes`,
+/// `hierarchical_links`, `hierarchical_rays` (both refinements), `hierarchical_bytes` (nodes
+/// and links) and `form_factor_bytes` (the same).
+pub fn link_elements(
+    world: Res<WorldBatch>,
+    settings: Res<RadiositySettings>,
+    mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
+) {
+    let s = &mut *solution;
+    if s.stale {
+        let start = Instant::now();
+        s.hierarchy = ElementHierarchy::new(&s.mesh);
+        let bvh = visibility_of(&world);
+        let link = LinkSettings {
+            epsilon: settings.link_epsilon,
+            rays: settings.link_rays,
+            offset: 1e-4 * extent(&s.mesh),
+        };
+        let visible = |a: Vec3, b: Vec3| bvh.visible(a, b);
+        // The rough pass at four times the threshold: its B only weighs the oracle.
+        let rough_link = LinkSettings {
+            epsilon: (4.0 * link.epsilon).min(0.5),
+            ..link
+        };
+        let by_form_factor = refine_links(&s.hierarchy, &s.mesh, rough_link, None, &visible);
+        // A rough solution for the B·F oracle.
+        let rough = {
+            let sys = HierarchicalSystem {
+                hierarchy: &s.hierarchy,
+                links: &by_form_factor,
+                elements: ShootingSystem {
+                    element_area: &s.mesh.element_area,
+                    element_reflectance: &s.element_reflectance,
+                    element_emission: &s.element_emission,
+                    element_patch: &s.mesh.element_patch,
+                    patch_area: &s.mesh.patch_area,
+                },
+            };
+            let stop = Stopping {
+                tolerance: 1e-2,
+                max_iterations: 200,
+                deadline: None,
+            };
+            solve_hierarchical(&sys, &stop, &mut |_| {}).element_radiosity
+        };
+        let brightness: Vec<f32> = rough.iter().map(|b| b.x + b.y + b.z).collect();
+        let (power, area) = brightness
+            .iter()
+            .zip(&s.mesh.element_area)
+            .fold((0.0f64, 0.0f64), |(p, a), (b, e)| {
+                (p + f64::from(*b) * f64::from(*e), a + f64::from(*e))
+            });
+        let mean = if area > 0.0 { power / area } else { 0.0 };
+        s.links = if mean > 0.0 && mean.is_finite() {
+            let weight: Vec<f32> = s
+                .hierarchy
+                .pull(&brightness)
+                .iter()
+                .map(|b| (f64::from(*b) / mean) as f32)
+                .collect();
+            let mut by_brightness =
+                refine_links(&s.hierarchy, &s.mesh, link, Some(&weight), &visible);
+            by_brightness.rays += by_form_factor.rays;
+            by_brightness
+        } else {
+            by_form_factor
+        };
+        s.seconds.form_factors = start.elapsed().as_secs_f64();
+    }
+    let bytes = (s.hierarchy.bytes() + s.links.bytes()) as u64;
+    counts.set("hierarchical_nodes", s.hierarchy.nodes.len() as u64);
+    counts.set("hierarchical_links", s.links.links.len() as u64);
+    counts.set("hierarchical_rays", s.links.rays);
+    counts.set("hierarchical_bytes", bytes);
+    counts.set("form_factor_bytes", bytes);
+    counts.set(
+        "form_factor_microseconds",
+        (s.seconds.form_factors * 1e6) as u64,
     );
 }
 
@@ -337,6 +434,8 @@ pub fn solve_radiosity(
             deadline,
         };
         let progressive = settings.solver == SolverKind::Progressive;
+        // Shooting and hierarchical radiosity report element radiosities, the others patches'.
+        let per_element = progressive || settings.solver == SolverKind::Hierarchical;
         let solved = {
             let s_ref = &*s;
             let eq = RadiosityEquation {
@@ -365,7 +464,7 @@ pub fn solve_radiosity(
                 }
                 let mut b = narrow(step.radiosity);
                 // Shooting reports elements; the gathering solvers patches.
-                let (area, rho) = if progressive {
+                let (area, rho) = if per_element {
                     (&s_ref.mesh.element_area[..], &s_ref.element_reflectance[..])
                 } else {
                     (eq.area, eq.reflectance)
@@ -376,7 +475,7 @@ pub fn solve_radiosity(
                         *bi += *rho * ambient;
                     }
                 }
-                let eb = if progressive {
+                let eb = if per_element {
                     b
                 } else {
                     gather_elements(s_ref, &b)
@@ -420,6 +519,20 @@ pub fn solve_radiosity(
                         &mut observe,
                     ))
                 }
+                SolverKind::Hierarchical => {
+                    let sys = HierarchicalSystem {
+                        hierarchy: &s_ref.hierarchy,
+                        links: &s_ref.links,
+                        elements: ShootingSystem {
+                            element_area: &s_ref.mesh.element_area,
+                            element_reflectance: &s_ref.element_reflectance,
+                            element_emission: &s_ref.element_emission,
+                            element_patch: &s_ref.mesh.element_patch,
+                            patch_area: &s_ref.mesh.patch_area,
+                        },
+                    };
+                    Solved::Hierarchical(solve_hierarchical(&sys, &stop, &mut observe))
+                }
             };
             if dir.is_some() {
                 counts.set("progressive_images_written", written);
@@ -435,6 +548,10 @@ pub fn solve_radiosity(
             Solved::Patches(solved) => {
                 let b = gather_elements(s, &solved.radiosity);
                 (solved, b)
+            }
+            Solved::Hierarchical(h) => {
+                let b = h.element_radiosity;
+                (h.patches, b)
             }
             Solved::Elements(shot) => {
                 // The image shows the final solution, with the ambient term if shooting
@@ -515,6 +632,8 @@ pub fn solve_radiosity(
 enum Solved {
     Patches(Solution),
     Elements(super::solve::shooting::ShootingSolution),
+    /// Hierarchical radiosity's leaves (elements), no unshot energy.
+    Hierarchical(super::solve::shooting::ShootingSolution),
 }
 
 /// Writes one intermediate image as an sRGB PNG after the scene's overflow control.
@@ -589,7 +708,11 @@ pub fn solve_with(
     match solver {
         SolverKind::Jacobi => solve_jacobi(&eq, stop, observe),
         SolverKind::GaussSeidel => solve_gauss_seidel(&eq, stop, observe),
-        SolverKind::Progressive => solve_progressive(&eq, stop, 0, observe),
+        // The matrix's patches have no hierarchy: shooting its columns is the matrix-free
+        // solvers' algebra.
+        SolverKind::Progressive | SolverKind::Hierarchical => {
+            solve_progressive(&eq, stop, 0, observe)
+        }
     }
 }
 
@@ -644,6 +767,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         final_gather_on,
     );
     r.add(StageSystems::Radiosity, receive_ambient_light);
+    r.add_run_if(StageSystems::Radiosity, link_elements, hierarchical_links);
     r.add(StageSystems::Radiosity, solve_radiosity);
     r.add_run_if(
         StageSystems::Radiosity,
