@@ -3,7 +3,7 @@
 //! the BVH's leaf order so a leaf reads contiguous memory. Rebuilt only when the batch changed (bevy's change detection: a camera move does not touch it).
 //!
 //! CWBVH over BVH2 by measurement: on the 1M-triangle sphere it traces primary rays about 1.6x
-//! faster (see `examples/ray_bench.rs`).
+//! faster (see `examples/ray_bench/`).
 
 use std::time::Instant;
 
@@ -57,6 +57,39 @@ pub struct SceneBvh {
     isa: Isa,
     /// Detail polygons, preferred over their base at the same `t`.
     details: DetailHits,
+}
+
+/// Nodes and triangles tested by the queries counted into it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraversalCounts {
+    /// Internal nodes whose children were tested.
+    pub nodes: u64,
+    /// Triangles tested.
+    pub triangles: u64,
+}
+
+/// Where a traversal counts its work: `()` counts nothing (and compiles to nothing).
+pub(crate) trait Tally {
+    fn node(&mut self);
+    fn triangle(&mut self);
+}
+
+impl Tally for () {
+    #[inline(always)]
+    fn node(&mut self) {}
+    #[inline(always)]
+    fn triangle(&mut self) {}
+}
+
+impl Tally for TraversalCounts {
+    #[inline(always)]
+    fn node(&mut self) {
+        self.nodes += 1;
+    }
+    #[inline(always)]
+    fn triangle(&mut self) {
+        self.triangles += 1;
+    }
 }
 
 /// A refit is kept while the tree's surface-area proxy stays within this factor of the built
@@ -181,13 +214,53 @@ impl SceneBvh {
         self.bvh.as_ref().map_or(0, |b| b.nodes.len())
     }
 
+    /// The surface area heuristic's cost of the tree (MacDonald and Booth 1990): the expected
+    /// node tests (cost 1 each) and triangle tests (cost 1 each) of a ray through the root's
+    /// box, every child box weighted by its area over the root's. The boxes are the quantised
+    /// ones the traversal reads.
+    #[must_use]
+    pub fn sah_cost(&self) -> f64 {
+        self.bvh.as_ref().map_or(0.0, sah_cost)
+    }
+
     /// The nearest hit in `(t_min, t_max)`, ignoring batch triangle `skip` (the triangle a
     /// secondary ray leaves: a plane cannot be re-entered).
     #[must_use]
     pub fn closest_hit(&self, ray: &Ray, skip: Option<u32>) -> Option<Hit> {
+        self.closest_hit_tallied(ray, skip, &mut ())
+    }
+
+    /// [`Self::closest_hit`], adding the nodes and triangles it tests to `tally` (what the
+    /// benchmark reports per ray).
+    #[must_use]
+    pub fn closest_hit_counted(
+        &self,
+        ray: &Ray,
+        skip: Option<u32>,
+        tally: &mut TraversalCounts,
+    ) -> Option<Hit> {
+        self.closest_hit_tallied(ray, skip, tally)
+    }
+
+    #[inline(always)]
+    fn closest_hit_tallied(
+        &self,
+        ray: &Ray,
+        skip: Option<u32>,
+        tally: &mut impl Tally,
+    ) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        let hit = with_axes!(pre.k, closest_hit_dispatch, self, bvh, &pre, ray, skip)?;
+        let hit = with_axes!(
+            pre.k,
+            closest_hit_dispatch,
+            self,
+            bvh,
+            &pre,
+            ray,
+            skip,
+            tally
+        )?;
         Some(self.details.prefer(ray, hit, skip))
     }
 
@@ -433,6 +506,61 @@ fn sah_proxy(bvh: &CwBvh) -> f64 {
         .sum()
 }
 
+/// [`SceneBvh::sah_cost`]: node and triangle tests, each child box weighted by its surface
+/// area over the root's (the root's own test counts 1).
+fn sah_cost(bvh: &CwBvh) -> f64 {
+    let area = |n: &CwBvhNode, c: usize| {
+        let e = n.compute_extent();
+        let d = |lo: u8, hi: u8, e: f32| f64::from(hi.saturating_sub(lo)) * f64::from(e);
+        let x = d(n.child_min_x[c], n.child_max_x[c], e.x);
+        let y = d(n.child_min_y[c], n.child_max_y[c], e.y);
+        let z = d(n.child_min_z[c], n.child_max_z[c], e.z);
+        x * y + y * z + z * x
+    };
+    let root = &bvh.nodes[0];
+    let root_area: f64 = {
+        let (mut lo, mut hi) = ([u8::MAX; 3], [0u8; 3]);
+        for c in (0..8).filter(|&c| root.child_meta[c] != 0) {
+            for (a, (mins, maxs)) in [
+                (&root.child_min_x, &root.child_max_x),
+                (&root.child_min_y, &root.child_max_y),
+                (&root.child_min_z, &root.child_max_z),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                lo[a] = lo[a].min(mins[c]);
+                hi[a] = hi[a].max(maxs[c]);
+            }
+        }
+        let e = root.compute_extent();
+        let d = [0, 1, 2].map(|a| f64::from(hi[a] - lo[a]) * f64::from(e[a]));
+        d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    };
+    if root_area <= 0.0 {
+        return 1.0;
+    }
+    let below: f64 = bvh
+        .nodes
+        .par_iter()
+        .map(|n| {
+            (0..8)
+                .filter(|&c| n.child_meta[c] != 0)
+                .map(|c| {
+                    // An internal child costs its node test; a leaf its triangle tests.
+                    let tests = if n.imask & (1 << c) != 0 {
+                        1.0
+                    } else {
+                        f64::from((n.child_meta[c] >> 5).count_ones())
+                    };
+                    area(n, c) * tests
+                })
+                .sum::<f64>()
+        })
+        .sum();
+    1.0 + below / root_area
+}
+
 /// One packet for the axis permutation `(KX, KY, KZ)` its rays share, [`packet::traverse`]
 /// compiled for the scene's instruction set (with AVX2 eight children per instruction).
 #[inline(always)]
@@ -491,10 +619,11 @@ fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     pre: &RayPrecomputed,
     ray: &Ray,
     skip: Option<u32>,
+    tally: &mut impl Tally,
 ) -> Option<Hit> {
     scene.isa.run(
         #[inline(always)]
-        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip),
+        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, tally),
     )
 }
 
@@ -522,6 +651,7 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     pre: &RayPrecomputed,
     ray: &Ray,
     skip: Option<u32>,
+    tally: &mut impl Tally,
 ) -> Option<Hit> {
     let mut traverse_ray = ray.to_obvhs();
     let mut best: Option<(u32, TriangleHit)> = None;
@@ -531,9 +661,13 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
         bvh,
         node,
         state,
-        intersect_node(node, &traverse_ray, state.oct_inv4),
+        {
+            tally.node();
+            intersect_node(node, &traverse_ray, state.oct_inv4)
+        },
         {
             let slot = state.primitive_id as usize;
+            tally.triangle();
             if skip != Some(scene.triangle[slot])
                 && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                     pre,

@@ -15,7 +15,7 @@ pub mod packet;
 pub mod ray;
 pub mod watertight;
 
-pub use bvh::{Hit, SceneBvh, build_scene_bvh};
+pub use bvh::{Hit, SceneBvh, TraversalCounts, build_scene_bvh};
 pub use offset::{offset_ray_origin, point_error};
 pub use packet::PACKET;
 pub use ray::{Ray, RayError};

@@ -8,6 +8,11 @@
 //! ```text
 //! cargo run --release --example ray_bench [-- --frames N] [--only TEXT]
 //! ```
+//!
+//! `--anchor DIR` instead traces the triangles and rays Embree is given by
+//! `benches/anchors/embree_side_by_side.py`, the same way (see `anchor.rs`).
+
+mod anchor;
 
 use std::f32::consts::PI;
 use std::time::Instant;
@@ -249,10 +254,52 @@ struct Args {
     /// Keep the rows whose label contains TEXT.
     #[arg(long, value_name = "TEXT")]
     only: Option<String>,
+    /// Trace the anchor's triangles and rays from DIR instead (see `anchor.rs`).
+    #[arg(long, value_name = "DIR")]
+    anchor: Option<std::path::PathBuf>,
+    /// Anchor: timed repetitions of each query.
+    #[arg(long, default_value_t = 3)]
+    reps: usize,
+    /// Anchor: thread counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    threads: Vec<usize>,
+    /// Anchor: queries (single, p8, occ1, occ8), comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "single,p8,occ1,occ8")]
+    modes: Vec<String>,
+    /// Anchor: ray sets (files SET_o.bin, SET_d.bin), comma separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "primary,primary_tiled,bounce,random"
+    )]
+    sets: Vec<String>,
+    /// Anchor: only the first N rays of each set (0: all).
+    #[arg(long, default_value_t = 0)]
+    limit: usize,
+    /// Anchor: leave out the nodes and triangles per ray (for instruction counts).
+    #[arg(long)]
+    no_stats: bool,
 }
 
 fn main() {
-    let Args { frames, only } = clap::Parser::parse();
+    let args: Args = clap::Parser::parse();
+    if let Some(dir) = args.anchor {
+        let a = anchor::AnchorArgs {
+            dir,
+            reps: args.reps,
+            threads: args.threads,
+            modes: args.modes,
+            sets: args.sets,
+            limit: args.limit,
+            stats: !args.no_stats,
+        };
+        if let Err(e) = anchor::run(&a) {
+            eprintln!("ray_bench: {e}");
+            std::process::exit(1);
+        }
+        return;
+    }
+    let Args { frames, only, .. } = args;
     let wanted = |label: &str| only.as_deref().is_none_or(|o| label.contains(o));
     println!(
         "threads: {}\n\n| scene | triangles | BVH build | hits | primary Mrays/s | shadow Mrays/s | primary per CPU x threads | shadow per CPU x threads | packet primary Mrays/s | packet shadow Mrays/s | packet primary per CPU x threads | packet shadow per CPU x threads |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
