@@ -19,8 +19,8 @@ $TMPDIR/anchor_rays, and `cargo build --release --example ray_bench`):
   python3 benches/anchors/embree_side_by_side.py [--scenes sphere_1m] [--rounds 3] [--reps 3]
          [--threads 1,2] [--callgrind 65536]
 --callgrind N also counts instructions per ray (valgrind's callgrind over the tracing
-functions only, 1 thread, the first N rays of each set), since these VMs have no readable
-hardware counters.
+functions only, 1 thread, the first N rays of --callgrind-sets, default primary_tiled, for
+--callgrind-modes, default single,occ1), since these VMs have no readable hardware counters.
 """
 import argparse, json, os, subprocess, sys, tempfile
 from pathlib import Path
@@ -137,13 +137,13 @@ def compile_harness(d):
     return exe
 
 
-def write_bins(raydir, name, out):
+def write_bins(raydir, name, out, wanted=SETS):
     """The scene's triangles and ray sets as raw little-endian float32/uint32 triples."""
     os.makedirs(out, exist_ok=True)
     np.load(os.path.join(raydir, f"{name}_V.npy")).astype("<f4").tofile(os.path.join(out, "V.bin"))
     np.load(os.path.join(raydir, f"{name}_F.npy")).astype("<u4").tofile(os.path.join(out, "F.bin"))
     sets = []
-    for rs in SETS:
+    for rs in wanted:
         base = "primary" if rs == "primary_tiled" else rs
         of = os.path.join(raydir, f"{name}_{base}_o.npy")
         if not os.path.exists(of):
@@ -184,11 +184,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--raydir", default=os.path.join(tempfile.gettempdir(), "anchor_rays"))
     ap.add_argument("--scenes", default="sphere_1m")
+    ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--foley", default=str(REPO / "target" / "release" / "examples" / "ray_bench"))
     ap.add_argument("--callgrind", type=int, default=0, help="also count instructions per ray over N rays")
+    ap.add_argument("--callgrind-sets", default="primary_tiled")
+    ap.add_argument("--callgrind-modes", default="single,occ1")
     ap.add_argument("--json")
     a = ap.parse_args()
     runs = {}  # (scene, side, set, mode, threads) -> [seconds]
@@ -200,7 +203,7 @@ def main():
         exe = compile_harness(d)
         dirs = {}
         for name in a.scenes.split(","):
-            dirs[name] = (os.path.join(d, name), write_bins(a.raydir, name, os.path.join(d, name)))
+            dirs[name] = (os.path.join(d, name), write_bins(a.raydir, name, os.path.join(d, name), a.sets.split(",")))
         sides = [("embree", [exe, "{dir}", "0"]), ("embree-robust", [exe, "{dir}", "1"]), ("foley", None)]
         for rnd in range(a.rounds):
             for name, (sd, sets) in dirs.items():
@@ -224,8 +227,8 @@ def main():
         if a.callgrind:
             for name, (sd, sets) in dirs.items():
                 for side in ("embree", "embree-robust", "foley"):
-                    for mode in (FOLEY_MODES.split(",") if side == "foley" else EMBREE_MODES.split(",")):
-                        for rs in sets:
+                    for mode in a.callgrind_modes.split(","):
+                        for rs in [s for s in a.callgrind_sets.split(",") if s in sets]:
                             n = a.callgrind
                             if side == "foley":
                                 cmd = [a.foley, "--anchor", sd, "--reps", "1", "--threads", "1", "--modes", mode,

@@ -21,7 +21,9 @@ use super::detail::DetailHits;
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
+use super::single;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
+use super::wide::WideNode;
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
 use crate::simd::Isa;
@@ -41,6 +43,8 @@ pub struct Hit {
 #[derive(Resource, Default)]
 pub struct SceneBvh {
     bvh: Option<CwBvh>,
+    /// The nodes decoded for the single-ray walk (same order as the CWBVH's).
+    wide: Vec<WideNode>,
     /// Vertices of each leaf slot's triangle.
     positions: Vec<[Vec3; 3]>,
     /// Batch triangle of each leaf slot.
@@ -109,6 +113,7 @@ impl SceneBvh {
                 Triangle { v0, v1, v2 }
             })
             .collect();
+        let mut wide = Vec::new();
         let (bvh, positions, triangle) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
@@ -135,7 +140,7 @@ impl SceneBvh {
                 })
                 .collect();
             let mut nodes = std::mem::take(&mut bvh.nodes);
-            requantise(&mut nodes, &positions);
+            wide = requantise(&mut nodes, &positions);
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -144,6 +149,7 @@ impl SceneBvh {
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
         Self {
             bvh,
+            wide,
             positions,
             triangle,
             depth,
@@ -175,7 +181,7 @@ impl SceneBvh {
             .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
             .collect();
         let mut nodes = bvh.nodes.clone();
-        requantise(&mut nodes, &positions);
+        let wide = requantise(&mut nodes, &positions);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -184,6 +190,7 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
+        self.wide = wide;
         self.positions = positions;
         self.details = DetailHits::new(batch);
         self.build_seconds = start.elapsed().as_secs_f64();
@@ -206,6 +213,12 @@ impl SceneBvh {
     #[must_use]
     pub fn is_empty(&self) -> bool {
         self.triangle.is_empty()
+    }
+
+    /// Levels of the tree.
+    #[cfg(test)]
+    pub(crate) fn depth(&self) -> usize {
+        self.depth
     }
 
     /// Number of BVH nodes.
@@ -385,7 +398,14 @@ impl SceneBvh {
     /// Whether anything blocks `ray` in `(t_min, t_max)` (any hit ends the search).
     #[must_use]
     pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
-        !self.for_each_hit(ray, skip, |_| false)
+        if self.bvh.is_none() {
+            return false;
+        }
+        if !single::fits(self.depth, self.positions.len()) {
+            return !self.for_each_hit(ray, skip, |_| false);
+        }
+        let pre = RayPrecomputed::new(ray);
+        with_axes!(pre.k, any_hit_dispatch, self, &pre, ray, skip)
     }
 
     /// Whether the segment from `a` to `b` is free of geometry (both ends excluded by a
@@ -410,17 +430,22 @@ impl SceneBvh {
 /// `255 e` falls short of the extent and the clamped child box misses a sliver of its
 /// geometry: rays aimed at vertices there escaped a closed mesh. Here the scale is checked in
 /// f64 and the quantised bounds round outwards exactly.
-fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) {
+///
+/// Returns the decoded nodes the single-ray walk reads, from the same exact child bounds.
+fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode> {
     let mut bounds = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); nodes.len()];
+    let empty = WideNode::new(&CwBvhNode::default(), &[(Vec3::ZERO, Vec3::ZERO); 8]);
+    let mut wide = vec![empty; nodes.len()];
     // Bottom up, one level at a time: a level's children all lie in the levels below it.
     for level in levels(nodes).into_iter().rev() {
         let (above, below) = bounds.split_at_mut(level.end);
         let offset = level.end;
         nodes[level.clone()]
             .par_iter_mut()
-            .zip(above[level].par_iter_mut())
+            .zip(above[level.clone()].par_iter_mut())
+            .zip(wide[level].par_iter_mut())
             .with_min_len(64)
-            .for_each(|(node, out)| {
+            .for_each(|((node, out), wide)| {
                 let mut child = [(Vec3::INFINITY, Vec3::NEG_INFINITY); 8];
                 for (c, bounds) in child.iter_mut().enumerate() {
                     if node.child_meta[c] == 0 {
@@ -436,9 +461,11 @@ fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) {
                             .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
                     };
                 }
+                *wide = WideNode::new(node, &child);
                 *out = quantise(node, &child);
             });
     }
+    wide
 }
 
 /// Sets `node`'s origin, scales and quantised child boxes from the exact `child` bounds and
@@ -627,6 +654,31 @@ fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     )
 }
 
+/// [`single::traverse`] for any hit, compiled for the scene's instruction set.
+#[inline(always)]
+fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+) -> bool {
+    scene.isa.run(
+        #[inline(always)]
+        || {
+            single::traverse::<KX, KY, KZ, true>(
+                &scene.wide,
+                &scene.positions,
+                &scene.triangle,
+                pre,
+                &mut ray.to_obvhs(),
+                skip,
+                &mut (),
+            )
+            .is_some()
+        },
+    )
+}
+
 /// [`each_hit_axes`] compiled for the scene's instruction set, as [`closest_hit_dispatch`].
 #[inline(always)]
 fn each_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
@@ -654,6 +706,23 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     tally: &mut impl Tally,
 ) -> Option<Hit> {
     let mut traverse_ray = ray.to_obvhs();
+    if single::fits(scene.depth, scene.positions.len()) {
+        let best = single::traverse::<KX, KY, KZ, false>(
+            &scene.wide,
+            &scene.positions,
+            &scene.triangle,
+            pre,
+            &mut traverse_ray,
+            skip,
+            tally,
+        );
+        return best.map(|(slot, h)| Hit {
+            t: h.t,
+            triangle: scene.triangle[slot as usize],
+            barycentric: h.barycentric,
+        });
+    }
+    // A tree too deep for the sorted walk's stack: obvhs's walk, in the octant's order.
     let mut best: Option<(u32, TriangleHit)> = None;
     let mut state = bvh.new_traversal(traverse_ray.direction);
     let mut node;

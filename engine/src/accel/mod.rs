@@ -4,6 +4,9 @@
 //! Jakob and Humphreys, PBRT 3.9), so secondary rays neither re-hit their surface nor leak, at
 //! any scale.
 //!
+//! Single rays walk decoded nodes ([`wide`]) nearest child first ([`single`]); packets walk the
+//! CWBVH's quantised nodes ([`packet`]).
+//!
 //! The radiosity pipeline's ray-cast form factors use [`SceneBvh::occluded`] for visibility.
 
 pub mod bvh;
@@ -13,7 +16,9 @@ pub mod node;
 pub mod offset;
 pub mod packet;
 pub mod ray;
+pub mod single;
 pub mod watertight;
+pub mod wide;
 
 pub use bvh::{Hit, SceneBvh, TraversalCounts, build_scene_bvh};
 pub use offset::{offset_ray_origin, point_error};

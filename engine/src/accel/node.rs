@@ -28,16 +28,16 @@ pub(crate) fn min(a: f32, b: f32) -> f32 {
     if a < b { a } else { b }
 }
 
-/// The hit mask of `node`'s children for `ray` (the layout obvhs's `traverse!` expects). The
-/// eight children are tested in one loop of plain lanes, which compiles to eight-wide
-/// instructions where AVX2 is enabled (see `Isa::run` in `crate::simd`).
+/// The slab test of `ray` against `node`'s eight children: bit `c` of the mask is set when child
+/// slot `c` is in use and its box is hit, and `near[c]` is its entry distance. The eight
+/// children are tested in one loop of plain lanes, which compiles to eight-wide instructions
+/// where AVX2 is enabled (see `Isa::run` in `crate::simd`).
 #[must_use]
 #[inline(always)]
-pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+pub fn child_hits(node: &CwBvhNode, ray: &Ray) -> (u32, [f32; 8]) {
     let e = node.compute_extent();
     let d = Vec3A::from(node.p) - ray.origin;
     let inv = ray.inv_direction;
-    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let pick = |lo: &'_ [u8; 8], hi: &'_ [u8; 8], neg: bool| -> ([f32; 8], [f32; 8]) {
         let (near, far) = if neg { (hi, lo) } else { (lo, hi) };
         (near.map(f32::from), far.map(f32::from))
@@ -46,6 +46,7 @@ pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     let (ny, fy) = pick(&node.child_min_y, &node.child_max_y, ray.direction.y < 0.0);
     let (nz, fz) = pick(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0);
     let widen = 1.0 + 2.0 * gamma(3);
+    let mut near = [0f32; 8];
     let mut hit = [0u32; 8];
     for c in 0..8 {
         // Plane distances as (plane - origin) / direction: q e is exact (q < 256, e a power of
@@ -56,15 +57,31 @@ pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
         let y1 = (fy[c] * e.y + d.y) * inv.y;
         let z0 = (nz[c] * e.z + d.z) * inv.z;
         let z1 = (fz[c] * e.z + d.z) * inv.z;
-        let near = max(max(max(x0, y0), z0), ray.tmin);
+        near[c] = max(max(max(x0, y0), z0), ray.tmin);
         let far = min(min(min(x1, y1), z1), ray.tmax) * widen;
-        hit[c] = u32::from(near <= far);
+        hit[c] = u32::from(near[c] <= far);
     }
-    // Empty slots have no child bits, so their lanes add nothing.
+    // Apart from the lanes above, which stay eight wide only while they have no branch.
+    let valid = node.child_meta.map(|m| u32::from(m != 0));
+    let mut lanes = [0u32; 8];
+    for c in 0..8 {
+        lanes[c] = (hit[c] & valid[c]) << c;
+    }
+    let mask = lanes.iter().fold(0, |mask, lane| mask | lane);
+    (mask, near)
+}
+
+/// The hit mask of `node`'s children for `ray` in the layout obvhs's `traverse!` expects
+/// ([`child_hits`]' test).
+#[must_use]
+#[inline(always)]
+pub fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    let (hit, _) = child_hits(node, ray);
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
     let (bits, index) = (child_bits8.to_le_bytes(), bit_index8.to_le_bytes());
     let mut lanes = [0u32; 8];
     for c in 0..8 {
-        lanes[c] = (u32::from(bits[c]) * hit[c]) << index[c];
+        lanes[c] = (u32::from(bits[c]) * ((hit >> c) & 1)) << index[c];
     }
     lanes.iter().fold(0, |mask, lane| mask | lane)
 }

@@ -130,12 +130,12 @@ impl<const N: usize> Packet<N> {
                 p.shear[a][i] = pre.shear[a];
             }
             p.origin[i] = o.origin.into();
-            p.inv[i] = o.inv_direction.into();
-            p.neg[i] = [
-                r.direction.x < 0.0,
-                r.direction.y < 0.0,
-                r.direction.z < 0.0,
-            ];
+            // True reciprocals, as the single-ray walk (`super::single`): a ray lying in a box
+            // face's plane sees that slab as unbounded, not as an exit at ~0; a 0 x inf lane is
+            // NaN, which the min and max turn into the ray's own interval.
+            let inv = Vec3::ONE / r.direction;
+            p.inv[i] = inv;
+            p.neg[i] = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
             p.t_min[i] = r.t_min;
             p.t_max[i] = r.t_max;
             p.active |= 1 << i;

@@ -1,0 +1,274 @@
+//! Single-ray traversal of the CWBVH, nearest child first. At each node the eight child boxes
+//! are tested at once ([`WideNode::hits`]) and the children hit are pushed on a stack sorted by
+//! entry distance, nearest on top; leaves go on the stack like nodes, so a closest-hit ray
+//! meets the nearest triangles first, and an entry whose box starts beyond the nearest hit so
+//! far is dropped without reading its node. obvhs's `traverse!` visits children in the ray
+//! octant's fixed order and re-tests every child of a node it has entered: on the 1M sphere's
+//! primary rays this walk tests fewer nodes and triangles (`ray_bench --anchor`). An any-hit
+//! ray returns at its first hit and skips the sort.
+//!
+//! The node test, the entry cut (`near <= t_max (1 + 2 gamma(3))`, the node test's widening)
+//! and the watertight triangle test are those of the other walks, so the nearest `t` is the
+//! one they find; where two triangles are hit at exactly that `t`, the order decides which.
+
+use arrayvec::ArrayVec;
+use glam::Vec3;
+
+use super::bvh::Tally;
+use super::offset::gamma;
+use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes};
+use super::wide::{LEAF, WideNode};
+
+/// Entries the stack may need: at most 7 siblings wait per level, plus one.
+pub(crate) const STACK: usize = 8 * 48;
+
+/// Most leaf slots an entry can name.
+const MAX_SLOTS: usize = 1 << 29;
+
+/// A node (index) or leaf (see [`LEAF`]) and the distance its box is entered at.
+#[derive(Clone, Copy)]
+struct Entry {
+    item: u32,
+    near: f32,
+}
+
+/// Whether a tree of `depth` levels over `slots` leaf slots fits the stack and the entries.
+#[must_use]
+pub(crate) fn fits(depth: usize, slots: usize) -> bool {
+    7 * depth + 8 <= STACK && slots < MAX_SLOTS
+}
+
+/// The nearest hit (leaf slot and hit) of the ray, or with `ANY` the first one found, skipping
+/// leaf slots whose batch triangle is `skip`. `ray` is the ray's obvhs form (its `tmax` is
+/// lowered as hits are found). The caller checks [`fits`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+    nodes: &[WideNode],
+    positions: &[[Vec3; 3]],
+    triangle: &[u32],
+    pre: &RayPrecomputed,
+    ray: &mut obvhs::ray::Ray,
+    skip: Option<u32>,
+    tally: &mut impl Tally,
+) -> Option<(u32, TriangleHit)> {
+    let widen = 1.0 + 2.0 * gamma(3);
+    // True reciprocals: a zero component gives an infinite one, so a ray lying in a box
+    // face's plane sees that slab as unbounded (obvhs's finite 1e20 would turn the box's
+    // ulp of padding into an exit at ~1e-25). The octant from the reciprocal's sign, so -0
+    // reads its planes the way -inf needs; a 0 x inf lane is NaN, which the min and max make
+    // the ray's own interval (the conservative side).
+    let o = Vec3::from(ray.origin);
+    let inv = Vec3::ONE / Vec3::from(ray.direction);
+    let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
+    // Uninitialised slots: zeroing 4.6 KB per ray would cost more than a primary ray's walk.
+    let mut stack: ArrayVec<Entry, STACK> = ArrayVec::new();
+    let mut best = None;
+    let mut current = Entry {
+        item: 0,
+        near: f32::NEG_INFINITY,
+    };
+    loop {
+        if current.near <= ray.tmax * widen {
+            if current.item & LEAF != 0 {
+                let start = ((current.item & !LEAF) >> 2) as usize;
+                let count = (current.item & 3) as usize;
+                for slot in start..start + count {
+                    tally.triangle();
+                    if skip == Some(triangle[slot]) {
+                        continue;
+                    }
+                    if let Some(h) =
+                        intersect_triangle_axes::<KX, KY, KZ>(pre, positions[slot], ray.tmax)
+                    {
+                        best = Some((slot as u32, h));
+                        if ANY {
+                            return best;
+                        }
+                        ray.tmax = h.t;
+                    }
+                }
+            } else {
+                tally.node();
+                let node = &nodes[current.item as usize];
+                let (mut hits, near) = node.hits(o, inv, neg, ray.tmin, ray.tmax);
+                let base = stack.len();
+                while hits != 0 {
+                    let c = hits.trailing_zeros() as usize;
+                    hits &= hits - 1;
+                    let e = Entry {
+                        item: node.child[c],
+                        near: near[c],
+                    };
+                    if ANY {
+                        stack.push(e);
+                        continue;
+                    }
+                    // Insertion from the top: the run above `base` stays farthest first.
+                    let mut j = stack.len();
+                    stack.push(e);
+                    let s = stack.as_mut_slice();
+                    while j > base && s[j - 1].near < e.near {
+                        s[j] = s[j - 1];
+                        j -= 1;
+                    }
+                    s[j] = e;
+                }
+            }
+        }
+        match stack.pop() {
+            Some(e) => current = e,
+            None => return best,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use crate::accel::{Ray, RayPrecomputed, SceneBvh, TraversalCounts, intersect_triangle};
+    use crate::batch::WorldBatch;
+    use crate::io::primitives::uv_sphere;
+
+    fn unit(k: u64) -> f32 {
+        let mut x = k.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((x ^ (x >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    fn v(k: u64) -> Vec3 {
+        Vec3::new(unit(k), unit(k + 1), unit(k + 2)) * 2.0 - 1.0
+    }
+
+    /// A closed UV sphere (shared vertices: rays through its vertices and edges must hit)
+    /// inside a soup of random small triangles, at scale `s` around `c`.
+    fn scene(s: f32, c: Vec3) -> WorldBatch {
+        let m = uv_sphere(1.0, 12, 16);
+        let mut positions: Vec<Vec3> = m.positions.iter().map(|p| c + *p * s).collect();
+        let mut triangles: Vec<[u32; 3]> = m
+            .indices
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
+        for i in 0..600u64 {
+            let centre = v(i * 11) * 2.5;
+            let n = positions.len() as u32;
+            for k in 0..3 {
+                positions.push(c + (centre + v(i * 11 + 3 + 3 * k) * 0.3) * s);
+            }
+            triangles.push([n, n + 1, n + 2]);
+        }
+        WorldBatch {
+            positions,
+            triangles,
+            ..WorldBatch::default()
+        }
+    }
+
+    /// The nearest hit over every triangle, and whether any is hit.
+    fn brute(batch: &WorldBatch, ray: &Ray, skip: Option<u32>) -> (Option<(f32, u32)>, bool) {
+        let pre = RayPrecomputed::new(ray);
+        let mut best: Option<(f32, u32)> = None;
+        for (i, t) in batch.triangles.iter().enumerate() {
+            if skip == Some(i as u32) {
+                continue;
+            }
+            let p = t.map(|k| batch.positions[k as usize]);
+            let t_max = best.map_or(ray.t_max, |b| b.0);
+            if let Some(h) = intersect_triangle(&pre, p, t_max) {
+                best = Some((h.t, i as u32));
+            }
+        }
+        let any = batch.triangles.iter().enumerate().any(|(i, t)| {
+            skip != Some(i as u32)
+                && intersect_triangle(&pre, t.map(|k| batch.positions[k as usize]), ray.t_max)
+                    .is_some()
+        });
+        (best, any)
+    }
+
+    /// The sorted walk's closest and any hit against brute force over all triangles: the same
+    /// `t` bit for bit, a triangle really hit at that `t`, the same occlusion; on random rays
+    /// (some with a `t_min`, a `t_max` or a skip), on rays from inside through every vertex and
+    /// edge midpoint of the closed sphere, and on rays along its edges.
+    #[test]
+    fn sorted_walk_matches_brute_force() {
+        for (s, c) in [
+            (1.0f32, Vec3::ZERO),
+            (1e-4, Vec3::splat(1e-3)),
+            (1.0, Vec3::splat(1e4)),
+        ] {
+            let batch = scene(s, c);
+            let bvh = SceneBvh::build(&batch);
+            assert!(super::fits(bvh_depth(&bvh), bvh.len()));
+            let mut rays: Vec<(Ray, Option<u32>)> = Vec::new();
+            for i in 0..3000u64 {
+                let o = c + v(i * 5) * 3.0 * s;
+                let t_min = if i % 7 == 0 { unit(i * 5 + 3) * s } else { 0.0 };
+                let t_max = if i % 3 == 0 { 2.0 * s } else { f32::INFINITY };
+                let skip = (i % 4 == 0).then_some((i % 200) as u32);
+                if let Ok(r) = Ray::new(o, v(i * 5 + 4), t_min, t_max) {
+                    rays.push((r, skip));
+                }
+            }
+            let sphere = &batch.triangles[..batch.triangles.len() - 600];
+            let inside = c + Vec3::new(0.013, -0.021, 0.007) * s;
+            for t in sphere {
+                for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                    let (pa, pb) = (batch.positions[a as usize], batch.positions[b as usize]);
+                    for target in [pa, 0.5 * (pa + pb)] {
+                        rays.push((
+                            Ray::new(inside, target - inside, 0.0, f32::INFINITY).unwrap(),
+                            None,
+                        ));
+                    }
+                    // Along the edge, from outside beyond one end.
+                    if let Ok(r) = Ray::new(pa + (pa - pb), pb - pa, 0.0, f32::INFINITY) {
+                        rays.push((r, None));
+                    }
+                }
+            }
+            let mut through = 0;
+            for (ray, skip) in &rays {
+                let (want, any) = brute(&batch, ray, *skip);
+                let mut counts = TraversalCounts::default();
+                let got = bvh.closest_hit_counted(ray, *skip, &mut counts);
+                match (want, got) {
+                    (None, None) => {}
+                    (Some((t, tri)), Some(h)) => {
+                        assert_eq!(
+                            t.to_bits(),
+                            h.t.to_bits(),
+                            "{ray:?}: brute {t} {tri}, walk {h:?}"
+                        );
+                        if h.triangle != tri {
+                            let p = batch.triangles[h.triangle as usize]
+                                .map(|k| batch.positions[k as usize]);
+                            let again = intersect_triangle(&RayPrecomputed::new(ray), p, ray.t_max);
+                            assert_eq!(again.map(|g| g.t.to_bits()), Some(t.to_bits()), "{ray:?}");
+                        }
+                        assert!(counts.triangles > 0 && counts.nodes > 0);
+                    }
+                    (w, g) => panic!("{ray:?} skip {skip:?}: brute {w:?}, walk {g:?}"),
+                }
+                assert_eq!(bvh.occluded(ray, *skip), any, "{ray:?} skip {skip:?}");
+                through += usize::from(skip.is_none() && ray.t_max.is_infinite() && any);
+            }
+            // Every ray from inside the closed sphere hits it.
+            let from_inside = rays.iter().filter(|(r, _)| r.origin == inside);
+            for (r, _) in from_inside {
+                assert!(
+                    bvh.closest_hit(r, None).is_some(),
+                    "scale {s}: {r:?} escaped"
+                );
+            }
+            assert!(through > rays.len() / 4, "scale {s}: only {through} hits");
+        }
+    }
+
+    fn bvh_depth(bvh: &SceneBvh) -> usize {
+        bvh.depth()
+    }
+}
