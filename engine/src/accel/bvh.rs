@@ -561,7 +561,7 @@ fn sah_cost(bvh: &CwBvh) -> f64 {
             }
         }
         let e = root.compute_extent();
-        let d = [0, 1, 2].map(|a| f64::from(hi[a] - lo[a]) * f64::from(e[a]));
+        let d = [0, 1, 2].map(|a| f64::from(hi[a].saturating_sub(lo[a])) * f64::from(e[a]));
         d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
     };
     if root_area <= 0.0 {

@@ -43,9 +43,10 @@ impl WideNode {
             // One ulp outwards: a ray with a zero direction component lying in a face's plane
             // (along a mesh edge on the box) computes an exit of exactly 0 there and would
             // miss the box; with the face an ulp away it is inside.
-            for a in 0..3 {
-                w.lo[a][c] = bounds[c].0[a].next_down();
-                w.hi[a][c] = bounds[c].1[a].next_up();
+            let (lo, hi) = bounds[c];
+            for (a, (wl, wh)) in w.lo.iter_mut().zip(w.hi.iter_mut()).enumerate() {
+                wl[c] = lo[a].next_down();
+                wh[c] = hi[a].next_up();
             }
             w.child[c] = if node.imask & (1 << c) != 0 {
                 node.child_base_idx + (u32::from(node.imask) & ((1u32 << c) - 1)).count_ones()
