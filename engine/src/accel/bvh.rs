@@ -3,7 +3,7 @@
 //! the BVH's leaf order so a leaf reads contiguous memory. Rebuilt only when the batch changed (bevy's change detection: a camera move does not touch it).
 //!
 //! CWBVH over BVH2 by measurement: on the 1M-triangle sphere it traces primary rays about 1.6x
-//! faster (see `examples/ray_bench.rs`).
+//! faster (see `examples/ray_bench/`).
 
 use std::time::Instant;
 
@@ -21,7 +21,9 @@ use super::detail::DetailHits;
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
+use super::single;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
+use super::wide::WideNode;
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
 use crate::simd::Isa;
@@ -41,6 +43,8 @@ pub struct Hit {
 #[derive(Resource, Default)]
 pub struct SceneBvh {
     bvh: Option<CwBvh>,
+    /// The nodes decoded for the single-ray walk (same order as the CWBVH's).
+    wide: Vec<WideNode>,
     /// Vertices of each leaf slot's triangle.
     positions: Vec<[Vec3; 3]>,
     /// Batch triangle of each leaf slot.
@@ -57,6 +61,39 @@ pub struct SceneBvh {
     isa: Isa,
     /// Detail polygons, preferred over their base at the same `t`.
     details: DetailHits,
+}
+
+/// Nodes and triangles tested by the queries counted into it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraversalCounts {
+    /// Internal nodes whose children were tested.
+    pub nodes: u64,
+    /// Triangles tested.
+    pub triangles: u64,
+}
+
+/// Where a traversal counts its work: `()` counts nothing (and compiles to nothing).
+pub(crate) trait Tally {
+    fn node(&mut self);
+    fn triangle(&mut self);
+}
+
+impl Tally for () {
+    #[inline(always)]
+    fn node(&mut self) {}
+    #[inline(always)]
+    fn triangle(&mut self) {}
+}
+
+impl Tally for TraversalCounts {
+    #[inline(always)]
+    fn node(&mut self) {
+        self.nodes += 1;
+    }
+    #[inline(always)]
+    fn triangle(&mut self) {
+        self.triangles += 1;
+    }
 }
 
 /// A refit is kept while the tree's surface-area proxy stays within this factor of the built
@@ -76,6 +113,7 @@ impl SceneBvh {
                 Triangle { v0, v1, v2 }
             })
             .collect();
+        let mut wide = Vec::new();
         let (bvh, positions, triangle) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
@@ -102,7 +140,7 @@ impl SceneBvh {
                 })
                 .collect();
             let mut nodes = std::mem::take(&mut bvh.nodes);
-            requantise(&mut nodes, &positions);
+            wide = requantise(&mut nodes, &positions);
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -111,6 +149,7 @@ impl SceneBvh {
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
         Self {
             bvh,
+            wide,
             positions,
             triangle,
             depth,
@@ -142,7 +181,7 @@ impl SceneBvh {
             .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
             .collect();
         let mut nodes = bvh.nodes.clone();
-        requantise(&mut nodes, &positions);
+        let wide = requantise(&mut nodes, &positions);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -151,6 +190,7 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
+        self.wide = wide;
         self.positions = positions;
         self.details = DetailHits::new(batch);
         self.build_seconds = start.elapsed().as_secs_f64();
@@ -175,19 +215,65 @@ impl SceneBvh {
         self.triangle.is_empty()
     }
 
+    /// Levels of the tree.
+    #[cfg(test)]
+    pub(crate) fn depth(&self) -> usize {
+        self.depth
+    }
+
     /// Number of BVH nodes.
     #[must_use]
     pub fn nodes(&self) -> usize {
         self.bvh.as_ref().map_or(0, |b| b.nodes.len())
     }
 
+    /// The surface area heuristic's cost of the tree (MacDonald and Booth 1990): the expected
+    /// node tests (cost 1 each) and triangle tests (cost 1 each) of a ray through the root's
+    /// box, every child box weighted by its area over the root's. The boxes are the quantised
+    /// ones the traversal reads.
+    #[must_use]
+    pub fn sah_cost(&self) -> f64 {
+        self.bvh.as_ref().map_or(0.0, sah_cost)
+    }
+
     /// The nearest hit in `(t_min, t_max)`, ignoring batch triangle `skip` (the triangle a
     /// secondary ray leaves: a plane cannot be re-entered).
     #[must_use]
     pub fn closest_hit(&self, ray: &Ray, skip: Option<u32>) -> Option<Hit> {
+        self.closest_hit_tallied(ray, skip, &mut ())
+    }
+
+    /// [`Self::closest_hit`], adding the nodes and triangles it tests to `tally` (what the
+    /// benchmark reports per ray).
+    #[must_use]
+    pub fn closest_hit_counted(
+        &self,
+        ray: &Ray,
+        skip: Option<u32>,
+        tally: &mut TraversalCounts,
+    ) -> Option<Hit> {
+        self.closest_hit_tallied(ray, skip, tally)
+    }
+
+    #[inline(always)]
+    fn closest_hit_tallied(
+        &self,
+        ray: &Ray,
+        skip: Option<u32>,
+        tally: &mut impl Tally,
+    ) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        let hit = with_axes!(pre.k, closest_hit_dispatch, self, bvh, &pre, ray, skip)?;
+        let hit = with_axes!(
+            pre.k,
+            closest_hit_dispatch,
+            self,
+            bvh,
+            &pre,
+            ray,
+            skip,
+            tally
+        )?;
         Some(self.details.prefer(ray, hit, skip))
     }
 
@@ -312,7 +398,14 @@ impl SceneBvh {
     /// Whether anything blocks `ray` in `(t_min, t_max)` (any hit ends the search).
     #[must_use]
     pub fn occluded(&self, ray: &Ray, skip: Option<u32>) -> bool {
-        !self.for_each_hit(ray, skip, |_| false)
+        if self.bvh.is_none() {
+            return false;
+        }
+        if !single::fits(self.depth, self.positions.len()) {
+            return !self.for_each_hit(ray, skip, |_| false);
+        }
+        let pre = RayPrecomputed::new(ray);
+        with_axes!(pre.k, any_hit_dispatch, self, &pre, ray, skip)
     }
 
     /// Whether the segment from `a` to `b` is free of geometry (both ends excluded by a
@@ -337,17 +430,22 @@ impl SceneBvh {
 /// `255 e` falls short of the extent and the clamped child box misses a sliver of its
 /// geometry: rays aimed at vertices there escaped a closed mesh. Here the scale is checked in
 /// f64 and the quantised bounds round outwards exactly.
-fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) {
+///
+/// Returns the decoded nodes the single-ray walk reads, from the same exact child bounds.
+fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode> {
     let mut bounds = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); nodes.len()];
+    let empty = WideNode::new(&CwBvhNode::default(), &[(Vec3::ZERO, Vec3::ZERO); 8]);
+    let mut wide = vec![empty; nodes.len()];
     // Bottom up, one level at a time: a level's children all lie in the levels below it.
     for level in levels(nodes).into_iter().rev() {
         let (above, below) = bounds.split_at_mut(level.end);
         let offset = level.end;
         nodes[level.clone()]
             .par_iter_mut()
-            .zip(above[level].par_iter_mut())
+            .zip(above[level.clone()].par_iter_mut())
+            .zip(wide[level].par_iter_mut())
             .with_min_len(64)
-            .for_each(|(node, out)| {
+            .for_each(|((node, out), wide)| {
                 let mut child = [(Vec3::INFINITY, Vec3::NEG_INFINITY); 8];
                 for (c, bounds) in child.iter_mut().enumerate() {
                     if node.child_meta[c] == 0 {
@@ -363,9 +461,11 @@ fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) {
                             .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
                     };
                 }
+                *wide = WideNode::new(node, &child);
                 *out = quantise(node, &child);
             });
     }
+    wide
 }
 
 /// Sets `node`'s origin, scales and quantised child boxes from the exact `child` bounds and
@@ -433,6 +533,61 @@ fn sah_proxy(bvh: &CwBvh) -> f64 {
         .sum()
 }
 
+/// [`SceneBvh::sah_cost`]: node and triangle tests, each child box weighted by its surface
+/// area over the root's (the root's own test counts 1).
+fn sah_cost(bvh: &CwBvh) -> f64 {
+    let area = |n: &CwBvhNode, c: usize| {
+        let e = n.compute_extent();
+        let d = |lo: u8, hi: u8, e: f32| f64::from(hi.saturating_sub(lo)) * f64::from(e);
+        let x = d(n.child_min_x[c], n.child_max_x[c], e.x);
+        let y = d(n.child_min_y[c], n.child_max_y[c], e.y);
+        let z = d(n.child_min_z[c], n.child_max_z[c], e.z);
+        x * y + y * z + z * x
+    };
+    let root = &bvh.nodes[0];
+    let root_area: f64 = {
+        let (mut lo, mut hi) = ([u8::MAX; 3], [0u8; 3]);
+        for c in (0..8).filter(|&c| root.child_meta[c] != 0) {
+            for (a, (mins, maxs)) in [
+                (&root.child_min_x, &root.child_max_x),
+                (&root.child_min_y, &root.child_max_y),
+                (&root.child_min_z, &root.child_max_z),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                lo[a] = lo[a].min(mins[c]);
+                hi[a] = hi[a].max(maxs[c]);
+            }
+        }
+        let e = root.compute_extent();
+        let d = [0, 1, 2].map(|a| f64::from(hi[a].saturating_sub(lo[a])) * f64::from(e[a]));
+        d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    };
+    if root_area <= 0.0 {
+        return 1.0;
+    }
+    let below: f64 = bvh
+        .nodes
+        .par_iter()
+        .map(|n| {
+            (0..8)
+                .filter(|&c| n.child_meta[c] != 0)
+                .map(|c| {
+                    // An internal child costs its node test; a leaf its triangle tests.
+                    let tests = if n.imask & (1 << c) != 0 {
+                        1.0
+                    } else {
+                        f64::from((n.child_meta[c] >> 5).count_ones())
+                    };
+                    area(n, c) * tests
+                })
+                .sum::<f64>()
+        })
+        .sum();
+    1.0 + below / root_area
+}
+
 /// One packet for the axis permutation `(KX, KY, KZ)` its rays share, [`packet::traverse`]
 /// compiled for the scene's instruction set (with AVX2 eight children per instruction).
 #[inline(always)]
@@ -491,10 +646,36 @@ fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     pre: &RayPrecomputed,
     ray: &Ray,
     skip: Option<u32>,
+    tally: &mut impl Tally,
 ) -> Option<Hit> {
     scene.isa.run(
         #[inline(always)]
-        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip),
+        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, tally),
+    )
+}
+
+/// [`single::traverse`] for any hit, compiled for the scene's instruction set.
+#[inline(always)]
+fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    pre: &RayPrecomputed,
+    ray: &Ray,
+    skip: Option<u32>,
+) -> bool {
+    scene.isa.run(
+        #[inline(always)]
+        || {
+            single::traverse::<KX, KY, KZ, true>(
+                &scene.wide,
+                &scene.positions,
+                &scene.triangle,
+                pre,
+                &mut ray.to_obvhs(),
+                skip,
+                &mut (),
+            )
+            .is_some()
+        },
     )
 }
 
@@ -522,8 +703,26 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     pre: &RayPrecomputed,
     ray: &Ray,
     skip: Option<u32>,
+    tally: &mut impl Tally,
 ) -> Option<Hit> {
     let mut traverse_ray = ray.to_obvhs();
+    if single::fits(scene.depth, scene.positions.len()) {
+        let best = single::traverse::<KX, KY, KZ, false>(
+            &scene.wide,
+            &scene.positions,
+            &scene.triangle,
+            pre,
+            &mut traverse_ray,
+            skip,
+            tally,
+        );
+        return best.map(|(slot, h)| Hit {
+            t: h.t,
+            triangle: scene.triangle[slot as usize],
+            barycentric: h.barycentric,
+        });
+    }
+    // A tree too deep for the sorted walk's stack: obvhs's walk, in the octant's order.
     let mut best: Option<(u32, TriangleHit)> = None;
     let mut state = bvh.new_traversal(traverse_ray.direction);
     let mut node;
@@ -531,9 +730,13 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
         bvh,
         node,
         state,
-        intersect_node(node, &traverse_ray, state.oct_inv4),
+        {
+            tally.node();
+            intersect_node(node, &traverse_ray, state.oct_inv4)
+        },
         {
             let slot = state.primitive_id as usize;
+            tally.triangle();
             if skip != Some(scene.triangle[slot])
                 && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                     pre,
