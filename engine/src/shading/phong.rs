@@ -197,7 +197,8 @@ fn shade_phong_span(
 }
 
 /// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the
-/// punctual lights then take the unshadowed sum, so only when none of them casts shadows.
+/// punctual lights then take the unshadowed sum, so only when none of them casts shadows; and
+/// only opaque maps (its S_i is one number per lane; a transparent occluder's is per channel).
 #[inline(always)]
 pub(crate) fn batched_area_maps<'a>(
     shadowing: &Shadowing<'a>,
@@ -205,7 +206,7 @@ pub(crate) fn batched_area_maps<'a>(
 ) -> Option<&'a ShadowMaps> {
     shadowing
         .maps_only()
-        .filter(|_| lights.punctual.iter().all(|l| !l.shadows))
+        .filter(|m| !m.transmits() && lights.punctual.iter().all(|l| !l.shadows))
 }
 
 /// The area samples' diffuse sum over the first `len` lanes with S_i of each sample from its

@@ -9,9 +9,12 @@
 //! perspective faces store the reversed `near / w` the rasterizer interpolates, orthographic
 //! ones `1 - (w - near) / range`.
 
+use std::ops::{Add, Mul};
+
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
+use super::transmittance::TransmittanceLayer;
 use crate::raster::clip::clip_triangle_positions;
 use crate::raster::{EdgeSetup, LANES, SUBPIXEL_BITS, ScreenVertex, outcode};
 
@@ -69,6 +72,9 @@ pub struct DepthFace {
     /// the neighbour's field) reads the edge's texels instead of counting as lit, which left a
     /// dotted lit seam across shadows.
     pub seamless: bool,
+    /// What the transparent occluders nearer the light than `closeness` let through, where
+    /// any does ([`TransmittanceLayer`]); `None`: every occluder of the face is opaque.
+    pub transmittance: Option<TransmittanceLayer>,
 }
 
 impl DepthFace {
@@ -88,6 +94,7 @@ impl DepthFace {
             size,
             closeness: vec![f32::NEG_INFINITY; (size * size) as usize],
             seamless: false,
+            transmittance: None,
         }
     }
 
@@ -151,6 +158,31 @@ impl DepthFace {
         triangles: &[[u32; 3]],
         keep: impl Fn(usize) -> bool + Sync,
     ) {
+        let projected = self.project(positions);
+        let (size, band_rows) = (self.size, self.band_rows());
+        self.closeness
+            .par_chunks_mut(band_rows * size as usize)
+            .enumerate()
+            .for_each(|(band, texels)| {
+                let rows = band_rows_range(band, band_rows, texels.len(), size);
+                projected.draw_band(triangles, &keep, rows, |o, z, _| {
+                    let t = &mut texels[o];
+                    if z > *t {
+                        *t = z;
+                    }
+                });
+            });
+    }
+
+    /// Rows per band of a parallel draw.
+    #[must_use]
+    pub(super) fn band_rows(&self) -> usize {
+        (self.size / 8).max(16).min(self.size) as usize
+    }
+
+    /// The vertices through the face's projection, for [`Projected::draw_band`].
+    #[must_use]
+    pub(super) fn project(&self, positions: &[Vec3]) -> Projected {
         let size = self.size;
         let clip: Vec<Vec4> = positions
             .par_iter()
@@ -167,36 +199,12 @@ impl DepthFace {
             .with_min_len(4096)
             .map(|c| to_screen(*c, size))
             .collect();
-        let band_rows = (size / 8).max(16).min(size) as usize;
-        self.closeness
-            .par_chunks_mut(band_rows * size as usize)
-            .enumerate()
-            .for_each(|(band, texels)| {
-                let y_lo = (band * band_rows) as i32;
-                let y_hi = y_lo + (texels.len() / size as usize) as i32;
-                for (k, tri) in triangles.iter().enumerate() {
-                    let c = tri.map(|i| codes[i as usize]);
-                    if c[0] & c[1] & c[2] != 0 || !keep(k) {
-                        continue;
-                    }
-                    if c[0] | c[1] | c[2] == 0 {
-                        let v = tri.map(|i| screen[i as usize]);
-                        let lo = v[0].y.min(v[1].y).min(v[2].y);
-                        let hi = v[0].y.max(v[1].y).max(v[2].y);
-                        if hi < y_lo as f32 || lo > y_hi as f32 {
-                            continue;
-                        }
-                        fill_band(v, size, (y_lo, y_hi), texels);
-                    } else {
-                        let corners = tri.map(|i| clip[i as usize]);
-                        let (poly, len) = clip_triangle_positions(corners, c[0] | c[1] | c[2]);
-                        for j in 1..len.saturating_sub(1) {
-                            let v = [poly[0], poly[j], poly[j + 1]].map(|c| to_screen(c, size));
-                            fill_band(v, size, (y_lo, y_hi), texels);
-                        }
-                    }
-                }
-            });
+        Projected {
+            size,
+            clip,
+            codes,
+            screen,
+        }
     }
 
     /// The fraction of the light that reaches world point `p` (unit `normal` on the lit side,
@@ -206,6 +214,18 @@ impl DepthFace {
     #[must_use]
     #[inline]
     pub fn visibility(&self, p: Vec3, normal: Vec3, n_dot_l: f32) -> f32 {
+        let Some((c, fx, fy)) = self.lookup(p, normal, n_dot_l) else {
+            return 1.0;
+        };
+        // Lit unless something in the map is nearer the light than the point.
+        self.filter(fx, fy, |i| if self.closeness[i] > c { 0.0 } else { 1.0 })
+    }
+
+    /// Where the depth test of world point `p` reads the face: the point's biased closeness
+    /// and its filter's texel coordinates; `None` where it is lit (outside the face, or
+    /// nearer the light than its near plane).
+    #[inline]
+    pub(super) fn lookup(&self, p: Vec3, normal: Vec3, n_dot_l: f32) -> Option<(f32, f32, f32)> {
         let texel = self.texel_size(self.local(p));
         // Normal offset: lift the point off its own surface by the filter's footprint.
         let sin_theta = (1.0 - n_dot_l * n_dot_l).max(0.0).sqrt();
@@ -214,7 +234,7 @@ impl DepthFace {
         let (x, y) = match self.projection {
             FaceProjection::Perspective { scale, near } => {
                 if l.z <= near {
-                    return 1.0;
+                    return None;
                 }
                 (scale * l.x / l.z, scale * l.y / l.z)
             }
@@ -223,17 +243,28 @@ impl DepthFace {
             }
         };
         if !(x.abs() <= 1.0 && y.abs() <= 1.0) && (!self.seamless || x.is_nan() || y.is_nan()) {
-            return 1.0;
+            return None;
         }
         let (x, y) = (x.clamp(-1.0, 1.0), y.clamp(-1.0, 1.0));
         // Slope-scaled depth bias: a texel spans tan(theta) texels of depth on the surface.
         let tan_theta = (sin_theta / n_dot_l.max(1e-6)).min(MAX_SLOPE);
         let bias =
             texel * (DEPTH_BIAS_TEXELS + SLOPE_BIAS_TEXELS * tan_theta) + RELATIVE_BIAS * l.z.abs();
-        let c = self.closeness_of(l.z - bias);
         let s = self.size as f32;
-        let fx = (x + 1.0) * 0.5 * s - 0.5;
-        let fy = (1.0 - y) * 0.5 * s - 0.5;
+        Some((
+            self.closeness_of(l.z - bias),
+            (x + 1.0) * 0.5 * s - 0.5,
+            (1.0 - y) * 0.5 * s - 0.5,
+        ))
+    }
+
+    /// The 2x2 taps around texel coordinates `(fx, fy)` (>= -0.5), weighted bilinearly;
+    /// `tap(texel index)` is the test at one texel.
+    #[inline]
+    pub(super) fn filter<T>(&self, fx: f32, fy: f32, tap: impl Fn(usize) -> T) -> T
+    where
+        T: Copy + Add<Output = T> + Mul<f32, Output = T>,
+    {
         // floor by truncation: fx, fy >= -0.5 here, so +1 keeps them positive (without SSE4.1,
         // `floor` is a call into libm, 6% of a shadowed frame).
         let (x0, y0) = ((fx + 1.0) as i32 - 1, (fy + 1.0) as i32 - 1);
@@ -241,9 +272,7 @@ impl DepthFace {
         let last = self.size as i32 - 1;
         let at = |xi: i32, yi: i32| {
             let (xi, yi) = (xi.clamp(0, last), yi.clamp(0, last));
-            let occluder = self.closeness[(yi * (last + 1) + xi) as usize];
-            // Lit unless something in the map is nearer the light than the point.
-            if occluder > c { 0.0 } else { 1.0 }
+            tap((yi * (last + 1) + xi) as usize)
         };
         let top = at(x0, y0) * (1.0 - wx) + at(x0 + 1, y0) * wx;
         let bottom = at(x0, y0 + 1) * (1.0 - wx) + at(x0 + 1, y0 + 1) * wx;
@@ -337,6 +366,58 @@ impl DepthFace {
     }
 }
 
+/// Rows `y_lo..y_hi` of band `band` (`texels` long) of a face `size` texels across.
+#[must_use]
+pub(super) fn band_rows_range(band: usize, band_rows: usize, texels: usize, size: u32) -> (i32, i32) {
+    let y_lo = (band * band_rows) as i32;
+    (y_lo, y_lo + (texels / size as usize) as i32)
+}
+
+/// A scene's vertices projected to one face: clip coordinates, outcodes and texel positions.
+pub(super) struct Projected {
+    size: u32,
+    clip: Vec<Vec4>,
+    codes: Vec<u8>,
+    screen: Vec<ScreenVertex>,
+}
+
+impl Projected {
+    /// Rasterizes the triangles `keep` accepts over rows `y_lo..y_hi` (clipped where they
+    /// cross the face's frustum), calling `texel(offset in the band, closeness, triangle)` at
+    /// every texel centre they cover.
+    pub(super) fn draw_band(
+        &self,
+        triangles: &[[u32; 3]],
+        keep: impl Fn(usize) -> bool,
+        (y_lo, y_hi): (i32, i32),
+        mut texel: impl FnMut(usize, f32, usize),
+    ) {
+        let size = self.size;
+        for (k, tri) in triangles.iter().enumerate() {
+            let c = tri.map(|i| self.codes[i as usize]);
+            if c[0] & c[1] & c[2] != 0 || !keep(k) {
+                continue;
+            }
+            if c[0] | c[1] | c[2] == 0 {
+                let v = tri.map(|i| self.screen[i as usize]);
+                let lo = v[0].y.min(v[1].y).min(v[2].y);
+                let hi = v[0].y.max(v[1].y).max(v[2].y);
+                if hi < y_lo as f32 || lo > y_hi as f32 {
+                    continue;
+                }
+                fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, k));
+            } else {
+                let corners = tri.map(|i| self.clip[i as usize]);
+                let (poly, len) = clip_triangle_positions(corners, c[0] | c[1] | c[2]);
+                for j in 1..len.saturating_sub(1) {
+                    let v = [poly[0], poly[j], poly[j + 1]].map(|c| to_screen(c, size));
+                    fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, k));
+                }
+            }
+        }
+    }
+}
+
 /// Shading points at the lanes of a span, as the shadow maps read them: positions, unit
 /// normals on the lit side and `N.L` toward the light looked up (`point[axis][lane]`).
 #[derive(Clone, Copy, Debug)]
@@ -363,10 +444,15 @@ fn to_screen(c: Vec4, size: u32) -> ScreenVertex {
     }
 }
 
-/// Z-buffers one screen triangle's closeness into rows `y_lo..y_hi` (`texels` holds exactly
-/// those rows), keeping the greatest.
+/// Calls `texel(offset in the band, closeness)` at every texel centre of rows `y_lo..y_hi`
+/// one screen triangle covers (top-left rule, the rasterizer's fixed-point setup).
 #[inline]
-fn fill_band(v: [ScreenVertex; 3], size: u32, (y_lo, y_hi): (i32, i32), texels: &mut [f32]) {
+fn fill_band(
+    v: [ScreenVertex; 3],
+    size: u32,
+    (y_lo, y_hi): (i32, i32),
+    mut texel: impl FnMut(usize, f32),
+) {
     let Some(setup) = EdgeSetup::new([&v[0], &v[1], &v[2]], size, size) else {
         return;
     };
@@ -388,10 +474,7 @@ fn fill_band(v: [ScreenVertex; 3], size: u32, (y_lo, y_hi): (i32, i32), texels: 
         let row = ((y - y_lo) as u32 * size) as usize;
         for x in x0..x1 {
             if (e[0] | e[1] | e[2]) >= 0 {
-                let t = &mut texels[row + x as usize];
-                if z > *t {
-                    *t = z;
-                }
+                texel(row + x as usize, z);
             }
             e = [e[0] + step_e[0], e[1] + step_e[1], e[2] + step_e[2]];
             z += step_z;

@@ -29,15 +29,43 @@ impl ShadowMap {
     #[must_use]
     #[inline]
     pub fn visibility(&self, p: Vec3, normal: Vec3, n_dot_l: f32) -> f32 {
-        let face = match &self.faces.layout {
+        match self.face_at(p) {
+            Some(face) => face.visibility(p, normal, n_dot_l),
+            None => 1.0,
+        }
+    }
+
+    /// S_i per channel at world point `p` (as [`Self::visibility`], transparent occluders
+    /// letting `k_t O_t` through where a face has their layer).
+    #[must_use]
+    #[inline]
+    pub fn transmittance(&self, p: Vec3, normal: Vec3, n_dot_l: f32) -> Vec3 {
+        match self.face_at(p) {
+            Some(face) => face.transmittance(p, normal, n_dot_l),
+            None => Vec3::ONE,
+        }
+    }
+
+    /// The face that holds world point `p` (`None`: a hemicube's missing back face, where the
+    /// light sends nothing).
+    #[inline]
+    fn face_at(&self, p: Vec3) -> Option<&DepthFace> {
+        match &self.faces.layout {
             MapLayout::Single => self.faces.faces.first(),
             MapLayout::Cube { origin, frame } => self.faces.faces.get(cube_face(*origin, frame, p)),
-        };
-        match face {
-            Some(Some(face)) => face.visibility(p, normal, n_dot_l),
-            // A hemicube's missing back face: the light sends nothing there.
-            _ => 1.0,
         }
+        .and_then(Option::as_ref)
+    }
+
+    /// Whether a face has transparent occluders' layer (its S_i is then per channel, and
+    /// [`Self::visibility_lanes`], the opaque test, does not hold for it).
+    #[must_use]
+    pub fn transmits(&self) -> bool {
+        self.faces
+            .faces
+            .iter()
+            .flatten()
+            .any(|f| f.transmittance.is_some())
     }
 
     /// [`Self::visibility`] at the lanes of `lanes` in `mask`, into `s` (the rest keep theirs).
@@ -117,6 +145,23 @@ impl ShadowMaps {
         }
     }
 
+    /// Whether any map has a transparent occluders' layer: S_i is then per channel somewhere,
+    /// and the lane-batched opaque test ([`Self::visibility_lanes`]) does not hold.
+    #[must_use]
+    pub fn transmits(&self) -> bool {
+        self.maps.iter().flatten().any(ShadowMap::transmits)
+    }
+
+    /// S_i of light `index` at `p` per channel (1 for a light without a map).
+    #[must_use]
+    #[inline]
+    pub fn transmittance(&self, index: usize, p: Vec3, normal: Vec3, n_dot_l: f32) -> Vec3 {
+        match self.maps.get(index) {
+            Some(Some(map)) => map.transmittance(p, normal, n_dot_l),
+            _ => Vec3::ONE,
+        }
+    }
+
     /// S_i of light `index` at `p` (1 for a light without a map).
     #[must_use]
     #[inline]
@@ -167,14 +212,35 @@ pub fn draw_shadow_map(
     };
     let mut faces = fit_light(light, bounds, size, cube_size)?;
     // An area-light sample's own emitter does not shadow it (as the ray tracer skips it).
+    // Transparent occluders go to the second map, with what they let through.
     let own = light.emitter;
-    let keep =
-        |t: usize| own.is_none_or(|e| world.objects[world.triangle_object[t] as usize].entity != e);
+    let lets = |t: usize| {
+        let object = &world.objects[world.triangle_object[t] as usize];
+        if own == Some(object.entity) {
+            return None;
+        }
+        let m = &world.source_materials[object.material as usize];
+        Some(if m.kt > 0.0 {
+            (m.kt * m.ot).min(Vec3::ONE)
+        } else {
+            Vec3::ZERO
+        })
+    };
+    let transparent = world.source_materials.iter().any(|m| m.kt > 0.0);
     faces
         .faces
         .par_iter_mut()
         .flatten()
-        .for_each(|face: &mut DepthFace| face.draw(&world.positions, &world.triangles, keep));
+        .for_each(|face: &mut DepthFace| {
+            face.draw(&world.positions, &world.triangles, |t| {
+                lets(t) == Some(Vec3::ZERO)
+            });
+            if transparent {
+                face.draw_transmittance(&world.positions, &world.triangles, |t| {
+                    lets(t).filter(|l| *l != Vec3::ZERO)
+                });
+            }
+        });
     Some(ShadowMap {
         light: *light,
         faces,

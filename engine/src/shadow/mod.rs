@@ -8,13 +8,16 @@
 //! Phong rasterizers count them per sample in the tile pass and read the counters through
 //! [`illuminate_scene_with_shadows`] (lights without a volume keep their map). `bsp-phong`
 //! splits its polygons into lit and shadowed fragments per light with Chin and Feiner's
-//! shadow-volume BSP tree ([`svbsp`]).
+//! shadow-volume BSP tree ([`svbsp`]). Transparent occluders let `k_t O_t` through, per
+//! channel, in the maps (a second map per face, [`transmittance`]) and in the shadow trees;
+//! volumes treat every occluder as opaque.
 
 pub mod depth_map;
 pub mod fitting;
 pub mod maps;
 pub mod shadow_factor;
 pub mod svbsp;
+pub mod transmittance;
 pub mod volumes;
 
 use bevy_ecs::prelude::*;

@@ -174,7 +174,7 @@ pub fn illuminate_scene_with_shadows(
                     }
                 } else if let Some(maps) = maps {
                     let n_dot_l = point.normal.dot(incident.to_light);
-                    Vec3::splat(maps.visibility(k, point.position, point.normal, n_dot_l))
+                    maps.transmittance(k, point.position, point.normal, n_dot_l)
                 } else {
                     Vec3::ONE
                 };
