@@ -799,6 +799,100 @@ fn a_transparent_occluder_lets_kt_ot_through() {
     );
 }
 
+/// A pane 0.8 m square (`kt`, O_t = (1, 0.5, 0.25)) 1 m over the floor of [`box_over_plane`]
+/// (the box taken away), under a point light low at +x: the shadow falls around the origin,
+/// 0.3 m clear of the pane's footprint in the view from above. Rendered by `pipeline`.
+fn pane_under_point_light(pipeline: PipelineName, kt: f32, set: &[(&str, &str)]) -> Framebuffer {
+    let mut world = box_over_plane(Light::Point, 1.0, 128);
+    let meshes: Vec<Entity> = world
+        .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+        .iter(&world)
+        .collect();
+    world.despawn(meshes[1]);
+    let mut pane = Material::lambertian(Vec3::splat(0.5));
+    pane.kt = kt;
+    pane.ot = Vec3::new(1.0, 0.5, 0.25);
+    spawn_mesh(
+        &mut world,
+        grid_plane(0.8, 0.8, 1, 1),
+        Transform::from_translation(Vec3::new(1.5, 1.0, 0.3)),
+        pane,
+    );
+    for mut t in world
+        .query_filtered::<&mut Transform, With<PointLight>>()
+        .iter_mut(&mut world)
+    {
+        t.translation = Vec3::new(3.0, 2.0, 0.3);
+    }
+    render(world, pipeline, 1, set)
+}
+
+/// The pane of [`pane_under_point_light`] at k_t = 0.5, O_t = (1, 0.5, 0.25): the floor in its
+/// shadow (where the ray tracer differs from the unshadowed image, outside a 1-pixel band)
+/// equals the ray tracer's per channel within 1% with maps (`zbuffer-phong`, and `bsp-phong`
+/// with `shadows=map`) and with shadow trees (`bsp-phong`'s default), and is k_t O_t =
+/// (0.5, 0.25, 0.125) of the unshadowed floor; the same pane opaque leaves exactly 0 there.
+#[test]
+fn a_transparent_pane_dims_a_point_light_per_channel_in_maps_and_svbsp() {
+    let kt_ot = Vec3::new(0.5, 0.25, 0.125);
+    let methods: [(&str, PipelineName, &[(&str, &str)]); 3] = [
+        ("map", PHONG, &[]),
+        ("bsp map", BSP, &[("shadows", "map")]),
+        ("svbsp", BSP, &[]),
+    ];
+    let unlit = pane_under_point_light(PHONG, 0.5, &[("shadows", "off")]);
+    for (kt, expected_share) in [(0.5, kt_ot), (0.0, Vec3::ZERO)] {
+        let traced = pane_under_point_light(RT, kt, &[]);
+        let band = edge_band(&traced, 0.02);
+        // The shadow: where the tracer's shadow rays dimmed the floor.
+        let shadow: Vec<bool> = traced
+            .color
+            .iter()
+            .zip(&unlit.color)
+            .zip(&band)
+            .map(|((t, u), edge)| !edge && (*t - *u).abs().max_element() > 0.02 * u.max_element())
+            .collect();
+        let count = shadow.iter().filter(|s| **s).count();
+        // About a 1.6 m square of a 6 m view at 128 pixels, less its band.
+        assert!(count > 500, "kt {kt}: {count} pixels in the shadow");
+        for ((t, u), _) in traced
+            .color
+            .iter()
+            .zip(&unlit.color)
+            .zip(&shadow)
+            .filter(|x| *x.1)
+        {
+            let e = *u * expected_share;
+            assert!(
+                (*t - e).abs().max_element() <= 1e-3 * u.max_element(),
+                "raytrace at kt {kt}: {t}, k_t O_t times {u} is {e}"
+            );
+        }
+        for (what, pipeline, set) in methods {
+            let image = pane_under_point_light(pipeline, kt, set);
+            let mut worst = 0.0f32;
+            for ((a, t), _) in image
+                .color
+                .iter()
+                .zip(&traced.color)
+                .zip(&shadow)
+                .filter(|x| *x.1)
+            {
+                if kt == 0.0 {
+                    assert_eq!(*a, Vec3::ZERO, "{what}: an opaque pane's shadow");
+                    continue;
+                }
+                let off = ((*a - *t).abs() / *t).max_element();
+                worst = worst.max(off);
+                assert!(off <= 0.01, "{what}: {a} where the ray tracer has {t}");
+            }
+            eprintln!(
+                "{what} kt {kt}: {count} shadowed pixels, worst per-channel error {worst:.2e}"
+            );
+        }
+    }
+}
+
 /// The schedule: `build_svbsp` runs in the Lighting stage before `build_shadow_maps`, takes
 /// every light (no map drawn), and a camera move reuses every tree; with `shadows=map` it is
 /// left out with the reason, and `zbuffer-phong` refuses `svbsp` with one clear error.

@@ -368,7 +368,12 @@ impl DepthFace {
 
 /// Rows `y_lo..y_hi` of band `band` (`texels` long) of a face `size` texels across.
 #[must_use]
-pub(super) fn band_rows_range(band: usize, band_rows: usize, texels: usize, size: u32) -> (i32, i32) {
+pub(super) fn band_rows_range(
+    band: usize,
+    band_rows: usize,
+    texels: usize,
+    size: u32,
+) -> (i32, i32) {
     let y_lo = (band * band_rows) as i32;
     (y_lo, y_lo + (texels / size as usize) as i32)
 }
