@@ -981,3 +981,126 @@ fn cornell_box_svbsp_is_within_five_percent_of_the_ray_tracer() {
         e_off.rel_l2
     );
 }
+
+/// 10^5 small occluders: one mesh of 100,000 horizontal triangles (about 3 cm across, each in
+/// its own cell of a jittered 50 x 50 x 40 lattice filling a slab 2 m square, 1 to 1.5 m over
+/// the floor of [`box_over_plane`], the box taken away), under its point light. Their shadow
+/// is solid (40 layers each half covering the slab), its edge ragged at the triangles' scale.
+fn many_occluders_world() -> World {
+    let mut world = box_over_plane(Light::Point, 1.0, 256);
+    let meshes: Vec<Entity> = world
+        .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+        .iter(&world)
+        .collect();
+    world.despawn(meshes[1]);
+    let mut state = 0x2545_f491u32;
+    let mut next = || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (state >> 8) as f32 / (1u32 << 24) as f32
+    };
+    let (n, layers, cell) = (50u32, 40u32, 0.04f32);
+    let mut mesh = grid_plane(1.0, 1.0, 1, 1);
+    (mesh.positions, mesh.normals, mesh.uvs, mesh.indices) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for layer in 0..layers {
+        for i in 0..n {
+            for k in 0..n {
+                let centre = Vec3::new(
+                    -1.0 + (i as f32 + 0.3 + 0.4 * next()) * cell,
+                    1.0 + (layer as f32 + next()) * 0.5 / layers as f32,
+                    -1.0 + (k as f32 + 0.3 + 0.4 * next()) * cell,
+                );
+                let angle = std::f32::consts::TAU * next();
+                let first = mesh.positions.len() as u32;
+                for c in 0..3 {
+                    let a = angle + c as f32 * std::f32::consts::TAU / 3.0;
+                    // Wound counter-clockwise seen from above (its normal up).
+                    mesh.positions
+                        .push(centre + 0.4 * cell * Vec3::new(a.cos(), 0.0, -a.sin()));
+                    mesh.normals.push(Vec3::Y);
+                    mesh.uvs.push(foley::engine::glam::Vec2::ZERO);
+                }
+                mesh.indices.extend([first, first + 1, first + 2]);
+            }
+        }
+    }
+    assert_eq!(mesh.triangle_count(), 100_000);
+    spawn_mesh(
+        &mut world,
+        mesh,
+        Transform::default(),
+        Material::lambertian(Vec3::splat(0.5)),
+    );
+    world
+}
+
+/// [`many_occluders_world`] with every method: each renders its 256^2 frame within 120 s (the
+/// test build; the figures are printed), and agrees with the ray tracer as the hard shadows
+/// do: maps on at least 99.5% of the pixels outside a 1-pixel band around edges, volumes (a
+/// volume per light-facing triangle) and svbsp on every one of them outside the bands of both
+/// images (and on all but 4 outside the reference's alone); none falls back.
+#[test]
+fn a_hundred_thousand_occluders() {
+    let run = |pipeline: PipelineName, set: &[(&str, &str)]| {
+        let mut o = RenderOptions::new("many occluders", pipeline);
+        for (k, v) in set {
+            o.settings.insert((*k).into(), (*v).into());
+        }
+        let started = std::time::Instant::now();
+        let out = render_with(many_occluders_world(), &o);
+        let seconds = started.elapsed().as_secs_f64();
+        (out, seconds)
+    };
+    let (traced, seconds) = run(RT, &[]);
+    eprintln!("raytrace: {seconds:.2} s");
+    let traced = traced.framebuffer().clone();
+    let band = edge_band(&traced, 0.02);
+    let methods: [(&str, PipelineName, &[(&str, &str)]); 3] = [
+        ("map", PHONG, &[]),
+        ("volume", PHONG, &[("shadows", "volume")]),
+        ("svbsp", BSP, &[]),
+    ];
+    for (what, pipeline, set) in methods {
+        let (out, seconds) = run(pipeline, set);
+        let (agree, dark) = agreement(out.framebuffer(), &traced, &band);
+        let kept = band.iter().filter(|b| !**b).count();
+        eprintln!(
+            "{what}: {seconds:.2} s, {:.3}% of {kept} pixels agree, {:.1}% in shadow; counts {:?}",
+            agree * 100.0,
+            dark * 100.0,
+            out.report
+                .counts
+                .iter()
+                .filter(|(k, _)| k.starts_with("svbsp") || k.starts_with("shadow"))
+                .collect::<Vec<_>>()
+        );
+        assert!(seconds < 120.0, "{what}: {seconds} s");
+        assert!(kept > 20_000, "{what}: {kept} pixels outside the band");
+        assert!(dark > 0.05, "{what}: the shadow covers {dark}");
+        for key in ["svbsp_fallbacks", "shadow_volume_fallbacks"] {
+            assert_eq!(
+                out.report.counts.get(key).copied().unwrap_or(0),
+                0,
+                "{what}: {key}"
+            );
+        }
+        if what == "map" {
+            assert!(agree >= 0.995, "{what}: {agree}");
+        } else {
+            // Exact methods: also outside the band of their own image's edges, since the
+            // shadows of 10^5 occluders leave gaps thinner than a pixel that the reference's
+            // neighbourhoods cannot show (a pixel centre within 1e-5 m of such a gap's edge).
+            let own = edge_band(out.framebuffer(), 0.02);
+            let both: Vec<bool> = band.iter().zip(&own).map(|(a, b)| *a || *b).collect();
+            let (on_reference, on_both) = (
+                disagreeing(out.framebuffer(), &traced, &band),
+                disagreeing(out.framebuffer(), &traced, &both),
+            );
+            eprintln!(
+                "{what}: {on_reference} pixels differ outside the reference's band, {on_both} outside both"
+            );
+            assert_eq!(on_both, 0, "{what}");
+            assert!(on_reference <= 4, "{what}: {on_reference}");
+        }
+    }
+}
