@@ -165,7 +165,14 @@ fn shade_phong_span(
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
     let sum = match maps {
-        Some(maps) => area_sum_shadowed(batch, maps, lights, (&position, &normal), span.len),
+        Some(maps) => area_sum_shadowed(
+            batch,
+            maps,
+            lights,
+            (&position, &normal),
+            span.len,
+            span.source,
+        ),
         None => batch.diffuse_sum_lanes(&position, &normal),
     };
     let kd = model.kd_od;
@@ -218,6 +225,7 @@ pub(crate) fn area_sum_shadowed(
     lights: &SceneLights,
     (position, normal): (&[[f32; LANES]; 3], &[[f32; LANES]; 3]),
     len: usize,
+    source: u32,
 ) -> [[f32; LANES]; 3] {
     let first = lights.punctual.len();
     let valid = (1u32 << len) - 1;
@@ -239,6 +247,7 @@ pub(crate) fn area_sum_shadowed(
                 point: position,
                 normal,
                 n_dot_l: &n_dot_l,
+                source,
             };
             maps.visibility_lanes(first + k, &lanes, facing & valid, s);
         },

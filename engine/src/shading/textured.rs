@@ -256,6 +256,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                             lights,
                             (&position, &normal),
                             out.len(),
+                            span.source,
                         )),
                         None if shadowing.is_none() => {
                             Some(batch.diffuse_sum_lanes(&position, &normal))

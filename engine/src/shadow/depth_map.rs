@@ -14,6 +14,7 @@ use std::ops::{Add, Mul};
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
+use super::owners::{EMPTY, TileOwners};
 use super::transmittance::TransmittanceLayer;
 use crate::raster::clip::clip_triangle_positions;
 use crate::raster::{EdgeSetup, LANES, SUBPIXEL_BITS, ScreenVertex, outcode};
@@ -75,6 +76,9 @@ pub struct DepthFace {
     /// What the transparent occluders nearer the light than `closeness` let through, where
     /// any does ([`TransmittanceLayer`]); `None`: every occluder of the face is opaque.
     pub transmittance: Option<TransmittanceLayer>,
+    /// The triangle nearest the light per tile ([`TileOwners`]), for the lit shortcut of
+    /// [`DepthFace::visibility_lanes`]; `None` before drawing or for a wide face.
+    pub owners: Option<TileOwners>,
 }
 
 impl DepthFace {
@@ -95,6 +99,7 @@ impl DepthFace {
             closeness: vec![f32::NEG_INFINITY; (size * size) as usize],
             seamless: false,
             transmittance: None,
+            owners: None,
         }
     }
 
@@ -151,7 +156,8 @@ impl DepthFace {
 
     /// Draws the triangles `keep` accepts into the face (both sides: a surface occludes
     /// whichever side the light sees). Rows are split into bands drawn in parallel; each
-    /// texel keeps the greatest closeness, so the result does not depend on the order.
+    /// texel keeps the greatest closeness, so the result does not depend on the order (the
+    /// triangle that wrote it, for [`TileOwners`], is the first of equals in triangle order).
     pub fn draw(
         &mut self,
         positions: &[Vec3],
@@ -160,18 +166,23 @@ impl DepthFace {
     ) {
         let projected = self.project(positions);
         let (size, band_rows) = (self.size, self.band_rows());
+        let mut ids = vec![EMPTY; self.closeness.len()];
+        let chunk = band_rows * size as usize;
         self.closeness
-            .par_chunks_mut(band_rows * size as usize)
+            .par_chunks_mut(chunk)
+            .zip(ids.par_chunks_mut(chunk))
             .enumerate()
-            .for_each(|(band, texels)| {
+            .for_each(|(band, (texels, ids))| {
                 let rows = band_rows_range(band, band_rows, texels.len(), size);
-                projected.draw_band(triangles, &keep, rows, |o, z, _| {
+                projected.draw_band(triangles, &keep, rows, |o, z, k| {
                     let t = &mut texels[o];
                     if z > *t {
                         *t = z;
+                        ids[o] = k as u32;
                     }
                 });
             });
+        self.owners = TileOwners::new(self, &ids);
     }
 
     /// Rows per band of a parallel draw.
@@ -287,6 +298,14 @@ impl DepthFace {
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
     pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
+        if self.lit_by_owner(lanes, mask) {
+            for (l, s) in s.iter_mut().enumerate() {
+                if mask & (1 << l) != 0 {
+                    *s = 1.0;
+                }
+            }
+            return;
+        }
         let m = self.light_from_world;
         let o = self.origin;
         let size = self.size as f32;
@@ -433,6 +452,9 @@ pub struct ShadowLanes<'a> {
     pub normal: &'a [[f32; LANES]; 3],
     /// `N.L`, > 0 on the lanes looked up.
     pub n_dot_l: &'a [f32; LANES],
+    /// The world-batch triangle every lane is on (one span), or
+    /// [`super::owners::NO_SOURCE`].
+    pub source: u32,
 }
 
 /// Divide by w and map to the face's texels (y down).
@@ -582,6 +604,7 @@ mod tests {
                     point: &point,
                     normal: &normal,
                     n_dot_l: &n_dot_l,
+                    source: crate::shadow::owners::NO_SOURCE,
                 };
                 let mut s = [-1.0; LANES];
                 face.visibility_lanes(&lanes, 0b1011_1111, &mut s);
