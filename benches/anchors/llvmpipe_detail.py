@@ -12,6 +12,10 @@ Extends `../shared/anchors/llvmpipe_raster.py` (same context, FBO, timing and lo
   shadowmap  the chapter's two-pass z-buffer: a 2048^2 depth pass from the light, then the
              plain frame testing each fragment against it (sampler2DShadow, hardware 2x2 PCF),
              both passes inside the timed frame
+  area16     `cornell` only: the area light as foley samples it, 16 point lights on a 4 x 4
+             grid over the lamp, a 512^2 depth pass from each (foley's area-sample face size)
+             and the frame summing the 16 diffuse terms, each tested against its map
+             (`plain16` is the same 16-light frame without the maps, the frame to divide by)
 
 Scenes: `sphere_floor` (scenes.py's 998,284-triangle UV sphere, uv from its longitude and
 latitude, over an 8 m x 8 m floor 1 m below it, a point light at 3 normalize(1, 1, 2) + Y as in
@@ -48,6 +52,20 @@ void main(){ vec3 n = normalize(v_n); vec3 v = normalize(eye - v_p); if (dot(n,v
   if (shadowed > 0.5) { vec3 q = v_l.xyz / v_l.w * 0.5 + 0.5; q.z -= 0.0005; s = texture(depth, q); }
   float d = max(dot(n, l), 0.0); float sp = pow(max(dot(n,h),0.0), 32.0);
   f_col = vec4(od*0.15 + s*(od*0.85*d + vec3(0.3*sp)), 1.0); }"""
+FS16 = """
+#version 410
+uniform vec3 lights[16]; uniform mat4 light_mvps[16]; uniform float shadowed; uniform vec3 base;
+uniform vec3 eye;
+uniform sampler2DShadow depths[16];
+in vec3 v_n; in vec3 v_p; in vec2 v_uv; in vec4 v_l; out vec4 f_col;
+void main(){ vec3 n = normalize(v_n); if (dot(n, eye - v_p) < 0.0) n = -n; float sum = 0.0;
+  for (int k = 0; k < 16; k++) {
+    vec3 d = lights[k] - v_p; float r2 = dot(d, d); vec3 l = d * inversesqrt(r2);
+    float c = max(dot(n, l), 0.0) * max(l.y, 0.0) / r2;
+    if (shadowed > 0.5 && c > 0.0) { vec4 h = light_mvps[k] * vec4(v_p, 1.0);
+      vec3 q = h.xyz / h.w * 0.5 + 0.5; q.z -= 0.0005; c *= texture(depths[k], q); }
+    sum += c; }
+  f_col = vec4(base * (0.05 + 1.5e4 * sum), 1.0); }"""
 VS_DEPTH = """
 #version 330
 uniform mat4 light_mvp; in vec3 in_pos;
@@ -187,7 +205,68 @@ def child(args):
                                   ms_frame_median=round(float(np.median(times)) * 1e3, 3),
                                   ms_frame_min=round(min(times) * 1e3, 3),
                                   mean_pixel=round(float(img.mean()), 2))), flush=True)
+        if sc["name"] == "cornell":
+            area16(ctx, moderngl, args, sc, fbo, vbo, ibo, depth_prog)
         vao.release(); dvao.release(); vbo.release(); ibo.release()
+
+
+def timed(ctx, args, frame):
+    """Median and fastest of the frames run for args.seconds (at least 5), after 3 warm-ups."""
+    for _ in range(3):
+        frame()
+    ctx.finish()
+    times = []; t_end = time.perf_counter() + args.seconds
+    while len(times) < 5 or time.perf_counter() < t_end:
+        t = time.perf_counter(); frame(); ctx.finish(); times.append(time.perf_counter() - t)
+        if len(times) >= 300:
+            break
+    return times
+
+
+def area16(ctx, moderngl, args, sc, fbo, vbo, ibo, depth_prog):
+    """The Cornell box under 16 point lights over its lamp, with and without 16 shadow maps."""
+    W = fbo.size[0]
+    prog = ctx.program(vertex_shader=VS, fragment_shader=FS16)
+    vao = ctx.vertex_array(prog, [(vbo, "3f 3f 8x", "in_pos", "in_nrm")], ibo)
+    dvao = ctx.vertex_array(depth_prog, [(vbo, "3f 20x", "in_pos")], ibo)
+    lights, mvps, maps = [], [], []
+    for k in range(16):
+        lp = (213.0 + 130.0 * ((k % 4) + 0.5) / 4, 540.0, 227.0 + 105.0 * ((k // 4) + 0.5) / 4)
+        lights.append(lp)
+        mvps.append(look_at(lp, (lp[0], 0.0, lp[2]), (0, 0, 1.0), 120.0, 1.0, 1000.0))
+        t = ctx.depth_texture((512, 512)); t.compare_func = "<="; t.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        maps.append((t, ctx.framebuffer(depth_attachment=t)))
+    prog["mvp"].write(sc["mvp"].T.copy().tobytes())
+    prog["base"].value = (0.8, 0.8, 0.8); prog["eye"].value = sc["eye"]
+    prog["lights"].write(np.array(lights, np.float32).tobytes())
+    prog["light_mvps"].write(np.concatenate([m.T.copy() for m in mvps]).astype(np.float32).tobytes())
+    prog["depths"].value = list(range(1, 17))
+    for variant in ("plain16", "area16"):
+        prog["shadowed"].value = 1.0 if variant == "area16" else 0.0
+
+        def frame():
+            if variant == "area16":
+                for (t, f), m in zip(maps, mvps):
+                    f.use(); ctx.enable(moderngl.DEPTH_TEST); f.clear(depth=1.0)
+                    depth_prog["light_mvp"].write(m.T.copy().tobytes()); dvao.render(moderngl.TRIANGLES)
+            fbo.use(); ctx.enable(moderngl.DEPTH_TEST); ctx.disable(moderngl.CULL_FACE)
+            fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            for k, (t, _) in enumerate(maps):
+                t.use(1 + k)
+            vao.render(moderngl.TRIANGLES)
+
+        times = timed(ctx, args, frame)
+        img = np.frombuffer(fbo.read(components=3), np.uint8)
+        if args.save:
+            save_png(os.path.join(args.save, f"{sc['name']}_{variant}.png"), img.reshape(W, W, 3)[::-1])
+        print(json.dumps(dict(case=sc["name"], variant=variant, res=W, triangles=int(len(sc["F"])),
+                              threads=int(os.environ.get("LP_NUM_THREADS", "0")), frames=len(times),
+                              ms_frame_median=round(float(np.median(times)) * 1e3, 3),
+                              ms_frame_min=round(min(times) * 1e3, 3),
+                              mean_pixel=round(float(img.mean()), 2))), flush=True)
+    vao.release(); dvao.release(); prog.release()
+    for t, f in maps:
+        f.release(); t.release()
 
 
 def main():

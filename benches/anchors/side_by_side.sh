@@ -15,6 +15,6 @@ for round in 1 2; do
     echo "## round $round foley shadows=$m"; $B --only "1024x1024 zbuffer-phong" --frames 5 --shadows $m 2>&1 | grep '^| [cs]' | cut -d'|' -f2-6
   done
   echo "## round $round llvmpipe"
-  PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | tail -8
+  PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | tail -10
   uptime
 done
