@@ -156,9 +156,32 @@ impl DepthFace {
 
     /// Draws the triangles `keep` accepts into the face (both sides: a surface occludes
     /// whichever side the light sees). Rows are split into bands drawn in parallel; each
-    /// texel keeps the greatest closeness, so the result does not depend on the order (the
-    /// triangle that wrote it, for [`TileOwners`], is the first of equals in triangle order).
+    /// texel keeps the greatest closeness, so the result does not depend on the order.
     pub fn draw(
+        &mut self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        keep: impl Fn(usize) -> bool + Sync,
+    ) {
+        let projected = self.project(positions);
+        let (size, band_rows) = (self.size, self.band_rows());
+        self.closeness
+            .par_chunks_mut(band_rows * size as usize)
+            .enumerate()
+            .for_each(|(band, texels)| {
+                let rows = band_rows_range(band, band_rows, texels.len(), size);
+                projected.draw_band(triangles, &keep, rows, |o, z, _| {
+                    let t = &mut texels[o];
+                    if z > *t {
+                        *t = z;
+                    }
+                });
+            });
+    }
+
+    /// [`Self::draw`], recording the triangle nearest the light per tile ([`TileOwners`],
+    /// the first of equals in triangle order, so the same for any thread count).
+    pub fn draw_recording_owners(
         &mut self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],

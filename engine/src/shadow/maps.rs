@@ -120,6 +120,9 @@ pub struct ShadowMaps {
     /// The settings they were drawn with (`None`: never drawn). Compared by value, since a
     /// settings resource re-inserted with the same values must not redraw.
     pub settings: Option<ShadowSettings>,
+    /// Whether any map has a transparent occluders' layer ([`ShadowMaps::transmits`]), kept
+    /// when they are drawn: shading asks it per span.
+    pub transmitting: bool,
 }
 
 impl ShadowMaps {
@@ -148,8 +151,9 @@ impl ShadowMaps {
     /// Whether any map has a transparent occluders' layer: S_i is then per channel somewhere,
     /// and the lane-batched opaque test ([`Self::visibility_lanes`]) does not hold.
     #[must_use]
+    #[inline]
     pub fn transmits(&self) -> bool {
-        self.maps.iter().flatten().any(ShadowMap::transmits)
+        self.transmitting
     }
 
     /// S_i of light `index` at `p` per channel (1 for a light without a map).
@@ -232,9 +236,13 @@ pub fn draw_shadow_map(
         .par_iter_mut()
         .flatten()
         .for_each(|face: &mut DepthFace| {
-            face.draw(&world.positions, &world.triangles, |t| {
-                lets(t) == Some(Vec3::ZERO)
-            });
+            let opaque = |t| lets(t) == Some(Vec3::ZERO);
+            // Only the area samples' maps are read by the batched sum's lit shortcut.
+            if own.is_some() {
+                face.draw_recording_owners(&world.positions, &world.triangles, opaque);
+            } else {
+                face.draw(&world.positions, &world.triangles, opaque);
+            }
             if transparent {
                 face.draw_transmittance(&world.positions, &world.triangles, |t| {
                     lets(t).filter(|l| *l != Vec3::ZERO)
@@ -313,6 +321,7 @@ pub fn build_shadow_maps(
                 }
             });
         maps.settings = Some(*settings);
+        maps.transmitting = maps.maps.iter().flatten().any(ShadowMap::transmits);
     }
     for (map, stale) in maps.maps.iter().zip(&stale) {
         if let Some(m) = map {

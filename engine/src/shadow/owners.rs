@@ -119,7 +119,7 @@ impl DepthFace {
     /// the first and the last lane's; both must be inside the face by the taps' reach (no
     /// clamping, no seam).
     #[must_use]
-    #[inline]
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     pub fn lit_by_owner(&self, lanes: &ShadowLanes, mask: u32) -> bool {
         let Some(owners) = &self.owners else {
             return false;
@@ -127,28 +127,8 @@ impl DepthFace {
         if lanes.source == NO_SOURCE || mask == 0 {
             return false;
         }
-        let size = self.size as f32;
         let reach = owners.reach;
-        let texel_of = |l: usize| -> Option<(f32, f32)> {
-            let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
-            let q = self.local(p);
-            let (x, y) = match self.projection {
-                FaceProjection::Perspective { scale, near } => {
-                    // The lifted point stays in front of the near plane.
-                    let lift = 2.0 * NORMAL_OFFSET_TEXELS * self.texel_size(q);
-                    if !(q.z - lift > near) {
-                        return None;
-                    }
-                    (scale * q.x / q.z, scale * q.y / q.z)
-                }
-                FaceProjection::Orthographic { centre, scale, .. } => {
-                    (scale * (q.x - centre[0]), scale * (q.y - centre[1]))
-                }
-            };
-            let (fx, fy) = ((x + 1.0) * 0.5 * size - 0.5, (1.0 - y) * 0.5 * size - 0.5);
-            let inside = |f: f32| f >= reach && f <= size - 1.0 - reach;
-            (inside(fx) && inside(fy)).then_some((fx, fy))
-        };
+        let texel_of = |l: usize| self.owner_texel(lanes, l, reach);
         let first = mask.trailing_zeros() as usize;
         let last = 31 - mask.leading_zeros() as usize;
         let (Some(a), Some(b)) = (texel_of(first), texel_of(last)) else {
@@ -163,6 +143,30 @@ impl DepthFace {
                 o == lanes.source || o == EMPTY
             })
         })
+    }
+
+    /// Texel coordinates of lane `l`'s unlifted point, if it lies inside the face by `reach`
+    /// texels and, its lift included, in front of the near plane.
+    #[inline(always)]
+    fn owner_texel(&self, lanes: &ShadowLanes, l: usize, reach: f32) -> Option<(f32, f32)> {
+        let size = self.size as f32;
+        let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
+        let q = self.local(p);
+        let (x, y) = match self.projection {
+            FaceProjection::Perspective { scale, near } => {
+                let lift = 2.0 * NORMAL_OFFSET_TEXELS * self.texel_size(q);
+                if !(q.z - lift > near) {
+                    return None;
+                }
+                (scale * q.x / q.z, scale * q.y / q.z)
+            }
+            FaceProjection::Orthographic { centre, scale, .. } => {
+                (scale * (q.x - centre[0]), scale * (q.y - centre[1]))
+            }
+        };
+        let (fx, fy) = ((x + 1.0) * 0.5 * size - 0.5, (1.0 - y) * 0.5 * size - 0.5);
+        let inside = |f: f32| f >= reach && f <= size - 1.0 - reach;
+        (inside(fx) && inside(fy)).then_some((fx, fy))
     }
 }
 
@@ -201,7 +205,7 @@ mod tests {
         let mut positions = square(0.0, 2.0).to_vec();
         positions.extend(square(1.0, 0.25));
         let triangles = [[0, 2, 1], [0, 3, 2], [4, 6, 5], [4, 7, 6]];
-        face.draw(&positions, &triangles, |_| true);
+        face.draw_recording_owners(&positions, &triangles, |_| true);
         let mut state = 777u32;
         let mut next = || {
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
