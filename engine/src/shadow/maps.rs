@@ -236,7 +236,9 @@ pub fn draw_shadow_map(
         .par_iter_mut()
         .flatten()
         .for_each(|face: &mut DepthFace| {
-            let opaque = |t| lets(t) == Some(Vec3::ZERO);
+            // Without transparent occluders or an own emitter every triangle is drawn, and
+            // the per-triangle material look-up (1M of them per band) is skipped.
+            let opaque = |t| (own.is_none() && !transparent) || lets(t) == Some(Vec3::ZERO);
             // Only the area samples' maps are read by the batched sum's lit shortcut.
             if own.is_some() {
                 face.draw_recording_owners(&world.positions, &world.triangles, opaque);
