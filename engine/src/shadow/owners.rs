@@ -154,8 +154,9 @@ impl DepthFace {
         let q = self.local(p);
         let (x, y) = match self.projection {
             FaceProjection::Perspective { scale, near } => {
-                let lift = 2.0 * NORMAL_OFFSET_TEXELS * self.texel_size(q);
-                if !(q.z - lift > near) {
+                // The lifted point stays in front of the near plane (false for NaN too).
+                let in_front = q.z - 2.0 * NORMAL_OFFSET_TEXELS * self.texel_size(q) > near;
+                if !in_front {
                     return None;
                 }
                 (scale * q.x / q.z, scale * q.y / q.z)
