@@ -799,6 +799,13 @@ fn a_transparent_occluder_lets_kt_ot_through() {
     );
 }
 
+/// A shadow method under test: its name, the pipeline, the `--set` pairs that choose it.
+type Method = (
+    &'static str,
+    PipelineName,
+    &'static [(&'static str, &'static str)],
+);
+
 /// A pane 0.8 m square (`kt`, O_t = (1, 0.5, 0.25)) 1 m over the floor of [`box_over_plane`]
 /// (the box taken away), under a point light low at +x: the shadow falls around the origin,
 /// 0.3 m clear of the pane's footprint in the view from above. Rendered by `pipeline`.
@@ -835,7 +842,7 @@ fn pane_under_point_light(pipeline: PipelineName, kt: f32, set: &[(&str, &str)])
 #[test]
 fn a_transparent_pane_dims_a_point_light_per_channel_in_maps_and_svbsp() {
     let kt_ot = Vec3::new(0.5, 0.25, 0.125);
-    let methods: [(&str, PipelineName, &[(&str, &str)]); 3] = [
+    let methods: [Method; 3] = [
         ("map", PHONG, &[]),
         ("bsp map", BSP, &[("shadows", "map")]),
         ("svbsp", BSP, &[]),
@@ -1055,7 +1062,7 @@ fn a_hundred_thousand_occluders() {
     eprintln!("raytrace: {seconds:.2} s");
     let traced = traced.framebuffer().clone();
     let band = edge_band(&traced, 0.02);
-    let methods: [(&str, PipelineName, &[(&str, &str)]); 3] = [
+    let methods: [Method; 3] = [
         ("map", PHONG, &[]),
         ("volume", PHONG, &[("shadows", "volume")]),
         ("svbsp", BSP, &[]),
