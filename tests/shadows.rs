@@ -799,6 +799,107 @@ fn a_transparent_occluder_lets_kt_ot_through() {
     );
 }
 
+/// A shadow method under test: its name, the pipeline, the `--set` pairs that choose it.
+type Method = (
+    &'static str,
+    PipelineName,
+    &'static [(&'static str, &'static str)],
+);
+
+/// A pane 0.8 m square (`kt`, O_t = (1, 0.5, 0.25)) 1 m over the floor of [`box_over_plane`]
+/// (the box taken away), under a point light low at +x: the shadow falls around the origin,
+/// 0.3 m clear of the pane's footprint in the view from above. Rendered by `pipeline`.
+fn pane_under_point_light(pipeline: PipelineName, kt: f32, set: &[(&str, &str)]) -> Framebuffer {
+    let mut world = box_over_plane(Light::Point, 1.0, 128);
+    let meshes: Vec<Entity> = world
+        .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+        .iter(&world)
+        .collect();
+    world.despawn(meshes[1]);
+    let mut pane = Material::lambertian(Vec3::splat(0.5));
+    pane.kt = kt;
+    pane.ot = Vec3::new(1.0, 0.5, 0.25);
+    spawn_mesh(
+        &mut world,
+        grid_plane(0.8, 0.8, 1, 1),
+        Transform::from_translation(Vec3::new(1.5, 1.0, 0.3)),
+        pane,
+    );
+    for mut t in world
+        .query_filtered::<&mut Transform, With<PointLight>>()
+        .iter_mut(&mut world)
+    {
+        t.translation = Vec3::new(3.0, 2.0, 0.3);
+    }
+    render(world, pipeline, 1, set)
+}
+
+/// The pane of [`pane_under_point_light`] at k_t = 0.5, O_t = (1, 0.5, 0.25): the floor in its
+/// shadow (where the ray tracer differs from the unshadowed image, outside a 1-pixel band)
+/// equals the ray tracer's per channel within 1% with maps (`zbuffer-phong`, and `bsp-phong`
+/// with `shadows=map`) and with shadow trees (`bsp-phong`'s default), and is k_t O_t =
+/// (0.5, 0.25, 0.125) of the unshadowed floor; the same pane opaque leaves exactly 0 there.
+#[test]
+fn a_transparent_pane_dims_a_point_light_per_channel_in_maps_and_svbsp() {
+    let kt_ot = Vec3::new(0.5, 0.25, 0.125);
+    let methods: [Method; 3] = [
+        ("map", PHONG, &[]),
+        ("bsp map", BSP, &[("shadows", "map")]),
+        ("svbsp", BSP, &[]),
+    ];
+    let unlit = pane_under_point_light(PHONG, 0.5, &[("shadows", "off")]);
+    for (kt, expected_share) in [(0.5, kt_ot), (0.0, Vec3::ZERO)] {
+        let traced = pane_under_point_light(RT, kt, &[]);
+        let band = edge_band(&traced, 0.02);
+        // The shadow: where the tracer's shadow rays dimmed the floor.
+        let shadow: Vec<bool> = traced
+            .color
+            .iter()
+            .zip(&unlit.color)
+            .zip(&band)
+            .map(|((t, u), edge)| !edge && (*t - *u).abs().max_element() > 0.02 * u.max_element())
+            .collect();
+        let count = shadow.iter().filter(|s| **s).count();
+        // About a 1.6 m square of a 6 m view at 128 pixels, less its band.
+        assert!(count > 500, "kt {kt}: {count} pixels in the shadow");
+        for ((t, u), _) in traced
+            .color
+            .iter()
+            .zip(&unlit.color)
+            .zip(&shadow)
+            .filter(|x| *x.1)
+        {
+            let e = *u * expected_share;
+            assert!(
+                (*t - e).abs().max_element() <= 1e-3 * u.max_element(),
+                "raytrace at kt {kt}: {t}, k_t O_t times {u} is {e}"
+            );
+        }
+        for (what, pipeline, set) in methods {
+            let image = pane_under_point_light(pipeline, kt, set);
+            let mut worst = 0.0f32;
+            for ((a, t), _) in image
+                .color
+                .iter()
+                .zip(&traced.color)
+                .zip(&shadow)
+                .filter(|x| *x.1)
+            {
+                if kt == 0.0 {
+                    assert_eq!(*a, Vec3::ZERO, "{what}: an opaque pane's shadow");
+                    continue;
+                }
+                let off = ((*a - *t).abs() / *t).max_element();
+                worst = worst.max(off);
+                assert!(off <= 0.01, "{what}: {a} where the ray tracer has {t}");
+            }
+            eprintln!(
+                "{what} kt {kt}: {count} shadowed pixels, worst per-channel error {worst:.2e}"
+            );
+        }
+    }
+}
+
 /// The schedule: `build_svbsp` runs in the Lighting stage before `build_shadow_maps`, takes
 /// every light (no map drawn), and a camera move reuses every tree; with `shadows=map` it is
 /// left out with the reason, and `zbuffer-phong` refuses `svbsp` with one clear error.
@@ -886,4 +987,127 @@ fn cornell_box_svbsp_is_within_five_percent_of_the_ray_tracer() {
         "shadows off {}",
         e_off.rel_l2
     );
+}
+
+/// 10^5 small occluders: one mesh of 100,000 horizontal triangles (about 3 cm across, each in
+/// its own cell of a jittered 50 x 50 x 40 lattice filling a slab 2 m square, 1 to 1.5 m over
+/// the floor of [`box_over_plane`], the box taken away), under its point light. Their shadow
+/// is solid (40 layers each half covering the slab), its edge ragged at the triangles' scale.
+fn many_occluders_world() -> World {
+    let mut world = box_over_plane(Light::Point, 1.0, 256);
+    let meshes: Vec<Entity> = world
+        .query_filtered::<Entity, With<foley::engine::scene::Mesh>>()
+        .iter(&world)
+        .collect();
+    world.despawn(meshes[1]);
+    let mut state = 0x2545_f491u32;
+    let mut next = || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (state >> 8) as f32 / (1u32 << 24) as f32
+    };
+    let (n, layers, cell) = (50u32, 40u32, 0.04f32);
+    let mut mesh = grid_plane(1.0, 1.0, 1, 1);
+    (mesh.positions, mesh.normals, mesh.uvs, mesh.indices) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for layer in 0..layers {
+        for i in 0..n {
+            for k in 0..n {
+                let centre = Vec3::new(
+                    -1.0 + (i as f32 + 0.3 + 0.4 * next()) * cell,
+                    1.0 + (layer as f32 + next()) * 0.5 / layers as f32,
+                    -1.0 + (k as f32 + 0.3 + 0.4 * next()) * cell,
+                );
+                let angle = std::f32::consts::TAU * next();
+                let first = mesh.positions.len() as u32;
+                for c in 0..3 {
+                    let a = angle + c as f32 * std::f32::consts::TAU / 3.0;
+                    // Wound counter-clockwise seen from above (its normal up).
+                    mesh.positions
+                        .push(centre + 0.4 * cell * Vec3::new(a.cos(), 0.0, -a.sin()));
+                    mesh.normals.push(Vec3::Y);
+                    mesh.uvs.push(foley::engine::glam::Vec2::ZERO);
+                }
+                mesh.indices.extend([first, first + 1, first + 2]);
+            }
+        }
+    }
+    assert_eq!(mesh.triangle_count(), 100_000);
+    spawn_mesh(
+        &mut world,
+        mesh,
+        Transform::default(),
+        Material::lambertian(Vec3::splat(0.5)),
+    );
+    world
+}
+
+/// [`many_occluders_world`] with every method: each renders its 256^2 frame within 120 s (the
+/// test build; the figures are printed), and agrees with the ray tracer as the hard shadows
+/// do: maps on at least 99.5% of the pixels outside a 1-pixel band around edges, volumes (a
+/// volume per light-facing triangle) and svbsp on every one of them outside the bands of both
+/// images (and on all but 4 outside the reference's alone); none falls back.
+#[test]
+fn a_hundred_thousand_occluders() {
+    let run = |pipeline: PipelineName, set: &[(&str, &str)]| {
+        let mut o = RenderOptions::new("many occluders", pipeline);
+        for (k, v) in set {
+            o.settings.insert((*k).into(), (*v).into());
+        }
+        let started = std::time::Instant::now();
+        let out = render_with(many_occluders_world(), &o);
+        let seconds = started.elapsed().as_secs_f64();
+        (out, seconds)
+    };
+    let (traced, seconds) = run(RT, &[]);
+    eprintln!("raytrace: {seconds:.2} s");
+    let traced = traced.framebuffer().clone();
+    let band = edge_band(&traced, 0.02);
+    let methods: [Method; 3] = [
+        ("map", PHONG, &[]),
+        ("volume", PHONG, &[("shadows", "volume")]),
+        ("svbsp", BSP, &[]),
+    ];
+    for (what, pipeline, set) in methods {
+        let (out, seconds) = run(pipeline, set);
+        let (agree, dark) = agreement(out.framebuffer(), &traced, &band);
+        let kept = band.iter().filter(|b| !**b).count();
+        eprintln!(
+            "{what}: {seconds:.2} s, {:.3}% of {kept} pixels agree, {:.1}% in shadow; counts {:?}",
+            agree * 100.0,
+            dark * 100.0,
+            out.report
+                .counts
+                .iter()
+                .filter(|(k, _)| k.starts_with("svbsp") || k.starts_with("shadow"))
+                .collect::<Vec<_>>()
+        );
+        assert!(seconds < 120.0, "{what}: {seconds} s");
+        assert!(kept > 20_000, "{what}: {kept} pixels outside the band");
+        assert!(dark > 0.05, "{what}: the shadow covers {dark}");
+        for key in ["svbsp_fallbacks", "shadow_volume_fallbacks"] {
+            assert_eq!(
+                out.report.counts.get(key).copied().unwrap_or(0),
+                0,
+                "{what}: {key}"
+            );
+        }
+        if what == "map" {
+            assert!(agree >= 0.995, "{what}: {agree}");
+        } else {
+            // Exact methods: also outside the band of their own image's edges, since the
+            // shadows of 10^5 occluders leave gaps thinner than a pixel that the reference's
+            // neighbourhoods cannot show (a pixel centre within 1e-5 m of such a gap's edge).
+            let own = edge_band(out.framebuffer(), 0.02);
+            let both: Vec<bool> = band.iter().zip(&own).map(|(a, b)| *a || *b).collect();
+            let (on_reference, on_both) = (
+                disagreeing(out.framebuffer(), &traced, &band),
+                disagreeing(out.framebuffer(), &traced, &both),
+            );
+            eprintln!(
+                "{what}: {on_reference} pixels differ outside the reference's band, {on_both} outside both"
+            );
+            assert_eq!(on_both, 0, "{what}");
+            assert!(on_reference <= 4, "{what}: {on_reference}");
+        }
+    }
 }

@@ -165,7 +165,14 @@ fn shade_phong_span(
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
     let sum = match maps {
-        Some(maps) => area_sum_shadowed(batch, maps, lights, (&position, &normal), span.len),
+        Some(maps) => area_sum_shadowed(
+            batch,
+            maps,
+            lights,
+            (&position, &normal),
+            span.len,
+            span.source,
+        ),
         None => batch.diffuse_sum_lanes(&position, &normal),
     };
     let kd = model.kd_od;
@@ -197,7 +204,8 @@ fn shade_phong_span(
 }
 
 /// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the
-/// punctual lights then take the unshadowed sum, so only when none of them casts shadows.
+/// punctual lights then take the unshadowed sum, so only when none of them casts shadows; and
+/// only opaque maps (its S_i is one number per lane; a transparent occluder's is per channel).
 #[inline(always)]
 pub(crate) fn batched_area_maps<'a>(
     shadowing: &Shadowing<'a>,
@@ -205,7 +213,7 @@ pub(crate) fn batched_area_maps<'a>(
 ) -> Option<&'a ShadowMaps> {
     shadowing
         .maps_only()
-        .filter(|_| lights.punctual.iter().all(|l| !l.shadows))
+        .filter(|m| !m.transmits() && lights.punctual.iter().all(|l| !l.shadows))
 }
 
 /// The area samples' diffuse sum over the first `len` lanes with S_i of each sample from its
@@ -217,6 +225,7 @@ pub(crate) fn area_sum_shadowed(
     lights: &SceneLights,
     (position, normal): (&[[f32; LANES]; 3], &[[f32; LANES]; 3]),
     len: usize,
+    source: u32,
 ) -> [[f32; LANES]; 3] {
     let first = lights.punctual.len();
     let valid = (1u32 << len) - 1;
@@ -238,6 +247,7 @@ pub(crate) fn area_sum_shadowed(
                 point: position,
                 normal,
                 n_dot_l: &n_dot_l,
+                source,
             };
             maps.visibility_lanes(first + k, &lanes, facing & valid, s);
         },
