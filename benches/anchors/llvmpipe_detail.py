@@ -12,6 +12,10 @@ Extends `../shared/anchors/llvmpipe_raster.py` (same context, FBO, timing and lo
   shadowmap  the chapter's two-pass z-buffer: a 2048^2 depth pass from the light, then the
              plain frame testing each fragment against it (sampler2DShadow, hardware 2x2 PCF),
              both passes inside the timed frame
+  gouraud, gouraud_trilinear, gouraud_aniso16
+             Gouraud shading as foley's textured Gouraud does it: Blinn-Phong at the vertices,
+             split into the part O_d multiplies (ambient + diffuse) and the specular part, both
+             interpolated; per pixel the filtered texel times the first plus the second
 
 Scenes: `sphere_floor` (scenes.py's 998,284-triangle UV sphere, uv from its longitude and
 latitude, over an 8 m x 8 m floor 1 m below it, a point light at 3 normalize(1, 1, 2) + Y as in
@@ -48,6 +52,21 @@ void main(){ vec3 n = normalize(v_n); vec3 v = normalize(eye - v_p); if (dot(n,v
   if (shadowed > 0.5) { vec3 q = v_l.xyz / v_l.w * 0.5 + 0.5; q.z -= 0.0005; s = texture(depth, q); }
   float d = max(dot(n, l), 0.0); float sp = pow(max(dot(n,h),0.0), 32.0);
   f_col = vec4(od*0.15 + s*(od*0.85*d + vec3(0.3*sp)), 1.0); }"""
+VS_GOURAUD = """
+#version 330
+uniform mat4 mvp; uniform vec3 light; uniform float point; uniform vec3 eye; uniform vec3 base;
+in vec3 in_pos; in vec3 in_nrm; in vec2 in_uv;
+out vec3 v_d; out vec3 v_s; out vec2 v_uv;
+void main(){ gl_Position = mvp*vec4(in_pos,1.0); v_uv = in_uv*8.0;
+  vec3 n = normalize(in_nrm); vec3 v = normalize(eye - in_pos); if (dot(n,v) < 0.0) n = -n;
+  vec3 l = point > 0.5 ? normalize(light - in_pos) : light; vec3 h = normalize(l + v);
+  v_d = base*(0.15 + 0.85*max(dot(n, l), 0.0)); v_s = vec3(0.3*pow(max(dot(n,h),0.0), 32.0)); }"""
+FS_GOURAUD = """
+#version 330
+uniform float textured; uniform sampler2D tex;
+in vec3 v_d; in vec3 v_s; in vec2 v_uv; out vec4 f_col;
+void main(){ vec3 t = textured > 0.5 ? texture(tex, v_uv).rgb : vec3(1.0);
+  f_col = vec4(v_d*t + v_s, 1.0); }"""
 VS_DEPTH = """
 #version 330
 uniform mat4 light_mvp; in vec3 in_pos;
@@ -145,22 +164,32 @@ def child(args):
     tex.repeat_x = tex.repeat_y = True
     prog = ctx.program(vertex_shader=VS, fragment_shader=FS)
     depth_prog = ctx.program(vertex_shader=VS_DEPTH, fragment_shader=FS_DEPTH)
-    prog["tex"].value = 0; prog["depth"].value = 1
+    gprog = ctx.program(vertex_shader=VS_GOURAUD, fragment_shader=FS_GOURAUD)
+    prog["tex"].value = 0; prog["depth"].value = 1; gprog["tex"].value = 0
     for sc in scenes(args.anchors):
         vbo = ctx.buffer(np.hstack([sc["V"], sc["N"], sc["uv"]]).astype(np.float32).tobytes())
         ibo = ctx.buffer(sc["F"].astype(np.int32).tobytes())
         vao = ctx.vertex_array(prog, [(vbo, "3f 3f 2f", "in_pos", "in_nrm", "in_uv")], ibo)
         dvao = ctx.vertex_array(depth_prog, [(vbo, "3f 20x", "in_pos")], ibo)
+        gvao = ctx.vertex_array(gprog, [(vbo, "3f 3f 2f", "in_pos", "in_nrm", "in_uv")], ibo)
         prog["mvp"].write(sc["mvp"].T.copy().tobytes())
         prog["light_mvp"].write(sc["light_mvp"].T.copy().tobytes())
         depth_prog["light_mvp"].write(sc["light_mvp"].T.copy().tobytes())
         prog["light"].value = sc["light"]; prog["point"].value = sc["point"]
         prog["eye"].value = sc["eye"]; prog["base"].value = (0.8, 0.8, 0.8)
-        for variant in ("plain", "trilinear", "aniso16", "shadowmap"):
-            prog["textured"].value = 1.0 if variant in ("trilinear", "aniso16") else 0.0
+        gprog["mvp"].write(sc["mvp"].T.copy().tobytes())
+        gprog["light"].value = sc["light"]; gprog["point"].value = sc["point"]
+        gprog["eye"].value = sc["eye"]; gprog["base"].value = (0.8, 0.8, 0.8)
+        for variant in ("plain", "trilinear", "aniso16", "shadowmap",
+                        "gouraud", "gouraud_trilinear", "gouraud_aniso16"):
+            textured = variant.endswith(("trilinear", "aniso16"))
+            gouraud = variant.startswith("gouraud")
+            prog["textured"].value = 1.0 if textured else 0.0
+            gprog["textured"].value = 1.0 if textured else 0.0
             prog["shadowed"].value = 1.0 if variant == "shadowmap" else 0.0
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            tex.anisotropy = 16.0 if variant == "aniso16" else 1.0
+            tex.anisotropy = 16.0 if variant.endswith("aniso16") else 1.0
+            draw = gvao if gouraud else vao
 
             def frame():
                 if variant == "shadowmap":
@@ -169,7 +198,7 @@ def child(args):
                 fbo.use(); ctx.enable(moderngl.DEPTH_TEST); ctx.disable(moderngl.CULL_FACE)
                 fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
                 tex.use(0); shadow_tex.use(1)
-                vao.render(moderngl.TRIANGLES)
+                draw.render(moderngl.TRIANGLES)
 
             for _ in range(3):
                 frame()
@@ -187,7 +216,7 @@ def child(args):
                                   ms_frame_median=round(float(np.median(times)) * 1e3, 3),
                                   ms_frame_min=round(min(times) * 1e3, 3),
                                   mean_pixel=round(float(img.mean()), 2))), flush=True)
-        vao.release(); dvao.release(); vbo.release(); ibo.release()
+        vao.release(); dvao.release(); gvao.release(); vbo.release(); ibo.release()
 
 
 def main():

@@ -32,7 +32,8 @@ use crate::shadow::{
     illuminate_scene_with_shadows,
 };
 use crate::texture::{
-    Footprint, SurfaceSample, SurfaceTextures, TextureFilter, perturbed_normal, textured_model,
+    Footprint, FootprintLanes, SurfaceTextures, TextureFilter, modulated_model, modulation_lanes,
+    perturbed_normal,
 };
 
 /// Payload of textured Phong shading: world position (0..3), normal (3..6), uv set 0 (6..8),
@@ -123,15 +124,16 @@ pub fn attach_surface_detail(
     );
 }
 
-/// The footprints of both uv sets at lane `l`, the attributes starting at `at`; derivatives
+/// The footprints of both uv sets at every lane, the attributes starting at `at`; derivatives
 /// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
 #[inline(always)]
-fn footprints<const N: usize>(span: &Span<N>, at: usize, l: usize, scale: f32) -> [Footprint; 2] {
+fn footprint_lanes<const N: usize>(span: &Span<N>, at: usize, scale: f32) -> [FootprintLanes; 2] {
     let (a, dx, dy) = (&span.attrs, &span.ddx, &span.ddy);
-    [at, at + 2].map(|k| Footprint {
-        uv: Vec2::new(a[k][l], a[k + 1][l]),
-        ddx: scale * Vec2::new(dx[k][l], dx[k + 1][l]),
-        ddy: scale * Vec2::new(dy[k][l], dy[k + 1][l]),
+    let scaled = |d: &[f32; LANES]| d.map(|x| scale * x);
+    [at, at + 2].map(|k| FootprintLanes {
+        uv: [a[k], a[k + 1]],
+        ddx: [scaled(&dx[k]), scaled(&dx[k + 1])],
+        ddy: [scaled(&dy[k]), scaled(&dy[k + 1])],
     })
 }
 
@@ -205,6 +207,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
         &params,
         counts,
         (
+            // Inlined into the tile pass, in its AVX2 build too (the texture lookups with it).
+            #[inline(always)]
             |span: &Span<DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
                 let (model, textures) = surface(world, span.source);
                 if span.back && !model.double_sided {
@@ -216,14 +220,20 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 // The coefficients at every lane, then the unit normals on the side seen.
                 let mut models = [*model; LANES];
                 let mut normal = [[0.0f32; LANES]; 3];
+                let sets = footprint_lanes(span, 6, scale);
+                let factors = modulation_lanes(
+                    textures,
+                    filter,
+                    &sets,
+                    (
+                        |l| Vec3::new(a[10][l], a[11][l], a[12][l]),
+                        |l| Vec3::new(a[13][l], a[14][l], a[15][l]),
+                    ),
+                    out.len(),
+                );
                 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
                 for l in 0..out.len() {
-                    let sample = SurfaceSample {
-                        uv: footprints(span, 6, l, scale),
-                        color: Vec3::new(a[10][l], a[11][l], a[12][l]),
-                        object_point: Vec3::new(a[13][l], a[14][l], a[15][l]),
-                    };
-                    models[l] = textured_model(model, textures, filter, &sample);
+                    models[l] = modulated_model(model, &factors[l]);
                     let mut n = Vec3::new(a[3][l], a[4][l], a[5][l])
                         .try_normalize()
                         .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
@@ -235,7 +245,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                             textures.normal.as_ref(),
                             textures.bump.as_ref(),
                             filter,
-                            &sample.uv,
+                            &[sets[0].lane(l), sets[1].lane(l)],
                             n,
                             &frame,
                         );
@@ -588,28 +598,30 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
         &params,
         counts,
         (
+            // Inlined into the tile pass, in its AVX2 build too (the texture lookups with it).
+            #[inline(always)]
             |span: &Span<COLOR_DETAIL_ATTRIBUTES>, out: &mut [Vec3]| {
                 let (model, textures) = surface(world, span.source);
                 if span.back && !model.double_sided {
                     out.fill(Vec3::ZERO);
                     return;
                 }
-                let unit = LocalModel {
-                    kd_od: Vec3::ONE,
-                    ka_od: Vec3::ONE,
-                    ..*model
-                };
                 let a = &span.attrs;
+                let factors = modulation_lanes(
+                    textures,
+                    filter,
+                    &footprint_lanes(span, 6, scale),
+                    (
+                        |_| Vec3::ONE,
+                        |l| Vec3::new(a[10][l], a[11][l], a[12][l]),
+                    ),
+                    out.len(),
+                );
                 for (l, o) in out.iter_mut().enumerate() {
-                    let sample = SurfaceSample {
-                        uv: footprints(span, 6, l, scale),
-                        color: Vec3::ONE,
-                        object_point: Vec3::new(a[10][l], a[11][l], a[12][l]),
-                    };
-                    let m = textured_model(&unit, textures, filter, &sample);
+                    let f = &factors[l];
                     let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
                     let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
-                    *o = d * m.kd_od + s + m.emission;
+                    *o = d * f.od + s + model.emission * f.emission;
                 }
             },
             None,

@@ -9,7 +9,8 @@
 
 use glam::Vec3;
 
-use super::{Footprint, SurfaceTextures, TextureFilter};
+use super::{Footprint, FootprintLanes, SurfaceTextures, TextureFilter};
+use crate::raster::LANES;
 use crate::lighting::LocalModel;
 
 /// What a pipeline knows at a shaded point for its surface detail.
@@ -23,16 +24,25 @@ pub struct SurfaceSample {
     pub object_point: Vec3,
 }
 
-/// `model` with its coefficients modulated by `textures` at `sample`.
+/// What the maps multiply at a shaded point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Modulation {
+    /// O_d's factor: base colour texture x vertex colour x solid texture.
+    pub od: Vec3,
+    /// The ambient term's: `1 + strength (occlusion - 1)` (1 without an occlusion map).
+    pub ambient: f32,
+    /// L_e's: the emissive texture (1 without one).
+    pub emission: Vec3,
+}
+
+/// The factors `textures` give at `sample` (only the maps present are filtered).
 #[must_use]
-#[inline]
-pub fn textured_model(
-    model: &LocalModel,
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn modulation(
     textures: &SurfaceTextures,
     filter: TextureFilter,
     sample: &SurfaceSample,
-) -> LocalModel {
-    let mut m = *model;
+) -> Modulation {
     let mut od = sample.color;
     if let Some(map) = &textures.base_color {
         od *= map.sample(filter, &sample.uv).truncate();
@@ -40,15 +50,91 @@ pub fn textured_model(
     if let Some(solid) = &textures.solid {
         od *= solid.color(sample.object_point);
     }
-    m.kd_od *= od;
-    m.ka_od *= od;
-    if let Some(map) = &textures.occlusion {
-        let occlusion = map.sample(filter, &sample.uv).x;
-        m.ka_od *= 1.0 + textures.occlusion_strength * (occlusion - 1.0);
+    let ambient = match &textures.occlusion {
+        Some(map) => 1.0 + textures.occlusion_strength * (map.sample(filter, &sample.uv).x - 1.0),
+        None => 1.0,
+    };
+    let emission = match &textures.emissive {
+        Some(map) => map.sample(filter, &sample.uv).truncate(),
+        None => Vec3::ONE,
+    };
+    Modulation {
+        od,
+        ambient,
+        emission,
     }
-    if let Some(map) = &textures.emissive {
-        m.emission *= map.sample(filter, &sample.uv).truncate();
+}
+
+/// [`modulation`] at the first `len` lanes of a rasterizer span: the maps filtered for all
+/// lanes at once ([`super::lanes`]), `color` and `object_point` giving lane `l`'s vertex
+/// colour and object-space point. The same values as [`modulation`] lane by lane.
+#[must_use]
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn modulation_lanes(
+    textures: &SurfaceTextures,
+    filter: TextureFilter,
+    sets: &[FootprintLanes; 2],
+    (color, object_point): (impl Fn(usize) -> Vec3, impl Fn(usize) -> Vec3),
+    len: usize,
+) -> [Modulation; LANES] {
+    let mut out = [Modulation {
+        od: Vec3::ONE,
+        ambient: 1.0,
+        emission: Vec3::ONE,
+    }; LANES];
+    let base = textures
+        .base_color
+        .as_ref()
+        .map(|map| map.sample_lanes(filter, sets, len));
+    let occlusion = textures
+        .occlusion
+        .as_ref()
+        .map(|map| map.sample_lanes(filter, sets, len));
+    let emissive = textures
+        .emissive
+        .as_ref()
+        .map(|map| map.sample_lanes(filter, sets, len));
+    for (l, m) in out.iter_mut().enumerate().take(len) {
+        let mut od = color(l);
+        if let Some(c) = &base {
+            od *= Vec3::new(c[0][l], c[1][l], c[2][l]);
+        }
+        if let Some(solid) = &textures.solid {
+            od *= solid.color(object_point(l));
+        }
+        m.od = od;
+        if let Some(c) = &occlusion {
+            m.ambient = 1.0 + textures.occlusion_strength * (c[0][l] - 1.0);
+        }
+        if let Some(c) = &emissive {
+            m.emission = Vec3::new(c[0][l], c[1][l], c[2][l]);
+        }
     }
+    out
+}
+
+/// `model` with its coefficients modulated by `textures` at `sample`.
+#[must_use]
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn textured_model(
+    model: &LocalModel,
+    textures: &SurfaceTextures,
+    filter: TextureFilter,
+    sample: &SurfaceSample,
+) -> LocalModel {
+    modulated_model(model, &modulation(textures, filter, sample))
+}
+
+/// `model` with its coefficients times the factors `f`.
+#[must_use]
+#[inline(always)]
+pub fn modulated_model(model: &LocalModel, f: &Modulation) -> LocalModel {
+    let mut m = *model;
+    // Factors of 1 (maps absent) leave a coefficient as it was, bit for bit.
+    m.kd_od *= f.od;
+    m.ka_od *= f.od;
+    m.ka_od *= f.ambient;
+    m.emission *= f.emission;
     m
 }
 

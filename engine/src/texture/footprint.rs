@@ -73,7 +73,7 @@ pub struct Footprint {
 
 /// The filtered texture value over `footprint`, linear RGBA.
 #[must_use]
-#[inline]
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 pub fn sample_footprint(
     texture: &Texture,
     sampler: &Sampler,
@@ -100,7 +100,8 @@ pub fn sample_footprint(
         return magnified(texture, sampler, uv, Vec2::ZERO);
     }
     if filter == TextureFilter::Trilinear || major <= 1.0 {
-        return trilinear(texture, sampler, uv, major, half_box(ax, ay));
+        let level = level_of(texture, major);
+        return trilinear(texture, sampler, uv, level, half_box(ax, ay));
     }
     // Taps along the major axis, each filtering a square of the minor side (or of
     // major / MAX_ANISOTROPY when the footprint is thinner than that).
@@ -111,9 +112,10 @@ pub fn sample_footprint(
     let step = axis / taps as f32;
     let half = half_box(step * size, across);
     let start = uv - 0.5 * axis + 0.5 * step;
+    let level = level_of(texture, width);
     let mut sum = Vec4::ZERO;
     for k in 0..taps {
-        sum += trilinear(texture, sampler, start + k as f32 * step, width, half);
+        sum += trilinear(texture, sampler, start + k as f32 * step, level, half);
     }
     sum / taps as f32
 }
@@ -124,19 +126,34 @@ fn half_box(a: Vec2, b: Vec2) -> Vec2 {
     0.5 * (a.abs() + b.abs())
 }
 
-/// Trilinear lookup for a footprint `width` base-level texels across (bounded by a box of
-/// half-sides `half` texels, used when it is smaller than a texel).
-#[inline]
-fn trilinear(texture: &Texture, sampler: &Sampler, uv: Vec2, width: f32, half: Vec2) -> Vec4 {
-    let lod = width.log2();
-    if lod.is_nan() || lod <= 0.0 {
-        return magnified(texture, sampler, uv, half);
+/// The mip levels a footprint `width` base-level texels across reads: `None` when it is no
+/// wider than a texel (magnification: the base level), else the finer level and the weight of
+/// the next coarser one. Chosen once per pixel, whatever its number of taps.
+#[inline(always)]
+pub(crate) fn level_of(texture: &Texture, width: f32) -> Option<(usize, f32)> {
+    // log2(width) <= 0 (or NaN) exactly when this holds, so no logarithm is taken then.
+    if !(width > 1.0) {
+        return None;
     }
     let last = (texture.levels.len() - 1) as f32;
-    let lod = lod.min(last);
+    let lod = width.log2().min(last);
     let l0 = lod.floor();
-    let t = lod - l0;
-    let l0 = l0 as usize;
+    Some((l0 as usize, lod - l0))
+}
+
+/// Trilinear lookup at the levels [`level_of`] chose (bounded by a box of half-sides `half`
+/// texels, used when magnified).
+#[inline(always)]
+fn trilinear(
+    texture: &Texture,
+    sampler: &Sampler,
+    uv: Vec2,
+    level: Option<(usize, f32)>,
+    half: Vec2,
+) -> Vec4 {
+    let Some((l0, t)) = level else {
+        return magnified(texture, sampler, uv, half);
+    };
     let a = sampler.bilinear(texture, l0, uv);
     if t <= 0.0 || l0 + 1 >= texture.levels.len() {
         return a;
@@ -147,11 +164,19 @@ fn trilinear(texture: &Texture, sampler: &Sampler, uv: Vec2, width: f32, half: V
 /// The base level, as the sampler's magnification filter says: bilinear, or (`magFilter`
 /// NEAREST) the texels as constant squares integrated over the footprint's box of half-sides
 /// `half` texels, which keeps the squares' edges one pixel sharp without aliasing them.
-#[inline]
+#[inline(always)]
 fn magnified(texture: &Texture, sampler: &Sampler, uv: Vec2, half: Vec2) -> Vec4 {
-    if !sampler.mag_nearest {
-        return sampler.bilinear(texture, 0, uv);
+    if sampler.mag_nearest {
+        texel_squares(texture, sampler, uv, half)
+    } else {
+        sampler.bilinear(texture, 0, uv)
     }
+}
+
+/// `magFilter` NEAREST's magnification: the base level's texels as constant squares
+/// integrated over the box of half-sides `half` texels around `uv`.
+#[inline(never)] // rare (glTF asks for it per sampler): kept out of the lane loops
+fn texel_squares(texture: &Texture, sampler: &Sampler, uv: Vec2, half: Vec2) -> Vec4 {
     let level = &texture.levels[0];
     let half = half.min(Vec2::splat(1.5));
     if !(half.x > 1e-6 && half.y > 1e-6) {
@@ -160,7 +185,7 @@ fn magnified(texture: &Texture, sampler: &Sampler, uv: Vec2, half: Vec2) -> Vec4
     // Per axis, the texels the box [c - h, c + h] overlaps and by how much.
     let axis = |c: f32, h: f32| {
         let (a, b) = (c - h, c + h);
-        let first = a.floor();
+        let first = super::sampler::floor(a);
         let mut weights = [(0i32, 0.0f32); 4];
         for (k, w) in weights.iter_mut().enumerate() {
             let j = first + k as f32;

@@ -11,6 +11,7 @@ pub mod detail;
 pub mod encoding;
 pub mod footprint;
 pub mod image;
+pub mod lanes;
 pub mod sampler;
 pub mod solid;
 pub mod transform;
@@ -20,10 +21,11 @@ use std::sync::Arc;
 use glam::Vec4;
 
 pub use bump::{BumpMap, NormalMap, TangentFrame, perturbed_normal};
-pub use detail::{SurfaceSample, textured_model};
+pub use detail::{Modulation, SurfaceSample, modulated_model, modulation, modulation_lanes, textured_model};
 pub use encoding::TexelEncoding;
 pub use footprint::{Footprint, TextureFilter, sample_footprint};
 pub use image::{MipLevel, Texture};
+pub use lanes::FootprintLanes;
 pub use sampler::{Sampler, Wrap};
 pub use solid::{SolidKind, SolidTexture};
 pub use transform::UvTransform;
@@ -65,7 +67,7 @@ impl TextureMap {
 
     /// The filtered value over the footprint given per coordinate set, linear RGBA.
     #[must_use]
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, filter: TextureFilter, sets: &[Footprint; 2]) -> Vec4 {
         let f = &sets[usize::from(self.tex_coord.min(1))];
         let f = if self.transform.is_identity() {

@@ -35,6 +35,10 @@ impl Wrap {
     #[must_use]
     #[inline(always)]
     pub fn texel(self, i: i32, n: u32) -> u32 {
+        // Inside the image (most lookups): one unsigned compare, no division.
+        if (i as u32) < n {
+            return i as u32;
+        }
         let n = n as i32;
         match self {
             Self::Repeat => i.rem_euclid(n) as u32,
@@ -53,10 +57,25 @@ impl Wrap {
     pub fn reduce(self, u: f32) -> f32 {
         let u = if u.is_finite() { u } else { 0.0 };
         match self {
-            Self::Repeat => u - u.floor(),
-            Self::MirroredRepeat => u - 2.0 * (0.5 * u).floor(),
+            Self::Repeat => u - floor(u),
+            Self::MirroredRepeat => u - 2.0 * floor(0.5 * u),
             Self::ClampToEdge => u.clamp(-1.0, 2.0),
         }
+    }
+}
+
+/// `x.floor()` without the C library's `floorf` (a call per lookup in the baseline x86_64
+/// build, which has no rounding instruction); equal to it for every finite `x` (the sign of a
+/// zero aside), NaN stays NaN.
+#[must_use]
+#[inline(always)]
+pub fn floor(x: f32) -> f32 {
+    // From 2^23 on every f32 is an integer (and a truncation to i32 could saturate).
+    if x.abs() < 8_388_608.0 {
+        let t = x as i32 as f32;
+        t - if t > x { 1.0 } else { 0.0 }
+    } else {
+        x
     }
 }
 
@@ -78,8 +97,8 @@ impl Sampler {
     #[inline(always)]
     pub fn nearest(&self, texture: &Texture, level: usize, uv: Vec2) -> Vec4 {
         let l = &texture.levels[level];
-        let x = (self.wrap_s.reduce(uv.x) * l.width as f32).floor() as i32;
-        let y = (self.wrap_t.reduce(uv.y) * l.height as f32).floor() as i32;
+        let x = floor(self.wrap_s.reduce(uv.x) * l.width as f32) as i32;
+        let y = floor(self.wrap_t.reduce(uv.y) * l.height as f32) as i32;
         let (x, y) = (
             self.wrap_s.texel(x, l.width),
             self.wrap_t.texel(y, l.height),
@@ -95,7 +114,7 @@ impl Sampler {
         let table = texture.encoding.table();
         let x = self.wrap_s.reduce(uv.x) * l.width as f32 - 0.5;
         let y = self.wrap_t.reduce(uv.y) * l.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
+        let (x0, y0) = (floor(x), floor(y));
         let (fx, fy) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i32, y0 as i32);
         let (xa, xb) = (
@@ -116,6 +135,21 @@ impl Sampler {
 mod tests {
     use super::*;
     use crate::texture::TexelEncoding;
+
+    #[test]
+    fn floor_matches_the_library_floor() {
+        let specials = [-1.0, -0.5, -1e-30, 0.0, 1e-30, 0.5, 0.999_999_9, 1.0, 8_388_607.5];
+        // Steps of 0.37 over +-37,000, then a geometric sweep up to 1e12 (past i32 and 2^23).
+        let steps = (-100_000..100_000).map(|k| k as f32 * 0.37);
+        let sweep = (0..400).map(|k| 1.1f32.powi(k) * 1e-4);
+        for x in specials.into_iter().chain(steps).chain(sweep) {
+            for x in [x, -x] {
+                assert_eq!(floor(x), x.floor(), "{x}");
+            }
+        }
+        assert!(floor(f32::NAN).is_nan());
+        assert_eq!(floor(f32::INFINITY), f32::INFINITY);
+    }
 
     #[test]
     fn wrap_modes_at_and_past_the_edges() {

@@ -1,0 +1,338 @@
+//! Footprint filtering for a rasterizer span's [`LANES`] samples at once: the arithmetic of
+//! [`super::footprint::sample_footprint`] lane by lane (so the same bits), laid out as arrays
+//! per quantity so the address arithmetic, the lerps and the sums compile to vector code and
+//! only the texel reads stay one by one. The level and tap count are chosen once per lane; a
+//! span runs as many tap rounds as its longest footprint needs, lanes past their own count
+//! adding nothing.
+//!
+//! `magFilter` NEAREST (the texel squares' box integral) and point sampling take the scalar
+//! path per lane.
+
+use glam::Vec2;
+
+use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_of, sample_footprint};
+use super::image::{MipLevel, Texture};
+use super::sampler::{Sampler, Wrap, floor};
+use super::{Footprint, TextureMap};
+use crate::raster::LANES;
+
+/// Lanes of one `[f32; LANES]` per quantity.
+pub type Lanes = [f32; LANES];
+
+/// A span's footprints in one texture coordinate set: uv and its derivatives per pixel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FootprintLanes {
+    /// u and v per lane.
+    pub uv: [Lanes; 2],
+    /// d(u, v)/dx per lane.
+    pub ddx: [Lanes; 2],
+    /// d(u, v)/dy per lane.
+    pub ddy: [Lanes; 2],
+}
+
+impl FootprintLanes {
+    /// Lane `l` as one footprint.
+    #[must_use]
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> Footprint {
+        Footprint {
+            uv: Vec2::new(self.uv[0][l], self.uv[1][l]),
+            ddx: Vec2::new(self.ddx[0][l], self.ddx[1][l]),
+            ddy: Vec2::new(self.ddy[0][l], self.ddy[1][l]),
+        }
+    }
+}
+
+impl TextureMap {
+    /// [`TextureMap::sample`] at the first `len` lanes of `sets`, linear RGB per lane (lanes
+    /// past `len` are unspecified).
+    #[must_use]
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    pub fn sample_lanes(
+        &self,
+        filter: TextureFilter,
+        sets: &[FootprintLanes; 2],
+        len: usize,
+    ) -> [Lanes; 3] {
+        let set = &sets[usize::from(self.tex_coord.min(1))];
+        let mut f = *set;
+        if !self.transform.is_identity() {
+            for l in 0..len {
+                let p = set.lane(l);
+                let (uv, dx, dy) = (
+                    self.transform.point(p.uv),
+                    self.transform.vector(p.ddx),
+                    self.transform.vector(p.ddy),
+                );
+                [f.uv[0][l], f.uv[1][l]] = uv.to_array();
+                [f.ddx[0][l], f.ddx[1][l]] = dx.to_array();
+                [f.ddy[0][l], f.ddy[1][l]] = dy.to_array();
+            }
+        }
+        let mut out = [[0.0; LANES]; 3];
+        if self.sampler.mag_nearest || filter == TextureFilter::Nearest {
+            for l in 0..len {
+                let c = sample_footprint(&self.texture, &self.sampler, filter, &f.lane(l));
+                (out[0][l], out[1][l], out[2][l]) = (c.x, c.y, c.z);
+            }
+            return out;
+        }
+        filter_lanes(&self.texture, &self.sampler, filter, &f, len)
+    }
+}
+
+/// Per lane: where the first tap sits, the step between taps, their count, and the levels.
+struct Taps {
+    start: [Lanes; 2],
+    step: [Lanes; 2],
+    count: [u32; LANES],
+    /// The finer level and the coarser one's weight (0: the finer alone).
+    level: [usize; LANES],
+    weight: Lanes,
+}
+
+/// Bilinear, trilinear or anisotropic filtering (no `magFilter` NEAREST) of `f`'s lanes.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn filter_lanes(
+    texture: &Texture,
+    sampler: &Sampler,
+    filter: TextureFilter,
+    f: &FootprintLanes,
+    len: usize,
+) -> [Lanes; 3] {
+    let (w, h) = texture.size();
+    let size = Vec2::new(w as f32, h as f32);
+    let mut taps = Taps {
+        start: f.uv,
+        step: [[0.0; LANES]; 2],
+        count: [1; LANES],
+        level: [0; LANES],
+        weight: [0.0; LANES],
+    };
+    if filter != TextureFilter::Bilinear {
+        for l in 0..LANES {
+            let p = f.lane(l);
+            let (ax, ay) = (p.ddx * size, p.ddy * size);
+            let (lx, ly) = (ax.length(), ay.length());
+            let (major, minor, axis) = if lx >= ly {
+                (lx, ly, p.ddx)
+            } else {
+                (ly, lx, p.ddy)
+            };
+            // As sample_footprint: magnified (level 0 alone) unless the footprint is finite.
+            if !major.is_finite() {
+                continue;
+            }
+            let (n, width) = if filter == TextureFilter::Trilinear || major <= 1.0 {
+                (1, major)
+            } else {
+                let n = (major / minor.max(1e-6))
+                    .ceil()
+                    .clamp(1.0, MAX_ANISOTROPY as f32) as u32;
+                let step = axis / n as f32;
+                let start = p.uv - 0.5 * axis + 0.5 * step;
+                [taps.start[0][l], taps.start[1][l]] = start.to_array();
+                [taps.step[0][l], taps.step[1][l]] = step.to_array();
+                (n, major / n as f32)
+            };
+            taps.count[l] = n;
+            if let Some((l0, t)) = level_of(texture, width) {
+                let coarser = t > 0.0 && l0 + 1 < texture.levels.len();
+                taps.level[l] = l0;
+                taps.weight[l] = if coarser { t } else { 0.0 };
+            }
+        }
+    }
+    let rounds = taps.count[..len].iter().copied().max().unwrap_or(1);
+    let mut sum = [[0.0f32; LANES]; 3];
+    let finer: [&MipLevel; LANES] = std::array::from_fn(|l| &texture.levels[taps.level[l]]);
+    let last = texture.levels.len() - 1;
+    let coarser: [&MipLevel; LANES] =
+        std::array::from_fn(|l| &texture.levels[(taps.level[l] + 1).min(last)]);
+    let any_coarser = taps.weight[..len].iter().any(|&t| t > 0.0);
+    let table = texture.encoding.table();
+    for k in 0..rounds {
+        let kf = k as f32;
+        let u: Lanes = std::array::from_fn(|l| taps.start[0][l] + kf * taps.step[0][l]);
+        let v: Lanes = std::array::from_fn(|l| taps.start[1][l] + kf * taps.step[1][l]);
+        let mut c = bilinear_lanes(sampler, table, &finer, (&u, &v));
+        if any_coarser {
+            let d = bilinear_lanes(sampler, table, &coarser, (&u, &v));
+            for ch in 0..3 {
+                for l in 0..LANES {
+                    let t = taps.weight[l];
+                    let blend = c[ch][l] * (1.0 - t) + d[ch][l] * t;
+                    c[ch][l] = if t > 0.0 { blend } else { c[ch][l] };
+                }
+            }
+        }
+        for ch in 0..3 {
+            for l in 0..LANES {
+                sum[ch][l] += if k < taps.count[l] { c[ch][l] } else { 0.0 };
+            }
+        }
+    }
+    for ch in 0..3 {
+        for l in 0..LANES {
+            sum[ch][l] /= taps.count[l] as f32;
+        }
+    }
+    sum
+}
+
+/// [`Sampler::bilinear`] at every lane, each at its own level, linear RGB.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn bilinear_lanes(
+    sampler: &Sampler,
+    table: &[f32; 256],
+    levels: &[&MipLevel; LANES],
+    (u, v): (&Lanes, &Lanes),
+) -> [Lanes; 3] {
+    let (mut fx, mut fy) = ([0.0f32; LANES], [0.0f32; LANES]);
+    let (mut x0, mut y0) = ([0i32; LANES], [0i32; LANES]);
+    let (mut w, mut h) = ([0u32; LANES], [0u32; LANES]);
+    for l in 0..LANES {
+        (w[l], h[l]) = (levels[l].width, levels[l].height);
+        let x = sampler.wrap_s.reduce(u[l]) * w[l] as f32 - 0.5;
+        let y = sampler.wrap_t.reduce(v[l]) * h[l] as f32 - 0.5;
+        let (xf, yf) = (floor(x), floor(y));
+        (fx[l], fy[l]) = (x - xf, y - yf);
+        (x0[l], y0[l]) = (xf as i32, yf as i32);
+    }
+    let x1: [i32; LANES] = std::array::from_fn(|l| x0[l] + 1);
+    let y1: [i32; LANES] = std::array::from_fn(|l| y0[l] + 1);
+    let (xa, xb) = (wrap_lanes(sampler.wrap_s, &x0, &w), wrap_lanes(sampler.wrap_s, &x1, &w));
+    let (ya, yb) = (wrap_lanes(sampler.wrap_t, &y0, &h), wrap_lanes(sampler.wrap_t, &y1, &h));
+    // The texel reads, one by one (decoded through the table: the same values decode gives).
+    let mut texels = [[[0.0f32; LANES]; 3]; 4];
+    for l in 0..LANES {
+        let level = levels[l];
+        for (q, (x, y)) in [(xa, ya), (xb, ya), (xa, yb), (xb, yb)].iter().enumerate() {
+            let c = level.texel(x[l], y[l]);
+            for ch in 0..3 {
+                texels[q][ch][l] = table[c[ch] as usize];
+            }
+        }
+    }
+    let mut out = [[0.0f32; LANES]; 3];
+    for ch in 0..3 {
+        for l in 0..LANES {
+            // Vec4::lerp's form, a (1 - s) + b s, so the bits match the scalar path.
+            let lerp = |a: f32, b: f32, s: f32| a * (1.0 - s) + b * s;
+            let top = lerp(texels[0][ch][l], texels[1][ch][l], fx[l]);
+            let bottom = lerp(texels[2][ch][l], texels[3][ch][l], fx[l]);
+            out[ch][l] = lerp(top, bottom, fy[l]);
+        }
+    }
+    out
+}
+
+/// [`Wrap::texel`] of each lane's index, for indices within what [`Wrap::reduce`] leaves
+/// (a texel of the image or its neighbour period), as selects so the lanes run together.
+#[inline(always)]
+fn wrap_lanes(wrap: Wrap, i: &[i32; LANES], n: &[u32; LANES]) -> [u32; LANES] {
+    match wrap {
+        Wrap::Repeat => std::array::from_fn(|l| {
+            let (i, n) = (i[l], n[l] as i32);
+            let i = if i < 0 { i + n } else { i };
+            (if i >= n { i - n } else { i }) as u32
+        }),
+        Wrap::ClampToEdge => std::array::from_fn(|l| {
+            let (i, n) = (i[l], n[l] as i32);
+            let i = if i < 0 { 0 } else { i };
+            (if i > n - 1 { n - 1 } else { i }) as u32
+        }),
+        Wrap::MirroredRepeat => std::array::from_fn(|l| {
+            let (i, n) = (i[l], n[l] as i32);
+            let m = if i < 0 { i + 2 * n } else { i };
+            let m = if m >= 2 * n { m - 2 * n } else { m };
+            (if m < n { m } else { 2 * n - 1 - m }) as u32
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::texture::{TexelEncoding, UvTransform};
+
+    /// A `w x h` texture of pseudo-random codes.
+    fn noise(w: u32, h: u32, encoding: TexelEncoding) -> Texture {
+        let mut s = 0x9e37_79b9u32;
+        let texels = (0..w * h)
+            .map(|_| {
+                std::array::from_fn(|_| {
+                    s ^= s << 13;
+                    s ^= s >> 17;
+                    s ^= s << 5;
+                    (s >> 24) as u8
+                })
+            })
+            .collect();
+        Texture::from_rgba8("noise", w, h, texels, encoding)
+    }
+
+    #[test]
+    fn lanes_give_the_scalar_bits() {
+        // Footprints from magnified to 40 texels long, at every orientation, centres far
+        // outside [0, 1]: each lane equals TextureMap::sample exactly, for every filter, wrap
+        // and a transform, on odd sizes and at both encodings.
+        let mut s = 12345u32;
+        let mut next = move || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 8) as f32 / (1 << 24) as f32
+        };
+        for (w, h, encoding) in [(64, 64, TexelEncoding::Srgb), (37, 5, TexelEncoding::Linear)] {
+            let texture = Arc::new(noise(w, h, encoding));
+            for wrap in [Wrap::Repeat, Wrap::ClampToEdge, Wrap::MirroredRepeat] {
+                for transform in [
+                    UvTransform::default(),
+                    UvTransform::new(Vec2::new(0.3, -0.2), 0.4, Vec2::new(8.0, 3.0)),
+                ] {
+                    let mut map = TextureMap::new(texture.clone());
+                    map.sampler.wrap_s = wrap;
+                    map.sampler.wrap_t = Wrap::Repeat;
+                    map.transform = transform;
+                    for filter in [
+                        TextureFilter::Nearest,
+                        TextureFilter::Bilinear,
+                        TextureFilter::Trilinear,
+                        TextureFilter::Anisotropic,
+                    ] {
+                        for _ in 0..40 {
+                            let mut set = FootprintLanes::default();
+                            for l in 0..LANES {
+                                let size = 40.0f32.powf(next() * 1.6 - 0.6) / w as f32;
+                                let angle = 6.3 * next();
+                                let thin = next();
+                                set.uv[0][l] = 6.0 * next() - 3.0;
+                                set.uv[1][l] = 6.0 * next() - 3.0;
+                                set.ddx[0][l] = size * angle.cos();
+                                set.ddx[1][l] = size * angle.sin();
+                                set.ddy[0][l] = -thin * size * angle.sin();
+                                set.ddy[1][l] = thin * size * angle.cos();
+                            }
+                            let sets = [set, FootprintLanes::default()];
+                            let len = 1 + (next() * LANES as f32) as usize % LANES;
+                            let lanes = map.sample_lanes(filter, &sets, len);
+                            for l in 0..len {
+                                let one = map.sample(filter, &[set.lane(l), Footprint::default()]);
+                                let got = [lanes[0][l], lanes[1][l], lanes[2][l]];
+                                assert_eq!(
+                                    got.map(f32::to_bits),
+                                    one.truncate().to_array().map(f32::to_bits),
+                                    "{filter:?} {wrap:?} {w}x{h} lane {l}: {:?}",
+                                    set.lane(l)
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
