@@ -128,13 +128,17 @@ pub fn attach_surface_detail(
 /// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
 #[inline(always)]
 fn footprint_lanes<const N: usize>(span: &Span<N>, at: usize, scale: f32) -> [FootprintLanes; 2] {
-    let (a, dx, dy) = (&span.attrs, &span.ddx, &span.ddy);
-    let scaled = |d: &[f32; LANES]| d.map(|x| scale * x);
-    [at, at + 2].map(|k| FootprintLanes {
-        uv: [a[k], a[k + 1]],
-        ddx: [scaled(&dx[k]), scaled(&dx[k + 1])],
-        ddy: [scaled(&dy[k]), scaled(&dy[k + 1])],
-    })
+    let mut sets = [FootprintLanes::default(); 2];
+    for (set, k) in sets.iter_mut().zip([at, at + 2]) {
+        for c in 0..2 {
+            set.uv[c] = span.attrs[k + c];
+            for l in 0..LANES {
+                set.ddx[c][l] = scale * span.ddx[k + c][l];
+                set.ddy[c][l] = scale * span.ddy[k + c][l];
+            }
+        }
+    }
+    sets
 }
 
 /// What the textured rasterize systems read and write.

@@ -146,16 +146,21 @@ fn filter_lanes(
     }
     let rounds = taps.count[..len].iter().copied().max().unwrap_or(1);
     let mut sum = [[0.0f32; LANES]; 3];
-    let finer: [&MipLevel; LANES] = std::array::from_fn(|l| &texture.levels[taps.level[l]]);
     let last = texture.levels.len() - 1;
-    let coarser: [&MipLevel; LANES] =
-        std::array::from_fn(|l| &texture.levels[(taps.level[l] + 1).min(last)]);
+    let (mut finer, mut coarser) = ([&texture.levels[0]; LANES], [&texture.levels[0]; LANES]);
+    for l in 0..LANES {
+        finer[l] = &texture.levels[taps.level[l]];
+        coarser[l] = &texture.levels[(taps.level[l] + 1).min(last)];
+    }
     let any_coarser = taps.weight[..len].iter().any(|&t| t > 0.0);
     let table = texture.encoding.table();
+    let (mut u, mut v) = ([0.0f32; LANES], [0.0f32; LANES]);
     for k in 0..rounds {
         let kf = k as f32;
-        let u: Lanes = std::array::from_fn(|l| taps.start[0][l] + kf * taps.step[0][l]);
-        let v: Lanes = std::array::from_fn(|l| taps.start[1][l] + kf * taps.step[1][l]);
+        for l in 0..LANES {
+            u[l] = taps.start[0][l] + kf * taps.step[0][l];
+            v[l] = taps.start[1][l] + kf * taps.step[1][l];
+        }
         let mut c = bilinear_lanes(sampler, table, &finer, (&u, &v));
         if any_coarser {
             let d = bilinear_lanes(sampler, table, &coarser, (&u, &v));
@@ -181,7 +186,8 @@ fn filter_lanes(
     sum
 }
 
-/// [`Sampler::bilinear`] at every lane, each at its own level, linear RGB.
+/// [`Sampler::bilinear`] at every lane, each at its own level, linear RGB. Plain loops over
+/// fixed-size arrays (no `array::from_fn`, whose closures were left out of line here).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
 fn bilinear_lanes(
@@ -192,64 +198,83 @@ fn bilinear_lanes(
 ) -> [Lanes; 3] {
     let (mut fx, mut fy) = ([0.0f32; LANES], [0.0f32; LANES]);
     let (mut x0, mut y0) = ([0i32; LANES], [0i32; LANES]);
+    let (mut x1, mut y1) = ([0i32; LANES], [0i32; LANES]);
     let (mut w, mut h) = ([0u32; LANES], [0u32; LANES]);
     for l in 0..LANES {
         (w[l], h[l]) = (levels[l].width, levels[l].height);
+    }
+    for l in 0..LANES {
         let x = sampler.wrap_s.reduce(u[l]) * w[l] as f32 - 0.5;
         let y = sampler.wrap_t.reduce(v[l]) * h[l] as f32 - 0.5;
         let (xf, yf) = (floor(x), floor(y));
         (fx[l], fy[l]) = (x - xf, y - yf);
         (x0[l], y0[l]) = (xf as i32, yf as i32);
+        (x1[l], y1[l]) = (x0[l] + 1, y0[l] + 1);
     }
-    let x1: [i32; LANES] = std::array::from_fn(|l| x0[l] + 1);
-    let y1: [i32; LANES] = std::array::from_fn(|l| y0[l] + 1);
-    let (xa, xb) = (wrap_lanes(sampler.wrap_s, &x0, &w), wrap_lanes(sampler.wrap_s, &x1, &w));
-    let (ya, yb) = (wrap_lanes(sampler.wrap_t, &y0, &h), wrap_lanes(sampler.wrap_t, &y1, &h));
-    // The texel reads, one by one (decoded through the table: the same values decode gives).
+    wrap_lanes(sampler.wrap_s, &mut x0, &w);
+    wrap_lanes(sampler.wrap_s, &mut x1, &w);
+    wrap_lanes(sampler.wrap_t, &mut y0, &h);
+    wrap_lanes(sampler.wrap_t, &mut y1, &h);
+    // Row starts, then the texel reads one by one (decoded through the table: the values
+    // decode gives).
+    let (mut r0, mut r1) = ([0usize; LANES], [0usize; LANES]);
+    for l in 0..LANES {
+        r0[l] = y0[l] as usize * w[l] as usize;
+        r1[l] = y1[l] as usize * w[l] as usize;
+    }
     let mut texels = [[[0.0f32; LANES]; 3]; 4];
     for l in 0..LANES {
-        let level = levels[l];
-        for (q, (x, y)) in [(xa, ya), (xb, ya), (xa, yb), (xb, yb)].iter().enumerate() {
-            let c = level.texel(x[l], y[l]);
+        let t = &levels[l].texels;
+        let (a, b) = (x0[l] as usize, x1[l] as usize);
+        let quad = [t[r0[l] + a], t[r0[l] + b], t[r1[l] + a], t[r1[l] + b]];
+        for q in 0..4 {
             for ch in 0..3 {
-                texels[q][ch][l] = table[c[ch] as usize];
+                texels[q][ch][l] = table[quad[q][ch] as usize];
             }
         }
     }
     let mut out = [[0.0f32; LANES]; 3];
     for ch in 0..3 {
+        let [t00, t10, t01, t11] = [0, 1, 2, 3].map(|q| &texels[q][ch]);
         for l in 0..LANES {
             // Vec4::lerp's form, a (1 - s) + b s, so the bits match the scalar path.
-            let lerp = |a: f32, b: f32, s: f32| a * (1.0 - s) + b * s;
-            let top = lerp(texels[0][ch][l], texels[1][ch][l], fx[l]);
-            let bottom = lerp(texels[2][ch][l], texels[3][ch][l], fx[l]);
-            out[ch][l] = lerp(top, bottom, fy[l]);
+            let top = t00[l] * (1.0 - fx[l]) + t10[l] * fx[l];
+            let bottom = t01[l] * (1.0 - fx[l]) + t11[l] * fx[l];
+            out[ch][l] = top * (1.0 - fy[l]) + bottom * fy[l];
         }
     }
     out
 }
 
-/// [`Wrap::texel`] of each lane's index, for indices within what [`Wrap::reduce`] leaves
-/// (a texel of the image or its neighbour period), as selects so the lanes run together.
+/// [`Wrap::texel`] of each lane's index in place, for indices within what [`Wrap::reduce`]
+/// leaves (a texel of the image or of its neighbour period), as selects so the lanes run
+/// together.
 #[inline(always)]
-fn wrap_lanes(wrap: Wrap, i: &[i32; LANES], n: &[u32; LANES]) -> [u32; LANES] {
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn wrap_lanes(wrap: Wrap, i: &mut [i32; LANES], n: &[u32; LANES]) {
     match wrap {
-        Wrap::Repeat => std::array::from_fn(|l| {
-            let (i, n) = (i[l], n[l] as i32);
-            let i = if i < 0 { i + n } else { i };
-            (if i >= n { i - n } else { i }) as u32
-        }),
-        Wrap::ClampToEdge => std::array::from_fn(|l| {
-            let (i, n) = (i[l], n[l] as i32);
-            let i = if i < 0 { 0 } else { i };
-            (if i > n - 1 { n - 1 } else { i }) as u32
-        }),
-        Wrap::MirroredRepeat => std::array::from_fn(|l| {
-            let (i, n) = (i[l], n[l] as i32);
-            let m = if i < 0 { i + 2 * n } else { i };
-            let m = if m >= 2 * n { m - 2 * n } else { m };
-            (if m < n { m } else { 2 * n - 1 - m }) as u32
-        }),
+        Wrap::Repeat => {
+            for l in 0..LANES {
+                let (k, n) = (i[l], n[l] as i32);
+                let k = if k < 0 { k + n } else { k };
+                i[l] = if k >= n { k - n } else { k };
+            }
+        }
+        Wrap::ClampToEdge => {
+            for l in 0..LANES {
+                let (k, n) = (i[l], n[l] as i32);
+                let k = if k < 0 { 0 } else { k };
+                i[l] = if k > n - 1 { n - 1 } else { k };
+            }
+        }
+        Wrap::MirroredRepeat => {
+            for l in 0..LANES {
+                let (k, n) = (i[l], n[l] as i32);
+                let m = if k < 0 { k + 2 * n } else { k };
+                let m = if m >= 2 * n { m - 2 * n } else { m };
+                i[l] = if m < n { m } else { 2 * n - 1 - m };
+            }
+        }
     }
 }
 
