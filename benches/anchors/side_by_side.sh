@@ -1,10 +1,27 @@
 #!/bin/bash
 # foley's sphere_bench variants and llvmpipe_detail.py, one after the other, twice, so the two
-# renderers see the same machine load. Build first: cargo build --release --example sphere_bench.
+# renderers see the same machine load. TEXTURE_ONLY=1 runs only the texture cases (plain and
+# textured, Gouraud and Phong, each filter) and the llvmpipe script, ROUNDS (default 2) times. Build first: cargo build --release --example sphere_bench.
 # PYLIBS: where moderngl and numpy are installed (pip install --target DIR moderngl numpy).
 cd "$(dirname "$0")/../.."
-B=target/release/examples/sphere_bench
+# SPHERE_BENCH: a copy of the binary (the uplifted one is shared between worktrees).
+B=${SPHERE_BENCH:-target/release/examples/sphere_bench}
 uptime
+if [ -n "${TEXTURE_ONLY:-}" ]; then
+  for round in $(seq 1 "${ROUNDS:-2}"); do
+    for p in gouraud phong; do
+      echo "## round $round foley $p plain"; $B --only "1024x1024 zbuffer-$p" --frames 5 2>&1 | grep '^| [cs].*static' | cut -d'|' -f2-6
+      for f in trilinear anisotropic; do
+        echo "## round $round foley $p textured $f"
+        $B --only "1024x1024 zbuffer-$p" --frames 5 --textured --set texture_filter=$f 2>&1 | grep '^| [cs].*static' | cut -d'|' -f2-6
+      done
+    done
+    echo "## round $round llvmpipe"
+    PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | grep -E '^ +(sphere_floor|cornell) '
+    uptime
+  done
+  exit 0
+fi
 for round in 1 2; do
   echo "## round $round foley plain"; $B --only "1024x1024 zbuffer-phong" --frames 5 2>&1 | grep '^| [cs]' | cut -d'|' -f2-6
   echo "## round $round foley textured"; $B --only "1024x1024 zbuffer-phong" --frames 5 --textured 2>&1 | grep '^| [cs]' | cut -d'|' -f2-6
@@ -15,6 +32,6 @@ for round in 1 2; do
     echo "## round $round foley shadows=$m"; $B --only "1024x1024 zbuffer-phong" --frames 5 --shadows $m 2>&1 | grep '^| [cs]' | cut -d'|' -f2-6
   done
   echo "## round $round llvmpipe"
-  PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | tail -8
+  PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | grep -E '^ +(sphere_floor|cornell) '
   uptime
 done

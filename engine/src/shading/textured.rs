@@ -615,10 +615,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                     textures,
                     filter,
                     &footprint_lanes(span, 6, scale),
-                    (
-                        |_| Vec3::ONE,
-                        |l| Vec3::new(a[10][l], a[11][l], a[12][l]),
-                    ),
+                    (|_| Vec3::ONE, |l| Vec3::new(a[10][l], a[11][l], a[12][l])),
                     out.len(),
                 );
                 for (l, o) in out.iter_mut().enumerate() {

@@ -10,8 +10,8 @@
 use glam::Vec3;
 
 use super::{Footprint, FootprintLanes, SurfaceTextures, TextureFilter};
-use crate::raster::LANES;
 use crate::lighting::LocalModel;
+use crate::raster::LANES;
 
 /// What a pipeline knows at a shaded point for its surface detail.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -311,7 +311,10 @@ mod tests {
             s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
             (s >> 8) as f32 / (1 << 24) as f32
         };
-        for (w, h, encoding) in [(64, 64, TexelEncoding::Srgb), (37, 5, TexelEncoding::Linear)] {
+        for (w, h, encoding) in [
+            (64, 64, TexelEncoding::Srgb),
+            (37, 5, TexelEncoding::Linear),
+        ] {
             let texture = Arc::new(noise(w, h, encoding));
             for wrap in [Wrap::Repeat, Wrap::ClampToEdge, Wrap::MirroredRepeat] {
                 for transform in [

@@ -21,7 +21,9 @@ use std::sync::Arc;
 use glam::Vec4;
 
 pub use bump::{BumpMap, NormalMap, TangentFrame, perturbed_normal};
-pub use detail::{Modulation, SurfaceSample, modulated_model, modulation, modulation_lanes, textured_model};
+pub use detail::{
+    Modulation, SurfaceSample, modulated_model, modulation, modulation_lanes, textured_model,
+};
 pub use encoding::TexelEncoding;
 pub use footprint::{Footprint, TextureFilter, sample_footprint};
 pub use image::{MipLevel, Texture};

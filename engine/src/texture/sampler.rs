@@ -138,7 +138,17 @@ mod tests {
 
     #[test]
     fn floor_matches_the_library_floor() {
-        let specials = [-1.0, -0.5, -1e-30, 0.0, 1e-30, 0.5, 0.999_999_9, 1.0, 8_388_607.5];
+        let specials = [
+            -1.0,
+            -0.5,
+            -1e-30,
+            0.0,
+            1e-30,
+            0.5,
+            0.999_999_9,
+            1.0,
+            8_388_607.5,
+        ];
         // Steps of 0.37 over +-37,000, then a geometric sweep up to 1e12 (past i32 and 2^23).
         let steps = (-100_000..100_000).map(|k| k as f32 * 0.37);
         let sweep = (0..400).map(|k| 1.1f32.powi(k) * 1e-4);
