@@ -127,6 +127,7 @@ pub fn attach_surface_detail(
 /// The footprints of both uv sets at every lane, the attributes starting at `at`; derivatives
 /// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
 fn footprint_lanes<const N: usize>(span: &Span<N>, at: usize, scale: f32) -> [FootprintLanes; 2] {
     let mut sets = [FootprintLanes::default(); 2];
     for (set, k) in sets.iter_mut().zip([at, at + 2]) {

@@ -48,6 +48,7 @@ impl TextureMap {
     /// past `len` are unspecified).
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
     pub fn sample_lanes(
         &self,
         filter: TextureFilter,
@@ -302,6 +303,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
     fn lanes_give_the_scalar_bits() {
         // Footprints from magnified to 40 texels long, at every orientation, centres far
         // outside [0, 1]: each lane equals TextureMap::sample exactly, for every filter, wrap
