@@ -132,7 +132,7 @@ fn half_box(a: Vec2, b: Vec2) -> Vec2 {
 #[inline(always)]
 pub(crate) fn level_of(texture: &Texture, width: f32) -> Option<(usize, f32)> {
     // log2(width) <= 0 (or NaN) exactly when this holds, so no logarithm is taken then.
-    if !(width > 1.0) {
+    if width.is_nan() || width <= 1.0 {
         return None;
     }
     let last = (texture.levels.len() - 1) as f32;
