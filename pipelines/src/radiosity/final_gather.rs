@@ -10,8 +10,15 @@
 //!   irradiance from every light, averaged over the element) becomes the emission the solver
 //!   distributes, in place of `E`; the solution is `X' = D + X`, X the indirect light;
 //! - display: the vertices carry `(X' - D + E) / pi` (the indirect light, the emitters' own
-//!   radiance), and each pixel adds `k_d O_d H(p)`, H from the same [`irradiance_at`] the first
-//!   pass used, at the pixel's point, through the same BVH.
+//!   radiance), and each pixel adds `k_d O_d H(p)` at the pixel's point, H from
+//!   [`irradiance_at`] with the emitters as Warn area-light samples (the local pipelines'
+//!   lights), through the same BVH: unbiased, and cheap enough per image sample.
+//!
+//! D's H from an emitter is its analytic point-to-polygon factor (Lambert; exact at any
+//! distance, beside its edge too) times the share of its stratified samples the point sees:
+//! noise-free wherever an emitter is wholly seen or hidden (a closed room's walls), slightly
+//! biased in a penumbra (the share is not weighted by `cos cos / r^2`). D only shapes the
+//! indirect light.
 //!
 //! Nothing is counted twice: D leaves the interpolated part exactly as it entered the solve.
 
@@ -123,16 +130,47 @@ impl PixelLights<'_> {
         let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
         AREA.with_borrow_mut(|area| {
-            g.irradiance(p, n, rotation, (k % self.stride, self.stride), area)
+            g.sampled_irradiance(p, n, rotation, (k % self.stride, self.stride), area)
         })
     }
 }
 
 impl FinalGather {
+    /// The irradiance at `p` (unit normal `n`, on the lit side) by sampling alone: the
+    /// punctual lights and the samples `subset` of each emitter's pattern (placed by
+    /// `rotation`) as the local pipelines' Warn area-light samples, all through
+    /// `irradiance_at`: unbiased in penumbrae, where [`Self::irradiance`] is not; the display's
+    /// estimator.
+    fn sampled_irradiance(
+        &self,
+        p: Vec3,
+        n: Vec3,
+        rotation: (f32, f32),
+        subset: (u32, u32),
+        area: &mut Vec<LightSource>,
+    ) -> Vec3 {
+        let Some(bvh) = &self.bvh else {
+            return Vec3::ZERO;
+        };
+        area.clear();
+        for emitter in &self.emitters {
+            emitter.pattern.sample_subset_into(rotation, subset, area);
+        }
+        irradiance_at(
+            p,
+            n,
+            self.punctual.iter().chain(area.iter()),
+            self.offset,
+            self.far,
+            &|a, b| bvh.visible(a, b),
+        )
+    }
+
     /// The irradiance at `p` (unit normal `n`, on the lit side): the punctual lights'
     /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
     /// analytic and V the share of the samples `subset` of its pattern (placed by `rotation`)
-    /// that `p` sees.
+    /// that `p` sees: noise-free wherever an emitter is wholly seen or hidden, even beside its
+    /// edge (a closed room's walls).
     fn irradiance(
         &self,
         p: Vec3,
