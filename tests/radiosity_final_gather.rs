@@ -8,7 +8,7 @@ mod common;
 use bevy_ecs::prelude::*;
 use common::*;
 use foley::RenderOptions;
-use foley::engine::glam::{Quat, Vec3};
+use foley::engine::glam::Vec3;
 use foley::engine::io::load_scene;
 use foley::engine::io::primitives::grid_plane;
 use foley::engine::scene::{Attenuation, Material, Mesh, PointLight, Transform};
@@ -93,51 +93,11 @@ fn direct_light_is_the_closed_form_in_every_pixel() {
     );
 }
 
-/// The six inward faces of the cube [-1, 1]^3, each emitting `le` and reflecting `rho`, seen
-/// from inside.
-fn furnace(rho: f32, le: f32) -> World {
-    let mut world = World::new();
-    let material = Material {
-        emission: Vec3::splat(le),
-        double_sided: false,
-        ..Material::lambertian(Vec3::splat(rho))
-    };
-    for inward in [
-        Vec3::X,
-        Vec3::NEG_X,
-        Vec3::Y,
-        Vec3::NEG_Y,
-        Vec3::Z,
-        Vec3::NEG_Z,
-    ] {
-        world.spawn((
-            Transform {
-                translation: -inward,
-                rotation: Quat::from_rotation_arc(Vec3::Y, inward),
-                scale: Vec3::ONE,
-            },
-            Mesh::new(grid_plane(2.0, 2.0, 1, 1)),
-            material.clone(),
-        ));
-    }
-    perspective_camera(
-        &mut world,
-        Vec3::new(0.3, -0.2, 0.6),
-        Vec3::new(-1.0, 0.4, -1.0),
-        Vec3::Y,
-        1.4,
-        0.01,
-        32,
-        32,
-    );
-    world
-}
-
 #[test]
 fn a_closed_furnace_still_gives_le_over_one_minus_rho() {
     let (rho, le) = (0.5f32, 0.7f32);
     let out = render_with(
-        furnace(rho, le),
+        common::furnace::furnace(rho, le, 32),
         &options("on", &[("patch_size", "0.5"), ("tolerance", "1e-5")]),
     );
     let expected = le / (1.0 - rho);

@@ -3,8 +3,10 @@
 //! light (`k_d O_d I_p cos / d^2`, as tests/analytic.rs writes it); each within max(0.5 %,
 //! 3 sigma of the reference's own noise estimate). A scene it cannot render is an error.
 
+mod common;
+
 use bevy_ecs::prelude::*;
-use foley::engine::glam::{Quat, Vec3};
+use foley::engine::glam::Vec3;
 use foley::engine::io::LoadedScene;
 use foley::engine::io::primitives::grid_plane;
 use foley::engine::scene::{
@@ -38,51 +40,8 @@ fn settings(max_spp: u32) -> ReferenceSettings {
     }
 }
 
-/// The six inward faces of the cube [-1, 1]^3, each emitting `le` and reflecting `rho`.
 fn furnace(rho: f32, le: f32) -> World {
-    let mut world = World::new();
-    let material = Material {
-        emission: Vec3::splat(le),
-        double_sided: false,
-        ..Material::lambertian(Vec3::splat(rho))
-    };
-    // grid_plane lies in y = 0 facing +Y; rotate that normal onto each inward direction.
-    for inward in [
-        Vec3::X,
-        Vec3::NEG_X,
-        Vec3::Y,
-        Vec3::NEG_Y,
-        Vec3::Z,
-        Vec3::NEG_Z,
-    ] {
-        world.spawn((
-            Transform {
-                translation: -inward,
-                rotation: Quat::from_rotation_arc(Vec3::Y, inward),
-                scale: Vec3::ONE,
-            },
-            Mesh::new(grid_plane(2.0, 2.0, 1, 1)),
-            material.clone(),
-        ));
-    }
-    world.spawn((
-        Transform::looking_at(
-            Vec3::new(0.3, -0.2, 0.6),
-            Vec3::new(-1.0, 0.4, -1.0),
-            Vec3::Y,
-        ),
-        Camera {
-            projection: Projection::Perspective {
-                yfov: 1.4,
-                znear: 0.01,
-                zfar: None,
-            },
-            width: 24,
-            height: 24,
-            order: 0,
-        },
-    ));
-    world
+    common::furnace::furnace(rho, le, 24)
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Each pipeline's own quality knob, as a ladder of settings from cheap to converged: samples
 //! per pixel for `raytrace`; area-light samples (with spp and, for the z-buffer pipelines, the
 //! shadow map's size) for the local pipelines; patch size, hemicube resolution and iteration
-//! count for `radiosity`.
+//! count for `radiosity`, with the final pass on its upper rungs.
 
 use std::collections::BTreeMap;
 
@@ -39,6 +39,7 @@ fn short(key: &str) -> &str {
         "patch_size" => "patch",
         "hemicube_resolution" => "hemicube",
         "max_iterations" => "iter",
+        "final_gather" => "gather",
         k => k,
     }
 }
@@ -67,13 +68,21 @@ pub fn quality_level(pipeline: PipelineName, k: usize) -> QualityLevel {
         }
         // bsp-phong's shadows are the SVBSP tree's, exact: no map to size.
         PipelineName::BspPhong => level(spp, &[("area_samples", area)]),
-        PipelineName::Radiosity => level(
-            [1, 4, 4, 16][k],
-            &[
-                ("patch_size", ["0.4", "0.2", "0.1", "0.07"][k].to_owned()),
-                ("hemicube_resolution", [32u32, 64, 128, 256][k].to_string()),
-                ("max_iterations", [4u32, 16, 64, 256][k].to_string()),
-            ],
-        ),
+        PipelineName::Radiosity => {
+            let mut q = level(
+                [1, 4, 4, 16][k],
+                &[
+                    ("patch_size", ["0.4", "0.2", "0.1", "0.07"][k].to_owned()),
+                    ("hemicube_resolution", [32u32, 64, 128, 256][k].to_string()),
+                    ("max_iterations", [4u32, 16, 64, 256][k].to_string()),
+                ],
+            );
+            // The upper rungs add the final pass: direct light per pixel, which halves the
+            // error outside the emitters at the same patch size.
+            if k >= 2 {
+                q.settings.insert("final_gather".into(), "on".into());
+            }
+            q
+        }
     }
 }

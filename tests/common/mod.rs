@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod data_uri;
+pub mod furnace;
 pub mod quad_gltf;
 
 use std::path::{Path, PathBuf};
