@@ -211,7 +211,7 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
         .as_deref()
         .filter(|_| radiosity.final_gather)
         .and_then(|g| g.pixel_lights(params.spp));
-    let eye = view.eye;
+    let (eye, forward, orthographic) = (view.eye, view.forward, view.orthographic);
     let spp = params.spp.max(1);
     target.draw_spans(
         camera,
@@ -238,7 +238,8 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
                     for (l, q) in q.iter_mut().enumerate().take(span.len) {
                         let p = Vec3::new(a[7][l], a[8][l], a[9][l]);
                         let k = (span.sample + l as u32) % spp;
-                        let h = lights.irradiance(p, span.source, eye, (span.x[l], span.y), k);
+                        let to_eye = if orthographic { -forward } else { eye - p };
+                        let h = lights.irradiance(p, span.source, to_eye, (span.x[l], span.y), k);
                         *q += kd_od * h;
                     }
                 }

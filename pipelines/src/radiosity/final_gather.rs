@@ -78,6 +78,17 @@ impl Emitter {
     }
 }
 
+/// Subsets of the pattern for `spp` image samples: the largest divisor of `spp` up to the
+/// pattern's size, so that every subset is taken equally often (each is a fixed part of the
+/// emitter: taking some more often would weight those parts more).
+fn subsets(spp: u32) -> u32 {
+    let spp = spp.max(1);
+    (1..=spp.min(SAMPLES_PER_PIXEL))
+        .rev()
+        .find(|d| spp.is_multiple_of(*d))
+        .unwrap_or(1)
+}
+
 /// The final pass's state, rebuilt with the first pass.
 #[derive(Resource, Default)]
 pub struct FinalGather {
@@ -114,10 +125,17 @@ pub struct PixelLights<'a> {
 
 impl PixelLights<'_> {
     /// The irradiance H at image sample `k` of pixel `pixel` (x, y), at point `p` on world
-    /// triangle `source`, seen from `eye` (the side facing it is lit); the radiance is
-    /// `k_d O_d H`, the local pipelines' Lambert term.
+    /// triangle `source`, whose side facing `to_eye` is lit; the radiance is `k_d O_d H`, the
+    /// local pipelines' Lambert term.
     #[must_use]
-    pub fn irradiance(&self, p: Vec3, source: u32, eye: Vec3, pixel: (u32, u32), k: u32) -> Vec3 {
+    pub fn irradiance(
+        &self,
+        p: Vec3,
+        source: u32,
+        to_eye: Vec3,
+        pixel: (u32, u32),
+        k: u32,
+    ) -> Vec3 {
         thread_local! {
             static AREA: std::cell::RefCell<Vec<LightSource>> =
                 const { std::cell::RefCell::new(Vec::new()) };
@@ -126,7 +144,7 @@ impl PixelLights<'_> {
         let Some(n) = g.triangle_normal.get(source as usize) else {
             return Vec3::ZERO;
         };
-        let n = if n.dot(eye - p) < 0.0 { -*n } else { *n };
+        let n = if n.dot(to_eye) < 0.0 { -*n } else { *n };
         let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
         AREA.with_borrow_mut(|area| {
@@ -207,7 +225,7 @@ impl FinalGather {
         self.bvh.as_ref()?;
         Some(PixelLights {
             gather: self,
-            stride: spp.clamp(1, SAMPLES_PER_PIXEL),
+            stride: subsets(spp),
         })
     }
 }
@@ -246,10 +264,12 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
         .collect()
 }
 
-/// The emitting elements, one emitter per object: its emitting display triangles
-/// (counter-clockwise from the side that emits) at their area-weighted mean exitance.
+/// The emitting elements, one emitter per object and exitance: the emitting display
+/// triangles (counter-clockwise from the side that emits).
 fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
-    let mut by_object: std::collections::BTreeMap<u32, (Vec<[Vec3; 3]>, Vec3, f32)> =
+    // One emitter per object and exitance: two lamps of one object keep their own colours.
+    type Key = (u32, [u32; 3]);
+    let mut by_object: std::collections::BTreeMap<Key, (Vec<[Vec3; 3]>, Vec3, f32)> =
         std::collections::BTreeMap::new();
     for (tri, &e) in mesh.triangles.iter().zip(&mesh.triangle_element) {
         let e = e as usize;
@@ -259,7 +279,8 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
         let object = mesh.patch_object(mesh.element_patch[e] as usize);
         let p = tri.map(|i| mesh.positions[i as usize]);
         let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
-        let entry = by_object.entry(object).or_default();
+        let key = (object, emission[e].to_array().map(f32::to_bits));
+        let entry = by_object.entry(key).or_default();
         entry.0.push(p);
         entry.1 += a * emission[e];
         entry.2 += a;
@@ -330,8 +351,8 @@ pub fn gather_direct_light(
 }
 
 /// First pass, after the solve: the display's vertex radiances become `(X' - D + E) / pi`
-/// (the indirect light and the emitters' own), and the element radiosities the whole
-/// `B = E + X'`.
+/// (the indirect light and the emitters' own), and the element and patch radiosities the
+/// whole `B = E + X'` (progressive refinement's previews, drawn during the solve, show `X'`).
 pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<RadiositySolution>) {
     let s = &mut *solution;
     if !s.stale || gather.element_direct.len() != s.element_radiosity.len() {
@@ -347,5 +368,45 @@ pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<Radi
     s.vertex_radiance = super::recipe::radiance_at_vertices(s, &shown);
     for (b, e) in s.element_radiosity.iter_mut().zip(&gather.element_emission) {
         *b += *e;
+    }
+    // The published patches carry the whole B = E + X' and their own emission (plus the
+    // ambient light they reflect, as without the final pass), not the solve's D.
+    let emitted = super::recipe::patch_emission(&s.mesh, &gather.element_emission);
+    let solved = std::mem::take(&mut s.patch_emission);
+    let direct = super::recipe::patch_emission(&s.mesh, &gather.element_direct);
+    s.patch_emission = solved
+        .iter()
+        .zip(&direct)
+        .zip(&emitted)
+        .map(|((x, d), e)| (*x - *d).max(Vec3::ZERO) + *e)
+        .collect();
+    if let Some(sol) = &mut s.solution {
+        for (b, e) in sol.radiosity.iter_mut().zip(&emitted) {
+            *b += *e;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_subset_is_taken_equally_often() {
+        for (spp, want) in [
+            (0, 1),
+            (1, 1),
+            (4, 4),
+            (9, 9),
+            (16, 16),
+            (17, 1),
+            (25, 5),
+            (32, 16),
+            (64, 16),
+        ] {
+            let d = subsets(spp);
+            assert_eq!(d, want, "spp {spp}");
+            assert!(spp.max(1).is_multiple_of(d), "spp {spp}: {d} subsets");
+        }
     }
 }

@@ -371,7 +371,7 @@ pub fn receive_ambient_light(
 }
 
 /// Patch emission from element emission, area-weighted.
-fn patch_emission(mesh: &PatchMesh, element: &[Vec3]) -> Vec<Vec3> {
+pub(super) fn patch_emission(mesh: &PatchMesh, element: &[Vec3]) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; mesh.patch_count()];
     for (e, &p) in mesh.element_patch.iter().enumerate() {
         out[p as usize] += element[e] * mesh.element_area[e];
