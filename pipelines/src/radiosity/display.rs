@@ -220,9 +220,9 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
         &mut counts,
         (
             |span: &Span<RADIANCE_ATTRIBUTES>, out: &mut [Vec3]| {
-                let material = &world.source_materials[world.objects
-                    [world.triangle_object[span.source as usize] as usize]
-                    .material as usize];
+                let m = world.objects[world.triangle_object[span.source as usize] as usize].material
+                    as usize;
+                let material = &world.source_materials[m];
                 if span.back && !material.double_sided {
                     out.fill(Vec3::ZERO);
                     return;
@@ -231,10 +231,7 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
                 let mut q: [Vec3; LANES] =
                     std::array::from_fn(|l| Vec3::new(a[0][l], a[1][l], a[2][l]));
                 if let Some(lights) = &lights {
-                    let kd_od = world.materials[world.objects
-                        [world.triangle_object[span.source as usize] as usize]
-                        .material as usize]
-                        .kd_od;
+                    let kd_od = world.materials[m].kd_od;
                     for (l, q) in q.iter_mut().enumerate().take(span.len) {
                         let p = Vec3::new(a[7][l], a[8][l], a[9][l]);
                         let k = (span.sample + l as u32) % spp;

@@ -35,7 +35,7 @@ use rayon::prelude::*;
 use super::RadiositySettings;
 use super::RadiositySolution;
 use super::form_factor::point_to_polygon;
-use super::meshing::PatchMesh;
+use super::meshing::{PatchMesh, triangle_area};
 use super::punctual::irradiance_at;
 use super::recipe::extent;
 
@@ -186,15 +186,14 @@ impl FinalGather {
 
     /// The irradiance at `p` (unit normal `n`, on the lit side): the punctual lights'
     /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
-    /// analytic and V the share of the samples `subset` of its pattern (placed by `rotation`)
-    /// that `p` sees: noise-free wherever an emitter is wholly seen or hidden, even beside its
-    /// edge (a closed room's walls).
+    /// analytic and V the share of its pattern's samples (placed by `rotation`) that `p` sees:
+    /// noise-free wherever an emitter is wholly seen or hidden, even beside its edge (a closed
+    /// room's walls).
     fn irradiance(
         &self,
         p: Vec3,
         n: Vec3,
         rotation: (f32, f32),
-        subset: (u32, u32),
         area: &mut Vec<LightSource>,
     ) -> Vec3 {
         let Some(bvh) = &self.bvh else {
@@ -209,7 +208,7 @@ impl FinalGather {
                 continue;
             }
             area.clear();
-            emitter.pattern.sample_subset_into(rotation, subset, area);
+            emitter.pattern.samples_into(rotation, area);
             if area.is_empty() {
                 continue;
             }
@@ -239,14 +238,14 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
         .enumerate()
         .map_init(Vec::new, |area, (t, (tri, &e))| {
             let p = tri.map(|i| mesh.positions[i as usize]);
-            let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+            let a = triangle_area(p[0], p[1], p[2]);
             let n = mesh.element_normal(e as usize);
             let mut h = Vec3::ZERO;
             for k in 0..POINTS_SIDE * POINTS_SIDE {
                 let x = cell_point(&p, k / POINTS_SIDE, k % POINTS_SIDE);
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
-                h += gather.irradiance(x, n, rotation, (0, 1), area);
+                h += gather.irradiance(x, n, rotation, area);
             }
             (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32)
         })
@@ -278,7 +277,7 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
         }
         let object = mesh.patch_object(mesh.element_patch[e] as usize);
         let p = tri.map(|i| mesh.positions[i as usize]);
-        let a = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+        let a = triangle_area(p[0], p[1], p[2]);
         let key = (object, emission[e].to_array().map(f32::to_bits));
         let entry = by_object.entry(key).or_default();
         entry.0.push(p);
@@ -350,6 +349,16 @@ pub fn gather_direct_light(
     );
 }
 
+/// `(x - d).max(0) + e` per entry: what the solve's `x` holds beyond the direct light `d`,
+/// with the emission `e` put back.
+fn indirect_and_emitted(x: &[Vec3], d: &[Vec3], e: &[Vec3]) -> Vec<Vec3> {
+    x.iter()
+        .zip(d)
+        .zip(e)
+        .map(|((x, d), e)| (*x - *d).max(Vec3::ZERO) + *e)
+        .collect()
+}
+
 /// First pass, after the solve: the display's vertex radiances become `(X' - D + E) / pi`
 /// (the indirect light and the emitters' own), and the element and patch radiosities the
 /// whole `B = E + X'` (progressive refinement's previews, drawn during the solve, show `X'`).
@@ -358,13 +367,11 @@ pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<Radi
     if !s.stale || gather.element_direct.len() != s.element_radiosity.len() {
         return;
     }
-    let shown: Vec<Vec3> = s
-        .element_radiosity
-        .iter()
-        .zip(&gather.element_direct)
-        .zip(&gather.element_emission)
-        .map(|((x, d), e)| (*x - *d).max(Vec3::ZERO) + *e)
-        .collect();
+    let shown = indirect_and_emitted(
+        &s.element_radiosity,
+        &gather.element_direct,
+        &gather.element_emission,
+    );
     s.vertex_radiance = super::recipe::radiance_at_vertices(s, &shown);
     for (b, e) in s.element_radiosity.iter_mut().zip(&gather.element_emission) {
         *b += *e;
@@ -372,14 +379,8 @@ pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<Radi
     // The published patches carry the whole B = E + X' and their own emission (plus the
     // ambient light they reflect, as without the final pass), not the solve's D.
     let emitted = super::recipe::patch_emission(&s.mesh, &gather.element_emission);
-    let solved = std::mem::take(&mut s.patch_emission);
     let direct = super::recipe::patch_emission(&s.mesh, &gather.element_direct);
-    s.patch_emission = solved
-        .iter()
-        .zip(&direct)
-        .zip(&emitted)
-        .map(|((x, d), e)| (*x - *d).max(Vec3::ZERO) + *e)
-        .collect();
+    s.patch_emission = indirect_and_emitted(&s.patch_emission, &direct, &emitted);
     if let Some(sol) = &mut s.solution {
         for (b, e) in sol.radiosity.iter_mut().zip(&emitted) {
             *b += *e;

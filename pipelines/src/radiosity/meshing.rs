@@ -436,7 +436,7 @@ fn convex(q: &[Vec3; 4], n: Vec3) -> bool {
     })
 }
 
-fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+pub(super) fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f32 {
     0.5 * (b - a).cross(c - a).length()
 }
 

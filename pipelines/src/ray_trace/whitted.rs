@@ -10,7 +10,7 @@ use foley_engine::batch::{WorldBatch, unit_normal};
 use foley_engine::lighting::{
     Incident, LightSource, SceneLights, SurfacePoint, illuminate, light_terms, unlit_intensity,
 };
-use foley_engine::raster::sampling::hash64;
+use foley_engine::raster::sampling::{hash64, unit};
 use foley_engine::scene::TransparencyMode;
 use foley_engine::shading::bumped::TangentFrames;
 use foley_engine::texture::{TextureFilter, perturbed_normal, textured_model};
@@ -150,12 +150,6 @@ struct ShadowScratch {
 thread_local! {
     /// The shadow rays of the shading point being lit.
     static SHADOW_RAYS: std::cell::RefCell<ShadowScratch> = std::cell::RefCell::new(ShadowScratch::default());
-}
-
-/// A uniform float in [0, 1) from a hash.
-#[inline]
-fn unit(h: u64) -> f32 {
-    (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
 }
 
 /// Relative margin by which a shadow ray towards an area-light sample stops short of it (the

@@ -137,13 +137,7 @@ pub fn solve_hierarchical(
             radiosity: &current,
             unshot_radiosity: &zeros,
         });
-        let status = if residual <= stop.tolerance {
-            Some(Status::Converged)
-        } else if watch.diverged(residual) {
-            Some(Status::Diverged)
-        } else {
-            stop.limit_reached(k)
-        };
+        let status = stop.gathering_status(residual, &mut watch, k);
         if let Some(status) = status {
             return finish(&current, k, residual, status);
         }

@@ -177,6 +177,23 @@ impl Stopping {
             None
         }
     }
+
+    /// A gathering iteration's verdict after `k` iterations at `residual`: converged below the
+    /// tolerance, diverged as `watch` judges it, else the iteration cap or the time budget.
+    pub fn gathering_status(
+        &self,
+        residual: f64,
+        watch: &mut DivergenceWatch,
+        k: u64,
+    ) -> Option<Status> {
+        if residual <= self.tolerance {
+            Some(Status::Converged)
+        } else if watch.diverged(residual) {
+            Some(Status::Diverged)
+        } else {
+            self.limit_reached(k)
+        }
+    }
 }
 
 /// The gathering solvers' loop (Jacobi, Gauss-Seidel): from `B = E`, measure the residual,
@@ -206,13 +223,7 @@ pub(crate) fn iterate_sweeps(
             radiosity: &b,
             unshot_radiosity: &zeros,
         });
-        let status = if residual <= stop.tolerance {
-            Some(Status::Converged)
-        } else if watch.diverged(residual) {
-            Some(Status::Diverged)
-        } else {
-            stop.limit_reached(k)
-        };
+        let status = stop.gathering_status(residual, &mut watch, k);
         if let Some(status) = status {
             return Solution {
                 radiosity: narrow(&b),
