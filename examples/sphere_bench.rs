@@ -13,8 +13,9 @@
 //!
 //! `--area-samples N` samples the Cornell box's area light N times (16 by default).
 //! `--textured` gives every non-emissive material the built-in `textured-checker` texture
-//! (repeated 8 times across the uvs, anisotropic filtering): the textured systems' cost
-//! against the same run without the flag.
+//! (repeated 8 times across the uvs, anisotropic filtering), and meshes without uvs (the
+//! Cornell box's) planar ones, in metres across each face: the textured systems' cost against
+//! the same run without the flag. `--variant static|moving` runs one variant (to profile it).
 //! `--shadows off|map|volume` sets `--set shadows=MODE` and gives the sphere a floor 1 m below it
 //! and a point light with shadows above it instead of the directional light (`off` draws the same
 //! scene with S_i = 1, the frame the shadowed one is compared against); the Cornell box's light
@@ -185,6 +186,29 @@ fn build<'a>(
         (camera.width, camera.height) = (case.width, case.height);
     }
     if textured {
+        // The Cornell box's meshes have no uvs (one texel everywhere would time the filter's
+        // overhead alone): planar ones, in metres along the two axes across each normal.
+        for mut mesh in world.query::<&mut Mesh>().iter_mut(&mut world) {
+            if mesh.0.uvs.is_empty() {
+                let mut data = (*mesh.0).clone();
+                data.uvs = data
+                    .positions
+                    .iter()
+                    .zip(&data.normals)
+                    .map(|(p, n)| {
+                        let n = n.abs();
+                        if n.x >= n.y && n.x >= n.z {
+                            glam::Vec2::new(p.z, p.y)
+                        } else if n.y >= n.z {
+                            glam::Vec2::new(p.x, p.z)
+                        } else {
+                            glam::Vec2::new(p.x, p.y)
+                        }
+                    })
+                    .collect();
+                *mesh = Mesh::new(data);
+            }
+        }
         let texture = std::sync::Arc::new(foley_engine::io::builtin::checker_texture());
         for mut m in world.query::<&mut Material>().iter_mut(&mut world) {
             if !m.is_emissive() {
@@ -324,6 +348,9 @@ struct Args {
     /// Shadow method; the sphere gets a floor and a point light.
     #[arg(long, value_parser = ["off", "map", "volume"])]
     shadows: Option<String>,
+    /// Run only this variant (e.g. to profile the static frame alone).
+    #[arg(long, value_parser = ["static", "moving"])]
+    variant: Option<String>,
     /// A render setting, as the CLI's --set.
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
     set: Vec<(String, String)>,
@@ -339,6 +366,7 @@ fn main() {
         area_samples,
         textured,
         shadows,
+        variant,
         set,
         bench: _,
     } = clap::Parser::parse();
@@ -421,6 +449,12 @@ fn main() {
         };
         let label = format!("{scene} {}x{} {}", case.width, case.height, case.pipeline);
         for moving in [false, true] {
+            if variant
+                .as_deref()
+                .is_some_and(|v| (v == "moving") != moving)
+            {
+                continue;
+            }
             let m = measure(&mut world, &mut recipe, moved, rest, frames, moving);
             // Static frames must reuse the batch, moving frames must rebuild it.
             let expected_rebuilds = if moving { frames as u64 } else { 0 };

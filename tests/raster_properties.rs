@@ -4,8 +4,8 @@
 
 use foley::engine::glam::{Mat4, Vec3};
 use foley::engine::raster::{
-    ClipBatch, DepthFromClip, RasterParams, ViewTriangle, Visibility, clip_triangles_in_batch,
-    map_to_viewport, rasterize,
+    ClipBatch, DepthFromClip, Derivatives, RasterParams, ViewTriangle, Visibility,
+    clip_triangles_in_batch, map_to_viewport, rasterize,
 };
 use foley::engine::scene::{Camera, Projection};
 
@@ -60,7 +60,7 @@ fn render(triangles: &[[(Vec3, [f32; 3]); 3]], affine: bool) -> Vec<Vec3> {
         seed: 0,
         affine,
         depth_cue: None,
-        derivatives: false,
+        derivatives: Derivatives::NONE,
         visibility: Visibility::ZBuffer,
     };
     let mut color = vec![Vec3::ZERO; (SIZE * SIZE) as usize];

@@ -17,7 +17,8 @@ pub mod viewport;
 pub use clip::{ClipBatch, ClipCounts, ViewTriangle, clip_triangles_in_batch, outcode};
 pub use sampling::sample_offsets;
 pub use tiles::{
-    Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize, rasterize_spans,
+    Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize,
+    rasterize_spans,
 };
 pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};
 pub use viewport::{DepthFromClip, ScreenVertex, map_to_viewport};

@@ -49,11 +49,42 @@ pub struct RasterParams {
     pub affine: bool,
     /// Depth cue applied per sample, when the scene has one.
     pub depth_cue: Option<DepthCue>,
-    /// Also give each fragment its attributes' screen-space derivatives.
-    pub derivatives: bool,
+    /// Which attributes also get their screen-space derivatives (the texture coordinates:
+    /// computing them for the whole payload cost a textured span more than its filtering).
+    pub derivatives: Derivatives,
     /// Visibility: the z-buffer, or list priority (the painter's algorithm: triangles arrive back
     /// to front and each covered sample takes the latest one, no depth compared).
     pub visibility: Visibility,
+}
+
+/// The attributes `first..end` of a payload whose screen-space derivatives a span carries
+/// ([`Derivatives::NONE`]: none).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Derivatives {
+    /// First attribute.
+    pub first: usize,
+    /// One past the last.
+    pub end: usize,
+}
+
+impl Derivatives {
+    /// No derivatives.
+    pub const NONE: Self = Self { first: 0, end: 0 };
+
+    /// The attributes of `range`.
+    #[must_use]
+    pub const fn of(range: std::ops::Range<usize>) -> Self {
+        Self {
+            first: range.start,
+            end: range.end,
+        }
+    }
+
+    /// Whether any attribute gets derivatives.
+    #[must_use]
+    pub const fn any(self) -> bool {
+        self.first < self.end
+    }
 }
 
 /// How the rasterizer decides which triangle a sample shows.
@@ -71,9 +102,9 @@ pub enum Visibility {
 pub struct Fragment<const N: usize> {
     /// Interpolated attributes.
     pub attrs: [f32; N],
-    /// d(attrs)/dx per pixel (zero unless `RasterParams::derivatives`).
+    /// d(attrs)/dx per pixel (zero outside `RasterParams::derivatives`).
     pub ddx: [f32; N],
-    /// d(attrs)/dy per pixel (zero unless `RasterParams::derivatives`).
+    /// d(attrs)/dy per pixel (zero outside `RasterParams::derivatives`).
     pub ddy: [f32; N],
     /// The source triangle ([`ViewTriangle::source`]).
     pub source: u32,
@@ -99,9 +130,9 @@ pub struct Span<const N: usize> {
     pub len: usize,
     /// Interpolated attributes, `attrs[k][lane]`.
     pub attrs: [[f32; LANES]; N],
-    /// d(attrs)/dx per pixel (zero unless `RasterParams::derivatives`).
+    /// d(attrs)/dx per pixel (zero outside `RasterParams::derivatives`).
     pub ddx: [[f32; LANES]; N],
-    /// d(attrs)/dy per pixel (zero unless `RasterParams::derivatives`).
+    /// d(attrs)/dy per pixel (zero outside `RasterParams::derivatives`).
     pub ddy: [[f32; LANES]; N],
     /// Distance from the eye along the view axis.
     pub view_depth: [f32; LANES],
@@ -1227,7 +1258,7 @@ impl<const N: usize> Planes<N> {
         }
     }
 
-    /// Attributes, view depth and (with `derivatives`) screen-space derivatives per pixel of
+    /// Attributes, view depth and (for the `derivatives` range) screen-space derivatives per pixel of
     /// `pixel` fixed-point units, at offsets (dx, dy) from the tile origin, into `span`, lane
     /// by lane. Attributes are clamped to the corners' range: rounding can neither leave it
     /// (no negative radiance) nor disturb a constant attribute. Derivatives (of the unclamped
@@ -1240,7 +1271,7 @@ impl<const N: usize> Planes<N> {
         dx: &[f32; LANES],
         dy: &[f32; LANES],
         span: &mut Span<N>,
-        derivatives: bool,
+        derivatives: Derivatives,
         pixel: f32,
     ) {
         let eval = |p: (f32, f32, f32), l: usize| p.0 + p.1 * dx[l] + p.2 * dy[l];
@@ -1262,8 +1293,8 @@ impl<const N: usize> Planes<N> {
         for l in 0..LANES {
             span.view_depth[l] = eval(self.depth, l) * r[l];
         }
-        if derivatives {
-            for k in 0..N {
+        if derivatives.any() {
+            for k in derivatives.first..derivatives.end.min(N) {
                 for l in 0..LANES {
                     let a = eval(self.attrs[k], l) * r[l];
                     span.ddx[k][l] = (self.attrs[k].1 - a * self.inv_w.1) * r[l] * pixel;
@@ -1286,7 +1317,7 @@ mod tests {
             seed: 1,
             affine: false,
             depth_cue: None,
-            derivatives: false,
+            derivatives: Derivatives::NONE,
             visibility: Visibility::ZBuffer,
         }
     }
@@ -1474,7 +1505,7 @@ mod tests {
             back: false,
         }];
         let p = RasterParams {
-            derivatives: true,
+            derivatives: Derivatives::of(0..3),
             ..params(40, 40, 1)
         };
         let mut color = vec![Vec3::ZERO; 1600];
@@ -1510,7 +1541,7 @@ mod tests {
             back: false,
         }];
         let p = RasterParams {
-            derivatives: true,
+            derivatives: Derivatives::of(0..3),
             ..params(40, 40, 1)
         };
         let mut color = vec![Vec3::ZERO; 1600];
@@ -1585,7 +1616,7 @@ mod tests {
             .collect();
         for spp in [1, 4] {
             let p = RasterParams {
-                derivatives: true,
+                derivatives: Derivatives::of(0..2),
                 ..params(100, 100, spp)
             };
             let run = |isa: Isa| {

@@ -8,7 +8,7 @@ use crate::batch::WorldBatch;
 use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
 use crate::raster::tiles::{CounterFaces, rasterize_spans_and_display};
-use crate::raster::{LANES, RasterParams, Span, Visibility};
+use crate::raster::{Derivatives, LANES, RasterParams, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
 
@@ -27,7 +27,7 @@ pub fn raster_params<const DEPTH_CUE: bool>(
         seed: settings.seed,
         affine: settings.affine,
         depth_cue: if DEPTH_CUE { cue.copied() } else { None },
-        derivatives: false,
+        derivatives: Derivatives::NONE,
         visibility: Visibility::ZBuffer,
     }
 }

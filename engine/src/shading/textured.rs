@@ -24,7 +24,7 @@ use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
 use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::stages::ViewBatch;
-use crate::raster::{LANES, Span, Visibility};
+use crate::raster::{Derivatives, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
 use crate::shadow::{
@@ -43,6 +43,10 @@ pub const DETAIL_ATTRIBUTES: usize = 16;
 /// Payload of textured Gouraud and flat shading: the light O_d multiplies (0..3), the light
 /// it does not (3..6), uv set 0 (6..8), uv set 1 (8..10), object-space point (10..13).
 pub const COLOR_DETAIL_ATTRIBUTES: usize = 13;
+
+/// Where both uv sets sit in [`DETAIL_ATTRIBUTES`] and [`COLOR_DETAIL_ATTRIBUTES`] alike: the
+/// attributes whose screen-space derivatives span the footprint.
+const UV_ATTRIBUTES: std::ops::Range<usize> = 6..10;
 
 /// The `--set texture_filter` setting (default anisotropic; validated by the CLI).
 #[must_use]
@@ -185,7 +189,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = visibility;
-    params.derivatives = true;
+    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
@@ -225,7 +229,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 // The coefficients at every lane, then the unit normals on the side seen.
                 let mut models = [*model; LANES];
                 let mut normal = [[0.0f32; LANES]; 3];
-                let sets = footprint_lanes(span, 6, scale);
+                let sets = footprint_lanes(span, UV_ATTRIBUTES.start, scale);
                 let factors = modulation_lanes(
                     textures,
                     filter,
@@ -593,7 +597,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
     };
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
-    params.derivatives = true;
+    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let (world, batch, counts) = (&*inputs.world, &*inputs.batch, &mut *inputs.counts);
@@ -616,7 +620,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                 let factors = modulation_lanes(
                     textures,
                     filter,
-                    &footprint_lanes(span, 6, scale),
+                    &footprint_lanes(span, UV_ATTRIBUTES.start, scale),
                     (|_| Vec3::ONE, |l| Vec3::new(a[10][l], a[11][l], a[12][l])),
                     out.len(),
                 );

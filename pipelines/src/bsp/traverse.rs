@@ -286,7 +286,7 @@ mod tests {
             seed: 5,
             affine: false,
             depth_cue: None,
-            derivatives: false,
+            derivatives: foley_engine::raster::Derivatives::NONE,
             visibility: Visibility::ListPriority,
         };
         let mut color = vec![Vec3::ZERO; (w * h) as usize];

@@ -9,8 +9,8 @@ use bevy_ecs::prelude::*;
 use foley_engine::batch::WorldBatch;
 use foley_engine::raster::clip::{ClipBatch, ViewTriangle, clip_triangles_in_batch};
 use foley_engine::raster::stages::{ViewBatch, box_outside_view_volume};
+use foley_engine::raster::{Derivatives, RasterParams, Visibility, map_to_viewport, rasterize};
 use foley_engine::raster::{LANES, Span};
-use foley_engine::raster::{RasterParams, Visibility, map_to_viewport, rasterize};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{DepthCue, RenderSettings, View};
 use foley_engine::shading::rasterize::{RasterTarget, raster_params};
@@ -161,7 +161,7 @@ pub fn preview_image(
         seed: settings.seed,
         affine: settings.affine,
         depth_cue: None,
-        derivatives: false,
+        derivatives: Derivatives::NONE,
         visibility: Visibility::ZBuffer,
     };
     rasterize(
@@ -199,10 +199,14 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
 ) {
     let Some(camera) = view.camera else { return };
     let mut params = raster_params::<DEPTH_CUE>(&view, &settings, cue.as_deref());
-    params.derivatives = world
+    // The derivatives of both uv sets (3..7), where a texture is filtered.
+    if world
         .source_materials
         .iter()
-        .any(|m| m.textures.base_color.is_some());
+        .any(|m| m.textures.base_color.is_some())
+    {
+        params.derivatives = Derivatives::of(3..7);
+    }
     let filter = texture_filter(&settings);
     // Derivatives per sample: 1/sqrt(spp) of the pixel's side.
     let scale = 1.0 / (params.spp as f32).sqrt();
