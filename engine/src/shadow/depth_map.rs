@@ -30,7 +30,7 @@ pub const SLOPE_BIAS_TEXELS: f32 = 1.0;
 /// the bias alone, so grazing light does not lift shadows off their casters.
 pub const MAX_SLOPE: f32 = 10.0;
 /// Relative depth bias for f32 rounding of the depth planes (the scene's scale drops out).
-const RELATIVE_BIAS: f32 = 1e-5;
+pub(super) const RELATIVE_BIAS: f32 = 1e-5;
 
 /// How a face maps the light's frame to its clip space.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -76,8 +76,8 @@ pub struct DepthFace {
     /// What the transparent occluders nearer the light than `closeness` let through, where
     /// any does ([`TransmittanceLayer`]); `None`: every occluder of the face is opaque.
     pub transmittance: Option<TransmittanceLayer>,
-    /// The triangle nearest the light per tile ([`TileOwners`]), for the lit shortcut of
-    /// [`DepthFace::visibility_lanes`]; `None` before drawing or for a wide face.
+    /// The surface nearest the light per tile, and how near ([`TileOwners`]), for the
+    /// shortcuts of [`DepthFace::visibility_lanes`]; `None` before drawing or for a wide face.
     pub owners: Option<TileOwners>,
 }
 
@@ -179,13 +179,15 @@ impl DepthFace {
             });
     }
 
-    /// [`Self::draw`], recording the triangle nearest the light per tile ([`TileOwners`],
-    /// the first of equals in triangle order, so the same for any thread count).
+    /// [`Self::draw`], recording the surface nearest the light per tile ([`TileOwners`]):
+    /// `id(triangle)` is its coplanar group ([`super::planes`]), the first of equal depths in
+    /// triangle order kept, so the same for any thread count.
     pub fn draw_recording_owners(
         &mut self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
         keep: impl Fn(usize) -> bool + Sync,
+        id: impl Fn(usize) -> u32 + Sync,
     ) {
         let projected = self.project(positions);
         let (size, band_rows) = (self.size, self.band_rows());
@@ -201,7 +203,7 @@ impl DepthFace {
                     let t = &mut texels[o];
                     if z > *t {
                         *t = z;
-                        ids[o] = k as u32;
+                        ids[o] = id(k);
                     }
                 });
             });
@@ -321,10 +323,10 @@ impl DepthFace {
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
     pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
-        if self.lit_by_owner(lanes, mask) {
+        if let Some(v) = self.decided_by_tiles(lanes, mask) {
             for (l, s) in s.iter_mut().enumerate() {
                 if mask & (1 << l) != 0 {
-                    *s = 1.0;
+                    *s = v;
                 }
             }
             return;
@@ -341,31 +343,45 @@ impl DepthFace {
                 range,
             } => (false, scale, f32::NEG_INFINITY, centre, near, range),
         };
-        // Pass 1: each lane's texel coordinates, bilinear weights and biased closeness.
+        let (mx, my, mz) = (m.x_axis, m.y_axis, m.z_axis);
+        // Pass 1: each lane's texel coordinates, bilinear weights and biased closeness, one
+        // component at a time (the arithmetic of `Mat3 * Vec3` and `length`, in their order,
+        // so the scalar path's bits) and selects rather than branches, so that it vectorises.
         let (mut fx, mut fy, mut c) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
         let mut inside = [false; LANES];
         for l in 0..LANES {
-            let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
-            let normal = Vec3::new(lanes.normal[0][l], lanes.normal[1][l], lanes.normal[2][l]);
+            let (px, py, pz) = (lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
+            let (nx, ny, nz) = (lanes.normal[0][l], lanes.normal[1][l], lanes.normal[2][l]);
             let n_dot_l = lanes.n_dot_l[l];
-            let local = m * (p - o);
-            let reach = if perspective { local.length() } else { 1.0 };
+            let (dx, dy, dz) = (px - o.x, py - o.y, pz - o.z);
+            let lx = mx.x * dx + my.x * dy + mz.x * dz;
+            let ly = mx.y * dx + my.y * dy + mz.y * dz;
+            let lz = mx.z * dx + my.z * dy + mz.z * dz;
+            let length = (lx * lx + ly * ly + lz * lz).sqrt();
+            let reach = if perspective { length } else { 1.0 };
             let texel = 2.0 * reach / (scale * size);
             let sin_theta = (1.0 - n_dot_l * n_dot_l).max(0.0).sqrt();
-            let lifted = p + normal * (NORMAL_OFFSET_TEXELS * texel * sin_theta.max(0.25));
-            let q = m * (lifted - o);
+            let lift = NORMAL_OFFSET_TEXELS * texel * sin_theta.max(0.25);
+            let (ex, ey, ez) = (
+                (px + nx * lift) - o.x,
+                (py + ny * lift) - o.y,
+                (pz + nz * lift) - o.z,
+            );
+            let qx = mx.x * ex + my.x * ey + mz.x * ez;
+            let qy = mx.y * ex + my.y * ey + mz.y * ez;
+            let qz = mx.z * ex + my.z * ey + mz.z * ez;
             let (x, y) = if perspective {
-                (scale * q.x / q.z, scale * q.y / q.z)
+                (scale * qx / qz, scale * qy / qz)
             } else {
-                (scale * (q.x - centre[0]), scale * (q.y - centre[1]))
+                (scale * (qx - centre[0]), scale * (qy - centre[1]))
             };
-            inside[l] = q.z > near
-                && ((x.abs() <= 1.0 && y.abs() <= 1.0)
-                    || (self.seamless && !x.is_nan() && !y.is_nan()));
+            inside[l] = (qz > near)
+                & ((x.abs() <= 1.0) & (y.abs() <= 1.0)
+                    | (self.seamless & !x.is_nan() & !y.is_nan()));
             let tan_theta = (sin_theta / n_dot_l.max(1e-6)).min(MAX_SLOPE);
             let bias = texel * (DEPTH_BIAS_TEXELS + SLOPE_BIAS_TEXELS * tan_theta)
-                + RELATIVE_BIAS * q.z.abs();
-            let w = q.z - bias;
+                + RELATIVE_BIAS * qz.abs();
+            let w = qz - bias;
             c[l] = if perspective {
                 near / w
             } else {

@@ -9,6 +9,8 @@ use rayon::prelude::*;
 
 use super::depth_map::{DepthFace, ShadowLanes};
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
+use super::owners::NO_SOURCE;
+use super::planes::coplanar_groups;
 use super::{ShadowSettings, ShadowVolumes, SvbspShadows};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
@@ -78,12 +80,55 @@ impl ShadowMap {
                 _ => set_lanes(s, mask, 1.0),
             },
             MapLayout::Cube { origin, frame } => {
-                // The face of each lane, then each face over its lanes (neighbouring pixels
-                // mostly share one).
+                // The face of each lane (as `cube_face`, one component at a time and by
+                // selects, so that it vectorises), then each face over its lanes
+                // (neighbouring pixels mostly share one).
+                let t = frame.transpose();
+                let (tx, ty, tz) = (t.x_axis, t.y_axis, t.z_axis);
+                // The span's end lanes well inside one face's pyramid (by 1e-4 of the major
+                // axis, far above rounding): the pyramid is convex, so the lanes between them,
+                // on the segment between their points, are in it too.
+                let first = mask.trailing_zeros() as usize;
+                let last = 31 - mask.leading_zeros() as usize;
+                if mask != 0 {
+                    let clear_face = |l: usize| {
+                        let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
+                        let a = (t * (p - *origin)).abs();
+                        let major = a.max_element();
+                        let middle = a.x + a.y + a.z - major - a.min_element();
+                        (major > (1.0 + 1e-4) * middle).then(|| cube_face(*origin, frame, p))
+                    };
+                    if let (Some(fa), Some(fb)) = (clear_face(first), clear_face(last))
+                        && fa == fb
+                    {
+                        match self.faces.faces.get(fa) {
+                            Some(Some(face)) => face.visibility_lanes(lanes, mask, s),
+                            _ => set_lanes(s, mask, 1.0),
+                        }
+                        return;
+                    }
+                }
                 let mut face_of = [0u8; LANES];
                 for l in 0..LANES {
-                    let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
-                    face_of[l] = cube_face(*origin, frame, p) as u8;
+                    let (dx, dy, dz) = (
+                        lanes.point[0][l] - origin.x,
+                        lanes.point[1][l] - origin.y,
+                        lanes.point[2][l] - origin.z,
+                    );
+                    let x = tx.x * dx + ty.x * dy + tz.x * dz;
+                    let y = tx.y * dx + ty.y * dy + tz.y * dz;
+                    let z = tx.z * dx + ty.z * dy + tz.z * dz;
+                    let (ax, ay, az) = (x.abs(), y.abs(), z.abs());
+                    let major_x = (ax >= ay) & (ax >= az);
+                    let major_y = !major_x & (ay >= az);
+                    let (axis, value) = if major_x {
+                        (0, x)
+                    } else if major_y {
+                        (1, y)
+                    } else {
+                        (2, z)
+                    };
+                    face_of[l] = 2 * axis + u8::from(value < 0.0);
                 }
                 let mut left = mask;
                 while left != 0 {
@@ -123,6 +168,9 @@ pub struct ShadowMaps {
     /// Whether any map has a transparent occluders' layer ([`ShadowMaps::transmits`]), kept
     /// when they are drawn: shading asks it per span.
     pub transmitting: bool,
+    /// Each world-batch triangle's coplanar group ([`super::planes`]), the surface ids the
+    /// area samples' tile owners record (empty when no map records them).
+    pub planes: Vec<u32>,
 }
 
 impl ShadowMaps {
@@ -142,8 +190,14 @@ impl ShadowMaps {
         mask: u32,
         s: &mut [f32; LANES],
     ) {
+        // The tile owners know surfaces by their coplanar group.
+        let group = self.planes.get(lanes.source as usize).copied();
+        let lanes = ShadowLanes {
+            source: group.unwrap_or(NO_SOURCE),
+            ..*lanes
+        };
         match self.maps.get(index) {
-            Some(Some(map)) => map.visibility_lanes(lanes, mask, s),
+            Some(Some(map)) => map.visibility_lanes(&lanes, mask, s),
             _ => set_lanes(s, mask, 1.0),
         }
     }
@@ -198,12 +252,15 @@ pub fn scene_bounds(world: &WorldBatch) -> Bounds {
         })
 }
 
-/// Draws the map of `light` over `world` (`None` if it casts no shadow or there is nothing).
+/// Draws the map of `light` over `world` (`None` if it casts no shadow or there is nothing);
+/// an area sample's faces record the tile owners by `planes` (each triangle's coplanar group,
+/// [`super::planes::coplanar_groups`]).
 #[must_use]
 pub fn draw_shadow_map(
     light: &LightSource,
     world: &WorldBatch,
     settings: &ShadowSettings,
+    planes: &[u32],
 ) -> Option<ShadowMap> {
     if !light.shadows {
         return None;
@@ -241,7 +298,8 @@ pub fn draw_shadow_map(
             let opaque = |t| (own.is_none() && !transparent) || lets(t) == Some(Vec3::ZERO);
             // Only the area samples' maps are read by the batched sum's lit shortcut.
             if own.is_some() {
-                face.draw_recording_owners(&world.positions, &world.triangles, opaque);
+                let group = |t: usize| planes.get(t).copied().unwrap_or(NO_SOURCE);
+                face.draw_recording_owners(&world.positions, &world.triangles, opaque, group);
             } else {
                 face.draw(&world.positions, &world.triangles, opaque);
             }
@@ -307,9 +365,21 @@ pub fn build_shadow_maps(
     let (mut built, mut reused, mut faces) = (0u64, 0u64, 0u64);
     if stale.iter().any(|s| *s) {
         let maps = &mut *maps;
+        // Only the area samples' faces record owners.
+        let owners = all
+            .iter()
+            .zip(&wants)
+            .any(|(l, w)| *w && l.emitter.is_some());
+        if !owners {
+            maps.planes.clear();
+        } else if geometry_changed || maps.planes.len() != world.triangles.len() {
+            let (lo, hi) = scene_bounds(&world);
+            let extent = (hi - lo).max_element();
+            maps.planes = coplanar_groups(&world.positions, &world.triangles, extent);
+        }
         maps.maps.resize(all.len(), None);
         maps.maps.truncate(all.len());
-        let (world, settings) = (&*world, &*settings);
+        let (world, settings, planes) = (&*world, &*settings, &maps.planes);
         maps.maps
             .par_iter_mut()
             .zip(&all)
@@ -317,7 +387,7 @@ pub fn build_shadow_maps(
             .filter(|(_, (stale, _))| **stale)
             .for_each(|((map, light), (_, wants))| {
                 *map = if *wants {
-                    draw_shadow_map(light, world, settings)
+                    draw_shadow_map(light, world, settings, planes)
                 } else {
                     None
                 }

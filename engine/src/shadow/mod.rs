@@ -16,6 +16,7 @@ pub mod depth_map;
 pub mod fitting;
 pub mod maps;
 pub mod owners;
+pub mod planes;
 pub mod shadow_factor;
 pub mod svbsp;
 pub mod transmittance;
