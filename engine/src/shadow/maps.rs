@@ -91,12 +91,22 @@ impl ShadowMap {
                 let first = mask.trailing_zeros() as usize;
                 let last = 31 - mask.leading_zeros() as usize;
                 if mask != 0 {
+                    // Its face as `cube_face` picks it (the margin leaves no tie).
                     let clear_face = |l: usize| {
                         let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
-                        let a = (t * (p - *origin)).abs();
+                        let v = t * (p - *origin);
+                        let a = v.abs();
                         let major = a.max_element();
                         let middle = a.x + a.y + a.z - major - a.min_element();
-                        (major > (1.0 + 1e-4) * middle).then(|| cube_face(*origin, frame, p))
+                        let axis = if a.x == major {
+                            0
+                        } else if a.y == major {
+                            1
+                        } else {
+                            2
+                        };
+                        (major > (1.0 + 1e-4) * middle)
+                            .then(|| 2 * axis + usize::from(v[axis] < 0.0))
                     };
                     if let (Some(fa), Some(fb)) = (clear_face(first), clear_face(last))
                         && fa == fb
