@@ -217,7 +217,8 @@ impl DepthFace {
         let (x, y, texel) = match self.projection {
             FaceProjection::Perspective { scale, near } => {
                 // In front of the near plane (false for NaN too); the lift is checked below.
-                if !(q.z > near) {
+                let in_front = q.z > near;
+                if !in_front {
                     return None;
                 }
                 let inv = 1.0 / q.z;
