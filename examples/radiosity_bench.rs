@@ -10,6 +10,9 @@
 //! elements: seconds to the first image (one shot, with the ambient term; everything from the
 //! scene loaded, 128^2 display), seconds per shot, and the process's peak memory.
 //!
+//! `-- --hemicube`: one thread's milliseconds per hemicube (64 cells across, over an element's
+//! centre) at about 10^3, 10^4 and 10^5 elements, on every 97th element.
+//!
 //! `-- --hierarchical EPSILON`: hierarchical radiosity at about 10^4 and 10^5 elements at that
 //! `link_epsilon`: links, nodes, bytes, seconds and peak memory.
 //!
@@ -113,6 +116,60 @@ fn first_images() {
             s.seconds.solve * 1e3,
             per_shot * 1e3,
             unshot * 100.0,
+        );
+    }
+}
+
+/// One thread's milliseconds per hemicube at about 10^3, 10^4 and 10^5 elements, over the
+/// centres of every 97th element (floor, walls, ceiling, blocks and light alike), culled by
+/// the hierarchy and unculled (every triangle on every face) alternately, each row checked
+/// equal bit for bit.
+fn hemicubes() {
+    use foley::pipelines::radiosity::hemicube::{
+        DeltaFormFactors, HemicubeScene, HemicubeScratch, hemicube_row, hemicube_row_unculled,
+    };
+    println!("hemicube 64 over element centres, one thread, culled / unculled alternately:");
+    for patch in ["0.16", "0.051", "0.0161"] {
+        let (_, s, _) = run(&[
+            ("solver", "progressive"),
+            ("patch_size", patch),
+            ("max_iterations", "1"),
+        ]);
+        let m = &s.mesh;
+        let t = Instant::now();
+        let scene = HemicubeScene::new(m, 1e-5 * 2.0);
+        let setup = t.elapsed().as_secs_f64();
+        let deltas = DeltaFormFactors::new(64);
+        let mut scratch = HemicubeScratch::default();
+        let mut row = vec![0.0f32; m.patch_count()];
+        let mut unculled = vec![0.0f32; m.patch_count()];
+        let (mut culled_s, mut unculled_s, mut count) = (0.0, 0.0, 0usize);
+        for e in (0..m.element_count()).step_by(97) {
+            let (c, n, p) = (m.element_centre[e], m.element_normal(e), m.element_patch[e]);
+            row.fill(0.0);
+            let t = Instant::now();
+            hemicube_row(&scene, &deltas, c, n, p, &mut scratch, &mut row);
+            culled_s += t.elapsed().as_secs_f64();
+            unculled.fill(0.0);
+            let t = Instant::now();
+            hemicube_row_unculled(&scene, &deltas, c, n, p, &mut scratch, &mut unculled);
+            unculled_s += t.elapsed().as_secs_f64();
+            assert!(
+                row.iter().zip(&unculled).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "element {e}: the culled row differs"
+            );
+            count += 1;
+        }
+        println!(
+            "  patch_size {patch:<6} {:>6} elements, {:>6} triangles: {:.3} ms per hemicube \
+             culled, {:.3} ms unculled ({count} hemicubes, rows equal; hierarchy {} nodes, \
+             scene setup {:.1} ms)",
+            m.element_count(),
+            m.triangles.len(),
+            culled_s / count as f64 * 1e3,
+            unculled_s / count as f64 * 1e3,
+            scene.cull.nodes(),
+            setup * 1e3,
         );
     }
 }
@@ -236,6 +293,9 @@ struct Args {
     /// (linear EXR).
     #[arg(long, value_name = "REF.exr")]
     errors: Option<std::path::PathBuf>,
+    /// Only time one hemicube at about 10^3, 10^4 and 10^5 elements.
+    #[arg(long)]
+    hemicube: bool,
     /// Only time hierarchical radiosity at about 10^4 and 10^5 elements, at this link_epsilon.
     #[arg(long, value_name = "EPSILON")]
     hierarchical: Option<String>,
@@ -247,7 +307,12 @@ fn main() {
         first_image,
         errors: reference,
         hierarchical: epsilon,
+        hemicube,
     } = clap::Parser::parse();
+    if hemicube {
+        hemicubes();
+        return;
+    }
     if let Some(epsilon) = epsilon {
         hierarchical(&epsilon);
         return;

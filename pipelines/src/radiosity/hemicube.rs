@@ -7,6 +7,9 @@
 //! (`clip_triangle_positions`, the same Sutherland-Hodgman the views use) and the fixed-point
 //! top-left triangle setup (`EdgeSetup`), so patches that share an edge cover every cell once.
 //! Only the fill is specialised: a depth and an id per cell, no attributes, no shading.
+//! Each hemicube draws only what its faces can show: the scene's hierarchy is walked against
+//! the faces' view volumes first ([`super::hemicube_cull`]), so its cost follows the triangles
+//! in view, not the scene's.
 
 use foley_engine::batch::unit_normal;
 use foley_engine::raster::clip::clip_triangle_positions;
@@ -15,13 +18,12 @@ use glam::{Vec3, Vec4};
 
 use rayon::prelude::*;
 
+use super::hemicube_cull::{FaceVolumes, Reach, TriangleBvh};
 use super::matrix::FormFactorMatrix;
 use super::meshing::PatchMesh;
 
-/// A cell showing nothing.
+/// A cell's key showing nothing (odd, as a back's: it sends nothing).
 const NONE: u32 = u32::MAX;
-/// A cell showing the back of a one-sided surface: it hides what is behind but sends nothing.
-const OCCLUDER: u32 = u32::MAX - 1;
 
 /// Delta form factors of a hemicube of `resolution` cells across the top face, normalised so
 /// that all five faces sum to exactly 1 (in f64; the f32 table to within rounding).
@@ -87,7 +89,7 @@ fn raw_delta_form_factors(r: u32) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// What the hemicube renders: the display triangles of a [`PatchMesh`], each with its patch
-/// and unit front normal.
+/// and unit front normal, and the hierarchy over them that culls each hemicube's triangles.
 #[derive(Clone, Debug)]
 pub struct HemicubeScene<'a> {
     /// Vertex positions.
@@ -108,12 +110,17 @@ pub struct HemicubeScene<'a> {
     pub patches: usize,
     /// Near plane distance (metres): a small fraction of the scene.
     pub near: f32,
+    /// The bounding-volume hierarchy over the triangles, built once and shared by every
+    /// hemicube (and every worker).
+    pub cull: TriangleBvh,
 }
 
 impl<'a> HemicubeScene<'a> {
     /// The scene of `mesh`, with a near plane at `near` metres.
     #[must_use]
     pub fn new(mesh: &'a PatchMesh, near: f32) -> Self {
+        // Keys hold a triangle index shifted left by one.
+        debug_assert!(mesh.triangles.len() < 1 << 31);
         let triangle_patch: Vec<u32> = mesh
             .triangle_element
             .iter()
@@ -144,6 +151,7 @@ impl<'a> HemicubeScene<'a> {
             triangle_double_sided,
             patches: mesh.patch_count(),
             near,
+            cull: TriangleBvh::new(&mesh.positions, &mesh.triangles),
         }
     }
 
@@ -157,18 +165,71 @@ impl<'a> HemicubeScene<'a> {
             ..Self::new(mesh, near)
         }
     }
+
+    /// Whether triangle `k`, at `l` in the hemicube's frame over `centre`, is drawn: 0 not at
+    /// all (the receiver's own patch, wholly at or below the near plane, or the back of a
+    /// double-sided surface), 1 from the front, 2 from the back (it hides, sends nothing).
+    #[inline]
+    fn facing(&self, k: usize, l: [Vec3; 3], centre: Vec3, own_patch: u32) -> u8 {
+        if self.triangle_patch[k] == own_patch {
+            return 0;
+        }
+        // Wholly in or below the tangent plane: outside the hemicube.
+        let near = self.near;
+        if l[0].z <= near && l[1].z <= near && l[2].z <= near {
+            return 0;
+        }
+        let p0 = self.positions[self.triangles[k][0] as usize];
+        if self.triangle_normal[k].dot(centre - p0) > 0.0 {
+            1
+        } else if self.triangle_double_sided[k] {
+            // Its twin, facing this way, shows (and hides) the same place.
+            0
+        } else {
+            2
+        }
+    }
 }
 
 /// Per-worker buffers, reused from one hemicube to the next.
 #[derive(Clone, Debug, Default)]
 pub struct HemicubeScratch {
+    /// Per vertex: its position in the hemicube's frame, valid where `stamp` is `epoch`.
     local: Vec<Vec3>,
+    /// Per vertex: the hemicube that last transformed it.
+    stamp: Vec<u32>,
+    /// This hemicube's number (never 0 once started).
+    epoch: u32,
+    /// The five faces' cells one after another (top, then the sides in [`FACES`] order):
+    /// the nearest depth so far, and the key of the triangle showing (`k << 1`, plus 1 for a
+    /// back; [`NONE`] for nothing).
+    depth: Vec<f32>,
+    keys: Vec<u32>,
+    /// [`hemicube_row_unculled`]'s per-face vertices and outcodes, and per-triangle facing.
     clip: Vec<Vec4>,
     codes: Vec<u8>,
-    depth: Vec<f32>,
-    ids: Vec<u32>,
-    /// Per triangle: 0 skipped, 1 front, 2 back.
     side: Vec<u8>,
+}
+
+impl HemicubeScratch {
+    /// Starts a hemicube of resolution `r` over a scene of `vertices` vertices: empty faces,
+    /// every vertex untransformed.
+    fn begin(&mut self, vertices: usize, r: u32) {
+        let cells = face_offset(5, r);
+        self.depth.clear();
+        self.depth.resize(cells, f32::NEG_INFINITY);
+        self.keys.clear();
+        self.keys.resize(cells, NONE);
+        if self.stamp.len() != vertices {
+            self.stamp = vec![0; vertices];
+            self.local.resize(vertices, Vec3::ZERO);
+        }
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.stamp.fill(0);
+            self.epoch = 1;
+        }
+    }
 }
 
 /// The five faces: which local axis is the view direction, which are x and up, with signs.
@@ -184,6 +245,37 @@ enum Face {
     },
 }
 
+impl Face {
+    /// Cells across and down the face.
+    #[inline]
+    fn size(self, r: u32) -> (u32, u32) {
+        match self {
+            Face::Top => (r, r),
+            Face::Side { .. } => (r, r / 2),
+        }
+    }
+
+    /// Viewing transform of `l` (the hemicube's frame) into the face's clip space: a 90
+    /// degree frustum, reversed depth z/w = near / distance; a side face keeps only its upper
+    /// half (y' = 2y - w).
+    #[inline]
+    fn clip(self, l: Vec3, near: f32) -> Vec4 {
+        match self {
+            Face::Top => Vec4::new(l.x, l.y, near, l.z),
+            Face::Side {
+                depth,
+                depth_sign,
+                x,
+                x_sign,
+            } => {
+                let d = depth_sign * l[depth];
+                Vec4::new(x_sign * l[x], 2.0 * l.z - d, near, d)
+            }
+        }
+    }
+}
+
+/// The faces in the order of the delta form factors' sums and of [`Reach::faces`]' bits.
 const FACES: [Face; 5] = [
     Face::Top,
     Face::Side {
@@ -212,9 +304,22 @@ const FACES: [Face; 5] = [
     },
 ];
 
+/// First cell of face `f` in [`HemicubeScratch`]'s buffers (`f = 5`: their length).
+#[inline]
+fn face_offset(f: usize, r: u32) -> usize {
+    let r = r as usize;
+    if f == 0 { 0 } else { r * r + (f - 1) * r * r / 2 }
+}
+
 /// Adds to `row` (one entry per patch, zeroed by the caller) the form factors from the
 /// differential area at `centre` with unit `normal` to every patch, by a hemicube of
 /// `deltas.resolution`; the triangles of `own_patch` are not drawn (F_ii = 0 for a plane).
+///
+/// The scene's hierarchy is walked once against the tangent half-space and the five faces'
+/// view volumes ([`FaceVolumes`]); only the triangles of the leaves that reach a face have
+/// their vertices transformed, and each is drawn on the faces its leaf reaches. A cell keeps
+/// the nearest triangle, ties to the lower index, so the order of the walk does not matter:
+/// the row is bit for bit [`hemicube_row_unculled`]'s.
 pub fn hemicube_row(
     scene: &HemicubeScene,
     deltas: &DeltaFormFactors,
@@ -227,7 +332,84 @@ pub fn hemicube_row(
     debug_assert_eq!(row.len(), scene.patches);
     let (t, b) = normal.any_orthonormal_pair();
     let near = scene.near;
+    let r = deltas.resolution;
+    scratch.begin(scene.positions.len(), r);
+    let volumes = FaceVolumes::new(centre, t, b, normal, near);
+    let HemicubeScratch {
+        local,
+        stamp,
+        epoch,
+        depth,
+        keys,
+        ..
+    } = scratch;
+    let epoch = *epoch;
+    scene.cull.walk(
+        Reach::ALL,
+        |lo, hi, reach| volumes.enter(lo, hi, reach),
+        |triangles, reach| {
+            for &k in triangles {
+                let k = k as usize;
+                if scene.triangle_patch[k] == own_patch {
+                    continue;
+                }
+                // Transformed once per hemicube, when a triangle first needs it.
+                let l = scene.triangles[k].map(|i| {
+                    let i = i as usize;
+                    if stamp[i] != epoch {
+                        stamp[i] = epoch;
+                        let d = scene.positions[i] - centre;
+                        local[i] = Vec3::new(d.dot(t), d.dot(b), d.dot(normal));
+                    }
+                    local[i]
+                });
+                let side = scene.facing(k, l, centre, own_patch);
+                if side == 0 {
+                    continue;
+                }
+                let key = ((k as u32) << 1) | u32::from(side == 2);
+                let mut faces = reach.faces;
+                while faces != 0 {
+                    let f = faces.trailing_zeros() as usize;
+                    faces &= faces - 1;
+                    let face = FACES[f];
+                    let (w, h) = face.size(r);
+                    let cells = face_offset(f, r)..face_offset(f + 1, r);
+                    let corners = l.map(|x| face.clip(x, near));
+                    let codes = corners.map(outcode);
+                    draw(
+                        corners,
+                        codes,
+                        (w, h),
+                        key,
+                        &mut depth[cells.clone()],
+                        &mut keys[cells],
+                    );
+                }
+            }
+        },
+    );
+    accumulate(scene, deltas, keys, row);
+}
+
+/// [`hemicube_row`] without the hierarchy, as Cohen and Greenberg drew it: every vertex
+/// transformed and every triangle tested on each of the five faces, in index order. The
+/// culled row is checked against it (tests, `radiosity_bench --hemicube`).
+pub fn hemicube_row_unculled(
+    scene: &HemicubeScene,
+    deltas: &DeltaFormFactors,
+    centre: Vec3,
+    normal: Vec3,
+    own_patch: u32,
+    scratch: &mut HemicubeScratch,
+    row: &mut [f32],
+) {
+    debug_assert_eq!(row.len(), scene.patches);
+    let (t, b) = normal.any_orthonormal_pair();
+    let near = scene.near;
+    let r = deltas.resolution;
     let s = scratch;
+    s.begin(scene.positions.len(), r);
     // The scene in the hemicube's frame.
     s.local.clear();
     s.local.extend(scene.positions.iter().map(|p| {
@@ -236,90 +418,49 @@ pub fn hemicube_row(
     }));
     // Which triangles can be seen at all, and from which side.
     s.side.clear();
-    s.side
-        .extend(scene.triangles.iter().enumerate().map(|(k, tri)| {
-            if scene.triangle_patch[k] == own_patch {
-                return 0;
-            }
-            let l = tri.map(|i| s.local[i as usize]);
-            // Wholly in or below the tangent plane: outside the hemicube.
-            if l[0].z <= near && l[1].z <= near && l[2].z <= near {
-                return 0;
-            }
-            let p0 = scene.positions[tri[0] as usize];
-            if scene.triangle_normal[k].dot(centre - p0) > 0.0 {
-                1
-            } else if scene.triangle_double_sided[k] {
-                // Its twin, facing this way, shows (and hides) the same place.
-                0
-            } else {
-                2
-            }
-        }));
-    let r = deltas.resolution;
-    for face in FACES {
-        let (w, h, table) = match face {
-            Face::Top => (r, r, &deltas.top),
-            Face::Side { .. } => (r, r / 2, &deltas.side),
-        };
-        // Viewing transform into the face's clip space: a 90 degree frustum, reversed depth
-        // z/w = near / distance; a side face keeps only its upper half (y' = 2y - w).
+    s.side.extend(
+        scene.triangles.iter().enumerate().map(|(k, tri)| {
+            scene.facing(k, tri.map(|i| s.local[i as usize]), centre, own_patch)
+        }),
+    );
+    for (f, face) in FACES.iter().enumerate() {
+        let (w, h) = face.size(r);
         s.clip.clear();
-        s.clip.extend(s.local.iter().map(|l| match face {
-            Face::Top => Vec4::new(l.x, l.y, near, l.z),
-            Face::Side {
-                depth,
-                depth_sign,
-                x,
-                x_sign,
-            } => {
-                let d = depth_sign * l[depth];
-                Vec4::new(x_sign * l[x], 2.0 * l.z - d, near, d)
-            }
-        }));
+        s.clip.extend(s.local.iter().map(|l| face.clip(*l, near)));
         s.codes.clear();
         s.codes.extend(s.clip.iter().map(|c| outcode(*c)));
-        let cells = (w * h) as usize;
-        s.depth.clear();
-        s.depth.resize(cells, f32::NEG_INFINITY);
-        s.ids.clear();
-        s.ids.resize(cells, NONE);
+        let cells = face_offset(f, r)..face_offset(f + 1, r);
+        let (depth, keys) = (&mut s.depth[cells.clone()], &mut s.keys[cells]);
         for (k, tri) in scene.triangles.iter().enumerate() {
             let side = s.side[k];
             if side == 0 {
                 continue;
             }
-            let codes = tri.map(|i| s.codes[i as usize]);
-            if codes[0] & codes[1] & codes[2] != 0 {
-                continue;
-            }
-            let id = if side == 1 {
-                scene.triangle_id[k]
-            } else {
-                OCCLUDER
-            };
-            let corners = tri.map(|i| s.clip[i as usize]);
-            let any = codes[0] | codes[1] | codes[2];
-            if any == 0 {
-                fill(corners, w, h, id, &mut s.depth, &mut s.ids);
-            } else {
-                let (poly, len) = clip_triangle_positions(corners, any);
-                for j in 1..len.saturating_sub(1) {
-                    fill(
-                        [poly[0], poly[j], poly[j + 1]],
-                        w,
-                        h,
-                        id,
-                        &mut s.depth,
-                        &mut s.ids,
-                    );
-                }
-            }
+            let key = ((k as u32) << 1) | u32::from(side == 2);
+            draw(
+                tri.map(|i| s.clip[i as usize]),
+                tri.map(|i| s.codes[i as usize]),
+                (w, h),
+                key,
+                depth,
+                keys,
+            );
         }
-        // Each cell adds its delta form factor to the patch it shows.
-        for (&id, &d) in s.ids.iter().zip(table) {
-            if id < OCCLUDER {
-                row[id as usize] += d;
+    }
+    accumulate(scene, deltas, &s.keys, row);
+}
+
+/// Each cell adds its delta form factor to the patch it shows, face by face in [`FACES`]
+/// order (the same sums in the same order, culled or not).
+fn accumulate(scene: &HemicubeScene, deltas: &DeltaFormFactors, keys: &[u32], row: &mut [f32]) {
+    let r = deltas.resolution;
+    for f in 0..FACES.len() {
+        let table = if f == 0 { &deltas.top } else { &deltas.side };
+        let cells = &keys[face_offset(f, r)..face_offset(f + 1, r)];
+        for (&key, &d) in cells.iter().zip(table) {
+            // Backs and empty cells ([`NONE`] is odd) send nothing.
+            if key & 1 == 0 {
+                row[scene.triangle_id[(key >> 1) as usize] as usize] += d;
             }
         }
     }
@@ -364,30 +505,62 @@ fn to_screen(c: Vec4, w: u32, h: u32) -> ScreenVertex {
     }
 }
 
-/// Z-buffers one clipped triangle's id into the face.
+/// Draws one triangle (clip-space corners and their outcodes) onto a face of `w x h` cells:
+/// rejected when all three lie outside one plane, clipped when any does.
 #[inline]
-fn fill(corners: [Vec4; 3], w: u32, h: u32, id: u32, depth: &mut [f32], ids: &mut [u32]) {
+fn draw(
+    corners: [Vec4; 3],
+    codes: [u8; 3],
+    (w, h): (u32, u32),
+    key: u32,
+    depth: &mut [f32],
+    keys: &mut [u32],
+) {
+    if codes[0] & codes[1] & codes[2] != 0 {
+        return;
+    }
+    let any = codes[0] | codes[1] | codes[2];
+    if any == 0 {
+        fill(corners, w, h, key, depth, keys);
+    } else {
+        let (poly, len) = clip_triangle_positions(corners, any);
+        for j in 1..len.saturating_sub(1) {
+            fill([poly[0], poly[j], poly[j + 1]], w, h, key, depth, keys);
+        }
+    }
+}
+
+/// Z-buffers one clipped triangle's key into the face: a cell keeps the nearer, and of two at
+/// the same depth the lower key (the one an index-order pass draws first).
+#[inline]
+fn fill(corners: [Vec4; 3], w: u32, h: u32, key: u32, depth: &mut [f32], keys: &mut [u32]) {
     let v = corners.map(|c| to_screen(c, w, h));
     let Some(setup) = EdgeSetup::new([&v[0], &v[1], &v[2]], w, h) else {
         return;
     };
+    // Only cells whose centres lie in the triangle's box can be covered: often none.
+    let [cx0, cy0, cx1, cy1] = setup.centres;
+    if cx0 >= cx1 || cy0 >= cy1 {
+        return;
+    }
     let one = 1i64 << SUBPIXEL_BITS;
     let (z_o, zx, zy) = setup.plane([v[0].z, v[1].z, v[2].z], (0, 0));
     let da = setup.a.map(|a| a * one);
     let step = zx * one as f32;
-    let [x0, y0, x1, y1] = setup.bbox;
-    for y in y0..y1 {
+    // Each row steps from the box's left edge, so z is the same sum wherever it is needed.
+    let x0 = setup.bbox[0];
+    for y in cy0..cy1 {
         let py = (i64::from(y) << SUBPIXEL_BITS) + one / 2;
         let px = (i64::from(x0) << SUBPIXEL_BITS) + one / 2;
         let mut e = setup.edges(px, py);
         let mut z = z_o + zx * px as f32 + zy * py as f32;
         let row = (y as u32 * w) as usize;
-        for x in x0..x1 {
+        for x in x0..cx1 {
             if (e[0] | e[1] | e[2]) >= 0 {
                 let s = row + x as usize;
-                if z > depth[s] {
+                if z > depth[s] || (z == depth[s] && key < keys[s]) {
                     depth[s] = z;
-                    ids[s] = id;
+                    keys[s] = key;
                 }
             }
             e = [e[0] + da[0], e[1] + da[1], e[2] + da[2]];

@@ -15,6 +15,7 @@ pub mod display;
 pub mod final_gather;
 pub mod form_factor;
 pub mod hemicube;
+pub mod hemicube_cull;
 pub mod hierarchy;
 pub mod links;
 pub mod matrix;
