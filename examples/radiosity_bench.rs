@@ -155,7 +155,9 @@ fn hemicubes() {
             hemicube_row_unculled(&scene, &deltas, c, n, p, &mut scratch, &mut unculled);
             unculled_s += t.elapsed().as_secs_f64();
             assert!(
-                row.iter().zip(&unculled).all(|(a, b)| a.to_bits() == b.to_bits()),
+                row.iter()
+                    .zip(&unculled)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "element {e}: the culled row differs"
             );
             count += 1;

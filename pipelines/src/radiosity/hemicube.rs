@@ -113,6 +113,20 @@ pub struct HemicubeScene<'a> {
     /// The bounding-volume hierarchy over the triangles, built once and shared by every
     /// hemicube (and every worker).
     pub cull: TriangleBvh,
+    /// The triangles in the hierarchy's leaf order, each with what the hemicube reads of it,
+    /// so a leaf's are together in memory.
+    leaf_triangles: Vec<LeafTriangle>,
+}
+
+/// A triangle as the culled hemicube reads it.
+#[derive(Clone, Copy, Debug)]
+struct LeafTriangle {
+    corners: [Vec3; 3],
+    normal: Vec3,
+    /// Its index in the scene (the cells' keys).
+    index: u32,
+    patch: u32,
+    double_sided: bool,
 }
 
 impl<'a> HemicubeScene<'a> {
@@ -142,6 +156,23 @@ impl<'a> HemicubeScene<'a> {
                 mesh.polygons[mesh.patch_polygon[patch] as usize].double_sided
             })
             .collect();
+        let triangle_normal: Vec<Vec3> = triangle_normal;
+        let triangle_double_sided: Vec<bool> = triangle_double_sided;
+        let cull = TriangleBvh::new(&mesh.positions, &mesh.triangles);
+        let leaf_triangles = cull
+            .order()
+            .iter()
+            .map(|&k| {
+                let i = k as usize;
+                LeafTriangle {
+                    corners: mesh.triangles[i].map(|v| mesh.positions[v as usize]),
+                    normal: triangle_normal[i],
+                    index: k,
+                    patch: triangle_patch[i],
+                    double_sided: triangle_double_sided[i],
+                }
+            })
+            .collect();
         Self {
             positions: &mesh.positions,
             triangles: &mesh.triangles,
@@ -151,7 +182,8 @@ impl<'a> HemicubeScene<'a> {
             triangle_double_sided,
             patches: mesh.patch_count(),
             near,
-            cull: TriangleBvh::new(&mesh.positions, &mesh.triangles),
+            cull,
+            leaf_triangles,
         }
     }
 
@@ -165,70 +197,61 @@ impl<'a> HemicubeScene<'a> {
             ..Self::new(mesh, near)
         }
     }
+}
 
-    /// Whether triangle `k`, at `l` in the hemicube's frame over `centre`, is drawn: 0 not at
-    /// all (the receiver's own patch, wholly at or below the near plane, or the back of a
-    /// double-sided surface), 1 from the front, 2 from the back (it hides, sends nothing).
-    #[inline]
-    fn facing(&self, k: usize, l: [Vec3; 3], centre: Vec3, own_patch: u32) -> u8 {
-        if self.triangle_patch[k] == own_patch {
-            return 0;
-        }
-        // Wholly in or below the tangent plane: outside the hemicube.
-        let near = self.near;
-        if l[0].z <= near && l[1].z <= near && l[2].z <= near {
-            return 0;
-        }
-        let p0 = self.positions[self.triangles[k][0] as usize];
-        if self.triangle_normal[k].dot(centre - p0) > 0.0 {
-            1
-        } else if self.triangle_double_sided[k] {
-            // Its twin, facing this way, shows (and hides) the same place.
-            0
-        } else {
-            2
-        }
+/// Whether a triangle at `l` in the hemicube's frame over `centre` (first corner `p0`, front
+/// `normal`) is drawn: 0 not at all (wholly at or below the near plane, or the back of a
+/// double-sided surface), 1 from the front, 2 from the back (it hides, sends nothing).
+#[inline]
+fn facing(l: [Vec3; 3], near: f32, centre: Vec3, p0: Vec3, normal: Vec3, double_sided: bool) -> u8 {
+    // Wholly in or below the tangent plane: outside the hemicube.
+    if l[0].z <= near && l[1].z <= near && l[2].z <= near {
+        return 0;
+    }
+    if normal.dot(centre - p0) > 0.0 {
+        1
+    } else if double_sided {
+        // Its twin, facing this way, shows (and hides) the same place.
+        0
+    } else {
+        2
     }
 }
 
 /// Per-worker buffers, reused from one hemicube to the next.
 #[derive(Clone, Debug, Default)]
 pub struct HemicubeScratch {
-    /// Per vertex: its position in the hemicube's frame, valid where `stamp` is `epoch`.
-    local: Vec<Vec3>,
-    /// Per vertex: the hemicube that last transformed it.
-    stamp: Vec<u32>,
-    /// This hemicube's number (never 0 once started).
-    epoch: u32,
+    /// Triangles the last hemicube transformed.
+    transformed: usize,
     /// The five faces' cells one after another (top, then the sides in [`FACES`] order):
     /// the nearest depth so far, and the key of the triangle showing (`k << 1`, plus 1 for a
     /// back; [`NONE`] for nothing).
     depth: Vec<f32>,
     keys: Vec<u32>,
-    /// [`hemicube_row_unculled`]'s per-face vertices and outcodes, and per-triangle facing.
+    /// [`hemicube_row_unculled`]'s vertices in the hemicube's frame, per-face vertices and
+    /// outcodes, and per-triangle facing.
+    local: Vec<Vec3>,
     clip: Vec<Vec4>,
     codes: Vec<u8>,
     side: Vec<u8>,
 }
 
 impl HemicubeScratch {
-    /// Starts a hemicube of resolution `r` over a scene of `vertices` vertices: empty faces,
-    /// every vertex untransformed.
-    fn begin(&mut self, vertices: usize, r: u32) {
+    /// Triangles the last hemicube transformed into its frame: those its faces may show
+    /// (every one, unculled).
+    #[must_use]
+    pub fn transformed(&self) -> usize {
+        self.transformed
+    }
+
+    /// Starts a hemicube of resolution `r`: empty faces.
+    fn begin(&mut self, r: u32) {
         let cells = face_offset(5, r);
         self.depth.clear();
         self.depth.resize(cells, f32::NEG_INFINITY);
         self.keys.clear();
         self.keys.resize(cells, NONE);
-        if self.stamp.len() != vertices {
-            self.stamp = vec![0; vertices];
-            self.local.resize(vertices, Vec3::ZERO);
-        }
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            self.stamp.fill(0);
-            self.epoch = 1;
-        }
+        self.transformed = 0;
     }
 }
 
@@ -308,7 +331,11 @@ const FACES: [Face; 5] = [
 #[inline]
 fn face_offset(f: usize, r: u32) -> usize {
     let r = r as usize;
-    if f == 0 { 0 } else { r * r + (f - 1) * r * r / 2 }
+    if f == 0 {
+        0
+    } else {
+        r * r + (f - 1) * r * r / 2
+    }
 }
 
 /// Adds to `row` (one entry per patch, zeroed by the caller) the form factors from the
@@ -333,54 +360,50 @@ pub fn hemicube_row(
     let (t, b) = normal.any_orthonormal_pair();
     let near = scene.near;
     let r = deltas.resolution;
-    scratch.begin(scene.positions.len(), r);
-    let volumes = FaceVolumes::new(centre, t, b, normal, near);
+    scratch.begin(r);
+    let volumes = FaceVolumes::new(centre, [t, b, normal], near, r);
     let HemicubeScratch {
-        local,
-        stamp,
-        epoch,
+        transformed,
         depth,
         keys,
         ..
     } = scratch;
-    let epoch = *epoch;
     scene.cull.walk(
         Reach::ALL,
         |lo, hi, reach| volumes.enter(lo, hi, reach),
-        |triangles, reach| {
-            for &k in triangles {
-                let k = k as usize;
-                if scene.triangle_patch[k] == own_patch {
+        |range, reach| {
+            for tri in &scene.leaf_triangles[range] {
+                if tri.patch == own_patch {
                     continue;
                 }
-                // Transformed once per hemicube, when a triangle first needs it.
-                let l = scene.triangles[k].map(|i| {
-                    let i = i as usize;
-                    if stamp[i] != epoch {
-                        stamp[i] = epoch;
-                        let d = scene.positions[i] - centre;
-                        local[i] = Vec3::new(d.dot(t), d.dot(b), d.dot(normal));
-                    }
-                    local[i]
+                *transformed += 1;
+                let l = tri.corners.map(|p| {
+                    let d = p - centre;
+                    Vec3::new(d.dot(t), d.dot(b), d.dot(normal))
                 });
-                let side = scene.facing(k, l, centre, own_patch);
+                let side = facing(
+                    l,
+                    near,
+                    centre,
+                    tri.corners[0],
+                    tri.normal,
+                    tri.double_sided,
+                );
                 if side == 0 {
                     continue;
                 }
-                let key = ((k as u32) << 1) | u32::from(side == 2);
+                let key = (tri.index << 1) | u32::from(side == 2);
                 let mut faces = reach.faces;
                 while faces != 0 {
                     let f = faces.trailing_zeros() as usize;
                     faces &= faces - 1;
                     let face = FACES[f];
-                    let (w, h) = face.size(r);
                     let cells = face_offset(f, r)..face_offset(f + 1, r);
                     let corners = l.map(|x| face.clip(x, near));
-                    let codes = corners.map(outcode);
                     draw(
                         corners,
-                        codes,
-                        (w, h),
+                        corners.map(outcode),
+                        face.size(r),
                         key,
                         &mut depth[cells.clone()],
                         &mut keys[cells],
@@ -409,8 +432,9 @@ pub fn hemicube_row_unculled(
     let near = scene.near;
     let r = deltas.resolution;
     let s = scratch;
-    s.begin(scene.positions.len(), r);
+    s.begin(r);
     // The scene in the hemicube's frame.
+    s.transformed = scene.triangles.len();
     s.local.clear();
     s.local.extend(scene.positions.iter().map(|p| {
         let d = *p - centre;
@@ -418,11 +442,16 @@ pub fn hemicube_row_unculled(
     }));
     // Which triangles can be seen at all, and from which side.
     s.side.clear();
-    s.side.extend(
-        scene.triangles.iter().enumerate().map(|(k, tri)| {
-            scene.facing(k, tri.map(|i| s.local[i as usize]), centre, own_patch)
-        }),
-    );
+    s.side
+        .extend(scene.triangles.iter().enumerate().map(|(k, tri)| {
+            if scene.triangle_patch[k] == own_patch {
+                return 0;
+            }
+            let l = tri.map(|i| s.local[i as usize]);
+            let p0 = scene.positions[tri[0] as usize];
+            let double_sided = scene.triangle_double_sided[k];
+            facing(l, near, centre, p0, scene.triangle_normal[k], double_sided)
+        }));
     for (f, face) in FACES.iter().enumerate() {
         let (w, h) = face.size(r);
         s.clip.clear();
@@ -535,6 +564,19 @@ fn draw(
 #[inline]
 fn fill(corners: [Vec4; 3], w: u32, h: u32, key: u32, depth: &mut [f32], keys: &mut [u32]) {
     let v = corners.map(|c| to_screen(c, w, h));
+    // Most small triangles lie between cell centres: refused before their setup (with a
+    // slack above the setup's snapping to 1/4096 cell).
+    let between = |a: f32, b: f32, c: f32, cells: u32| {
+        const SLACK: f32 = 1.0 / 256.0;
+        let first = (a.min(b).min(c) - SLACK - 0.5).ceil().max(0.0);
+        let last = (a.max(b).max(c) + SLACK - 0.5)
+            .floor()
+            .min(cells as f32 - 1.0);
+        first > last
+    };
+    if between(v[0].x, v[1].x, v[2].x, w) || between(v[0].y, v[1].y, v[2].y, h) {
+        return;
+    }
     let Some(setup) = EdgeSetup::new([&v[0], &v[1], &v[2]], w, h) else {
         return;
     };

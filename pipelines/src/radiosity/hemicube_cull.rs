@@ -118,14 +118,20 @@ impl TriangleBvh {
         self.nodes.len() * std::mem::size_of::<Node>() + self.order.len() * 4
     }
 
+    /// The triangles leaf by leaf: [`Self::walk`]'s ranges index it.
+    #[must_use]
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+
     /// Walks the hierarchy from the root with `state`: `enter(lo, hi, state)` gives a node's
     /// state from its parent's, or `None` to skip the node and everything under it; `leaf`
-    /// receives each entered leaf's triangles with its state.
+    /// receives each entered leaf's triangles (a range of [`Self::order`]) with its state.
     pub fn walk<S: Copy>(
         &self,
         state: S,
         mut enter: impl FnMut(Vec3, Vec3, S) -> Option<S>,
-        mut leaf: impl FnMut(&[u32], S),
+        mut leaf: impl FnMut(std::ops::Range<usize>, S),
     ) {
         if self.nodes.is_empty() {
             return;
@@ -138,10 +144,7 @@ impl TriangleBvh {
                 continue;
             };
             if n.count > 0 {
-                leaf(
-                    &self.order[n.first as usize..(n.first + n.count) as usize],
-                    s,
-                );
+                leaf(n.first as usize..(n.first + n.count) as usize, s);
             } else {
                 stack.push((n.first + 1, s));
                 stack.push((n.first, s));
@@ -182,25 +185,34 @@ type Plane = (Vec3, f32);
 #[derive(Clone, Copy, Debug)]
 pub struct FaceVolumes {
     centre: Vec3,
-    normal: Vec3,
+    frame: [Vec3; 3],
     near: f32,
+    /// Cells across the top face.
+    resolution: f32,
     faces: [[Plane; 5]; 5],
 }
 
 impl FaceVolumes {
     /// The volumes over `centre` in the frame (t, b, n) (n the normal) with the near plane at
-    /// `near`.
+    /// `near`, for a hemicube of `resolution` cells across its top face.
     #[must_use]
-    pub fn new(centre: Vec3, t: Vec3, b: Vec3, n: Vec3, near: f32) -> Self {
+    pub fn new(centre: Vec3, [t, b, n]: [Vec3; 3], near: f32, resolution: u32) -> Self {
         // Side face with depth axis `a` (signed) and x axis `x` (signed): w = a . d,
         // x' = x . d, y' = 2 n . d - w, z' = near.
         let side = |a: Vec3, x: Vec3| -> [Plane; 5] {
-            [(a + x, 0.0), (a - x, 0.0), (n, 0.0), (a - n, 0.0), (a, near)]
+            [
+                (a + x, 0.0),
+                (a - x, 0.0),
+                (n, 0.0),
+                (a - n, 0.0),
+                (a, near),
+            ]
         };
         Self {
             centre,
-            normal: n,
+            frame: [t, b, n],
             near,
+            resolution: resolution as f32,
             faces: [
                 [
                     (n + t, 0.0),
@@ -230,8 +242,14 @@ impl FaceVolumes {
         let (lo, hi) = (lo - self.centre, hi - self.centre);
         let mid = 0.5 * (lo + hi);
         let half = 0.5 * (hi - lo);
-        // The per-vertex transform's rounding is a few ulps of |d|; this is far above it.
-        let margin = 1e-4 * (mid.abs() + half).element_sum();
+        // Rounding, in units of the largest |d|_1 in the box: the hemicube's transform and
+        // plane distances carry at most 3 ulps of it in l.z and 14 in a side face's
+        // distances, this evaluation about 10 (twice that for the faces' unnormalised
+        // planes); the margins are above their sums, and the half-space's stays below the
+        // near plane (1e-5 of the scene) for any box inside the scene.
+        let reach_of = (mid.abs() + half).element_sum();
+        let half_space_margin = 8.0 * f32::EPSILON * reach_of;
+        let margin = 32.0 * f32::EPSILON * reach_of;
         let range = |(m, offset): Plane| {
             let c = m.dot(mid) - offset;
             let r = m.abs().dot(half);
@@ -239,11 +257,11 @@ impl FaceVolumes {
         };
         let mut reach = parent;
         if parent.open & HALF_SPACE != 0 {
-            let (low, high) = range((self.normal, self.near));
-            if high < -margin {
+            let (low, high) = range((self.frame[2], self.near));
+            if high < -half_space_margin {
                 return None;
             }
-            if low > margin {
+            if low > half_space_margin {
                 reach.open &= !HALF_SPACE;
             }
         }
@@ -266,7 +284,74 @@ impl FaceVolumes {
                 reach.open &= !bit;
             }
         }
+        // Whatever reaches a face must also cover one of its cells' centres (a cell shows
+        // what covers its centre): the box in the hemicube's frame, widened by the margin,
+        // projected onto each face it may reach.
+        let t = self.frame.map(|a| a.dot(mid));
+        let r = self.frame.map(|a| a.abs().dot(half) + margin);
+        let mut faces = reach.faces;
+        while faces != 0 {
+            let f = faces.trailing_zeros() as usize;
+            faces &= faces - 1;
+            if !self.covers_a_centre(f, t, r) {
+                reach.faces &= !(1 << f);
+            }
+        }
         (reach.faces != 0).then_some(reach)
+    }
+
+    /// Whether the box at `t +- r` in the hemicube's frame may cover a cell centre of face
+    /// `f` (false only when its projection lies between the centres).
+    #[inline]
+    fn covers_a_centre(&self, f: usize, t: [f32; 3], r: [f32; 3]) -> bool {
+        // The face's clip coordinates x', y', w as intervals (centre, radius).
+        let ((x, xr), (y, yr), (w, wr)) = match f {
+            0 => ((t[0], r[0]), (t[1], r[1]), (t[2], r[2])),
+            _ => {
+                // Side faces: (depth axis, sign, x axis, sign) as `hemicube::FACES`.
+                let (a, a_sign, xa, x_sign) = [
+                    (0, 1.0, 1, 1.0),
+                    (0, -1.0, 1, -1.0),
+                    (1, 1.0, 0, -1.0),
+                    (1, -1.0, 0, 1.0),
+                ][f - 1];
+                let w = a_sign * t[a];
+                (
+                    (x_sign * t[xa], r[xa]),
+                    (2.0 * t[2] - w, 2.0 * r[2] + r[a]),
+                    (w, r[a]),
+                )
+            }
+        };
+        // What is drawn lies at w >= near (the clipper's near plane).
+        let w0 = (w - wr).max(self.near);
+        let w1 = w + wr;
+        if w1 < w0 {
+            return false;
+        }
+        // x / w over the box: its extremes at the interval's corners (w > 0).
+        let ratio = |lo: f32, hi: f32| (lo / w0).min(lo / w1)..(hi / w0).max(hi / w1);
+        let across = self.resolution;
+        let down = if f == 0 { across } else { across / 2.0 };
+        let sx = ratio(x - xr, x + xr);
+        let sy = ratio(y - yr, y + yr);
+        // Cell i's centre is at i + 1/2; screen x = (x/w + 1) w_cells / 2, y flipped.
+        let hits = |lo: f32, hi: f32, cells: f32| {
+            const SLACK: f32 = 1.0 / 64.0;
+            let first = (lo - SLACK - 0.5).ceil().max(0.0);
+            let last = (hi + SLACK - 0.5).floor().min(cells - 1.0);
+            // NaN keeps the box: the clipper and setup refuse what it would not draw.
+            first <= last || first.is_nan() || last.is_nan()
+        };
+        hits(
+            (sx.start + 1.0) * 0.5 * across,
+            (sx.end + 1.0) * 0.5 * across,
+            across,
+        ) && hits(
+            (1.0 - sy.end) * 0.5 * down,
+            (1.0 - sy.start) * 0.5 * down,
+            down,
+        )
     }
 }
 
@@ -302,10 +387,10 @@ mod tests {
                 assert!(lo.cmpge(plo).all() && hi.cmple(phi).all());
                 Some((lo, hi))
             },
-            |tris, (lo, hi)| {
+            |range, (lo, hi)| {
                 leaves += 1;
-                assert!(tris.len() <= LEAF);
-                for &k in tris {
+                assert!(range.len() <= LEAF);
+                for &k in &bvh.order()[range] {
                     seen[k as usize] += 1;
                     for i in triangles[k as usize] {
                         let p = positions[i as usize];
@@ -324,8 +409,8 @@ mod tests {
     /// culled from exactly the faces it cannot reach.
     #[test]
     fn boxes_reach_the_faces_they_overlap() {
-        let v = FaceVolumes::new(Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z, 1e-3);
-        let small = Vec3::splat(0.01);
+        let v = FaceVolumes::new(Vec3::ZERO, [Vec3::X, Vec3::Y, Vec3::Z], 1e-3, 64);
+        let small = Vec3::splat(0.05);
         let at = |p: Vec3| v.enter(p - small, p + small, Reach::ALL);
         // Below the tangent plane: nothing.
         assert_eq!(at(Vec3::new(0.0, 0.0, -1.0)), None);
@@ -338,5 +423,17 @@ mod tests {
         assert_eq!(at(Vec3::new(0.0, -1.0, 0.3)).unwrap().faces, 0b1_0000);
         // On the diagonal between top and +x side: both.
         assert_eq!(at(Vec3::new(1.0, 0.0, 1.0)).unwrap().faces, 0b11);
+        // A box between cell centres shows on no cell; one around a centre does. Cell
+        // (32, 31) of the top face has its centre at x = y = 1/64 w.
+        let tiny = Vec3::splat(0.002);
+        let centre = Vec3::new(1.0 / 64.0, 1.0 / 64.0, 1.0);
+        let between = Vec3::new(0.0, 0.0, 1.0);
+        assert_eq!(v.enter(between - tiny, between + tiny, Reach::ALL), None);
+        assert_eq!(
+            v.enter(centre - tiny, centre + tiny, Reach::ALL)
+                .unwrap()
+                .faces,
+            0b1
+        );
     }
 }

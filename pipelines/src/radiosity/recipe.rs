@@ -406,7 +406,9 @@ pub(super) fn radiance_at_vertices(s: &RadiositySolution, element_b: &[Vec3]) ->
 /// radiosities and vertex radiances. Reports `iterations`, `radiosity_converged`,
 /// `radiosity_diverged`, `radiosity_iteration_cap`, `radiosity_time_budget`,
 /// `radiosity_ambient_estimate` (an unconverged progressive image carries the ambient term),
-/// `radiosity_residual_ppm`.
+/// `radiosity_residual_ppm`, and for progressive refinement
+/// `radiosity_first_image_microseconds` (from the render's start to the first shot's image,
+/// with the ambient term, made whether or not it is written).
 #[allow(clippy::too_many_arguments)]
 pub fn solve_radiosity(
     settings: Res<RadiositySettings>,
@@ -453,10 +455,15 @@ pub fn solve_radiosity(
             let dir = settings.progressive_images.as_deref();
             let mut written = 0u64;
             let mut write_failed = None;
+            // Progressive refinement's first displayable image (one shot, the ambient term)
+            // is always made, and timed from the render's start.
+            let started = convergence.as_ref().map_or(start, |c| c.started);
+            let mut first_image = None;
             let mut observe = |step: &Step| {
                 let k = step.iteration;
                 let wanted = progressive || k < 16 || k.is_power_of_two();
-                if !wanted || (score.is_none() && dir.is_none()) {
+                let first = progressive && k == 1;
+                if !first && (!wanted || (score.is_none() && dir.is_none())) {
                     if let Some(c) = convergence.as_deref_mut() {
                         c.record(k, step.residual, Some(step.unshot), None);
                     }
@@ -482,6 +489,9 @@ pub fn solve_radiosity(
                 };
                 let radiance = radiance_at_vertices(s_ref, &eb);
                 let image = preview_image(&view, &render, &world, &s_ref.mesh, &radiance);
+                if first {
+                    first_image = Some(started.elapsed());
+                }
                 let error = score.map(|r| {
                     r.rel_l2(view.width, view.height, &image)
                         .unwrap_or(f64::NAN)
@@ -536,6 +546,9 @@ pub fn solve_radiosity(
             };
             if dir.is_some() {
                 counts.set("progressive_images_written", written);
+            }
+            if let Some(t) = first_image {
+                counts.set("radiosity_first_image_microseconds", t.as_micros() as u64);
             }
             if let Some(e) = write_failed {
                 // No report warning channel from a system: count it and say it once.
