@@ -88,34 +88,89 @@ fn peak_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// Time to the first image of matrix-free progressive refinement, and the cost of its shots.
+/// Renders the Cornell box with `settings` and an optional time budget; returns the solution
+/// and the report.
+fn run_report(
+    settings: &[(&str, &str)],
+    budget: Option<f64>,
+) -> (RadiositySolution, foley::engine::report::RenderReport) {
+    let mut world = World::new();
+    let loaded: LoadedScene = load_scene(&mut world, "cornell-box").expect("built-in");
+    let mut o = RenderOptions::new("cornell-box", PipelineName::Radiosity);
+    (o.width, o.height, o.time_budget) = (Some(SIZE), Some(SIZE), budget);
+    for (k, v) in settings {
+        o.settings.insert((*k).to_owned(), (*v).to_owned());
+    }
+    let out = render_world(world, &loaded, &o).expect("renders");
+    let s = out.world.resource::<RadiositySolution>().clone();
+    (s, out.report)
+}
+
+/// Resets the process's peak resident memory to its current size (Linux `clear_refs` 5), so
+/// the next [`peak_memory`] is one run's.
+fn reset_peak() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// Time to the first image of matrix-free progressive refinement (the report's
+/// `radiosity_first_image_microseconds`: one shot and its image with the ambient term, from
+/// the scene loaded), the cost of its shots, and at 10^4 and 10^5 elements what a 60 s budget
+/// reaches.
 fn first_images() {
     println!("progressive refinement, no matrix, hemicube 64, display {SIZE}x{SIZE}:");
     // The Cornell box has about 26.1 / patch_size^2 patches.
     for patch in ["0.16", "0.051", "0.0161"] {
-        let (_, s, first) = run(&[
-            ("solver", "progressive"),
-            ("patch_size", patch),
-            ("max_iterations", "1"),
-        ]);
+        reset_peak();
+        let (s, report) = run_report(
+            &[
+                ("solver", "progressive"),
+                ("patch_size", patch),
+                ("max_iterations", "1"),
+            ],
+            None,
+        );
         let n = s.mesh.element_count();
+        let first = report.counts["radiosity_first_image_microseconds"] as f64 * 1e-6;
         let peak = peak_memory().map_or(f64::NAN, |b| b as f64 / 1e6);
         let shots = 64;
-        let (_, s64, seconds) = run(&[
-            ("solver", "progressive"),
-            ("patch_size", patch),
-            ("max_iterations", &shots.to_string()),
-        ]);
+        let (s64, r64) = run_report(
+            &[
+                ("solver", "progressive"),
+                ("patch_size", patch),
+                ("max_iterations", &shots.to_string()),
+            ],
+            None,
+        );
         let per_shot = (s64.seconds.solve - s.seconds.solve) / f64::from(shots - 1);
         let unshot = s64.solution.as_ref().map_or(f64::NAN, |x| x.residual);
         println!(
             "  patch_size {patch:<6} {n:>6} elements: first image {first:.3} s (meshing {:.3} s, \
-             first shot {:.1} ms), {:.2} ms per shot, {shots} shots {seconds:.2} s leave {:.1}% \
-             unshot; peak memory {peak:.0} MB",
+             solve with the image {:.1} ms; whole render {:.3} s), {:.2} ms per shot, {shots} \
+             shots {:.2} s leave {:.1}% unshot; peak memory {peak:.0} MB",
             s.seconds.meshing,
             s.seconds.solve * 1e3,
+            report.seconds,
             per_shot * 1e3,
+            r64.seconds,
             unshot * 100.0,
+        );
+    }
+    for patch in ["0.051", "0.0161"] {
+        reset_peak();
+        let (s, report) = run_report(
+            &[("solver", "progressive"), ("patch_size", patch)],
+            Some(60.0),
+        );
+        let sol = s.solution.as_ref().expect("solved");
+        let peak = peak_memory().map_or(f64::NAN, |b| b as f64 / 1e6);
+        println!(
+            "  patch_size {patch:<6} {:>6} elements, 60 s budget: {} shots, {:.2}% unshot ({}), \
+             total {:.1} s; peak memory {peak:.0} MB",
+            s.mesh.element_count(),
+            sol.iterations,
+            sol.residual * 100.0,
+            sol.status.name(),
+            report.seconds,
         );
     }
 }
@@ -188,6 +243,7 @@ fn hierarchical(epsilon: &str) {
         s.seconds.form_factors
     );
     for patch in ["0.08", "0.051", "0.0161"] {
+        reset_peak();
         let (_, s, seconds) = run(&[
             ("solver", "hierarchical"),
             ("patch_size", patch),

@@ -18,7 +18,7 @@ use glam::{Vec3, Vec4};
 
 use rayon::prelude::*;
 
-use super::hemicube_cull::{FaceVolumes, Reach, TriangleBvh};
+use super::hemicube_cull::{FaceVolumes, Reach, TriangleBvh, spans_a_centre};
 use super::matrix::FormFactorMatrix;
 use super::meshing::PatchMesh;
 
@@ -567,12 +567,7 @@ fn fill(corners: [Vec4; 3], w: u32, h: u32, key: u32, depth: &mut [f32], keys: &
     // Most small triangles lie between cell centres: refused before their setup (with a
     // slack above the setup's snapping to 1/4096 cell).
     let between = |a: f32, b: f32, c: f32, cells: u32| {
-        const SLACK: f32 = 1.0 / 256.0;
-        let first = (a.min(b).min(c) - SLACK - 0.5).ceil().max(0.0);
-        let last = (a.max(b).max(c) + SLACK - 0.5)
-            .floor()
-            .min(cells as f32 - 1.0);
-        first > last
+        !spans_a_centre(a.min(b).min(c), a.max(b).max(c), cells, 1.0 / 256.0)
     };
     if between(v[0].x, v[1].x, v[2].x, w) || between(v[0].y, v[1].y, v[2].y, h) {
         return;

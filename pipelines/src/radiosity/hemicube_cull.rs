@@ -336,23 +336,37 @@ impl FaceVolumes {
         let sx = ratio(x - xr, x + xr);
         let sy = ratio(y - yr, y + yr);
         // Cell i's centre is at i + 1/2; screen x = (x/w + 1) w_cells / 2, y flipped.
-        let hits = |lo: f32, hi: f32, cells: f32| {
-            const SLACK: f32 = 1.0 / 64.0;
-            let first = (lo - SLACK - 0.5).ceil().max(0.0);
-            let last = (hi + SLACK - 0.5).floor().min(cells - 1.0);
-            // NaN keeps the box: the clipper and setup refuse what it would not draw.
-            first <= last || first.is_nan() || last.is_nan()
-        };
-        hits(
+        const SLACK: f32 = 1.0 / 64.0;
+        spans_a_centre(
             (sx.start + 1.0) * 0.5 * across,
             (sx.end + 1.0) * 0.5 * across,
-            across,
-        ) && hits(
+            across as u32,
+            SLACK,
+        ) && spans_a_centre(
             (1.0 - sy.end) * 0.5 * down,
             (1.0 - sy.start) * 0.5 * down,
-            down,
+            down as u32,
+            SLACK,
         )
     }
+}
+
+/// Whether some cell centre `i + 1/2` (`0 <= i < cells`) lies in `[lo - slack, hi + slack]`
+/// (true for NaN: the clipper and setup refuse what it would not draw).
+#[inline]
+pub(super) fn spans_a_centre(lo: f32, hi: f32, cells: u32, slack: f32) -> bool {
+    let (a, b) = (lo - slack - 0.5, hi + slack - 0.5);
+    if a.is_nan() || b.is_nan() {
+        return true;
+    }
+    let (a, b) = (a.clamp(-1.0, cells as f32), b.clamp(-1.0, cells as f32));
+    // Floors by truncating positive values (no libm call), corrected by one comparison.
+    let floor = |x: f32| {
+        let f = (x + 2.0) as i32 - 2;
+        f - i32::from(f as f32 > x)
+    };
+    let first = floor(a) + i32::from((floor(a) as f32) < a);
+    first.max(0) <= floor(b).min(cells as i32 - 1)
 }
 
 #[cfg(test)]
@@ -403,6 +417,28 @@ mod tests {
         // Median splits: about n / LEAF leaves, at least n / LEAF.
         assert!((250..=512).contains(&leaves), "{leaves} leaves");
         assert_eq!(bvh.nodes(), 2 * leaves - 1);
+    }
+
+    /// The centres test against its closed form: centres at i + 1/2.
+    #[test]
+    fn spans_a_centre_finds_the_half_integers() {
+        assert!(spans_a_centre(0.4, 0.6, 4, 0.0));
+        assert!(!spans_a_centre(0.6, 1.4, 4, 0.0));
+        assert!(spans_a_centre(0.6, 1.4, 4, 0.2));
+        assert!(spans_a_centre(1.5, 1.5, 4, 0.0));
+        // Outside the face: no cell there.
+        assert!(!spans_a_centre(4.0, 9.0, 4, 0.0));
+        assert!(!spans_a_centre(-9.0, -0.1, 4, 0.0));
+        assert!(spans_a_centre(-9.0, 9.0, 4, 0.0));
+        assert!(spans_a_centre(f32::NAN, 1.0, 4, 0.0));
+        // Against the direct search, on a grid of quarter-cells.
+        for i in -8..40 {
+            for j in i..40 {
+                let (lo, hi) = (i as f32 * 0.25, j as f32 * 0.25);
+                let direct = (0..8).any(|c| (lo..=hi).contains(&(c as f32 + 0.5)));
+                assert_eq!(spans_a_centre(lo, hi, 8, 0.0), direct, "{lo}..{hi}");
+            }
+        }
     }
 
     /// A box wholly below the tangent plane, or behind the top face's side planes only, is
