@@ -7,11 +7,14 @@
 //! `cargo run --release --example radiosity_bench [-- --quick]` (quick: skips 10,000 patches).
 //!
 //! `-- --first-image`: progressive refinement without a matrix at about 10^3, 10^4 and 10^5
-//! elements: seconds to the first image (one shot, with the ambient term; everything from the
-//! scene loaded, 128^2 display), seconds per shot, and the process's peak memory.
+//! elements: seconds to the first image (the report's `radiosity_first_image_microseconds`:
+//! one shot and its image with the ambient term, from the scene loaded; 128^2 display),
+//! milliseconds per shot, what a 60 s budget reaches at 10^4 and 10^5, and each run's peak
+//! memory.
 //!
 //! `-- --hemicube`: one thread's milliseconds per hemicube (64 cells across, over an element's
-//! centre) at about 10^3, 10^4 and 10^5 elements, on every 97th element.
+//! centre) at about 10^3, 10^4 and 10^5 elements, on every 97th element, culled and unculled
+//! alternately (their rows checked equal bit for bit).
 //!
 //! `-- --hierarchical EPSILON`: hierarchical radiosity at about 10^4 and 10^5 elements at that
 //! `link_epsilon`: links, nodes, bytes, seconds and peak memory.
