@@ -271,3 +271,41 @@ fn what_lies_in_the_tangent_plane_is_not_transformed() {
         "{transformed} triangles transformed"
     );
 }
+
+/// Progressive refinement's report times its first displayable image (one shot and its
+/// preview with the ambient term): between the convergence points of shots 0 and 1, within
+/// the render; a gathering solve, which has no such image, does not report it.
+#[test]
+fn the_first_progressive_image_is_timed() {
+    let render = |solver: &str| {
+        let mut o = RenderOptions::new("cornell-box", PipelineName::Radiosity);
+        (o.width, o.height) = (Some(32), Some(32));
+        for (k, v) in [("solver", solver), ("max_iterations", "4")] {
+            o.settings.insert(k.into(), v.into());
+        }
+        render_with(cornell_world(None, None), &o).report
+    };
+    let r = render("progressive");
+    let first = r.counts["radiosity_first_image_microseconds"] as f64 * 1e-6;
+    let at = |k: u64| {
+        r.convergence
+            .iter()
+            .find(|p| p.iteration == k)
+            .unwrap_or_else(|| panic!("shot {k} recorded"))
+            .seconds
+    };
+    assert!(
+        first > 0.0 && first <= r.seconds,
+        "{first} s of {} s",
+        r.seconds
+    );
+    // Made after shot 0's point and before shot 1's is recorded (whole microseconds).
+    assert!(
+        at(0) <= first + 1e-6 && first <= at(1),
+        "image at {first} s, shots 0 and 1 recorded at {} s and {} s",
+        at(0),
+        at(1)
+    );
+    let r = render("gauss-seidel");
+    assert!(!r.counts.contains_key("radiosity_first_image_microseconds"));
+}
