@@ -10,11 +10,21 @@
 //! count its longest member needs. So both sides of every shared edge are cut at the same
 //! points, and those points are computed from the edge's canonical end, bit for bit equal on
 //! both sides (no cracks in the display, no T-vertices).
+//!
+//! Before the cut, every polygon is split along its D0 discontinuities ([`discontinuity`]):
+//! the lines where another surface touches or passes through it (a box standing on the floor),
+//! so no element straddles a contact line; then every piece takes into its edges the corners
+//! other pieces left there (T-junctions of the input and of the cuts) and is cut by diagonals
+//! into quads and triangles, so shared edges stay shared edges.
 
 use std::collections::HashMap;
 
 use foley_engine::batch::WorldBatch;
 use glam::Vec3;
+
+use super::discontinuity::{
+    Outline, contact_segments, cut_along, decompose, edge_contacts, with_points_on_edges,
+};
 
 /// Marks an absent fourth corner (triangular elements and patches).
 pub const NO_CORNER: u32 = u32::MAX;
@@ -68,6 +78,54 @@ pub struct Polygon {
     pub first_vertex: u32,
     /// Its first element.
     pub first_element: u32,
+    /// Centroid of its outline.
+    pub centre: Vec3,
+    /// D0 segments along its edges (where another surface touches it): vertex radiosities are
+    /// not averaged across them.
+    pub contacts: Vec<[Vec3; 2]>,
+}
+
+impl Polygon {
+    /// Whether a D0 line lies between this polygon and `other` (same plane) around point `p`:
+    /// the contact segments through `p` of either are rays from `p` (one from a segment's end,
+    /// two through its inside), and every way round `p` from this polygon's centre to the
+    /// other's crosses one. So the pieces on either side of a box's edge are apart, while the
+    /// three outside a box's corner stay together.
+    #[must_use]
+    pub fn separated_from(&self, other: &Polygon, p: Vec3) -> bool {
+        if self.contacts.is_empty() && other.contacts.is_empty() {
+            return false;
+        }
+        let e1 = self.normal.any_orthonormal_vector();
+        let e2 = self.normal.cross(e1);
+        let angle = |v: Vec3| v.dot(e2).atan2(v.dot(e1)).rem_euclid(std::f32::consts::TAU);
+        let mut rays = Vec::new();
+        for s in self.contacts.iter().chain(&other.contacts) {
+            let (d, len) = (s[1] - s[0], s[0].distance(s[1]));
+            let tol = 1e-4 * len;
+            let t = (p - s[0]).dot(d) / (len * len);
+            if (s[0] + d * t).distance(p) > tol || !(-1e-4..=1.0 + 1e-4).contains(&t) {
+                continue;
+            }
+            if t * len > tol {
+                rays.push(angle(-d));
+            }
+            if (1.0 - t) * len > tol {
+                rays.push(angle(d));
+            }
+        }
+        let (a, b) = (angle(self.centre - p), angle(other.centre - p));
+        let tau = std::f32::consts::TAU;
+        // Whether a ray lies strictly inside the counter-clockwise turn from x to y.
+        let crossed = |x: f32, y: f32| {
+            let span = (y - x).rem_euclid(tau);
+            rays.iter().any(|r| {
+                let t = (r - x).rem_euclid(tau);
+                t > 1e-4 && t < span - 1e-4
+            })
+        };
+        crossed(a, b) && crossed(b, a)
+    }
 }
 
 /// The meshed scene in structure-of-arrays form: display vertices and triangles, elements and
@@ -107,6 +165,10 @@ pub struct PatchMesh {
     pub polygons: Vec<Polygon>,
     /// World triangles dropped as degenerate (no area).
     pub degenerate: u64,
+    /// Input polygons split along D0 contact lines.
+    pub split_polygons: u64,
+    /// D0 contact segments found.
+    pub contact_segments: u64,
 }
 
 impl PatchMesh {
@@ -248,6 +310,7 @@ struct RawPolygon {
     double_sided: bool,
     corners: Vec<(Key, Vec3)>,
     edges: Vec<u32>,
+    contacts: Vec<[Vec3; 2]>,
 }
 
 /// Segments for an edge class of longest length `length` cut to `size`, within range.
@@ -287,6 +350,17 @@ pub fn mesh_surfaces(world: &WorldBatch, patch_size: f32, element_size: f32) -> 
     };
     let mut mesh = PatchMesh::default();
     let raw = merge_polygons(world, &mut edges, extent, &mut mesh.degenerate);
+    let mut raw = split_at_contacts(raw, &mut edges, extent, &mut mesh);
+    // Edge ids once the corners are final.
+    for p in &mut raw {
+        let m = p.corners.len();
+        p.edges = (0..m)
+            .map(|i| {
+                let (a, b) = (p.corners[i], p.corners[(i + 1) % m]);
+                edges.edge(a.0, b.0, (b.1 - a.1).length())
+            })
+            .collect();
+    }
     // Opposite edges of a quad, and all edges of a triangle, share a count.
     for p in &raw {
         if p.edges.len() == 4 {
@@ -407,22 +481,91 @@ fn merge_polygons(
                 sides.push((-n, back));
             }
             for (normal, polygon_corners) in sides {
-                let m = polygon_corners.len();
-                let ids = (0..m)
-                    .map(|i| {
-                        let (p, q) = (polygon_corners[i], polygon_corners[(i + 1) % m]);
-                        edges.edge(p.0, q.0, (q.1 - p.1).length())
-                    })
-                    .collect();
                 out.push(RawPolygon {
                     object: o as u32,
                     source: tris[k],
                     normal,
                     double_sided,
                     corners: polygon_corners,
-                    edges: ids,
+                    edges: Vec::new(),
+                    contacts: Vec::new(),
                 });
             }
+        }
+    }
+    out
+}
+
+/// Splits every polygon along the lines where other surfaces touch or pierce it, then gives
+/// every piece the corners other pieces left on its edges and cuts it by diagonals into quads
+/// and triangles (module notes). Pieces' corners are snapped through `edges`' quantiser, so a
+/// point two pieces share has one position.
+fn split_at_contacts(
+    raw: Vec<RawPolygon>,
+    edges: &mut Edges,
+    extent: f32,
+    mesh: &mut PatchMesh,
+) -> Vec<RawPolygon> {
+    // Ten quanta: points closer than this to a plane or line are on it.
+    let tol = extent * 1e-5;
+    let min_area2 = 2.0 * (extent * 1e-6).powi(2);
+    let corners: Vec<Vec<Vec3>> = raw
+        .iter()
+        .map(|p| p.corners.iter().map(|c| c.1).collect())
+        .collect();
+    let outlines: Vec<Outline<'_>> = raw
+        .iter()
+        .zip(&corners)
+        .map(|(p, c)| Outline {
+            corners: c,
+            normal: p.normal,
+        })
+        .collect();
+    let contacts = contact_segments(&outlines, tol);
+    // Cut along the contact lines, corners snapped.
+    let mut pieces: Vec<(usize, Vec<Vec3>, Vec<[Vec3; 2]>)> = Vec::with_capacity(raw.len());
+    for (i, p) in raw.iter().enumerate() {
+        if contacts[i].is_empty() {
+            pieces.push((i, corners[i].clone(), Vec::new()));
+            continue;
+        }
+        mesh.contact_segments += contacts[i].len() as u64;
+        let cut = cut_along(&corners[i], p.normal, &contacts[i], tol);
+        mesh.split_polygons += u64::from(cut.len() > 1);
+        for piece in cut {
+            let mut c: Vec<Vec3> = piece.corners.iter().map(|x| edges.point(*x).1).collect();
+            c.dedup();
+            while c.len() > 1 && c.first() == c.last() {
+                c.pop();
+            }
+            pieces.push((i, c, piece.contacts));
+        }
+    }
+    // Every corner, sorted by x, for the T-vertex search.
+    let mut points: Vec<Vec3> = pieces.iter().flat_map(|p| p.1.iter().copied()).collect();
+    points.sort_by(|a, b| a.x.total_cmp(&b.x));
+    points.dedup();
+    let mut out = Vec::with_capacity(pieces.len());
+    for (i, c, piece_contacts) in pieces {
+        let p = &raw[i];
+        let full = with_points_on_edges(&c, &points, tol);
+        // Untouched polygons stay as merged; cut or T-split ones are cut by diagonals.
+        let parts = if full.len() == c.len() && contacts[i].is_empty() {
+            vec![c]
+        } else {
+            decompose(&full, p.normal, min_area2)
+        };
+        for part in parts {
+            let contacts = edge_contacts(&part, &piece_contacts, tol);
+            out.push(RawPolygon {
+                object: p.object,
+                source: p.source,
+                normal: p.normal,
+                double_sided: p.double_sided,
+                corners: part.iter().map(|x| edges.point(*x)).collect(),
+                edges: Vec::new(),
+                contacts,
+            });
         }
     }
     out
@@ -512,6 +655,8 @@ fn start_polygon(mesh: &mut PatchMesh, p: &RawPolygon, grid: Grid) -> u32 {
         grid,
         first_vertex: mesh.positions.len() as u32,
         first_element: mesh.element_area.len() as u32,
+        centre: p.corners.iter().map(|c| c.1).sum::<Vec3>() / p.corners.len() as f32,
+        contacts: p.contacts.clone(),
     });
     index
 }
@@ -780,6 +925,172 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    /// A 2 x 2 plane y = 0 (two triangles) and a box of side 0.6, 0.5 high, turned 20 degrees
+    /// about y, its bottom at `bottom` (on the plane at 0, through it below), faces outward.
+    /// Returns the batch and the box's footprint on the plane (counter-clockwise from above).
+    fn box_on_plane(bottom: f32) -> (WorldBatch, [Vec3; 4]) {
+        let plane = quad(
+            Vec3::new(-1.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, -1.0),
+            Vec3::new(-1.0, 0.0, -1.0),
+        );
+        let (sin, cos) = 20f32.to_radians().sin_cos();
+        let foot = [(-0.3, 0.3), (0.3, 0.3), (0.3, -0.3), (-0.3, -0.3)]
+            .map(|(x, z)| Vec3::new(0.1 + x * cos + z * sin, 0.0, -0.2 - x * sin + z * cos));
+        let at = |p: Vec3, y: f32| Vec3::new(p.x, y, p.z);
+        let mut faces = Vec::new();
+        for i in 0..4 {
+            let (a, b) = (foot[i], foot[(i + 1) % 4]);
+            faces.extend(quad(at(a, bottom), at(b, bottom), at(b, 0.5), at(a, 0.5)));
+        }
+        let [f0, f1, f2, f3] = foot;
+        faces.extend(quad(at(f0, 0.5), at(f1, 0.5), at(f2, 0.5), at(f3, 0.5)));
+        faces.extend(quad(
+            at(f3, bottom),
+            at(f2, bottom),
+            at(f1, bottom),
+            at(f0, bottom),
+        ));
+        (batch(&[plane, faces]), foot)
+    }
+
+    /// The corners of element `e`.
+    fn element_outline(m: &PatchMesh, e: usize) -> Vec<Vec3> {
+        m.element_corners[e]
+            .iter()
+            .filter(|&&c| c != NO_CORNER)
+            .map(|&c| m.positions[c as usize])
+            .collect()
+    }
+
+    fn inside_footprint(foot: &[Vec3; 4], p: Vec3) -> bool {
+        (0..4).all(|i| {
+            let (a, b) = (foot[i], foot[(i + 1) % 4]);
+            Vec3::Y.cross(b - a).dot(p - a) > 0.0
+        })
+    }
+
+    #[test]
+    fn no_element_of_a_plane_straddles_the_footprint_of_a_box_on_it_or_through_it() {
+        for bottom in [0.0, -0.05] {
+            let (w, foot) = box_on_plane(bottom);
+            let m = mesh_surfaces(&w, 0.25, 0.25);
+            m.validate().unwrap();
+            assert!(m.contact_segments >= 4, "{bottom}: {}", m.contact_segments);
+            let plane: Vec<usize> = (0..m.element_count())
+                .filter(|&e| m.element_normal(e).y > 0.99 && m.element_centre[e].y.abs() < 1e-4)
+                .collect();
+            // The plane's area is kept.
+            let area: f32 = plane.iter().map(|&e| m.element_area[e]).sum();
+            assert!((area - 4.0).abs() < 1e-4, "{bottom}: plane area {area}");
+            for i in 0..4 {
+                let (a, b) = (foot[i], foot[(i + 1) % 4]);
+                let len = a.distance(b);
+                let u = (b - a) / len;
+                let normal = Vec3::Y.cross(u);
+                for &e in &plane {
+                    let c = element_outline(&m, e);
+                    let side: Vec<f32> = c.iter().map(|p| normal.dot(*p - a)).collect();
+                    // Where the footprint edge's line crosses the element, along the edge.
+                    let mut along = Vec::new();
+                    for k in 0..c.len() {
+                        let l = (k + 1) % c.len();
+                        if side[k] * side[l] < 0.0 && side[k].abs().min(side[l].abs()) > 1e-5 {
+                            let t = side[k] / (side[k] - side[l]);
+                            along.push(u.dot(c[k] + (c[l] - c[k]) * t - a));
+                        }
+                    }
+                    if let (Some(lo), Some(hi)) = (
+                        along.iter().copied().reduce(f32::min),
+                        along.iter().copied().reduce(f32::max),
+                    ) {
+                        assert!(
+                            hi <= 1e-4 || lo >= len - 1e-4,
+                            "{bottom}: element {e} straddles footprint edge {i} over [{lo}, {hi}]"
+                        );
+                    }
+                }
+            }
+            // Every footprint corner is a corner of the plane's elements.
+            for f in foot {
+                assert!(
+                    plane
+                        .iter()
+                        .any(|&e| element_outline(&m, e).iter().any(|p| p.distance(f) < 1e-5)),
+                    "{bottom}: footprint corner {f} is no element corner"
+                );
+            }
+            // No T-vertex anywhere: every display vertex on a triangle's edge is its end.
+            let on_segment = |p: Vec3, a: Vec3, b: Vec3| {
+                let t = (p - a).dot(b - a) / (b - a).length_squared();
+                t > 1e-4 && t < 1.0 - 1e-4 && (a + (b - a) * t - p).length() < 1e-5
+            };
+            for tri in &m.triangles {
+                for k in 0..3 {
+                    let (a, b) = (
+                        m.positions[tri[k] as usize],
+                        m.positions[tri[(k + 1) % 3] as usize],
+                    );
+                    let (lo, hi) = (a.min(b) - Vec3::splat(1e-5), a.max(b) + Vec3::splat(1e-5));
+                    for p in &m.positions {
+                        if p.cmpge(lo).all() && p.cmple(hi).all() {
+                            assert!(!on_segment(*p, a, b), "{bottom}: T-vertex at {p}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn vertex_radiosities_are_not_averaged_across_a_contact_line() {
+        use crate::radiosity::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
+        let (w, foot) = box_on_plane(0.0);
+        let m = mesh_surfaces(&w, 0.25, 0.25);
+        let around = vertex_neighbourhood(&m, 0.5);
+        // The plane lit outside the footprint (1), dark under the box (0), the box 0.5.
+        let on_plane = |e: usize| m.element_normal(e).y > 0.99 && m.element_centre[e].y < 1e-4;
+        let eb: Vec<Vec3> = (0..m.element_count())
+            .map(|e| {
+                Vec3::splat(if !on_plane(e) {
+                    0.5
+                } else if inside_footprint(&foot, m.element_centre[e]) {
+                    0.0
+                } else {
+                    1.0
+                })
+            })
+            .collect();
+        let vb = vertex_radiosities(&m, &around, &eb);
+        let mut on_contact = 0;
+        for (v, b) in vb.iter().enumerate() {
+            let polygon = &m.polygons[m.vertex_polygon[v] as usize];
+            if polygon.normal.y < 0.99 || polygon.centre.y.abs() > 1e-4 {
+                continue;
+            }
+            let want = if inside_footprint(&foot, polygon.centre) {
+                0.0
+            } else {
+                1.0
+            };
+            let p = m.positions[v];
+            on_contact += usize::from((0..4).any(|i| {
+                let (a, c) = (foot[i], foot[(i + 1) % 4]);
+                Vec3::Y.cross(c - a).normalize().dot(p - a).abs() < 1e-5
+            }));
+            assert!(
+                (b.x - want).abs() < 1e-5,
+                "vertex {v} at {p}: {} not {want}",
+                b.x
+            );
+        }
+        assert!(
+            on_contact > 8,
+            "{on_contact} plane vertices on the contact lines"
+        );
     }
 
     #[test]

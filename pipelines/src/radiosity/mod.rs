@@ -11,6 +11,7 @@
 
 pub mod ambient;
 pub mod detail_cover;
+pub mod discontinuity;
 pub mod display;
 pub mod final_gather;
 pub mod form_factor;

@@ -154,6 +154,8 @@ pub fn mesh_into_patches(
     counts.set("patches", s.mesh.patch_count() as u64);
     counts.set("elements", s.mesh.element_count() as u64);
     counts.set("patches_degenerate", s.mesh.degenerate);
+    counts.set("contact_segments", s.mesh.contact_segments);
+    counts.set("polygons_split_at_contacts", s.mesh.split_polygons);
 }
 
 /// The visibility test of the ray-cast form factors and the lights' shadows: the scene BVH

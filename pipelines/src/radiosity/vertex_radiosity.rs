@@ -6,7 +6,8 @@
 //! "Around" never crosses a crease: elements of another object, or whose normal turns by more
 //! than the crease angle, are another surface. A polygon's boundary that continues smoothly into
 //! a neighbour polygon (the facets of a sphere) is not a surface boundary: the average runs over
-//! both sides. Triangle grids (`n^2` similar triangles) extrapolate the same way from their
+//! both sides; a D0 line where another surface touches the polygon (`discontinuity`) is a
+//! boundary. Triangle grids (`n^2` similar triangles) extrapolate the same way from their
 //! elements: with `U(i, j)` the upward element at grid cell (i, j) and `D(i, j)` the downward one,
 //! an edge vertex takes `B_b = B_U + B_U' - B_D` (the two upward elements on the edge and the
 //! downward one between them), a corner `B_a = 2 B_U - B_D` (its element and the downward one
@@ -66,8 +67,10 @@ pub fn vertex_neighbourhood(mesh: &PatchMesh, crease_angle: f32) -> VertexNeighb
         let mut turn = 0.0f32;
         for &w in &same[&p.to_array().map(f32::to_bits)] {
             let other = &mesh.polygons[mesh.vertex_polygon[w as usize] as usize];
-            let smooth =
-                other.object == polygon.object && other.normal.dot(polygon.normal) >= cos_crease;
+            // Never across a crease, nor across a D0 line where another surface stands.
+            let smooth = other.object == polygon.object
+                && other.normal.dot(polygon.normal) >= cos_crease
+                && !polygon.separated_from(other, *p);
             if smooth {
                 for &(e, angle) in &at[w as usize] {
                     out.elements.push(e);
