@@ -293,6 +293,9 @@ fn worst_corner(p: &[Vec3], n: Vec3) -> f32 {
         .fold(f32::INFINITY, f32::min)
 }
 
+/// Two polygons face the same way when their normals' dot product is above this.
+const SAME_FACING: f32 = 1.0 - 1e-5;
+
 /// Below this sine a corner is straight (a point on an edge): about 0.06 degrees.
 const STRAIGHT: f32 = 1e-3;
 
@@ -345,11 +348,19 @@ pub fn decompose(polygon: &[Vec3], n: Vec3, min_area2: f32) -> Vec<Vec<Vec3>> {
     }
 }
 
-/// Inserts into each edge of `corners` the points of `sorted` (sorted by x) lying strictly
-/// inside it (within `tol` of the edge, ordered along it): T-vertices another polygon's cut
-/// left there.
+/// Inserts into each edge of `corners` (a polygon facing `normal`) the points of `sorted`
+/// (corner and its polygon's normal, sorted by x) of polygons facing the same way that lie
+/// strictly inside the edge (within `tol` of it, ordered along it): T-vertices another
+/// polygon's cut left there. Points of surfaces meeting at a crease are left out: both sides
+/// of a crease are straight through the point (no crack) and the display never interpolates
+/// across it, so they would only cost elements.
 #[must_use]
-pub fn with_points_on_edges(corners: &[Vec3], sorted: &[Vec3], tol: f32) -> Vec<Vec3> {
+pub fn with_points_on_edges(
+    corners: &[Vec3],
+    normal: Vec3,
+    sorted: &[(Vec3, Vec3)],
+    tol: f32,
+) -> Vec<Vec3> {
     let mut out = Vec::with_capacity(corners.len());
     for i in 0..corners.len() {
         let (a, b) = (corners[i], corners[(i + 1) % corners.len()]);
@@ -360,11 +371,12 @@ pub fn with_points_on_edges(corners: &[Vec3], sorted: &[Vec3], tol: f32) -> Vec<
         }
         let u = (b - a) / len;
         let (x0, x1) = (a.x.min(b.x) - tol, a.x.max(b.x) + tol);
-        let first = sorted.partition_point(|p| p.x < x0);
+        let first = sorted.partition_point(|p| p.0.x < x0);
         let mut inside: Vec<(f32, Vec3)> = sorted[first..]
             .iter()
-            .take_while(|p| p.x <= x1)
-            .filter_map(|&x| {
+            .take_while(|p| p.0.x <= x1)
+            .filter(|p| p.1.dot(normal) > SAME_FACING)
+            .filter_map(|&(x, _)| {
                 let t = u.dot(x - a);
                 (t > tol && t < len - tol && (x - a - u * t).length() <= tol).then_some((t, x))
             })

@@ -542,13 +542,16 @@ fn split_at_contacts(
         }
     }
     // Every corner, sorted by x, for the T-vertex search.
-    let mut points: Vec<Vec3> = pieces.iter().flat_map(|p| p.1.iter().copied()).collect();
-    points.sort_by(|a, b| a.x.total_cmp(&b.x));
+    let mut points: Vec<(Vec3, Vec3)> = pieces
+        .iter()
+        .flat_map(|p| p.1.iter().map(|c| (*c, raw[p.0].normal)))
+        .collect();
+    points.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
     points.dedup();
     let mut out = Vec::with_capacity(pieces.len());
     for (i, c, piece_contacts) in pieces {
         let p = &raw[i];
-        let full = with_points_on_edges(&c, &points, tol);
+        let full = with_points_on_edges(&c, p.normal, &points, tol);
         // Untouched polygons stay as merged; cut or T-split ones are cut by diagonals.
         let parts = if full.len() == c.len() && contacts[i].is_empty() {
             vec![c]
@@ -1023,20 +1026,25 @@ pub(crate) mod tests {
                     "{bottom}: footprint corner {f} is no element corner"
                 );
             }
-            // No T-vertex anywhere: every display vertex on a triangle's edge is its end.
+            // No T-vertex between surfaces facing the same way (where a crack or a jump in
+            // the interpolated radiosity would show): every such display vertex on a
+            // triangle's edge is its end.
             let on_segment = |p: Vec3, a: Vec3, b: Vec3| {
                 let t = (p - a).dot(b - a) / (b - a).length_squared();
                 t > 1e-4 && t < 1.0 - 1e-4 && (a + (b - a) * t - p).length() < 1e-5
             };
+            let facing = |v: u32| m.polygons[m.vertex_polygon[v as usize] as usize].normal;
             for tri in &m.triangles {
+                let n = facing(tri[0]);
                 for k in 0..3 {
                     let (a, b) = (
                         m.positions[tri[k] as usize],
                         m.positions[tri[(k + 1) % 3] as usize],
                     );
                     let (lo, hi) = (a.min(b) - Vec3::splat(1e-5), a.max(b) + Vec3::splat(1e-5));
-                    for p in &m.positions {
-                        if p.cmpge(lo).all() && p.cmple(hi).all() {
+                    for (v, p) in m.positions.iter().enumerate() {
+                        if p.cmpge(lo).all() && p.cmple(hi).all() && facing(v as u32).dot(n) > 0.999
+                        {
                             assert!(!on_segment(*p, a, b), "{bottom}: T-vertex at {p}");
                         }
                     }
