@@ -1364,7 +1364,7 @@ fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
 #[test]
 fn hierarchical_radiosity_meets_the_dense_solution_outside_the_emitters() {
     use foley::engine::metrics::compare_outside_emitters;
-    let common = [("patch_size", "0.16"), ("tolerance", "1e-4")];
+    let common = [("patch_size", "0.2"), ("tolerance", "1e-4")];
     let with = |extra: &[(&str, &str)]| {
         let mut s = common.to_vec();
         s.extend_from_slice(extra);
@@ -1516,4 +1516,79 @@ fn hierarchical_radiosity_keeps_tiny_patches_and_far_scenes() {
     let d = element_distance(a, &b.element_radiosity, &a.element_radiosity);
     eprintln!("10^6 m away: rel L2 {d:.2e}");
     assert!(d < 1e-3, "10^6 m away, rel L2 {d}");
+}
+
+#[test]
+fn a_box_standing_in_the_furnace_is_cut_into_the_floor_and_keeps_b_at_e_over_one_minus_rho() {
+    // The closed furnace (every surface emits E and reflects rho, so B = E / (1 - rho) on
+    // every surface whatever the geometry), with a box standing on its floor: the floor is cut
+    // along the box's footprint (D0 lines), the area and the closed form are kept.
+    let (rho, e) = (0.5f32, 1.0f32);
+    let m = material(rho, e / std::f32::consts::PI);
+    let mut faces: Vec<(Vec<Vec3>, Material)> = box_faces(Vec3::ZERO, Vec3::ONE)
+        .into_iter()
+        .map(|f| (f.to_vec(), m.clone()))
+        .collect();
+    let (lo, hi) = (Vec3::new(0.33, 0.0, 0.37), Vec3::new(0.61, 0.45, 0.7));
+    // box_faces winds inward; the box's faces face out.
+    faces.extend(box_faces(lo, hi).into_iter().map(|mut f| {
+        f.reverse();
+        (f.to_vec(), m.clone())
+    }));
+    let (s, out) = solve(world_of(&faces), &[("patch_size", "0.25")]);
+    let counts = &out.report.counts;
+    assert!(
+        counts.get("contact_segments").copied().unwrap_or(0) >= 4,
+        "{counts:?}"
+    );
+    assert!(
+        counts
+            .get("polygons_split_at_contacts")
+            .copied()
+            .unwrap_or(0)
+            >= 1,
+        "{counts:?}"
+    );
+    let mesh = &s.mesh;
+    mesh.validate().unwrap();
+    // The mesh keeps the surfaces' area: the room's 6 m^2 and the box's.
+    let d = hi - lo;
+    let area = 6.0 + 2.0 * (d.x * d.y + d.y * d.z + d.z * d.x);
+    let meshed: f32 = mesh.element_area.iter().sum();
+    assert!((meshed - area).abs() < 1e-4 * area, "{meshed} vs {area}");
+    // No floor element straddles the footprint: each lies inside it or outside it.
+    let inside = |p: Vec3| p.x > lo.x && p.x < hi.x && p.z > lo.z && p.z < hi.z;
+    for el in 0..mesh.element_count() {
+        if mesh.element_centre[el].y.abs() > 1e-5 {
+            continue;
+        }
+        let corners: Vec<Vec3> = mesh.element_corners[el]
+            .iter()
+            .filter(|&&c| c != u32::MAX)
+            .map(|&c| mesh.positions[c as usize])
+            .collect();
+        let strictly_inside = corners.iter().filter(|p| inside(**p)).count();
+        let outside = corners
+            .iter()
+            .filter(|p| {
+                p.x < lo.x - 1e-5 || p.x > hi.x + 1e-5 || p.z < lo.z - 1e-5 || p.z > hi.z + 1e-5
+            })
+            .count();
+        assert!(
+            strictly_inside == 0 || outside == 0,
+            "floor element {el} straddles the footprint: {corners:?}"
+        );
+    }
+    // Every element that is not pressed under the box (the floor's footprint and the box's
+    // bottom face each other at distance 0) has B = E / (1 - rho).
+    let exact = e / (1.0 - rho);
+    let mut worst = 0.0f32;
+    for (el, b) in s.element_radiosity.iter().enumerate() {
+        let c = mesh.element_centre[el];
+        if c.y.abs() < 1e-5 && inside(c) {
+            continue;
+        }
+        worst = worst.max((b.x / exact - 1.0).abs());
+    }
+    assert!(worst < 0.02, "worst |B / (E / (1 - rho)) - 1| = {worst}");
 }

@@ -299,6 +299,23 @@ const SAME_FACING: f32 = 1.0 - 1e-5;
 /// Below this sine a corner is straight (a point on an edge): about 0.06 degrees.
 const STRAIGHT: f32 = 1e-3;
 
+/// Corners `i..i + m` of `p` (cyclic).
+fn parts_of(p: &[Vec3], i: usize, m: usize) -> Vec<Vec3> {
+    (0..m).map(|d| p[(i + d) % p.len()]).collect()
+}
+
+/// The corners sorted by x, then y, then z, as a comparable key.
+fn corner_order(p: &[Vec3]) -> Vec<[u32; 3]> {
+    // Order-preserving bits of an f32 (negative values flipped).
+    let key = |x: f32| {
+        let b = x.to_bits();
+        if b >> 31 == 1 { !b } else { b | 1 << 31 }
+    };
+    let mut k: Vec<[u32; 3]> = p.iter().map(|c| [key(c.x), key(c.y), key(c.z)]).collect();
+    k.sort_unstable();
+    k
+}
+
 /// Cuts a convex polygon (counter-clockwise about `n`, possibly with points on its straight
 /// edges) into strictly convex quads and triangles whose corners are its points (diagonals
 /// only, no new points), best-shaped first: the quad whose worst corner is best, else the
@@ -325,7 +342,15 @@ pub fn decompose(polygon: &[Vec3], n: Vec3, min_area2: f32) -> Vec<Vec<Vec3>> {
                 let part: Vec<Vec3> = (0..m).map(|d| rest[(i + d) % k]).collect();
                 let r: Vec<Vec3> = (m - 1..=k).map(|d| rest[(i + d) % k]).collect();
                 let w = worst_corner(&part, n);
-                if w > STRAIGHT && remainder_ok(&r) && best.is_none_or(|b| w > b.0) {
+                // Ties go to the part whose corners come first in x, y, z order, so the cut
+                // does not depend on where the outline starts or which way it runs (the two
+                // sides of a double-sided surface).
+                let better = |b: &(f32, usize, usize)| {
+                    w > b.0 + 1e-6
+                        || (w >= b.0 - 1e-6
+                            && corner_order(&part) < corner_order(&parts_of(&rest, b.1, b.2)))
+                };
+                if w > STRAIGHT && remainder_ok(&r) && best.as_ref().is_none_or(better) {
                     best = Some((w, i, m));
                 }
             }

@@ -471,26 +471,18 @@ fn merge_polygons(
                 }
                 None => c.to_vec(),
             };
+            // A double-sided surface's back copy is made after the contact cuts
+            // (`split_at_contacts`), from the front's pieces.
             let double_sided = world.source_materials[object.material as usize].double_sided;
-            let mut sides = vec![(n, polygon_corners)];
-            if double_sided {
-                // The back side: the same corners the other way round (same edges, so the
-                // same cuts), facing the other way.
-                let mut back = sides[0].1.clone();
-                back[1..].reverse();
-                sides.push((-n, back));
-            }
-            for (normal, polygon_corners) in sides {
-                out.push(RawPolygon {
-                    object: o as u32,
-                    source: tris[k],
-                    normal,
-                    double_sided,
-                    corners: polygon_corners,
-                    edges: Vec::new(),
-                    contacts: Vec::new(),
-                });
-            }
+            out.push(RawPolygon {
+                object: o as u32,
+                source: tris[k],
+                normal: n,
+                double_sided,
+                corners: polygon_corners,
+                edges: Vec::new(),
+                contacts: Vec::new(),
+            });
         }
     }
     out
@@ -560,15 +552,30 @@ fn split_at_contacts(
         };
         for part in parts {
             let contacts = edge_contacts(&part, &piece_contacts, tol);
+            let corners: Vec<(Key, Vec3)> = part.iter().map(|x| edges.point(*x)).collect();
+            let back = p.double_sided.then(|| {
+                // The back side: the same corners the other way round (same edges, so the
+                // same cuts), facing the other way.
+                let mut back = corners.clone();
+                back[1..].reverse();
+                RawPolygon {
+                    normal: -p.normal,
+                    corners: back,
+                    edges: Vec::new(),
+                    contacts: contacts.clone(),
+                    ..*p
+                }
+            });
             out.push(RawPolygon {
                 object: p.object,
                 source: p.source,
                 normal: p.normal,
                 double_sided: p.double_sided,
-                corners: part.iter().map(|x| edges.point(*x)).collect(),
+                corners,
                 edges: Vec::new(),
                 contacts,
             });
+            out.extend(back);
         }
     }
     out
