@@ -18,6 +18,7 @@ use rayon::prelude::*;
 
 use super::collapse::{collapse, levels};
 use super::detail::DetailHits;
+use super::leaf::{LeafBlock, leaf_blocks};
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
@@ -43,8 +44,10 @@ pub struct Hit {
 #[derive(Resource, Default)]
 pub struct SceneBvh {
     bvh: Option<CwBvh>,
-    /// The nodes decoded for the single-ray walk (same order as the CWBVH's).
+    /// The nodes decoded for the single-ray and packet walks (same order as the CWBVH's).
     wide: Vec<WideNode>,
+    /// Each leaf child's triangles in lanes, named by the decoded nodes' leaf entries.
+    leaves: Vec<LeafBlock>,
     /// Vertices of each leaf slot's triangle.
     positions: Vec<[Vec3; 3]>,
     /// Batch triangle of each leaf slot.
@@ -114,6 +117,7 @@ impl SceneBvh {
             })
             .collect();
         let mut wide = Vec::new();
+        let mut leaves = Vec::new();
         let (bvh, positions, triangle) = if tris.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
@@ -141,6 +145,7 @@ impl SceneBvh {
                 .collect();
             let mut nodes = std::mem::take(&mut bvh.nodes);
             wide = requantise(&mut nodes, &positions);
+            leaves = leaf_blocks(&mut wide, &positions, &triangle);
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -150,6 +155,7 @@ impl SceneBvh {
         Self {
             bvh,
             wide,
+            leaves,
             positions,
             triangle,
             depth,
@@ -181,7 +187,7 @@ impl SceneBvh {
             .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
             .collect();
         let mut nodes = bvh.nodes.clone();
-        let wide = requantise(&mut nodes, &positions);
+        let mut wide = requantise(&mut nodes, &positions);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -190,6 +196,7 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
+        self.leaves = leaf_blocks(&mut wide, &positions, &self.triangle);
         self.wide = wide;
         self.positions = positions;
         self.details = DetailHits::new(batch);
@@ -288,13 +295,13 @@ impl SceneBvh {
     /// If `rays` and `hits` differ in length.
     pub fn closest_hit_packet(&self, rays: &[Ray], skip: Option<u32>, hits: &mut [Option<Hit>]) {
         assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
-        let Some(bvh) = self.bvh.as_ref() else {
+        if self.bvh.is_none() {
             hits.fill(None);
             return;
-        };
+        }
         let skips = [skip; PACKET];
         for (rays, hits) in rays.chunks(PACKET).zip(hits.chunks_mut(PACKET)) {
-            let packet = packet::fits(self.depth)
+            let packet = (packet::fits(self.depth) && single::fits(self.depth, self.len()))
                 .then(|| Packet::<PACKET>::new(rays))
                 .flatten();
             let Some(mut packet) = packet else {
@@ -308,16 +315,15 @@ impl SceneBvh {
                 packet.pre[0].k,
                 closest_packet_axes,
                 self,
-                bvh,
                 &skips,
                 &mut packet,
                 &mut closest
             );
             for ((hit, best), ray) in hits.iter_mut().zip(closest.0).zip(rays) {
-                *hit = best.map(|(slot, h)| {
+                *hit = best.map(|(id, h)| {
                     let hit = Hit {
                         t: h.t,
-                        triangle: self.triangle[slot as usize],
+                        triangle: id,
                         barycentric: h.barycentric,
                     };
                     self.details.prefer(ray, hit, skip)
@@ -335,16 +341,16 @@ impl SceneBvh {
     pub fn occluded_packet(&self, rays: &[Ray], skips: &[Option<u32>], blocked: &mut [bool]) {
         assert_eq!(rays.len(), blocked.len(), "one result per ray");
         assert_eq!(rays.len(), skips.len(), "one skip per ray");
-        let Some(bvh) = self.bvh.as_ref() else {
+        if self.bvh.is_none() {
             blocked.fill(false);
             return;
-        };
+        }
         for ((rays, skip), blocked) in rays
             .chunks(PACKET)
             .zip(skips.chunks(PACKET))
             .zip(blocked.chunks_mut(PACKET))
         {
-            let packet = packet::fits(self.depth)
+            let packet = (packet::fits(self.depth) && single::fits(self.depth, self.len()))
                 .then(|| Packet::<PACKET>::new(rays))
                 .flatten();
             let Some(mut packet) = packet else {
@@ -360,7 +366,6 @@ impl SceneBvh {
                 packet.pre[0].k,
                 any_packet_axes,
                 self,
-                bvh,
                 &skips,
                 &mut packet,
                 &mut any
@@ -593,7 +598,6 @@ fn sah_cost(bvh: &CwBvh) -> f64 {
 #[inline(always)]
 fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
     scene: &SceneBvh,
-    bvh: &CwBvh,
     skip: &[Option<u32>; N],
     packet: &mut Packet<N>,
     visit: &mut V,
@@ -601,14 +605,7 @@ fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize
     scene.isa.run(
         #[inline(always)]
         || {
-            packet::traverse::<N, KX, KY, KZ, V>(
-                bvh,
-                &scene.positions,
-                &scene.triangle,
-                skip,
-                packet,
-                visit,
-            );
+            packet::traverse::<N, KX, KY, KZ, V>(&scene.wide, &scene.leaves, skip, packet, visit);
         },
     );
 }
@@ -617,24 +614,22 @@ fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize
 #[inline(always)]
 fn closest_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
-    bvh: &CwBvh,
     skip: &[Option<u32>; PACKET],
     packet: &mut Packet<PACKET>,
     visit: &mut Closest<PACKET>,
 ) {
-    packet_axes::<PACKET, KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
+    packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
 /// [`packet_axes`] for any hit.
 #[inline(always)]
 fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
-    bvh: &CwBvh,
     skip: &[Option<u32>; PACKET],
     packet: &mut Packet<PACKET>,
     visit: &mut Any,
 ) {
-    packet_axes::<PACKET, KX, KY, KZ, _>(scene, bvh, skip, packet, visit);
+    packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
 /// [`closest_hit_axes`] compiled for the scene's instruction set (with AVX2 the node test's
@@ -667,8 +662,7 @@ fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
         || {
             single::traverse::<KX, KY, KZ, true>(
                 &scene.wide,
-                &scene.positions,
-                &scene.triangle,
+                &scene.leaves,
                 pre,
                 &mut ray.to_obvhs(),
                 skip,
@@ -709,16 +703,15 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     if single::fits(scene.depth, scene.positions.len()) {
         let best = single::traverse::<KX, KY, KZ, false>(
             &scene.wide,
-            &scene.positions,
-            &scene.triangle,
+            &scene.leaves,
             pre,
             &mut traverse_ray,
             skip,
             tally,
         );
-        return best.map(|(slot, h)| Hit {
+        return best.map(|(id, h)| Hit {
             t: h.t,
-            triangle: scene.triangle[slot as usize],
+            triangle: id,
             barycentric: h.barycentric,
         });
     }

@@ -4,14 +4,15 @@
 //! Jakob and Humphreys, PBRT 3.9), so secondary rays neither re-hit their surface nor leak, at
 //! any scale.
 //!
-//! Single rays walk decoded nodes ([`wide`]) nearest child first ([`single`]); packets walk the
-//! CWBVH's quantised nodes ([`packet`]).
+//! Single rays walk decoded nodes ([`wide`]) nearest child first ([`single`]), testing a leaf's
+//! triangles at once in lanes ([`leaf`]); packets walk the same nodes ([`packet`]).
 //!
 //! The radiosity pipeline's ray-cast form factors use [`SceneBvh::occluded`] for visibility.
 
 pub mod bvh;
 pub mod collapse;
 pub mod detail;
+pub mod leaf;
 pub mod node;
 pub mod offset;
 pub mod packet;

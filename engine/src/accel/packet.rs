@@ -1,12 +1,13 @@
 //! Ray packets: up to [`PACKET`] coherent rays (e.g. the primary rays of a 4x2 pixel block)
-//! walk the CWBVH together. Each node is fetched and its eight child boxes dequantised once for
-//! the whole packet; then every active ray runs the same scale-free slab test as the single-ray
-//! path ([`super::node`]: entry at the ray's own `t_min`, exit widened by `1 + 2 gamma(3)`), with
-//! the same operations in the same order, so a ray culls exactly the boxes it would cull alone.
-//! Children are visited nearest first (by the smallest entry distance over the rays that hit
-//! them), each carrying the mask of rays that hit its box; a ray whose current `t_max` is below
-//! a child's entry distance drops out of it. Triangles are tested with the watertight test of
-//! [`super::watertight`], per ray, unchanged.
+//! walk the decoded nodes of the single-ray walk together ([`WideNode`]: the exact child boxes
+//! as f32 lanes, nothing to dequantise). Each node is fetched once for the whole packet; then
+//! every active ray runs the single-ray path's slab test ([`WideNode::hits`]: entry at the
+//! ray's own `t_min`, exit widened by `1 + 2 gamma(3)`), so a ray culls exactly the boxes it
+//! would cull alone. Children are visited nearest first (by the smallest entry distance over
+//! the rays that hit them), each carrying the mask of rays that hit its box; a ray whose
+//! current `t_max` is below a child's entry distance drops out of it. A leaf's triangles (its
+//! [`LeafBlock`]) are tested one at a time across the packet's rays in lanes, with the
+//! watertight test of [`super::watertight`] lane by lane unchanged.
 //!
 //! The nearest hit of a ray is therefore the one the single-ray path finds: the same `t`, and
 //! the same triangle unless two triangles are hit at exactly the same `t` (a ray through a
@@ -14,13 +15,13 @@
 
 use arrayvec::ArrayVec;
 use glam::Vec3;
-use obvhs::cwbvh::CwBvh;
-use obvhs::cwbvh::node::CwBvhNode;
 
-use super::node::{max, min};
+use super::leaf::LeafBlock;
+use super::node::min;
 use super::offset::gamma;
 use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, t_rounding_bound};
+use super::wide::{LEAF, WideNode};
 
 /// Most rays in one packet.
 pub const PACKET: usize = 8;
@@ -29,16 +30,14 @@ pub const PACKET: usize = 8;
 pub(crate) const STACK: usize = 8 * 48;
 
 /// A traversal stack entry: an internal node (`LEAF` bit clear: node index) or a leaf
-/// (`LEAF` set: first leaf slot << 2 | count), the rays that hit its box and their smallest
-/// entry distance.
+/// (`LEAF` set: leaf block << 2 | count), the rays that hit its box and their smallest entry
+/// distance.
 #[derive(Clone, Copy)]
 struct Entry {
     item: u32,
     rays: u32,
     near: f32,
 }
-
-const LEAF: u32 = 1 << 31;
 
 /// The traversal stack. `ArrayVec` leaves its slots uninitialised: zeroing 4.6 KB for every
 /// packet cost more instructions than the traversal of a primary packet itself.
@@ -144,77 +143,22 @@ impl<const N: usize> Packet<N> {
     }
 }
 
-/// Child planes relative to the node origin, `q e` (exact: `q < 256`, `e` a power of two).
-#[inline(always)]
-fn dequantise(q: &[u8; 8], e: f32) -> [f32; 8] {
-    q.map(|q| f32::from(q) * e)
-}
-
-/// Ray `r` against the node's eight children (`lo`, `hi`: the child planes relative to the
-/// node origin, `q e`; `valid`: the slots in use): adds the ray to `child_rays` of the
-/// children it hits and lowers their `child_near` to its entry distance. The same arithmetic
-/// as [`super::node::intersect_node`].
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn node_ray<const N: usize>(
-    lo: &[[f32; 8]; 3],
-    hi: &[[f32; 8]; 3],
-    valid: &[bool; 8],
-    packet: &Packet<N>,
-    d: Vec3,
-    r: usize,
-    child_rays: &mut [u32; 8],
-    child_near: &mut [f32; 8],
-) {
-    let widen = WIDEN;
-    let inv = packet.inv[r];
-    let neg = packet.neg[r];
-    let (t_min, t_max) = (packet.t_min[r], packet.t_max[r]);
-    let pick = |a: usize| {
-        if neg[a] {
-            (&hi[a], &lo[a])
-        } else {
-            (&lo[a], &hi[a])
-        }
-    };
-    let (nx, fx) = pick(0);
-    let (ny, fy) = pick(1);
-    let (nz, fz) = pick(2);
-    for c in 0..8 {
-        let x0 = (nx[c] + d.x) * inv.x;
-        let x1 = (fx[c] + d.x) * inv.x;
-        let y0 = (ny[c] + d.y) * inv.y;
-        let y1 = (fy[c] + d.y) * inv.y;
-        let z0 = (nz[c] + d.z) * inv.z;
-        let z1 = (fz[c] + d.z) * inv.z;
-        let near = max(max(max(x0, y0), z0), t_min);
-        let far = min(min(min(x1, y1), z1), t_max) * widen;
-        let hit = near <= far && valid[c];
-        child_rays[c] |= u32::from(hit) << r;
-        child_near[c] = if hit {
-            min(child_near[c], near)
-        } else {
-            child_near[c]
-        };
-    }
-}
-
 /// What a leaf does with a ray's hit: closest hit keeps the nearest, any hit retires the ray.
 pub(crate) trait Visit {
     /// Whether the search ends at the first hit.
     const ANY: bool;
-    /// Records `hit` on leaf slot `slot` for ray `ray`.
-    fn hit(&mut self, ray: usize, slot: u32, hit: TriangleHit);
+    /// Records `hit` on batch triangle `id` for ray `ray`.
+    fn hit(&mut self, ray: usize, id: u32, hit: TriangleHit);
 }
 
-/// Nearest hit per ray (leaf slot and hit).
+/// Nearest hit per ray (batch triangle and hit).
 pub(crate) struct Closest<const N: usize>(pub [Option<(u32, TriangleHit)>; N]);
 
 impl<const N: usize> Visit for Closest<N> {
     const ANY: bool = false;
     #[inline(always)]
-    fn hit(&mut self, ray: usize, slot: u32, hit: TriangleHit) {
-        self.0[ray] = Some((slot, hit));
+    fn hit(&mut self, ray: usize, id: u32, hit: TriangleHit) {
+        self.0[ray] = Some((id, hit));
     }
 }
 
@@ -224,12 +168,12 @@ pub(crate) struct Any(pub u32);
 impl Visit for Any {
     const ANY: bool = true;
     #[inline(always)]
-    fn hit(&mut self, ray: usize, _slot: u32, _hit: TriangleHit) {
+    fn hit(&mut self, ray: usize, _id: u32, _hit: TriangleHit) {
         self.0 |= 1 << ray;
     }
 }
 
-/// Walks `bvh` with the packet for the axis permutation `(KX, KY, KZ)` shared by its rays;
+/// Walks the decoded nodes `nodes` (leaves in `leaves`) with the packet for the axis permutation `(KX, KY, KZ)` shared by its rays;
 /// `skip[i]` is the batch triangle ray `i` ignores. The caller checks that the BVH is shallow
 /// enough for the stack ([`fits`]).
 #[inline(always)]
@@ -240,9 +184,8 @@ pub(crate) fn traverse<
     const KZ: usize,
     V: Visit,
 >(
-    bvh: &CwBvh,
-    positions: &[[Vec3; 3]],
-    triangle: &[u32],
+    nodes: &[WideNode],
+    leaves: &[LeafBlock],
     skip: &[Option<u32>; N],
     packet: &mut Packet<N>,
     visit: &mut V,
@@ -263,11 +206,11 @@ pub(crate) fn traverse<
         let rays = current.rays & packet.active & reach;
         if rays != 0 {
             if current.item & LEAF != 0 {
-                let start = ((current.item & !LEAF) >> 2) as usize;
+                let block = &leaves[((current.item & !LEAF) >> 2) as usize];
                 let count = (current.item & 3) as usize;
-                for slot in start..start + count {
-                    let tri = positions[slot];
-                    let id = triangle[slot];
+                for lane in 0..count {
+                    let tri = block.triangle(lane);
+                    let id = block.id[lane];
                     let mut m = rays & packet.active;
                     for (r, skip) in skip.iter().enumerate() {
                         if *skip == Some(id) {
@@ -283,7 +226,7 @@ pub(crate) fn traverse<
                                 tri,
                                 packet.t_max[r],
                             ) {
-                                record::<N, V>(packet, visit, r, slot, h);
+                                record::<N, V>(packet, visit, r, id, h);
                             }
                         }
                         continue;
@@ -296,15 +239,14 @@ pub(crate) fn traverse<
                             t: t[r],
                             barycentric: b[r],
                         };
-                        record::<N, V>(packet, visit, r, slot, h);
+                        record::<N, V>(packet, visit, r, id, h);
                     }
                 }
                 if V::ANY && packet.active == 0 {
                     return;
                 }
             } else {
-                let node: &CwBvhNode = &bvh.nodes[current.item as usize];
-                push_children(node, packet, rays, &mut stack);
+                push_children(&nodes[current.item as usize], packet, rays, &mut stack);
             }
         }
         match stack.pop() {
@@ -314,17 +256,17 @@ pub(crate) fn traverse<
     }
 }
 
-/// Records ray `r`'s hit on leaf slot `slot`: a closest-hit ray narrows its interval, an
+/// Records ray `r`'s hit on batch triangle `id`: a closest-hit ray narrows its interval, an
 /// any-hit ray retires.
 #[inline(always)]
 fn record<const N: usize, V: Visit>(
     packet: &mut Packet<N>,
     visit: &mut V,
     r: usize,
-    slot: usize,
+    id: u32,
     h: TriangleHit,
 ) {
-    visit.hit(r, slot as u32, h);
+    visit.hit(r, id, h);
     if V::ANY {
         packet.active &= !(1 << r);
     } else {
@@ -417,64 +359,49 @@ pub(crate) fn fits(depth: usize) -> bool {
     7 * depth + 8 <= STACK
 }
 
-/// Tests `rays` of the packet against `node`'s children and pushes those hit, farthest first
-/// (so the nearest is popped next), each with the rays that hit it.
+/// Tests `rays` of the packet against `node`'s children, each ray with the single-ray walk's
+/// node test ([`WideNode::hits`]), and pushes those hit, farthest first (so the nearest is
+/// popped next), each with the rays that hit it.
 #[inline(always)]
 fn push_children<const N: usize>(
-    node: &CwBvhNode,
+    node: &WideNode,
     packet: &Packet<N>,
     rays: u32,
     stack: &mut Stack,
 ) {
-    let e: Vec3 = node.compute_extent().into();
-    let lo = [
-        dequantise(&node.child_min_x, e.x),
-        dequantise(&node.child_min_y, e.y),
-        dequantise(&node.child_min_z, e.z),
-    ];
-    let hi = [
-        dequantise(&node.child_max_x, e.x),
-        dequantise(&node.child_max_y, e.y),
-        dequantise(&node.child_max_z, e.z),
-    ];
-    let p = node.p;
-    let valid = node.child_meta.map(|m| m != 0);
     let mut child_rays = [0u32; 8];
     let mut child_near = [f32::INFINITY; 8];
     let mut m = rays;
     while m != 0 {
         let r = m.trailing_zeros() as usize;
         m &= m - 1;
-        node_ray(
-            &lo,
-            &hi,
-            &valid,
-            packet,
-            p - packet.origin[r],
-            r,
-            &mut child_rays,
-            &mut child_near,
+        let (hit, near) = node.hits(
+            packet.origin[r],
+            packet.inv[r],
+            packet.neg[r],
+            packet.t_min[r],
+            packet.t_max[r],
         );
+        for c in 0..8 {
+            let h = (hit >> c) & 1;
+            child_rays[c] |= h << r;
+            child_near[c] = if h != 0 {
+                min(child_near[c], near[c])
+            } else {
+                child_near[c]
+            };
+        }
     }
     let mut any = 0u32;
     for (c, rays) in child_rays.iter().enumerate() {
         any |= u32::from(*rays != 0) << c;
     }
     let base = stack.len();
-    let mut m = any;
-    while m != 0 {
-        let c = m.trailing_zeros() as usize;
-        m &= m - 1;
-        let meta = node.child_meta[c];
-        let item = if node.imask & (1 << c) != 0 {
-            node.child_base_idx + (u32::from(node.imask) & ((1u32 << c) - 1)).count_ones()
-        } else {
-            let start = node.primitive_base_idx + u32::from(meta & 0b1_1111);
-            let count = (meta >> 5).count_ones();
-            LEAF | (start << 2) | count
-        };
+    while any != 0 {
+        let c = any.trailing_zeros() as usize;
+        any &= any - 1;
         let e = Entry {
-            item,
+            item: node.child[c],
             rays: child_rays[c],
             near: child_near[c],
         };

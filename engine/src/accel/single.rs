@@ -7,16 +7,18 @@
 //! primary rays this walk tests fewer nodes and triangles (`ray_bench --anchor`). An any-hit
 //! ray returns at its first hit and skips the sort.
 //!
-//! The node test, the entry cut (`near <= t_max (1 + 2 gamma(3))`, the node test's widening)
-//! and the watertight triangle test are those of the other walks, so the nearest `t` is the
+//! A leaf's triangles are tested at once, in lanes ([`super::leaf`]). The node test, the entry
+//! cut (`near <= t_max (1 + 2 gamma(3))`, the node test's widening) and the watertight triangle
+//! test are those of the other walks, so the nearest `t` is the
 //! one they find; where two triangles are hit at exactly that `t`, the order decides which.
 
 use arrayvec::ArrayVec;
 use glam::Vec3;
 
 use super::bvh::Tally;
+use super::leaf::LeafBlock;
 use super::offset::gamma;
-use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes};
+use super::watertight::{RayPrecomputed, TriangleHit};
 use super::wide::{LEAF, WideNode};
 
 /// Entries the stack may need: at most 7 siblings wait per level, plus one.
@@ -38,15 +40,14 @@ pub(crate) fn fits(depth: usize, slots: usize) -> bool {
     7 * depth + 8 <= STACK && slots < MAX_SLOTS
 }
 
-/// The nearest hit (leaf slot and hit) of the ray, or with `ANY` the first one found, skipping
-/// leaf slots whose batch triangle is `skip`. `ray` is the ray's obvhs form (its `tmax` is
+/// The nearest hit (batch triangle and hit) of the ray, or with `ANY` the first one found,
+/// skipping batch triangle `skip`. `ray` is the ray's obvhs form (its `tmax` is
 /// lowered as hits are found). The caller checks [`fits`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     nodes: &[WideNode],
-    positions: &[[Vec3; 3]],
-    triangle: &[u32],
+    leaves: &[LeafBlock],
     pre: &RayPrecomputed,
     ray: &mut obvhs::ray::Ray,
     skip: Option<u32>,
@@ -71,22 +72,23 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     loop {
         if current.near <= ray.tmax * widen {
             if current.item & LEAF != 0 {
-                let start = ((current.item & !LEAF) >> 2) as usize;
-                let count = (current.item & 3) as usize;
-                for slot in start..start + count {
+                let block = &leaves[((current.item & !LEAF) >> 2) as usize];
+                let count = current.item & 3;
+                let mut mask = (1u32 << count) - 1;
+                for _ in 0..count {
                     tally.triangle();
-                    if skip == Some(triangle[slot]) {
-                        continue;
+                }
+                if let Some(skip) = skip {
+                    for (lane, id) in block.id.iter().enumerate() {
+                        mask &= !(u32::from(*id == skip) << lane);
                     }
-                    if let Some(h) =
-                        intersect_triangle_axes::<KX, KY, KZ>(pre, positions[slot], ray.tmax)
-                    {
-                        best = Some((slot as u32, h));
-                        if ANY {
-                            return best;
-                        }
-                        ray.tmax = h.t;
+                }
+                if let Some((lane, h)) = block.intersect::<KX, KY, KZ>(pre, mask, ray.tmax) {
+                    best = Some((block.id[lane], h));
+                    if ANY {
+                        return best;
                     }
+                    ray.tmax = h.t;
                 }
             } else {
                 tally.node();
