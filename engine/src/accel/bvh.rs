@@ -110,7 +110,7 @@ impl SceneBvh {
         let start = Instant::now();
         let tris: Vec<Triangle> = batch
             .triangles
-            .iter()
+            .par_iter()
             .map(|t| {
                 let [v0, v1, v2] = t.map(|i| batch.positions[i as usize].into());
                 Triangle { v0, v1, v2 }
@@ -271,16 +271,7 @@ impl SceneBvh {
     ) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
         let pre = RayPrecomputed::new(ray);
-        let hit = with_axes!(
-            pre.k,
-            closest_hit_dispatch,
-            self,
-            bvh,
-            &pre,
-            ray,
-            skip,
-            tally
-        )?;
+        let hit = with_axes!(pre, closest_hit_dispatch, self, bvh, &pre, ray, skip, tally)?;
         Some(self.details.prefer(ray, hit, skip))
     }
 
@@ -312,7 +303,7 @@ impl SceneBvh {
             };
             let mut closest = Closest([None; PACKET]);
             with_axes!(
-                packet.pre[0].k,
+                packet.pre[0],
                 closest_packet_axes,
                 self,
                 &skips,
@@ -363,7 +354,7 @@ impl SceneBvh {
             skips[..skip.len()].copy_from_slice(skip);
             let mut any = Any(0);
             with_axes!(
-                packet.pre[0].k,
+                packet.pre[0],
                 any_packet_axes,
                 self,
                 &skips,
@@ -389,7 +380,7 @@ impl SceneBvh {
         };
         let pre = RayPrecomputed::new(ray);
         with_axes!(
-            pre.k,
+            pre,
             each_hit_dispatch,
             self,
             bvh,
@@ -410,7 +401,7 @@ impl SceneBvh {
             return !self.for_each_hit(ray, skip, |_| false);
         }
         let pre = RayPrecomputed::new(ray);
-        with_axes!(pre.k, any_hit_dispatch, self, &pre, ray, skip)
+        with_axes!(pre, any_hit_dispatch, self, &pre, ray, skip)
     }
 
     /// Whether the segment from `a` to `b` is free of geometry (both ends excluded by a
@@ -664,7 +655,7 @@ fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
                 &scene.wide,
                 &scene.leaves,
                 pre,
-                &mut ray.to_obvhs(),
+                ray,
                 skip,
                 &mut (),
             )
@@ -699,13 +690,12 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<Hit> {
-    let mut traverse_ray = ray.to_obvhs();
     if single::fits(scene.depth, scene.positions.len()) {
         let best = single::traverse::<KX, KY, KZ, false>(
             &scene.wide,
             &scene.leaves,
             pre,
-            &mut traverse_ray,
+            ray,
             skip,
             tally,
         );
@@ -716,6 +706,7 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
         });
     }
     // A tree too deep for the sorted walk's stack: obvhs's walk, in the octant's order.
+    let mut traverse_ray = ray.to_obvhs();
     let mut best: Option<(u32, TriangleHit)> = None;
     let mut state = bvh.new_traversal(traverse_ray.direction);
     let mut node;

@@ -1,10 +1,10 @@
 //! BVH2 to 8-wide BVH (CWBVH layout) by greedy collapse, as wide builders do it (Wald et al.
 //! 2008; Embree opens children the same way): each wide node starts from a BVH2 node's two
 //! children and repeatedly replaces the child with the largest surface area by its own two
-//! children until eight slots are used or only single triangles are left (small subtrees are
-//! opened too while slots are free: a finer box costs nothing in an eight-wide node test, and
-//! measured 1% fewer instructions per ray than leaving them whole); a subtree of at most
-//! `max_leaf` triangles then becomes a leaf child. obvhs's converter finds the SAH-optimal collapse
+//! children until eight slots are used or only subtrees of at most `max_leaf` triangles are left,
+//! each of which becomes a leaf child. Such a subtree is not opened further: its triangles are
+//! tested at once in lanes ([`super::leaf`]), which costs about what one triangle does, while
+//! opening it spends node slots and leaves the lanes part empty. obvhs's converter finds the SAH-optimal collapse
 //! by dynamic programming over seven cases per BVH2 node: on the 1M-triangle sphere it took as
 //! long as the PLOC build itself (about 400 ms on one core, 112 MB of decision table), and its
 //! tree traced primary rays in 1-3% fewer instructions than this one (callgrind, packets and
@@ -192,13 +192,14 @@ fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
         children[0] = Some(binary);
         return children;
     }
-    // Surface area of each child that can still be opened (-1: a BVH2 leaf, which cannot).
+    // Surface area of each child still to be opened (-1: a BVH2 leaf, which cannot, or a
+    // subtree small enough to be one leaf child).
     let mut area = [-1.0f32; WIDTH];
     let put =
         |children: &mut [Option<u32>; WIDTH], area: &mut [f32; WIDTH], slot: usize, i: u32| {
             let node = &bvh2.nodes[i as usize];
             children[slot] = Some(i);
-            area[slot] = if node.is_leaf() {
+            area[slot] = if node.is_leaf() || small(bvh2, i, max_leaf) {
                 -1.0
             } else {
                 node.aabb().half_area()
@@ -396,16 +397,16 @@ mod tests {
                     }
                 }
             }
-            // Wide nodes are well filled: at least four children each on average.
-            let children: usize = wide
-                .nodes
-                .iter()
-                .map(|n| n.child_meta.iter().filter(|m| **m != 0).count())
-                .sum();
-            assert!(
-                children >= 4 * wide.nodes.len() || n < 8,
-                "{children} children"
-            );
+            // Wide nodes are filled as far as the rule allows: a node with a free slot has only
+            // leaf children (an internal child would have been opened into it).
+            for node in &wide.nodes {
+                let children = node.child_meta.iter().filter(|m| **m != 0).count();
+                assert!(
+                    children == 8 || node.imask == 0,
+                    "{stacks} stacks: {children} children, imask {:b}",
+                    node.imask
+                );
+            }
         }
     }
 

@@ -185,29 +185,36 @@ pub(crate) fn leaf_blocks(
     positions: &[[Vec3; 3]],
     triangle: &[u32],
 ) -> Vec<LeafBlock> {
-    // Every leaf's first slot, in slot order; a leaf's block is its rank.
-    let mut starts: Vec<(u32, u32)> = wide
-        .par_iter()
-        .flat_map_iter(|n| {
-            n.child
-                .iter()
-                .filter(|&&c| c & LEAF != 0)
-                .map(|&c| ((c & !LEAF) >> 2, c & 3))
-        })
-        .collect();
-    starts.par_sort_unstable();
+    // Each slot's leaf size if a leaf starts there (0 elsewhere), then a leaf's block is the
+    // number of leaves starting before it: linear, where sorting the starts cost a fifth of
+    // the build.
+    let mut count_at = vec![0u8; positions.len()];
+    for n in wide.iter() {
+        for &c in &n.child {
+            if c & LEAF != 0 {
+                count_at[((c & !LEAF) >> 2) as usize] = (c & 3) as u8;
+            }
+        }
+    }
+    let mut block_at = vec![0u32; positions.len()];
+    let mut starts = Vec::new();
+    for (slot, &count) in count_at.iter().enumerate() {
+        block_at[slot] = starts.len() as u32;
+        if count != 0 {
+            starts.push((slot, usize::from(count)));
+        }
+    }
     let blocks = starts
         .par_iter()
         .map(|&(start, count)| {
-            let r = start as usize..(start + count) as usize;
+            let r = start..start + count;
             LeafBlock::new(&positions[r.clone()], &triangle[r])
         })
         .collect();
     wide.par_iter_mut().with_min_len(256).for_each(|n| {
         for c in &mut n.child {
             if *c & LEAF != 0 {
-                let start = (*c & !LEAF) >> 2;
-                let block = starts.partition_point(|&(s, _)| s < start) as u32;
+                let block = block_at[((*c & !LEAF) >> 2) as usize];
                 *c = LEAF | (block << 2) | (*c & 3);
             }
         }
@@ -290,7 +297,7 @@ mod tests {
                         limit = h.t;
                     }
                 }
-                let got = with_axes!(pre.k, block_hit, &block, &pre, mask, ray.t_max);
+                let got = with_axes!(pre, block_hit, &block, &pre, mask, ray.t_max);
                 let bits = |h: Option<(usize, TriangleHit)>| {
                     h.map(|(l, h)| (l, h.t.to_bits(), h.barycentric.map(f32::to_bits)))
                 };

@@ -119,7 +119,7 @@ impl<const N: usize> Packet<N> {
         };
         for (i, r) in rays.iter().enumerate() {
             let pre = RayPrecomputed::new(r);
-            if pre.k != first.k {
+            if pre.perm != first.perm {
                 return None;
             }
             let o = r.to_obvhs();
@@ -208,38 +208,55 @@ pub(crate) fn traverse<
             if current.item & LEAF != 0 {
                 let block = &leaves[((current.item & !LEAF) >> 2) as usize];
                 let count = (current.item & 3) as usize;
-                for lane in 0..count {
-                    let tri = block.triangle(lane);
-                    let id = block.id[lane];
-                    let mut m = rays & packet.active;
-                    for (r, skip) in skip.iter().enumerate() {
-                        if *skip == Some(id) {
-                            m &= !(1 << r);
+                if rays & (rays - 1) == 0 {
+                    // One ray left: the leaf's triangles at once, in lanes.
+                    let r = rays.trailing_zeros() as usize;
+                    let mut lanes = (1u32 << count) - 1;
+                    if let Some(skip) = skip[r] {
+                        for (lane, id) in block.id.iter().enumerate() {
+                            lanes &= !(u32::from(*id == skip) << lane);
                         }
                     }
-                    if m & (m.wrapping_sub(1)) == 0 {
-                        // One ray (or none): the scalar test.
-                        if m != 0 {
-                            let r = m.trailing_zeros() as usize;
-                            if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
-                                &packet.pre[r],
-                                tri,
-                                packet.t_max[r],
-                            ) {
-                                record::<N, V>(packet, visit, r, id, h);
+                    let pre = &packet.pre[r];
+                    if let Some((lane, h)) =
+                        block.intersect::<KX, KY, KZ>(pre, lanes, packet.t_max[r])
+                    {
+                        record::<N, V>(packet, visit, r, block.id[lane], h);
+                    }
+                } else {
+                    for lane in 0..count {
+                        let tri = block.triangle(lane);
+                        let id = block.id[lane];
+                        let mut m = rays & packet.active;
+                        for (r, skip) in skip.iter().enumerate() {
+                            if *skip == Some(id) {
+                                m &= !(1 << r);
                             }
                         }
-                        continue;
-                    }
-                    let (mut hit, t, b) = triangle_lanes::<N, KX, KY, KZ>(packet, tri, m);
-                    while hit != 0 {
-                        let r = hit.trailing_zeros() as usize;
-                        hit &= hit - 1;
-                        let h = TriangleHit {
-                            t: t[r],
-                            barycentric: b[r],
-                        };
-                        record::<N, V>(packet, visit, r, id, h);
+                        if m & (m.wrapping_sub(1)) == 0 {
+                            // One ray (or none): the scalar test.
+                            if m != 0 {
+                                let r = m.trailing_zeros() as usize;
+                                if let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
+                                    &packet.pre[r],
+                                    tri,
+                                    packet.t_max[r],
+                                ) {
+                                    record::<N, V>(packet, visit, r, id, h);
+                                }
+                            }
+                            continue;
+                        }
+                        let (mut hit, t, b) = triangle_lanes::<N, KX, KY, KZ>(packet, tri, m);
+                        while hit != 0 {
+                            let r = hit.trailing_zeros() as usize;
+                            hit &= hit - 1;
+                            let h = TriangleHit {
+                                t: t[r],
+                                barycentric: b[r],
+                            };
+                            record::<N, V>(packet, visit, r, id, h);
+                        }
                     }
                 }
                 if V::ANY && packet.active == 0 {
@@ -360,7 +377,7 @@ pub(crate) fn fits(depth: usize) -> bool {
 }
 
 /// Tests `rays` of the packet against `node`'s children, each ray with the single-ray walk's
-/// node test ([`WideNode::hits`]), and pushes those hit, farthest first (so the nearest is
+/// node test ([`WideNode::lanes`]), and pushes those hit, farthest first (so the nearest is
 /// popped next), each with the rays that hit it.
 #[inline(always)]
 fn push_children<const N: usize>(
@@ -375,7 +392,7 @@ fn push_children<const N: usize>(
     while m != 0 {
         let r = m.trailing_zeros() as usize;
         m &= m - 1;
-        let (hit, near) = node.hits(
+        let (hit, near) = node.lanes(
             packet.origin[r],
             packet.inv[r],
             packet.neg[r],
@@ -383,9 +400,8 @@ fn push_children<const N: usize>(
             packet.t_max[r],
         );
         for c in 0..8 {
-            let h = (hit >> c) & 1;
-            child_rays[c] |= h << r;
-            child_near[c] = if h != 0 {
+            child_rays[c] |= hit[c] << r;
+            child_near[c] = if hit[c] != 0 {
                 min(child_near[c], near[c])
             } else {
                 child_near[c]

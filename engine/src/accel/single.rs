@@ -18,6 +18,7 @@ use glam::Vec3;
 use super::bvh::Tally;
 use super::leaf::LeafBlock;
 use super::offset::gamma;
+use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit};
 use super::wide::{LEAF, WideNode};
 
@@ -41,15 +42,14 @@ pub(crate) fn fits(depth: usize, slots: usize) -> bool {
 }
 
 /// The nearest hit (batch triangle and hit) of the ray, or with `ANY` the first one found,
-/// skipping batch triangle `skip`. `ray` is the ray's obvhs form (its `tmax` is
-/// lowered as hits are found). The caller checks [`fits`].
+/// skipping batch triangle `skip`. The caller checks [`fits`].
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     nodes: &[WideNode],
     leaves: &[LeafBlock],
     pre: &RayPrecomputed,
-    ray: &mut obvhs::ray::Ray,
+    ray: &Ray,
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
@@ -59,8 +59,9 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     // ulp of padding into an exit at ~1e-25). The octant from the reciprocal's sign, so -0
     // reads its planes the way -inf needs; a 0 x inf lane is NaN, which the min and max make
     // the ray's own interval (the conservative side).
-    let o = Vec3::from(ray.origin);
-    let inv = Vec3::ONE / Vec3::from(ray.direction);
+    let o = ray.origin;
+    let inv = Vec3::ONE / ray.direction;
+    let (t_min, mut t_max) = (ray.t_min, ray.t_max);
     let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
     // Uninitialised slots: zeroing 4.6 KB per ray would cost more than a primary ray's walk.
     let mut stack: ArrayVec<Entry, STACK> = ArrayVec::new();
@@ -70,7 +71,7 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
         near: f32::NEG_INFINITY,
     };
     loop {
-        if current.near <= ray.tmax * widen {
+        if current.near <= t_max * widen {
             if current.item & LEAF != 0 {
                 let block = &leaves[((current.item & !LEAF) >> 2) as usize];
                 let count = current.item & 3;
@@ -83,17 +84,17 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                         mask &= !(u32::from(*id == skip) << lane);
                     }
                 }
-                if let Some((lane, h)) = block.intersect::<KX, KY, KZ>(pre, mask, ray.tmax) {
+                if let Some((lane, h)) = block.intersect::<KX, KY, KZ>(pre, mask, t_max) {
                     best = Some((block.id[lane], h));
                     if ANY {
                         return best;
                     }
-                    ray.tmax = h.t;
+                    t_max = h.t;
                 }
             } else {
                 tally.node();
                 let node = &nodes[current.item as usize];
-                let (mut hits, near) = node.hits(o, inv, neg, ray.tmin, ray.tmax);
+                let (mut hits, near) = node.hits(o, inv, neg, t_min, t_max);
                 let base = stack.len();
                 while hits != 0 {
                     let c = hits.trailing_zeros() as usize;

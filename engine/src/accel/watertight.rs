@@ -18,6 +18,9 @@ pub struct RayPrecomputed {
     pub origin: Vec3,
     /// Permuted axes (x, y, z).
     pub k: [usize; 3],
+    /// Which of the six permutations `k` is (the index [`with_axes!`] dispatches on, so the
+    /// dispatch is one jump rather than comparisons of three axes per arm).
+    pub perm: u8,
     /// Shear `(S_x, S_y, S_z)`.
     pub shear: Vec3,
     /// The ray's interval.
@@ -40,16 +43,18 @@ impl RayPrecomputed {
         } else {
             2
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        // Keep the winding: swap x and y when the ray points along -z.
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
+        // x and y follow z cyclically, swapped when the ray points along -z (keeping the
+        // winding): the permutation PERMS[2 kz + swapped].
+        // Components read from an array: glam's `Vec3` index by a runtime axis is a match
+        // with a panic arm, six of them cost more than the rest of the set-up.
+        let d = d.to_array();
+        let perm = 2 * kz + usize::from(d[kz] < 0.0);
+        let [kx, ky, _] = PERMS[perm];
         let sz = 1.0 / d[kz];
         Self {
             origin: ray.origin,
             k: [kx, ky, kz],
+            perm: perm as u8,
             shear: Vec3::new(d[kx] * sz, d[ky] * sz, sz),
             t_min: ray.t_min,
             t_max: ray.t_max,
@@ -70,21 +75,32 @@ pub struct TriangleHit {
 #[must_use]
 #[inline]
 pub fn intersect_triangle(ray: &RayPrecomputed, p: [Vec3; 3], t_max: f32) -> Option<TriangleHit> {
-    with_axes!(ray.k, intersect_triangle_axes, ray, p, t_max)
+    with_axes!(ray, intersect_triangle_axes, ray, p, t_max)
 }
 
-/// Calls `$f::<KX, KY, KZ>($args)` for the runtime axis permutation `$k` (one of six), so
-/// the hot loop indexes coordinates by constants.
+/// The axis permutations `(kx, ky, kz)` by [`RayPrecomputed::perm`]: `kz`, then whether x
+/// and y are swapped.
+pub(crate) const PERMS: [[usize; 3]; 6] = [
+    [1, 2, 0],
+    [2, 1, 0],
+    [2, 0, 1],
+    [0, 2, 1],
+    [0, 1, 2],
+    [1, 0, 2],
+];
+
+/// Calls `$f::<KX, KY, KZ>($args)` for the ray's axis permutation (`$pre`'s
+/// [`RayPrecomputed::perm`], one of six), so the hot loop indexes coordinates by constants.
 #[macro_export]
 #[doc(hidden)]
 macro_rules! with_axes {
-    ($k:expr, $f:ident, $($args:expr),*) => {
-        match $k {
-            [1, 2, 0] => $f::<1, 2, 0>($($args),*),
-            [2, 1, 0] => $f::<2, 1, 0>($($args),*),
-            [2, 0, 1] => $f::<2, 0, 1>($($args),*),
-            [0, 2, 1] => $f::<0, 2, 1>($($args),*),
-            [0, 1, 2] => $f::<0, 1, 2>($($args),*),
+    ($pre:expr, $f:ident, $($args:expr),*) => {
+        match $pre.perm {
+            0 => $f::<1, 2, 0>($($args),*),
+            1 => $f::<2, 1, 0>($($args),*),
+            2 => $f::<2, 0, 1>($($args),*),
+            3 => $f::<0, 2, 1>($($args),*),
+            4 => $f::<0, 1, 2>($($args),*),
             _ => $f::<1, 0, 2>($($args),*),
         }
     };

@@ -73,6 +73,26 @@ impl WideNode {
         t_min: f32,
         t_max: f32,
     ) -> (u32, [f32; 8]) {
+        let (hit, near) = self.lanes(o, inv, neg, t_min, t_max);
+        let mut lanes = [0u32; 8];
+        for c in 0..8 {
+            lanes[c] = hit[c] << c;
+        }
+        (lanes.iter().fold(0, |m, l| m | l), near)
+    }
+
+    /// [`Self::hits`] as lanes: `hit[c]` is 1 when child `c` is hit (for a caller that goes
+    /// on in lanes, as the packets merge their rays' hits).
+    #[inline(always)]
+    #[must_use]
+    pub(crate) fn lanes(
+        &self,
+        o: Vec3,
+        inv: Vec3,
+        neg: [bool; 3],
+        t_min: f32,
+        t_max: f32,
+    ) -> ([u32; 8], [f32; 8]) {
         let widen = 1.0 + 2.0 * gamma(3);
         let pick = |a: usize| {
             if neg[a] {
@@ -95,11 +115,7 @@ impl WideNode {
             let far = min(min(min(x1, y1), z1), t_max) * widen;
             hit[c] = u32::from(near[c] <= far);
         }
-        let mut lanes = [0u32; 8];
-        for c in 0..8 {
-            lanes[c] = hit[c] << c;
-        }
-        (lanes.iter().fold(0, |m, l| m | l), near)
+        (hit, near)
     }
 }
 
