@@ -73,11 +73,12 @@ impl LeafBlock {
         let margin = 4.0 * f32::EPSILON;
         let t_min = ray.t_min;
         let [p0, p1, p2] = &self.p;
-        let mut ok = [false; LANES];
-        let mut zero = [false; LANES];
-        let mut t = [0.0f32; LANES];
-        let mut inv = [0.0f32; LANES];
+        // First the edge functions: most leaves a ray reaches it passes by, and then the
+        // depth, the division and the rounding bound are not needed.
+        let mut sheared = [[0.0f32; LANES]; 9];
         let mut e = [[0.0f32; LANES]; 3];
+        let mut is_in = [false; LANES];
+        let mut zero = [false; LANES];
         for i in 0..LANES {
             // Vertex minus origin per axis, then the shear: `intersect_triangle_axes`' order.
             let (a0, a1, a2) = (p0[KX][i] - ox, p0[KY][i] - oy, p0[KZ][i] - oz);
@@ -94,6 +95,35 @@ impl LeafBlock {
             let w = bx * ay - by * ax;
             zero[i] = u == 0.0 || v == 0.0 || w == 0.0;
             let outside = (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0);
+            is_in[i] = !outside && !zero[i];
+            sheared[0][i] = ax;
+            sheared[1][i] = ay;
+            sheared[2][i] = bx;
+            sheared[3][i] = by;
+            sheared[4][i] = cx;
+            sheared[5][i] = cy;
+            sheared[6][i] = a2;
+            sheared[7][i] = b2;
+            sheared[8][i] = c2;
+            e[0][i] = u;
+            e[1][i] = v;
+            e[2][i] = w;
+        }
+        let (mut inside, mut zeros) = (0u32, 0u32);
+        for i in 0..LANES {
+            inside |= u32::from(is_in[i]) << i;
+            zeros |= u32::from(zero[i]) << i;
+        }
+        let zeros = zeros & mask;
+        if inside & mask == 0 && zeros == 0 {
+            return None;
+        }
+        let mut ok = [false; LANES];
+        let mut t = [0.0f32; LANES];
+        let mut inv = [0.0f32; LANES];
+        for i in 0..LANES {
+            let [ax, ay, bx, by, cx, cy, a2, b2, c2] = sheared.map(|x| x[i]);
+            let (u, v, w) = (e[0][i], e[1][i], e[2][i]);
             let det = u + v + w;
             let az = s.z * a2;
             let bz = s.z * b2;
@@ -108,20 +138,15 @@ impl LeafBlock {
             let ti = t_scaled * inv_det;
             let delta_t =
                 t_rounding_bound([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], inv_det);
-            ok[i] = !(outside || det == 0.0 || early || ti <= t_min || ti >= t_max) && ti > delta_t;
+            ok[i] = !(det == 0.0 || early || ti <= t_min || ti >= t_max) && ti > delta_t;
             t[i] = ti;
             inv[i] = inv_det;
-            e[0][i] = u;
-            e[1][i] = v;
-            e[2][i] = w;
         }
-        let (mut hit, mut zeros) = (0u32, 0u32);
+        let mut hit = 0u32;
         for i in 0..LANES {
             hit |= u32::from(ok[i]) << i;
-            zeros |= u32::from(zero[i]) << i;
         }
-        let zeros = zeros & mask;
-        let hit = hit & mask & !zeros;
+        let hit = hit & inside & mask;
         if zeros == 0 {
             // The common case: no lane needs the f64 edge functions.
             let lane = nearest(hit, &t)?;
