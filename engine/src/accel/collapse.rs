@@ -4,11 +4,13 @@
 //! children until eight slots are used or only subtrees of at most `max_leaf` triangles are left,
 //! each of which becomes a leaf child. Such a subtree is not opened further: its triangles are
 //! tested at once in lanes ([`super::leaf`]), which costs about what one triangle does, while
-//! opening it spends node slots and leaves the lanes part empty. obvhs's converter finds the SAH-optimal collapse
-//! by dynamic programming over seven cases per BVH2 node: on the 1M-triangle sphere it took as
-//! long as the PLOC build itself (about 400 ms on one core, 112 MB of decision table), and its
-//! tree traced primary rays in 1-3% fewer instructions than this one (callgrind, packets and
-//! single rays), which has 157k nodes to its 116k and is made on every core.
+//! opening it spends node slots and leaves the lanes part empty (on the 1M sphere: 155k nodes,
+//! 7.6 nodes and 2.5 triangles per primary ray, against 157k, 7.6 and 2.1 opening them).
+//! obvhs's converter finds the SAH-optimal collapse by dynamic programming over seven cases per
+//! BVH2 node: on the 1M-triangle sphere it took as long as the PLOC build itself (about 400 ms
+//! on one core, 112 MB of decision table), and its tree traced primary rays in 1-3% fewer
+//! instructions than the greedy one (callgrind, packets and single rays, before the lanes),
+//! which is made on every core.
 //!
 //! Only the topology is made here (child slots, leaf ranges, the primitive order); the node
 //! origins, scales and quantised child boxes are set afterwards from the exact triangles
