@@ -253,15 +253,10 @@ mod tests {
     use crate::accel::Ray;
     use crate::accel::watertight::{intersect_triangle, with_axes};
 
-    fn hash(mut x: u64) -> u64 {
-        x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        x ^ (x >> 31)
-    }
-
+    /// A uniform float in [0, 1) for key `k` (splitmix64's step, then its finaliser).
     fn unit(k: u64) -> f32 {
-        (hash(k) >> 40) as f32 / (1u64 << 24) as f32
+        use crate::raster::sampling::{hash64, unit};
+        unit(hash64(k.wrapping_add(0x9e37_79b9_7f4a_7c15)))
     }
 
     fn v(k: u64) -> Vec3 {
