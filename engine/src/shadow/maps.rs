@@ -88,9 +88,10 @@ impl ShadowMap {
                 // The span's end lanes well inside one face's pyramid (by 1e-4 of the major
                 // axis, far above rounding): the pyramid is convex, so the lanes between them,
                 // on the segment between their points, are in it too.
-                let first = mask.trailing_zeros() as usize;
-                let last = 31 - mask.leading_zeros() as usize;
                 if mask != 0 {
+                    // (Only here: an empty mask has no last lane.)
+                    let first = mask.trailing_zeros() as usize;
+                    let last = 31 - mask.leading_zeros() as usize;
                     // Its face as `cube_face` picks it (the margin leaves no tie).
                     let clear_face = |l: usize| {
                         let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
