@@ -107,6 +107,75 @@ fn material(rho: f32, emission: f32) -> Material {
     }
 }
 
+/// A patch `side` square at height `h` facing the centre of an emitting wall `2 half` square
+/// in z = 0 (facing +z, E = pi L_e): the stiff case of a tiny element beside a large one.
+struct TinyPatch {
+    half: f32,
+    h: f32,
+    side: f32,
+    rho: f32,
+    l_e: f32,
+}
+
+/// 1 mm, 1 m from a 10 m wall.
+const TINY_PATCH: TinyPatch = TinyPatch {
+    half: 5.0,
+    h: 1.0,
+    side: 1e-3,
+    rho: 0.5,
+    l_e: 1.0,
+};
+
+impl TinyPatch {
+    /// The wall and the patch with their materials.
+    fn polygons(&self) -> Vec<(Vec<Vec3>, Material)> {
+        let (half, h, s2) = (self.half, self.h, self.side / 2.0);
+        let wall = vec![
+            Vec3::new(-half, -half, 0.0),
+            Vec3::new(half, -half, 0.0),
+            Vec3::new(half, half, 0.0),
+            Vec3::new(-half, half, 0.0),
+        ];
+        let patch = vec![
+            Vec3::new(-s2, -s2, h),
+            Vec3::new(-s2, s2, h),
+            Vec3::new(s2, s2, h),
+            Vec3::new(s2, -s2, h),
+        ];
+        vec![
+            (wall, material(0.0, self.l_e)),
+            (patch, material(self.rho, 0.0)),
+        ]
+    }
+
+    /// The closed-form factor from the (differential) patch to the wall: four corner
+    /// rectangles.
+    fn form_factor(&self) -> f64 {
+        let corner = |a: f64, b: f64, c: f64| {
+            let (x, y) = (a / c, b / c);
+            1.0 / (2.0 * std::f64::consts::PI)
+                * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+                    + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+        };
+        let (half, h) = (f64::from(self.half), f64::from(self.h));
+        4.0 * corner(half, half, h)
+    }
+
+    /// The patch's B in `s` is rho E F within 1%.
+    fn assert_received(&self, s: &RadiositySolution, label: &str) {
+        let exact = self.form_factor();
+        let expected = f64::from(self.rho) * std::f64::consts::PI * f64::from(self.l_e) * exact;
+        let tiny = (0..s.mesh.element_count())
+            .find(|&e| s.mesh.element_area[e] < 1e-5)
+            .expect("the tiny element");
+        let b = f64::from(s.element_radiosity[tiny].x);
+        assert!(
+            (b / expected - 1.0).abs() < 0.01,
+            "{label}: B {b} vs rho E F = {expected} (F = {exact})"
+        );
+    }
+}
+
 /// A world with the given polygons (one entity each) and a small camera.
 fn world_of(polygons: &[(Vec<Vec3>, Material)]) -> World {
     let mut world = World::new();
@@ -1256,31 +1325,6 @@ fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
         assert!(d < 1e-3, "{solver}: 10^6 m away, rel L2 {d}");
     }
 
-    // The wall: 10 m square in z = 0 facing +z, emitting E = pi L_e; the patch 1 mm square at
-    // z = 1 facing the wall's centre.
-    let (half, h, side) = (5.0f32, 1.0f32, 1e-3f32);
-    let wall = vec![
-        Vec3::new(-half, -half, 0.0),
-        Vec3::new(half, -half, 0.0),
-        Vec3::new(half, half, 0.0),
-        Vec3::new(-half, half, 0.0),
-    ];
-    let s2 = side / 2.0;
-    let patch = vec![
-        Vec3::new(-s2, -s2, h),
-        Vec3::new(-s2, s2, h),
-        Vec3::new(s2, s2, h),
-        Vec3::new(s2, -s2, h),
-    ];
-    let corner = |a: f64, b: f64, c: f64| {
-        let (x, y) = (a / c, b / c);
-        1.0 / (2.0 * std::f64::consts::PI)
-            * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
-                + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
-    };
-    let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
-    let (rho, l_e) = (0.5f32, 1.0f32);
-    let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
     // Progressive refinement by hemicube shoots from the wall's centre, where a 1 mm patch 1 m
     // away covers a hundredth of a cell: the hemicube's aliasing (Wallace et al. 1989), so it
     // is shot by ray casting here.
@@ -1289,12 +1333,8 @@ fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
         ("gauss-seidel", "raycast"),
         ("progressive", "raycast"),
     ] {
-        let polygons = vec![
-            (wall.clone(), material(0.0, l_e)),
-            (patch.clone(), material(rho, 0.0)),
-        ];
         let (s, _) = solve(
-            world_of(&polygons),
+            world_of(&TINY_PATCH.polygons()),
             &[
                 ("patch_size", "20"),
                 ("solver", solver),
@@ -1303,14 +1343,7 @@ fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
                 ("hemicube_resolution", "256"),
             ],
         );
-        let tiny = (0..s.mesh.element_count())
-            .find(|&e| s.mesh.element_area[e] < 1e-5)
-            .expect("the tiny element");
-        let b = f64::from(s.element_radiosity[tiny].x);
-        assert!(
-            (b / expected - 1.0).abs() < 0.01,
-            "{solver} {method}: B {b} vs rho E F = {expected} (F = {exact})"
-        );
+        TINY_PATCH.assert_received(&s, &format!("{solver} {method}"));
     }
 }
 
@@ -1466,42 +1499,11 @@ fn hierarchical_radiosity_in_the_furnace_reaches_e_over_one_minus_rho_or_says_it
 /// origin gives the same B.
 #[test]
 fn hierarchical_radiosity_keeps_tiny_patches_and_far_scenes() {
-    let (half, h, side) = (5.0f32, 1.0f32, 1e-3f32);
-    let wall = vec![
-        Vec3::new(-half, -half, 0.0),
-        Vec3::new(half, -half, 0.0),
-        Vec3::new(half, half, 0.0),
-        Vec3::new(-half, half, 0.0),
-    ];
-    let s2 = side / 2.0;
-    let patch = vec![
-        Vec3::new(-s2, -s2, h),
-        Vec3::new(-s2, s2, h),
-        Vec3::new(s2, s2, h),
-        Vec3::new(s2, -s2, h),
-    ];
-    let corner = |a: f64, b: f64, c: f64| {
-        let (x, y) = (a / c, b / c);
-        1.0 / (2.0 * std::f64::consts::PI)
-            * (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
-                + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
-    };
-    let exact = 4.0 * corner(f64::from(half), f64::from(half), f64::from(h));
-    let (rho, l_e) = (0.5f32, 1.0f32);
-    let expected = f64::from(rho) * std::f64::consts::PI * f64::from(l_e) * exact;
-    let polygons = vec![(wall, material(0.0, l_e)), (patch, material(rho, 0.0))];
     let (s, _) = solve(
-        world_of(&polygons),
+        world_of(&TINY_PATCH.polygons()),
         &[("patch_size", "20"), ("solver", "hierarchical")],
     );
-    let tiny = (0..s.mesh.element_count())
-        .find(|&e| s.mesh.element_area[e] < 1e-5)
-        .expect("the tiny element");
-    let b = f64::from(s.element_radiosity[tiny].x);
-    assert!(
-        (b / expected - 1.0).abs() < 0.01,
-        "B {b} vs rho E F = {expected} (F = {exact})"
-    );
+    TINY_PATCH.assert_received(&s, "hierarchical");
 
     let far = Transform::from_translation(Vec3::new(1e6, -1e6, 1e6));
     let settings = [("patch_size", "0.3"), ("solver", "hierarchical")];
