@@ -245,7 +245,7 @@ fn hierarchical(epsilon: &str) {
         s.mesh.element_count(),
         s.seconds.form_factors
     );
-    for patch in ["0.08", "0.051", "0.0161"] {
+    for patch in ["0.08", "0.051", "0.0195"] {
         reset_peak();
         let (_, s, seconds) = run(&[
             ("solver", "hierarchical"),

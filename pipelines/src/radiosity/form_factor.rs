@@ -8,6 +8,8 @@
 
 use glam::{DVec3, Vec3};
 
+use super::edge_angle::edge_angle;
+
 /// Corners a clipped polygon can have (a quad cut by one plane gains at most one).
 const MAX_CORNERS: usize = 8;
 
@@ -50,7 +52,7 @@ pub fn point_to_polygon(x: Vec3, n: Vec3, polygon: &[Vec3]) -> f32 {
         if c <= 1e-12 * a.length() * b.length() || c == 0.0 {
             continue;
         }
-        let beta = c.atan2(a.dot(b));
+        let beta = edge_angle(c, a.dot(b));
         sum += beta * n.dot(cross) / c;
     }
     let f = (sum.abs() / (2.0 * std::f64::consts::PI)) as f32;

@@ -254,21 +254,27 @@ where
         weight,
         visible,
     };
-    let per_root: Vec<(Vec<Link>, u64)> = hierarchy
-        .roots
+    // Pairs of roots, not roots, are the parallel tasks: one big wall's links are a large
+    // share of the work, and a task per root left a core idle for much of the refinement.
+    let roots = &hierarchy.roots;
+    let polygon = |n: u32| hierarchy.nodes[n as usize].polygon;
+    let pairs: Vec<(u32, u32)> = roots
+        .iter()
+        .flat_map(|&p| roots.iter().map(move |&q| (p, q)))
+        .filter(|&(p, q)| polygon(p) != polygon(q))
+        .collect();
+    let per_pair: Vec<(Vec<Link>, u64)> = pairs
         .par_iter()
-        .map(|&p| {
+        .with_max_len(1)
+        .map(|&(p, q)| {
             let (mut out, mut rays) = (Vec::new(), 0u64);
-            for &q in &hierarchy.roots {
-                if hierarchy.nodes[q as usize].polygon != hierarchy.nodes[p as usize].polygon {
-                    refiner.refine(p, q, &mut out, &mut rays);
-                }
-            }
+            refiner.refine(p, q, &mut out, &mut rays);
             (out, rays)
         })
         .collect();
-    let rays = per_root.iter().map(|(_, r)| r).sum();
-    let mut links: Vec<Link> = per_root.into_iter().flat_map(|(l, _)| l).collect();
+    let rays = per_pair.iter().map(|(_, r)| r).sum();
+    // In pair order, so each receiver's links keep the order a serial refinement gives.
+    let mut links: Vec<Link> = per_pair.into_iter().flat_map(|(l, _)| l).collect();
     links.par_sort_by_key(|l| l.receiver);
     let mut groups = Vec::new();
     let mut start = 0usize;

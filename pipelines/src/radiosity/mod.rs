@@ -13,6 +13,7 @@ pub mod ambient;
 pub mod detail_cover;
 pub mod discontinuity;
 pub mod display;
+pub mod edge_angle;
 pub mod final_gather;
 pub mod form_factor;
 pub mod hemicube;
