@@ -1347,12 +1347,14 @@ fn far_scenes_and_tiny_patches_keep_their_radiosity_with_every_solver() {
     }
 }
 
-/// The ambient `I_a` without a matrix: progressive refinement sums each element's hemicube row
-/// and drops it, so every element receives exactly what the dense matrix's row sums give.
+/// The ambient `I_a` without a matrix: progressive refinement and hierarchical radiosity cast
+/// rays for each element's `sum_j F_ej` (a hemicube each would cost the whole matrix). On a
+/// floor and a wall meeting at a right angle, open above, every element's share of the sky
+/// matches the closed form (the analytic point-to-polygon factor to the other surface, averaged
+/// over the element) within the rays' stratified error, as the dense matrix's row sums do.
 #[test]
-fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
-    // A floor and a wall meeting at a right angle, open above: the wall hides part of the
-    // floor's sky.
+fn the_ambient_light_without_a_matrix_sees_the_sky_the_closed_form_gives() {
+    use foley::pipelines::radiosity::form_factor::point_to_polygon;
     let floor = vec![
         Vec3::new(0.0, 0.0, 1.0),
         Vec3::new(1.0, 0.0, 1.0),
@@ -1365,27 +1367,58 @@ fn progressive_refinement_receives_the_same_ambient_light_without_a_matrix() {
         Vec3::new(1.0, 1.0, 0.0),
         Vec3::new(0.0, 1.0, 0.0),
     ];
+    let (rho, i_a) = (0.6, 0.2);
     let with = |solver: &str| {
         let mut world = world_of(&[
-            (floor.clone(), material(0.6, 0.0)),
-            (wall.clone(), material(0.6, 0.0)),
+            (floor.clone(), material(rho, 0.0)),
+            (wall.clone(), material(rho, 0.0)),
         ]);
-        world.insert_resource(foley::engine::scene::Ambient(Vec3::splat(0.2)));
-        solve(world, &[("patch_size", "0.25"), ("solver", solver)]).0
+        world.insert_resource(foley::engine::scene::Ambient(Vec3::splat(i_a)));
+        solve(world, &[("patch_size", "0.25"), ("solver", solver)])
     };
-    let (dense, shot) = (with("gauss-seidel"), with("progressive"));
-    assert!(shot.element_form_factors.data.is_empty());
-    assert_eq!(dense.element_emission.len(), shot.element_emission.len());
-    let open = std::f32::consts::PI * 0.6 * 0.2;
-    for (e, (a, b)) in dense
-        .element_emission
-        .iter()
-        .zip(&shot.element_emission)
-        .enumerate()
-    {
-        assert_eq!(a, b, "element {e}");
-        // Some sky hidden, never more light than the open sky gives.
-        assert!(a.x > 0.0 && a.x < open, "element {e}: {a}");
+    let sky = std::f32::consts::PI * rho * i_a;
+    let (dense, _) = with("gauss-seidel");
+    for solver in ["progressive", "hierarchical"] {
+        let (shot, out) = with(solver);
+        assert!(shot.element_form_factors.data.is_empty(), "{solver}");
+        let m = &shot.mesh;
+        // 64 rays an element, 256 more where they disagree (every element here: a horizon).
+        assert_eq!(
+            out.report.counts["ambient_opening_rays"],
+            m.element_count() as u64 * (64 + 256),
+            "{solver}"
+        );
+        let (mut worst, mut sum) = (0.0f32, 0.0f32);
+        for e in 0..m.element_count() {
+            let n = m.element_normal(e);
+            let other = if n.y > 0.5 { &wall } else { &floor };
+            let c = m.element_corners[e].map(|v| m.positions[v as usize]);
+            // The element's mean of the point factor: a 12 x 12 midpoint grid (bilinear quad).
+            let mut exact = 0.0;
+            for i in 0..12 {
+                for j in 0..12 {
+                    let (u, v) = ((i as f32 + 0.5) / 12.0, (j as f32 + 0.5) / 12.0);
+                    let x = (c[0] * (1.0 - u) + c[1] * u) * (1.0 - v)
+                        + (c[3] * (1.0 - u) + c[2] * u) * v;
+                    exact += point_to_polygon(x, n, other) / 144.0;
+                }
+            }
+            let seen = 1.0 - shot.element_emission[e].x / sky;
+            worst = worst.max((seen - exact).abs());
+            sum += (seen - exact).abs();
+            // The dense matrix's hemicube rows say the same, within the hemicube's own error.
+            let dense_seen = 1.0 - dense.element_emission[e].x / sky;
+            assert!(
+                (dense_seen - exact).abs() < 0.01,
+                "element {e}: hemicube {dense_seen}, exact {exact}"
+            );
+        }
+        let mean = sum / m.element_count() as f32;
+        eprintln!("{solver}: opening against the closed form: worst {worst:.4}, mean {mean:.4}");
+        assert!(
+            worst < 0.03 && mean < 0.01,
+            "{solver}: worst {worst}, mean {mean}"
+        );
     }
 }
 

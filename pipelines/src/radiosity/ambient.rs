@@ -27,7 +27,7 @@ pub fn reflected_ambient_light(
 }
 
 /// As [`reflected_ambient_light`], from each element's row sum `seen = sum_j F_ej` (computed
-/// without a matrix by progressive refinement, [`super::shot_rows::element_row_sums`]).
+/// without a matrix by rays, [`super::openings::seen_by_rays`]).
 #[must_use]
 pub fn reflected_ambient_light_seen(
     seen: &[f32],

@@ -22,6 +22,7 @@ pub mod hierarchy;
 pub mod links;
 pub mod matrix;
 pub mod meshing;
+pub mod openings;
 pub mod punctual;
 pub mod ray_cast;
 pub mod recipe;

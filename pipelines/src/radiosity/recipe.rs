@@ -17,7 +17,7 @@ use std::time::Instant;
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleLabel;
 use bevy_ecs::schedule::common_conditions::not;
-use foley_engine::accel::SceneBvh;
+use foley_engine::accel::{Ray, SceneBvh};
 use foley_engine::batch::{WorldBatch, WorldOrigin, choose_world_origin, transform_to_world};
 use foley_engine::display::overflow::{apply_overflow, apply_overflow_control};
 use foley_engine::features::SceneFeatures;
@@ -50,9 +50,10 @@ use super::hierarchy::ElementHierarchy;
 use super::links::{LinkSettings, refine_links};
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
+use super::openings::seen_by_rays;
 use super::punctual::reflected_direct_light;
 use super::ray_cast::ray_cast_form_factors;
-use super::shot_rows::{element_row_sums, shoot_progressively, shot_bytes};
+use super::shot_rows::{shoot_progressively, shot_bytes};
 use super::solve::progressive::ambient_term;
 use super::solve::{
     HierarchicalSystem, RadiosityEquation, ShootingSystem, Solution, Status, Step, Stopping,
@@ -348,8 +349,10 @@ pub fn shoot_punctual_lights(
 /// First pass, step 3b: what the elements reflect of the ambient light `I_a` arriving from
 /// the open environment (the share of their hemisphere no patch covers) joins E.
 pub fn receive_ambient_light(
+    world: Res<WorldBatch>,
     settings: Res<RadiositySettings>,
     mut solution: ResMut<RadiositySolution>,
+    mut counts: ResMut<RenderCounts>,
 ) {
     let s = &mut *solution;
     let ambient = s.key.as_ref().map_or(Vec3::ZERO, |k| k.ambient);
@@ -359,12 +362,13 @@ pub fn receive_ambient_light(
     let reflected = if settings.dense() {
         reflected_ambient_light(&s.element_form_factors, &s.element_reflectance, ambient)
     } else {
-        // No matrix: each element's row sum from a hemicube of its own, summed and dropped.
-        let seen = element_row_sums(
-            &s.mesh,
-            settings.hemicube_resolution,
-            1e-5 * extent(&s.mesh),
-        );
+        // No matrix: each element's row sum by rays (a hemicube each would cost the matrix).
+        let bvh = visibility_of(&world);
+        let blocked = |origin: Vec3, direction: Vec3| {
+            Ray::new(origin, direction, 0.0, f32::INFINITY).is_ok_and(|r| bvh.occluded(&r, None))
+        };
+        let (seen, rays) = seen_by_rays(&s.mesh, 1e-4 * extent(&s.mesh), &blocked);
+        counts.set("ambient_opening_rays", rays);
         reflected_ambient_light_seen(&seen, &s.element_reflectance, ambient)
     };
     for (e, r) in s.element_emission.iter_mut().zip(reflected) {

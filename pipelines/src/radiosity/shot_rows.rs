@@ -80,32 +80,3 @@ pub fn shoot_progressively(
         }
     }
 }
-
-/// The share of each element's hemisphere that sees some patch, `sum_j F_ej`, by a hemicube
-/// per element (rows in parallel, each summed and dropped): the ambient term's input when no
-/// matrix is kept.
-#[must_use]
-pub fn element_row_sums(mesh: &PatchMesh, resolution: u32, near: f32) -> Vec<f32> {
-    use rayon::prelude::*;
-    let scene = HemicubeScene::new(mesh, near);
-    let deltas = DeltaFormFactors::new(resolution);
-    (0..mesh.element_count())
-        .into_par_iter()
-        .map_init(
-            || (HemicubeScratch::default(), vec![0.0f32; mesh.patch_count()]),
-            |(scratch, row), e| {
-                row.iter_mut().for_each(|x| *x = 0.0);
-                hemicube_row(
-                    &scene,
-                    &deltas,
-                    mesh.element_centre[e],
-                    mesh.element_normal(e),
-                    mesh.element_patch[e],
-                    scratch,
-                    row,
-                );
-                row.iter().sum()
-            },
-        )
-        .collect()
-}

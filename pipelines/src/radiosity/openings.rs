@@ -1,0 +1,97 @@
+//! The share of each element's hemisphere that sees some surface, `sum_j F_ej`, by casting
+//! rays: the ambient term's input ([`super::ambient`]) when no matrix is kept.
+//!
+//! `sum_j F_ej` is the element's mean, over its area, of the cosine-weighted fraction of
+//! directions that meet a surface; so rays from stratified points of the element, in
+//! cosine-distributed stratified directions, estimate it without bias. A hemicube per element
+//! gave the same sum at the cost of a whole form-factor matrix (n hemicubes before the first
+//! shot of progressive refinement: about 15 minutes at 10^5 elements on 2 cores); the rays
+//! cost a few seconds there. A ray that meets the back of a one-sided surface is blocked too:
+//! the environment does not shine through it.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::meshing::{NO_CORNER, PatchMesh};
+use super::ray_cast::{point_on, unit_sample};
+use foley_engine::raster::sampling::{hash64, unit};
+
+/// Rays per element at first: 8 x 8 direction strata. An element whose rays all agree (sky
+/// wholly open or closed) keeps that answer.
+pub const OPENING_RAYS: u32 = 64;
+
+/// Rays per element where the first ones disagree (a horizon crosses the hemisphere): 16 x 16
+/// strata, about 1% of the hemisphere's error where 64 left about 2.5%.
+pub const OPENING_RAYS_AT_HORIZONS: u32 = 256;
+
+/// `sum_j F_ej` for every element of `mesh` ([`OPENING_RAYS`], then
+/// [`OPENING_RAYS_AT_HORIZONS`] where they disagree), elements in parallel, with the rays cast.
+/// `blocked(origin, direction)` says whether a ray meets any surface; origins are lifted
+/// `offset` metres off the element.
+#[must_use]
+pub fn seen_by_rays<B>(mesh: &PatchMesh, offset: f32, blocked: &B) -> (Vec<f32>, u64)
+where
+    B: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    let per_element: Vec<(f32, u32)> = (0..mesh.element_count())
+        .into_par_iter()
+        .map(|e| {
+            let first = share_blocked(mesh, e, OPENING_RAYS, 0, offset, blocked);
+            if first == 0 || first == OPENING_RAYS {
+                (first as f32 / OPENING_RAYS as f32, OPENING_RAYS)
+            } else {
+                let n = OPENING_RAYS_AT_HORIZONS;
+                let second = share_blocked(mesh, e, n, 1, offset, blocked);
+                (second as f32 / n as f32, OPENING_RAYS + n)
+            }
+        })
+        .collect();
+    let rays = per_element.iter().map(|&(_, r)| u64::from(r)).sum();
+    (per_element.into_iter().map(|(s, _)| s).collect(), rays)
+}
+
+/// How many of `rays` (a square number: a grid of direction strata) from element `e` are
+/// blocked; `round` reseeds the jitter.
+fn share_blocked<B>(
+    mesh: &PatchMesh,
+    e: usize,
+    rays: u32,
+    round: u64,
+    offset: f32,
+    blocked: &B,
+) -> u32
+where
+    B: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    let side = (rays as f32).sqrt().round() as u32;
+    debug_assert_eq!(side * side, rays);
+    let n = mesh.element_normal(e);
+    let (tx, ty) = n.any_orthonormal_pair();
+    let corners = mesh.element_corners[e].map(|v| {
+        if v == NO_CORNER {
+            Vec3::ZERO
+        } else {
+            mesh.positions[v as usize]
+        }
+    });
+    let tri = mesh.element_corners[e][3] == NO_CORNER;
+    let seed = hash64((e as u64).wrapping_mul(4) ^ round ^ 0x6f70_656e_696e_6773);
+    let mut hits = 0u32;
+    for k in 0..rays {
+        let h = hash64(seed ^ u64::from(k));
+        let (ju, jv) = (unit(h), unit(hash64(h)));
+        // Direction strata on a grid, positions from a stride through the element's own
+        // Hammersley set, so the two do not line up.
+        let u = ((k % side) as f32 + ju) / side as f32;
+        let v = ((k / side) as f32 + jv) / side as f32;
+        let at = point_on(&corners, tri, unit_sample((k * 37 + 11) % rays, rays));
+        // Cosine-distributed (Malley): a uniform point of the disk, lifted.
+        let (r, phi) = (u.sqrt(), std::f32::consts::TAU * v);
+        let up = (1.0 - u).max(0.0).sqrt();
+        let d = tx * (r * phi.cos()) + ty * (r * phi.sin()) + n * up;
+        if blocked(at + n * offset, d) {
+            hits += 1;
+        }
+    }
+    hits
+}
