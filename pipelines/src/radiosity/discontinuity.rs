@@ -127,11 +127,14 @@ fn distance_to_line(x: Vec3, a: Vec3, b: Vec3) -> f32 {
 }
 
 /// The contact segments of every polygon: where another polygon touches it, passes through it,
-/// or (coplanar) has an edge across its interior. `tol` is the distance below which points are
+/// or (coplanar) has an edge across its interior, and the outline of a parallel polygon lying
+/// in front of it closer than `gap` (a lamp just below a ceiling: what it hides has an edge as
+/// sharp as the gap, narrower than an element). `tol` is the distance below which points are
 /// on a plane or line (metres).
 #[must_use]
-pub fn contact_segments(polygons: &[Outline<'_>], tol: f32) -> Vec<Vec<[Vec3; 2]>> {
-    let boxes: Vec<(Vec3, Vec3)> = polygons.iter().map(|p| bounds(p.corners, tol)).collect();
+pub fn contact_segments(polygons: &[Outline<'_>], tol: f32, gap: f32) -> Vec<Vec<[Vec3; 2]>> {
+    let pad = tol.max(gap);
+    let boxes: Vec<(Vec3, Vec3)> = polygons.iter().map(|p| bounds(p.corners, pad)).collect();
     // Sweep over x: only polygons whose bounds overlap can touch.
     let mut order: Vec<usize> = (0..polygons.len()).collect();
     order.sort_by(|&a, &b| boxes[a].0.x.total_cmp(&boxes[b].0.x).then(a.cmp(&b)));
@@ -146,18 +149,22 @@ pub fn contact_segments(polygons: &[Outline<'_>], tol: f32) -> Vec<Vec<[Vec3; 2]
                 continue;
             }
             for (p, q) in [(i, j), (j, i)] {
-                contacts_of(&polygons[p], &polygons[q], tol, &mut out[p]);
+                contacts_of(&polygons[p], &polygons[q], tol, gap, &mut out[p]);
             }
         }
     }
     out
 }
 
-/// Adds to `out` the contact segments polygon `q` makes on `p`.
-fn contacts_of(p: &Outline<'_>, q: &Outline<'_>, tol: f32, out: &mut Vec<[Vec3; 2]>) {
+/// Adds to `out` the contact segments polygon `q` makes on `p`: where it meets `p`'s plane,
+/// or its edges if it lies in that plane or parallel in front of `p` within `gap`.
+fn contacts_of(p: &Outline<'_>, q: &Outline<'_>, tol: f32, gap: f32, out: &mut Vec<[Vec3; 2]>) {
     let (pc, n) = (p.corners, p.normal);
-    let coplanar = q.corners.iter().all(|x| n.dot(*x - pc[0]).abs() <= tol);
-    let candidates: Vec<[Vec3; 2]> = if coplanar {
+    let height: Vec<f32> = q.corners.iter().map(|x| n.dot(*x - pc[0])).collect();
+    let coplanar = height.iter().all(|h| h.abs() <= tol);
+    // Parallel and just in front: the edge of what it hides on p is as sharp as the gap.
+    let hovering = q.normal.dot(n).abs() > PARALLEL && height.iter().all(|h| *h > tol && *h <= gap);
+    let candidates: Vec<[Vec3; 2]> = if coplanar || hovering {
         (0..q.corners.len())
             .map(|i| [q.corners[i], q.corners[(i + 1) % q.corners.len()]])
             .collect()
@@ -167,14 +174,14 @@ fn contacts_of(p: &Outline<'_>, q: &Outline<'_>, tol: f32, out: &mut Vec<[Vec3; 
             .collect()
     };
     for s in candidates {
+        // Onto p's plane (a section is on it within tol, a hovering edge is moved there).
+        let s = s.map(|x| x - n * n.dot(x - pc[0]));
         let Some(s) = clip_segment(s, pc, n, tol) else {
             continue;
         };
         if along_boundary(s, pc, tol) {
             continue;
         }
-        // Project onto p's plane (the section is on it within tol).
-        let s = s.map(|x| x - n * n.dot(x - pc[0]));
         let duplicate = out.iter().any(|o| {
             (o[0].distance(s[0]) <= tol && o[1].distance(s[1]) <= tol)
                 || (o[0].distance(s[1]) <= tol && o[1].distance(s[0]) <= tol)
@@ -295,6 +302,10 @@ fn worst_corner(p: &[Vec3], n: Vec3) -> f32 {
 
 /// Two polygons face the same way when their normals' dot product is above this.
 const SAME_FACING: f32 = 1.0 - 1e-5;
+
+/// Two planes are parallel when their normals' dot product is above this in magnitude (about
+/// 0.8 degrees).
+const PARALLEL: f32 = 1.0 - 1e-4;
 
 /// Below this sine a corner is straight (a point on an edge): about 0.06 degrees.
 const STRAIGHT: f32 = 1e-3;
@@ -446,7 +457,7 @@ mod tests {
                 normal: Vec3::X,
             },
         ];
-        let c = contact_segments(&outlines, 1e-5);
+        let c = contact_segments(&outlines, 1e-5, 0.0);
         assert_eq!(c[0].len(), 1);
         assert!(
             c[1].is_empty(),

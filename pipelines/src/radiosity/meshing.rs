@@ -350,7 +350,10 @@ pub fn mesh_surfaces(world: &WorldBatch, patch_size: f32, element_size: f32) -> 
     };
     let mut mesh = PatchMesh::default();
     let raw = merge_polygons(world, &mut edges, extent, &mut mesh.degenerate);
-    let mut raw = split_at_contacts(raw, &mut edges, extent, &mut mesh);
+    // A parallel surface this close hides a part of another with an edge sharper than an
+    // element: the outline is cut like a contact.
+    let gap = 0.5 * patch_size.min(element_size);
+    let mut raw = split_at_contacts(raw, &mut edges, (extent, gap), &mut mesh);
     // Edge ids once the corners are final.
     for p in &mut raw {
         let m = p.corners.len();
@@ -495,7 +498,7 @@ fn merge_polygons(
 fn split_at_contacts(
     raw: Vec<RawPolygon>,
     edges: &mut Edges,
-    extent: f32,
+    (extent, gap): (f32, f32),
     mesh: &mut PatchMesh,
 ) -> Vec<RawPolygon> {
     // Ten quanta: points closer than this to a plane or line are on it.
@@ -513,7 +516,7 @@ fn split_at_contacts(
             normal: p.normal,
         })
         .collect();
-    let contacts = contact_segments(&outlines, tol);
+    let contacts = contact_segments(&outlines, tol, gap);
     // Cut along the contact lines, corners snapped.
     let mut pieces: Vec<(usize, Vec<Vec3>, Vec<[Vec3; 2]>)> = Vec::with_capacity(raw.len());
     for (i, p) in raw.iter().enumerate() {
@@ -983,6 +986,51 @@ pub(crate) mod tests {
         })
     }
 
+    /// Asserts that the elements `plane` of the 2 x 2 plane y = 0 keep its area, that none
+    /// straddles an edge of `foot`, and that every corner of `foot` is an element corner.
+    fn assert_plane_cut_at(m: &PatchMesh, plane: &[usize], foot: &[Vec3; 4], label: &str) {
+        // The plane's area is kept.
+        let area: f32 = plane.iter().map(|&e| m.element_area[e]).sum();
+        assert!((area - 4.0).abs() < 1e-4, "{label}: plane area {area}");
+        for i in 0..4 {
+            let (a, b) = (foot[i], foot[(i + 1) % 4]);
+            let len = a.distance(b);
+            let u = (b - a) / len;
+            let normal = Vec3::Y.cross(u);
+            for &e in plane {
+                let c = element_outline(&m, e);
+                let side: Vec<f32> = c.iter().map(|p| normal.dot(*p - a)).collect();
+                // Where the footprint edge's line crosses the element, along the edge.
+                let mut along = Vec::new();
+                for k in 0..c.len() {
+                    let l = (k + 1) % c.len();
+                    if side[k] * side[l] < 0.0 && side[k].abs().min(side[l].abs()) > 1e-5 {
+                        let t = side[k] / (side[k] - side[l]);
+                        along.push(u.dot(c[k] + (c[l] - c[k]) * t - a));
+                    }
+                }
+                if let (Some(lo), Some(hi)) = (
+                    along.iter().copied().reduce(f32::min),
+                    along.iter().copied().reduce(f32::max),
+                ) {
+                    assert!(
+                        hi <= 1e-4 || lo >= len - 1e-4,
+                        "{label}: element {e} straddles footprint edge {i} over [{lo}, {hi}]"
+                    );
+                }
+            }
+        }
+        // Every footprint corner is a corner of the plane's elements.
+        for &f in foot {
+            assert!(
+                plane
+                    .iter()
+                    .any(|&e| element_outline(&m, e).iter().any(|p| p.distance(f) < 1e-5)),
+                "{label}: footprint corner {f} is no element corner"
+            );
+        }
+    }
+
     #[test]
     fn no_element_of_a_plane_straddles_the_footprint_of_a_box_on_it_or_through_it() {
         for bottom in [0.0, -0.05] {
@@ -993,46 +1041,7 @@ pub(crate) mod tests {
             let plane: Vec<usize> = (0..m.element_count())
                 .filter(|&e| m.element_normal(e).y > 0.99 && m.element_centre[e].y.abs() < 1e-4)
                 .collect();
-            // The plane's area is kept.
-            let area: f32 = plane.iter().map(|&e| m.element_area[e]).sum();
-            assert!((area - 4.0).abs() < 1e-4, "{bottom}: plane area {area}");
-            for i in 0..4 {
-                let (a, b) = (foot[i], foot[(i + 1) % 4]);
-                let len = a.distance(b);
-                let u = (b - a) / len;
-                let normal = Vec3::Y.cross(u);
-                for &e in &plane {
-                    let c = element_outline(&m, e);
-                    let side: Vec<f32> = c.iter().map(|p| normal.dot(*p - a)).collect();
-                    // Where the footprint edge's line crosses the element, along the edge.
-                    let mut along = Vec::new();
-                    for k in 0..c.len() {
-                        let l = (k + 1) % c.len();
-                        if side[k] * side[l] < 0.0 && side[k].abs().min(side[l].abs()) > 1e-5 {
-                            let t = side[k] / (side[k] - side[l]);
-                            along.push(u.dot(c[k] + (c[l] - c[k]) * t - a));
-                        }
-                    }
-                    if let (Some(lo), Some(hi)) = (
-                        along.iter().copied().reduce(f32::min),
-                        along.iter().copied().reduce(f32::max),
-                    ) {
-                        assert!(
-                            hi <= 1e-4 || lo >= len - 1e-4,
-                            "{bottom}: element {e} straddles footprint edge {i} over [{lo}, {hi}]"
-                        );
-                    }
-                }
-            }
-            // Every footprint corner is a corner of the plane's elements.
-            for f in foot {
-                assert!(
-                    plane
-                        .iter()
-                        .any(|&e| element_outline(&m, e).iter().any(|p| p.distance(f) < 1e-5)),
-                    "{bottom}: footprint corner {f} is no element corner"
-                );
-            }
+            assert_plane_cut_at(&m, &plane, &foot, &format!("bottom {bottom}"));
             // No T-vertex between surfaces facing the same way (where a crack or a jump in
             // the interpolated radiosity would show): every such display vertex on a
             // triangle's edge is its end.
@@ -1106,6 +1115,53 @@ pub(crate) mod tests {
             on_contact > 8,
             "{on_contact} plane vertices on the contact lines"
         );
+    }
+
+    #[test]
+    fn a_panel_hovering_just_above_a_plane_cuts_it_at_its_outline_and_a_far_one_does_not() {
+        // A 0.6 m panel turned 20 degrees, one-sided, facing the plane (a lamp under a
+        // ceiling) or away, at `height` above the 2 x 2 plane y = 0; elements 0.25 m, so the
+        // gap below which it cuts is 0.125 m.
+        let (sin, cos) = 20f32.to_radians().sin_cos();
+        let foot = [(-0.3, 0.3), (0.3, 0.3), (0.3, -0.3), (-0.3, -0.3)]
+            .map(|(x, z)| Vec3::new(0.1 + x * cos + z * sin, 0.0, -0.2 - x * sin + z * cos));
+        let plane = quad(
+            Vec3::new(-1.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, -1.0),
+            Vec3::new(-1.0, 0.0, -1.0),
+        );
+        for (height, down, cut) in [
+            (0.01, true, true),
+            (0.01, false, true),
+            (0.1, true, true),
+            (0.2, true, false),
+            (-0.01, true, false),
+        ] {
+            let [a, b, c, d] = foot.map(|p| p + Vec3::Y * height);
+            let panel = if down {
+                quad(d, c, b, a)
+            } else {
+                quad(a, b, c, d)
+            };
+            let w = batch(&[plane.clone(), panel]);
+            let m = mesh_surfaces(&w, 0.25, 0.25);
+            m.validate().unwrap();
+            let label = format!("height {height}, facing down {down}");
+            let on_plane: Vec<usize> = (0..m.element_count())
+                .filter(|&e| m.element_normal(e).y > 0.99 && m.element_centre[e].y.abs() < 1e-4)
+                .collect();
+            if cut {
+                assert_eq!(m.contact_segments, 4, "{label}");
+                assert_plane_cut_at(&m, &on_plane, &foot, &label);
+                // The panel itself is not cut (the plane lies behind it or beyond its edges).
+                let panel = m.element_count() - on_plane.len();
+                assert_eq!(panel, 9, "{label}: the panel's elements");
+            } else {
+                assert_eq!(m.contact_segments, 0, "{label}");
+                assert_eq!(on_plane.len(), 64, "{label}: the plane's 8 x 8 grid");
+            }
+        }
     }
 
     #[test]
