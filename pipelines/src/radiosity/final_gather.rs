@@ -78,6 +78,40 @@ impl Emitter {
     }
 }
 
+/// The share of an emitter's light that reaches `from` (on a surface of unit normal `n`)
+/// past the occluders, estimated on `samples` (equal-area Warn samples of it): each visible
+/// sample weighted by its unoccluded contribution `cos cos' / r^2`, over the sum of those
+/// weights. Exactly 1 where the whole emitter is seen and 0 where it is hidden, so the analytic
+/// form factor times it is noise-free there; in a penumbra the ratio is consistent (its bias
+/// falls as 1 / samples) where the unweighted share of visible samples is not. Samples behind
+/// the tangent plane weigh nothing (the analytic factor has clipped that part away).
+fn visible_share(
+    from: Vec3,
+    n: Vec3,
+    samples: &[LightSource],
+    visible: &impl Fn(Vec3, Vec3) -> bool,
+) -> f32 {
+    let (mut seen, mut all) = (0.0f32, 0.0f32);
+    for s in samples {
+        let d = s.position - from;
+        let r2 = d.length_squared();
+        if r2 <= 0.0 {
+            continue;
+        }
+        let w = n.dot(d).max(0.0) * (-s.frame.z_axis.dot(d)).max(0.0) / (r2 * r2);
+        if w > 0.0 {
+            all += w;
+            if visible(from, s.position) {
+                seen += w;
+            }
+        }
+    }
+    // No sample in front of the tangent plane (the caller's factor says part of the emitter
+    // is): nothing is known about its visibility; unoccluded is right wherever it is wholly
+    // seen, the common case.
+    if all > 0.0 { seen / all } else { 1.0 }
+}
+
 /// Subsets of the pattern for `spp` image samples: the largest divisor of `spp` up to the
 /// pattern's size, so that every subset is taken equally often (each is a fixed part of the
 /// emitter: taking some more often would weight those parts more).
@@ -148,52 +182,23 @@ impl PixelLights<'_> {
         let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
         AREA.with_borrow_mut(|area| {
-            g.sampled_irradiance(p, n, rotation, (k % self.stride, self.stride), area)
+            g.irradiance(p, n, rotation, (k % self.stride, self.stride), area)
         })
     }
 }
 
 impl FinalGather {
-    /// The irradiance at `p` (unit normal `n`, on the lit side) by sampling alone: the
-    /// punctual lights and the samples `subset` of each emitter's pattern (placed by
-    /// `rotation`) as the local pipelines' Warn area-light samples, all through
-    /// `irradiance_at`: unbiased in penumbrae, where [`Self::irradiance`] is not; the display's
-    /// estimator.
-    fn sampled_irradiance(
-        &self,
-        p: Vec3,
-        n: Vec3,
-        rotation: (f32, f32),
-        subset: (u32, u32),
-        area: &mut Vec<LightSource>,
-    ) -> Vec3 {
-        let Some(bvh) = &self.bvh else {
-            return Vec3::ZERO;
-        };
-        area.clear();
-        for emitter in &self.emitters {
-            emitter.pattern.sample_subset_into(rotation, subset, area);
-        }
-        irradiance_at(
-            p,
-            n,
-            self.punctual.iter().chain(area.iter()),
-            self.offset,
-            self.far,
-            &|a, b| bvh.visible(a, b),
-        )
-    }
-
     /// The irradiance at `p` (unit normal `n`, on the lit side): the punctual lights'
     /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
-    /// analytic and V the share of its pattern's samples (placed by `rotation`) that `p` sees:
-    /// noise-free wherever an emitter is wholly seen or hidden, even beside its edge (a closed
-    /// room's walls).
+    /// analytic and V its [`visible_share`] on the samples `subset` of its pattern (placed by
+    /// `rotation`): noise-free wherever an emitter is wholly seen or hidden, even beside its
+    /// edge (a closed room's walls), consistent in penumbrae.
     fn irradiance(
         &self,
         p: Vec3,
         n: Vec3,
         rotation: (f32, f32),
+        subset: (u32, u32),
         area: &mut Vec<LightSource>,
     ) -> Vec3 {
         let Some(bvh) = &self.bvh else {
@@ -208,12 +213,8 @@ impl FinalGather {
                 continue;
             }
             area.clear();
-            emitter.pattern.samples_into(rotation, area);
-            if area.is_empty() {
-                continue;
-            }
-            let seen = area.iter().filter(|s| visible(from, s.position)).count();
-            h += emitter.exitance * (f * seen as f32 / area.len() as f32);
+            emitter.pattern.sample_subset_into(rotation, subset, area);
+            h += emitter.exitance * (f * visible_share(from, n, area, &visible));
         }
         h
     }
@@ -245,7 +246,7 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
                 let x = cell_point(&p, k / POINTS_SIDE, k % POINTS_SIDE);
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
-                h += gather.irradiance(x, n, rotation, area);
+                h += gather.irradiance(x, n, rotation, (0, 1), area);
             }
             (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32)
         })
