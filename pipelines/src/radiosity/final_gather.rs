@@ -31,11 +31,12 @@ use foley_engine::raster::sampling::{hash64, unit};
 use foley_engine::report::RenderCounts;
 use glam::Vec3;
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 
 use super::RadiositySettings;
 use super::RadiositySolution;
 use super::form_factor::point_to_polygon;
-use super::meshing::{PatchMesh, triangle_area};
+use super::meshing::{Grid, PatchMesh, Polygon, triangle_area, triangle_vertex};
 use super::punctual::irradiance_at;
 use super::recipe::extent;
 
@@ -59,8 +60,9 @@ fn cell_point(p: &[Vec3; 3], a: usize, b: usize) -> Vec3 {
 /// factor per triangle, exact and noise-free at any distance, even beside its edge); only its
 /// visibility is sampled, by shadow rays towards a stratified pattern of points on it.
 struct Emitter {
-    /// Its triangles, counter-clockwise from the side that emits, with their unit normals.
-    triangles: Vec<([Vec3; 3], Vec3)>,
+    /// Its polygons (convex, counter-clockwise from the side that emits), with their unit
+    /// normals.
+    parts: Vec<(Vec<Vec3>, Vec3)>,
     /// `E = pi L_e`, W/m^2.
     exitance: Vec3,
     /// Where its visibility is sampled ([`SAMPLES_PER_PIXEL`] points a draw).
@@ -70,7 +72,7 @@ struct Emitter {
 impl Emitter {
     /// Its form factor from the differential area at `x` (unit normal `n`), unoccluded.
     fn form_factor(&self, x: Vec3, n: Vec3) -> f32 {
-        self.triangles
+        self.parts
             .iter()
             .filter(|(t, m)| (x - t[0]).dot(*m) > 0.0)
             .map(|(t, _)| point_to_polygon(x, n, t))
@@ -264,13 +266,33 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
         .collect()
 }
 
+/// The corners of a polygon of the mesh, counter-clockwise about its normal.
+fn outline(mesh: &PatchMesh, polygon: &Polygon) -> Vec<Vec3> {
+    let at = |v: u32| mesh.positions[(polygon.first_vertex + v) as usize];
+    match polygon.grid {
+        Grid::Quad { nu, nv, .. } => [(0, 0), (nu, 0), (nu, nv), (0, nv)]
+            .map(|(i, j)| at(j * (nu + 1) + i))
+            .to_vec(),
+        Grid::Triangle { n, .. } => [(0, 0), (n, 0), (0, n)]
+            .map(|(i, j)| at(triangle_vertex(n, i, j)))
+            .to_vec(),
+    }
+}
+
 /// The emitting elements, one emitter per object and exitance: the emitting display
-/// triangles (counter-clockwise from the side that emits).
+/// triangles (counter-clockwise from the side that emits) for its samples, and for its
+/// analytic factor the outlines of the polygons wholly in it (a lamp's one quad, not its
+/// elements' triangles: the factor is evaluated per image sample).
 fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
     // One emitter per object and exitance: two lamps of one object keep their own colours.
     type Key = (u32, [u32; 3]);
-    let mut by_object: std::collections::BTreeMap<Key, (Vec<[Vec3; 3]>, Vec3, f32)> =
-        std::collections::BTreeMap::new();
+    type Parts = (Vec<[Vec3; 3]>, Vec3, f32, BTreeMap<u32, Vec<[Vec3; 3]>>);
+    let polygon_of = |tri: &[u32; 3]| mesh.vertex_polygon[tri[0] as usize];
+    let mut triangles_of = vec![0usize; mesh.polygons.len()];
+    for tri in &mesh.triangles {
+        triangles_of[polygon_of(tri) as usize] += 1;
+    }
+    let mut by_object: BTreeMap<Key, Parts> = BTreeMap::new();
     for (tri, &e) in mesh.triangles.iter().zip(&mesh.triangle_element) {
         let e = e as usize;
         if emission[e].max_element() <= 0.0 {
@@ -284,26 +306,35 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
         entry.0.push(p);
         entry.1 += a * emission[e];
         entry.2 += a;
+        entry.3.entry(polygon_of(tri)).or_default().push(p);
     }
     by_object
         .into_values()
-        .filter(|(_, _, area)| *area > 0.0)
-        .map(|(triangles, power, area)| {
+        .filter(|(_, _, area, _)| *area > 0.0)
+        .map(|(triangles, power, area, polygons)| {
             let exitance = power / area;
             let pattern = AreaEmitter::new(
-                triangles.clone(),
+                triangles,
                 exitance * std::f32::consts::FRAC_1_PI,
                 (false, false),
                 true,
                 SAMPLES_PER_PIXEL,
                 None,
             );
-            let triangles = triangles
-                .into_iter()
-                .map(|t| (t, (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero()))
-                .collect();
+            let mut parts = Vec::new();
+            for (polygon, tris) in polygons {
+                let whole = &mesh.polygons[polygon as usize];
+                if tris.len() == triangles_of[polygon as usize] {
+                    parts.push((outline(mesh, whole), whole.normal));
+                } else {
+                    parts.extend(tris.into_iter().map(|t| {
+                        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                        (t.to_vec(), n)
+                    }));
+                }
+            }
             Emitter {
-                triangles,
+                parts,
                 exitance,
                 pattern,
             }
@@ -392,6 +423,65 @@ pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<Radi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 2 x 2 m square at height 0.5 over the origin, facing down, as `n` equal-area samples.
+    fn square_overhead(n: u32) -> Vec<LightSource> {
+        let [a, b, c, d] =
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let emitter = AreaEmitter::new(
+            vec![[a, b, c], [a, c, d]],
+            Vec3::ONE,
+            (false, false),
+            true,
+            n,
+            None,
+        );
+        let mut samples = Vec::new();
+        emitter.samples_into((0.5, 0.5), &mut samples);
+        samples
+    }
+
+    #[test]
+    fn the_share_seen_is_exact_where_the_emitter_is_wholly_seen_or_hidden() {
+        let samples = square_overhead(16);
+        assert_eq!(samples.len(), 16);
+        assert_eq!(
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| true),
+            1.0
+        );
+        assert_eq!(
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| false),
+            0.0
+        );
+        // Every sample behind the tangent plane: nothing known, taken as seen (the caller's
+        // analytic factor is what weighs).
+        assert_eq!(
+            visible_share(Vec3::ZERO, -Vec3::Y, &samples, &|_, _| false),
+            1.0
+        );
+    }
+
+    #[test]
+    fn the_share_seen_is_the_ratio_of_the_form_factors_not_of_the_areas() {
+        // Only the strip |x| < 0.5 is seen: the light that arrives is the strip's form factor
+        // over the square's (Lambert's closed form), not the strip's half of the area.
+        let samples = square_overhead(1024);
+        let strip =
+            [(-0.5, -1.0), (0.5, -1.0), (0.5, 1.0), (-0.5, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let square =
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let want = point_to_polygon(Vec3::ZERO, Vec3::Y, &strip)
+            / point_to_polygon(Vec3::ZERO, Vec3::Y, &square);
+        let got = visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, b: Vec3| b.x.abs() < 0.5);
+        assert!(
+            (got - want).abs() < 0.01 * want,
+            "share {got}, closed form {want}"
+        );
+        assert!(
+            want > 0.6,
+            "the test must tell it from the area share 0.5: {want}"
+        );
+    }
 
     #[test]
     fn every_subset_is_taken_equally_often() {
