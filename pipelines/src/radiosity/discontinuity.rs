@@ -31,6 +31,8 @@ pub struct Outline<'a> {
     pub corners: &'a [Vec3],
     /// Unit normal.
     pub normal: Vec3,
+    /// Both sides receive (a double-sided surface, meshed once per side after the cuts).
+    pub double_sided: bool,
 }
 
 /// Bounds of a point set, grown by `pad`.
@@ -128,8 +130,8 @@ fn distance_to_line(x: Vec3, a: Vec3, b: Vec3) -> f32 {
 
 /// The contact segments of every polygon: where another polygon touches it, passes through it,
 /// or (coplanar) has an edge across its interior, and the outline of a parallel polygon lying
-/// in front of it closer than `gap` (a lamp just below a ceiling: what it hides has an edge as
-/// sharp as the gap, narrower than an element). `tol` is the distance below which points are
+/// in front of it closer than `gap` and than a quarter of its own diameter (a lamp just below
+/// a ceiling: what it hides has an edge as sharp as the gap, narrower than an element). `tol` is the distance below which points are
 /// on a plane or line (metres).
 #[must_use]
 pub fn contact_segments(polygons: &[Outline<'_>], tol: f32, gap: f32) -> Vec<Vec<[Vec3; 2]>> {
@@ -162,8 +164,19 @@ fn contacts_of(p: &Outline<'_>, q: &Outline<'_>, tol: f32, gap: f32, out: &mut V
     let (pc, n) = (p.corners, p.normal);
     let height: Vec<f32> = q.corners.iter().map(|x| n.dot(*x - pc[0])).collect();
     let coplanar = height.iter().all(|h| h.abs() <= tol);
-    // Parallel and just in front: the edge of what it hides on p is as sharp as the gap.
-    let hovering = q.normal.dot(n).abs() > PARALLEL && height.iter().all(|h| *h > tol && *h <= gap);
+    // Parallel and just in front: the edge of what it hides on p is as sharp as the gap, if
+    // the gap is small against q too (else its penumbra spans its whole footprint: the far
+    // side of a sphere).
+    let (lo, hi) = bounds(q.corners, 0.0);
+    let near = gap.min(HOVER * lo.distance(hi));
+    // In front of a receiving side: p's front, or either side of a double-sided p.
+    let side = if p.double_sided && height[0] < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    let hovering = q.normal.dot(n).abs() > PARALLEL
+        && height.iter().all(|h| side * h > tol && side * h <= near);
     let candidates: Vec<[Vec3; 2]> = if coplanar || hovering {
         (0..q.corners.len())
             .map(|i| [q.corners[i], q.corners[(i + 1) % q.corners.len()]])
@@ -306,6 +319,10 @@ const SAME_FACING: f32 = 1.0 - 1e-5;
 /// Two planes are parallel when their normals' dot product is above this in magnitude (about
 /// 0.8 degrees).
 const PARALLEL: f32 = 1.0 - 1e-4;
+
+/// A parallel polygon in front of another cuts it only within this fraction of its own
+/// diameter.
+const HOVER: f32 = 0.25;
 
 /// Below this sine a corner is straight (a point on an edge): about 0.06 degrees.
 const STRAIGHT: f32 = 1e-3;
@@ -451,10 +468,12 @@ mod tests {
             Outline {
                 corners: &floor,
                 normal: Vec3::Y,
+                double_sided: false,
             },
             Outline {
                 corners: &wall,
                 normal: Vec3::X,
+                double_sided: false,
             },
         ];
         let c = contact_segments(&outlines, 1e-5, 0.0);

@@ -514,6 +514,7 @@ fn split_at_contacts(
         .map(|(p, c)| Outline {
             corners: c,
             normal: p.normal,
+            double_sided: p.double_sided,
         })
         .collect();
     let contacts = contact_segments(&outlines, tol, gap);
