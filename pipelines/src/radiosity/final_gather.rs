@@ -10,15 +10,14 @@
 //!   irradiance from every light, averaged over the element) becomes the emission the solver
 //!   distributes, in place of `E`; the solution is `X' = D + X`, X the indirect light;
 //! - display: the vertices carry `(X' - D + E) / pi` (the indirect light, the emitters' own
-//!   radiance), and each pixel adds `k_d O_d H(p)` at the pixel's point, H from
-//!   [`irradiance_at`] with the emitters as Warn area-light samples (the local pipelines'
-//!   lights), through the same BVH: unbiased, and cheap enough per image sample.
+//!   radiance), and each pixel adds `k_d O_d H(p)` at the pixel's point.
 //!
-//! D's H from an emitter is its analytic point-to-polygon factor (Lambert; exact at any
-//! distance, beside its edge too) times the share of its stratified samples the point sees:
-//! noise-free wherever an emitter is wholly seen or hidden (a closed room's walls), slightly
-//! biased in a penumbra (the share is not weighted by `cos cos / r^2`). D only shapes the
-//! indirect light.
+//! H from an emitter, for D and per pixel alike, is its analytic point-to-polygon factor
+//! (Lambert; exact at any distance, beside its edge too) times the [`visible_share`] of its
+//! stratified samples (each seen one weighted by its `cos cos' / r^2`, through the scene BVH):
+//! noise-free wherever an emitter is wholly seen or hidden (a closed room's lit walls),
+//! consistent in a penumbra. The punctual lights' H is [`irradiance_at`]'s, the local
+//! pipelines' light sources.
 //!
 //! Nothing is counted twice: D leaves the interpolated part exactly as it entered the solve.
 
