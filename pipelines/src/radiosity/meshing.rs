@@ -999,7 +999,7 @@ pub(crate) mod tests {
             let u = (b - a) / len;
             let normal = Vec3::Y.cross(u);
             for &e in plane {
-                let c = element_outline(&m, e);
+                let c = element_outline(m, e);
                 let side: Vec<f32> = c.iter().map(|p| normal.dot(*p - a)).collect();
                 // Where the footprint edge's line crosses the element, along the edge.
                 let mut along = Vec::new();
@@ -1026,7 +1026,7 @@ pub(crate) mod tests {
             assert!(
                 plane
                     .iter()
-                    .any(|&e| element_outline(&m, e).iter().any(|p| p.distance(f) < 1e-5)),
+                    .any(|&e| element_outline(m, e).iter().any(|p| p.distance(f) < 1e-5)),
                 "{label}: footprint corner {f} is no element corner"
             );
         }
