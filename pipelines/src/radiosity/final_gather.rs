@@ -10,15 +10,14 @@
 //!   irradiance from every light, averaged over the element) becomes the emission the solver
 //!   distributes, in place of `E`; the solution is `X' = D + X`, X the indirect light;
 //! - display: the vertices carry `(X' - D + E) / pi` (the indirect light, the emitters' own
-//!   radiance), and each pixel adds `k_d O_d H(p)` at the pixel's point, H from
-//!   [`irradiance_at`] with the emitters as Warn area-light samples (the local pipelines'
-//!   lights), through the same BVH: unbiased, and cheap enough per image sample.
+//!   radiance), and each pixel adds `k_d O_d H(p)` at the pixel's point.
 //!
-//! D's H from an emitter is its analytic point-to-polygon factor (Lambert; exact at any
-//! distance, beside its edge too) times the share of its stratified samples the point sees:
-//! noise-free wherever an emitter is wholly seen or hidden (a closed room's walls), slightly
-//! biased in a penumbra (the share is not weighted by `cos cos / r^2`). D only shapes the
-//! indirect light.
+//! H from an emitter, for D and per pixel alike, is its analytic point-to-polygon factor
+//! (Lambert; exact at any distance, beside its edge too) times the [`visible_share`] of its
+//! stratified samples (each seen one weighted by its `cos cos' / r^2`, through the scene BVH):
+//! noise-free wherever an emitter is wholly seen or hidden (a closed room's lit walls),
+//! consistent in a penumbra. The punctual lights' H is [`irradiance_at`]'s, the local
+//! pipelines' light sources.
 //!
 //! Nothing is counted twice: D leaves the interpolated part exactly as it entered the solve.
 
@@ -31,11 +30,12 @@ use foley_engine::raster::sampling::{hash64, unit};
 use foley_engine::report::RenderCounts;
 use glam::Vec3;
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 
 use super::RadiositySettings;
 use super::RadiositySolution;
 use super::form_factor::point_to_polygon;
-use super::meshing::{PatchMesh, triangle_area};
+use super::meshing::{Grid, PatchMesh, Polygon, triangle_area, triangle_vertex};
 use super::punctual::irradiance_at;
 use super::recipe::extent;
 
@@ -59,8 +59,9 @@ fn cell_point(p: &[Vec3; 3], a: usize, b: usize) -> Vec3 {
 /// factor per triangle, exact and noise-free at any distance, even beside its edge); only its
 /// visibility is sampled, by shadow rays towards a stratified pattern of points on it.
 struct Emitter {
-    /// Its triangles, counter-clockwise from the side that emits, with their unit normals.
-    triangles: Vec<([Vec3; 3], Vec3)>,
+    /// Its polygons (convex, counter-clockwise from the side that emits), with their unit
+    /// normals.
+    parts: Vec<(Vec<Vec3>, Vec3)>,
     /// `E = pi L_e`, W/m^2.
     exitance: Vec3,
     /// Where its visibility is sampled ([`SAMPLES_PER_PIXEL`] points a draw).
@@ -70,12 +71,46 @@ struct Emitter {
 impl Emitter {
     /// Its form factor from the differential area at `x` (unit normal `n`), unoccluded.
     fn form_factor(&self, x: Vec3, n: Vec3) -> f32 {
-        self.triangles
+        self.parts
             .iter()
             .filter(|(t, m)| (x - t[0]).dot(*m) > 0.0)
             .map(|(t, _)| point_to_polygon(x, n, t))
             .sum()
     }
+}
+
+/// The share of an emitter's light that reaches `from` (on a surface of unit normal `n`)
+/// past the occluders, estimated on `samples` (equal-area Warn samples of it): each visible
+/// sample weighted by its unoccluded contribution `cos cos' / r^2`, over the sum of those
+/// weights. Exactly 1 where the whole emitter is seen and 0 where it is hidden, so the analytic
+/// form factor times it is noise-free there; in a penumbra the ratio is consistent (its bias
+/// falls as 1 / samples) where the unweighted share of visible samples is not. Samples behind
+/// the tangent plane weigh nothing (the analytic factor has clipped that part away).
+fn visible_share(
+    from: Vec3,
+    n: Vec3,
+    samples: &[LightSource],
+    visible: &impl Fn(Vec3, Vec3) -> bool,
+) -> f32 {
+    let (mut seen, mut all) = (0.0f32, 0.0f32);
+    for s in samples {
+        let d = s.position - from;
+        let r2 = d.length_squared();
+        if r2 <= 0.0 {
+            continue;
+        }
+        let w = n.dot(d).max(0.0) * (-s.frame.z_axis.dot(d)).max(0.0) / (r2 * r2);
+        if w > 0.0 {
+            all += w;
+            if visible(from, s.position) {
+                seen += w;
+            }
+        }
+    }
+    // No sample in front of the tangent plane (the caller's factor says part of the emitter
+    // is): nothing is known about its visibility; unoccluded is right wherever it is wholly
+    // seen, the common case.
+    if all > 0.0 { seen / all } else { 1.0 }
 }
 
 /// Subsets of the pattern for `spp` image samples: the largest divisor of `spp` up to the
@@ -148,52 +183,23 @@ impl PixelLights<'_> {
         let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
         AREA.with_borrow_mut(|area| {
-            g.sampled_irradiance(p, n, rotation, (k % self.stride, self.stride), area)
+            g.irradiance(p, n, rotation, (k % self.stride, self.stride), area)
         })
     }
 }
 
 impl FinalGather {
-    /// The irradiance at `p` (unit normal `n`, on the lit side) by sampling alone: the
-    /// punctual lights and the samples `subset` of each emitter's pattern (placed by
-    /// `rotation`) as the local pipelines' Warn area-light samples, all through
-    /// `irradiance_at`: unbiased in penumbrae, where [`Self::irradiance`] is not; the display's
-    /// estimator.
-    fn sampled_irradiance(
-        &self,
-        p: Vec3,
-        n: Vec3,
-        rotation: (f32, f32),
-        subset: (u32, u32),
-        area: &mut Vec<LightSource>,
-    ) -> Vec3 {
-        let Some(bvh) = &self.bvh else {
-            return Vec3::ZERO;
-        };
-        area.clear();
-        for emitter in &self.emitters {
-            emitter.pattern.sample_subset_into(rotation, subset, area);
-        }
-        irradiance_at(
-            p,
-            n,
-            self.punctual.iter().chain(area.iter()),
-            self.offset,
-            self.far,
-            &|a, b| bvh.visible(a, b),
-        )
-    }
-
     /// The irradiance at `p` (unit normal `n`, on the lit side): the punctual lights'
     /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
-    /// analytic and V the share of its pattern's samples (placed by `rotation`) that `p` sees:
-    /// noise-free wherever an emitter is wholly seen or hidden, even beside its edge (a closed
-    /// room's walls).
+    /// analytic and V its [`visible_share`] on the samples `subset` of its pattern (placed by
+    /// `rotation`): noise-free wherever an emitter is wholly seen or hidden, even beside its
+    /// edge (a closed room's walls), consistent in penumbrae.
     fn irradiance(
         &self,
         p: Vec3,
         n: Vec3,
         rotation: (f32, f32),
+        subset: (u32, u32),
         area: &mut Vec<LightSource>,
     ) -> Vec3 {
         let Some(bvh) = &self.bvh else {
@@ -208,12 +214,8 @@ impl FinalGather {
                 continue;
             }
             area.clear();
-            emitter.pattern.samples_into(rotation, area);
-            if area.is_empty() {
-                continue;
-            }
-            let seen = area.iter().filter(|s| visible(from, s.position)).count();
-            h += emitter.exitance * (f * seen as f32 / area.len() as f32);
+            emitter.pattern.sample_subset_into(rotation, subset, area);
+            h += emitter.exitance * (f * visible_share(from, n, area, &visible));
         }
         h
     }
@@ -245,7 +247,7 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
                 let x = cell_point(&p, k / POINTS_SIDE, k % POINTS_SIDE);
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
-                h += gather.irradiance(x, n, rotation, area);
+                h += gather.irradiance(x, n, rotation, (0, 1), area);
             }
             (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32)
         })
@@ -263,13 +265,33 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
         .collect()
 }
 
+/// The corners of a polygon of the mesh, counter-clockwise about its normal.
+fn outline(mesh: &PatchMesh, polygon: &Polygon) -> Vec<Vec3> {
+    let at = |v: u32| mesh.positions[(polygon.first_vertex + v) as usize];
+    match polygon.grid {
+        Grid::Quad { nu, nv, .. } => [(0, 0), (nu, 0), (nu, nv), (0, nv)]
+            .map(|(i, j)| at(j * (nu + 1) + i))
+            .to_vec(),
+        Grid::Triangle { n, .. } => [(0, 0), (n, 0), (0, n)]
+            .map(|(i, j)| at(triangle_vertex(n, i, j)))
+            .to_vec(),
+    }
+}
+
 /// The emitting elements, one emitter per object and exitance: the emitting display
-/// triangles (counter-clockwise from the side that emits).
+/// triangles (counter-clockwise from the side that emits) for its samples, and for its
+/// analytic factor the outlines of the polygons wholly in it (a lamp's one quad, not its
+/// elements' triangles: the factor is evaluated per image sample).
 fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
     // One emitter per object and exitance: two lamps of one object keep their own colours.
     type Key = (u32, [u32; 3]);
-    let mut by_object: std::collections::BTreeMap<Key, (Vec<[Vec3; 3]>, Vec3, f32)> =
-        std::collections::BTreeMap::new();
+    type Parts = (Vec<[Vec3; 3]>, Vec3, f32, BTreeMap<u32, Vec<[Vec3; 3]>>);
+    let polygon_of = |tri: &[u32; 3]| mesh.vertex_polygon[tri[0] as usize];
+    let mut triangles_of = vec![0usize; mesh.polygons.len()];
+    for tri in &mesh.triangles {
+        triangles_of[polygon_of(tri) as usize] += 1;
+    }
+    let mut by_object: BTreeMap<Key, Parts> = BTreeMap::new();
     for (tri, &e) in mesh.triangles.iter().zip(&mesh.triangle_element) {
         let e = e as usize;
         if emission[e].max_element() <= 0.0 {
@@ -283,26 +305,35 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
         entry.0.push(p);
         entry.1 += a * emission[e];
         entry.2 += a;
+        entry.3.entry(polygon_of(tri)).or_default().push(p);
     }
     by_object
         .into_values()
-        .filter(|(_, _, area)| *area > 0.0)
-        .map(|(triangles, power, area)| {
+        .filter(|(_, _, area, _)| *area > 0.0)
+        .map(|(triangles, power, area, polygons)| {
             let exitance = power / area;
             let pattern = AreaEmitter::new(
-                triangles.clone(),
+                triangles,
                 exitance * std::f32::consts::FRAC_1_PI,
                 (false, false),
                 true,
                 SAMPLES_PER_PIXEL,
                 None,
             );
-            let triangles = triangles
-                .into_iter()
-                .map(|t| (t, (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero()))
-                .collect();
+            let mut parts = Vec::new();
+            for (polygon, tris) in polygons {
+                let whole = &mesh.polygons[polygon as usize];
+                if tris.len() == triangles_of[polygon as usize] {
+                    parts.push((outline(mesh, whole), whole.normal));
+                } else {
+                    parts.extend(tris.into_iter().map(|t| {
+                        let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero();
+                        (t.to_vec(), n)
+                    }));
+                }
+            }
             Emitter {
-                triangles,
+                parts,
                 exitance,
                 pattern,
             }
@@ -391,6 +422,65 @@ pub fn separate_direct_light(gather: Res<FinalGather>, mut solution: ResMut<Radi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 2 x 2 m square at height 0.5 over the origin, facing down, as `n` equal-area samples.
+    fn square_overhead(n: u32) -> Vec<LightSource> {
+        let [a, b, c, d] =
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let emitter = AreaEmitter::new(
+            vec![[a, b, c], [a, c, d]],
+            Vec3::ONE,
+            (false, false),
+            true,
+            n,
+            None,
+        );
+        let mut samples = Vec::new();
+        emitter.samples_into((0.5, 0.5), &mut samples);
+        samples
+    }
+
+    #[test]
+    fn the_share_seen_is_exact_where_the_emitter_is_wholly_seen_or_hidden() {
+        let samples = square_overhead(16);
+        assert_eq!(samples.len(), 16);
+        assert_eq!(
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| true),
+            1.0
+        );
+        assert_eq!(
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| false),
+            0.0
+        );
+        // Every sample behind the tangent plane: nothing known, taken as seen (the caller's
+        // analytic factor is what weighs).
+        assert_eq!(
+            visible_share(Vec3::ZERO, -Vec3::Y, &samples, &|_, _| false),
+            1.0
+        );
+    }
+
+    #[test]
+    fn the_share_seen_is_the_ratio_of_the_form_factors_not_of_the_areas() {
+        // Only the strip |x| < 0.5 is seen: the light that arrives is the strip's form factor
+        // over the square's (Lambert's closed form), not the strip's half of the area.
+        let samples = square_overhead(1024);
+        let strip =
+            [(-0.5, -1.0), (0.5, -1.0), (0.5, 1.0), (-0.5, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let square =
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
+        let want = point_to_polygon(Vec3::ZERO, Vec3::Y, &strip)
+            / point_to_polygon(Vec3::ZERO, Vec3::Y, &square);
+        let got = visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, b: Vec3| b.x.abs() < 0.5);
+        assert!(
+            (got - want).abs() < 0.01 * want,
+            "share {got}, closed form {want}"
+        );
+        assert!(
+            want > 0.6,
+            "the test must tell it from the area share 0.5: {want}"
+        );
+    }
 
     #[test]
     fn every_subset_is_taken_equally_often() {
