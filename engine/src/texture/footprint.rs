@@ -15,7 +15,7 @@
 use glam::{Vec2, Vec4};
 
 use super::image::Texture;
-use super::sampler::Sampler;
+use super::sampler::{Sampler, floor};
 
 /// Most taps along the major axis of an anisotropic footprint.
 pub const MAX_ANISOTROPY: u32 = 16;
@@ -126,9 +126,15 @@ fn half_box(a: Vec2, b: Vec2) -> Vec2 {
     0.5 * (a.abs() + b.abs())
 }
 
+/// How far from each end of a level's lod range one level alone is read: the coarser level's
+/// weight is the lod fraction remapped continuously from `[BAND, 1 - BAND]` onto `[0, 1]`
+/// (GPUs' "brilinear"), so a quarter of all footprints skip the second bilinear lookup.
+pub const SINGLE_LEVEL_BAND: f32 = 0.125;
+
 /// The mip levels a footprint `width` base-level texels across reads: `None` when it is no
 /// wider than a texel (magnification: the base level), else the finer level and the weight of
-/// the next coarser one. Chosen once per pixel, whatever its number of taps.
+/// the next coarser one (0 where one level alone is read, [`SINGLE_LEVEL_BAND`]). Chosen once
+/// per pixel, whatever its number of taps.
 #[inline(always)]
 pub(crate) fn level_of(texture: &Texture, width: f32) -> Option<(usize, f32)> {
     // log2(width) <= 0 (or NaN) exactly when this holds, so no logarithm is taken then.
@@ -136,9 +142,25 @@ pub(crate) fn level_of(texture: &Texture, width: f32) -> Option<(usize, f32)> {
         return None;
     }
     let last = (texture.levels.len() - 1) as f32;
-    let lod = width.log2().min(last);
-    let l0 = lod.floor();
-    Some((l0 as usize, lod - l0))
+    let lod = log2_approx(width).min(last);
+    let l0 = floor(lod);
+    let t = ((lod - l0 - SINGLE_LEVEL_BAND) / (1.0 - 2.0 * SINGLE_LEVEL_BAND)).clamp(0.0, 1.0);
+    if t >= 1.0 {
+        // The coarser level alone (lod < last here, so it exists).
+        return Some((l0 as usize + 1, 0.0));
+    }
+    Some((l0 as usize, t))
+}
+
+/// `log2(x)` for a finite `x >= 1` within 1.1e-3 (the exponent plus a cubic in the mantissa,
+/// exact at powers of two, increasing): the level choice needs no more, and the C library's
+/// `log2f` was a call per lane out of the tile pass.
+#[inline(always)]
+fn log2_approx(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let exponent = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
+    exponent as f32 + m * (1.420_864_5 + m * (-0.577_250_65 + m * 0.156_386_11))
 }
 
 /// Trilinear lookup at the levels [`level_of`] chose (bounded by a box of half-sides `half`
@@ -301,6 +323,42 @@ mod tests {
         assert!((v - 0.5).abs() < 1e-5, "{v}");
         let smooth = sample_footprint(&t, &Sampler::default(), TextureFilter::Anisotropic, &f).x;
         assert!(smooth > 0.0 && smooth < 1.0);
+    }
+
+    #[test]
+    fn log2_approx_is_close_and_increasing() {
+        let mut previous = f32::NEG_INFINITY;
+        for k in 0..200_000 {
+            let x = 1.0 + k as f32 * 0.01;
+            let (got, want) = (log2_approx(x), x.log2());
+            assert!((got - want).abs() < 1.1e-3, "{x}: {got} vs {want}");
+            assert!(got >= previous, "{x}");
+            previous = got;
+        }
+        for e in 0..120 {
+            let x = 2f32.powi(e);
+            assert_eq!(log2_approx(x), e as f32);
+        }
+    }
+
+    #[test]
+    fn the_coarser_weight_is_continuous_with_single_level_bands() {
+        // Footprint widths sweeping a level: weight 0 (finer alone) near its start, the coarser
+        // alone near its end, and no jump anywhere (the blended value moves by small steps).
+        let t = checker(256);
+        let value = |width: f32| {
+            let (l0, w) = level_of(&t, width).unwrap();
+            l0 as f32 + w
+        };
+        let mut previous = value(1.0001);
+        for k in 1..4000 {
+            let width = 1.0001 + k as f32 * 0.01;
+            let v = value(width);
+            assert!(v >= previous && v - previous < 0.02, "{width}: {previous} -> {v}");
+            previous = v;
+        }
+        assert_eq!(level_of(&t, 4.0 * 2f32.powf(0.1)), Some((2, 0.0)));
+        assert_eq!(level_of(&t, 4.0 * 2f32.powf(0.9)), Some((3, 0.0)));
     }
 
     #[test]

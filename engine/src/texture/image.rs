@@ -22,6 +22,9 @@ pub struct MipLevel {
     pub height: u32,
     /// `width * height` RGBA codes in the texture's [`TexelEncoding`].
     pub texels: Vec<[u8; 4]>,
+    /// The same texels in linear light as 16-bit unorms, the copy the filters read: one load
+    /// gives a texel's four channels with no table look-up per channel (8 bytes a texel).
+    pub linear: Vec<[u16; 4]>,
 }
 
 impl MipLevel {
@@ -31,6 +34,14 @@ impl MipLevel {
     pub fn texel(&self, x: u32, y: u32) -> [u8; 4] {
         debug_assert!(x < self.width && y < self.height);
         self.texels[(y * self.width + x) as usize]
+    }
+
+    /// Texel `i` (row-major) of the linear copy as linear RGBA.
+    #[must_use]
+    #[inline(always)]
+    pub fn filtered(&self, i: usize) -> Vec4 {
+        let [r, g, b, a] = self.linear[i];
+        Vec4::new(f32::from(r), f32::from(g), f32::from(b), f32::from(a)) * (1.0 / 65535.0)
     }
 }
 
@@ -61,14 +72,15 @@ impl Texture {
     ) -> Self {
         assert!(width > 0 && height > 0, "a texture has at least one texel");
         assert_eq!(texels.len(), width as usize * height as usize);
+        let table = encoding.table();
+        // The level being reduced, linear RGBA in f32 (one level at a time, then dropped).
+        let mut linear: Vec<Vec4> = texels.iter().map(|c| decode(table, *c)).collect();
         let mut levels = vec![MipLevel {
             width,
             height,
             texels,
+            linear: linear.iter().map(|v| unorm16(*v)).collect(),
         }];
-        let table = encoding.table();
-        // The level being reduced, linear RGBA in f32 (one level at a time, then dropped).
-        let mut linear: Vec<Vec4> = levels[0].texels.iter().map(|c| decode(table, *c)).collect();
         let (mut w, mut h) = (width, height);
         while w > 1 || h > 1 {
             let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
@@ -77,6 +89,8 @@ impl Texture {
                 width: nw,
                 height: nh,
                 texels: linear.iter().map(|v| encode(encoding, *v)).collect(),
+                // From the f32 reduction itself, not the rounded codes.
+                linear: linear.iter().map(|v| unorm16(*v)).collect(),
             });
             (w, h) = (nw, nh);
         }
@@ -93,10 +107,13 @@ impl Texture {
         (self.levels[0].width, self.levels[0].height)
     }
 
-    /// Bytes the texels of every level take.
+    /// Bytes the texels of every level take: the 8-bit codes and the 16-bit linear copy.
     #[must_use]
     pub fn bytes(&self) -> u64 {
-        self.levels.iter().map(|l| 4 * l.texels.len() as u64).sum()
+        self.levels
+            .iter()
+            .map(|l| 4 * l.texels.len() as u64 + 8 * l.linear.len() as u64)
+            .sum()
     }
 
     /// Texel (x, y) of `level` decoded to linear RGBA.
@@ -124,6 +141,15 @@ pub fn decode(table: &[f32; 256], c: [u8; 4]) -> Vec4 {
         table[c[2] as usize],
         f32::from(c[3]) / 255.0,
     )
+}
+
+/// Linear RGBA in [0, 1] to 16-bit unorms (nearest; clamped, NaN 0). 8-bit linear codes
+/// land exactly (c x 257), sRGB's within 7.7e-6 of their table value.
+fn unorm16(v: Vec4) -> [u16; 4] {
+    v.to_array().map(|x| {
+        let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+        (x * 65535.0).round() as u16
+    })
 }
 
 fn encode(encoding: TexelEncoding, v: Vec4) -> [u8; 4] {
@@ -235,7 +261,25 @@ mod tests {
     #[test]
     fn bytes_count_every_level() {
         let t = Texture::from_rgba8("t", 4, 2, vec![[0; 4]; 8], TexelEncoding::Srgb);
-        // 4x2 + 2x1 + 1x1 texels.
-        assert_eq!(t.bytes(), 4 * (8 + 2 + 1));
+        // 4x2 + 2x1 + 1x1 texels, 4 bytes of codes and 8 of linear copy each.
+        assert_eq!(t.bytes(), 12 * (8 + 2 + 1));
+    }
+
+    #[test]
+    fn linear_copy_matches_the_table() {
+        // Every code of both encodings: the 16-bit copy within half a unorm step of the
+        // table's value (linear codes exactly), alpha linear.
+        for encoding in [TexelEncoding::Srgb, TexelEncoding::Linear] {
+            let texels: Vec<[u8; 4]> = (0..=255u8).map(|c| [c, 255 - c, c / 2, c]).collect();
+            let t = Texture::from_rgba8("codes", 256, 1, texels.clone(), encoding);
+            for (i, c) in texels.iter().enumerate() {
+                let (got, want) = (t.levels[0].filtered(i), decode(encoding.table(), *c));
+                let err = (got - want).abs().max_element();
+                assert!(err <= 0.5 / 65535.0 + 1e-7, "{encoding:?} code {c:?}: {err}");
+                if encoding == TexelEncoding::Linear {
+                    assert_eq!(t.levels[0].linear[i][0], u16::from(c[0]) * 257);
+                }
+            }
+        }
     }
 }

@@ -8,7 +8,7 @@
 //! `magFilter` NEAREST (the texel squares' box integral) and point sampling take the scalar
 //! path per lane.
 
-use glam::Vec2;
+use glam::{Vec2, Vec4};
 
 use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_of, sample_footprint};
 use super::image::{MipLevel, Texture};
@@ -146,7 +146,6 @@ fn filter_lanes(
         }
     }
     let rounds = taps.count[..len].iter().copied().max().unwrap_or(1);
-    let mut sum = [[0.0f32; LANES]; 3];
     let last = texture.levels.len() - 1;
     let (mut finer, mut coarser) = ([&texture.levels[0]; LANES], [&texture.levels[0]; LANES]);
     for l in 0..LANES {
@@ -154,49 +153,45 @@ fn filter_lanes(
         coarser[l] = &texture.levels[(taps.level[l] + 1).min(last)];
     }
     let any_coarser = taps.weight[..len].iter().any(|&t| t > 0.0);
-    let table = texture.encoding.table();
     let (mut u, mut v) = ([0.0f32; LANES], [0.0f32; LANES]);
+    // Each lane's RGBA as one vector through the taps (the lerps and sums in SSE lanes).
+    let mut sum = [Vec4::ZERO; LANES];
     for k in 0..rounds {
         let kf = k as f32;
         for l in 0..LANES {
             u[l] = taps.start[0][l] + kf * taps.step[0][l];
             v[l] = taps.start[1][l] + kf * taps.step[1][l];
         }
-        let mut c = bilinear_lanes(sampler, table, &finer, (&u, &v));
+        let mut c = bilinear_lanes(sampler, &finer, (&u, &v));
         if any_coarser {
-            let d = bilinear_lanes(sampler, table, &coarser, (&u, &v));
-            for ch in 0..3 {
-                for l in 0..LANES {
-                    let t = taps.weight[l];
-                    let blend = c[ch][l] * (1.0 - t) + d[ch][l] * t;
-                    c[ch][l] = if t > 0.0 { blend } else { c[ch][l] };
-                }
-            }
-        }
-        for ch in 0..3 {
+            let d = bilinear_lanes(sampler, &coarser, (&u, &v));
             for l in 0..LANES {
-                sum[ch][l] += if k < taps.count[l] { c[ch][l] } else { 0.0 };
+                let t = taps.weight[l];
+                c[l] = if t > 0.0 { c[l].lerp(d[l], t) } else { c[l] };
             }
         }
-    }
-    for ch in 0..3 {
         for l in 0..LANES {
-            sum[ch][l] /= taps.count[l] as f32;
+            sum[l] += if k < taps.count[l] { c[l] } else { Vec4::ZERO };
         }
     }
-    sum
+    let mut out = [[0.0f32; LANES]; 3];
+    for l in 0..LANES {
+        let c = sum[l] / taps.count[l] as f32;
+        (out[0][l], out[1][l], out[2][l]) = (c.x, c.y, c.z);
+    }
+    out
 }
 
-/// [`Sampler::bilinear`] at every lane, each at its own level, linear RGB. Plain loops over
-/// fixed-size arrays (no `array::from_fn`, whose closures were left out of line here).
+/// [`Sampler::bilinear`] at every lane, each at its own level, linear RGBA per lane. Plain
+/// loops over fixed-size arrays (no `array::from_fn`, whose closures were left out of line
+/// here).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
 fn bilinear_lanes(
     sampler: &Sampler,
-    table: &[f32; 256],
     levels: &[&MipLevel; LANES],
     (u, v): (&Lanes, &Lanes),
-) -> [Lanes; 3] {
+) -> [Vec4; LANES] {
     let (mut fx, mut fy) = ([0.0f32; LANES], [0.0f32; LANES]);
     let (mut x0, mut y0) = ([0i32; LANES], [0i32; LANES]);
     let (mut x1, mut y1) = ([0i32; LANES], [0i32; LANES]);
@@ -223,34 +218,21 @@ fn bilinear_lanes(
     wrap_lanes(sampler.wrap_s, &mut x1, &w);
     wrap_lanes(sampler.wrap_t, &mut y0, &h);
     wrap_lanes(sampler.wrap_t, &mut y1, &h);
-    // Row starts, then the texel reads one by one (decoded through the table: the values
-    // decode gives).
     let (mut r0, mut r1) = ([0usize; LANES], [0usize; LANES]);
     for l in 0..LANES {
         r0[l] = y0[l] as usize * w[l] as usize;
         r1[l] = y1[l] as usize * w[l] as usize;
     }
-    // (AVX2's gathers of the codes and of the table measured 15% slower than these loads.)
-    let mut texels = [[[0.0f32; LANES]; 3]; 4];
+    // The texel reads: one 8-byte load per texel from the 16-bit linear copy (four channels,
+    // no table), then the lerps on the lane's RGBA vector, in the scalar path's order.
+    // (AVX2's gathers of the 8-bit codes and of the table measured 15% slower than loads.)
+    let mut out = [Vec4::ZERO; LANES];
     for l in 0..LANES {
-        let t = &levels[l].texels;
+        let level = levels[l];
         let (a, b) = (x0[l] as usize, x1[l] as usize);
-        let quad = [t[r0[l] + a], t[r0[l] + b], t[r1[l] + a], t[r1[l] + b]];
-        for q in 0..4 {
-            for ch in 0..3 {
-                texels[q][ch][l] = table[quad[q][ch] as usize];
-            }
-        }
-    }
-    let mut out = [[0.0f32; LANES]; 3];
-    for ch in 0..3 {
-        let [t00, t10, t01, t11] = [0, 1, 2, 3].map(|q| &texels[q][ch]);
-        for l in 0..LANES {
-            // Vec4::lerp's form, a (1 - s) + b s, so the bits match the scalar path.
-            let top = t00[l] * (1.0 - fx[l]) + t10[l] * fx[l];
-            let bottom = t01[l] * (1.0 - fx[l]) + t11[l] * fx[l];
-            out[ch][l] = top * (1.0 - fy[l]) + bottom * fy[l];
-        }
+        let top = level.filtered(r0[l] + a).lerp(level.filtered(r0[l] + b), fx[l]);
+        let bottom = level.filtered(r1[l] + a).lerp(level.filtered(r1[l] + b), fx[l]);
+        out[l] = top.lerp(bottom, fy[l]);
     }
     out
 }

@@ -106,27 +106,28 @@ impl Sampler {
         decode(texture.encoding.table(), l.texel(x, y))
     }
 
-    /// The four texels around `uv` at `level`, weighted by distance (bilinear), linear RGBA.
+    /// The four texels around `uv` at `level`, weighted by distance (bilinear), linear RGBA,
+    /// from the level's 16-bit linear copy.
     #[must_use]
     #[inline(always)]
     pub fn bilinear(&self, texture: &Texture, level: usize, uv: Vec2) -> Vec4 {
         let l: &MipLevel = &texture.levels[level];
-        let table = texture.encoding.table();
         let x = self.wrap_s.reduce(uv.x) * l.width as f32 - 0.5;
         let y = self.wrap_t.reduce(uv.y) * l.height as f32 - 0.5;
         let (x0, y0) = (floor(x), floor(y));
         let (fx, fy) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i32, y0 as i32);
         let (xa, xb) = (
-            self.wrap_s.texel(x0, l.width),
-            self.wrap_s.texel(x0 + 1, l.width),
+            self.wrap_s.texel(x0, l.width) as usize,
+            self.wrap_s.texel(x0 + 1, l.width) as usize,
         );
         let (ya, yb) = (
-            self.wrap_t.texel(y0, l.height),
-            self.wrap_t.texel(y0 + 1, l.height),
+            self.wrap_t.texel(y0, l.height) as usize * l.width as usize,
+            self.wrap_t.texel(y0 + 1, l.height) as usize * l.width as usize,
         );
-        let top = decode(table, l.texel(xa, ya)).lerp(decode(table, l.texel(xb, ya)), fx);
-        let bottom = decode(table, l.texel(xa, yb)).lerp(decode(table, l.texel(xb, yb)), fx);
+        // The linear copy: one load per texel (the lane path reads it alike, same bits).
+        let top = l.filtered(ya + xa).lerp(l.filtered(ya + xb), fx);
+        let bottom = l.filtered(yb + xa).lerp(l.filtered(yb + xb), fx);
         top.lerp(bottom, fy)
     }
 }
