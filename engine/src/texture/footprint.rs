@@ -141,15 +141,20 @@ pub(crate) fn level_of(texture: &Texture, width: f32) -> Option<(usize, f32)> {
     if width.is_nan() || width <= 1.0 {
         return None;
     }
-    let last = (texture.levels.len() - 1) as f32;
+    let (level, t) = level_parts(width, (texture.levels.len() - 1) as f32);
+    Some((level as usize, t))
+}
+
+/// [`level_of`]'s arithmetic for `width > 1` with `last` the coarsest level: the level (an
+/// integer) and the next one's weight, by selects only (so the lane path's loop over it
+/// compiles to vector code).
+#[inline(always)]
+pub(crate) fn level_parts(width: f32, last: f32) -> (f32, f32) {
     let lod = log2_approx(width).min(last);
     let l0 = floor(lod);
     let t = ((lod - l0 - SINGLE_LEVEL_BAND) / (1.0 - 2.0 * SINGLE_LEVEL_BAND)).clamp(0.0, 1.0);
-    if t >= 1.0 {
-        // The coarser level alone (lod < last here, so it exists).
-        return Some((l0 as usize + 1, 0.0));
-    }
-    Some((l0 as usize, t))
+    // At t = 1 the coarser level alone (lod < last then, so it exists).
+    if t >= 1.0 { (l0 + 1.0, 0.0) } else { (l0, t) }
 }
 
 /// `log2(x)` for a finite `x >= 1` within 1.1e-3 (the exponent plus a cubic in the mantissa,

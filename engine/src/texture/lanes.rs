@@ -10,7 +10,7 @@
 
 use glam::{Vec2, Vec4};
 
-use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_of, sample_footprint};
+use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_parts, sample_footprint};
 use super::image::{MipLevel, Texture};
 use super::sampler::{Sampler, Wrap, floor};
 use super::{Footprint, TextureMap};
@@ -112,37 +112,44 @@ fn filter_lanes(
         weight: [0.0; LANES],
     };
     if filter != TextureFilter::Bilinear {
+        // sample_footprint's choices lane by lane as selects (its branches' values, the same
+        // bits), so the loop compiles to vector code.
+        let anisotropic = filter == TextureFilter::Anisotropic;
+        let last = (texture.levels.len() - 1) as f32;
         for l in 0..LANES {
-            let p = f.lane(l);
-            let (ax, ay) = (p.ddx * size, p.ddy * size);
-            let (lx, ly) = (ax.length(), ay.length());
-            let (major, minor, axis) = if lx >= ly {
-                (lx, ly, p.ddx)
+            let (ax, ay) = (f.ddx[0][l] * size.x, f.ddx[1][l] * size.y);
+            let (bx, by) = (f.ddy[0][l] * size.x, f.ddy[1][l] * size.y);
+            let (lx, ly) = ((ax * ax + ay * ay).sqrt(), (bx * bx + by * by).sqrt());
+            let along_x = lx >= ly;
+            let (major, minor) = if along_x { (lx, ly) } else { (ly, lx) };
+            let axis = if along_x {
+                [f.ddx[0][l], f.ddx[1][l]]
             } else {
-                (ly, lx, p.ddy)
+                [f.ddy[0][l], f.ddy[1][l]]
             };
-            // As sample_footprint: magnified (level 0 alone) unless the footprint is finite.
-            if !major.is_finite() {
-                continue;
-            }
-            let (n, width) = if filter == TextureFilter::Trilinear || major <= 1.0 {
-                (1, major)
-            } else {
-                let n = (major / minor.max(1e-6))
+            // Not finite: magnified (level 0 alone, one tap at the centre).
+            let finite = major.is_finite();
+            let spread = finite && anisotropic && major > 1.0;
+            let n = if spread {
+                (major / minor.max(1e-6))
                     .ceil()
-                    .clamp(1.0, MAX_ANISOTROPY as f32) as u32;
-                let step = axis / n as f32;
-                let start = p.uv - 0.5 * axis + 0.5 * step;
-                [taps.start[0][l], taps.start[1][l]] = start.to_array();
-                [taps.step[0][l], taps.step[1][l]] = step.to_array();
-                (n, major / n as f32)
+                    .clamp(1.0, MAX_ANISOTROPY as f32)
+            } else {
+                1.0
             };
-            taps.count[l] = n;
-            if let Some((l0, t)) = level_of(texture, width) {
-                let coarser = t > 0.0 && l0 + 1 < texture.levels.len();
-                taps.level[l] = l0;
-                taps.weight[l] = if coarser { t } else { 0.0 };
+            for c in 0..2 {
+                let step = axis[c] / n;
+                let start = f.uv[c][l] - 0.5 * axis[c] + 0.5 * step;
+                taps.start[c][l] = if spread { start } else { f.uv[c][l] };
+                taps.step[c][l] = if spread { step } else { 0.0 };
             }
+            taps.count[l] = n as u32;
+            let width = if finite { major / n } else { 0.0 };
+            let (level, t) = level_parts(width.max(1.0), last);
+            // level_of's None (no wider than a texel, or NaN): the base level alone.
+            let minified = width > 1.0;
+            taps.level[l] = if minified { level as usize } else { 0 };
+            taps.weight[l] = if minified { t } else { 0.0 };
         }
     }
     let rounds = taps.count[..len].iter().copied().max().unwrap_or(1);

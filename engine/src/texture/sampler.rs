@@ -65,18 +65,22 @@ impl Wrap {
 }
 
 /// `x.floor()` without the C library's `floorf` (a call per lookup in the baseline x86_64
-/// build, which has no rounding instruction); equal to it for every finite `x` (the sign of a
-/// zero aside), NaN stays NaN.
+/// build, which has no rounding instruction); equal to it for every finite `x`, zeros' signs
+/// included, NaN stays NaN. Selects only (no saturating integer conversion), so a loop over
+/// lanes of it compiles to vector code.
 #[must_use]
 #[inline(always)]
 pub fn floor(x: f32) -> f32 {
-    // From 2^23 on every f32 is an integer (and a truncation to i32 could saturate).
-    if x.abs() < 8_388_608.0 {
-        let t = x as i32 as f32;
-        t - if t > x { 1.0 } else { 0.0 }
+    // From 2^23 on every f32 is an integer; below it, adding and taking away 2^23 rounds |x|
+    // to the nearest integer (the sum's unit in the last place is 1).
+    const BIG: f32 = 8_388_608.0;
+    let a = x.abs();
+    let nearest = if a < BIG {
+        ((a + BIG) - BIG).copysign(x)
     } else {
         x
-    }
+    };
+    nearest - if nearest > x { 1.0 } else { 0.0 }
 }
 
 /// A glTF sampler: wrap modes per axis and whether magnification keeps texels square
@@ -157,6 +161,9 @@ mod tests {
             for x in [x, -x] {
                 assert_eq!(floor(x), x.floor(), "{x}");
             }
+        }
+        for x in [0.0f32, -0.0] {
+            assert_eq!(floor(x).to_bits(), x.floor().to_bits());
         }
         assert!(floor(f32::NAN).is_nan());
         assert_eq!(floor(f32::INFINITY), f32::INFINITY);
