@@ -1,8 +1,9 @@
 //! Texel encodings: 8-bit sRGB colour (glTF's base colour and emissive maps) or 8-bit linear
 //! data (occlusion, heights), decoded through a 256-entry table (IEC 61966-2-1 for sRGB).
 //!
-//! Texels stay 8-bit in memory (a quarter of f32's size, and four texels fill one cache line's
-//! sixteenth); filtering always averages the decoded linear values, never the codes.
+//! The codes stay 8-bit in memory; the filters read each level's 16-bit linear copy
+//! ([`super::image::MipLevel::linear`]), made through these tables at load. Filtering always
+//! averages linear values, never the codes.
 
 use std::sync::LazyLock;
 

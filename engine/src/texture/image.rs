@@ -6,7 +6,10 @@
 //! average; for odd sides (211 -> 105) each output texel covers 211/105 source texels and takes
 //! the partial ones at the edges of its box by area, so no row or column is dropped or weighted
 //! twice. Averaging happens in linear space (the mean of sRGB black and white is linear 0.5,
-//! code 188, not code 128), on one level at a time in f32; the stored levels stay 8-bit.
+//! code 188, not code 128), on one level at a time in f32. Each level keeps its 8-bit codes
+//! and, for the filters, a 16-bit linear copy from the same f32 values (8 bytes a texel: one
+//! load and four conversions per texel where the codes took a load and three table look-ups;
+//! the README's speed section has the benchmark that shows it pays).
 
 use glam::Vec4;
 
