@@ -359,7 +359,10 @@ mod tests {
         for k in 1..4000 {
             let width = 1.0001 + k as f32 * 0.01;
             let v = value(width);
-            assert!(v >= previous && v - previous < 0.02, "{width}: {previous} -> {v}");
+            assert!(
+                v >= previous && v - previous < 0.02,
+                "{width}: {previous} -> {v}"
+            );
             previous = v;
         }
         assert_eq!(level_of(&t, 4.0 * 2f32.powf(0.1)), Some((2, 0.0)));

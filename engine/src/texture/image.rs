@@ -278,7 +278,10 @@ mod tests {
             for (i, c) in texels.iter().enumerate() {
                 let (got, want) = (t.levels[0].filtered(i), decode(encoding.table(), *c));
                 let err = (got - want).abs().max_element();
-                assert!(err <= 0.5 / 65535.0 + 1e-7, "{encoding:?} code {c:?}: {err}");
+                assert!(
+                    err <= 0.5 / 65535.0 + 1e-7,
+                    "{encoding:?} code {c:?}: {err}"
+                );
                 if encoding == TexelEncoding::Linear {
                     assert_eq!(t.levels[0].linear[i][0], u16::from(c[0]) * 257);
                 }

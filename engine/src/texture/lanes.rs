@@ -237,8 +237,12 @@ fn bilinear_lanes(
     for l in 0..LANES {
         let level = levels[l];
         let (a, b) = (x0[l] as usize, x1[l] as usize);
-        let top = level.filtered(r0[l] + a).lerp(level.filtered(r0[l] + b), fx[l]);
-        let bottom = level.filtered(r1[l] + a).lerp(level.filtered(r1[l] + b), fx[l]);
+        let top = level
+            .filtered(r0[l] + a)
+            .lerp(level.filtered(r0[l] + b), fx[l]);
+        let bottom = level
+            .filtered(r1[l] + a)
+            .lerp(level.filtered(r1[l] + b), fx[l]);
         out[l] = top.lerp(bottom, fy[l]);
     }
     out
