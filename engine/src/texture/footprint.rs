@@ -165,7 +165,7 @@ fn log2_approx(x: f32) -> f32 {
     let bits = x.to_bits();
     let exponent = ((bits >> 23) & 0xff) as i32 - 127;
     let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
-    exponent as f32 + m * (1.420_864_5 + m * (-0.577_250_65 + m * 0.156_386_11))
+    exponent as f32 + m * (1.420_864_5 + m * (-0.577_250_65 + m * 0.156_386_1))
 }
 
 /// Trilinear lookup at the levels [`level_of`] chose (bounded by a box of half-sides `half`
