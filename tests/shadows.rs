@@ -374,6 +374,55 @@ fn cornell_box_area_shadows_are_close_to_the_ray_tracer() {
     );
 }
 
+/// The area samples decided once per image tile and triangle (`shadow::region`) give the
+/// bits the per-span decisions and depth tests give: the Cornell box in `zbuffer-phong` (1
+/// and 4 spp) and `bsp-phong` with maps, rendered with the tile decisions and without.
+#[test]
+fn tile_decisions_give_the_same_bits_as_per_span_ones() {
+    use std::sync::atomic::Ordering;
+
+    use foley::engine::shadow::region::TILE_REGIONS;
+    let cornell = |pipeline, size, spp, set: &[(&str, &str)]| {
+        let mut o = RenderOptions::new("cornell-box", pipeline);
+        o.width = Some(size);
+        o.height = Some(size);
+        o.spp = spp;
+        for (k, v) in set {
+            o.settings.insert((*k).into(), (*v).into());
+        }
+        foley::render(&o)
+            .expect("cornell box renders")
+            .framebuffer()
+            .clone()
+    };
+    for (pipeline, size, spp, set) in [
+        (PHONG, 256, 1, &[][..]),
+        (PHONG, 128, 4, &[][..]),
+        (BSP, 128, 1, &[("shadows", "map")][..]),
+    ] {
+        TILE_REGIONS.store(false, Ordering::Relaxed);
+        let per_span = cornell(pipeline, size, spp, set);
+        TILE_REGIONS.store(true, Ordering::Relaxed);
+        let per_tile = cornell(pipeline, size, spp, set);
+        let bits = |f: &foley::engine::scene::Framebuffer| -> Vec<u32> {
+            f.color
+                .iter()
+                .flat_map(|c| c.to_array().map(f32::to_bits))
+                .collect()
+        };
+        let differing = bits(&per_span)
+            .iter()
+            .zip(&bits(&per_tile))
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differing, 0, "{pipeline} {size}^2 {spp} spp");
+        // Lit, not black.
+        let mean: f32 = per_tile.color.iter().map(|c| c.element_sum()).sum::<f32>()
+            / per_tile.color.len() as f32;
+        assert!(mean > 0.05, "{pipeline}: mean {mean}");
+    }
+}
+
 /// The schedule: `build_shadow_maps` runs in the Lighting stage when a light asks for shadows,
 /// is left out with a reason otherwise, and a camera move reuses the maps.
 #[test]

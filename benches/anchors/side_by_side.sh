@@ -2,6 +2,9 @@
 # foley's sphere_bench variants and llvmpipe_detail.py, one after the other, twice, so the two
 # renderers see the same machine load. TEXTURE_ONLY=1 runs only the texture cases (plain and
 # textured, Gouraud and Phong, each filter) and the llvmpipe script, ROUNDS (default 2) times. Build first: cargo build --release --example sphere_bench.
+# SHADOW_ONLY=1 runs only the shadow cases (the 1M sphere over its floor and the Cornell box,
+# --shadows off and map, static and moving frames, with each frame's CPU ms and its Lighting
+# stage) and llvmpipe's plain, shadowmap, plain16 and area16 frames, ROUNDS (default 3) times.
 # PYLIBS: where moderngl and numpy are installed (pip install --target DIR moderngl numpy).
 cd "$(dirname "$0")/../.."
 # SPHERE_BENCH: a copy of the binary (the uplifted one is shared between worktrees).
@@ -18,6 +21,19 @@ if [ -n "${TEXTURE_ONLY:-}" ]; then
     done
     echo "## round $round llvmpipe"
     PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | grep -E '^ +(sphere_floor|cornell) '
+    uptime
+  done
+  exit 0
+fi
+if [ -n "${SHADOW_ONLY:-}" ]; then
+  for round in $(seq 1 "${ROUNDS:-3}"); do
+    for m in off map; do
+      echo "## round $round foley shadows=$m (case | variant | frame | fastest | lighting | CPU)"
+      $B --only "1024x1024 zbuffer-phong" --frames 5 --shadows $m 2>&1 | grep '^| [cs]' |
+        awk -F'|' '{print $2 "|" $3 "|" $4 "|" $5 "|" $12 "|" $(NF-2)}'
+    done
+    echo "## round $round llvmpipe"
+    PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 benches/anchors/llvmpipe_detail.py --seconds 2 2>&1 | grep -E '^ +(sphere_floor|cornell) +(plain|shadowmap|plain16|area16) '
     uptime
   done
   exit 0

@@ -16,6 +16,7 @@ use crate::raster::{Fragment, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 use crate::shadow::depth_map::ShadowLanes;
+use crate::shadow::region::TileRegions;
 use crate::shadow::{
     ShadowMaps, ShadowVolumes, Shadowing, SvbspShadows, ViewShadows, illuminate_scene_with_shadows,
 };
@@ -97,6 +98,7 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
     )
     .with_svbsp(inputs.svbsp.as_deref());
     let shadowing = shadows.shadowing;
+    let regions = TileRegions::new(view);
     inputs.target.draw_spans(
         camera,
         batch,
@@ -106,7 +108,14 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
             // Inlined into the tile pass, in its AVX2 build too.
             #[inline(always)]
             |span: &Span<PHONG_ATTRIBUTES>, out: &mut [Vec3]| {
-                shade_phong_span(span, view, world, lights, (ambient, &shadowing), out);
+                shade_phong_span(
+                    span,
+                    view,
+                    world,
+                    lights,
+                    (ambient, &shadowing, Some(&regions)),
+                    out,
+                );
             },
             shadows.counter_faces(),
         ),
@@ -123,7 +132,7 @@ fn shade_phong_span(
     view: &View,
     world: &WorldBatch,
     lights: &SceneLights,
-    (ambient, shadowing): (Vec3, &Shadowing),
+    (ambient, shadowing, regions): (Vec3, &Shadowing, Option<&TileRegions>),
     out: &mut [Vec3],
 ) {
     let model = world.triangle_material(span.source);
@@ -165,14 +174,20 @@ fn shade_phong_span(
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
     let sum = match maps {
-        Some(maps) => area_sum_shadowed(
-            batch,
-            maps,
-            lights,
-            (&position, &normal),
-            span.len,
-            span.source,
-        ),
+        Some(maps) => {
+            // The samples this span's image tile decided for all of the triangle it shows.
+            let decided = regions.map_or((0, 0), |r| {
+                r.decisions((world, maps, lights), (span.x[0], span.y), span.source)
+            });
+            area_sum_shadowed_decided(
+                batch,
+                maps,
+                lights,
+                (&position, &normal),
+                (span.len, span.source),
+                decided,
+            )
+        }
         None => batch.diffuse_sum_lanes(&position, &normal),
     };
     let kd = model.kd_od;
@@ -227,6 +242,27 @@ pub(crate) fn area_sum_shadowed(
     len: usize,
     source: u32,
 ) -> [[f32; LANES]; 3] {
+    area_sum_shadowed_decided(
+        batch,
+        maps,
+        lights,
+        (position, normal),
+        (len, source),
+        (0, 0),
+    )
+}
+
+/// [`area_sum_shadowed`] with samples already decided for every lane: bit k of `lit`
+/// (`dark`) set where sample k's S_i is 1 (0) at each of them ([`TileRegions::decisions`]).
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub(crate) fn area_sum_shadowed_decided(
+    batch: &AreaBatch,
+    maps: &ShadowMaps,
+    lights: &SceneLights,
+    (position, normal): (&[[f32; LANES]; 3], &[[f32; LANES]; 3]),
+    (len, source): (usize, u32),
+    (lit, dark): (u64, u64),
+) -> [[f32; LANES]; 3] {
     let first = lights.punctual.len();
     let valid = (1u32 << len) - 1;
     batch.diffuse_sum_lanes_shadowed(
@@ -234,7 +270,11 @@ pub(crate) fn area_sum_shadowed(
         normal,
         #[inline(always)]
         |k, n_dot_d, d2, s| {
-            if !lights.area[k].shadows {
+            if !lights.area[k].shadows || (k < 64 && lit & (1 << k) != 0) {
+                return;
+            }
+            if k < 64 && dark & (1 << k) != 0 {
+                *s = [0.0; LANES];
                 return;
             }
             let mut n_dot_l = [0.0f32; LANES];

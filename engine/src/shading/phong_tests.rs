@@ -202,7 +202,7 @@ fn span_shader_gives_the_scalar_bits() {
                     view,
                     &world,
                     &lights,
-                    (ambient, &Default::default()),
+                    (ambient, &Default::default(), None),
                     &mut out,
                 );
                 for (l, got) in out.iter().enumerate() {

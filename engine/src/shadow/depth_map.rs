@@ -163,7 +163,7 @@ impl DepthFace {
         triangles: &[[u32; 3]],
         keep: impl Fn(usize) -> bool + Sync,
     ) {
-        let projected = self.project(positions);
+        let projected = self.project(positions, triangles);
         let (size, band_rows) = (self.size, self.band_rows());
         self.closeness
             .par_chunks_mut(band_rows * size as usize)
@@ -189,7 +189,7 @@ impl DepthFace {
         keep: impl Fn(usize) -> bool + Sync,
         id: impl Fn(usize) -> u32 + Sync,
     ) {
-        let projected = self.project(positions);
+        let projected = self.project(positions, triangles);
         let (size, band_rows) = (self.size, self.band_rows());
         let mut ids = vec![EMPTY; self.closeness.len()];
         let chunk = band_rows * size as usize;
@@ -216,9 +216,10 @@ impl DepthFace {
         (self.size / 8).max(16).min(self.size) as usize
     }
 
-    /// The vertices through the face's projection, for [`Projected::draw_band`].
+    /// The vertices through the face's projection, and the triangles binned by band of rows,
+    /// for [`Projected::draw_band`].
     #[must_use]
-    pub(super) fn project(&self, positions: &[Vec3]) -> Projected {
+    pub(super) fn project(&self, positions: &[Vec3], triangles: &[[u32; 3]]) -> Projected {
         let size = self.size;
         let clip: Vec<Vec4> = positions
             .par_iter()
@@ -235,11 +236,15 @@ impl DepthFace {
             .with_min_len(4096)
             .map(|c| to_screen(*c, size))
             .collect();
+        let band_rows = self.band_rows();
+        let bands = bin_by_band(triangles, (&codes, &screen), band_rows, size);
         Projected {
             size,
             clip,
             codes,
             screen,
+            band_rows,
+            bands,
         }
     }
 
@@ -436,12 +441,73 @@ pub(super) fn band_rows_range(
     (y_lo, y_lo + (texels / size as usize) as i32)
 }
 
-/// A scene's vertices projected to one face: clip coordinates, outcodes and texel positions.
+/// A scene's vertices projected to one face: clip coordinates, outcodes and texel positions,
+/// and per band of rows the triangles that may cover it.
 pub(super) struct Projected {
     size: u32,
     clip: Vec<Vec4>,
     codes: Vec<u8>,
     screen: Vec<ScreenVertex>,
+    band_rows: usize,
+    /// Per band, in triangle order, the triangles not outside the face whose rows may reach
+    /// it (every band for one the face's frustum clips).
+    bands: Vec<Vec<u32>>,
+}
+
+/// The triangles of each band of `band_rows` rows ([`Projected::bands`]): each band's draw
+/// then visits its own triangles, not all of them (a 1M-triangle cube face has 8 bands).
+fn bin_by_band(
+    triangles: &[[u32; 3]],
+    (codes, screen): (&[u8], &[ScreenVertex]),
+    band_rows: usize,
+    size: u32,
+) -> Vec<Vec<u32>> {
+    let n = (size as usize).div_ceil(band_rows);
+    if n > 8 {
+        // (No such face: `band_rows` makes at most 8 bands.)
+        return vec![(0..triangles.len() as u32).collect(); n];
+    }
+    let all = ((1u32 << n) - 1) as u8;
+    let rows = band_rows as f32;
+    let masks: Vec<u8> = triangles
+        .par_iter()
+        .with_min_len(4096)
+        .map(|tri| {
+            let c = tri.map(|i| codes[i as usize]);
+            if c[0] & c[1] & c[2] != 0 {
+                return 0;
+            }
+            if c[0] | c[1] | c[2] != 0 {
+                return all;
+            }
+            let v = tri.map(|i| screen[i as usize]);
+            // The rows whose texel centres it can cover, a texel more each way for the
+            // vertices' rounding to the fixed-point grid.
+            let lo = v[0].y.min(v[1].y).min(v[2].y) - 1.0;
+            let hi = v[0].y.max(v[1].y).max(v[2].y) + 1.0;
+            let first = ((lo / rows) as i64).max(0);
+            let last = ((hi / rows) as i64).min(n as i64 - 1);
+            if last < first {
+                return 0;
+            }
+            (((1u32 << (last - first + 1)) - 1) << first) as u8
+        })
+        .collect();
+    (0..n)
+        .into_par_iter()
+        .map(|b| {
+            let bit = 1u8 << b;
+            let mut list = Vec::with_capacity(masks.iter().filter(|m| **m & bit != 0).count());
+            list.extend(
+                masks
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, m)| **m & bit != 0)
+                    .map(|(k, _)| k as u32),
+            );
+            list
+        })
+        .collect()
 }
 
 impl Projected {
@@ -456,7 +522,10 @@ impl Projected {
         mut texel: impl FnMut(usize, f32, usize),
     ) {
         let size = self.size;
-        for (k, tri) in triangles.iter().enumerate() {
+        let band = y_lo as usize / self.band_rows;
+        for &k in &self.bands[band] {
+            let k = k as usize;
+            let tri = &triangles[k];
             let c = tri.map(|i| self.codes[i as usize]);
             if c[0] & c[1] & c[2] != 0 || !keep(k) {
                 continue;
@@ -673,6 +742,50 @@ mod tests {
         assert_eq!(face.visibility(past, Vec3::Y, 0.7), 1.0);
         face.seamless = true;
         assert_eq!(face.visibility(past, Vec3::Y, 0.7), 0.0);
+    }
+
+    /// Binning the triangles by band changes nothing: a face of 256 texels (8 bands of 32
+    /// rows) drawn with the bins equals the same draw with every triangle offered to every
+    /// band, for small triangles on and across band edges, long ones over many bands and
+    /// ones the face's frustum clips.
+    #[test]
+    fn binning_by_band_changes_no_texel() {
+        let mut face = down_face(2.0, 256);
+        let mut state = 31u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let (mut positions, mut triangles) = (Vec::new(), Vec::new());
+        for k in 0..3000u32 {
+            // Sizes from a few texels to past the face's edge (it spans 4 m at the floor).
+            let size = [0.01, 0.05, 0.5, 3.0][k as usize % 4] * (0.2 + next());
+            let c = Vec3::new(4.4 * next() - 2.2, next(), 4.4 * next() - 2.2);
+            for _ in 0..3 {
+                positions.push(c + size * Vec3::new(next() - 0.5, 0.2 * next(), next() - 0.5));
+            }
+            triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
+        }
+        face.draw(&positions, &triangles, |k| k % 7 != 0);
+        let mut projected = face.project(&positions, &triangles);
+        assert_eq!(projected.bands.len(), 8);
+        assert!(projected.bands.iter().all(|b| b.len() < triangles.len()));
+        projected.bands = vec![(0..triangles.len() as u32).collect(); 8];
+        let mut every = vec![f32::NEG_INFINITY; face.closeness.len()];
+        for (band, texels) in every.chunks_mut(32 * 256).enumerate() {
+            let rows = band_rows_range(band, 32, texels.len(), 256);
+            projected.draw_band(
+                &triangles,
+                |k| k % 7 != 0,
+                rows,
+                |o, z, _| {
+                    texels[o] = texels[o].max(z);
+                },
+            );
+        }
+        let drawn = every.iter().filter(|c| c.is_finite()).count();
+        assert!(drawn > 30_000, "{drawn} texels drawn");
+        assert_eq!(face.closeness, every);
     }
 
     #[test]

@@ -92,22 +92,9 @@ impl ShadowMap {
                     // (Only here: an empty mask has no last lane.)
                     let first = mask.trailing_zeros() as usize;
                     let last = 31 - mask.leading_zeros() as usize;
-                    // Its face as `cube_face` picks it (the margin leaves no tie).
                     let clear_face = |l: usize| {
                         let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
-                        let v = t * (p - *origin);
-                        let a = v.abs();
-                        let major = a.max_element();
-                        let middle = a.x + a.y + a.z - major - a.min_element();
-                        let axis = if a.x == major {
-                            0
-                        } else if a.y == major {
-                            1
-                        } else {
-                            2
-                        };
-                        (major > (1.0 + 1e-4) * middle)
-                            .then(|| 2 * axis + usize::from(v[axis] < 0.0))
+                        clear_cube_face(t * (p - *origin))
                     };
                     if let (Some(fa), Some(fb)) = (clear_face(first), clear_face(last))
                         && fa == fb
@@ -157,6 +144,31 @@ impl ShadowMap {
                     }
                 }
             }
+        }
+    }
+
+    /// S_i at every point of a convex planar polygon of coplanar group `group` (its
+    /// `corners`), when the faces' tiles decide it for all of them
+    /// ([`DepthFace::decided_for_polygon`]); a cube map's polygon must lie clear inside one
+    /// face's pyramid (convex: its corners are).
+    #[must_use]
+    pub fn decided_for_polygon(&self, corners: &[Vec3], group: u32) -> Option<f32> {
+        let face = match &self.faces.layout {
+            MapLayout::Single => 0,
+            MapLayout::Cube { origin, frame } => {
+                let t = frame.transpose();
+                let mut faces = corners.iter().map(|c| clear_cube_face(t * (*c - *origin)));
+                let first = faces.next()??;
+                if !faces.all(|f| f == Some(first)) {
+                    return None;
+                }
+                first
+            }
+        };
+        match self.faces.faces.get(face) {
+            Some(Some(face)) => face.decided_for_polygon(corners, group),
+            // A hemicube's missing back face: the light sends nothing there.
+            _ => Some(1.0),
         }
     }
 
@@ -213,6 +225,17 @@ impl ShadowMaps {
         }
     }
 
+    /// S_i of light `index` at every point of a convex planar polygon on world-batch triangle
+    /// `source` (its `corners`), when the map's tiles decide it ([`ShadowMap::decided_for_polygon`]).
+    #[must_use]
+    pub fn decided_for_polygon(&self, index: usize, corners: &[Vec3], source: u32) -> Option<f32> {
+        let group = *self.planes.get(source as usize)?;
+        match self.maps.get(index) {
+            Some(Some(map)) => map.decided_for_polygon(corners, group),
+            _ => Some(1.0),
+        }
+    }
+
     /// Whether any map has a transparent occluders' layer: S_i is then per channel somewhere,
     /// and the lane-batched opaque test ([`Self::visibility_lanes`]) does not hold.
     #[must_use]
@@ -240,6 +263,24 @@ impl ShadowMaps {
             _ => 1.0,
         }
     }
+}
+
+/// The cube face (as [`cube_face`] picks it) of a point at `v` in the cube's frame, if it lies
+/// inside that face's pyramid by 1e-4 of the major axis (far above rounding: no tie), so that
+/// the segment (or convex polygon) between such points of one face lies in it too.
+#[inline(always)]
+fn clear_cube_face(v: Vec3) -> Option<usize> {
+    let a = v.abs();
+    let major = a.max_element();
+    let middle = a.x + a.y + a.z - major - a.min_element();
+    let axis = if a.x == major {
+        0
+    } else if a.y == major {
+        1
+    } else {
+        2
+    };
+    (major > (1.0 + 1e-4) * middle).then(|| 2 * axis + usize::from(v[axis] < 0.0))
 }
 
 /// `s[lane] = value` at the lanes in `mask`.

@@ -17,6 +17,7 @@ pub mod fitting;
 pub mod maps;
 pub mod owners;
 pub mod planes;
+pub mod region;
 pub mod shadow_factor;
 pub mod svbsp;
 pub mod transmittance;

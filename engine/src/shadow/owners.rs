@@ -1,14 +1,16 @@
 //! Which surface a shadow-map face sees nearest the light, per tile of texels, and how near:
 //! a shortcut for the lit majority of lookups and for the shadowed inside of an umbra. A
 //! planar surface cannot shadow itself, so a span of samples on plane P whose filter taps all
-//! read texels where P (or nothing) is nearest the light is lit, without its per-lane
-//! projection, bias and texel reads; and a span whose every tap reads an occluder nearer the
-//! light than any of its lanes' biased depths can be is shadowed. The chapter's two-pass
-//! z-buffer keeps depth only; the surface ids are the "item buffer" idea of priority-based
-//! shadow buffers (Hourcade and Nicolas 1985), ids of coplanar groups ([`super::planes`]),
-//! kept per 8 x 8 tile with the tile's least closeness, both widened by a tile each way, so
-//! that the tiles a span's unlifted points fall in answer for every tap its lanes' normal
-//! offsets and bilinear footprint can reach.
+//! read texels where P, nothing, or a surface farther from the light than the span is nearest
+//! the light is lit, without its per-lane projection, bias and texel reads (the last case is
+//! where two surfaces meet, the one behind seen past the other's edge); and a span whose every
+//! tap reads an occluder nearer the light than any of its lanes' biased depths can be is
+//! shadowed. The chapter's two-pass z-buffer keeps depth only; the surface ids are the "item
+//! buffer" idea of priority-based shadow buffers (Hourcade and Nicolas 1985), ids of coplanar
+//! groups ([`super::planes`]), kept per 8 x 8 tile with the least closeness and the other
+//! surfaces' greatest, all widened by a tile each way, so that the tiles a span's unlifted
+//! points fall in answer for every tap its lanes' normal offsets and bilinear footprint can
+//! reach.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -22,22 +24,34 @@ use super::depth_map::{
 pub const OWNER_TILE: u32 = 8;
 /// No surface drawn in the tile's neighbourhood.
 pub const EMPTY: u32 = u32::MAX;
-/// More than one surface nearest the light in the tile's neighbourhood.
-pub const MIXED: u32 = u32::MAX - 1;
 /// A span whose surface is not known ([`ShadowLanes::source`]): no lit shortcut.
 pub const NO_SOURCE: u32 = u32::MAX;
 
-/// Per tile, the one surface nearest the light at every drawn texel of the tile and of its
-/// eight neighbours ([`EMPTY`], [`MIXED`]), and the least closeness there (`-inf` where a
-/// texel is empty).
+/// One tile and its eight neighbours, as the shortcuts read them (16 bytes: a span's tiles
+/// come in one or two cache lines).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Tile {
+    /// The surface the tile is kept for: the first drawn in the tile itself, else in a
+    /// neighbour ([`EMPTY`]: nothing drawn).
+    owner: u32,
+    /// The least closeness (`-inf` where a texel is empty).
+    least: f32,
+    /// The greatest closeness of a texel another surface than `owner` is nearest at (`-inf`
+    /// if none): where it is farther from the light than a span of `owner`, the span is lit.
+    other: f32,
+    /// The greatest closeness of any drawn texel (`-inf` if none), for a span of any other
+    /// surface.
+    nearest: f32,
+}
+
+/// Per tile of texels, its surface, the least closeness and the greatest closeness of the
+/// other surfaces over the tile and its eight neighbours ([`Tile`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TileOwners {
     /// Tiles across (and down).
     across: u32,
     /// Row-major, y down.
-    owner: Vec<u32>,
-    /// The least closeness over the tile and its neighbours, row-major.
-    least: Vec<f32>,
+    tiles: Vec<Tile>,
     /// How far from a lane's unlifted point its taps can reach, texels (<= one tile).
     reach: f32,
     /// A bound on a texel's world size per metre of depth inside a perspective face (the
@@ -45,16 +59,14 @@ pub struct TileOwners {
     texel_per_depth: f32,
 }
 
-/// The unique owner of two (ignoring [`EMPTY`]).
-#[inline]
-fn merge(a: u32, b: u32) -> u32 {
-    if a == b || b == EMPTY {
-        a
-    } else if a == EMPTY {
-        b
-    } else {
-        MIXED
-    }
+/// One tile's own texels: the first surface drawn, the greatest closeness of its texels and
+/// of the other surfaces' texels, the least closeness.
+#[derive(Clone, Copy)]
+struct OwnTile {
+    first: u32,
+    first_nearest: f32,
+    others_nearest: f32,
+    least: f32,
 }
 
 impl TileOwners {
@@ -67,41 +79,78 @@ impl TileOwners {
         let size = face.size as usize;
         let t = OWNER_TILE as usize;
         let across = size.div_ceil(t);
-        let tiles: Vec<(u32, f32)> = (0..across * across)
+        let own: Vec<OwnTile> = (0..across * across)
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
                 let (tx, ty) = (i % across, i / across);
-                let (mut o, mut least) = (EMPTY, f32::INFINITY);
+                let mut tile = OwnTile {
+                    first: EMPTY,
+                    first_nearest: f32::NEG_INFINITY,
+                    others_nearest: f32::NEG_INFINITY,
+                    least: f32::INFINITY,
+                };
                 for y in ty * t..((ty + 1) * t).min(size) {
                     let row = y * size + tx * t..y * size + ((tx + 1) * t).min(size);
                     for (&id, &c) in ids[row.clone()].iter().zip(&face.closeness[row]) {
-                        o = merge(o, id);
-                        least = least.min(c);
+                        tile.least = tile.least.min(c);
+                        if id == EMPTY {
+                            continue;
+                        }
+                        if tile.first == EMPTY {
+                            tile.first = id;
+                        }
+                        if id == tile.first {
+                            tile.first_nearest = tile.first_nearest.max(c);
+                        } else {
+                            tile.others_nearest = tile.others_nearest.max(c);
+                        }
                     }
                 }
-                (o, least)
+                tile
             })
             .collect();
-        let (owner, least) = (0..across * across)
+        let tiles = (0..across * across)
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
                 let (tx, ty) = ((i % across) as isize, (i / across) as isize);
-                let (mut o, mut least) = (EMPTY, f32::INFINITY);
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
+                // The tile itself first, so its own surface is the one kept.
+                let around = [(0, 0), (-1, -1), (0, -1), (1, -1), (-1, 0)]
+                    .into_iter()
+                    .chain([(1, 0), (-1, 1), (0, 1), (1, 1)])
+                    .filter_map(|(dx, dy)| {
                         let (x, y) = (tx + dx, ty + dy);
-                        if x >= 0 && y >= 0 && (x as usize) < across && (y as usize) < across {
-                            let (to, tl) = tiles[y as usize * across + x as usize];
-                            o = merge(o, to);
-                            least = least.min(tl);
-                        }
-                    }
+                        (x >= 0 && y >= 0 && (x as usize) < across && (y as usize) < across)
+                            .then(|| own[y as usize * across + x as usize])
+                    });
+                let owner = around
+                    .clone()
+                    .map(|o| o.first)
+                    .find(|f| *f != EMPTY)
+                    .unwrap_or(EMPTY);
+                let mut tile = Tile {
+                    owner,
+                    least: f32::INFINITY,
+                    other: f32::NEG_INFINITY,
+                    nearest: f32::NEG_INFINITY,
+                };
+                for o in around {
+                    let all = o.first_nearest.max(o.others_nearest);
+                    // A neighbour's other surfaces may include `owner`: counted as other,
+                    // which only makes the lit test stricter.
+                    let other = if o.first == owner {
+                        o.others_nearest
+                    } else {
+                        all
+                    };
+                    tile.least = tile.least.min(o.least);
+                    tile.other = tile.other.max(other);
+                    tile.nearest = tile.nearest.max(all);
                 }
-                (o, least)
+                tile
             })
-            .unzip();
+            .collect();
         // |x / w|, |y / w| <= 1 / scale inside the face: |local| <= w sqrt(1 + 2 / scale^2).
         let texel_per_depth = match face.projection {
             FaceProjection::Perspective { scale, .. } => {
@@ -111,8 +160,7 @@ impl TileOwners {
         };
         Some(Self {
             across: across as u32,
-            owner,
-            least,
+            tiles,
             reach,
             texel_per_depth,
         })
@@ -139,7 +187,7 @@ fn tap_reach(projection: FaceProjection) -> Option<f32> {
 
 /// Where a span's end lane falls in a face: texel coordinates of its unlifted point, its
 /// local coordinates and the texel's world size there.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct EndLane {
     fx: f32,
     fy: f32,
@@ -150,11 +198,12 @@ struct EndLane {
 impl DepthFace {
     /// S_i at every lane of `lanes` in `mask`, when the tiles decide it for all of them: 1 when
     /// each tap reads a texel where the lanes' own surface (`lanes.source`, a coplanar group),
-    /// or nothing, is nearest the light; 0 when each tap reads an occluder nearer the light
-    /// than any lane's biased depth can be. The lanes are the samples of one span, on one line
-    /// in one triangle, so their unlifted points, their depths and their texels' sizes lie
-    /// between (or, for the size, below) the first and the last lane's; both must be inside the
-    /// face by the taps' reach (no clamping, no seam). `None`: the lanes need the depth test.
+    /// nothing, or a surface farther from the light than any lane's biased depth can be is
+    /// nearest the light; 0 when each tap reads an occluder nearer the light than any lane's
+    /// biased depth can be. The lanes are the samples of one span, on one line in one
+    /// triangle, so their unlifted points, their depths and their texels' sizes lie between
+    /// (or, for the size, below) the first and the last lane's; both must be inside the face
+    /// by the taps' reach (no clamping, no seam). `None`: the lanes need the depth test.
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     pub fn decided_by_tiles(&self, lanes: &ShadowLanes, mask: u32) -> Option<f32> {
@@ -162,57 +211,112 @@ impl DepthFace {
         if mask == 0 {
             return None;
         }
+        let end = |l: usize| Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
         let first = mask.trailing_zeros() as usize;
         let last = 31 - mask.leading_zeros() as usize;
-        let a = self.end_lane(lanes, first, owners)?;
-        let b = self.end_lane(lanes, last, owners)?;
+        let a = self.end_lane(end(first), owners)?;
+        let b = self.end_lane(end(last), owners)?;
+        self.decided_between(&[a, b], lanes.source, owners)
+    }
+
+    /// [`Self::decided_by_tiles`] for every point of a convex planar polygon of surface
+    /// `source` (a coplanar group) given by its `corners`, whatever their normals and `N.L`:
+    /// its projection into the face is the convex hull of theirs, its depth and texel size
+    /// bounded by theirs.
+    #[must_use]
+    pub fn decided_for_polygon(&self, corners: &[Vec3], source: u32) -> Option<f32> {
+        let owners = self.owners.as_ref()?;
+        let mut ends = [EndLane::default(); 8];
+        if corners.is_empty() || corners.len() > ends.len() {
+            return None;
+        }
+        for (e, c) in ends.iter_mut().zip(corners) {
+            *e = self.end_lane(*c, owners)?;
+        }
+        self.decided_between(&ends[..corners.len()], source, owners)
+    }
+
+    /// What the tiles say for every point between `ends` (their convex hull).
+    #[inline(always)]
+    fn decided_between(&self, ends: &[EndLane], source: u32, owners: &TileOwners) -> Option<f32> {
         let t = OWNER_TILE as f32;
-        let (x0, x1) = ((a.fx.min(b.fx) / t) as u32, (a.fx.max(b.fx) / t) as u32);
-        let (y0, y1) = ((a.fy.min(b.fy) / t) as u32, (a.fy.max(b.fy) / t) as u32);
-        let (mut own, mut least) = (lanes.source != NO_SOURCE, f32::INFINITY);
+        let (mut lo, mut hi) = (
+            (f32::INFINITY, f32::INFINITY),
+            (f32::NEG_INFINITY, f32::NEG_INFINITY),
+        );
+        for e in ends {
+            lo = (lo.0.min(e.fx), lo.1.min(e.fy));
+            hi = (hi.0.max(e.fx), hi.1.max(e.fy));
+        }
+        let (x0, x1) = ((lo.0 / t) as u32, (hi.0 / t) as u32);
+        let (y0, y1) = ((lo.1 / t) as u32, (hi.1 / t) as u32);
+        // The nearest texel of another surface and the least closeness over the taps.
+        let (mut other, mut least) = (f32::NEG_INFINITY, f32::INFINITY);
         let mut ty = y0;
         while ty <= y1 {
             let row = (ty * owners.across) as usize;
             let mut tx = x0;
             while tx <= x1 {
-                let o = owners.owner[row + tx as usize];
-                own &= o == lanes.source || o == EMPTY;
-                least = least.min(owners.least[row + tx as usize]);
+                let tile = &owners.tiles[row + tx as usize];
+                // (A span of unknown surface matches only an empty tile, whose `nearest` is
+                // -inf as well.)
+                other = other.max(if tile.owner == source {
+                    tile.other
+                } else {
+                    tile.nearest
+                });
+                least = least.min(tile.least);
                 tx += 1;
             }
             ty += 1;
         }
-        if own {
+        // Only its own surface (or nothing) within reach: a plane cannot shadow itself.
+        if other == f32::NEG_INFINITY {
             return Some(1.0);
         }
-        (least > self.greatest_closeness(a, b)?).then_some(0.0)
+        let (lowest, greatest) = self.closeness_bounds(ends)?;
+        if other <= lowest {
+            return Some(1.0);
+        }
+        (least > greatest).then_some(0.0)
     }
 
-    /// A bound on the biased closeness the depth test gives any lane between end lanes `a`
-    /// and `b` (`None` where the bound reaches the light): the lift moves a lane at most
-    /// [`NORMAL_OFFSET_TEXELS`] texels toward the light, the bias at most the constant and the
-    /// bounded slope terms plus the relative one, with as much again for rounding.
+    /// Bounds on the biased closeness the depth test gives any point between `ends` (`None`
+    /// where they reach the light): the lift moves a point at most [`NORMAL_OFFSET_TEXELS`]
+    /// texels along its normal, the bias moves it toward the light by at most the constant
+    /// and the bounded slope terms plus the relative one (and by no less than nothing), with
+    /// as much again for rounding.
     #[inline(always)]
-    fn greatest_closeness(&self, a: EndLane, b: EndLane) -> Option<f32> {
-        let texel = a.texel.max(b.texel);
-        let far = a.local.z.abs().max(b.local.z.abs()) + NORMAL_OFFSET_TEXELS * texel;
+    fn closeness_bounds(&self, ends: &[EndLane]) -> Option<(f32, f32)> {
+        let (mut texel, mut z_lo, mut z_hi, mut far) =
+            (0.0f32, f32::INFINITY, f32::NEG_INFINITY, 0.0f32);
+        for e in ends {
+            texel = texel.max(e.texel);
+            z_lo = z_lo.min(e.local.z);
+            z_hi = z_hi.max(e.local.z);
+            far = far.max(e.local.z.abs());
+        }
+        let far = far + NORMAL_OFFSET_TEXELS * texel;
         let texels = NORMAL_OFFSET_TEXELS + DEPTH_BIAS_TEXELS + SLOPE_BIAS_TEXELS * MAX_SLOPE;
-        let w = a.local.z.min(b.local.z) - texels * texel - 2.0 * RELATIVE_BIAS * far;
+        let w_lo = z_lo - texels * texel - 2.0 * RELATIVE_BIAS * far;
+        let w_hi = z_hi + NORMAL_OFFSET_TEXELS * texel + 2.0 * RELATIVE_BIAS * far;
         match self.projection {
-            FaceProjection::Perspective { near, .. } => (w > 0.0).then(|| near / w),
-            FaceProjection::Orthographic { near, range, .. } => {
-                Some(1.0 - (w - RELATIVE_BIAS * range - near) / range)
+            FaceProjection::Perspective { near, .. } => {
+                (w_lo > 0.0).then(|| (near / w_hi, near / w_lo))
             }
+            FaceProjection::Orthographic { near, range, .. } => Some((
+                1.0 - (w_hi + RELATIVE_BIAS * range - near) / range,
+                1.0 - (w_lo - RELATIVE_BIAS * range - near) / range,
+            )),
         }
     }
 
-    /// Lane `l`'s unlifted point in the face, if it lies inside the face by the taps' reach
+    /// Point `p` unlifted in the face, if it lies inside the face by the taps' reach
     /// and, its lift included, in front of the near plane; the texel size is a bound (at the
     /// face's corner for the point's depth), which holds for every lane between two end lanes.
     #[inline(always)]
-    fn end_lane(&self, lanes: &ShadowLanes, l: usize, owners: &TileOwners) -> Option<EndLane> {
+    fn end_lane(&self, p: Vec3, owners: &TileOwners) -> Option<EndLane> {
         let size = self.size as f32;
-        let p = Vec3::new(lanes.point[0][l], lanes.point[1][l], lanes.point[2][l]);
         let q = self.local(p);
         let (x, y, texel) = match self.projection {
             FaceProjection::Perspective { scale, near } => {
@@ -326,8 +430,13 @@ mod tests {
                 })
                 .collect();
             let says = face.decided_by_tiles(&lanes(0), mask);
-            assert_ne!(face.decided_by_tiles(&lanes(NO_SOURCE), mask), Some(1.0));
-            assert_ne!(face.decided_by_tiles(&lanes(7), mask), Some(1.0));
+            // A span of unknown surface, or of one not drawn, gets no help from the floor's
+            // own texels: they are as near the light as its lanes.
+            for other in [NO_SOURCE, 7] {
+                let s = face.decided_by_tiles(&lanes(other), mask);
+                assert_ne!(s, Some(1.0));
+                assert!(s.is_none_or(|s| exact.iter().all(|e| *e == s)));
+            }
             if let Some(s) = says {
                 assert!(
                     exact.iter().all(|e| *e == s),
@@ -355,6 +464,125 @@ mod tests {
         assert!(
             clear > 1000 && lit >= clear && deep > 20 && dark >= deep,
             "{lit} lit of {clear} clear, {dark} shadowed of {deep} deep"
+        );
+        // Quads on the floor (an image tile's part of it): where the tiles decide one, every
+        // point inside it, at any normal, gets that from the filtered depth test.
+        let (mut quads_lit, mut quads_dark) = (0, 0);
+        for _ in 0..600 {
+            let (x, z) = (3.4 * next() - 1.7, 3.4 * next() - 1.7);
+            let (dx, dz) = (0.01 + 0.1 * next(), 0.01 + 0.1 * next());
+            let skew = 0.02 * next();
+            let quad = [
+                Vec3::new(x, 0.0, z),
+                Vec3::new(x + dx, 0.0, z + skew),
+                Vec3::new(x + dx + skew, 0.0, z + dz),
+                Vec3::new(x, 0.0, z + dz),
+            ];
+            let Some(s) = face.decided_for_polygon(&quad, 0) else {
+                continue;
+            };
+            for _ in 0..40 {
+                let (u, v) = (next(), next());
+                let p = quad[0].lerp(quad[1], u).lerp(quad[3].lerp(quad[2], u), v);
+                let n = Vec3::new(0.1 * next() - 0.05, 1.0, 0.1 * next() - 0.05).normalize();
+                let n_dot_l = n.dot((face.origin - p).normalize()).max(0.05);
+                assert_eq!(face.visibility(p, n, n_dot_l), s, "{p} in {quad:?}");
+            }
+            if s == 1.0 {
+                quads_lit += 1;
+            } else {
+                quads_dark += 1;
+            }
+        }
+        assert!(
+            quads_lit > 200 && quads_dark > 5,
+            "{quads_lit} lit, {quads_dark} dark"
+        );
+    }
+
+    /// A step: a floor at y = 0 for x < 0 (group 0) beside one 0.5 m lower for x > 0 (group
+    /// 1), under a face looking down from 2 m. Spans on the upper floor along the step are
+    /// lit by the tiles (the lower floor within their reach is farther from the light than
+    /// they are), which the tiles' own-surface test alone could not say; every answer is the
+    /// filtered depth test's.
+    #[test]
+    fn a_surface_behind_within_reach_leaves_a_span_lit() {
+        let m = Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y).transpose();
+        let mut face = DepthFace::new(
+            Vec3::new(0.0, 2.0, 0.0),
+            m,
+            FaceProjection::Perspective {
+                scale: 1.0,
+                near: 2e-3,
+            },
+            512,
+        );
+        let rect = |x0: f32, x1: f32, y: f32| {
+            [
+                Vec3::new(x0, y, -2.0),
+                Vec3::new(x1, y, -2.0),
+                Vec3::new(x1, y, 2.0),
+                Vec3::new(x0, y, 2.0),
+            ]
+        };
+        let mut positions = rect(-2.0, 0.0, 0.0).to_vec();
+        positions.extend(rect(0.0, 2.5, -0.5));
+        let triangles = [[0, 2, 1], [0, 3, 2], [4, 6, 5], [4, 7, 6]];
+        face.draw_recording_owners(&positions, &triangles, |_| true, |k| (k / 2) as u32);
+        let mut state = 4242u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let (mut along, mut lit_along, mut beside, mut open) = (0, 0, 0, 0);
+        for _ in 0..2000 {
+            // Spans of the upper floor ending within 2 cm of the step (a tile is 1/64 of the
+            // 4 m the face spans at y = 0), or on the lower floor beside it.
+            let upper = next() < 0.7;
+            let step = 0.001 + 0.002 * next();
+            let (x, y, group) = if upper {
+                (-0.02 - 7.0 * step - 0.03 * next(), 0.0, 0)
+            } else {
+                (0.005 + 0.02 * next(), -0.5, 1)
+            };
+            let z = 3.0 * next() - 1.5;
+            let mut point = [[0.0; LANES]; 3];
+            let mut normal = [[0.0; LANES]; 3];
+            let mut n_dot_l = [0.0; LANES];
+            for l in 0..LANES {
+                let p = Vec3::new(x + step * l as f32, y, z);
+                (point[0][l], point[1][l], point[2][l]) = (p.x, p.y, p.z);
+                let n = Vec3::new(0.1 * next() - 0.05, 1.0, 0.1 * next() - 0.05).normalize();
+                (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+                n_dot_l[l] = n.dot((face.origin - p).normalize()).max(0.05);
+            }
+            let lanes = ShadowLanes {
+                point: &point,
+                normal: &normal,
+                n_dot_l: &n_dot_l,
+                source: group,
+            };
+            let mask = 0xff;
+            let says = face.decided_by_tiles(&lanes, mask);
+            if let Some(s) = says {
+                for l in 0..LANES {
+                    let p = Vec3::new(point[0][l], point[1][l], point[2][l]);
+                    let n = Vec3::new(normal[0][l], normal[1][l], normal[2][l]);
+                    assert_eq!(face.visibility(p, n, n_dot_l[l]), s, "lane {l} at {p}");
+                }
+            }
+            if upper {
+                along += 1;
+                lit_along += usize::from(says == Some(1.0));
+            } else {
+                // The upper floor's texels are nearer the light: no lit shortcut there.
+                beside += 1;
+                open += usize::from(says.is_none());
+            }
+        }
+        assert!(
+            along > 1000 && lit_along == along && beside > 400 && open == beside,
+            "{lit_along} of {along} spans along the step lit, {open} of {beside} beside it open"
         );
     }
 }

@@ -43,7 +43,7 @@ impl DepthFace {
             product: vec![Vec3::ONE; n],
             nearest: vec![f32::NEG_INFINITY; n],
         };
-        let projected = self.project(positions);
+        let projected = self.project(positions, triangles);
         let (size, band_rows) = (self.size, self.band_rows());
         let chunk = band_rows * size as usize;
         let touched = self
