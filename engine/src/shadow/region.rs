@@ -170,10 +170,12 @@ impl TileRegions {
                         if !light.shadows {
                             continue;
                         }
-                        match maps.decided_for_polygon(first + k, &quad, source) {
-                            Some(s) if s == 1.0 => entry.lit |= 1 << k,
-                            Some(_) => entry.dark |= 1 << k,
-                            None => {}
+                        if let Some(s) = maps.decided_for_polygon(first + k, &quad, source) {
+                            if s == 1.0 {
+                                entry.lit |= 1 << k;
+                            } else {
+                                entry.dark |= 1 << k;
+                            }
                         }
                     }
                 }
