@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use glam::{UVec2, Vec3};
+use obvhs::aabb::Aabb;
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::CwBvh;
 use obvhs::cwbvh::node::CwBvhNode;
@@ -108,17 +109,19 @@ impl SceneBvh {
     #[must_use]
     pub fn build(batch: &WorldBatch) -> Self {
         let start = Instant::now();
-        let tris: Vec<Triangle> = batch
+        // The builder reads only boxes: 32 bytes a triangle where the triangles were 48 (fresh
+        // pages cost more than the copying on these machines), the same boxes Triangle gives.
+        let boxes: Vec<Aabb> = batch
             .triangles
             .par_iter()
             .map(|t| {
                 let [v0, v1, v2] = t.map(|i| batch.positions[i as usize].into());
-                Triangle { v0, v1, v2 }
+                Triangle { v0, v1, v2 }.aabb()
             })
             .collect();
         let mut wide = Vec::new();
         let mut leaves = Vec::new();
-        let (bvh, positions, triangle) = if tris.is_empty() {
+        let (bvh, positions, triangle) = if boxes.is_empty() {
             (None, Vec::new(), Vec::new())
         } else {
             // PLOC with the smallest search distance (its fast path) and 2% reinsertion, then
@@ -126,26 +129,25 @@ impl SceneBvh {
             // triangles: on the 1M-triangle sphere 31% fewer build instructions than obvhs's
             // defaults (search distance 6, SAH-optimal collapse on one core) for 1% more
             // instructions per primary ray (callgrind; see `collapse`).
-            let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+            let mut bvh2 = PlocBuilder::with_capacity(boxes.len()).build(
                 PlocSearchDistance::Minimum,
-                &tris,
-                (0..tris.len() as u32).collect(),
+                &boxes,
+                (0..boxes.len() as u32).collect(),
                 SortPrecision::U64,
                 0,
             );
+            drop(boxes);
             ReinsertionOptimizer::default().run(&mut bvh2, 0.02, None);
             let mut bvh = collapse(&bvh2, 3);
+            drop(bvh2);
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
             let positions: Vec<[Vec3; 3]> = triangle
                 .par_iter()
-                .map(|&i| {
-                    let t = &tris[i as usize];
-                    [t.v0.into(), t.v1.into(), t.v2.into()]
-                })
+                .map(|&i| batch.triangles[i as usize].map(|v| batch.positions[v as usize]))
                 .collect();
             let mut nodes = std::mem::take(&mut bvh.nodes);
             wide = requantise(&mut nodes, &positions);
-            leaves = leaf_blocks(&mut wide, &positions, &triangle);
+            leaf_blocks(&mut wide, &positions, &triangle, &mut leaves);
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -196,7 +198,7 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
-        self.leaves = leaf_blocks(&mut wide, &positions, &self.triangle);
+        leaf_blocks(&mut wide, &positions, &self.triangle, &mut self.leaves);
         self.wide = wide;
         self.positions = positions;
         self.details = DetailHits::new(batch);
@@ -476,21 +478,11 @@ fn quantise(node: &mut CwBvhNode, child: &[(Vec3, Vec3); 8]) -> (Vec3, Vec3) {
     let mut e_bits = [0u8; 3];
     for axis in 0..3 {
         let extent = f64::from(hi[axis]) - f64::from(lo[axis]);
-        // The smallest power of two with 255 e >= extent (and a normal f32).
-        let mut k = (extent / 255.0).log2().ceil().max(-126.0) as i32;
-        while 255.0 * 2f64.powi(k) < extent {
-            k += 1;
-        }
-        while k > -126 && 255.0 * 2f64.powi(k - 1) >= extent {
-            k -= 1;
-        }
+        let k = scale_exponent(extent);
         e_bits[axis] = (k + 127) as u8;
-        let e = 2f64.powi(k);
+        let e = pow2(k);
         let p = f64::from(lo[axis]);
-        let quantise = |v: f32, up: bool| {
-            let q = (f64::from(v) - p) / e;
-            (if up { q.ceil() } else { q.floor() }).clamp(0.0, 255.0) as u8
-        };
+        let quantise = |v: f32, up: bool| grid_step(v, p, e, up);
         let (mins, maxs) = match axis {
             0 => (&mut node.child_min_x, &mut node.child_max_x),
             1 => (&mut node.child_min_y, &mut node.child_max_y),
@@ -505,6 +497,38 @@ fn quantise(node: &mut CwBvhNode, child: &[(Vec3, Vec3); 8]) -> (Vec3, Vec3) {
     }
     node.e = e_bits;
     (lo, hi)
+}
+
+/// `(v - p) / e` rounded down (or up) to a grid step in 0..=255. It is never negative (`p` is
+/// the least bound), so the floor is the truncation and the ceiling one more where that fell
+/// short; saturated casts keep NaN at 0 and the clamp at 255 (libm's floor and ceil, called
+/// per bound, cost more than the rest of the requantising).
+#[inline]
+fn grid_step(v: f32, p: f64, e: f64, up: bool) -> u8 {
+    let q = ((f64::from(v) - p) / e).min(256.0);
+    let t = q as u32;
+    (t + u32::from(up && f64::from(t) < q)).min(255) as u8
+}
+
+/// `2^k` exactly, for `-1022 <= k <= 1023` (an infinite extent stops at k = 1017).
+fn pow2(k: i32) -> f64 {
+    f64::from_bits(((k + 1023) as u64) << 52)
+}
+
+/// The smallest `k >= -126` with `255 2^k >= extent` (a node scale that covers the extent and
+/// is a normal f32), from the extent's binary exponent: a few integer steps where the libm
+/// logarithm, ceilings and powers took a fifth of the build's instructions. NaN gives -126.
+fn scale_exponent(extent: f64) -> i32 {
+    if !(extent > 255.0 * pow2(-126)) {
+        return -126;
+    }
+    // 255 2^(b - 8) < 2^b <= extent, and 255 2^(b - 6) >= 2^(b + 1) > extent.
+    let b = ((extent.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    let mut k = b - 8;
+    while 255.0 * pow2(k) < extent {
+        k += 1;
+    }
+    k
 }
 
 /// The sum of the half surface areas of every child box (the SAH's node term, up to
@@ -804,4 +828,56 @@ pub fn build_scene_bvh(
     counts.set("bvh_triangles", bvh.len() as u64);
     counts.set("bvh_nodes", bvh.nodes() as u64);
     counts.set("bvh_build_microseconds", (bvh.build_seconds * 1e6) as u64);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::raster::sampling::{hash64, unit};
+
+    /// The scale and the grid steps from bits and casts are the f64 logarithm, powers,
+    /// floors and ceilings they replace: extents across the exponent range and at the
+    /// boundaries `255 2^k`, bounds on and between grid lines.
+    #[test]
+    fn scale_and_steps_are_the_libm_ones() {
+        let libm_scale = |extent: f64| {
+            let mut k = (extent / 255.0).log2().ceil().max(-126.0) as i32;
+            while 255.0 * 2f64.powi(k) < extent {
+                k += 1;
+            }
+            while k > -126 && 255.0 * 2f64.powi(k - 1) >= extent {
+                k -= 1;
+            }
+            k
+        };
+        let mut extents = vec![0.0, f64::MIN_POSITIVE, 1e-45, 255.0 * 2f64.powi(-126)];
+        for k in -130..120 {
+            let b = 255.0 * 2f64.powi(k);
+            extents.extend([b, b.next_up(), b.next_down(), 2f64.powi(k)]);
+        }
+        for i in 0..20_000u64 {
+            let m = 1.0 + f64::from(unit(hash64(i)));
+            extents.push(m * 2f64.powi((unit(hash64((i << 20) + 1)) * 240.0) as i32 - 140));
+        }
+        for extent in extents {
+            let k = scale_exponent(extent);
+            assert_eq!(k, libm_scale(extent), "extent {extent:e}");
+            let (p, e) = (-0.375f64, pow2(k));
+            assert_eq!(e, 2f64.powi(k));
+            for j in 0..8u64 {
+                let q = match j {
+                    0 => 0.0,
+                    1 => 255.0,
+                    2 => 17.0,
+                    _ => f64::from(unit(hash64(extent.to_bits() ^ j))) * 255.0,
+                };
+                let v = (p + q * e) as f32;
+                for up in [false, true] {
+                    let x = (f64::from(v) - p) / e;
+                    let want = (if up { x.ceil() } else { x.floor() }).clamp(0.0, 255.0) as u8;
+                    assert_eq!(grid_step(v, p, e, up), want, "{v} on {e:e}, up {up}");
+                }
+            }
+        }
+    }
 }

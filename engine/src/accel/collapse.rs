@@ -280,38 +280,67 @@ fn order_by_octant(bvh2: &Bvh2, parent: u32, children: &mut [Option<u32>; WIDTH]
         )
     };
     let mut cost = [[f32::MAX; WIDTH]; WIDTH];
+    let mut present = 0u32;
     for (c, child) in children.iter().enumerate() {
         if let Some(child) = child {
+            present |= 1 << c;
             let v = bvh2.nodes[*child as usize].aabb().center() - p;
             for (s, cost) in cost[c].iter_mut().enumerate() {
                 *cost = direction(s).dot(v);
             }
         }
     }
-    let mut assigned = [None; WIDTH];
-    let mut filled = [false; WIDTH];
-    loop {
-        let mut best: Option<(usize, usize, f32)> = None;
-        for (c, child) in children.iter().enumerate() {
-            if child.is_none() || assigned[c].is_some() {
-                continue;
-            }
-            for (s, &taken) in filled.iter().enumerate() {
-                if !taken && best.is_none_or(|(_, _, b)| cost[c][s] < b) {
-                    best = Some((c, s, cost[c][s]));
-                }
-            }
-        }
-        let Some((c, s, _)) = best else { break };
-        filled[s] = true;
-        assigned[c] = Some(s);
-    }
+    let assigned = assign_slots(&cost, present);
     let original = std::mem::replace(children, [None; WIDTH]);
     for (c, slot) in assigned.iter().enumerate() {
         if let Some(s) = slot {
             children[*s] = original[c];
         }
     }
+}
+
+/// The slot of each child in `present` (a bit per child) by the greedy assignment on
+/// `cost[child][slot]`: the cheapest (child, slot) pair left, the first child and then the
+/// first slot of equal costs. Each child's cheapest free slot is kept and found again only
+/// when that slot is taken: the same pairs as rescanning every pair each time, which took
+/// half the collapse.
+fn assign_slots(cost: &[[f32; WIDTH]; WIDTH], present: u32) -> [Option<usize>; WIDTH] {
+    let cheapest = |c: usize, filled: u32| {
+        let mut best = WIDTH;
+        for s in (0..WIDTH).filter(|s| filled & (1 << s) == 0) {
+            if best == WIDTH || cost[c][s] < cost[c][best] {
+                best = s;
+            }
+        }
+        best
+    };
+    let mut filled = 0u32;
+    let mut slot = [WIDTH; WIDTH];
+    for c in 0..WIDTH {
+        if present & (1 << c) != 0 {
+            slot[c] = cheapest(c, filled);
+        }
+    }
+    let mut assigned = [None; WIDTH];
+    let mut pending = present;
+    while pending != 0 {
+        let mut pick = WIDTH;
+        for c in (0..WIDTH).filter(|c| pending & (1 << c) != 0) {
+            if pick == WIDTH || cost[c][slot[c]] < cost[pick][slot[pick]] {
+                pick = c;
+            }
+        }
+        let s = slot[pick];
+        assigned[pick] = Some(s);
+        filled |= 1 << s;
+        pending &= !(1 << pick);
+        for c in (0..WIDTH).filter(|c| pending & (1 << c) != 0) {
+            if slot[c] == s {
+                slot[c] = cheapest(c, filled);
+            }
+        }
+    }
+    assigned
 }
 
 #[cfg(test)]
@@ -376,6 +405,39 @@ mod tests {
             }
         }
         (reached, seen)
+    }
+
+    /// The kept cheapest slots give the pairs of the full rescan (every free pair each
+    /// round, the first of equal costs): random costs on a coarse grid, so ties are common,
+    /// and random sets of children.
+    #[test]
+    fn slot_assignment_is_the_full_rescan() {
+        let unit = |k: u64| crate::raster::sampling::unit(crate::raster::sampling::hash64(k));
+        for i in 0..20_000u64 {
+            let present = (unit(i * 97) * 256.0) as u32 & 0xff;
+            let mut cost = [[f32::MAX; WIDTH]; WIDTH];
+            for (c, row) in cost.iter_mut().enumerate() {
+                for (s, x) in row.iter_mut().enumerate() {
+                    *x = (unit(i * 97 + 1 + (c * WIDTH + s) as u64) * 5.0).floor() - 2.0;
+                }
+            }
+            let mut want = [None; WIDTH];
+            let mut taken = [false; WIDTH];
+            loop {
+                let mut best: Option<(usize, usize)> = None;
+                for c in (0..WIDTH).filter(|c| present & (1 << c) != 0 && want[*c].is_none()) {
+                    for s in (0..WIDTH).filter(|s| !taken[*s]) {
+                        if best.is_none_or(|(bc, bs)| cost[c][s] < cost[bc][bs]) {
+                            best = Some((c, s));
+                        }
+                    }
+                }
+                let Some((c, s)) = best else { break };
+                want[c] = Some(s);
+                taken[s] = true;
+            }
+            assert_eq!(assign_slots(&cost, present), want, "case {i}");
+        }
     }
 
     #[test]

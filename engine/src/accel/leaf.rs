@@ -203,48 +203,43 @@ fn lane_hit(
 
 /// The leaf blocks of the decoded nodes `wide` (leaf entries naming leaf slots, as
 /// [`WideNode::new`] makes them), from each slot's vertices `positions` and batch triangle
-/// `triangle`; the entries are renamed to name their block (`LEAF | block << 2 | count`).
-/// Blocks are in slot order, so a leaf's triangles stay where the slot order put them.
+/// `triangle`, into `blocks` (its memory reused: a refit writes over the blocks it had); the
+/// entries are renamed to name their block (`LEAF | block << 2 | count`). A node's leaves are
+/// consecutive blocks, the nodes' in node order: one scan over the nodes numbers them, where
+/// numbering them in slot order took a pass over every slot and two slot-sized tables.
 pub(crate) fn leaf_blocks(
     wide: &mut [WideNode],
     positions: &[[Vec3; 3]],
     triangle: &[u32],
-) -> Vec<LeafBlock> {
-    // Each slot's leaf size if a leaf starts there (0 elsewhere), then a leaf's block is the
-    // number of leaves starting before it: linear, where sorting the starts cost a fifth of
-    // the build.
-    let mut count_at = vec![0u8; positions.len()];
+    blocks: &mut Vec<LeafBlock>,
+) {
+    let mut first = Vec::with_capacity(wide.len());
+    let mut entries: Vec<u32> = Vec::with_capacity(positions.len() / 2);
     for n in wide.iter() {
-        for &c in &n.child {
-            if c & LEAF != 0 {
-                count_at[((c & !LEAF) >> 2) as usize] = (c & 3) as u8;
-            }
-        }
+        first.push(entries.len() as u32);
+        entries.extend(n.child.iter().filter(|&&c| c & LEAF != 0));
     }
-    let mut block_at = vec![0u32; positions.len()];
-    let mut starts = Vec::new();
-    for (slot, &count) in count_at.iter().enumerate() {
-        block_at[slot] = starts.len() as u32;
-        if count != 0 {
-            starts.push((slot, usize::from(count)));
-        }
-    }
-    let blocks = starts
+    entries
         .par_iter()
-        .map(|&(start, count)| {
-            let r = start..start + count;
+        .with_min_len(1024)
+        .map(|&c| {
+            let start = ((c & !LEAF) >> 2) as usize;
+            let r = start..start + (c & 3) as usize;
             LeafBlock::new(&positions[r.clone()], &triangle[r])
         })
-        .collect();
-    wide.par_iter_mut().with_min_len(256).for_each(|n| {
-        for c in &mut n.child {
-            if *c & LEAF != 0 {
-                let block = block_at[((*c & !LEAF) >> 2) as usize];
-                *c = LEAF | (block << 2) | (*c & 3);
+        .collect_into_vec(blocks);
+    wide.par_iter_mut()
+        .zip(first)
+        .with_min_len(256)
+        .for_each(|(n, first)| {
+            let mut block = first;
+            for c in &mut n.child {
+                if *c & LEAF != 0 {
+                    *c = LEAF | (block << 2) | (*c & 3);
+                    block += 1;
+                }
             }
-        }
-    });
-    blocks
+        });
 }
 
 #[cfg(test)]
