@@ -24,7 +24,9 @@ use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
 use super::single;
-use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes};
+use super::watertight::{
+    RayPrecomputed, TriangleHit, intersect_triangle_axes, with_axes, with_perm,
+};
 use super::wide::WideNode;
 use crate::batch::WorldBatch;
 use crate::report::RenderCounts;
@@ -272,8 +274,12 @@ impl SceneBvh {
         tally: &mut impl Tally,
     ) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
-        let pre = RayPrecomputed::new(ray);
-        let hit = with_axes!(pre, closest_hit_dispatch, self, bvh, &pre, ray, skip, tally)?;
+        let hit = if single::fits(self.depth, self.positions.len()) {
+            let perm = RayPrecomputed::permutation(ray);
+            with_perm!(perm, closest_single_dispatch, self, perm, ray, skip, tally)
+        } else {
+            closest_hit_deep(self, bvh, ray, skip, tally)
+        }?;
         Some(self.details.prefer(ray, hit, skip))
     }
 
@@ -402,8 +408,8 @@ impl SceneBvh {
         if !single::fits(self.depth, self.positions.len()) {
             return !self.for_each_hit(ray, skip, |_| false);
         }
-        let pre = RayPrecomputed::new(ray);
-        with_axes!(pre, any_hit_dispatch, self, &pre, ray, skip)
+        let perm = RayPrecomputed::permutation(ray);
+        with_perm!(perm, any_hit_dispatch, self, perm, ray, skip)
     }
 
     /// Whether the segment from `a` to `b` is free of geometry (both ends excluded by a
@@ -647,20 +653,53 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
-/// [`closest_hit_axes`] compiled for the scene's instruction set (with AVX2 the node test's
-/// eight children take one instruction per step; the same operations, so the same hits).
+/// [`single::traverse`] for the closest hit, compiled for the scene's instruction set (with
+/// AVX2 the node test's eight children take one instruction per step; the same operations, so
+/// the same hits); the ray's set-up made inside, on constant axes.
 #[inline(always)]
-fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+fn closest_single_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
-    bvh: &CwBvh,
-    pre: &RayPrecomputed,
+    perm: u8,
     ray: &Ray,
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<Hit> {
     scene.isa.run(
         #[inline(always)]
-        || closest_hit_axes::<KX, KY, KZ>(scene, bvh, pre, ray, skip, tally),
+        || {
+            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
+            let best = single::traverse::<KX, KY, KZ, false>(
+                &scene.wide,
+                &scene.leaves,
+                &pre,
+                ray,
+                skip,
+                tally,
+            );
+            best.map(|(id, h)| Hit {
+                t: h.t,
+                triangle: id,
+                barycentric: h.barycentric,
+            })
+        },
+    )
+}
+
+/// [`SceneBvh::closest_hit`] on a tree too deep for the sorted walk's stack, out of line so
+/// the common path keeps a small frame.
+#[inline(never)]
+#[cold]
+fn closest_hit_deep(
+    scene: &SceneBvh,
+    bvh: &CwBvh,
+    ray: &Ray,
+    skip: Option<u32>,
+    tally: &mut impl Tally,
+) -> Option<Hit> {
+    let pre = RayPrecomputed::new(ray);
+    scene.isa.run(
+        #[inline(always)]
+        || with_axes!(pre, closest_hit_axes, scene, bvh, &pre, ray, skip, tally),
     )
 }
 
@@ -668,17 +707,18 @@ fn closest_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
 #[inline(always)]
 fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
-    pre: &RayPrecomputed,
+    perm: u8,
     ray: &Ray,
     skip: Option<u32>,
 ) -> bool {
     scene.isa.run(
         #[inline(always)]
         || {
+            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
             single::traverse::<KX, KY, KZ, true>(
                 &scene.wide,
                 &scene.leaves,
-                pre,
+                &pre,
                 ray,
                 skip,
                 &mut (),
@@ -704,7 +744,7 @@ fn each_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     )
 }
 
-/// [`SceneBvh::closest_hit`] for one axis permutation of the watertight test.
+/// [`SceneBvh::closest_hit`] by obvhs's walk for one axis permutation of the watertight test.
 #[inline(always)]
 fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
@@ -714,21 +754,6 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<Hit> {
-    if single::fits(scene.depth, scene.positions.len()) {
-        let best = single::traverse::<KX, KY, KZ, false>(
-            &scene.wide,
-            &scene.leaves,
-            pre,
-            ray,
-            skip,
-            tally,
-        );
-        return best.map(|(id, h)| Hit {
-            t: h.t,
-            triangle: id,
-            barycentric: h.barycentric,
-        });
-    }
     // A tree too deep for the sorted walk's stack: obvhs's walk, in the octant's order.
     let mut traverse_ray = ray.to_obvhs();
     let mut best: Option<(u32, TriangleHit)> = None;

@@ -60,6 +60,48 @@ impl RayPrecomputed {
             t_max: ray.t_max,
         }
     }
+
+    /// [`Self::new`]'s permutation index alone (what [`with_perm!`] dispatches on), by
+    /// comparisons: a caller that goes on with [`Self::for_axes`] reads no component by a
+    /// runtime axis (each such read spilled the direction to memory).
+    #[must_use]
+    #[inline(always)]
+    pub fn permutation(ray: &Ray) -> u8 {
+        let d = ray.direction;
+        let a = d.abs();
+        let (kz, negative) = if a.x > a.y {
+            if a.x > a.z {
+                (0, d.x < 0.0)
+            } else {
+                (2, d.z < 0.0)
+            }
+        } else if a.y > a.z {
+            (1, d.y < 0.0)
+        } else {
+            (2, d.z < 0.0)
+        };
+        2 * kz + u8::from(negative)
+    }
+
+    /// [`Self::new`] for the permutation `(KX, KY, KZ)` the ray has (index `perm`): the same
+    /// operations on components picked by constants, so the same bits.
+    #[must_use]
+    #[inline(always)]
+    pub fn for_axes<const KX: usize, const KY: usize, const KZ: usize>(
+        ray: &Ray,
+        perm: u8,
+    ) -> Self {
+        let d = ray.direction.to_array();
+        let sz = 1.0 / d[KZ];
+        Self {
+            origin: ray.origin,
+            k: [KX, KY, KZ],
+            perm,
+            shear: Vec3::new(d[KX] * sz, d[KY] * sz, sz),
+            t_min: ray.t_min,
+            t_max: ray.t_max,
+        }
+    }
 }
 
 /// A hit on a triangle: distance and the barycentric weights of its three vertices.
@@ -106,6 +148,23 @@ macro_rules! with_axes {
     };
 }
 pub use with_axes;
+
+/// [`with_axes!`] on a permutation index (as [`RayPrecomputed::permutation`] gives it).
+#[macro_export]
+#[doc(hidden)]
+macro_rules! with_perm {
+    ($perm:expr, $f:ident, $($args:expr),*) => {
+        match $perm {
+            0 => $f::<1, 2, 0>($($args),*),
+            1 => $f::<2, 1, 0>($($args),*),
+            2 => $f::<2, 0, 1>($($args),*),
+            3 => $f::<0, 2, 1>($($args),*),
+            4 => $f::<0, 1, 2>($($args),*),
+            _ => $f::<1, 0, 2>($($args),*),
+        }
+    };
+}
+pub use with_perm;
 
 /// [`intersect_triangle`] for the ray's axis permutation `(KX, KY, KZ)` (`ray.k`).
 #[must_use]
