@@ -139,8 +139,10 @@ fn wide_node(
     let mut inner = Vec::new();
     let mut offset = 0u8;
     for (c, child) in children.iter().enumerate() {
-        let Some(child) = *child else { continue };
-        if small(bvh2, child, max_leaf) {
+        let Some((child, leaf)) = *child else {
+            continue;
+        };
+        if leaf {
             let before = tree.primitives.len();
             collect(bvh2, child, &mut tree.primitives);
             let count = (tree.primitives.len() - before) as u8;
@@ -177,12 +179,13 @@ fn graft(tree: &mut Subtree, slot: usize, part: Subtree) {
 
 /// The children of wide node made from BVH2 node `binary`: its two children, then the
 /// largest-area internal child opened while slots are free. A lone leaf root is its own
-/// child.
+/// child. Each child comes with whether it is small enough to be one leaf child (what the
+/// opening found out anyway; asking again cost a tenth of the collapse).
 ///
 /// # Panics
 /// On a BVH2 leaf of more than `max_leaf` primitives (PLOC's leaves hold one): it could never
 /// become a leaf child, nor be opened.
-fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
+fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<(u32, bool)>; WIDTH] {
     let mut children = [None; WIDTH];
     let root = &bvh2.nodes[binary as usize];
     assert!(
@@ -191,21 +194,18 @@ fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
         root.prim_count
     );
     if root.is_leaf() || binary == 0 && small(bvh2, binary, max_leaf) {
-        children[0] = Some(binary);
+        children[0] = Some((binary, true));
         return children;
     }
     // Surface area of each child still to be opened (-1: a BVH2 leaf, which cannot, or a
     // subtree small enough to be one leaf child).
     let mut area = [-1.0f32; WIDTH];
     let put =
-        |children: &mut [Option<u32>; WIDTH], area: &mut [f32; WIDTH], slot: usize, i: u32| {
+        |children: &mut [Option<(u32, bool)>; WIDTH], area: &mut [f32; WIDTH], slot, i: u32| {
             let node = &bvh2.nodes[i as usize];
-            children[slot] = Some(i);
-            area[slot] = if node.is_leaf() || small(bvh2, i, max_leaf) {
-                -1.0
-            } else {
-                node.aabb().half_area()
-            };
+            let leaf = node.is_leaf() || small(bvh2, i, max_leaf);
+            children[slot] = Some((i, leaf));
+            area[slot] = if leaf { -1.0 } else { node.aabb().half_area() };
         };
     put(&mut children, &mut area, 0, root.first_index);
     put(&mut children, &mut area, 1, root.first_index + 1);
@@ -218,7 +218,7 @@ fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<u32>; WIDTH] {
         if largest < 0.0 {
             break;
         }
-        let first = bvh2.nodes[children[slot].expect("filled") as usize].first_index;
+        let first = bvh2.nodes[children[slot].expect("filled").0 as usize].first_index;
         put(&mut children, &mut area, slot, first);
         put(&mut children, &mut area, used, first + 1);
     }
@@ -270,7 +270,7 @@ fn collect(bvh2: &Bvh2, i: u32, out: &mut Vec<u32>) {
 /// Puts each child in the slot of the octant direction it lies furthest against (greedy
 /// assignment on `d_s . (c - p)`, Ylitie et al. 2017), so that the traversal's octant-based
 /// slot order visits children roughly near to far.
-fn order_by_octant(bvh2: &Bvh2, parent: u32, children: &mut [Option<u32>; WIDTH]) {
+fn order_by_octant(bvh2: &Bvh2, parent: u32, children: &mut [Option<(u32, bool)>; WIDTH]) {
     let p = bvh2.nodes[parent as usize].aabb().center();
     let direction = |s: usize| {
         Vec3A::new(
@@ -282,7 +282,7 @@ fn order_by_octant(bvh2: &Bvh2, parent: u32, children: &mut [Option<u32>; WIDTH]
     let mut cost = [[f32::MAX; WIDTH]; WIDTH];
     let mut present = 0u32;
     for (c, child) in children.iter().enumerate() {
-        if let Some(child) = child {
+        if let Some((child, _)) = child {
             present |= 1 << c;
             let v = bvh2.nodes[*child as usize].aabb().center() - p;
             for (s, cost) in cost[c].iter_mut().enumerate() {

@@ -95,27 +95,43 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                 tally.node();
                 let node = &nodes[current.item as usize];
                 let (mut hits, near) = node.hits(o, inv, neg, t_min, t_max);
-                let base = stack.len();
-                while hits != 0 {
+                if hits != 0 {
+                    // The entry the sorted push would leave on top goes on at once (the nearest,
+                    // of equal ones the last; with `ANY` the last), the rest onto the stack as
+                    // the sorted push leaves them: the same walk without that push and pop.
                     let c = hits.trailing_zeros() as usize;
                     hits &= hits - 1;
-                    let e = Entry {
+                    let mut next = Entry {
                         item: node.child[c],
                         near: near[c],
                     };
-                    if ANY {
+                    let base = stack.len();
+                    while hits != 0 {
+                        let c = hits.trailing_zeros() as usize;
+                        hits &= hits - 1;
+                        let mut e = Entry {
+                            item: node.child[c],
+                            near: near[c],
+                        };
+                        if ANY || e.near <= next.near {
+                            std::mem::swap(&mut e, &mut next);
+                        }
+                        if ANY {
+                            stack.push(e);
+                            continue;
+                        }
+                        // Insertion from the top: the run above `base` stays farthest first.
+                        let mut j = stack.len();
                         stack.push(e);
-                        continue;
+                        let s = stack.as_mut_slice();
+                        while j > base && s[j - 1].near < e.near {
+                            s[j] = s[j - 1];
+                            j -= 1;
+                        }
+                        s[j] = e;
                     }
-                    // Insertion from the top: the run above `base` stays farthest first.
-                    let mut j = stack.len();
-                    stack.push(e);
-                    let s = stack.as_mut_slice();
-                    while j > base && s[j - 1].near < e.near {
-                        s[j] = s[j - 1];
-                        j -= 1;
-                    }
-                    s[j] = e;
+                    current = next;
+                    continue;
                 }
             }
         }
