@@ -525,7 +525,8 @@ fn pow2(k: i32) -> f64 {
 /// is a normal f32), from the extent's binary exponent: a few integer steps where the libm
 /// logarithm, ceilings and powers took a fifth of the build's instructions. NaN gives -126.
 fn scale_exponent(extent: f64) -> i32 {
-    if !(extent > 255.0 * pow2(-126)) {
+    // NaN goes here too (the libm form's NaN comparisons all fail).
+    if extent.is_nan() || extent <= 255.0 * pow2(-126) {
         return -126;
     }
     // 255 2^(b - 8) < 2^b <= extent, and 255 2^(b - 6) >= 2^(b + 1) > extent.

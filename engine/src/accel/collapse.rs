@@ -316,9 +316,9 @@ fn assign_slots(cost: &[[f32; WIDTH]; WIDTH], present: u32) -> [Option<usize>; W
     };
     let mut filled = 0u32;
     let mut slot = [WIDTH; WIDTH];
-    for c in 0..WIDTH {
+    for (c, slot) in slot.iter_mut().enumerate() {
         if present & (1 << c) != 0 {
-            slot[c] = cheapest(c, filled);
+            *slot = cheapest(c, filled);
         }
     }
     let mut assigned = [None; WIDTH];
