@@ -1382,10 +1382,9 @@ fn the_ambient_light_without_a_matrix_sees_the_sky_the_closed_form_gives() {
         let (shot, out) = with(solver);
         assert!(shot.element_form_factors.data.is_empty(), "{solver}");
         let m = &shot.mesh;
-        // 64 rays an element, 256 more where they disagree (every element here: a horizon).
         assert_eq!(
             out.report.counts["ambient_opening_rays"],
-            m.element_count() as u64 * (64 + 256),
+            m.element_count() as u64 * 256,
             "{solver}"
         );
         let (mut worst, mut sum) = (0.0f32, 0.0f32);

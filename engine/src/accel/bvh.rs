@@ -511,9 +511,10 @@ fn quantise(node: &mut CwBvhNode, child: &[(Vec3, Vec3); 8]) -> (Vec3, Vec3) {
 /// per bound, cost more than the rest of the requantising).
 #[inline]
 fn grid_step(v: f32, p: f64, e: f64, up: bool) -> u8 {
-    let q = ((f64::from(v) - p) / e).min(256.0);
-    let t = q as u32;
-    (t + u32::from(up && f64::from(t) < q)).min(255) as u8
+    let q = (f64::from(v) - p) / e;
+    // (`f64::min` would turn NaN into its other operand.)
+    let t = (q as u32).min(255);
+    (t + u32::from(up && t < 255 && f64::from(t) < q)) as u8
 }
 
 /// `2^k` exactly, for `-1022 <= k <= 1023` (an infinite extent stops at k = 1017).
@@ -904,6 +905,12 @@ mod tests {
                     assert_eq!(grid_step(v, p, e, up), want, "{v} on {e:e}, up {up}");
                 }
             }
+        }
+        // NaN at 0, as libm's floor and ceil clamped; far past the box at 255.
+        for up in [false, true] {
+            assert_eq!(grid_step(f32::NAN, 0.0, 1.0, up), 0);
+            assert_eq!(grid_step(1e30, 0.0, 1.0, up), 255);
+            assert_eq!(grid_step(254.5, 0.0, 1.0, up), 254 + u8::from(up));
         }
     }
 }

@@ -203,7 +203,8 @@ fn open(bvh2: &Bvh2, binary: u32, max_leaf: u32) -> [Option<(u32, bool)>; WIDTH]
     let put =
         |children: &mut [Option<(u32, bool)>; WIDTH], area: &mut [f32; WIDTH], slot, i: u32| {
             let node = &bvh2.nodes[i as usize];
-            let leaf = node.is_leaf() || small(bvh2, i, max_leaf);
+            // (`small` is false for a BVH2 leaf over `max_leaf`: opening it then asserts.)
+            let leaf = small(bvh2, i, max_leaf);
             children[slot] = Some((i, leaf));
             area[slot] = if leaf { -1.0 } else { node.aabb().half_area() };
         };

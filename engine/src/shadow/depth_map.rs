@@ -213,7 +213,8 @@ impl DepthFace {
     /// Rows per band of a parallel draw.
     #[must_use]
     pub(super) fn band_rows(&self) -> usize {
-        (self.size / 8).max(16).min(self.size) as usize
+        // Rounded up: at most 8 bands for any size, which `bin_by_band`'s masks hold.
+        self.size.div_ceil(8).max(16).min(self.size) as usize
     }
 
     /// The vertices through the face's projection, and the triangles binned by band of rows,

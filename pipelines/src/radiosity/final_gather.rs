@@ -80,37 +80,46 @@ impl Emitter {
 }
 
 /// The share of an emitter's light that reaches `from` (on a surface of unit normal `n`)
-/// past the occluders, estimated on `samples` (equal-area Warn samples of it): each visible
+/// past the occluders, estimated on its pattern of equal-area Warn samples: each visible
 /// sample weighted by its unoccluded contribution `cos cos' / r^2`, over the sum of those
 /// weights. Exactly 1 where the whole emitter is seen and 0 where it is hidden, so the analytic
 /// form factor times it is noise-free there; in a penumbra the ratio is consistent (its bias
 /// falls as 1 / samples) where the unweighted share of visible samples is not. Samples behind
 /// the tangent plane weigh nothing (the analytic factor has clipped that part away).
+///
+/// An image sample casts rays to one of `stride` interleaved subsets only (`subset`, from the
+/// same `pattern`): its seen weight, times `stride`, is taken over the whole pattern's weight,
+/// so the pixel's mean over its subsets is the whole pattern's ratio (a ratio per subset would
+/// lose the weighting, and at one sample a subset be 0 or 1 again).
 fn visible_share(
     from: Vec3,
     n: Vec3,
-    samples: &[LightSource],
+    pattern: &[LightSource],
+    (subset, stride): (&[LightSource], u32),
     visible: &impl Fn(Vec3, Vec3) -> bool,
 ) -> f32 {
-    let (mut seen, mut all) = (0.0f32, 0.0f32);
-    for s in samples {
+    let weight = |s: &LightSource| {
         let d = s.position - from;
         let r2 = d.length_squared();
         if r2 <= 0.0 {
-            continue;
+            return 0.0;
         }
-        let w = n.dot(d).max(0.0) * (-s.frame.z_axis.dot(d)).max(0.0) / (r2 * r2);
-        if w > 0.0 {
-            all += w;
-            if visible(from, s.position) {
-                seen += w;
-            }
-        }
-    }
+        n.dot(d).max(0.0) * (-s.frame.z_axis.dot(d)).max(0.0) / (r2 * r2)
+    };
+    let all: f32 = pattern.iter().map(weight).sum();
     // No sample in front of the tangent plane (the caller's factor says part of the emitter
     // is): nothing is known about its visibility; unoccluded is right wherever it is wholly
     // seen, the common case.
-    if all > 0.0 { seen / all } else { 1.0 }
+    if all <= 0.0 {
+        return 1.0;
+    }
+    let seen: f32 = subset
+        .iter()
+        .map(|s| (s, weight(s)))
+        .filter(|&(s, w)| w > 0.0 && visible(from, s.position))
+        .map(|(_, w)| w)
+        .sum();
+    seen * stride.max(1) as f32 / all
 }
 
 /// Subsets of the pattern for `spp` image samples: the largest divisor of `spp` up to the
@@ -172,8 +181,8 @@ impl PixelLights<'_> {
         k: u32,
     ) -> Vec3 {
         thread_local! {
-            static AREA: std::cell::RefCell<Vec<LightSource>> =
-                const { std::cell::RefCell::new(Vec::new()) };
+            static AREA: std::cell::RefCell<[Vec<LightSource>; 2]> =
+                const { std::cell::RefCell::new([Vec::new(), Vec::new()]) };
         }
         let g = self.gather;
         let Some(n) = g.triangle_normal.get(source as usize) else {
@@ -200,7 +209,7 @@ impl FinalGather {
         n: Vec3,
         rotation: (f32, f32),
         subset: (u32, u32),
-        area: &mut Vec<LightSource>,
+        [pattern, part]: &mut [Vec<LightSource>; 2],
     ) -> Vec3 {
         let Some(bvh) = &self.bvh else {
             return Vec3::ZERO;
@@ -213,9 +222,18 @@ impl FinalGather {
             if f <= 0.0 {
                 continue;
             }
-            area.clear();
-            emitter.pattern.sample_subset_into(rotation, subset, area);
-            h += emitter.exitance * (f * visible_share(from, n, area, &visible));
+            pattern.clear();
+            emitter
+                .pattern
+                .sample_subset_into(rotation, (0, 1), pattern);
+            let share = if subset.1 <= 1 {
+                visible_share(from, n, pattern, (pattern, 1), &visible)
+            } else {
+                part.clear();
+                emitter.pattern.sample_subset_into(rotation, subset, part);
+                visible_share(from, n, pattern, (part, subset.1), &visible)
+            };
+            h += emitter.exitance * (f * share);
         }
         h
     }
@@ -238,7 +256,7 @@ fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) 
         .par_iter()
         .zip(&mesh.triangle_element)
         .enumerate()
-        .map_init(Vec::new, |area, (t, (tri, &e))| {
+        .map_init(<[Vec<LightSource>; 2]>::default, |area, (t, (tri, &e))| {
             let p = tri.map(|i| mesh.positions[i as usize]);
             let a = triangle_area(p[0], p[1], p[2]);
             let n = mesh.element_normal(e as usize);
@@ -425,19 +443,50 @@ mod tests {
 
     /// A 2 x 2 m square at height 0.5 over the origin, facing down, as `n` equal-area samples.
     fn square_overhead(n: u32) -> Vec<LightSource> {
+        let mut samples = Vec::new();
+        square_emitter(n).samples_into((0.5, 0.5), &mut samples);
+        samples
+    }
+
+    /// The emitter of [`square_overhead`].
+    fn square_emitter(n: u32) -> AreaEmitter {
         let [a, b, c, d] =
             [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
-        let emitter = AreaEmitter::new(
+        AreaEmitter::new(
             vec![[a, b, c], [a, c, d]],
             Vec3::ONE,
             (false, false),
             true,
             n,
             None,
-        );
-        let mut samples = Vec::new();
-        emitter.samples_into((0.5, 0.5), &mut samples);
-        samples
+        )
+    }
+
+    #[test]
+    fn the_subsets_shares_average_to_the_whole_patterns() {
+        // A pixel's image samples each cast rays to one subset: their mean must be the whole
+        // pattern's weighted share, for any number of subsets, with only a strip seen.
+        let emitter = square_emitter(16);
+        let seen = |_: Vec3, b: Vec3| b.x.abs() < 0.5;
+        let (from, n) = (Vec3::new(0.3, 0.0, -0.2), Vec3::Y);
+        let rotation = (0.37, 0.61);
+        let mut pattern = Vec::new();
+        emitter.sample_subset_into(rotation, (0, 1), &mut pattern);
+        let whole = visible_share(from, n, &pattern, (&pattern, 1), &seen);
+        assert!(whole > 0.1 && whole < 0.9, "whole-pattern share {whole}");
+        for stride in [2u32, 4, 8, 16] {
+            let mut sum = 0.0;
+            for first in 0..stride {
+                let mut part = Vec::new();
+                emitter.sample_subset_into(rotation, (first, stride), &mut part);
+                sum += visible_share(from, n, &pattern, (&part, stride), &seen);
+            }
+            let mean = sum / stride as f32;
+            assert!(
+                (mean - whole).abs() < 1e-5,
+                "{stride} subsets: mean share {mean}, whole pattern {whole}"
+            );
+        }
     }
 
     #[test]
@@ -445,17 +494,17 @@ mod tests {
         let samples = square_overhead(16);
         assert_eq!(samples.len(), 16);
         assert_eq!(
-            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| true),
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, (&samples, 1), &|_, _| true),
             1.0
         );
         assert_eq!(
-            visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, _| false),
+            visible_share(Vec3::ZERO, Vec3::Y, &samples, (&samples, 1), &|_, _| false),
             0.0
         );
         // Every sample behind the tangent plane: nothing known, taken as seen (the caller's
         // analytic factor is what weighs).
         assert_eq!(
-            visible_share(Vec3::ZERO, -Vec3::Y, &samples, &|_, _| false),
+            visible_share(Vec3::ZERO, -Vec3::Y, &samples, (&samples, 1), &|_, _| false),
             1.0
         );
     }
@@ -471,7 +520,13 @@ mod tests {
             [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, z)| Vec3::new(x, 0.5, z));
         let want = point_to_polygon(Vec3::ZERO, Vec3::Y, &strip)
             / point_to_polygon(Vec3::ZERO, Vec3::Y, &square);
-        let got = visible_share(Vec3::ZERO, Vec3::Y, &samples, &|_, b: Vec3| b.x.abs() < 0.5);
+        let got = visible_share(
+            Vec3::ZERO,
+            Vec3::Y,
+            &samples,
+            (&samples, 1),
+            &|_, b: Vec3| b.x.abs() < 0.5,
+        );
         assert!(
             (got - want).abs() < 0.01 * want,
             "share {got}, closed form {want}"

@@ -254,27 +254,32 @@ where
         weight,
         visible,
     };
-    // Pairs of roots, not roots, are the parallel tasks: one big wall's links are a large
-    // share of the work, and a task per root left a core idle for much of the refinement.
+    // Pairs of roots, not roots alone, are the parallel tasks (a parallel loop over sources
+    // inside one over receivers): one big wall's links are a large share of the work, and a
+    // task per root left a core idle for much of the refinement. No table of all pairs is
+    // kept (a mesh of 10^4 polygons has 10^8).
     let roots = &hierarchy.roots;
     let polygon = |n: u32| hierarchy.nodes[n as usize].polygon;
-    let pairs: Vec<(u32, u32)> = roots
-        .iter()
-        .flat_map(|&p| roots.iter().map(move |&q| (p, q)))
-        .filter(|&(p, q)| polygon(p) != polygon(q))
-        .collect();
-    let per_pair: Vec<(Vec<Link>, u64)> = pairs
+    let per_root: Vec<(Vec<Link>, u64)> = roots
         .par_iter()
-        .with_max_len(1)
-        .map(|&(p, q)| {
-            let (mut out, mut rays) = (Vec::new(), 0u64);
-            refiner.refine(p, q, &mut out, &mut rays);
-            (out, rays)
+        .map(|&p| {
+            let per_source: Vec<(Vec<Link>, u64)> = roots
+                .par_iter()
+                .filter(|&&q| polygon(q) != polygon(p))
+                .map(|&q| {
+                    let (mut out, mut rays) = (Vec::new(), 0u64);
+                    refiner.refine(p, q, &mut out, &mut rays);
+                    (out, rays)
+                })
+                .filter(|(out, rays)| !out.is_empty() || *rays > 0)
+                .collect();
+            let rays = per_source.iter().map(|(_, r)| r).sum();
+            (per_source.into_iter().flat_map(|(l, _)| l).collect(), rays)
         })
         .collect();
-    let rays = per_pair.iter().map(|(_, r)| r).sum();
-    // In pair order, so each receiver's links keep the order a serial refinement gives.
-    let mut links: Vec<Link> = per_pair.into_iter().flat_map(|(l, _)| l).collect();
+    let rays = per_root.iter().map(|(_, r)| r).sum();
+    // In root order, so each receiver's links keep the order a serial refinement gives.
+    let mut links: Vec<Link> = per_root.into_iter().flat_map(|(l, _)| l).collect();
     links.par_sort_by_key(|l| l.receiver);
     let mut groups = Vec::new();
     let mut start = 0usize;

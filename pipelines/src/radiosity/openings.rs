@@ -16,42 +16,28 @@ use super::meshing::{NO_CORNER, PatchMesh};
 use super::ray_cast::{point_on, unit_sample};
 use foley_engine::raster::sampling::{hash64, unit};
 
-/// Rays per element at first: 8 x 8 direction strata. An element whose rays all agree (sky
-/// wholly open or closed) keeps that answer.
-pub const OPENING_RAYS: u32 = 64;
+/// Rays per element: 16 x 16 direction strata, about 1% of the hemisphere's error where a
+/// horizon crosses it (64 left about 2.5%), none where the sky is wholly open or closed. The
+/// same count everywhere: stopping early where a first few rays agreed would miss small
+/// openings and small occluders (a bias towards 0 or 1).
+pub const OPENING_RAYS: u32 = 256;
 
-/// Rays per element where the first ones disagree (a horizon crosses the hemisphere): 16 x 16
-/// strata, about 1% of the hemisphere's error where 64 left about 2.5%.
-pub const OPENING_RAYS_AT_HORIZONS: u32 = 256;
-
-/// `sum_j F_ej` for every element of `mesh` ([`OPENING_RAYS`], then
-/// [`OPENING_RAYS_AT_HORIZONS`] where they disagree), elements in parallel, with the rays cast.
+/// `sum_j F_ej` for every element of `mesh` ([`OPENING_RAYS`] each), elements in parallel.
 /// `blocked(origin, direction)` says whether a ray meets any surface; origins are lifted
 /// `offset` metres off the element.
 #[must_use]
-pub fn seen_by_rays<B>(mesh: &PatchMesh, offset: f32, blocked: &B) -> (Vec<f32>, u64)
+pub fn seen_by_rays<B>(mesh: &PatchMesh, offset: f32, blocked: &B) -> Vec<f32>
 where
     B: Fn(Vec3, Vec3) -> bool + Sync,
 {
-    let per_element: Vec<(f32, u32)> = (0..mesh.element_count())
+    (0..mesh.element_count())
         .into_par_iter()
-        .map(|e| {
-            let first = share_blocked(mesh, e, OPENING_RAYS, 0, offset, blocked);
-            if first == 0 || first == OPENING_RAYS {
-                (first as f32 / OPENING_RAYS as f32, OPENING_RAYS)
-            } else {
-                let n = OPENING_RAYS_AT_HORIZONS;
-                let second = share_blocked(mesh, e, n, 1, offset, blocked);
-                (second as f32 / n as f32, OPENING_RAYS + n)
-            }
-        })
-        .collect();
-    let rays = per_element.iter().map(|&(_, r)| u64::from(r)).sum();
-    (per_element.into_iter().map(|(s, _)| s).collect(), rays)
+        .map(|e| share_blocked(mesh, e, OPENING_RAYS, offset, blocked) as f32 / OPENING_RAYS as f32)
+        .collect()
 }
 
 /// How many of `rays` (a square number: a grid of direction strata) from element `e` are
-/// blocked; `round` reseeds the jitter.
+/// blocked.
 fn share_blocked<B>(
     mesh: &PatchMesh,
     e: usize,
@@ -75,7 +61,7 @@ where
         }
     });
     let tri = mesh.element_corners[e][3] == NO_CORNER;
-    let seed = hash64((e as u64).wrapping_mul(4) ^ round ^ 0x6f70_656e_696e_6773);
+    let seed = hash64(e as u64 ^ 0x6f70_656e_696e_6773);
     let mut hits = 0u32;
     for k in 0..rays {
         let h = hash64(seed ^ u64::from(k));

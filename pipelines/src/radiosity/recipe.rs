@@ -50,7 +50,7 @@ use super::hierarchy::ElementHierarchy;
 use super::links::{LinkSettings, refine_links};
 use super::matrix::{check_rows, patch_form_factors};
 use super::meshing::{PatchMesh, mesh_surfaces};
-use super::openings::seen_by_rays;
+use super::openings::{OPENING_RAYS, seen_by_rays};
 use super::punctual::reflected_direct_light;
 use super::ray_cast::ray_cast_form_factors;
 use super::shot_rows::{shoot_progressively, shot_bytes};
@@ -367,8 +367,11 @@ pub fn receive_ambient_light(
         let blocked = |origin: Vec3, direction: Vec3| {
             Ray::new(origin, direction, 0.0, f32::INFINITY).is_ok_and(|r| bvh.occluded(&r, None))
         };
-        let (seen, rays) = seen_by_rays(&s.mesh, 1e-4 * extent(&s.mesh), &blocked);
-        counts.set("ambient_opening_rays", rays);
+        let seen = seen_by_rays(&s.mesh, 1e-4 * extent(&s.mesh), &blocked);
+        counts.set(
+            "ambient_opening_rays",
+            s.mesh.element_count() as u64 * u64::from(OPENING_RAYS),
+        );
         reflected_ambient_light_seen(&seen, &s.element_reflectance, ambient)
     };
     for (e, r) in s.element_emission.iter_mut().zip(reflected) {
