@@ -38,14 +38,7 @@ where
 
 /// How many of `rays` (a square number: a grid of direction strata) from element `e` are
 /// blocked.
-fn share_blocked<B>(
-    mesh: &PatchMesh,
-    e: usize,
-    rays: u32,
-    round: u64,
-    offset: f32,
-    blocked: &B,
-) -> u32
+fn share_blocked<B>(mesh: &PatchMesh, e: usize, rays: u32, offset: f32, blocked: &B) -> u32
 where
     B: Fn(Vec3, Vec3) -> bool + Sync,
 {
