@@ -105,6 +105,21 @@ fn box_over_plane(light: Light, scale: f32, size: u32) -> World {
     world
 }
 
+/// The built-in Cornell box at `size`^2 and `spp` through `pipeline` with `set`.
+fn cornell_frame(pipeline: PipelineName, size: u32, spp: u32, set: &[(&str, &str)]) -> Framebuffer {
+    let mut o = RenderOptions::new("cornell-box", pipeline);
+    o.width = Some(size);
+    o.height = Some(size);
+    o.spp = spp;
+    for (k, v) in set {
+        o.settings.insert((*k).into(), (*v).into());
+    }
+    foley::render(&o)
+        .expect("cornell box renders")
+        .framebuffer()
+        .clone()
+}
+
 /// Renders `world` with `pipeline` and extra `--set` pairs.
 fn render(world: World, pipeline: PipelineName, spp: u32, set: &[(&str, &str)]) -> Framebuffer {
     let mut o = RenderOptions::new("shadow test", pipeline);
@@ -382,19 +397,7 @@ fn tile_decisions_give_the_same_bits_as_per_span_ones() {
     use std::sync::atomic::Ordering;
 
     use foley::engine::shadow::region::TILE_REGIONS;
-    let cornell = |pipeline, size, spp, set: &[(&str, &str)]| {
-        let mut o = RenderOptions::new("cornell-box", pipeline);
-        o.width = Some(size);
-        o.height = Some(size);
-        o.spp = spp;
-        for (k, v) in set {
-            o.settings.insert((*k).into(), (*v).into());
-        }
-        foley::render(&o)
-            .expect("cornell box renders")
-            .framebuffer()
-            .clone()
-    };
+    let cornell = cornell_frame;
     for (pipeline, size, spp, set) in [
         (PHONG, 256, 1, &[][..]),
         (PHONG, 128, 4, &[][..]),
@@ -1007,19 +1010,7 @@ fn svbsp_is_scheduled_and_reused_when_only_the_camera_moves() {
 #[test]
 fn cornell_box_svbsp_is_within_five_percent_of_the_ray_tracer() {
     let size = 32u32;
-    let cornell = |pipeline, spp, set: &[(&str, &str)]| {
-        let mut o = RenderOptions::new("cornell-box", pipeline);
-        o.width = Some(size);
-        o.height = Some(size);
-        o.spp = spp;
-        for (k, v) in set {
-            o.settings.insert((*k).into(), (*v).into());
-        }
-        foley::render(&o)
-            .expect("cornell box renders")
-            .framebuffer()
-            .clone()
-    };
+    let cornell = |pipeline, spp, set: &[(&str, &str)]| cornell_frame(pipeline, size, spp, set);
     let traced = cornell(RT, 256, &[]);
     let mask = outside_emitter(&traced);
     let split = cornell(BSP, 16, &[]);

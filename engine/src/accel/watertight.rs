@@ -137,14 +137,7 @@ pub(crate) const PERMS: [[usize; 3]; 6] = [
 #[doc(hidden)]
 macro_rules! with_axes {
     ($pre:expr, $f:ident, $($args:expr),*) => {
-        match $pre.perm {
-            0 => $f::<1, 2, 0>($($args),*),
-            1 => $f::<2, 1, 0>($($args),*),
-            2 => $f::<2, 0, 1>($($args),*),
-            3 => $f::<0, 2, 1>($($args),*),
-            4 => $f::<0, 1, 2>($($args),*),
-            _ => $f::<1, 0, 2>($($args),*),
-        }
+        $crate::with_perm!($pre.perm, $f, $($args),*)
     };
 }
 pub use with_axes;

@@ -363,6 +363,20 @@ mod tests {
     use super::*;
     use crate::raster::LANES;
 
+    /// A 512^2 face 2 m above the origin looking down, 90 degrees wide.
+    fn face_looking_down() -> DepthFace {
+        let m = Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y).transpose();
+        DepthFace::new(
+            Vec3::new(0.0, 2.0, 0.0),
+            m,
+            FaceProjection::Perspective {
+                scale: 1.0,
+                near: 2e-3,
+            },
+            512,
+        )
+    }
+
     /// A floor 4 m square (triangles 0 and 1, one coplanar group) under a 0.5 m occluder (2
     /// and 3, another) at 1 m, seen by a face looking down from 2 m (90 degrees, 512 texels):
     /// spans of 8 samples along x on the floor. Where the tiles say lit, every lane's filtered
@@ -371,16 +385,7 @@ mod tests {
     /// deep inside it, never lit for a span of unknown surface or of a surface not drawn.
     #[test]
     fn the_tiles_decide_only_what_the_depth_test_says() {
-        let m = Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y).transpose();
-        let mut face = DepthFace::new(
-            Vec3::new(0.0, 2.0, 0.0),
-            m,
-            FaceProjection::Perspective {
-                scale: 1.0,
-                near: 2e-3,
-            },
-            512,
-        );
+        let mut face = face_looking_down();
         let square = |y: f32, h: f32| {
             [
                 Vec3::new(-h, y, -h),
@@ -507,16 +512,7 @@ mod tests {
     /// filtered depth test's.
     #[test]
     fn a_surface_behind_within_reach_leaves_a_span_lit() {
-        let m = Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y).transpose();
-        let mut face = DepthFace::new(
-            Vec3::new(0.0, 2.0, 0.0),
-            m,
-            FaceProjection::Perspective {
-                scale: 1.0,
-                near: 2e-3,
-            },
-            512,
-        );
+        let mut face = face_looking_down();
         let rect = |x0: f32, x1: f32, y: f32| {
             [
                 Vec3::new(x0, y, -2.0),

@@ -184,6 +184,19 @@ impl PatchMesh {
         self.element_area.len()
     }
 
+    /// The corners of element `e` (the fourth zero for a triangle), and whether it is one.
+    #[must_use]
+    pub fn element_outline(&self, e: usize) -> ([Vec3; 4], bool) {
+        let corners = self.element_corners[e].map(|v| {
+            if v == NO_CORNER {
+                Vec3::ZERO
+            } else {
+                self.positions[v as usize]
+            }
+        });
+        (corners, self.element_corners[e][3] == NO_CORNER)
+    }
+
     /// The unit normal of element `e` (its polygon's).
     #[must_use]
     #[inline]

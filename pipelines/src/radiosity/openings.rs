@@ -12,7 +12,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::meshing::{NO_CORNER, PatchMesh};
+use super::meshing::PatchMesh;
 use super::ray_cast::{point_on, unit_sample};
 use foley_engine::raster::sampling::{hash64, unit};
 
@@ -46,14 +46,7 @@ where
     debug_assert_eq!(side * side, rays);
     let n = mesh.element_normal(e);
     let (tx, ty) = n.any_orthonormal_pair();
-    let corners = mesh.element_corners[e].map(|v| {
-        if v == NO_CORNER {
-            Vec3::ZERO
-        } else {
-            mesh.positions[v as usize]
-        }
-    });
-    let tri = mesh.element_corners[e][3] == NO_CORNER;
+    let (corners, tri) = mesh.element_outline(e);
     let seed = hash64(e as u64 ^ 0x6f70_656e_696e_6773);
     let mut hits = 0u32;
     for k in 0..rays {

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use super::form_factor::point_to_polygon;
 use super::matrix::FormFactorMatrix;
-use super::meshing::{NO_CORNER, PatchMesh};
+use super::meshing::PatchMesh;
 
 /// Radical inverse in base 2 (van der Corput).
 #[inline]
@@ -58,14 +58,7 @@ fn source_point(mesh: &PatchMesh, j: usize, k: u32, samples: u32) -> Vec3 {
 
 /// The `samples` receiving points of element `e` (its centre for one).
 fn receiving_points(mesh: &PatchMesh, e: usize, samples: u32) -> Vec<Vec3> {
-    let corners = mesh.element_corners[e].map(|v| {
-        if v == NO_CORNER {
-            Vec3::ZERO
-        } else {
-            mesh.positions[v as usize]
-        }
-    });
-    let tri = mesh.element_corners[e][3] == NO_CORNER;
+    let (corners, tri) = mesh.element_outline(e);
     (0..samples)
         .map(|k| {
             if samples == 1 {
