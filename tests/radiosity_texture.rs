@@ -285,7 +285,8 @@ fn a_checkered_floor_shows_its_checker_at_the_texel_ratio() {
 }
 
 /// The factor's rho may exceed one when the texture darkens it: the check is the texture's
-/// mean per element. rho = 2 x 0.25 passes, 2 x 0.75 is refused naming material and texture.
+/// mean per element. rho = 2 x 0.25 passes, 2 x 0.75 is refused naming material and texture;
+/// a white texture on a white material (rho exactly 1, glTF's default) passes.
 #[test]
 fn rho_over_one_from_a_texture_is_refused_by_name() {
     let grey =
@@ -293,7 +294,11 @@ fn rho_over_one_from_a_texture_is_refused_by_name() {
     // Codes whose linear values are about 0.25 and 0.75.
     let (dim, bright) = (137u8, 225u8);
     assert!((linear(dim) - 0.25).abs() < 0.01 && (linear(bright) - 0.75).abs() < 0.01);
-    for (code, name, refused) in [(dim, "dim grey", false), (bright, "bright grey", true)] {
+    for (code, name, factor, refused) in [
+        (dim, "dim grey", 2.0, false),
+        (bright, "bright grey", 2.0, true),
+        (255, "white", 1.0, false),
+    ] {
         let mut world = World::new();
         let c = [
             Vec3::new(0.0, 0.0, 0.0),
@@ -308,7 +313,7 @@ fn rho_over_one_from_a_texture_is_refused_by_name() {
             Transform::default(),
             textured(
                 "Overbright",
-                Vec3::splat(2.0),
+                Vec3::splat(factor),
                 &grey(code, name),
                 Vec3::ZERO,
             ),
@@ -332,12 +337,13 @@ fn rho_over_one_from_a_texture_is_refused_by_name() {
                 "{e}"
             );
         } else {
-            let out = result.unwrap_or_else(|e| panic!("rho 0.5 renders: {e}"));
+            let out =
+                result.unwrap_or_else(|e| panic!("{name}: rho {factor} x its mean renders: {e}"));
             let s = out.world.resource::<RadiositySolution>();
             assert!(
                 s.element_reflectance
                     .iter()
-                    .all(|r| (r.x - 2.0 * linear(code)).abs() < 0.01)
+                    .all(|r| (r.x - factor * linear(code)).abs() < 0.01 && r.max_element() <= 1.0)
             );
         }
     }

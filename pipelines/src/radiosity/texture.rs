@@ -84,7 +84,11 @@ pub fn element_detail(world: &WorldBatch, mesh: &PatchMesh) -> Result<ElementDet
                     let uv: Vec<Vec2> = corners.iter().map(|&v| vertex_uv[v][k]).collect();
                     element_footprint(&uv)
                 });
-                map.sample(TextureFilter::Anisotropic, &sets).truncate()
+                // A texture's values lie in [0, 1]: the filter's rounding over a white region
+                // (1 + 1e-7) must not make a white material's rho 1 a refused rho > 1.
+                map.sample(TextureFilter::Anisotropic, &sets)
+                    .truncate()
+                    .clamp(Vec3::ZERO, Vec3::ONE)
             });
         let rho = material.reflectance() * c * texture;
         if !(rho.is_finite() && rho.max_element() <= 1.0 && rho.min_element() >= 0.0) {
