@@ -34,6 +34,20 @@ fn mesh_of(world: World, patch_size: &str) -> PatchMesh {
     out.world.resource::<RadiositySolution>().mesh.clone()
 }
 
+/// [`mesh_of`] a world of loose triangles, seen by an orthographic camera on the z axis.
+fn mesh_seen_along_z(mut world: World, patch_size: &str) -> PatchMesh {
+    ortho_camera(
+        &mut world,
+        Vec3::new(0.0, 0.0, 5.0),
+        Vec3::ZERO,
+        Vec3::Y,
+        2.0,
+        16,
+        16,
+    );
+    mesh_of(world, patch_size)
+}
+
 /// Culled and unculled rows over `centre` with `normal`, and the triangles the culled one
 /// transformed.
 fn rows(
@@ -179,16 +193,7 @@ fn culled_rows_are_the_unculled_rows_on_random_triangles() {
         };
         spawn_mesh(&mut world, data, Transform::default(), material);
     }
-    ortho_camera(
-        &mut world,
-        Vec3::new(0.0, 0.0, 5.0),
-        Vec3::ZERO,
-        Vec3::Y,
-        2.0,
-        16,
-        16,
-    );
-    let m = mesh_of(world, "0.3");
+    let m = mesh_seen_along_z(world, "0.3");
     assert!(m.triangles.len() > 500, "{} triangles", m.triangles.len());
     let scene = HemicubeScene::new(&m, 1e-3);
     for r in [16, 64] {
@@ -231,16 +236,7 @@ fn what_lies_in_the_tangent_plane_is_not_transformed() {
         Transform::from_translation(Vec3::new(0.0, 0.0, 1.0)),
         m,
     );
-    ortho_camera(
-        &mut world,
-        Vec3::new(0.0, 0.0, 5.0),
-        Vec3::ZERO,
-        Vec3::Y,
-        2.0,
-        16,
-        16,
-    );
-    let mesh = mesh_of(world, "0.2");
+    let mesh = mesh_seen_along_z(world, "0.2");
     let scene = HemicubeScene::new(&mesh, 1e-5 * 4.0);
     let deltas = DeltaFormFactors::new(64);
     let floor = (0..mesh.element_count())
