@@ -76,6 +76,66 @@ impl Isa {
     }
 }
 
+/// Proof that the running CPU has AVX2: made only inside [`Isa::run_with`]'s AVX2 build, so
+/// code holding one may use AVX2 intrinsics (see [`mask_le8`]). A body given `None` runs in
+/// the baseline build; after inlining, the `Option` is a constant in each build, so the test
+/// of it costs nothing.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2 {
+    _cpu_has_it: (),
+}
+
+impl Isa {
+    /// [`Isa::run`], the body told which build it is in: `Some(Avx2)` in the AVX2 build,
+    /// `None` in the baseline one (the same inlining rules as [`Isa::run`]).
+    #[inline(always)]
+    pub(crate) fn run_with<R>(self, body: impl FnOnce(Option<Avx2>) -> R) -> R {
+        /// `body` compiled with AVX2, given the token.
+        ///
+        /// # Safety
+        /// The CPU must support AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(unsafe_code)]
+        unsafe fn with_avx2<R>(body: impl FnOnce(Option<Avx2>) -> R) -> R {
+            body(Some(Avx2 { _cpu_has_it: () }))
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        if self.avx2 {
+            // SAFETY: as in `Isa::run`.
+            return unsafe { with_avx2(body) };
+        }
+        body(None)
+    }
+}
+
+/// The mask of the lanes `c` with `a[c] <= b[c]` (false where either is NaN): bit `c` for
+/// lane `c`. With AVX2 one compare and one `vmovmskps`; in the baseline build two SSE
+/// compares and `movmskps` through glam (a shift-and-or reduction of the eight lanes, which
+/// is what the compiler makes of a plain loop, cost seven shuffles and ors).
+#[inline(always)]
+#[must_use]
+pub(crate) fn mask_le8(avx2: Option<Avx2>, a: &[f32; 8], b: &[f32; 8]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if avx2.is_some() {
+        use std::arch::x86_64::{_CMP_LE_OQ, _mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps};
+        // SAFETY: an `Avx2` exists only where the CPU has AVX2 (`Isa::run_with`), and the
+        // loads read exactly the two eight-float arrays.
+        return unsafe {
+            let (a, b) = (_mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()));
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(a, b)) as u32
+        };
+    }
+    let _ = avx2;
+    let half = |k: usize| {
+        let v = |x: &[f32; 8]| glam::Vec4::new(x[k], x[k + 1], x[k + 2], x[k + 3]);
+        v(a).cmple(v(b)).bitmask()
+    };
+    half(0) | (half(4) << 4)
+}
+
 impl Default for Isa {
     /// [`Isa::detect`].
     fn default() -> Self {
@@ -101,6 +161,30 @@ mod tests {
         }
         let no_avx2 = std::env::var_os("FOLEY_NO_AVX2").is_some();
         assert_eq!(Isa::detect().is_avx2(), cpu && !no_avx2);
+    }
+
+    /// The movemask of either build is the lane-by-lane comparison: random lanes with ties,
+    /// NaNs and signed zeros.
+    #[test]
+    fn mask_le8_is_the_lane_comparison() {
+        let pick = [0.0f32, -0.0, 1.0, -1.0, f32::NAN, f32::INFINITY, 2.5, 1.0];
+        for i in 0..4096u32 {
+            let (mut a, mut b) = ([0f32; 8], [0f32; 8]);
+            for c in 0..8 {
+                a[c] = pick[((i >> (c % 4)) as usize + c) % 8];
+                b[c] = pick[((i * 7 + c as u32 * 3) as usize) % 8];
+            }
+            let want = (0..8).fold(0u32, |m, c| m | (u32::from(a[c] <= b[c]) << c));
+            assert_eq!(mask_le8(None, &a, &b), want, "{a:?} {b:?}");
+            if let Some(avx2) = Isa::avx2() {
+                let got = avx2.run_with(|t| {
+                    assert!(t.is_some());
+                    mask_le8(t, &a, &b)
+                });
+                assert_eq!(got, want, "{a:?} {b:?}");
+            }
+        }
+        assert!(Isa::BASELINE.run_with(|t| t.is_none()));
     }
 
     #[test]

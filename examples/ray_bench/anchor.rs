@@ -122,9 +122,10 @@ pub fn run(a: &AnchorArgs) -> Result<(), String> {
     let bvh = SceneBvh::build(&batch);
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
     println!(
-        "{{\"build_ms\": {build_ms:.2}, \"triangles\": {}, \"nodes\": {}, \"sah_cost\": {:.3}}}",
+        "{{\"build_ms\": {build_ms:.2}, \"triangles\": {}, \"nodes\": {}, \"depth\": {}, \"sah_cost\": {:.3}}}",
         bvh.len(),
         bvh.nodes(),
+        bvh.depth(),
         bvh.sah_cost()
     );
     for set in &a.sets {

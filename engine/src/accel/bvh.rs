@@ -57,6 +57,11 @@ pub struct SceneBvh {
     triangle: Vec<u32>,
     /// Levels of the CWBVH (the packet traversal's stack bound).
     depth: usize,
+    /// Whether the tree fits the sorted walk's stack ([`single::fits`]: its depth bounds the
+    /// entries that can wait), decided at build; deeper trees take obvhs's walk.
+    sorted_walk: bool,
+    /// Whether it fits the packet stack too.
+    packet_walk: bool,
     /// Seconds the last build took.
     pub build_seconds: f64,
     /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
@@ -156,6 +161,7 @@ impl SceneBvh {
         // Breadth first (see `collapse`), so the depth is the number of level ranges.
         let depth = bvh.as_ref().map_or(0, |b| levels(&b.nodes).len());
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
+        let sorted_walk = single::fits(depth, positions.len());
         Self {
             bvh,
             wide,
@@ -163,6 +169,8 @@ impl SceneBvh {
             positions,
             triangle,
             depth,
+            sorted_walk,
+            packet_walk: sorted_walk && packet::fits(depth),
             build_seconds: start.elapsed().as_secs_f64(),
             topology: batch.triangles.clone(),
             built_cost,
@@ -226,9 +234,9 @@ impl SceneBvh {
         self.triangle.is_empty()
     }
 
-    /// Levels of the tree.
-    #[cfg(test)]
-    pub(crate) fn depth(&self) -> usize {
+    /// Levels of the tree (root 1; 0 when empty).
+    #[must_use]
+    pub fn depth(&self) -> usize {
         self.depth
     }
 
@@ -274,7 +282,7 @@ impl SceneBvh {
         tally: &mut impl Tally,
     ) -> Option<Hit> {
         let bvh = self.bvh.as_ref()?;
-        let hit = if single::fits(self.depth, self.positions.len()) {
+        let hit = if self.sorted_walk {
             let perm = RayPrecomputed::permutation(ray);
             with_perm!(perm, closest_single_dispatch, self, perm, ray, skip, tally)
         } else {
@@ -300,7 +308,8 @@ impl SceneBvh {
         }
         let skips = [skip; PACKET];
         for (rays, hits) in rays.chunks(PACKET).zip(hits.chunks_mut(PACKET)) {
-            let packet = (packet::fits(self.depth) && single::fits(self.depth, self.len()))
+            let packet = self
+                .packet_walk
                 .then(|| Packet::<PACKET>::new(rays))
                 .flatten();
             let Some(mut packet) = packet else {
@@ -349,7 +358,8 @@ impl SceneBvh {
             .zip(skips.chunks(PACKET))
             .zip(blocked.chunks_mut(PACKET))
         {
-            let packet = (packet::fits(self.depth) && single::fits(self.depth, self.len()))
+            let packet = self
+                .packet_walk
                 .then(|| Packet::<PACKET>::new(rays))
                 .flatten();
             let Some(mut packet) = packet else {
@@ -405,7 +415,7 @@ impl SceneBvh {
         if self.bvh.is_none() {
             return false;
         }
-        if !single::fits(self.depth, self.positions.len()) {
+        if !self.sorted_walk {
             return !self.for_each_hit(ray, skip, |_| false);
         }
         let perm = RayPrecomputed::permutation(ray);
@@ -666,25 +676,29 @@ fn closest_single_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<Hit> {
-    scene.isa.run(
-        #[inline(always)]
-        || {
-            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-            let best = single::traverse::<KX, KY, KZ, false>(
-                &scene.wide,
-                &scene.leaves,
-                &pre,
-                ray,
-                skip,
-                tally,
-            );
-            best.map(|(id, h)| Hit {
-                t: h.t,
-                triangle: id,
-                barycentric: h.barycentric,
-            })
-        },
-    )
+    single::with_stack(|stack| {
+        scene.isa.run_with(
+            #[inline(always)]
+            |simd| {
+                let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
+                let best = single::traverse::<KX, KY, KZ, false>(
+                    simd,
+                    stack,
+                    &scene.wide,
+                    &scene.leaves,
+                    &pre,
+                    ray,
+                    skip,
+                    tally,
+                );
+                best.map(|(id, h)| Hit {
+                    t: h.t,
+                    triangle: id,
+                    barycentric: h.barycentric,
+                })
+            },
+        )
+    })
 }
 
 /// [`SceneBvh::closest_hit`] on a tree too deep for the sorted walk's stack, out of line so
@@ -713,21 +727,25 @@ fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     ray: &Ray,
     skip: Option<u32>,
 ) -> bool {
-    scene.isa.run(
-        #[inline(always)]
-        || {
-            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-            single::traverse::<KX, KY, KZ, true>(
-                &scene.wide,
-                &scene.leaves,
-                &pre,
-                ray,
-                skip,
-                &mut (),
-            )
-            .is_some()
-        },
-    )
+    single::with_stack(|stack| {
+        scene.isa.run_with(
+            #[inline(always)]
+            |simd| {
+                let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
+                single::traverse::<KX, KY, KZ, true>(
+                    simd,
+                    stack,
+                    &scene.wide,
+                    &scene.leaves,
+                    &pre,
+                    ray,
+                    skip,
+                    &mut (),
+                )
+                .is_some()
+            },
+        )
+    })
 }
 
 /// [`each_hit_axes`] compiled for the scene's instruction set, as [`closest_hit_dispatch`].

@@ -10,10 +10,13 @@
 //! against the same `t_max`, and of equal `t` the first lane is kept, as a later triangle at
 //! exactly the current `t_max` is refused by the loop.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, t_rounding_bound};
+use super::offset::gamma;
+#[cfg(doc)]
+use super::watertight::t_rounding_bound;
+use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes};
 use super::wide::{LEAF, WideNode};
 
 /// Triangles per block (leaves hold at most three; the fourth lane is padding).
@@ -57,11 +60,13 @@ impl LeafBlock {
     }
 
     /// The ray against the lanes in `mask`, inside `(t_min, t_max)`: the nearest hit (lane and
-    /// hit; the first lane of equal `t`).
+    /// hit; the first lane of equal `t`), or with `ANY` the first lane hit. The four lanes are
+    /// glam `Vec4`s (SSE; VEX-encoded in the AVX2 build): IEEE operations lane by lane, in
+    /// the scalar test's order, so the same bits; a plain loop was vectorised only for the edge
+    /// functions, its depth and rounding bound came out four times scalar.
     #[must_use]
     #[inline(always)]
-    #[allow(clippy::needless_range_loop)]
-    pub(crate) fn intersect<const KX: usize, const KY: usize, const KZ: usize>(
+    pub(crate) fn intersect<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
         &self,
         ray: &RayPrecomputed,
         mask: u32,
@@ -69,87 +74,63 @@ impl LeafBlock {
     ) -> Option<(usize, TriangleHit)> {
         let s = ray.shear;
         let o = ray.origin.to_array();
-        let (ox, oy, oz) = (o[KX], o[KY], o[KZ]);
-        let margin = 4.0 * f32::EPSILON;
-        let t_min = ray.t_min;
+        let (ox, oy, oz) = (Vec4::splat(o[KX]), Vec4::splat(o[KY]), Vec4::splat(o[KZ]));
+        let zero = Vec4::ZERO;
         let [p0, p1, p2] = &self.p;
+        let l = |v: &[f32; LANES]| Vec4::from_array(*v);
         // First the edge functions: most leaves a ray reaches it passes by, and then the
         // depth, the division and the rounding bound are not needed.
-        let mut sheared = [[0.0f32; LANES]; 9];
-        let mut e = [[0.0f32; LANES]; 3];
-        let mut is_in = [false; LANES];
-        let mut zero = [false; LANES];
-        for i in 0..LANES {
-            // Vertex minus origin per axis, then the shear: `intersect_triangle_axes`' order.
-            let (a0, a1, a2) = (p0[KX][i] - ox, p0[KY][i] - oy, p0[KZ][i] - oz);
-            let (b0, b1, b2) = (p1[KX][i] - ox, p1[KY][i] - oy, p1[KZ][i] - oz);
-            let (c0, c1, c2) = (p2[KX][i] - ox, p2[KY][i] - oy, p2[KZ][i] - oz);
-            let ax = a0 - s.x * a2;
-            let ay = a1 - s.y * a2;
-            let bx = b0 - s.x * b2;
-            let by = b1 - s.y * b2;
-            let cx = c0 - s.x * c2;
-            let cy = c1 - s.y * c2;
-            let u = cx * by - cy * bx;
-            let v = ax * cy - ay * cx;
-            let w = bx * ay - by * ax;
-            zero[i] = u == 0.0 || v == 0.0 || w == 0.0;
-            let outside = (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0);
-            is_in[i] = !outside && !zero[i];
-            sheared[0][i] = ax;
-            sheared[1][i] = ay;
-            sheared[2][i] = bx;
-            sheared[3][i] = by;
-            sheared[4][i] = cx;
-            sheared[5][i] = cy;
-            sheared[6][i] = a2;
-            sheared[7][i] = b2;
-            sheared[8][i] = c2;
-            e[0][i] = u;
-            e[1][i] = v;
-            e[2][i] = w;
-        }
-        let (mut inside, mut zeros) = (0u32, 0u32);
-        for i in 0..LANES {
-            inside |= u32::from(is_in[i]) << i;
-            zeros |= u32::from(zero[i]) << i;
-        }
-        let zeros = zeros & mask;
-        if inside & mask == 0 && zeros == 0 {
+        // Vertex minus origin per axis, then the shear: `intersect_triangle_axes`' order.
+        let (a0, a1, a2) = (l(&p0[KX]) - ox, l(&p0[KY]) - oy, l(&p0[KZ]) - oz);
+        let (b0, b1, b2) = (l(&p1[KX]) - ox, l(&p1[KY]) - oy, l(&p1[KZ]) - oz);
+        let (c0, c1, c2) = (l(&p2[KX]) - ox, l(&p2[KY]) - oy, l(&p2[KZ]) - oz);
+        let (sx, sy, sz) = (Vec4::splat(s.x), Vec4::splat(s.y), Vec4::splat(s.z));
+        let ax = a0 - sx * a2;
+        let ay = a1 - sy * a2;
+        let bx = b0 - sx * b2;
+        let by = b1 - sy * b2;
+        let cx = c0 - sx * c2;
+        let cy = c1 - sy * c2;
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let on_edge = u.cmpeq(zero) | v.cmpeq(zero) | w.cmpeq(zero);
+        let negative = u.cmplt(zero) | v.cmplt(zero) | w.cmplt(zero);
+        let positive = u.cmpgt(zero) | v.cmpgt(zero) | w.cmpgt(zero);
+        let inside = !(negative & positive) & !on_edge;
+        let inside = inside.bitmask() & mask;
+        let zeros = on_edge.bitmask() & mask;
+        if inside == 0 && zeros == 0 {
             return None;
         }
-        let mut ok = [false; LANES];
-        let mut t = [0.0f32; LANES];
-        let mut inv = [0.0f32; LANES];
-        for i in 0..LANES {
-            let [ax, ay, bx, by, cx, cy, a2, b2, c2] = sheared.map(|x| x[i]);
-            let (u, v, w) = (e[0][i], e[1][i], e[2][i]);
-            let det = u + v + w;
-            let az = s.z * a2;
-            let bz = s.z * b2;
-            let cz = s.z * c2;
-            let t_scaled = u * az + v * bz + w * cz;
-            let neg = det < 0.0;
-            let t_s = if neg { -t_scaled } else { t_scaled };
-            let d_abs = if neg { -det } else { det };
-            let early =
-                t_s <= t_min * d_abs * (1.0 - margin) || t_s >= t_max * d_abs * (1.0 + margin);
-            let inv_det = 1.0 / det;
-            let ti = t_scaled * inv_det;
-            let delta_t =
-                t_rounding_bound([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], inv_det);
-            ok[i] = !(det == 0.0 || early || ti <= t_min || ti >= t_max) && ti > delta_t;
-            t[i] = ti;
-            inv[i] = inv_det;
-        }
-        let mut hit = 0u32;
-        for i in 0..LANES {
-            hit |= u32::from(ok[i]) << i;
-        }
-        let hit = hit & inside & mask;
+        let margin = 4.0 * f32::EPSILON;
+        let t_min = ray.t_min;
+        let det = u + v + w;
+        let az = sz * a2;
+        let bz = sz * b2;
+        let cz = sz * c2;
+        let t_scaled = u * az + v * bz + w * cz;
+        let neg = det.cmplt(zero);
+        let t_s = Vec4::select(neg, -t_scaled, t_scaled);
+        let d_abs = Vec4::select(neg, -det, det);
+        let (lo, hi) = (Vec4::splat(t_min), Vec4::splat(t_max));
+        let early = t_s.cmple(lo * d_abs * Vec4::splat(1.0 - margin))
+            | t_s.cmpge(hi * d_abs * Vec4::splat(1.0 + margin));
+        let inv_det = Vec4::ONE / det;
+        let ti = t_scaled * inv_det;
+        let delta_t =
+            rounding_bound_lanes([ax, bx, cx], [ay, by, cy], [az, bz, cz], [u, v, w], inv_det);
+        let refused = det.cmpeq(zero) | early | ti.cmple(lo) | ti.cmpge(hi);
+        let hit = (!refused & ti.cmpgt(delta_t)).bitmask() & inside;
+        let (t, inv) = (ti.to_array(), inv_det.to_array());
+        let e = [u.to_array(), v.to_array(), w.to_array()];
         if zeros == 0 {
             // The common case: no lane needs the f64 edge functions.
-            let lane = nearest(hit, &t)?;
+            let lane = if ANY {
+                (hit != 0).then_some(hit.trailing_zeros() as usize)?
+            } else {
+                nearest(hit, &t)?
+            };
             return Some((lane, lane_hit(&t, &inv, &e, lane)));
         }
         // Lanes with a zero edge function: the scalar test, then the nearest of all.
@@ -166,10 +147,34 @@ impl LeafBlock {
                 && best.is_none_or(|(_, b)| h.t < b.t)
             {
                 best = Some((lane, h));
+                if ANY {
+                    break;
+                }
             }
         }
         best
     }
+}
+
+/// [`t_rounding_bound`] in lanes, the same operations in the same order (its maxima are
+/// `_mm_max_ps`'s, as glam's `Vec4::max`).
+#[inline(always)]
+fn rounding_bound_lanes(
+    x: [Vec4; 3],
+    y: [Vec4; 3],
+    z: [Vec4; 3],
+    e: [Vec4; 3],
+    inv_det: Vec4,
+) -> Vec4 {
+    let largest = |v: [Vec4; 3]| v[0].abs().max(v[1].abs()).max(v[2].abs());
+    let g = |n: u32| Vec4::splat(gamma(n));
+    let (max_xt, max_yt, max_zt) = (largest(x), largest(y), largest(z));
+    let delta_z = g(3) * max_zt;
+    let delta_x = g(5) * (max_xt + max_zt);
+    let delta_y = g(5) * (max_yt + max_zt);
+    let delta_e = Vec4::splat(2.0) * (g(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = largest(e);
+    Vec4::splat(3.0) * (g(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs()
 }
 
 /// The lane of `mask` with the smallest `t` (the first of equal ones).
@@ -264,7 +269,7 @@ mod tests {
         mask: u32,
         t_max: f32,
     ) -> Option<(usize, TriangleHit)> {
-        b.intersect::<KX, KY, KZ>(pre, mask, t_max)
+        b.intersect::<KX, KY, KZ, false>(pre, mask, t_max)
     }
 
     /// The lanes give the slot-by-slot loop's nearest hit bit for bit (t, barycentrics, and

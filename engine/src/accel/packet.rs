@@ -219,7 +219,7 @@ pub(crate) fn traverse<
                     }
                     let pre = &packet.pre[r];
                     if let Some((lane, h)) =
-                        block.intersect::<KX, KY, KZ>(pre, lanes, packet.t_max[r])
+                        block.intersect::<KX, KY, KZ, false>(pre, lanes, packet.t_max[r])
                     {
                         record::<N, V>(packet, visit, r, block.id[lane], h);
                     }

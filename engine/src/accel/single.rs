@@ -12,7 +12,8 @@
 //! test are those of the other walks, so the nearest `t` is the
 //! one they find; where two triangles are hit at exactly that `t`, the order decides which.
 
-use arrayvec::ArrayVec;
+use std::cell::Cell;
+
 use glam::Vec3;
 
 use super::bvh::Tally;
@@ -21,9 +22,12 @@ use super::offset::gamma;
 use super::ray::Ray;
 use super::watertight::{RayPrecomputed, TriangleHit};
 use super::wide::{LEAF, WideNode};
+use crate::simd::Avx2;
 
-/// Entries the stack may need: at most 7 siblings wait per level, plus one.
-pub(crate) const STACK: usize = 8 * 48;
+/// Stack entries: at most 7 siblings wait per level (the nearest child is entered at once),
+/// so a tree of `depth` levels needs `7 depth + 1`; [`fits`] refuses deeper trees at build.
+/// A power of two, so an index masked by `STACK - 1` needs no bounds check.
+pub(crate) const STACK: usize = 512;
 
 /// Most leaf slots an entry can name.
 const MAX_SLOTS: usize = 1 << 29;
@@ -35,6 +39,26 @@ struct Entry {
     near: f32,
 }
 
+/// A walk's stack (see [`with_stack`]).
+pub(crate) struct Stack([Cell<Entry>; STACK]);
+
+thread_local! {
+    /// Each thread's walk stack: reused by every ray, where a fresh array per ray would be
+    /// zeroed (4 KB, more than a primary ray's walk) or left uninitialised (`unsafe`). Cells,
+    /// so the walk writes it through a shared reference; a walk calls nothing that could walk
+    /// again on this thread, so no two walks ever share it.
+    static STACK_SLOTS: Stack =
+        const { Stack([const { Cell::new(Entry { item: 0, near: 0.0 }) }; STACK]) };
+}
+
+/// Runs `body` with this thread's walk stack. Called outside [`crate::simd::Isa::run_with`]:
+/// the thread-local access is not inlined, and a walk inside it would be compiled for the
+/// baseline.
+#[inline(always)]
+pub(crate) fn with_stack<R>(body: impl FnOnce(&Stack) -> R) -> R {
+    STACK_SLOTS.with(body)
+}
+
 /// Whether a tree of `depth` levels over `slots` leaf slots fits the stack and the entries.
 #[must_use]
 pub(crate) fn fits(depth: usize, slots: usize) -> bool {
@@ -42,10 +66,18 @@ pub(crate) fn fits(depth: usize, slots: usize) -> bool {
 }
 
 /// The nearest hit (batch triangle and hit) of the ray, or with `ANY` the first one found,
-/// skipping batch triangle `skip`. The caller checks [`fits`].
+/// skipping batch triangle `skip`; `simd` is the build this runs in (see
+/// [`crate::simd::Isa::run_with`]), `stack` from [`with_stack`]. The caller checks [`fits`]
+/// (at build).
+///
+/// The stack is a fixed array and `sp` the number of entries on it, a local (a register),
+/// each index masked by `STACK - 1`: with [`fits`] checked the mask never changes an index (at
+/// most `7 depth + 1 < STACK` entries wait), and the compiler needs no bounds check.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
+    simd: Option<Avx2>,
+    stack: &Stack,
     nodes: &[WideNode],
     leaves: &[LeafBlock],
     pre: &RayPrecomputed,
@@ -53,6 +85,8 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
+    const MASK: usize = STACK - 1;
+    let stack = &stack.0;
     let widen = 1.0 + 2.0 * gamma(3);
     // True reciprocals: a zero component gives an infinite one, so a ray lying in a box
     // face's plane sees that slab as unbounded (obvhs's finite 1e20 would turn the box's
@@ -63,8 +97,7 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     let inv = Vec3::ONE / ray.direction;
     let (t_min, mut t_max) = (ray.t_min, ray.t_max);
     let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
-    // Uninitialised slots: zeroing 4.6 KB per ray would cost more than a primary ray's walk.
-    let mut stack: ArrayVec<Entry, STACK> = ArrayVec::new();
+    let mut sp = 0usize;
     let mut best = None;
     let mut current = Entry {
         item: 0,
@@ -84,7 +117,7 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                         mask &= !(u32::from(*id == skip) << lane);
                     }
                 }
-                if let Some((lane, h)) = block.intersect::<KX, KY, KZ>(pre, mask, t_max) {
+                if let Some((lane, h)) = block.intersect::<KX, KY, KZ, ANY>(pre, mask, t_max) {
                     best = Some((block.id[lane], h));
                     if ANY {
                         return best;
@@ -94,20 +127,20 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
             } else {
                 tally.node();
                 let node = &nodes[current.item as usize];
-                let (mut hits, near) = node.hits(o, inv, neg, t_min, t_max);
+                let (mut hits, near) = node.hits(simd, o, inv, neg, t_min, t_max);
                 if hits != 0 {
                     // The entry the sorted push would leave on top goes on at once (the nearest,
                     // of equal ones the last; with `ANY` the last), the rest onto the stack as
                     // the sorted push leaves them: the same walk without that push and pop.
-                    let c = hits.trailing_zeros() as usize;
+                    let c = (hits.trailing_zeros() & 7) as usize;
                     hits &= hits - 1;
                     let mut next = Entry {
                         item: node.child[c],
                         near: near[c],
                     };
-                    let base = stack.len();
+                    let base = sp;
                     while hits != 0 {
-                        let c = hits.trailing_zeros() as usize;
+                        let c = (hits.trailing_zeros() & 7) as usize;
                         hits &= hits - 1;
                         let mut e = Entry {
                             item: node.child[c],
@@ -116,29 +149,33 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                         if ANY || e.near <= next.near {
                             std::mem::swap(&mut e, &mut next);
                         }
-                        if ANY {
-                            stack.push(e);
-                            continue;
+                        // Insertion from the top: the run above `base` stays farthest first
+                        // (an any-hit ray takes them in any order: no sort).
+                        let mut j = sp;
+                        sp += 1;
+                        if !ANY {
+                            while j > base {
+                                let below = stack[(j - 1) & MASK].get();
+                                if below.near < e.near {
+                                    stack[j & MASK].set(below);
+                                    j -= 1;
+                                } else {
+                                    break;
+                                }
+                            }
                         }
-                        // Insertion from the top: the run above `base` stays farthest first.
-                        let mut j = stack.len();
-                        stack.push(e);
-                        let s = stack.as_mut_slice();
-                        while j > base && s[j - 1].near < e.near {
-                            s[j] = s[j - 1];
-                            j -= 1;
-                        }
-                        s[j] = e;
+                        stack[j & MASK].set(e);
                     }
                     current = next;
                     continue;
                 }
             }
         }
-        match stack.pop() {
-            Some(e) => current = e,
-            None => return best,
+        if sp == 0 {
+            return best;
         }
+        sp -= 1;
+        current = stack[sp & MASK].get();
     }
 }
 

@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 
+use super::node::max;
 use super::offset::gamma;
 use super::ray::Ray;
 
@@ -249,7 +250,8 @@ pub(crate) fn t_rounding_bound(
     e: [f32; 3],
     inv_det: f32,
 ) -> f32 {
-    let largest = |v: [f32; 3]| v[0].abs().max(v[1].abs()).max(v[2].abs());
+    // `_mm_max_ps`'s maximum (the second operand where either is NaN), as the lanes' `Vec4`.
+    let largest = |v: [f32; 3]| max(max(v[0].abs(), v[1].abs()), v[2].abs());
     let (max_xt, max_yt, max_zt) = (largest(x), largest(y), largest(z));
     let delta_z = gamma(3) * max_zt;
     let delta_x = gamma(5) * (max_xt + max_zt);

@@ -10,6 +10,7 @@ use glam::Vec3;
 use obvhs::cwbvh::node::CwBvhNode;
 
 use super::offset::gamma;
+use crate::simd::{Avx2, mask_le8};
 
 /// A leaf entry: `LEAF | first slot << 2 | count` (leaves hold at most three triangles).
 pub(crate) const LEAF: u32 = 1 << 31;
@@ -18,10 +19,11 @@ pub(crate) const LEAF: u32 = 1 << 31;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(32))]
 pub struct WideNode {
-    /// Child box minima by axis; `+inf` (and maxima `-inf`) in an unused slot, which no ray
-    /// enters.
-    lo: [[f32; 8]; 3],
-    hi: [[f32; 8]; 3],
+    /// Child box minima (`bounds[0]`) and maxima (`bounds[1]`) by axis; `+inf` (and maxima
+    /// `-inf`) in an unused slot, which no ray enters. A ray's near plane on an axis is
+    /// `bounds[negative][axis]`, its far plane `bounds[1 - negative][axis]`: two row offsets
+    /// per axis, fixed per ray.
+    bounds: [[[f32; 8]; 3]; 2],
     /// Child entries: a node index, or [`LEAF`] with the leaf's slots.
     pub(crate) child: [u32; 8],
 }
@@ -31,8 +33,7 @@ impl WideNode {
     #[must_use]
     pub(crate) fn new(node: &CwBvhNode, bounds: &[(Vec3, Vec3); 8]) -> Self {
         let mut w = Self {
-            lo: [[f32::INFINITY; 8]; 3],
-            hi: [[f32::NEG_INFINITY; 8]; 3],
+            bounds: [[[f32::INFINITY; 8]; 3], [[f32::NEG_INFINITY; 8]; 3]],
             child: [0; 8],
         };
         for c in 0..8 {
@@ -44,9 +45,9 @@ impl WideNode {
             // (along a mesh edge on the box) computes an exit of exactly 0 there and would
             // miss the box; with the face an ulp away it is inside.
             let (lo, hi) = bounds[c];
-            for (a, (wl, wh)) in w.lo.iter_mut().zip(w.hi.iter_mut()).enumerate() {
-                wl[c] = lo[a].next_down();
-                wh[c] = hi[a].next_up();
+            for a in 0..3 {
+                w.bounds[0][a][c] = lo[a].next_down();
+                w.bounds[1][a][c] = hi[a].next_up();
             }
             w.child[c] = if node.imask & (1 << c) != 0 {
                 node.child_base_idx + (u32::from(node.imask) & ((1u32 << c) - 1)).count_ones()
@@ -62,23 +63,21 @@ impl WideNode {
     /// interval `[t_min, t_max]`) against the eight children: bit `c` set when child `c` is
     /// hit, `near[c]` its entry distance. Distances are `(plane - origin) * inv`, two roundings
     /// (`gamma(2)` of t), inside the exit's widening by `1 + 2 gamma(3)` that the CWBVH test
-    /// uses, so a grazing ray still enters its box.
+    /// uses, so a grazing ray still enters its box. The mask is one compare and movemask
+    /// ([`mask_le8`]; `simd` says which build this is): the arithmetic is the same in both.
     #[inline(always)]
     #[must_use]
     pub(crate) fn hits(
         &self,
+        simd: Option<Avx2>,
         o: Vec3,
         inv: Vec3,
         neg: [bool; 3],
         t_min: f32,
         t_max: f32,
     ) -> (u32, [f32; 8]) {
-        let (hit, near) = self.lanes(o, inv, neg, t_min, t_max);
-        let mut lanes = [0u32; 8];
-        for c in 0..8 {
-            lanes[c] = hit[c] << c;
-        }
-        (lanes.iter().fold(0, |m, l| m | l), near)
+        let (near, far) = self.slabs(o, inv, neg, t_min, t_max);
+        (mask_le8(simd, &near, &far), near)
     }
 
     /// [`Self::hits`] as lanes: `hit[c]` is 1 when child `c` is hit (for a caller that goes
@@ -93,17 +92,30 @@ impl WideNode {
         t_min: f32,
         t_max: f32,
     ) -> ([u32; 8], [f32; 8]) {
+        let (near, far) = self.slabs(o, inv, neg, t_min, t_max);
+        let mut hit = [0u32; 8];
+        for c in 0..8 {
+            hit[c] = u32::from(near[c] <= far[c]);
+        }
+        (hit, near)
+    }
+
+    /// Each child's entry distance and widened exit distance (see [`Self::hits`]).
+    #[inline(always)]
+    fn slabs(
+        &self,
+        o: Vec3,
+        inv: Vec3,
+        neg: [bool; 3],
+        t_min: f32,
+        t_max: f32,
+    ) -> ([f32; 8], [f32; 8]) {
         let widen = 1.0 + 2.0 * gamma(3);
-        let pick = |a: usize| {
-            if neg[a] {
-                (&self.hi[a], &self.lo[a])
-            } else {
-                (&self.lo[a], &self.hi[a])
-            }
-        };
+        let n = neg.map(usize::from);
+        let pick = |a: usize| (&self.bounds[n[a]][a], &self.bounds[n[a] ^ 1][a]);
         let ((nx, fx), (ny, fy), (nz, fz)) = (pick(0), pick(1), pick(2));
         let mut near = [0f32; 8];
-        let mut hit = [0u32; 8];
+        let mut far = [0f32; 8];
         for c in 0..8 {
             let x0 = (nx[c] - o.x) * inv.x;
             let x1 = (fx[c] - o.x) * inv.x;
@@ -112,10 +124,9 @@ impl WideNode {
             let z0 = (nz[c] - o.z) * inv.z;
             let z1 = (fz[c] - o.z) * inv.z;
             near[c] = max(max(max(x0, y0), z0), t_min);
-            let far = min(min(min(x1, y1), z1), t_max) * widen;
-            hit[c] = u32::from(near[c] <= far);
+            far[c] = min(min(min(x1, y1), z1), t_max) * widen;
         }
-        (hit, near)
+        (near, far)
     }
 }
 
