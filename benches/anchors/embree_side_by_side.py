@@ -237,8 +237,9 @@ def main():
                             else:
                                 cmd = [exe, sd, "1" if side.endswith("robust") else "0", "1", "1", mode, str(n), rs]
                                 toggle = "trace_range"
-                            # The warm-up and the one timed rep each trace the n rays.
-                            instr[(name, side, rs, mode)] = callgrind_ir(cmd, toggle, d) / (2 * n)
+                            # The warm-up traces the first min(n, 65536) rays (both harnesses),
+                            # the one timed rep all n.
+                            instr[(name, side, rs, mode)] = callgrind_ir(cmd, toggle, d) / (n + min(n, 65536))
     threads = [int(t) for t in a.threads.split(",")]
     rows = []
     print(f"\n| scene | rays | query | threads | Embree Mrays/s | Embree robust | foley | foley / Embree | foley / robust |"

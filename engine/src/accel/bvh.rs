@@ -288,7 +288,12 @@ impl SceneBvh {
         } else {
             closest_hit_deep(self, bvh, ray, skip, tally)
         }?;
-        Some(self.details.prefer(ray, hit, skip))
+        // (Most scenes have no detail polygons: no call then.)
+        Some(if self.details.is_empty() {
+            hit
+        } else {
+            self.details.prefer(ray, hit, skip)
+        })
     }
 
     /// [`Self::closest_hit`] of each of `rays` into `hits` (`hits[i]` for `rays[i]`; the two

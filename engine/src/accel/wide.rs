@@ -20,9 +20,8 @@ pub(crate) const LEAF: u32 = 1 << 31;
 #[repr(C, align(32))]
 pub struct WideNode {
     /// Child box minima (`bounds[0]`) and maxima (`bounds[1]`) by axis; `+inf` (and maxima
-    /// `-inf`) in an unused slot, which no ray enters. A ray's near plane on an axis is
-    /// `bounds[negative][axis]`, its far plane `bounds[1 - negative][axis]`: two row offsets
-    /// per axis, fixed per ray.
+    /// `-inf`) in an unused slot, which no ray enters. A ray's near plane on an axis is the
+    /// maximum's row where its direction is negative there, else the minimum's.
     bounds: [[[f32; 8]; 3]; 2],
     /// Child entries: a node index, or [`LEAF`] with the leaf's slots.
     pub(crate) child: [u32; 8],
@@ -111,8 +110,17 @@ impl WideNode {
         t_max: f32,
     ) -> ([f32; 8], [f32; 8]) {
         let widen = 1.0 + 2.0 * gamma(3);
-        let n = neg.map(usize::from);
-        let pick = |a: usize| (&self.bounds[n[a]][a], &self.bounds[n[a] ^ 1][a]);
+        // Picked by branch-free selects of row references (the compiler keeps each axis's
+        // two row offsets in registers); computing the rows from the sign bits per node cost
+        // some 18 instructions more.
+        let [lo, hi] = &self.bounds;
+        let pick = |a: usize| {
+            if neg[a] {
+                (&hi[a], &lo[a])
+            } else {
+                (&lo[a], &hi[a])
+            }
+        };
         let ((nx, fx), (ny, fy), (nz, fz)) = (pick(0), pick(1), pick(2));
         let mut near = [0f32; 8];
         let mut far = [0f32; 8];
