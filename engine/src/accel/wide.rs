@@ -30,6 +30,7 @@ pub struct WideNode {
 impl WideNode {
     /// `node` with its children's exact `bounds` (unused slots ignored).
     #[must_use]
+    #[allow(clippy::needless_range_loop)]
     pub(crate) fn new(node: &CwBvhNode, bounds: &[(Vec3, Vec3); 8]) -> Self {
         let mut w = Self {
             bounds: [[[f32::INFINITY; 8]; 3], [[f32::NEG_INFINITY; 8]; 3]],
