@@ -21,13 +21,20 @@
 //! scene with S_i = 1, the frame the shadowed one is compared against); the Cornell box's light
 //! casts shadows in every mode.
 //! `--set KEY=VALUE` passes a render setting (e.g. `shadow_map_size=1024`), as the CLI's `--set`.
+//! `--anchor` draws the peers' scenes instead (`examples/anchor_scenes`: `scenes.py`'s sphere and
+//! Cornell box at 1024x1024, with `llvmpipe_raster.py`'s camera, one directional light and
+//! shading), Gouraud and Phong, the frames `../shared/anchors/llvmpipe_raster.py` times.
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
+
+#[path = "anchor_scenes/mod.rs"]
+mod anchor_scenes;
 
 use std::f32::consts::PI;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
+use anchor_scenes::AnchorScene;
 use foley_engine::features::scene_features;
 use foley_engine::io::load_scene;
 use foley_engine::io::primitives::{grid_plane, uv_sphere};
@@ -50,6 +57,8 @@ const NUDGE: f32 = 1e-4;
 enum SceneKind {
     CornellBox,
     Sphere,
+    /// A scene of the peers' `scenes.py`, lit as llvmpipe lights it (`--anchor`).
+    Anchor(AnchorScene),
 }
 
 /// One row of the table: a scene, a pipeline, an image size.
@@ -66,6 +75,7 @@ impl Case {
         let scene = match self.scene {
             SceneKind::CornellBox => "cornell-box",
             SceneKind::Sphere => "sphere-1M",
+            SceneKind::Anchor(s) => s.name(),
         };
         format!("{scene} {}x{} {}", self.width, self.height, self.pipeline)
     }
@@ -181,6 +191,9 @@ fn build<'a>(
             }
         }
         SceneKind::Sphere => spawn_sphere(&mut world, sphere(), shadows.is_some()),
+        SceneKind::Anchor(scene) => {
+            anchor_scenes::spawn(&mut world, scene);
+        }
     }
     for mut camera in world.query::<&mut Camera>().iter_mut(&mut world) {
         (camera.width, camera.height) = (case.width, case.height);
@@ -354,6 +367,10 @@ struct Args {
     /// A render setting, as the CLI's --set.
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
     set: Vec<(String, String)>,
+    /// Draw the peers' scenes (scenes.py's sphere and Cornell box, llvmpipe's light and
+    /// shading) at 1024x1024 instead.
+    #[arg(long)]
+    anchor: bool,
     /// Passed by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
@@ -368,6 +385,7 @@ fn main() {
         shadows,
         variant,
         set,
+        anchor,
         bench: _,
     } = clap::Parser::parse();
     let frames = frames as usize;
@@ -406,6 +424,19 @@ fn main() {
             height: 1024,
         });
     }
+    if anchor {
+        cases.clear();
+        for scene in [AnchorScene::Sphere, AnchorScene::Cornell] {
+            for pipeline in [ZBufferGouraud, ZBufferPhong] {
+                cases.push(Case {
+                    scene: SceneKind::Anchor(scene),
+                    pipeline,
+                    width: 1024,
+                    height: 1024,
+                });
+            }
+        }
+    }
     cases.retain(|case| {
         only.as_deref()
             .is_none_or(|text| case.label().contains(text))
@@ -443,11 +474,7 @@ fn main() {
             shadows.as_deref(),
             &set,
         );
-        let scene = match case.scene {
-            SceneKind::CornellBox => "cornell-box",
-            SceneKind::Sphere => "sphere-1M",
-        };
-        let label = format!("{scene} {}x{} {}", case.width, case.height, case.pipeline);
+        let label = case.label();
         for moving in [false, true] {
             if variant
                 .as_deref()
