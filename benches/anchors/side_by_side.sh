@@ -5,11 +5,27 @@
 # SHADOW_ONLY=1 runs only the shadow cases (the 1M sphere over its floor and the Cornell box,
 # --shadows off and map, static and moving frames, with each frame's CPU ms and its Lighting
 # stage) and llvmpipe's plain, shadowmap, plain16 and area16 frames, ROUNDS (default 3) times.
+# ANCHOR_ONLY=1 runs `sphere_bench --anchor` (scenes.py's sphere and Cornell box as llvmpipe draws
+# them) and ../shared/anchors/llvmpipe_raster.py on the same two scenes alternately, 1 and 2
+# threads, ROUNDS (default 2) times, FRAMES (default 21) foley frames per case.
 # PYLIBS: where moderngl and numpy are installed (pip install --target DIR moderngl numpy).
 cd "$(dirname "$0")/../.."
 # SPHERE_BENCH: a copy of the binary (the uplifted one is shared between worktrees).
 B=${SPHERE_BENCH:-target/release/examples/sphere_bench}
 uptime
+if [ -n "${ANCHOR_ONLY:-}" ]; then
+  for round in $(seq 1 "${ROUNDS:-2}"); do
+    for t in 1 2; do
+      echo "## round $round foley --anchor, $t thread(s) (case | variant | frame | fastest)"
+      RAYON_NUM_THREADS=$t $B --anchor --variant static --frames "${FRAMES:-21}" 2>&1 | grep '^| [cs]' | cut -d'|' -f2-5
+      echo "## round $round llvmpipe, $t thread(s)"
+      PYTHONPATH=${PYLIBS:-} ANCHOR_MAX_WAIT_S=${ANCHOR_MAX_WAIT_S:-1} python3 ../shared/anchors/llvmpipe_raster.py \
+        --scenes sphere_1m,cornell --threads "$t" --seconds 2 2>&1 | grep -E '^ +(sphere_1m|cornell) '
+    done
+    uptime
+  done
+  exit 0
+fi
 if [ -n "${TEXTURE_ONLY:-}" ]; then
   for round in $(seq 1 "${ROUNDS:-2}"); do
     for p in gouraud phong; do

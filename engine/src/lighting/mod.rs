@@ -10,6 +10,7 @@ pub mod attenuation;
 pub mod depth_cue;
 pub mod diffuse;
 pub mod equation;
+pub mod lanes;
 pub mod sources;
 pub mod specular;
 pub mod warn;

@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 
+use crate::raster::LANES;
 use crate::scene::SpecularModel;
 
 /// Phong's specular term `max(R.V, 0)^n`, `R = 2N(N.L) - L` (all unit vectors; V towards the eye).
@@ -43,12 +44,90 @@ pub fn specular_term(
 /// thousands would amplify it).
 #[inline]
 fn power(c: f32, n: f32) -> f32 {
-    if c <= 0.0 { 0.0 } else { c.min(1.0).powf(n) }
+    if c <= 0.0 {
+        0.0
+    } else if let Some(e) = whole_exponent(n) {
+        let mut p = [c.min(1.0)];
+        squarings(&mut p, e);
+        p[0]
+    } else {
+        c.min(1.0).powf(n)
+    }
+}
+
+/// [`power`] at each lane, bit for bit: the per-pixel lane shaders' form.
+#[must_use]
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn power_lanes(c: [f32; LANES], n: f32) -> [f32; LANES] {
+    // f32::min(c, 1) as a select: NaN gives 1 in both.
+    let mut p = c.map(|c| if c < 1.0 { c } else { 1.0 });
+    match whole_exponent(n) {
+        Some(e) => squarings(&mut p, e),
+        None => p = p.map(|b| b.powf(n)),
+    }
+    std::array::from_fn(|l| if c[l] <= 0.0 { 0.0 } else { p[l] })
+}
+
+/// A whole exponent up to 2^16 (the usual `n`), taken by squaring: a few multiplies that run
+/// in lanes, where `powf` is a call per value.
+#[inline(always)]
+fn whole_exponent(n: f32) -> Option<u32> {
+    (n >= 0.0 && n <= 65_536.0 && n == n.trunc()).then_some(n as u32)
+}
+
+/// `b^e` in place at each element by repeated squaring (one order of multiplies, so a lane
+/// and a scalar give the same bits).
+#[inline(always)]
+fn squarings<const K: usize>(b: &mut [f32; K], mut e: u32) {
+    let mut r = [1.0f32; K];
+    while e != 0 {
+        if e & 1 == 1 {
+            for (r, b) in r.iter_mut().zip(b.iter()) {
+                *r *= *b;
+            }
+        }
+        e >>= 1;
+        if e != 0 {
+            for b in b.iter_mut() {
+                *b *= *b;
+            }
+        }
+    }
+    *b = r;
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn whole_exponents_by_squaring_stay_within_ulps_of_powf_and_lanes_match() {
+        // c^n by squaring against f64's powf: a few f32 roundings per squaring, so the
+        // relative error grows with log2(n) (under 2^-20 up to n = 4096).
+        let mut c = 0.013f32;
+        for n in [0.0f32, 1.0, 2.0, 3.0, 5.0, 20.0, 32.0, 127.0, 4096.0] {
+            for _ in 0..200 {
+                c = (c * 1.618 + 0.137).fract().max(1e-3);
+                let exact = f64::from(c).powf(f64::from(n));
+                let got = f64::from(power(c, n));
+                assert!(
+                    (got - exact).abs() <= 1e-6 * exact + 1e-30,
+                    "{c}^{n}: {got} vs {exact}"
+                );
+            }
+        }
+        let c = [0.5, -0.1, 0.0, 1.5, f32::NAN, 0.999, 1e-3, 0.25];
+        for n in [0.0f32, 7.0, 32.0, 2.5, 1e6] {
+            let lanes = power_lanes(c, n);
+            for l in 0..LANES {
+                assert_eq!(lanes[l].to_bits(), power(c[l], n).to_bits(), "{}^{n}", c[l]);
+            }
+        }
+        // Non-positive is 0, NaN and past 1 are clamped to 1 first.
+        assert_eq!(power(-0.1, 32.0), 0.0);
+        assert_eq!(power(f32::NAN, 32.0), 1.0);
+        assert_eq!(power(1.5, 32.0), 1.0);
+    }
 
     #[test]
     fn mirror_direction_gives_one() {

@@ -10,6 +10,7 @@ pub mod clip;
 pub mod painter;
 pub mod sampling;
 pub mod stages;
+mod stream;
 pub mod tiles;
 pub mod triangle;
 pub mod viewport;
@@ -18,7 +19,7 @@ pub use clip::{ClipBatch, ClipCounts, ViewTriangle, clip_triangles_in_batch, out
 pub use sampling::sample_offsets;
 pub use tiles::{
     Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize,
-    rasterize_spans,
+    rasterize_spans, store_lanes,
 };
 pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};
 pub use viewport::{DepthFromClip, ScreenVertex, map_to_viewport};

@@ -17,6 +17,7 @@ use rayon::prelude::*;
 
 use super::clip::ViewTriangle;
 use super::sampling::sample_offsets;
+use super::stream::{fence, stream_copy};
 use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
 use super::viewport::ScreenVertex;
 use crate::display::overflow::apply_pointwise;
@@ -134,7 +135,8 @@ pub struct Span<const N: usize> {
     pub ddx: [[f32; LANES]; N],
     /// d(attrs)/dy per pixel (zero outside `RasterParams::derivatives`).
     pub ddy: [[f32; LANES]; N],
-    /// Distance from the eye along the view axis.
+    /// Distance from the eye along the view axis (filled only when the scene has a depth cue,
+    /// [`RasterParams::depth_cue`]).
     pub view_depth: [f32; LANES],
     /// Pixel column of each lane.
     pub x: [u32; LANES],
@@ -166,6 +168,21 @@ impl<const N: usize> Default for Span<N> {
             source: 0,
             back: false,
             shadowed: [0; LANES],
+        }
+    }
+}
+
+/// Writes lanes `0..out.len()` of the colours `rgb` (channel-major) into `out`: a whole span as
+/// one fixed-size store, a shorter one lane by lane (a variable-length copy is a `memmove` call).
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn store_lanes(rgb: &[[f32; LANES]; 3], out: &mut [Vec3]) {
+    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]));
+    match <&mut [Vec3; LANES]>::try_from(&mut *out) {
+        Ok(whole) => *whole = lanes,
+        Err(_) => {
+            for (o, v) in out.iter_mut().zip(lanes) {
+                *o = v;
+            }
         }
     }
 }
@@ -473,28 +490,19 @@ where
     for tile_x in 0..bins.tiles_x {
         let tile = (band * bins.tiles_x + tile_x) as usize;
         let bin = &bins.triangles[bins.start[tile] as usize..bins.start[tile + 1] as usize];
-        let [tx, w] = [tile_x * TILE, input.params.width];
+        let tx = tile_x * TILE;
         let volume_bin = input.volumes.as_ref().map(|v| {
             let b = &v.bins;
             &b.triangles[b.start[tile] as usize..b.start[tile + 1] as usize]
         });
-        counts += raster_tile(input, (bin, volume_bin), shade, [tx, ty], scratch, pixels);
-        if let (Some(display), Some(overflow)) = (display.as_deref_mut(), &input.overflow) {
-            // Display while the tile's rows are still in cache.
-            let tw = TILE.min(w - tx) as usize;
-            let rows = pixels
-                .chunks(w as usize)
-                .zip(display.chunks_mut(w as usize));
-            for (src, dst) in rows {
-                let written = apply_pointwise(
-                    &src[tx as usize..tx as usize + tw],
-                    overflow,
-                    &mut dst[tx as usize..tx as usize + tw],
-                );
-                debug_assert!(written, "only pointwise modes are fused");
-            }
-        }
+        let out = BandOutput {
+            pixels: &mut *pixels,
+            display: display.as_deref_mut(),
+        };
+        counts += raster_tile(input, (bin, volume_bin), shade, [tx, ty], scratch, out);
     }
+    // The rows went out with streaming stores: ordered before the band is handed back.
+    fence();
     counts
 }
 /// Bins triangle indices by the tiles their pixel bounding boxes touch, in triangle order;
@@ -614,8 +622,11 @@ struct TileScratch<const N: usize> {
     /// Sample positions of the tile, fixed point (at 1 spp, every pixel's centre: implicit).
     samples: Vec<(i64, i64)>,
     offsets: Vec<(f32, f32)>,
-    /// Colours of one row's samples (more than 1 spp), before the box filter.
+    /// Colours of one row's samples, before the box filter (more than 1 spp) and the store.
     row_colors: Vec<Vec3>,
+    /// One row's pixels (more than 1 spp: box-filtered), then its display values.
+    row_pixels: Vec<Vec3>,
+    row_display: Vec<Vec3>,
     /// Per light and sample, the shadow-volume counter (light-major).
     counters: Vec<i16>,
     /// Per sample, the lights whose counter is not zero.
@@ -633,6 +644,8 @@ impl<const N: usize> Default for TileScratch<N> {
             samples: Vec::new(),
             offsets: Vec::new(),
             row_colors: Vec::new(),
+            row_pixels: Vec::new(),
+            row_display: Vec::new(),
             counters: Vec::new(),
             shadowed: Vec::new(),
             span: Span::default(),
@@ -640,7 +653,9 @@ impl<const N: usize> Default for TileScratch<N> {
     }
 }
 
-/// Rasterizes one tile at pixel `[tx, ty]` into its band of rows `pixels` (full image width).
+/// Rasterizes one tile at pixel `[tx, ty]` into its band of rows (full image width) and, when
+/// fused, their display values: each row finished in the scratch (in cache), then written
+/// once with streaming stores.
 #[inline(always)]
 fn raster_tile<const N: usize, F>(
     input: &TileInput<'_, N>,
@@ -648,7 +663,7 @@ fn raster_tile<const N: usize, F>(
     shade: &F,
     [tx, ty]: [u32; 2],
     scratch: &mut TileScratch<N>,
-    pixels: &mut [Vec3],
+    out: BandOutput<'_>,
 ) -> RasterCounts
 where
     F: Fn(&Span<N>, &mut [Vec3]),
@@ -666,10 +681,33 @@ where
     let spp = params.spp.max(1) as usize;
     let n = (tw * th) as usize * spp;
     let mut counts = RasterCounts::default();
+    let BandOutput {
+        pixels,
+        mut display,
+    } = out;
+    let overflow = input.overflow.as_ref();
+    // Writes row `row` of the tile from `finished` (tw pixels), and its display values.
+    let mut store = |row: usize, finished: &[Vec3], row_display: &mut Vec<Vec3>| {
+        let start = row * w as usize + tx as usize;
+        let range = start..start + tw as usize;
+        stream_copy(&mut pixels[range.clone()], finished);
+        if let (Some(display), Some(overflow)) = (display.as_deref_mut(), overflow) {
+            row_display.resize(tw as usize, Vec3::ZERO);
+            let written = apply_pointwise(finished, overflow, row_display);
+            debug_assert!(written, "only pointwise modes are fused");
+            stream_copy(&mut display[range], row_display);
+        }
+    };
     if bin.is_empty() {
+        let TileScratch {
+            row_pixels,
+            row_display,
+            ..
+        } = scratch;
+        row_pixels.clear();
+        row_pixels.resize(tw as usize, Vec3::ZERO);
         for row in 0..th as usize {
-            let start = row * w as usize + tx as usize;
-            pixels[start..start + tw as usize].fill(Vec3::ZERO);
+            store(row, row_pixels, row_display);
         }
         return counts;
     }
@@ -683,6 +721,8 @@ where
         samples,
         offsets,
         row_colors,
+        row_pixels,
+        row_display,
         counters,
         shadowed,
         span,
@@ -887,15 +927,10 @@ where
     row_colors.resize(tw as usize * spp, Vec3::ZERO);
     let inv_spp = 1.0 / spp as f32;
     let row_len = tw as usize * spp;
+    row_pixels.resize(tw as usize, Vec3::ZERO);
     for row in 0..th as usize {
         let y = ty + row as u32;
-        let start = row * w as usize + tx as usize;
-        let dst = &mut pixels[start..start + tw as usize];
-        let colors: &mut [Vec3] = if spp == 1 {
-            &mut *dst
-        } else {
-            &mut row_colors[..]
-        };
+        let colors = &mut row_colors[..row_len];
         let vis = &visible[row * row_len..];
         let mut s = 0;
         while s < row_len {
@@ -954,7 +989,7 @@ where
                 let at = row * row_len + s;
                 span.shadowed[..len].copy_from_slice(&shadowed[at..at + len]);
             }
-            plane.eval(&dx, &dy, span, params.derivatives, step);
+            plane.eval(&dx, &dy, span, params, step);
             let out = &mut colors[s..e];
             shade(span, out);
             if let Some(cue) = &params.depth_cue {
@@ -965,12 +1000,16 @@ where
             counts.samples_shaded += len as u64;
             s = e;
         }
-        if spp > 1 {
-            for (p, pixel) in dst.iter_mut().enumerate() {
+        let finished = if spp > 1 {
+            for (p, pixel) in row_pixels.iter_mut().enumerate() {
                 let sum: Vec3 = row_colors[p * spp..(p + 1) * spp].iter().copied().sum();
                 *pixel = sum * inv_spp;
             }
-        }
+            &row_pixels[..]
+        } else {
+            &row_colors[..row_len]
+        };
+        store(row, finished, row_display);
     }
     counts
 }
@@ -1271,9 +1310,10 @@ impl<const N: usize> Planes<N> {
         dx: &[f32; LANES],
         dy: &[f32; LANES],
         span: &mut Span<N>,
-        derivatives: Derivatives,
+        params: &RasterParams,
         pixel: f32,
     ) {
+        let derivatives = params.derivatives;
         let eval = |p: (f32, f32, f32), l: usize| p.0 + p.1 * dx[l] + p.2 * dy[l];
         let mut r = [0.0f32; LANES];
         for (l, r) in r.iter_mut().enumerate() {
@@ -1290,8 +1330,11 @@ impl<const N: usize> Planes<N> {
                 span.attrs[k][l] = if a > hi { hi } else { a };
             }
         }
-        for l in 0..LANES {
-            span.view_depth[l] = eval(self.depth, l) * r[l];
+        // Only the depth cue reads it.
+        if params.depth_cue.is_some() {
+            for l in 0..LANES {
+                span.view_depth[l] = eval(self.depth, l) * r[l];
+            }
         }
         if derivatives.any() {
             for k in derivatives.first..derivatives.end.min(N) {

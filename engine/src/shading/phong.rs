@@ -8,11 +8,12 @@ use glam::Vec3;
 use super::rasterize::{RasterTarget, raster_params, record_raster_counts};
 use crate::batch::{WorldBatch, unit_normal};
 use crate::lighting::area_batch::AreaBatch;
+use crate::lighting::lanes::{Lanes3, illuminate_lanes, lanes_take};
 use crate::lighting::{SceneLights, SurfacePoint, illuminate_unshadowed};
 use crate::par;
 use crate::raster::painter::{Coverage, rasterize_composited};
 use crate::raster::stages::ViewBatch;
-use crate::raster::{Fragment, LANES, Span, Visibility};
+use crate::raster::{Fragment, LANES, Span, Visibility, store_lanes};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 use crate::shadow::depth_map::ShadowLanes;
@@ -123,8 +124,9 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
 }
 
 /// [`shade_phong`] at every lane of `span`. Without a specular term (and without shadows)
-/// the area-light samples' sum runs across the lanes at once (the same arithmetic per lane, so
-/// the same bits).
+/// the area-light samples' sum runs across the lanes at once, and so does the whole equation
+/// when the lights are point and directional ones without shadows (the same arithmetic per
+/// lane, so the same bits).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
 fn shade_phong_span(
@@ -141,15 +143,21 @@ fn shade_phong_span(
         return;
     }
     let maps = batched_area_maps(shadowing, lights);
-    let batch = match &lights.area_batch {
-        Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => batch,
-        _ => {
-            for (l, o) in out.iter_mut().enumerate() {
-                *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, shadowing));
-            }
-            return;
-        }
+    let area = match &lights.area_batch {
+        Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => Some(batch),
+        _ => None,
     };
+    // Point and directional lights alone, unshadowed: the whole equation in lanes.
+    let punctual = area.is_none()
+        && lights.area.is_empty()
+        && shadowing.is_none()
+        && lanes_take(&lights.punctual);
+    if area.is_none() && !punctual {
+        for (l, o) in out.iter_mut().enumerate() {
+            *o = shade_phong(&span.fragment(l), view, world, lights, (ambient, shadowing));
+        }
+        return;
+    }
     let a = &span.attrs;
     let position = [a[0], a[1], a[2]];
     // Unit normals on the side seen, as `try_normalize` gives them (rcp = 1 / length).
@@ -173,6 +181,17 @@ fn shade_phong_span(
         let n = side * unit_normal(world.face_normal(span.source));
         (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
     }
+    let Some(batch) = area else {
+        let to_eye = to_eye_lanes(view, &position);
+        let lit = illuminate_lanes(
+            model,
+            (&position, &normal, &to_eye),
+            ambient,
+            &lights.punctual,
+        );
+        store_lanes(&lit, out);
+        return;
+    };
     let sum = match maps {
         Some(maps) => {
             // The samples this span's image tile decided for all of the triangle it shows.
@@ -200,9 +219,7 @@ fn shade_phong_span(
             lit[1][l] = base.y + kd.y * sum[1][l];
             lit[2][l] = base.z + kd.z * sum[2][l];
         }
-        for (l, o) in out.iter_mut().enumerate() {
-            *o = Vec3::new(lit[0][l], lit[1][l], lit[2][l]);
-        }
+        store_lanes(&lit, out);
         return;
     }
     // The punctual lights lane by lane.
@@ -216,6 +233,23 @@ fn shade_phong_span(
         let base = illuminate_unshadowed(model, &point, ambient, lights.punctual.iter());
         *o = base + kd * Vec3::new(sum[0][l], sum[1][l], sum[2][l]);
     }
+}
+
+/// V at each lane, as [`View::to_eye`] gives it: towards the eye (its forward direction
+/// reversed where the point is the eye, and everywhere in an orthographic view).
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+fn to_eye_lanes(view: &View, position: &Lanes3) -> Lanes3 {
+    let back = (-view.forward).to_array();
+    if view.orthographic {
+        return back.map(|c| [c; LANES]);
+    }
+    let eye = view.eye.to_array();
+    let d: Lanes3 = std::array::from_fn(|k| position[k].map(|p| eye[k] - p));
+    let rcp: [f32; LANES] = std::array::from_fn(|l| {
+        1.0 / ((d[0][l] * d[0][l]) + (d[1][l] * d[1][l]) + (d[2][l] * d[2][l])).sqrt()
+    });
+    let ok = rcp.map(|r| r.is_finite() && r > 0.0);
+    std::array::from_fn(|k| std::array::from_fn(|l| if ok[l] { d[k][l] * rcp[l] } else { back[k] }))
 }
 
 /// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the

@@ -8,7 +8,7 @@ use crate::batch::WorldBatch;
 use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
 use crate::raster::tiles::{CounterFaces, rasterize_spans_and_display};
-use crate::raster::{Derivatives, LANES, RasterParams, Span, Visibility};
+use crate::raster::{Derivatives, RasterParams, Span, Visibility, store_lanes};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
 
@@ -119,10 +119,7 @@ pub fn rasterize_colors<const DEPTH_CUE: bool>(
                 if span.back && !world.triangle_material(span.source).double_sided {
                     out.fill(Vec3::ZERO);
                 } else {
-                    let [r, g, b] = &span.attrs;
-                    // A whole span's worth, then the valid lanes: fixed-size work vectorises.
-                    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(r[l], g[l], b[l]));
-                    out.copy_from_slice(&lanes[..out.len()]);
+                    store_lanes(&span.attrs, out);
                 }
             },
             None,
