@@ -58,14 +58,25 @@ fn power(c: f32, n: f32) -> f32 {
 /// [`power`] at each lane, bit for bit: the per-pixel lane shaders' form.
 #[must_use]
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+#[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
 pub fn power_lanes(c: [f32; LANES], n: f32) -> [f32; LANES] {
-    // f32::min(c, 1) as a select: NaN gives 1 in both.
-    let mut p = c.map(|c| if c < 1.0 { c } else { 1.0 });
+    let mut p = [0.0f32; LANES];
+    for l in 0..LANES {
+        // f32::min(c, 1) as a select: NaN gives 1 in both.
+        p[l] = if c[l] < 1.0 { c[l] } else { 1.0 };
+    }
     match whole_exponent(n) {
         Some(e) => squarings(&mut p, e),
-        None => p = p.map(|b| b.powf(n)),
+        None => {
+            for p in &mut p {
+                *p = p.powf(n);
+            }
+        }
     }
-    std::array::from_fn(|l| if c[l] <= 0.0 { 0.0 } else { p[l] })
+    for l in 0..LANES {
+        p[l] = if c[l] <= 0.0 { 0.0 } else { p[l] };
+    }
+    p
 }
 
 /// A whole exponent up to 2^16 (the usual `n`), taken by squaring: a few multiplies that run
@@ -102,8 +113,9 @@ mod tests {
 
     #[test]
     fn whole_exponents_by_squaring_stay_within_ulps_of_powf_and_lanes_match() {
-        // c^n by squaring against f64's powf: a few f32 roundings per squaring, so the
-        // relative error grows with log2(n) (under 2^-20 up to n = 4096).
+        // c^n by squaring against f64's powf: each squaring doubles the relative error so far
+        // and adds one rounding (2^-24), and each product adds its own: at most n 2^-23 (for
+        // the usual n = 32, 4 10^-6; the highlight's 8-bit code is 1/255).
         let mut c = 0.013f32;
         for n in [0.0f32, 1.0, 2.0, 3.0, 5.0, 20.0, 32.0, 127.0, 4096.0] {
             for _ in 0..200 {
@@ -111,7 +123,7 @@ mod tests {
                 let exact = f64::from(c).powf(f64::from(n));
                 let got = f64::from(power(c, n));
                 assert!(
-                    (got - exact).abs() <= 1e-6 * exact + 1e-30,
+                    (got - exact).abs() <= f64::from(n.max(1.0)) * 2f64.powi(-23) * exact + 1e-30,
                     "{c}^{n}: {got} vs {exact}"
                 );
             }

@@ -176,7 +176,10 @@ impl<const N: usize> Default for Span<N> {
 /// one fixed-size store, a shorter one lane by lane (a variable-length copy is a `memmove` call).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 pub fn store_lanes(rgb: &[[f32; LANES]; 3], out: &mut [Vec3]) {
-    let lanes: [Vec3; LANES] = std::array::from_fn(|l| Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]));
+    let mut lanes = [Vec3::ZERO; LANES];
+    for (l, v) in lanes.iter_mut().enumerate() {
+        *v = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
+    }
     match <&mut [Vec3; LANES]>::try_from(&mut *out) {
         Ok(whole) => *whole = lanes,
         Err(_) => {

@@ -238,18 +238,28 @@ fn shade_phong_span(
 /// V at each lane, as [`View::to_eye`] gives it: towards the eye (its forward direction
 /// reversed where the point is the eye, and everywhere in an orthographic view).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+#[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
 fn to_eye_lanes(view: &View, position: &Lanes3) -> Lanes3 {
     let back = (-view.forward).to_array();
     if view.orthographic {
         return back.map(|c| [c; LANES]);
     }
     let eye = view.eye.to_array();
-    let d: Lanes3 = std::array::from_fn(|k| position[k].map(|p| eye[k] - p));
-    let rcp: [f32; LANES] = std::array::from_fn(|l| {
-        1.0 / ((d[0][l] * d[0][l]) + (d[1][l] * d[1][l]) + (d[2][l] * d[2][l])).sqrt()
-    });
-    let ok = rcp.map(|r| r.is_finite() && r > 0.0);
-    std::array::from_fn(|k| std::array::from_fn(|l| if ok[l] { d[k][l] * rcp[l] } else { back[k] }))
+    let mut d = [[0.0f32; LANES]; 3];
+    for k in 0..3 {
+        for l in 0..LANES {
+            d[k][l] = eye[k] - position[k][l];
+        }
+    }
+    for l in 0..LANES {
+        let rcp = 1.0 / ((d[0][l] * d[0][l]) + (d[1][l] * d[1][l]) + (d[2][l] * d[2][l])).sqrt();
+        // `rcp * 0 == 0`: finite (a form that vectorises).
+        let ok = rcp > 0.0 && rcp * 0.0 == 0.0;
+        for k in 0..3 {
+            d[k][l] = if ok { d[k][l] * rcp } else { back[k] };
+        }
+    }
+    d
 }
 
 /// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the
