@@ -33,8 +33,8 @@ mod anchor_scenes;
 use std::f32::consts::PI;
 use std::time::Instant;
 
-use bevy_ecs::prelude::*;
 use anchor_scenes::AnchorScene;
+use bevy_ecs::prelude::*;
 use foley_engine::features::scene_features;
 use foley_engine::io::load_scene;
 use foley_engine::io::primitives::{grid_plane, uv_sphere};

@@ -689,17 +689,11 @@ where
         mut display,
     } = out;
     let overflow = input.overflow.as_ref();
-    // Writes row `row` of the tile from `finished` (tw pixels), and its display values.
-    let mut store = |row: usize, finished: &[Vec3], row_display: &mut Vec<Vec3>| {
-        let start = row * w as usize + tx as usize;
-        let range = start..start + tw as usize;
-        stream_copy(&mut pixels[range.clone()], finished);
-        if let (Some(display), Some(overflow)) = (display.as_deref_mut(), overflow) {
-            row_display.resize(tw as usize, Vec3::ZERO);
-            let written = apply_pointwise(finished, overflow, row_display);
-            debug_assert!(written, "only pointwise modes are fused");
-            stream_copy(&mut display[range], row_display);
-        }
+    let mut out = RowOutput {
+        pixels,
+        display: display.as_deref_mut().zip(overflow),
+        start: tx as usize,
+        width: w as usize,
     };
     if bin.is_empty() {
         let TileScratch {
@@ -709,8 +703,9 @@ where
         } = scratch;
         row_pixels.clear();
         row_pixels.resize(tw as usize, Vec3::ZERO);
+        row_display.resize(tw as usize, Vec3::ZERO);
         for row in 0..th as usize {
-            store(row, row_pixels, row_display);
+            out.store(row, row_pixels, &mut row_display[..tw as usize]);
         }
         return counts;
     }
@@ -931,6 +926,7 @@ where
     let inv_spp = 1.0 / spp as f32;
     let row_len = tw as usize * spp;
     row_pixels.resize(tw as usize, Vec3::ZERO);
+    row_display.resize(tw as usize, Vec3::ZERO);
     for row in 0..th as usize {
         let y = ty + row as u32;
         let colors = &mut row_colors[..row_len];
@@ -1012,9 +1008,34 @@ where
         } else {
             &row_colors[..row_len]
         };
-        store(row, finished, row_display);
+        out.store(row, finished, &mut row_display[..tw as usize]);
     }
     counts
+}
+
+/// Where a tile's finished rows go: its columns `start..` of the band's rows (`width` long)
+/// and of their display values with the overflow control that makes them.
+struct RowOutput<'a, 'b> {
+    pixels: &'a mut [Vec3],
+    display: Option<(&'b mut [Vec3], &'b Overflow)>,
+    start: usize,
+    width: usize,
+}
+
+impl RowOutput<'_, '_> {
+    /// Writes row `row` from `finished` and, when fused, its display values (made in
+    /// `row_display`, the same length), each once, with streaming stores.
+    #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+    fn store(&mut self, row: usize, finished: &[Vec3], row_display: &mut [Vec3]) {
+        let start = row * self.width + self.start;
+        let range = start..start + finished.len();
+        stream_copy(&mut self.pixels[range.clone()], finished);
+        if let Some((display, overflow)) = &mut self.display {
+            let written = apply_pointwise(finished, overflow, row_display);
+            debug_assert!(written, "only pointwise modes are fused");
+            stream_copy(&mut display[range], row_display);
+        }
+    }
 }
 
 /// What [`count_volume_faces`] reads of one tile.

@@ -144,7 +144,9 @@ fn shade_phong_span(
     }
     let maps = batched_area_maps(shadowing, lights);
     let area = match &lights.area_batch {
-        Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => Some(batch),
+        Some(batch) if !model.has_specular && (shadowing.is_none() || maps.is_some()) => {
+            Some(batch)
+        }
         _ => None,
     };
     // Point and directional lights alone, unshadowed: the whole equation in lanes.
