@@ -83,7 +83,7 @@ pub fn power_lanes(c: [f32; LANES], n: f32) -> [f32; LANES] {
 /// in lanes, where `powf` is a call per value.
 #[inline(always)]
 fn whole_exponent(n: f32) -> Option<u32> {
-    (n >= 0.0 && n <= 65_536.0 && n == n.trunc()).then_some(n as u32)
+    ((0.0..=65_536.0).contains(&n) && n == n.trunc()).then_some(n as u32)
 }
 
 /// `b^e` in place at each element by repeated squaring (one order of multiplies, so a lane

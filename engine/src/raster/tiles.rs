@@ -684,14 +684,11 @@ where
     let spp = params.spp.max(1) as usize;
     let n = (tw * th) as usize * spp;
     let mut counts = RasterCounts::default();
-    let BandOutput {
-        pixels,
-        mut display,
-    } = out;
+    let BandOutput { pixels, display } = out;
     let overflow = input.overflow.as_ref();
     let mut out = RowOutput {
         pixels,
-        display: display.as_deref_mut().zip(overflow),
+        display: display.zip(overflow),
         start: tx as usize,
         width: w as usize,
     };
