@@ -319,6 +319,11 @@ struct RenderArgs {
     /// Linear EXR (or PFM) reference: the report gets RMSE, relative L2 and PSNR.
     #[arg(long)]
     reference: Option<PathBuf>,
+    /// The reference's noise image, `(A - B) / 2` of two independent halves whose mean is
+    /// `--reference` (`examples/path_reference --halves`): the report's
+    /// `error_less_reference_noise` takes it out of the error in quadrature.
+    #[arg(long, requires = "reference")]
+    reference_noise: Option<PathBuf>,
     /// Pipeline settings, KEY=VALUE (z-buffer pipelines: area_samples).
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
     set: Vec<(String, String)>,
@@ -361,6 +366,9 @@ fn check_render_outputs(args: &RenderArgs) -> Result<(), FoleyError> {
     if let Some(reference) = &args.reference {
         inputs.push(("--reference", reference.as_path()));
     }
+    if let Some(noise) = &args.reference_noise {
+        inputs.push(("--reference-noise", noise.as_path()));
+    }
     output_file::check_outputs(&outputs, &inputs).map_err(FoleyError::Usage)
 }
 
@@ -387,6 +395,7 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
             .transpose()
             .map_err(|e| FoleyError::Usage(format!("--max-memory {e}")))?,
         reference: args.reference.clone(),
+        reference_noise: args.reference_noise.clone(),
         settings,
         ..RenderOptions::new(&args.scene, pipeline)
     };

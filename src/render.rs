@@ -12,7 +12,9 @@ use foley_engine::error::{ImageError, SceneError};
 use foley_engine::features::{SceneFeatures, scene_features};
 use foley_engine::io::{LoadedScene, image_io, load_scene_with};
 use foley_engine::memory::{MemoryLimit, RenderSize};
-use foley_engine::metrics::{compare, compare_outside_emitters};
+use foley_engine::metrics::{
+    EMITTER_RING, compare, compare_less_noise, compare_outside_emitters, outside_emitters,
+};
 use foley_engine::recipe::StageClock;
 use foley_engine::report::{Convergence, Reference, RenderCounts, RenderReport, StageTime};
 use foley_engine::scene::default_lights::spawn_default_lights;
@@ -65,6 +67,9 @@ pub struct RenderOptions {
     pub affine: bool,
     /// A linear EXR/PFM reference for error metrics.
     pub reference: Option<PathBuf>,
+    /// The reference's noise, `(A - B) / 2` of its two independent halves (same size): the
+    /// error outside the emitters is reported with it taken out in quadrature too.
+    pub reference_noise: Option<PathBuf>,
     /// Pipeline settings (`--set KEY=VALUE`).
     pub settings: BTreeMap<String, String>,
     /// Progressive refinement (coarse images first, each step in the convergence list).
@@ -94,6 +99,7 @@ impl RenderOptions {
             threads: None,
             affine: false,
             reference: None,
+            reference_noise: None,
             settings: BTreeMap::new(),
             progressive: false,
             time_budget: None,
@@ -265,6 +271,26 @@ pub fn render_world(
         .as_deref()
         .map(image_io::read_exr)
         .transpose()?;
+    let reference_noise = match (&opts.reference_noise, &reference) {
+        (Some(path), Some((width, height, _))) => {
+            let (w, h, noise) = image_io::read_exr(path)?;
+            if (w, h) != (*width, *height) {
+                return Err(ImageError::SizeMismatch {
+                    path: path.clone(),
+                    expected: format!("{width}x{height} (the --reference's size)"),
+                    found: format!("{w}x{h}"),
+                }
+                .into());
+            }
+            Some(noise)
+        }
+        (Some(_), None) => {
+            return Err(FoleyError::Usage(
+                "--reference-noise needs --reference (the mean its noise belongs to)".to_owned(),
+            ));
+        }
+        _ => None,
+    };
     if let Some((width, height, pixels)) = &reference {
         world.insert_resource(Reference {
             width: *width,
@@ -378,6 +404,7 @@ pub fn render_world(
             opts.scene, opts.pipeline
         )));
     }
+    let mut error_less_reference_noise = None;
     let (error, error_outside_emitters) = match (reference, &opts.reference) {
         (Some((w, h, pixels)), Some(path)) => {
             if (w, h) != (fb.width, fb.height) {
@@ -390,6 +417,13 @@ pub fn render_world(
             }
             let outside = world.get_resource::<WorldBatch>().and_then(|batch| {
                 let emitter = emitter_pixels(batch, world.resource::<View>());
+                if let Some(noise) = &reference_noise
+                    && emitter.len() == pixels.len()
+                {
+                    let keep = outside_emitters(&emitter, fb.width, EMITTER_RING);
+                    error_less_reference_noise =
+                        Some(compare_less_noise(&fb.color, &pixels, noise, &keep));
+                }
                 (emitter.len() == pixels.len())
                     .then(|| compare_outside_emitters(&fb.color, &pixels, &emitter, fb.width))
             });
@@ -413,6 +447,7 @@ pub fn render_world(
         convergence: world.resource::<Convergence>().points.clone(),
         error,
         error_outside_emitters,
+        error_less_reference_noise,
         features: features.clone(),
         default_lights,
         warnings,

@@ -210,3 +210,91 @@ fn final_gather_takes_on_or_off() {
         "{msg}"
     );
 }
+
+/// The sight classes that let the display skip shadow rays are conservative: on the Cornell
+/// box, every display triangle whose three vertices all say "wholly seen" sees every point of
+/// a dense grid on the lamp from every point of a dense grid on itself, and every "hidden" one
+/// sees none; all three classes occur, and the partly seen (the only pixels that cast rays)
+/// are a minority.
+#[test]
+fn the_elements_that_cast_no_shadow_rays_see_the_lamp_wholly_or_not_at_all() {
+    use foley::engine::accel::SceneBvh;
+    use foley::engine::batch::WorldBatch;
+    use foley::pipelines::radiosity::final_gather::FinalGather;
+    let out = cornell("on");
+    let s = out.world.resource::<RadiositySolution>();
+    let g = out.world.resource::<FinalGather>();
+    let bvh = SceneBvh::build(out.world.resource::<WorldBatch>());
+    let m = &s.mesh;
+    assert_eq!(g.vertex_sight.len(), m.positions.len());
+    // The lamp: its triangles, 8 x 8 barycentric points each (the lamp faces down).
+    let lamp: Vec<Vec3> = m
+        .triangles
+        .iter()
+        .zip(&m.triangle_element)
+        .filter(|(_, e)| g.element_emission[**e as usize].max_element() > 0.0)
+        .flat_map(|(t, _)| points(t.map(|i| m.positions[i as usize]), 8))
+        .collect();
+    assert!(!lamp.is_empty());
+    // The final pass's lift off the surface: 1e-4 of the scene's extent.
+    let (lo, hi) = m.positions.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(*p), hi.max(*p))
+    });
+    let offset = 1e-4 * (hi - lo).max_element();
+    let mut classes = [0usize; 3];
+    for (t, &e) in m.triangles.iter().zip(&m.triangle_element) {
+        let e = e as usize;
+        if g.element_emission[e].max_element() > 0.0 {
+            continue;
+        }
+        // The display skips the rays on a triangle whose three vertices agree.
+        let class = |c: f32| t.iter().all(|&v| g.vertex_sight[v as usize] == c);
+        let (wholly, hidden) = (class(1.0), class(-1.0));
+        classes[if wholly {
+            0
+        } else if hidden {
+            1
+        } else {
+            2
+        }] += 1;
+        if !wholly && !hidden {
+            continue;
+        }
+        let n = m.element_normal(e);
+        for x in points(t.map(|i| m.positions[i as usize]), 6) {
+            let from = x + n * offset;
+            for &y in &lamp {
+                // Only the lamp's points in front of the element and the element in front
+                // of the lamp (facing down) carry light.
+                if (y - x).dot(n) <= 0.0 || from.y >= y.y {
+                    continue;
+                }
+                let seen = bvh.visible(from, y);
+                assert!(
+                    seen == wholly,
+                    "element {e} (class {}) at {x}: lamp point {y} seen {seen}",
+                    if wholly { "wholly seen" } else { "hidden" }
+                );
+            }
+        }
+    }
+    let [wholly, hidden, partly] = classes;
+    assert!(wholly > 0 && hidden > 0 && partly > 0, "{classes:?}");
+    assert!(
+        partly < wholly + hidden,
+        "partly seen triangles {partly} of {}",
+        wholly + hidden + partly
+    );
+}
+
+/// `k x k` cell centres of triangle `p`, barycentric, inside it.
+fn points(p: [Vec3; 3], k: usize) -> Vec<Vec3> {
+    let mut out = Vec::new();
+    for a in 0..k {
+        for b in 0..k - a {
+            let (u, v) = ((a as f32 + 1.0 / 3.0) / k as f32, (b as f32 + 1.0 / 3.0) / k as f32);
+            out.push(p[0] + (p[1] - p[0]) * u + (p[2] - p[0]) * v);
+        }
+    }
+    out
+}

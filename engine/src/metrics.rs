@@ -211,6 +211,69 @@ pub fn compare_outside_emitters(
     )
 }
 
+/// The error against a reference that is itself a noisy estimate, its noise taken out in
+/// quadrature: with the reference `M` the mean of two independent renders A and B and `D =
+/// (A - B) / 2` (same distribution as `M`'s own error), `E ||X - M||^2 = ||X - T||^2 + E
+/// ||D||^2` for the converged `T`, so `||X - T||^2` is estimated as `||X - M||^2 - ||D||^2` and
+/// `||T||^2` as `||M||^2 - ||D||^2`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NoiseAware {
+    /// `||X - M|| / ||M||`, what [`compare_masked`] reports.
+    pub rel_l2: f64,
+    /// The reference's own noise, `||D|| / ||M||`: the floor under `rel_l2`.
+    pub noise_floor: f64,
+    /// `sqrt(max(0, ||X - M||^2 - ||D||^2) / (||M||^2 - ||D||^2))`: the error against the
+    /// converged reference, estimated (0 when the measured error is within the noise).
+    pub rel_l2_less_noise: f64,
+    /// Pixels compared.
+    pub pixels: usize,
+}
+
+/// [`NoiseAware`] over the pixels where `mask` is true.
+///
+/// # Panics
+/// If `image`, `reference`, `noise` and `mask` differ in length.
+#[must_use]
+pub fn compare_less_noise(
+    image: &[Vec3],
+    reference: &[Vec3],
+    noise: &[Vec3],
+    mask: &[bool],
+) -> NoiseAware {
+    assert!(
+        image.len() == reference.len() && image.len() == noise.len() && image.len() == mask.len(),
+        "compare_less_noise: image, reference, noise and mask differ in size"
+    );
+    let (mut error, mut norm, mut floor, mut pixels) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+    for (((x, m), d), _) in image
+        .iter()
+        .zip(reference)
+        .zip(noise)
+        .zip(mask)
+        .filter(|(_, keep)| **keep)
+    {
+        error += (*x - *m).as_dvec3().length_squared();
+        norm += m.as_dvec3().length_squared();
+        floor += d.as_dvec3().length_squared();
+        pixels += 1;
+    }
+    if norm <= 0.0 {
+        return NoiseAware {
+            rel_l2: 0.0,
+            noise_floor: 0.0,
+            rel_l2_less_noise: 0.0,
+            pixels,
+        };
+    }
+    let truth = (norm - floor).max(f64::MIN_POSITIVE);
+    NoiseAware {
+        rel_l2: (error / norm).sqrt(),
+        noise_floor: (floor / norm).sqrt(),
+        rel_l2_less_noise: ((error - floor).max(0.0) / truth).sqrt(),
+        pixels,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -376,5 +439,62 @@ mod tests {
         assert!(close(outside.rel_l2, 0.25), "{outside:?}");
         // The 3x3 block around (1, 1) is gone.
         assert_eq!(outside.pixels, w * h - 9);
+    }
+
+    #[test]
+    fn the_reference_noise_comes_out_in_quadrature() {
+        // T a gradient; X = 1.03 T (3% rel L2 exactly); A, B = T plus independent noise of
+        // 4% of T per value: M = (A + B) / 2 measures X at about sqrt(3^2 + 2.83^2) = 4.1%,
+        // the noise taken out gives back 3%.
+        let n = 256 * 256;
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut gauss = || {
+            // Sum of 12 uniforms less 6: mean 0, variance 1.
+            (0..12)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 11) as f64 / (1u64 << 53) as f64
+                })
+                .sum::<f64>()
+                - 6.0
+        };
+        let truth: Vec<Vec3> = (0..n)
+            .map(|i| Vec3::new(0.2, 0.5, 0.8) * (0.5 + (i % 256) as f32 / 256.0))
+            .collect();
+        let image: Vec<Vec3> = truth.iter().map(|t| *t * 1.03).collect();
+        let mut noisy = |t: &Vec3| {
+            *t + Vec3::new(
+                (0.04 * gauss()) as f32 * t.x,
+                (0.04 * gauss()) as f32 * t.y,
+                (0.04 * gauss()) as f32 * t.z,
+            )
+        };
+        let (a, b): (Vec<Vec3>, Vec<Vec3>) = truth.iter().map(|t| (noisy(t), noisy(t))).unzip();
+        let mean: Vec<Vec3> = a.iter().zip(&b).map(|(a, b)| (*a + *b) * 0.5).collect();
+        let half: Vec<Vec3> = a.iter().zip(&b).map(|(a, b)| (*a - *b) * 0.5).collect();
+        let keep = vec![true; n];
+        let m = compare_less_noise(&image, &mean, &half, &keep);
+        let floor = 0.04 / 2f64.sqrt();
+        assert!((m.noise_floor - floor).abs() < 0.02 * floor, "{m:?}");
+        let measured = (0.03f64 * 0.03 + floor * floor).sqrt();
+        assert!((m.rel_l2 - measured).abs() < 0.02 * measured, "{m:?}");
+        assert!((m.rel_l2_less_noise - 0.03).abs() < 0.001, "{m:?}");
+        assert_eq!(m.rel_l2, compare_masked(&image, &mean, &keep).rel_l2);
+        // An image equal to the reference is within its noise: 0, not negative or NaN.
+        let same = compare_less_noise(&mean, &mean, &half, &keep);
+        assert_eq!(same.rel_l2_less_noise, 0.0);
+        // The mask's pixels only: the other half of the image is off by 50%, unseen.
+        let mut off = image.clone();
+        let mask: Vec<bool> = (0..n).map(|i| i % 2 == 0).collect();
+        for (o, k) in off.iter_mut().zip(&mask) {
+            if !k {
+                *o *= 1.5;
+            }
+        }
+        let masked = compare_less_noise(&off, &mean, &half, &mask);
+        assert_eq!(masked.pixels, n / 2);
+        assert!((masked.rel_l2_less_noise - 0.03).abs() < 0.0015, "{masked:?}");
     }
 }

@@ -19,13 +19,14 @@ use foley_engine::texture::Footprint;
 use glam::{Vec2, Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::final_gather::FinalGather;
+use super::final_gather::{FinalGather, Sight};
 use super::meshing::PatchMesh;
 use super::{RadiositySettings, RadiositySolution};
 
 /// Payload of the display: `L / T` (0..3), uv set 0 (3..5), uv set 1 (5..7), the world
-/// position (7..10, for the final pass's direct light).
-pub const RADIANCE_ATTRIBUTES: usize = 10;
+/// position (7..10) and the elements' sight of the emitters (10, [`Sight::class`]), for the
+/// final pass's direct light.
+pub const RADIANCE_ATTRIBUTES: usize = 11;
 
 /// The display triangles of the objects not wholly outside the view volume, with the side the
 /// eye sees; `source` is the world triangle (its material decides one-sidedness).
@@ -92,6 +93,7 @@ pub fn list_elements_in_view(
 pub fn transform_elements_to_clip(
     view: Res<View>,
     solution: Res<RadiositySolution>,
+    gather: Option<Res<FinalGather>>,
     mut batch: ResMut<ViewBatch<RADIANCE_ATTRIBUTES>>,
 ) {
     let b = &mut *batch;
@@ -103,6 +105,11 @@ pub fn transform_elements_to_clip(
             .par_iter()
             .map(|p| clip_from_world * p.extend(1.0)),
     );
+    // Without the final pass (or before it ran) every pixel is `Sight::PARTLY`.
+    let sight = gather
+        .as_deref()
+        .map(|g| g.vertex_sight.as_slice())
+        .filter(|s| s.len() == mesh.positions.len());
     b.clip.attrs.clear();
     b.clip.attrs.extend(
         solution
@@ -111,10 +118,12 @@ pub fn transform_elements_to_clip(
             .zip(&solution.vertex_texture)
             .zip(&solution.vertex_uv)
             .zip(&mesh.positions)
-            .map(|(((l, t), [uv0, uv1]), p)| {
+            .enumerate()
+            .map(|(v, (((l, t), [uv0, uv1]), p))| {
                 // A channel the texture blacks out has no light to spread: keep L there.
                 let q = Vec3::select(t.cmpgt(Vec3::splat(1e-4)), *l / *t, *l);
-                [q.x, q.y, q.z, uv0.x, uv0.y, uv1.x, uv1.y, p.x, p.y, p.z]
+                let s = sight.map_or(0.0, |s| s[v]);
+                [q.x, q.y, q.z, uv0.x, uv0.y, uv1.x, uv1.y, p.x, p.y, p.z, s]
             }),
     );
     debug_assert!(b.clip.clip.iter().all(|c: &Vec4| !c.is_nan()));
@@ -240,7 +249,15 @@ pub fn rasterize_radiance<const DEPTH_CUE: bool>(
                         let p = Vec3::new(a[7][l], a[8][l], a[9][l]);
                         let k = (span.sample + l as u32) % spp;
                         let to_eye = if orthographic { -forward } else { eye - p };
-                        let h = lights.irradiance(p, span.source, to_eye, (span.x[l], span.y), k);
+                        let sight = Sight::of_class(a[10][l]);
+                        let h = lights.irradiance(
+                            p,
+                            span.source,
+                            to_eye,
+                            (span.x[l], span.y),
+                            k,
+                            sight,
+                        );
                         *q += kd_od * h;
                     }
                 }

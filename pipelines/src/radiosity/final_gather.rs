@@ -35,7 +35,7 @@ use std::collections::BTreeMap;
 use super::RadiositySettings;
 use super::RadiositySolution;
 use super::form_factor::point_to_polygon;
-use super::meshing::{Grid, PatchMesh, Polygon, triangle_area, triangle_vertex};
+use super::meshing::{Grid, NO_CORNER, PatchMesh, Polygon, triangle_area, triangle_vertex};
 use super::punctual::irradiance_at;
 use super::recipe::extent;
 
@@ -133,6 +133,96 @@ fn subsets(spp: u32) -> u32 {
         .unwrap_or(1)
 }
 
+/// How a point, or every point of an element, sees the emitters in front of it, from the
+/// first pass's own shadow rays: wholly (every ray to every emitter's pattern got through),
+/// not at all, or partly. An element seen wholly (or hidden) at all its sample points and
+/// corners, and so are its neighbours, has its pixels lit without rays: the share there is
+/// exactly 1 (or 0) unless an occluder slips between those points, which the Cornell box's
+/// blocks and walls cannot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sight {
+    /// Every emitter in front was wholly seen (vacuously true with none in front).
+    pub wholly: bool,
+    /// Every emitter in front was wholly hidden (vacuously true with none in front).
+    pub hidden: bool,
+}
+
+impl Sight {
+    /// Nothing known yet: both hold until a share says otherwise.
+    pub const UNKNOWN: Self = Self {
+        wholly: true,
+        hidden: true,
+    };
+
+    /// Not known wholly seen nor hidden: cast the rays.
+    pub const PARTLY: Self = Self {
+        wholly: false,
+        hidden: false,
+    };
+
+    /// Takes in one emitter's visible share.
+    fn add(&mut self, share: f32) {
+        self.wholly &= share >= 1.0;
+        self.hidden &= share <= 0.0;
+    }
+
+    /// Both sights together (an element's from its points').
+    #[must_use]
+    pub fn and(self, other: Self) -> Self {
+        Self {
+            wholly: self.wholly && other.wholly,
+            hidden: self.hidden && other.hidden,
+        }
+    }
+
+    /// The display's attribute: 1 wholly seen, -1 hidden, 0 partly (wholly wins when no
+    /// emitter is in front: the per-pixel factor is still evaluated, and is 0 there).
+    #[must_use]
+    pub fn class(self) -> f32 {
+        if self.wholly {
+            1.0
+        } else if self.hidden {
+            -1.0
+        } else {
+            0.0
+        }
+    }
+
+    /// From an interpolated [`Sight::class`]: only a pixel whose three vertices agree (the
+    /// interpolation of a constant is that constant up to rounding) is wholly seen or hidden.
+    #[must_use]
+    pub fn of_class(class: f32) -> Self {
+        Self {
+            wholly: class > 1.0 - 1e-3,
+            hidden: class < -1.0 + 1e-3,
+        }
+    }
+}
+
+/// Scratch of the emitters' sample patterns: each emitter's whole pattern, kept while one
+/// pixel's image samples are shaded (its placement is the pixel's, so it is the same for all
+/// of them: built once a pixel, not once a sample), and one subset of it.
+#[derive(Default)]
+struct Patterns {
+    /// The pixel the whole patterns were placed for, and the [`FinalGather::generation`] they
+    /// came from (`None`: rebuilt at every call).
+    pixel: Option<(u32, u32, u64)>,
+    /// Per emitter, its whole pattern (empty: not built yet).
+    whole: Vec<Vec<LightSource>>,
+    /// The samples of one subset.
+    part: Vec<LightSource>,
+}
+
+impl Patterns {
+    /// Keeps the whole patterns if they were placed for `pixel`, else drops them.
+    fn keep_for(&mut self, pixel: Option<(u32, u32, u64)>) {
+        if pixel.is_none() || self.pixel != pixel {
+            self.whole.iter_mut().for_each(Vec::clear);
+            self.pixel = pixel;
+        }
+    }
+}
+
 /// The final pass's state, rebuilt with the first pass.
 #[derive(Resource, Default)]
 pub struct FinalGather {
@@ -148,6 +238,12 @@ pub struct FinalGather {
     pub element_direct: Vec<Vec3>,
     /// `E_e` per element (the emitters' own radiosity).
     pub element_emission: Vec<Vec3>,
+    /// Per display vertex, how the elements around it see the emitters ([`Sight::class`]):
+    /// the display interpolates it, and a pixel whose three vertices agree casts no rays.
+    pub vertex_sight: Vec<f32>,
+    /// Which first pass built the emitters (a process-wide count): the display threads' cached
+    /// patterns are never another run's.
+    generation: u64,
     /// Shadow-ray lift and the distance to aim directional lights at, metres.
     offset: f32,
     far: f32,
@@ -179,10 +275,11 @@ impl PixelLights<'_> {
         to_eye: Vec3,
         pixel: (u32, u32),
         k: u32,
+        sight: Sight,
     ) -> Vec3 {
         thread_local! {
-            static AREA: std::cell::RefCell<[Vec<LightSource>; 2]> =
-                const { std::cell::RefCell::new([Vec::new(), Vec::new()]) };
+            static PATTERNS: std::cell::RefCell<Patterns> =
+                std::cell::RefCell::new(Patterns::default());
         }
         let g = self.gather;
         let Some(n) = g.triangle_normal.get(source as usize) else {
@@ -191,8 +288,10 @@ impl PixelLights<'_> {
         let n = if n.dot(to_eye) < 0.0 { -*n } else { *n };
         let h = hash64((u64::from(pixel.1) << 32) | u64::from(pixel.0));
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
-        AREA.with_borrow_mut(|area| {
-            g.irradiance(p, n, rotation, (k % self.stride, self.stride), area)
+        PATTERNS.with_borrow_mut(|patterns| {
+            patterns.keep_for(Some((pixel.0, pixel.1, g.generation)));
+            g.irradiance(p, n, rotation, (k % self.stride, self.stride), patterns, sight)
+                .0
         })
     }
 }
@@ -202,40 +301,71 @@ impl FinalGather {
     /// (`irradiance_at`, the local pipelines' light sources), and each emitter's `E F V`, F
     /// analytic and V its [`visible_share`] on the samples `subset` of its pattern (placed by
     /// `rotation`): noise-free wherever an emitter is wholly seen or hidden, even beside its
-    /// edge (a closed room's walls), consistent in penumbrae.
+    /// edge (a closed room's walls), consistent in penumbrae. Where the point is `known` to
+    /// see every emitter wholly (or none), V is 1 (or 0) without rays; the returned [`Sight`]
+    /// is what this point's shares were.
     fn irradiance(
         &self,
         p: Vec3,
         n: Vec3,
         rotation: (f32, f32),
         subset: (u32, u32),
-        [pattern, part]: &mut [Vec<LightSource>; 2],
-    ) -> Vec3 {
+        patterns: &mut Patterns,
+        known: Sight,
+    ) -> (Vec3, Sight) {
+        let mut sight = Sight::UNKNOWN;
         let Some(bvh) = &self.bvh else {
-            return Vec3::ZERO;
+            return (Vec3::ZERO, sight);
         };
         let visible = |a: Vec3, b: Vec3| bvh.visible(a, b);
         let mut h = irradiance_at(p, n, self.punctual.iter(), self.offset, self.far, &visible);
+        if known.hidden && !known.wholly {
+            return (h, known);
+        }
         let from = p + n * self.offset;
-        for emitter in &self.emitters {
+        let Patterns { whole, part, .. } = patterns;
+        if whole.len() < self.emitters.len() {
+            whole.resize_with(self.emitters.len(), Vec::new);
+        }
+        for (emitter, pattern) in self.emitters.iter().zip(whole.iter_mut()) {
             let f = emitter.form_factor(p, n);
             if f <= 0.0 {
                 continue;
             }
-            pattern.clear();
-            emitter
-                .pattern
-                .sample_subset_into(rotation, (0, 1), pattern);
-            let share = if subset.1 <= 1 {
-                visible_share(from, n, pattern, (pattern, 1), &visible)
+            let share = if known.wholly {
+                1.0
             } else {
-                part.clear();
-                emitter.pattern.sample_subset_into(rotation, subset, part);
-                visible_share(from, n, pattern, (part, subset.1), &visible)
+                if pattern.is_empty() {
+                    emitter
+                        .pattern
+                        .sample_subset_into(rotation, (0, 1), pattern);
+                }
+                let (first, stride) = subset;
+                let sides = pattern.len() / SAMPLES_PER_PIXEL as usize;
+                if stride <= 1 {
+                    visible_share(from, n, pattern, (pattern, 1), &visible)
+                } else {
+                    part.clear();
+                    if sides > 0 && pattern.len() == sides * SAMPLES_PER_PIXEL as usize {
+                        // Subset `first` is the pattern's samples first, first + stride, ...
+                        // (`sample_subset_into`'s; visible_share reads only their places).
+                        part.extend(
+                            pattern
+                                .chunks(sides)
+                                .skip(first as usize)
+                                .step_by(stride as usize)
+                                .flatten(),
+                        );
+                    } else {
+                        emitter.pattern.sample_subset_into(rotation, subset, part);
+                    }
+                    visible_share(from, n, pattern, (part, stride), &visible)
+                }
             };
+            sight.add(share);
             h += emitter.exitance * (f * share);
         }
-        h
+        (h, sight)
     }
 
     /// The lights for a display at `spp` samples per pixel; `None` before the first pass.
@@ -249,38 +379,80 @@ impl FinalGather {
     }
 }
 
-/// `D_e = rho_e H_e`, H averaged over the element's triangles (area-weighted; [`cell_point`]).
-fn element_direct(gather: &FinalGather, mesh: &PatchMesh, reflectance: &[Vec3]) -> Vec<Vec3> {
-    let per_triangle: Vec<(u32, f32, Vec3)> = mesh
+/// `D_e = rho_e H_e`, H averaged over the element's triangles (area-weighted; [`cell_point`]),
+/// and per display vertex the [`Sight`] class of the elements around it: each element's from
+/// its sample points and its corners.
+fn element_direct(
+    gather: &FinalGather,
+    mesh: &PatchMesh,
+    reflectance: &[Vec3],
+) -> (Vec<Vec3>, Vec<f32>) {
+    let per_triangle: Vec<(u32, f32, Vec3, Sight)> = mesh
         .triangles
         .par_iter()
         .zip(&mesh.triangle_element)
         .enumerate()
-        .map_init(<[Vec<LightSource>; 2]>::default, |area, (t, (tri, &e))| {
+        .map_init(Patterns::default, |patterns, (t, (tri, &e))| {
             let p = tri.map(|i| mesh.positions[i as usize]);
             let a = triangle_area(p[0], p[1], p[2]);
             let n = mesh.element_normal(e as usize);
             let mut h = Vec3::ZERO;
+            let mut sight = Sight::UNKNOWN;
             for k in 0..POINTS_SIDE * POINTS_SIDE {
                 let x = cell_point(&p, k / POINTS_SIDE, k % POINTS_SIDE);
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
-                h += gather.irradiance(x, n, rotation, (0, 1), area);
+                patterns.keep_for(None);
+                let (hx, s) = gather.irradiance(x, n, rotation, (0, 1), patterns, Sight::PARTLY);
+                h += hx;
+                sight = sight.and(s);
             }
-            (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32)
+            (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32, sight)
         })
         .collect();
-    let mut sum = vec![Vec3::ZERO; mesh.element_count()];
-    let mut weight = vec![0.0f32; mesh.element_count()];
-    for (e, a, h) in per_triangle {
+    // The corners too: a shadow's edge may pass between an element's sample points and its
+    // boundary.
+    let corner_sight: Vec<Sight> = mesh
+        .positions
+        .par_iter()
+        .enumerate()
+        .map_init(Patterns::default, |patterns, (v, &x)| {
+            let n = mesh.polygons[mesh.vertex_polygon[v] as usize].normal;
+            let seed = hash64(v as u64 ^ 0x9e37_79b9_7f4a_7c15);
+            let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
+            patterns.keep_for(None);
+            gather
+                .irradiance(x, n, rotation, (0, 1), patterns, Sight::PARTLY)
+                .1
+        })
+        .collect();
+    let count = mesh.element_count();
+    let mut sum = vec![Vec3::ZERO; count];
+    let mut weight = vec![0.0f32; count];
+    let mut sight = vec![Sight::UNKNOWN; count];
+    for (e, a, h, s) in per_triangle {
         sum[e as usize] += a * h;
         weight[e as usize] += a;
+        sight[e as usize] = sight[e as usize].and(s);
     }
-    sum.iter()
+    for (s, corners) in sight.iter_mut().zip(&mesh.element_corners) {
+        for &v in corners.iter().filter(|&&v| v != NO_CORNER) {
+            *s = s.and(corner_sight[v as usize]);
+        }
+    }
+    let mut around = vec![Sight::UNKNOWN; mesh.positions.len()];
+    for (s, corners) in sight.iter().zip(&mesh.element_corners) {
+        for &v in corners.iter().filter(|&&v| v != NO_CORNER) {
+            around[v as usize] = around[v as usize].and(*s);
+        }
+    }
+    let direct = sum
+        .iter()
         .zip(&weight)
         .zip(reflectance)
         .map(|((s, &w), rho)| if w > 0.0 { *rho * (*s / w) } else { Vec3::ZERO })
-        .collect()
+        .collect();
+    (direct, around.into_iter().map(Sight::class).collect())
 }
 
 /// The corners of a polygon of the mesh, counter-clockwise about its normal.
@@ -377,6 +549,8 @@ pub fn gather_direct_light(
         g.bvh = Some(SceneBvh::build(&world));
         g.punctual = lights.punctual.clone();
         g.emitters = emitters_of(&s.mesh, &s.element_emission);
+        static GENERATION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        g.generation = GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         g.offset = 1e-4 * size;
         g.far = 1e3 * size;
         g.triangle_normal = vec![Vec3::ZERO; world.triangles.len()];
@@ -387,7 +561,8 @@ pub fn gather_direct_light(
                 *n = polygon.normal;
             }
         }
-        let direct = element_direct(g, &s.mesh, &s.element_reflectance);
+        let (direct, sight) = element_direct(g, &s.mesh, &s.element_reflectance);
+        g.vertex_sight = sight;
         g.element_emission = std::mem::replace(&mut s.element_emission, direct.clone());
         g.element_direct = direct;
         s.seconds.lights = start.elapsed().as_secs_f64();
