@@ -12,7 +12,7 @@
 //! `--spp`), writes them beside OUT as `STEM_a.EXT` and `STEM_b.EXT`, their mean as OUT and half
 //! their difference `(A - B) / 2` as `STEM_noise.EXT`: the mean's own error has the same
 //! distribution as that difference, so the difference is a sample of the reference's noise
-//! (what `foley render --reference-noise` subtracts). It prints that noise floor, rel L2 of
+//! (what `foley render --reference-noise-image` takes out). It prints that noise floor, rel L2 of
 //! `(A - B) / 2` against the mean, outside the emitters and over the whole image.
 
 use std::path::{Path, PathBuf};
@@ -66,8 +66,12 @@ struct Args {
 
 /// `dir/STEM_suffix.EXT` beside `out`.
 fn beside(out: &Path, suffix: &str) -> PathBuf {
-    let stem = out.file_stem().map_or("reference".into(), |s| s.to_string_lossy());
-    let ext = out.extension().map_or("exr".into(), |e| e.to_string_lossy());
+    let stem = out
+        .file_stem()
+        .map_or("reference".into(), |s| s.to_string_lossy());
+    let ext = out
+        .extension()
+        .map_or("exr".into(), |e| e.to_string_lossy());
     out.with_file_name(format!("{stem}_{suffix}.{ext}"))
 }
 
@@ -140,7 +144,12 @@ fn main() {
         let (a, b) = if let [a, b] = args.halves_from.as_slice() {
             let read = |p: &Path| {
                 let (w, h, c) = foley::engine::io::image_io::read_exr(p).expect("a half reads");
-                assert_eq!((w, h), (args.size, args.size), "{}: not --size", p.display());
+                assert_eq!(
+                    (w, h),
+                    (args.size, args.size),
+                    "{}: not --size",
+                    p.display()
+                );
                 c
             };
             (read(a), read(b))
@@ -162,7 +171,10 @@ fn main() {
                 || compare(&noise, &zero),
                 |m| compare_masked(&noise, &zero, m),
             );
-            let m = mask.map_or_else(|| compare(&mean, &zero), |m| compare_masked(&mean, &zero, m));
+            let m = mask.map_or_else(
+                || compare(&mean, &zero),
+                |m| compare_masked(&mean, &zero, m),
+            );
             n.rmse / m.rmse
         };
         println!(

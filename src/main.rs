@@ -321,9 +321,10 @@ struct RenderArgs {
     reference: Option<PathBuf>,
     /// The reference's noise image, `(A - B) / 2` of two independent halves whose mean is
     /// `--reference` (`examples/path_reference --halves`): the report's
-    /// `error_less_reference_noise` takes it out of the error in quadrature.
+    /// `error_less_reference_noise` takes it out of the error in quadrature. (Not
+    /// `--reference-noise`: `compare` has that, the reference's noise target.)
     #[arg(long, requires = "reference")]
-    reference_noise: Option<PathBuf>,
+    reference_noise_image: Option<PathBuf>,
     /// Pipeline settings, KEY=VALUE (z-buffer pipelines: area_samples).
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = foley::key_value::parse_key_value)]
     set: Vec<(String, String)>,
@@ -366,8 +367,8 @@ fn check_render_outputs(args: &RenderArgs) -> Result<(), FoleyError> {
     if let Some(reference) = &args.reference {
         inputs.push(("--reference", reference.as_path()));
     }
-    if let Some(noise) = &args.reference_noise {
-        inputs.push(("--reference-noise", noise.as_path()));
+    if let Some(noise) = &args.reference_noise_image {
+        inputs.push(("--reference-noise-image", noise.as_path()));
     }
     output_file::check_outputs(&outputs, &inputs).map_err(FoleyError::Usage)
 }
@@ -395,7 +396,7 @@ fn run_render(args: RenderArgs) -> Result<(), FoleyError> {
             .transpose()
             .map_err(|e| FoleyError::Usage(format!("--max-memory {e}")))?,
         reference: args.reference.clone(),
-        reference_noise: args.reference_noise.clone(),
+        reference_noise: args.reference_noise_image.clone(),
         settings,
         ..RenderOptions::new(&args.scene, pipeline)
     };

@@ -286,7 +286,8 @@ pub fn render_world(
         }
         (Some(_), None) => {
             return Err(FoleyError::Usage(
-                "--reference-noise needs --reference (the mean its noise belongs to)".to_owned(),
+                "--reference-noise-image needs --reference (the mean its noise belongs to)"
+                    .to_owned(),
             ));
         }
         _ => None,

@@ -237,9 +237,12 @@ fn the_elements_that_cast_no_shadow_rays_see_the_lamp_wholly_or_not_at_all() {
         .collect();
     assert!(!lamp.is_empty());
     // The final pass's lift off the surface: 1e-4 of the scene's extent.
-    let (lo, hi) = m.positions.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-        (lo.min(*p), hi.max(*p))
-    });
+    let (lo, hi) = m
+        .positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
     let offset = 1e-4 * (hi - lo).max_element();
     let mut classes = [0usize; 3];
     for (t, &e) in m.triangles.iter().zip(&m.triangle_element) {
@@ -292,9 +295,55 @@ fn points(p: [Vec3; 3], k: usize) -> Vec<Vec3> {
     let mut out = Vec::new();
     for a in 0..k {
         for b in 0..k - a {
-            let (u, v) = ((a as f32 + 1.0 / 3.0) / k as f32, (b as f32 + 1.0 / 3.0) / k as f32);
+            let (u, v) = (
+                (a as f32 + 1.0 / 3.0) / k as f32,
+                (b as f32 + 1.0 / 3.0) / k as f32,
+            );
             out.push(p[0] + (p[1] - p[0]) * u + (p[2] - p[0]) * v);
         }
     }
     out
+}
+
+/// `--reference-noise-image`: measured against its own image with a noise image of 1% of it,
+/// the Cornell box's error is 0 (to rounding) and the floor 1% (outside the emitters); a noise image of
+/// another size is refused naming the file.
+#[test]
+fn the_reference_noise_image_gives_the_floor_and_takes_it_out() {
+    use foley::engine::io::image_io::write_image;
+    let dir = std::env::temp_dir().join(format!("foley-refnoise-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let run = |reference: Option<(&std::path::Path, &std::path::Path)>| {
+        let mut o = RenderOptions::new("cornell-box", PipelineName::Radiosity);
+        o.width = Some(24);
+        o.height = Some(24);
+        if let Some((r, n)) = reference {
+            o.reference = Some(r.to_path_buf());
+            o.reference_noise = Some(n.to_path_buf());
+        }
+        foley::render(&o)
+    };
+    let plain = run(None).expect("renders");
+    let fb = plain.framebuffer();
+    let (reference, noise, small) = (dir.join("r.exr"), dir.join("n.exr"), dir.join("s.exr"));
+    write_image(&reference, fb).expect("write");
+    let mut n = fb.clone();
+    n.color.iter_mut().for_each(|c| *c *= 0.01);
+    write_image(&noise, &n).expect("write");
+    let out = run(Some((&reference, &noise))).expect("renders");
+    let e = out.report.error_less_reference_noise.expect("reported");
+    // The same image (up to the solve's rounding): within the noise, so 0 once it is out.
+    assert!(e.rel_l2 < 1e-5, "{e:?}");
+    assert_eq!(e.rel_l2_less_noise, 0.0, "{e:?}");
+    assert!((e.noise_floor - 0.01).abs() < 1e-6, "{e:?}");
+    assert_eq!(
+        Some(e.pixels),
+        out.report.error_outside_emitters.map(|o| o.pixels)
+    );
+    n.width = 12;
+    n.height = 48;
+    write_image(&small, &n).expect("write");
+    let err = run(Some((&reference, &small))).err().expect("refused");
+    assert!(err.to_string().contains("s.exr"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
 }

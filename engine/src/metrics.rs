@@ -495,6 +495,9 @@ mod tests {
         }
         let masked = compare_less_noise(&off, &mean, &half, &mask);
         assert_eq!(masked.pixels, n / 2);
-        assert!((masked.rel_l2_less_noise - 0.03).abs() < 0.0015, "{masked:?}");
+        assert!(
+            (masked.rel_l2_less_noise - 0.03).abs() < 0.0015,
+            "{masked:?}"
+        );
     }
 }

@@ -153,7 +153,7 @@ pub struct RenderReport {
     /// out, [`crate::metrics::compare_outside_emitters`]): the figure to judge a render by,
     /// since the emitters' own pixels dominate the whole-image norm.
     pub error_outside_emitters: Option<ErrorMetrics>,
-    /// With `--reference-noise` (half the difference of the reference's two halves): the
+    /// With `--reference-noise-image` (half the difference of the reference's two halves): the
     /// error outside the emitters with the reference's own noise taken out in quadrature, and
     /// that noise floor ([`crate::metrics::compare_less_noise`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]

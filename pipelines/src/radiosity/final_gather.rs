@@ -290,8 +290,15 @@ impl PixelLights<'_> {
         let rotation = (unit(h), unit(hash64(h ^ 0x5bd1_e995)));
         PATTERNS.with_borrow_mut(|patterns| {
             patterns.keep_for(Some((pixel.0, pixel.1, g.generation)));
-            g.irradiance(p, n, rotation, (k % self.stride, self.stride), patterns, sight)
-                .0
+            g.irradiance(
+                p,
+                n,
+                rotation,
+                (k % self.stride, self.stride),
+                patterns,
+                sight,
+            )
+            .0
         })
     }
 }
