@@ -252,7 +252,7 @@ pub fn compare_less_noise(
         .zip(mask)
         .filter(|(_, keep)| **keep)
     {
-        error += (*x - *m).as_dvec3().length_squared();
+        error += (x.as_dvec3() - m.as_dvec3()).length_squared();
         norm += m.as_dvec3().length_squared();
         floor += d.as_dvec3().length_squared();
         pixels += 1;
@@ -481,7 +481,8 @@ mod tests {
         let measured = (0.03f64 * 0.03 + floor * floor).sqrt();
         assert!((m.rel_l2 - measured).abs() < 0.02 * measured, "{m:?}");
         assert!((m.rel_l2_less_noise - 0.03).abs() < 0.001, "{m:?}");
-        assert_eq!(m.rel_l2, compare_masked(&image, &mean, &keep).rel_l2);
+        let plain = compare_masked(&image, &mean, &keep).rel_l2;
+        assert!((m.rel_l2 - plain).abs() <= 1e-12 * plain, "{m:?} against {plain}");
         // An image equal to the reference is within its noise: 0, not negative or NaN.
         let same = compare_less_noise(&mean, &mean, &half, &keep);
         assert_eq!(same.rel_l2_less_noise, 0.0);
