@@ -482,7 +482,10 @@ mod tests {
         assert!((m.rel_l2 - measured).abs() < 0.02 * measured, "{m:?}");
         assert!((m.rel_l2_less_noise - 0.03).abs() < 0.001, "{m:?}");
         let plain = compare_masked(&image, &mean, &keep).rel_l2;
-        assert!((m.rel_l2 - plain).abs() <= 1e-12 * plain, "{m:?} against {plain}");
+        assert!(
+            (m.rel_l2 - plain).abs() <= 1e-12 * plain,
+            "{m:?} against {plain}"
+        );
         // An image equal to the reference is within its noise: 0, not negative or NaN.
         let same = compare_less_noise(&mean, &mean, &half, &keep);
         assert_eq!(same.rel_l2_less_noise, 0.0);
