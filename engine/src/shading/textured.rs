@@ -128,6 +128,36 @@ pub fn attach_surface_detail(
     );
 }
 
+/// The uv attributes whose screen-space derivatives the spans need: none for point sampling
+/// (a nearest texel has no footprint) unless `per_pixel_bumps` and a bump or normal map
+/// needs the footprint for its differences; set 0 alone unless some map reads set 1 (each
+/// attribute's derivatives cost the span's interpolation two more planes).
+fn footprint_derivatives(
+    world: &WorldBatch,
+    filter: TextureFilter,
+    per_pixel_bumps: bool,
+) -> Derivatives {
+    let textures = || world.source_materials.iter().map(|m| &m.textures);
+    let bumps = per_pixel_bumps && textures().any(SurfaceTextures::bump_mapped);
+    if filter == TextureFilter::Nearest && !bumps {
+        return Derivatives::NONE;
+    }
+    let second = textures().any(|t| {
+        [&t.base_color, &t.emissive, &t.occlusion]
+            .into_iter()
+            .flatten()
+            .chain(t.bump.as_ref().map(|b| &b.map))
+            .chain(t.normal.as_ref().map(|n| &n.map))
+            .any(|m| m.tex_coord >= 1)
+    });
+    let end = if second {
+        UV_ATTRIBUTES.end
+    } else {
+        UV_ATTRIBUTES.start + 2
+    };
+    Derivatives::of(UV_ATTRIBUTES.start..end)
+}
+
 /// The footprints of both uv sets at every lane, the attributes starting at `at`; derivatives
 /// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
 #[inline(always)]
@@ -189,8 +219,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = visibility;
-    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
+    params.derivatives = footprint_derivatives(&inputs.world, filter, true);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
     let (view, world, lights, batch, counts) = (
@@ -234,15 +264,12 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     textures,
                     filter,
                     &sets,
-                    (
-                        |l| Vec3::new(a[10][l], a[11][l], a[12][l]),
-                        |l| Vec3::new(a[13][l], a[14][l], a[15][l]),
-                    ),
+                    (Some(&[a[10], a[11], a[12]]), &[a[13], a[14], a[15]]),
                     out.len(),
                 );
                 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
                 for l in 0..out.len() {
-                    models[l] = modulated_model(model, &factors[l]);
+                    models[l] = modulated_model(model, &factors.lane(l));
                     let mut n = Vec3::new(a[3][l], a[4][l], a[5][l])
                         .try_normalize()
                         .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
@@ -400,6 +427,15 @@ pub fn light_vertices_textured(
     b.clip.attrs.resize(2 * n, [0.0; COLOR_DETAIL_ATTRIBUTES]);
     let double_sided = |o: usize| world.materials[world.objects[o].material as usize].double_sided;
     let any_double_sided = b.visible_objects.iter().any(|&o| double_sided(o as usize));
+    // The back side's colours only where a double-sided object shows a back-facing triangle
+    // (as untextured Gouraud: each side costs its own split lighting).
+    let mut needs_back = vec![false; world.objects.len()];
+    if any_double_sided {
+        for tri in b.clip.triangles.iter().filter(|t| t.back) {
+            let o = world.triangle_object[tri.source as usize] as usize;
+            needs_back[o] |= double_sided(o);
+        }
+    }
     let stage = crate::raster::stages::visible_len(&b.visible_objects, world, |o| o.vertices.len());
     let (front, back) = b.clip.attrs.split_at_mut(n);
     let mut lit = 0u64;
@@ -445,7 +481,7 @@ pub fn light_vertices_textured(
             *c = shade(r.start + k, 1.0)
         });
         lit += r.len() as u64;
-        if model.double_sided {
+        if needs_back[o as usize] {
             par::for_each_mut(stage, &mut back[r.clone()], |k, c| {
                 *c = shade(r.start + k, -1.0)
             });
@@ -597,8 +633,8 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
     };
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
-    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
+    params.derivatives = footprint_derivatives(&inputs.world, filter, false);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let (world, batch, counts) = (&*inputs.world, &*inputs.batch, &mut *inputs.counts);
     record_texture_counts(world, counts);
@@ -617,18 +653,24 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                     return;
                 }
                 let a = &span.attrs;
-                let factors = modulation_lanes(
+                let f = modulation_lanes(
                     textures,
                     filter,
                     &footprint_lanes(span, UV_ATTRIBUTES.start, scale),
-                    (|_| Vec3::ONE, |l| Vec3::new(a[10][l], a[11][l], a[12][l])),
+                    (None, &[a[10], a[11], a[12]]),
                     out.len(),
                 );
+                // d O_d + s + L_e per channel across the lanes, then one colour a lane.
+                let e = model.emission.to_array();
+                let mut rgb = [[0.0f32; LANES]; 3];
+                #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+                for c in 0..3 {
+                    for l in 0..LANES {
+                        rgb[c][l] = a[c][l] * f.od[c][l] + a[3 + c][l] + e[c] * f.emission[c][l];
+                    }
+                }
                 for (l, o) in out.iter_mut().enumerate() {
-                    let f = &factors[l];
-                    let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
-                    let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
-                    *o = d * f.od + s + model.emission * f.emission;
+                    *o = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
                 }
             },
             None,

@@ -9,6 +9,7 @@
 
 use glam::Vec3;
 
+use super::lanes::Lanes;
 use super::{Footprint, FootprintLanes, SurfaceTextures, TextureFilter};
 use crate::lighting::LocalModel;
 use crate::raster::LANES;
@@ -65,50 +66,74 @@ pub fn modulation(
     }
 }
 
+/// [`Modulation`] for a rasterizer span's lanes, one array per quantity (so the products run
+/// across the lanes and a span shader reads them without a transpose).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModulationLanes {
+    /// O_d's factor per channel and lane.
+    pub od: [Lanes; 3],
+    /// The ambient term's factor per lane.
+    pub ambient: Lanes,
+    /// L_e's factor per channel and lane.
+    pub emission: [Lanes; 3],
+}
+
+impl ModulationLanes {
+    /// Lane `l` as one [`Modulation`].
+    #[must_use]
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> Modulation {
+        Modulation {
+            od: Vec3::new(self.od[0][l], self.od[1][l], self.od[2][l]),
+            ambient: self.ambient[l],
+            emission: Vec3::new(self.emission[0][l], self.emission[1][l], self.emission[2][l]),
+        }
+    }
+}
+
 /// [`modulation`] at the first `len` lanes of a rasterizer span: the maps filtered for all
-/// lanes at once ([`super::lanes`]), `color` and `object_point` giving lane `l`'s vertex
-/// colour and object-space point. The same values as [`modulation`] lane by lane.
+/// lanes at once ([`super::lanes`]), `color` (white when `None`) and `object_point` giving the
+/// vertex colour and object-space point per channel and lane. The same values as
+/// [`modulation`] lane by lane (lanes past `len` are unspecified).
 #[must_use]
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
 pub fn modulation_lanes(
     textures: &SurfaceTextures,
     filter: TextureFilter,
     sets: &[FootprintLanes; 2],
-    (color, object_point): (impl Fn(usize) -> Vec3, impl Fn(usize) -> Vec3),
+    (color, object_point): (Option<&[Lanes; 3]>, &[Lanes; 3]),
     len: usize,
-) -> [Modulation; LANES] {
-    let mut out = [Modulation {
-        od: Vec3::ONE,
-        ambient: 1.0,
-        emission: Vec3::ONE,
-    }; LANES];
-    let base = textures
-        .base_color
-        .as_ref()
-        .map(|map| map.sample_lanes(filter, sets, len));
-    let occlusion = textures
-        .occlusion
-        .as_ref()
-        .map(|map| map.sample_lanes(filter, sets, len));
-    let emissive = textures
-        .emissive
-        .as_ref()
-        .map(|map| map.sample_lanes(filter, sets, len));
-    for (l, m) in out.iter_mut().enumerate().take(len) {
-        let mut od = color(l);
-        if let Some(c) = &base {
-            od *= Vec3::new(c[0][l], c[1][l], c[2][l]);
+) -> ModulationLanes {
+    let mut out = ModulationLanes {
+        od: color.copied().unwrap_or([[1.0; LANES]; 3]),
+        ambient: [1.0; LANES],
+        emission: [[1.0; LANES]; 3],
+    };
+    if let Some(map) = &textures.base_color {
+        let c = map.sample_lanes(filter, sets, len);
+        for k in 0..3 {
+            for l in 0..LANES {
+                out.od[k][l] *= c[k][l];
+            }
         }
-        if let Some(solid) = &textures.solid {
-            od *= solid.color(object_point(l));
+    }
+    if let Some(solid) = &textures.solid {
+        for l in 0..len {
+            let p = Vec3::new(object_point[0][l], object_point[1][l], object_point[2][l]);
+            let c = solid.color(p);
+            (out.od[0][l], out.od[1][l], out.od[2][l]) =
+                (out.od[0][l] * c.x, out.od[1][l] * c.y, out.od[2][l] * c.z);
         }
-        m.od = od;
-        if let Some(c) = &occlusion {
-            m.ambient = 1.0 + textures.occlusion_strength * (c[0][l] - 1.0);
+    }
+    if let Some(map) = &textures.occlusion {
+        let c = map.sample_lanes(filter, sets, len);
+        for l in 0..LANES {
+            out.ambient[l] = 1.0 + textures.occlusion_strength * (c[0][l] - 1.0);
         }
-        if let Some(c) = &emissive {
-            m.emission = Vec3::new(c[0][l], c[1][l], c[2][l]);
-        }
+    }
+    if let Some(map) = &textures.emissive {
+        out.emission = map.sample_lanes(filter, sets, len);
     }
     out
 }

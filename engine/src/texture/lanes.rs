@@ -5,15 +5,16 @@
 //! span runs as many tap rounds as its longest footprint needs, lanes past their own count
 //! adding nothing.
 //!
-//! `magFilter` NEAREST (the texel squares' box integral) and point sampling take the scalar
+//! Point sampling (`texture_filter=nearest`) and the `KHR_texture_transform` run as lane
+//! arrays too; `magFilter` NEAREST (the texel squares' box integral, rare) takes the scalar
 //! path per lane.
 
 use glam::{Vec2, Vec4};
 
 use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_parts, sample_footprint};
 use super::image::{MipLevel, Texture};
-use super::sampler::{Sampler, Wrap, floor};
-use super::{Footprint, TextureMap};
+use super::sampler::{Sampler, Wrap, floor, integral_to_i32};
+use super::{Footprint, TextureMap, UvTransform};
 use crate::raster::LANES;
 
 /// Lanes of one `[f32; LANES]` per quantity.
@@ -56,39 +57,116 @@ impl TextureMap {
         len: usize,
     ) -> [Lanes; 3] {
         let set = &sets[usize::from(self.tex_coord.min(1))];
-        let mut f = *set;
-        if !self.transform.is_identity() {
-            for l in 0..len {
-                let p = set.lane(l);
-                let (uv, dx, dy) = (
-                    self.transform.point(p.uv),
-                    self.transform.vector(p.ddx),
-                    self.transform.vector(p.ddy),
-                );
-                [f.uv[0][l], f.uv[1][l]] = uv.to_array();
-                [f.ddx[0][l], f.ddx[1][l]] = dx.to_array();
-                [f.ddy[0][l], f.ddy[1][l]] = dy.to_array();
-            }
+        let identity = self.transform.is_identity();
+        if filter == TextureFilter::Nearest {
+            // A point sample: the derivatives are not read, so not transformed.
+            let uv = if identity {
+                set.uv
+            } else {
+                transform_points(&self.transform, &set.uv)
+            };
+            return nearest_lanes(&self.texture, &self.sampler, &uv);
         }
-        let mut out = [[0.0; LANES]; 3];
-        if self.sampler.mag_nearest || filter == TextureFilter::Nearest {
+        let transformed;
+        let f = if identity {
+            set
+        } else {
+            transformed = transform_lanes(&self.transform, set);
+            &transformed
+        };
+        if self.sampler.mag_nearest {
+            let mut out = [[0.0; LANES]; 3];
             for l in 0..len {
                 let c = sample_footprint(&self.texture, &self.sampler, filter, &f.lane(l));
                 (out[0][l], out[1][l], out[2][l]) = (c.x, c.y, c.z);
             }
             return out;
         }
-        filter_lanes(&self.texture, &self.sampler, filter, &f, len)
+        filter_lanes(&self.texture, &self.sampler, filter, f, len)
     }
+}
+
+/// [`UvTransform::point`] of every lane's uv and [`UvTransform::vector`] of its derivatives,
+/// as lane arrays (glam's `Affine2` operations in its order, `(m00 u + m01 v) + t`, so the
+/// same bits as the scalar path).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn transform_lanes(transform: &UvTransform, f: &FootprintLanes) -> FootprintLanes {
+    FootprintLanes {
+        uv: transform_points(transform, &f.uv),
+        ddx: transform_vectors(transform, &f.ddx),
+        ddy: transform_vectors(transform, &f.ddy),
+    }
+}
+
+/// [`UvTransform::vector`] of every lane: `m00 u + m01 v`, `m10 u + m11 v`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn transform_vectors(transform: &UvTransform, p: &[Lanes; 2]) -> [Lanes; 2] {
+    let m = transform.0.matrix2;
+    let (a, b, c, d) = (m.x_axis.x, m.y_axis.x, m.x_axis.y, m.y_axis.y);
+    let mut out = [[0.0f32; LANES]; 2];
+    for l in 0..LANES {
+        out[0][l] = a * p[0][l] + b * p[1][l];
+        out[1][l] = c * p[0][l] + d * p[1][l];
+    }
+    out
+}
+
+/// [`UvTransform::point`] of every lane: the linear part, then the translation.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn transform_points(transform: &UvTransform, p: &[Lanes; 2]) -> [Lanes; 2] {
+    let t = transform.0.translation;
+    let mut out = transform_vectors(transform, p);
+    for l in 0..LANES {
+        out[0][l] += t.x;
+        out[1][l] += t.y;
+    }
+    out
+}
+
+/// [`Sampler::nearest`] at the base level for every lane: the wraps, floors and indices as
+/// lane arrays, then one texel read and decode per lane (the same bits).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn nearest_lanes(texture: &Texture, sampler: &Sampler, uv: &[Lanes; 2]) -> [Lanes; 3] {
+    let level = &texture.levels[0];
+    let (w, h) = (level.width, level.height);
+    let (mut x, mut y) = (uv[0], uv[1]);
+    reduce_lanes(sampler.wrap_s, &mut x);
+    reduce_lanes(sampler.wrap_t, &mut y);
+    for l in 0..LANES {
+        x[l] = floor(x[l] * w as f32);
+        y[l] = floor(y[l] * h as f32);
+    }
+    let small = fits_by_bits(w, h);
+    let (mut xi, mut yi) = (to_i32_lanes(&x, small), to_i32_lanes(&y, small));
+    wrap_lanes(sampler.wrap_s, &mut xi, &[w; LANES]);
+    wrap_lanes(sampler.wrap_t, &mut yi, &[h; LANES]);
+    let mut index = [0usize; LANES];
+    for l in 0..LANES {
+        index[l] = yi[l] as usize * w as usize + xi[l] as usize;
+    }
+    let table = texture.encoding.table();
+    let mut out = [[0.0f32; LANES]; 3];
+    for l in 0..LANES {
+        let c = level.texels[index[l]];
+        out[0][l] = table[c[0] as usize];
+        out[1][l] = table[c[1] as usize];
+        out[2][l] = table[c[2] as usize];
+    }
+    out
 }
 
 /// Per lane: where the first tap sits, the step between taps, their count, and the levels.
 struct Taps {
     start: [Lanes; 2],
     step: [Lanes; 2],
-    count: [u32; LANES],
+    /// An integer, as f32 (compared and divided by as such).
+    count: Lanes,
     /// The finer level and the coarser one's weight (0: the finer alone).
-    level: [usize; LANES],
+    level: [u32; LANES],
     weight: Lanes,
 }
 
@@ -107,7 +185,7 @@ fn filter_lanes(
     let mut taps = Taps {
         start: f.uv,
         step: [[0.0; LANES]; 2],
-        count: [1; LANES],
+        count: [1.0; LANES],
         level: [0; LANES],
         weight: [0.0; LANES],
     };
@@ -143,22 +221,29 @@ fn filter_lanes(
                 taps.start[c][l] = if spread { start } else { f.uv[c][l] };
                 taps.step[c][l] = if spread { step } else { 0.0 };
             }
-            taps.count[l] = n as u32;
+            taps.count[l] = n;
             let width = if finite { major / n } else { 0.0 };
             let (level, t) = level_parts(width.max(1.0), last);
             // level_of's None (no wider than a texel, or NaN): the base level alone.
             let minified = width > 1.0;
-            taps.level[l] = if minified { level as usize } else { 0 };
+            // level <= 31: exact by bits, where `as` would saturate and keep the loop scalar.
+            taps.level[l] = if minified {
+                integral_to_i32(level) as u32
+            } else {
+                0
+            };
             taps.weight[l] = if minified { t } else { 0.0 };
         }
     }
-    let rounds = taps.count[..len].iter().copied().max().unwrap_or(1);
+    let rounds = taps.count[..len].iter().fold(1.0f32, |m, &c| m.max(c)) as u32;
     let last = texture.levels.len() - 1;
     let (mut finer, mut coarser) = ([&texture.levels[0]; LANES], [&texture.levels[0]; LANES]);
     for l in 0..LANES {
-        finer[l] = &texture.levels[taps.level[l]];
-        coarser[l] = &texture.levels[(taps.level[l] + 1).min(last)];
+        let level = taps.level[l] as usize;
+        finer[l] = &texture.levels[level];
+        coarser[l] = &texture.levels[(level + 1).min(last)];
     }
+    let small = fits_by_bits(w, h);
     let any_coarser = taps.weight[..len].iter().any(|&t| t > 0.0);
     let (mut u, mut v) = ([0.0f32; LANES], [0.0f32; LANES]);
     // Each lane's RGBA as one vector through the taps (the lerps and sums in SSE lanes).
@@ -169,21 +254,21 @@ fn filter_lanes(
             u[l] = taps.start[0][l] + kf * taps.step[0][l];
             v[l] = taps.start[1][l] + kf * taps.step[1][l];
         }
-        let mut c = bilinear_lanes(sampler, &finer, (&u, &v));
+        let mut c = bilinear_lanes(sampler, &finer, (&u, &v), small);
         if any_coarser {
-            let d = bilinear_lanes(sampler, &coarser, (&u, &v));
+            let d = bilinear_lanes(sampler, &coarser, (&u, &v), small);
             for l in 0..LANES {
                 let t = taps.weight[l];
                 c[l] = if t > 0.0 { c[l].lerp(d[l], t) } else { c[l] };
             }
         }
         for l in 0..LANES {
-            sum[l] += if k < taps.count[l] { c[l] } else { Vec4::ZERO };
+            sum[l] += if kf < taps.count[l] { c[l] } else { Vec4::ZERO };
         }
     }
     let mut out = [[0.0f32; LANES]; 3];
     for l in 0..LANES {
-        let c = sum[l] / taps.count[l] as f32;
+        let c = sum[l] / taps.count[l];
         (out[0][l], out[1][l], out[2][l]) = (c.x, c.y, c.z);
     }
     out
@@ -198,9 +283,9 @@ fn bilinear_lanes(
     sampler: &Sampler,
     levels: &[&MipLevel; LANES],
     (u, v): (&Lanes, &Lanes),
+    small: bool,
 ) -> [Vec4; LANES] {
     let (mut fx, mut fy) = ([0.0f32; LANES], [0.0f32; LANES]);
-    let (mut x0, mut y0) = ([0i32; LANES], [0i32; LANES]);
     let (mut x1, mut y1) = ([0i32; LANES], [0i32; LANES]);
     let (mut w, mut h) = ([0u32; LANES], [0u32; LANES]);
     for l in 0..LANES {
@@ -215,10 +300,13 @@ fn bilinear_lanes(
         x[l] = x[l] * w[l] as f32 - 0.5;
         y[l] = y[l] * h[l] as f32 - 0.5;
     }
+    let (mut xf, mut yf) = ([0.0f32; LANES], [0.0f32; LANES]);
     for l in 0..LANES {
-        let (xf, yf) = (floor(x[l]), floor(y[l]));
-        (fx[l], fy[l]) = (x[l] - xf, y[l] - yf);
-        (x0[l], y0[l]) = (xf as i32, yf as i32);
+        (xf[l], yf[l]) = (floor(x[l]), floor(y[l]));
+        (fx[l], fy[l]) = (x[l] - xf[l], y[l] - yf[l]);
+    }
+    let (mut x0, mut y0) = (to_i32_lanes(&xf, small), to_i32_lanes(&yf, small));
+    for l in 0..LANES {
         (x1[l], y1[l]) = (x0[l] + 1, y0[l] + 1);
     }
     wrap_lanes(sampler.wrap_s, &mut x0, &w);
@@ -244,6 +332,31 @@ fn bilinear_lanes(
             .filtered(r1[l] + a)
             .lerp(level.filtered(r1[l] + b), fx[l]);
         out[l] = top.lerp(bottom, fy[l]);
+    }
+    out
+}
+
+/// Whether every texel index of a `w x h` texture's lookups (within what [`Wrap::reduce`]
+/// leaves, at most two periods either side) converts by [`integral_to_i32`].
+#[inline(always)]
+fn fits_by_bits(w: u32, h: u32) -> bool {
+    w.max(h) <= 1 << 20
+}
+
+/// Integral lane values to `i32`: by bits when `small` (all within +-2^22), else by `as`
+/// (which saturates, so its loop stays scalar: only for textures over 2^20 texels a side).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+fn to_i32_lanes(x: &Lanes, small: bool) -> [i32; LANES] {
+    let mut out = [0i32; LANES];
+    if small {
+        for l in 0..LANES {
+            out[l] = integral_to_i32(x[l]);
+        }
+    } else {
+        for l in 0..LANES {
+            out[l] = x[l] as i32;
+        }
     }
     out
 }
@@ -297,7 +410,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::texture::{TexelEncoding, UvTransform};
+    use crate::texture::TexelEncoding;
 
     /// A `w x h` texture of pseudo-random codes.
     fn noise(w: u32, h: u32, encoding: TexelEncoding) -> Texture {

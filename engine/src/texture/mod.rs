@@ -22,7 +22,8 @@ use glam::Vec4;
 
 pub use bump::{BumpMap, NormalMap, TangentFrame, perturbed_normal};
 pub use detail::{
-    Modulation, SurfaceSample, modulated_model, modulation, modulation_lanes, textured_model,
+    Modulation, ModulationLanes, SurfaceSample, modulated_model, modulation, modulation_lanes,
+    textured_model,
 };
 pub use encoding::TexelEncoding;
 pub use footprint::{Footprint, TextureFilter, sample_footprint};

@@ -83,6 +83,16 @@ pub fn floor(x: f32) -> f32 {
     nearest - if nearest > x { 1.0 } else { 0.0 }
 }
 
+/// An integral `x` with `|x| <= 2^22` as `i32`, equal to `x as i32` there: adding 1.5 x 2^23
+/// puts the integer in the low bits of the mantissa. Bit operations only, where `as i32`
+/// saturates (NaN and range checks), which kept the lane loops scalar.
+#[must_use]
+#[inline(always)]
+pub fn integral_to_i32(x: f32) -> i32 {
+    const MAGIC: f32 = 12_582_912.0;
+    (x + MAGIC).to_bits().wrapping_sub(MAGIC.to_bits()) as i32
+}
+
 /// A glTF sampler: wrap modes per axis and whether magnification keeps texels square
 /// (`magFilter` NEAREST).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -167,6 +177,17 @@ mod tests {
         }
         assert!(floor(f32::NAN).is_nan());
         assert_eq!(floor(f32::INFINITY), f32::INFINITY);
+    }
+
+    #[test]
+    fn integral_to_i32_matches_the_cast() {
+        let edge = 1i32 << 22;
+        let all = (-edge..=edge).step_by(7).chain([-edge, -1, 0, 1, edge - 1, edge]);
+        for i in all {
+            let x = i as f32;
+            assert_eq!(integral_to_i32(x), x as i32, "{i}");
+        }
+        assert_eq!(integral_to_i32(-0.0), 0);
     }
 
     #[test]
