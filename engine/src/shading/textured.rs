@@ -21,7 +21,10 @@ use super::bumped::{TangentFrames, vertex_footprints};
 use super::phong::{area_sum_shadowed, batched_area_maps};
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
-use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::lighting::{
+    LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed, lambert, light_terms,
+    unlit_intensity,
+};
 use crate::par;
 use crate::raster::stages::ViewBatch;
 use crate::raster::{Derivatives, LANES, Span, Visibility};
@@ -389,6 +392,19 @@ pub fn split_illumination(
         has_specular: false,
         ..base
     };
+    if model.has_specular && maps.is_none() && lights.area_batch.is_none() {
+        // Unshadowed and no batched area samples: both illuminations in one pass over the
+        // lights, each sum as `illuminate` forms it (S_i = 1), so the same bits as two passes.
+        let unlit = unlit_intensity(&diffuse, ambient);
+        let (mut modulated, mut total) = (unlit, unlit);
+        light_terms(&base, point, lights.iter(), |_, incident, reflected| {
+            let n_dot_l = lambert(point.normal, incident.to_light);
+            let s = Vec3::ONE * incident.attenuated_intensity;
+            modulated += s * (base.kd_od * n_dot_l);
+            total += s * reflected;
+        });
+        return (modulated, (total - modulated).max(Vec3::ZERO));
+    }
     let modulated = illuminate_scene_shadowed(&diffuse, point, ambient, lights, maps);
     let rest = if model.has_specular {
         (illuminate_scene_shadowed(&base, point, ambient, lights, maps) - modulated).max(Vec3::ZERO)

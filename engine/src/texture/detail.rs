@@ -86,7 +86,11 @@ impl ModulationLanes {
         Modulation {
             od: Vec3::new(self.od[0][l], self.od[1][l], self.od[2][l]),
             ambient: self.ambient[l],
-            emission: Vec3::new(self.emission[0][l], self.emission[1][l], self.emission[2][l]),
+            emission: Vec3::new(
+                self.emission[0][l],
+                self.emission[1][l],
+                self.emission[2][l],
+            ),
         }
     }
 }

@@ -182,7 +182,9 @@ mod tests {
     #[test]
     fn integral_to_i32_matches_the_cast() {
         let edge = 1i32 << 22;
-        let all = (-edge..=edge).step_by(7).chain([-edge, -1, 0, 1, edge - 1, edge]);
+        let all = (-edge..=edge)
+            .step_by(7)
+            .chain([-edge, -1, 0, 1, edge - 1, edge]);
         for i in all {
             let x = i as f32;
             assert_eq!(integral_to_i32(x), x as i32, "{i}");
