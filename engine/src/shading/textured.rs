@@ -392,8 +392,10 @@ pub fn split_illumination(
         has_specular: false,
         ..base
     };
-    if model.has_specular && maps.is_none() && lights.area_batch.is_none() {
-        // Unshadowed and no batched area samples: both illuminations in one pass over the
+    if model.has_specular && !maps.is_some_and(ShadowMaps::is_active) && lights.area_batch.is_none()
+    {
+        // Unshadowed (no active map: `illuminate_scene` then) and no batched area samples: both
+        // illuminations in one pass over the
         // lights, each sum as `illuminate` forms it (S_i = 1), so the same bits as two passes.
         let unlit = unlit_intensity(&diffuse, ambient);
         let (mut modulated, mut total) = (unlit, unlit);
@@ -692,4 +694,88 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
             None,
         ),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Mat3;
+
+    use super::*;
+    use crate::lighting::{LightKind, LightSource, illuminate_scene};
+    use crate::scene::{Attenuation, Flaps, Material, SpecularModel};
+
+    #[test]
+    fn one_pass_split_gives_the_two_illuminations_bits() {
+        // The one-pass split (unshadowed, no area batch) against what two passes give: the
+        // part O_d multiplies and the rest, bit for bit, over normals turning past the
+        // lights' horizons (N.L <= 0 drops a light from both parts).
+        let light = |kind, position, frame_z: Vec3| LightSource {
+            kind,
+            position,
+            frame: Mat3::from_cols(Vec3::X, Vec3::Y, frame_z),
+            intensity: Vec3::new(4.0, 3.0, 2.0),
+            attenuation: Attenuation::InverseSquare,
+            p: 0.0,
+            cos_cone: None,
+            smooth: None,
+            flaps: Flaps::default(),
+            one_sided: false,
+            shadows: false,
+            emitter: None,
+        };
+        let lights = SceneLights {
+            punctual: vec![
+                light(LightKind::Point, Vec3::new(0.5, 3.0, 1.0), Vec3::Z),
+                light(
+                    LightKind::Directional,
+                    Vec3::ZERO,
+                    Vec3::new(0.3, -1.0, -0.2).normalize(),
+                ),
+            ],
+            area: Vec::new(),
+            area_batch: None,
+            emitters: Vec::new(),
+        };
+        let ambient = Vec3::splat(0.05);
+        let color = Vec3::new(1.0, 0.8, 0.6);
+        for specular in [SpecularModel::Phong, SpecularModel::Halfway] {
+            let model = LocalModel::from_material(&Material {
+                od: Vec3::new(0.7, 0.5, 0.3),
+                ks: 0.4,
+                n: 20.0,
+                specular,
+                ..Material::default()
+            });
+            assert!(model.has_specular);
+            let mut base = model;
+            base.kd_od *= color;
+            base.ka_od *= color;
+            base.emission = Vec3::ZERO;
+            let diffuse = LocalModel {
+                ks_os: Vec3::ZERO,
+                has_specular: false,
+                ..base
+            };
+            for k in 0..200 {
+                let a = k as f32 * 0.0314;
+                let point = SurfacePoint {
+                    position: Vec3::new(a.sin(), 0.1 * a, a.cos()),
+                    normal: Vec3::new(a.cos(), a.sin(), 0.3 * (2.0 * a).sin()).normalize(),
+                    to_eye: Vec3::new(0.2, 0.5, 1.0).normalize(),
+                };
+                let (d, s) = split_illumination(&model, color, &point, ambient, (&lights, None));
+                let want_d = illuminate_scene(&diffuse, &point, ambient, &lights);
+                let want_s =
+                    (illuminate_scene(&base, &point, ambient, &lights) - want_d).max(Vec3::ZERO);
+                assert_eq!(
+                    d.to_array().map(f32::to_bits),
+                    want_d.to_array().map(f32::to_bits)
+                );
+                assert_eq!(
+                    s.to_array().map(f32::to_bits),
+                    want_s.to_array().map(f32::to_bits)
+                );
+            }
+        }
+    }
 }
