@@ -395,8 +395,8 @@ pub fn split_illumination(
     if model.has_specular && !maps.is_some_and(ShadowMaps::is_active) && lights.area_batch.is_none()
     {
         // Unshadowed (no active map: `illuminate_scene` then) and no batched area samples: both
-        // illuminations in one pass over the
-        // lights, each sum as `illuminate` forms it (S_i = 1), so the same bits as two passes.
+        // illuminations in one pass over the lights, each sum as `illuminate` forms it
+        // (S_i = 1), so the same bits as two passes.
         let unlit = unlit_intensity(&diffuse, ambient);
         let (mut modulated, mut total) = (unlit, unlit);
         light_terms(&base, point, lights.iter(), |_, incident, reflected| {
