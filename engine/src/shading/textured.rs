@@ -21,7 +21,10 @@ use super::bumped::{TangentFrames, vertex_footprints};
 use super::phong::{area_sum_shadowed, batched_area_maps};
 use super::rasterize::{RasterTarget, raster_params};
 use crate::batch::{WorldBatch, WorldOrigin, unit_normal};
-use crate::lighting::{LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed};
+use crate::lighting::{
+    LocalModel, SceneLights, SurfacePoint, illuminate_unshadowed, lambert, light_terms,
+    unlit_intensity,
+};
 use crate::par;
 use crate::raster::stages::ViewBatch;
 use crate::raster::{Derivatives, LANES, Span, Visibility};
@@ -128,6 +131,36 @@ pub fn attach_surface_detail(
     );
 }
 
+/// The uv attributes whose screen-space derivatives the spans need: none for point sampling
+/// (a nearest texel has no footprint) unless `per_pixel_bumps` and a bump or normal map
+/// needs the footprint for its differences; set 0 alone unless some map reads set 1 (each
+/// attribute's derivatives cost the span's interpolation two more planes).
+fn footprint_derivatives(
+    world: &WorldBatch,
+    filter: TextureFilter,
+    per_pixel_bumps: bool,
+) -> Derivatives {
+    let textures = || world.source_materials.iter().map(|m| &m.textures);
+    let bumps = per_pixel_bumps && textures().any(SurfaceTextures::bump_mapped);
+    if filter == TextureFilter::Nearest && !bumps {
+        return Derivatives::NONE;
+    }
+    let second = textures().any(|t| {
+        [&t.base_color, &t.emissive, &t.occlusion]
+            .into_iter()
+            .flatten()
+            .chain(t.bump.as_ref().map(|b| &b.map))
+            .chain(t.normal.as_ref().map(|n| &n.map))
+            .any(|m| m.tex_coord >= 1)
+    });
+    let end = if second {
+        UV_ATTRIBUTES.end
+    } else {
+        UV_ATTRIBUTES.start + 2
+    };
+    Derivatives::of(UV_ATTRIBUTES.start..end)
+}
+
 /// The footprints of both uv sets at every lane, the attributes starting at `at`; derivatives
 /// scaled to one sample's share of the pixel (`1/sqrt(spp)` of its side).
 #[inline(always)]
@@ -189,8 +222,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     params.visibility = visibility;
-    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
+    params.derivatives = footprint_derivatives(&inputs.world, filter, true);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
     let (view, world, lights, batch, counts) = (
@@ -234,15 +267,12 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     textures,
                     filter,
                     &sets,
-                    (
-                        |l| Vec3::new(a[10][l], a[11][l], a[12][l]),
-                        |l| Vec3::new(a[13][l], a[14][l], a[15][l]),
-                    ),
+                    (Some(&[a[10], a[11], a[12]]), &[a[13], a[14], a[15]]),
                     out.len(),
                 );
                 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
                 for l in 0..out.len() {
-                    models[l] = modulated_model(model, &factors[l]);
+                    models[l] = modulated_model(model, &factors.lane(l));
                     let mut n = Vec3::new(a[3][l], a[4][l], a[5][l])
                         .try_normalize()
                         .unwrap_or_else(|| unit_normal(world.face_normal(span.source)));
@@ -362,6 +392,21 @@ pub fn split_illumination(
         has_specular: false,
         ..base
     };
+    if model.has_specular && !maps.is_some_and(ShadowMaps::is_active) && lights.area_batch.is_none()
+    {
+        // Unshadowed (no active map: `illuminate_scene` then) and no batched area samples: both
+        // illuminations in one pass over the lights, each sum as `illuminate` forms it
+        // (S_i = 1), so the same bits as two passes.
+        let unlit = unlit_intensity(&diffuse, ambient);
+        let (mut modulated, mut total) = (unlit, unlit);
+        light_terms(&base, point, lights.iter(), |_, incident, reflected| {
+            let n_dot_l = lambert(point.normal, incident.to_light);
+            let s = Vec3::ONE * incident.attenuated_intensity;
+            modulated += s * (base.kd_od * n_dot_l);
+            total += s * reflected;
+        });
+        return (modulated, (total - modulated).max(Vec3::ZERO));
+    }
     let modulated = illuminate_scene_shadowed(&diffuse, point, ambient, lights, maps);
     let rest = if model.has_specular {
         (illuminate_scene_shadowed(&base, point, ambient, lights, maps) - modulated).max(Vec3::ZERO)
@@ -400,6 +445,15 @@ pub fn light_vertices_textured(
     b.clip.attrs.resize(2 * n, [0.0; COLOR_DETAIL_ATTRIBUTES]);
     let double_sided = |o: usize| world.materials[world.objects[o].material as usize].double_sided;
     let any_double_sided = b.visible_objects.iter().any(|&o| double_sided(o as usize));
+    // The back side's colours only where a double-sided object shows a back-facing triangle
+    // (as untextured Gouraud: each side costs its own split lighting).
+    let mut needs_back = vec![false; world.objects.len()];
+    if any_double_sided {
+        for tri in b.clip.triangles.iter().filter(|t| t.back) {
+            let o = world.triangle_object[tri.source as usize] as usize;
+            needs_back[o] |= double_sided(o);
+        }
+    }
     let stage = crate::raster::stages::visible_len(&b.visible_objects, world, |o| o.vertices.len());
     let (front, back) = b.clip.attrs.split_at_mut(n);
     let mut lit = 0u64;
@@ -445,7 +499,7 @@ pub fn light_vertices_textured(
             *c = shade(r.start + k, 1.0)
         });
         lit += r.len() as u64;
-        if model.double_sided {
+        if needs_back[o as usize] {
             par::for_each_mut(stage, &mut back[r.clone()], |k, c| {
                 *c = shade(r.start + k, -1.0)
             });
@@ -597,8 +651,8 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
     };
     let mut params =
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
-    params.derivatives = Derivatives::of(UV_ATTRIBUTES);
     let filter = texture_filter(&inputs.settings);
+    params.derivatives = footprint_derivatives(&inputs.world, filter, false);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let (world, batch, counts) = (&*inputs.world, &*inputs.batch, &mut *inputs.counts);
     record_texture_counts(world, counts);
@@ -617,21 +671,111 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                     return;
                 }
                 let a = &span.attrs;
-                let factors = modulation_lanes(
+                let f = modulation_lanes(
                     textures,
                     filter,
                     &footprint_lanes(span, UV_ATTRIBUTES.start, scale),
-                    (|_| Vec3::ONE, |l| Vec3::new(a[10][l], a[11][l], a[12][l])),
+                    (None, &[a[10], a[11], a[12]]),
                     out.len(),
                 );
+                // d O_d + s + L_e per channel across the lanes, then one colour a lane.
+                let e = model.emission.to_array();
+                let mut rgb = [[0.0f32; LANES]; 3];
+                #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
+                for c in 0..3 {
+                    for l in 0..LANES {
+                        rgb[c][l] = a[c][l] * f.od[c][l] + a[3 + c][l] + e[c] * f.emission[c][l];
+                    }
+                }
                 for (l, o) in out.iter_mut().enumerate() {
-                    let f = &factors[l];
-                    let d = Vec3::new(a[0][l], a[1][l], a[2][l]);
-                    let s = Vec3::new(a[3][l], a[4][l], a[5][l]);
-                    *o = d * f.od + s + model.emission * f.emission;
+                    *o = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
                 }
             },
             None,
         ),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Mat3;
+
+    use super::*;
+    use crate::lighting::{LightKind, LightSource, illuminate_scene};
+    use crate::scene::{Attenuation, Flaps, Material, SpecularModel};
+
+    #[test]
+    fn one_pass_split_gives_the_two_illuminations_bits() {
+        // The one-pass split (unshadowed, no area batch) against what two passes give: the
+        // part O_d multiplies and the rest, bit for bit, over normals turning past the
+        // lights' horizons (N.L <= 0 drops a light from both parts).
+        let light = |kind, position, frame_z: Vec3| LightSource {
+            kind,
+            position,
+            frame: Mat3::from_cols(Vec3::X, Vec3::Y, frame_z),
+            intensity: Vec3::new(4.0, 3.0, 2.0),
+            attenuation: Attenuation::InverseSquare,
+            p: 0.0,
+            cos_cone: None,
+            smooth: None,
+            flaps: Flaps::default(),
+            one_sided: false,
+            shadows: false,
+            emitter: None,
+        };
+        let lights = SceneLights {
+            punctual: vec![
+                light(LightKind::Point, Vec3::new(0.5, 3.0, 1.0), Vec3::Z),
+                light(
+                    LightKind::Directional,
+                    Vec3::ZERO,
+                    Vec3::new(0.3, -1.0, -0.2).normalize(),
+                ),
+            ],
+            area: Vec::new(),
+            area_batch: None,
+            emitters: Vec::new(),
+        };
+        let ambient = Vec3::splat(0.05);
+        let color = Vec3::new(1.0, 0.8, 0.6);
+        for specular in [SpecularModel::Phong, SpecularModel::Halfway] {
+            let model = LocalModel::from_material(&Material {
+                od: Vec3::new(0.7, 0.5, 0.3),
+                ks: 0.4,
+                n: 20.0,
+                specular,
+                ..Material::default()
+            });
+            assert!(model.has_specular);
+            let mut base = model;
+            base.kd_od *= color;
+            base.ka_od *= color;
+            base.emission = Vec3::ZERO;
+            let diffuse = LocalModel {
+                ks_os: Vec3::ZERO,
+                has_specular: false,
+                ..base
+            };
+            for k in 0..200 {
+                let a = k as f32 * 0.0314;
+                let point = SurfacePoint {
+                    position: Vec3::new(a.sin(), 0.1 * a, a.cos()),
+                    normal: Vec3::new(a.cos(), a.sin(), 0.3 * (2.0 * a).sin()).normalize(),
+                    to_eye: Vec3::new(0.2, 0.5, 1.0).normalize(),
+                };
+                let (d, s) = split_illumination(&model, color, &point, ambient, (&lights, None));
+                let want_d = illuminate_scene(&diffuse, &point, ambient, &lights);
+                let want_s =
+                    (illuminate_scene(&base, &point, ambient, &lights) - want_d).max(Vec3::ZERO);
+                assert_eq!(
+                    d.to_array().map(f32::to_bits),
+                    want_d.to_array().map(f32::to_bits)
+                );
+                assert_eq!(
+                    s.to_array().map(f32::to_bits),
+                    want_s.to_array().map(f32::to_bits)
+                );
+            }
+        }
+    }
 }
