@@ -434,6 +434,8 @@ fn main() {
         "|---|---|---:|---:|---:|---:|{}---|---:|---:|",
         "---:|".repeat(StageSystems::ORDER.len())
     );
+    // What the area samples' shortcuts decided in each case's last frame, after the table.
+    let mut shortcuts = Vec::new();
     for case in &cases {
         let (mut world, mut recipe, moved, rest, triangles) = build(
             case,
@@ -495,6 +497,28 @@ fn main() {
                 1e3 * m.on_cpu,
                 1e3 * m.waited
             );
+            let counts = world.resource::<RenderCounts>();
+            let c = |name| counts.get(name);
+            if c("shadow_span_samples") > 0 {
+                let asked = c("shadow_span_samples") as f64;
+                let share = |name| 100.0 * c(name) as f64 / asked;
+                shortcuts.push(format!(
+                    "{label} {}: (span, sample) pairs {}: {:.1}% decided by image-tile quads \
+                     ({} quads), {:.1}% lit and {:.1}% shadowed by the span's tiles, {:.1}% \
+                     tested lane by lane; {:.2} lane lookups per shaded sample",
+                    if moving { "moving" } else { "static" },
+                    c("shadow_span_samples"),
+                    share("shadow_span_samples_by_quad"),
+                    c("shadow_quads"),
+                    share("shadow_span_samples_lit"),
+                    share("shadow_span_samples_dark"),
+                    share("shadow_span_samples_looked_up"),
+                    c("shadow_lane_lookups") as f64 / c("samples_shaded").max(1) as f64,
+                ));
+            }
         }
+    }
+    for line in shortcuts {
+        println!("\nshadow shortcuts, {line}");
     }
 }

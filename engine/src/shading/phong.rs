@@ -17,6 +17,7 @@ use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, RenderSettings, TransparencyMode, View};
 use crate::shadow::depth_map::ShadowLanes;
 use crate::shadow::region::TileRegions;
+use crate::shadow::shortcut_counts::ShortcutCounts;
 use crate::shadow::{
     ShadowMaps, ShadowVolumes, Shadowing, SvbspShadows, ViewShadows, illuminate_scene_with_shadows,
 };
@@ -120,6 +121,9 @@ fn rasterize_phong_with<const DEPTH_CUE: bool, const LIST_PRIORITY: bool>(mut in
             shadows.counter_faces(),
         ),
     );
+    if shadowing.maps.is_some() {
+        regions.record(counts);
+    }
 }
 
 /// [`shade_phong`] at every lane of `span`. Without a specular term (and without shadows)
@@ -179,14 +183,19 @@ fn shade_phong_span(
             let decided = regions.map_or((0, 0), |r| {
                 r.decisions((world, maps, lights), (span.x[0], span.y), span.source)
             });
-            area_sum_shadowed_decided(
+            let mut tally = ShortcutCounts::default();
+            let sum = area_sum_shadowed_decided(
                 batch,
                 maps,
                 lights,
                 (&position, &normal),
                 (span.len, span.source),
-                decided,
-            )
+                (decided, &mut tally),
+            );
+            if let Some(r) = regions {
+                r.count(&tally);
+            }
+            sum
         }
         None => batch.diffuse_sum_lanes(&position, &normal),
     };
@@ -248,12 +257,13 @@ pub(crate) fn area_sum_shadowed(
         lights,
         (position, normal),
         (len, source),
-        (0, 0),
+        ((0, 0), &mut ShortcutCounts::default()),
     )
 }
 
 /// [`area_sum_shadowed`] with samples already decided for every lane: bit k of `lit`
-/// (`dark`) set where sample k's S_i is 1 (0) at each of them ([`TileRegions::decisions`]).
+/// (`dark`) set where sample k's S_i is 1 (0) at each of them ([`TileRegions::decisions`]);
+/// what decided each sample counted in `tally`.
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 pub(crate) fn area_sum_shadowed_decided(
     batch: &AreaBatch,
@@ -261,7 +271,7 @@ pub(crate) fn area_sum_shadowed_decided(
     lights: &SceneLights,
     (position, normal): (&[[f32; LANES]; 3], &[[f32; LANES]; 3]),
     (len, source): (usize, u32),
-    (lit, dark): (u64, u64),
+    ((lit, dark), tally): ((u64, u64), &mut ShortcutCounts),
 ) -> [[f32; LANES]; 3] {
     let first = lights.punctual.len();
     let valid = (1u32 << len) - 1;
@@ -270,10 +280,16 @@ pub(crate) fn area_sum_shadowed_decided(
         normal,
         #[inline(always)]
         |k, n_dot_d, d2, s| {
-            if !lights.area[k].shadows || (k < 64 && lit & (1 << k) != 0) {
+            if !lights.area[k].shadows {
+                return;
+            }
+            tally.span_samples += 1;
+            if k < 64 && lit & (1 << k) != 0 {
+                tally.by_quad += 1;
                 return;
             }
             if k < 64 && dark & (1 << k) != 0 {
+                tally.by_quad += 1;
                 *s = [0.0; LANES];
                 return;
             }
@@ -289,7 +305,7 @@ pub(crate) fn area_sum_shadowed_decided(
                 n_dot_l: &n_dot_l,
                 source,
             };
-            maps.visibility_lanes(first + k, &lanes, facing & valid, s);
+            maps.visibility_lanes(first + k, &lanes, facing & valid, s, tally);
         },
     )
 }

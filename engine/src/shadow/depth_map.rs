@@ -15,6 +15,7 @@ use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::owners::{EMPTY, TileOwners};
+use super::shortcut_counts::ShortcutCounts;
 use super::transmittance::TransmittanceLayer;
 use crate::raster::clip::clip_triangle_positions;
 use crate::raster::{EdgeSetup, LANES, SUBPIXEL_BITS, ScreenVertex, outcode};
@@ -328,15 +329,28 @@ impl DepthFace {
     /// reads between them go lane by lane.
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
-    pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
+    pub fn visibility_lanes(
+        &self,
+        lanes: &ShadowLanes,
+        mask: u32,
+        s: &mut [f32; LANES],
+        tally: &mut ShortcutCounts,
+    ) {
         if let Some(v) = self.decided_by_tiles(lanes, mask) {
             for (l, s) in s.iter_mut().enumerate() {
                 if mask & (1 << l) != 0 {
                     *s = v;
                 }
             }
+            if v == 1.0 {
+                tally.span_lit += 1;
+            } else {
+                tally.span_dark += 1;
+            }
             return;
         }
+        tally.looked_up += 1;
+        tally.lanes += u64::from(mask.count_ones());
         let m = self.light_from_world;
         let o = self.origin;
         let size = self.size as f32;
@@ -716,7 +730,7 @@ mod tests {
                     source: crate::shadow::owners::NO_SOURCE,
                 };
                 let mut s = [-1.0; LANES];
-                face.visibility_lanes(&lanes, 0b1011_1111, &mut s);
+                face.visibility_lanes(&lanes, 0b1011_1111, &mut s, &mut ShortcutCounts::default());
                 for l in 0..LANES {
                     let p = Vec3::new(point[0][l], point[1][l], point[2][l]);
                     let n = Vec3::new(normal[0][l], normal[1][l], normal[2][l]);

@@ -11,6 +11,7 @@ use super::depth_map::{DepthFace, ShadowLanes};
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
 use super::owners::NO_SOURCE;
 use super::planes::coplanar_groups;
+use super::shortcut_counts::ShortcutCounts;
 use super::{ShadowSettings, ShadowVolumes, SvbspShadows};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
@@ -73,10 +74,16 @@ impl ShadowMap {
     /// [`Self::visibility`] at the lanes of `lanes` in `mask`, into `s` (the rest keep theirs).
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
-    pub fn visibility_lanes(&self, lanes: &ShadowLanes, mask: u32, s: &mut [f32; LANES]) {
+    pub fn visibility_lanes(
+        &self,
+        lanes: &ShadowLanes,
+        mask: u32,
+        s: &mut [f32; LANES],
+        tally: &mut ShortcutCounts,
+    ) {
         match &self.faces.layout {
             MapLayout::Single => match self.faces.faces.first() {
-                Some(Some(face)) => face.visibility_lanes(lanes, mask, s),
+                Some(Some(face)) => face.visibility_lanes(lanes, mask, s, tally),
                 _ => set_lanes(s, mask, 1.0),
             },
             MapLayout::Cube { origin, frame } => {
@@ -100,8 +107,11 @@ impl ShadowMap {
                         && fa == fb
                     {
                         match self.faces.faces.get(fa) {
-                            Some(Some(face)) => face.visibility_lanes(lanes, mask, s),
-                            _ => set_lanes(s, mask, 1.0),
+                            Some(Some(face)) => face.visibility_lanes(lanes, mask, s, tally),
+                            _ => {
+                                set_lanes(s, mask, 1.0);
+                                tally.span_lit += 1;
+                            }
                         }
                         return;
                     }
@@ -138,9 +148,12 @@ impl ShadowMap {
                     on_face &= left;
                     left &= !on_face;
                     match self.faces.faces.get(usize::from(k)) {
-                        Some(Some(face)) => face.visibility_lanes(lanes, on_face, s),
+                        Some(Some(face)) => face.visibility_lanes(lanes, on_face, s, tally),
                         // A hemicube's missing back face: the light sends nothing there.
-                        _ => set_lanes(s, on_face, 1.0),
+                        _ => {
+                            set_lanes(s, on_face, 1.0);
+                            tally.span_lit += 1;
+                        }
                     }
                 }
             }
@@ -204,7 +217,7 @@ impl ShadowMaps {
     }
 
     /// S_i of light `index` at the lanes of `lanes` in `mask`, into `s` (1 for a light without
-    /// a map; the other lanes keep theirs).
+    /// a map; the other lanes keep theirs), what decided it counted in `tally`.
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     pub fn visibility_lanes(
         &self,
@@ -212,6 +225,7 @@ impl ShadowMaps {
         lanes: &ShadowLanes,
         mask: u32,
         s: &mut [f32; LANES],
+        tally: &mut ShortcutCounts,
     ) {
         // The tile owners know surfaces by their coplanar group.
         let group = self.planes.get(lanes.source as usize).copied();
@@ -220,7 +234,7 @@ impl ShadowMaps {
             ..*lanes
         };
         match self.maps.get(index) {
-            Some(Some(map)) => map.visibility_lanes(&lanes, mask, s),
+            Some(Some(map)) => map.visibility_lanes(&lanes, mask, s, tally),
             _ => set_lanes(s, mask, 1.0),
         }
     }

@@ -19,6 +19,7 @@ pub mod owners;
 pub mod planes;
 pub mod region;
 pub mod shadow_factor;
+pub mod shortcut_counts;
 pub mod svbsp;
 pub mod transmittance;
 pub mod volumes;

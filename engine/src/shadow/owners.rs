@@ -8,9 +8,9 @@
 //! shadowed. The chapter's two-pass z-buffer keeps depth only; the surface ids are the "item
 //! buffer" idea of priority-based shadow buffers (Hourcade and Nicolas 1985), ids of coplanar
 //! groups ([`super::planes`]), kept per 8 x 8 tile with the least closeness and the other
-//! surfaces' greatest, all widened by a tile each way, so that the tiles a span's unlifted
-//! points fall in answer for every tap its lanes' normal offsets and bilinear footprint can
-//! reach.
+//! surfaces' greatest; a span reads the tiles its unlifted points fall in widened by how far
+//! its lanes' normal offsets and bilinear footprint can reach, bounded from the lanes' own
+//! angle of incidence and place in the face (a few texels under a light overhead).
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -27,12 +27,11 @@ pub const EMPTY: u32 = u32::MAX;
 /// A span whose surface is not known ([`ShadowLanes::source`]): no lit shortcut.
 pub const NO_SOURCE: u32 = u32::MAX;
 
-/// One tile and its eight neighbours, as the shortcuts read them (16 bytes: a span's tiles
-/// come in one or two cache lines).
+/// One tile, as the shortcuts read it (16 bytes: a span's tiles come in one or two cache
+/// lines).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Tile {
-    /// The surface the tile is kept for: the first drawn in the tile itself, else in a
-    /// neighbour ([`EMPTY`]: nothing drawn).
+    /// The surface the tile is kept for: the first drawn in it ([`EMPTY`]: nothing drawn).
     owner: u32,
     /// The least closeness (`-inf` where a texel is empty).
     least: f32,
@@ -45,22 +44,23 @@ struct Tile {
 }
 
 /// Per tile of texels, its surface, the least closeness and the greatest closeness of the
-/// other surfaces over the tile and its eight neighbours ([`Tile`]).
+/// other surfaces ([`Tile`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TileOwners {
     /// Tiles across (and down).
     across: u32,
     /// Row-major, y down.
     tiles: Vec<Tile>,
-    /// How far from a lane's unlifted point its taps can reach, texels (<= one tile).
-    reach: f32,
+    /// The face's projection scale (1 / tan of its half-angle; 0 for orthographic), for the
+    /// stretch of a lift across the face ([`lift_stretch`]).
+    scale: f32,
     /// A bound on a texel's world size per metre of depth inside a perspective face (the
     /// texel at the corner, with rounding's slack), so the end lanes need no square root.
     texel_per_depth: f32,
 }
 
-/// One tile's own texels: the first surface drawn, the greatest closeness of its texels and
-/// of the other surfaces' texels, the least closeness.
+/// One tile's texels while they are read: the first surface drawn, the greatest closeness of
+/// its texels and of the other surfaces' texels, the least closeness.
 #[derive(Clone, Copy)]
 struct OwnTile {
     first: u32,
@@ -75,11 +75,11 @@ impl TileOwners {
     /// unlifted point (a wide perspective face).
     #[must_use]
     pub fn new(face: &DepthFace, ids: &[u32]) -> Option<Self> {
-        let reach = tap_reach(face.projection)?;
+        tap_reach(face.projection)?;
         let size = face.size as usize;
         let t = OWNER_TILE as usize;
         let across = size.div_ceil(t);
-        let own: Vec<OwnTile> = (0..across * across)
+        let tiles = (0..across * across)
             .into_par_iter()
             .with_min_len(64)
             .map(|i| {
@@ -107,48 +107,12 @@ impl TileOwners {
                         }
                     }
                 }
-                tile
-            })
-            .collect();
-        let tiles = (0..across * across)
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|i| {
-                let (tx, ty) = ((i % across) as isize, (i / across) as isize);
-                // The tile itself first, so its own surface is the one kept.
-                let around = [(0, 0), (-1, -1), (0, -1), (1, -1), (-1, 0)]
-                    .into_iter()
-                    .chain([(1, 0), (-1, 1), (0, 1), (1, 1)])
-                    .filter_map(|(dx, dy)| {
-                        let (x, y) = (tx + dx, ty + dy);
-                        (x >= 0 && y >= 0 && (x as usize) < across && (y as usize) < across)
-                            .then(|| own[y as usize * across + x as usize])
-                    });
-                let owner = around
-                    .clone()
-                    .map(|o| o.first)
-                    .find(|f| *f != EMPTY)
-                    .unwrap_or(EMPTY);
-                let mut tile = Tile {
-                    owner,
-                    least: f32::INFINITY,
-                    other: f32::NEG_INFINITY,
-                    nearest: f32::NEG_INFINITY,
-                };
-                for o in around {
-                    let all = o.first_nearest.max(o.others_nearest);
-                    // A neighbour's other surfaces may include `owner`: counted as other,
-                    // which only makes the lit test stricter.
-                    let other = if o.first == owner {
-                        o.others_nearest
-                    } else {
-                        all
-                    };
-                    tile.least = tile.least.min(o.least);
-                    tile.other = tile.other.max(other);
-                    tile.nearest = tile.nearest.max(all);
+                Tile {
+                    owner: tile.first,
+                    least: tile.least,
+                    other: tile.others_nearest,
+                    nearest: tile.first_nearest.max(tile.others_nearest),
                 }
-                tile
             })
             .collect();
         // |x / w|, |y / w| <= 1 / scale inside the face: |local| <= w sqrt(1 + 2 / scale^2).
@@ -158,19 +122,22 @@ impl TileOwners {
             }
             FaceProjection::Orthographic { .. } => 0.0,
         };
+        let scale = match face.projection {
+            FaceProjection::Perspective { scale, .. } => scale,
+            FaceProjection::Orthographic { .. } => 0.0,
+        };
         Some(Self {
             across: across as u32,
             tiles,
-            reach,
+            scale,
             texel_per_depth,
         })
     }
 }
 
-/// How far (texels) the filter taps of a lane can lie from its unlifted point's texel
-/// coordinates: the normal offset (at most [`NORMAL_OFFSET_TEXELS`] texels of the point's
-/// reach, moved through the projection's gradient, with a quarter of slack for the lifted
-/// point's own depth) plus the bilinear footprint's one texel; `None` beyond a tile.
+/// How far (texels) the filter taps of any lane of a face can lie from its unlifted point's
+/// texel coordinates ([`reach`] at the face's corner, at any angle); `None` beyond a tile
+/// (a wide face: no shortcut, as the tiles read would grow past a tile each way).
 fn tap_reach(projection: FaceProjection) -> Option<f32> {
     let lift = match projection {
         FaceProjection::Perspective { scale, .. } => {
@@ -185,14 +152,35 @@ fn tap_reach(projection: FaceProjection) -> Option<f32> {
     (reach <= OWNER_TILE as f32).then_some(reach)
 }
 
+/// How far (texels) the filter taps of a lane can lie from its unlifted point's texel
+/// coordinates: the normal offset, `NORMAL_OFFSET_TEXELS * max(sin theta, 1/4)` texels of the
+/// point's ray length ([`DepthFace::texel_size`]), moved through the projection's gradient
+/// (`stretch`, [`lift_stretch`]), with a quarter of slack for the lifted point's own depth,
+/// plus the bilinear footprint's one texel.
+#[inline(always)]
+fn reach(sin_theta: f32, stretch: f32) -> f32 {
+    1.25 * NORMAL_OFFSET_TEXELS * sin_theta.max(0.25) * stretch + 1.0
+}
+
+/// The most a lift of one texel (of the ray's length) at a point with `|x/w|, |y/w| <= t`
+/// moves its texel coordinates, in texels: the gradient of `x/w` is `sqrt(1 + (x/w)^2) / w`
+/// and the ray's length `w sqrt(1 + (x/w)^2 + (y/w)^2)`. The point's coordinates along a
+/// segment are monotonic, so the ends' bound holds between them. 1 for orthographic faces.
+#[inline(always)]
+fn lift_stretch(t2: f32) -> f32 {
+    ((1.0 + 2.0 * t2) * (1.0 + t2)).sqrt()
+}
+
 /// Where a span's end lane falls in a face: texel coordinates of its unlifted point, its
-/// local coordinates and the texel's world size there.
+/// local coordinates, the texel's world size there and the square of the larger of `|x/w|`,
+/// `|y/w|` (0 for orthographic).
 #[derive(Clone, Copy, Default)]
 struct EndLane {
     fx: f32,
     fy: f32,
     local: Vec3,
     texel: f32,
+    t2: f32,
 }
 
 impl DepthFace {
@@ -216,7 +204,17 @@ impl DepthFace {
         let last = 31 - mask.leading_zeros() as usize;
         let a = self.end_lane(end(first), owners)?;
         let b = self.end_lane(end(last), owners)?;
-        self.decided_between(&[a, b], lanes.source, owners)
+        // The largest sin theta of the lanes looked up, from their least N.L.
+        let mut n_dot_l = f32::INFINITY;
+        for (l, d) in lanes.n_dot_l.iter().enumerate() {
+            if mask & (1 << l) != 0 {
+                n_dot_l = n_dot_l.min(*d);
+            }
+        }
+        let sin_theta = (1.0 - n_dot_l * n_dot_l).max(0.0).sqrt();
+        // (NaN, from a NaN N.L, fails every test below: no decision.)
+        let sin_theta = if n_dot_l > 0.0 { sin_theta } else { 1.0 };
+        self.decided_between(&[a, b], (lanes.source, sin_theta), owners)
     }
 
     /// [`Self::decided_by_tiles`] for every point of a convex planar polygon of surface
@@ -233,20 +231,38 @@ impl DepthFace {
         for (e, c) in ends.iter_mut().zip(corners) {
             *e = self.end_lane(*c, owners)?;
         }
-        self.decided_between(&ends[..corners.len()], source, owners)
+        // Any normal: sin theta up to 1.
+        self.decided_between(&ends[..corners.len()], (source, 1.0), owners)
     }
 
-    /// What the tiles say for every point between `ends` (their convex hull).
+    /// What the tiles say for every point between `ends` (their convex hull) of surface
+    /// `source` whose angle of incidence has a sine of at most `sin_theta`.
     #[inline(always)]
-    fn decided_between(&self, ends: &[EndLane], source: u32, owners: &TileOwners) -> Option<f32> {
+    fn decided_between(
+        &self,
+        ends: &[EndLane],
+        (source, sin_theta): (u32, f32),
+        owners: &TileOwners,
+    ) -> Option<f32> {
         let t = OWNER_TILE as f32;
         let (mut lo, mut hi) = (
             (f32::INFINITY, f32::INFINITY),
             (f32::NEG_INFINITY, f32::NEG_INFINITY),
         );
+        let mut t2 = 0.0f32;
         for e in ends {
             lo = (lo.0.min(e.fx), lo.1.min(e.fy));
             hi = (hi.0.max(e.fx), hi.1.max(e.fy));
+            t2 = t2.max(e.t2);
+        }
+        // The texels every tap can read, inside the face (no clamping at its edge).
+        let r = reach(sin_theta, lift_stretch(t2));
+        let (lo, hi) = ((lo.0 - r, lo.1 - r), (hi.0 + r, hi.1 + r));
+        let last = (self.size - 1) as f32;
+        // (False for NaN too.)
+        let inside = lo.0 >= 0.0 && lo.1 >= 0.0 && hi.0 <= last && hi.1 <= last;
+        if !inside {
+            return None;
         }
         let (x0, x1) = ((lo.0 / t) as u32, (hi.0 / t) as u32);
         let (y0, y1) = ((lo.1 / t) as u32, (hi.1 / t) as u32);
@@ -311,14 +327,14 @@ impl DepthFace {
         }
     }
 
-    /// Point `p` unlifted in the face, if it lies inside the face by the taps' reach
-    /// and, its lift included, in front of the near plane; the texel size is a bound (at the
-    /// face's corner for the point's depth), which holds for every lane between two end lanes.
+    /// Point `p` unlifted in the face, if, its lift included, it lies in front of the near
+    /// plane; the texel size is a bound (at the face's corner for the point's depth), which
+    /// holds for every lane between two end lanes.
     #[inline(always)]
     fn end_lane(&self, p: Vec3, owners: &TileOwners) -> Option<EndLane> {
         let size = self.size as f32;
         let q = self.local(p);
-        let (x, y, texel) = match self.projection {
+        let (x, y, texel, t2) = match self.projection {
             FaceProjection::Perspective { scale, near } => {
                 // In front of the near plane (false for NaN too); the lift is checked below.
                 let in_front = q.z > near;
@@ -326,32 +342,31 @@ impl DepthFace {
                     return None;
                 }
                 let inv = 1.0 / q.z;
-                (
-                    scale * q.x * inv,
-                    scale * q.y * inv,
-                    owners.texel_per_depth * q.z,
-                )
+                let (x, y) = (scale * q.x * inv, scale * q.y * inv);
+                // |x/w|, |y/w| with a hair of slack for the rounding of x, y.
+                let t = x.abs().max(y.abs()) * 1.0001 / owners.scale;
+                (x, y, owners.texel_per_depth * q.z, t * t)
             }
             FaceProjection::Orthographic { centre, scale, .. } => (
                 scale * (q.x - centre[0]),
                 scale * (q.y - centre[1]),
                 2.0 / (scale * size),
+                0.0,
             ),
         };
         let (fx, fy) = ((x + 1.0) * 0.5 * size - 0.5, (1.0 - y) * 0.5 * size - 0.5);
-        let reach = owners.reach;
-        let inside = |f: f32| f >= reach && f <= size - 1.0 - reach;
         let near = match self.projection {
             FaceProjection::Perspective { near, .. } => near,
             FaceProjection::Orthographic { .. } => f32::NEG_INFINITY,
         };
         // The lifted point stays in front of the near plane.
         let in_front = q.z - 2.0 * NORMAL_OFFSET_TEXELS * texel > near;
-        (inside(fx) && inside(fy) && in_front).then_some(EndLane {
+        in_front.then_some(EndLane {
             fx,
             fy,
             local: q,
             texel,
+            t2,
         })
     }
 }
@@ -508,8 +523,9 @@ mod tests {
     /// A step: a floor at y = 0 for x < 0 (group 0) beside one 0.5 m lower for x > 0 (group
     /// 1), under a face looking down from 2 m. Spans on the upper floor along the step are
     /// lit by the tiles (the lower floor within their reach is farther from the light than
-    /// they are), which the tiles' own-surface test alone could not say; every answer is the
-    /// filtered depth test's.
+    /// they are), which the tiles' own-surface test alone could not say; spans of the lower
+    /// floor starting within half a texel of the step are not (the upper floor's texels are
+    /// nearer the light); every answer is the filtered depth test's.
     #[test]
     fn a_surface_behind_within_reach_leaves_a_span_lit() {
         let mut face = face_looking_down();
@@ -539,7 +555,9 @@ mod tests {
             let (x, y, group) = if upper {
                 (-0.02 - 7.0 * step - 0.03 * next(), 0.0, 0)
             } else {
-                (0.005 + 0.02 * next(), -0.5, 1)
+                // Within half a texel of the step (the face spans 5 m at y = -0.5): the
+                // upper floor's texels are within every span's reach.
+                (0.001 + 0.004 * next(), -0.5, 1)
             };
             let z = 3.0 * next() - 1.5;
             let mut point = [[0.0; LANES]; 3];

@@ -6,18 +6,22 @@
 //! bounds over a larger hull), kept per thread for the few triangles a tile is resolving.
 
 use std::cell::{Cell, RefCell};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use glam::{Mat3, Mat4, Vec3};
 
 use super::maps::ShadowMaps;
+use super::shortcut_counts::{ShortcutCounts, ShortcutTally};
 use crate::batch::WorldBatch;
 use crate::lighting::SceneLights;
 use crate::raster::tiles::TILE;
+use crate::report::RenderCounts;
 use crate::scene::View;
 
-/// The casting of image tiles onto triangles' planes for one frame's shading pass.
-#[derive(Clone, Copy, Debug)]
+/// The casting of image tiles onto triangles' planes for one frame's shading pass, and the
+/// pass's counts of what the shortcuts decided.
+#[derive(Clone, Debug)]
 pub struct TileRegions {
     /// Rotation of `world_from_view`.
     rotation: Mat3,
@@ -33,6 +37,8 @@ pub struct TileRegions {
     pass: u64,
     /// [`TILE_REGIONS`] when the pass began.
     enabled: bool,
+    /// What the quads and the span tests decided in this pass.
+    tally: Arc<ShortcutTally>,
 }
 
 /// Whether shading passes decide per image tile (they give the same bits either way; the
@@ -80,7 +86,19 @@ impl TileRegions {
             across: view.width.div_ceil(TILE),
             pass: PASSES.fetch_add(1, Ordering::Relaxed),
             enabled: TILE_REGIONS.load(Ordering::Relaxed),
+            tally: Arc::default(),
         }
+    }
+
+    /// Adds one span's counts to the pass's.
+    #[inline]
+    pub fn count(&self, c: &ShortcutCounts) {
+        ShortcutTally::add(&self.tally, c);
+    }
+
+    /// Records the pass's counts ([`ShortcutCounts::record`]); after the pass.
+    pub fn record(&self, counts: &mut RenderCounts) {
+        self.tally.finish().record(counts);
     }
 
     /// Where the corners of the image tile holding pixel `(x, y)`, widened by a pixel each
@@ -165,6 +183,10 @@ impl TileRegions {
                 }
                 entry.decided = true;
                 if let Some(quad) = self.quad(world, x, y, source) {
+                    let mut c = ShortcutCounts {
+                        quads: 1,
+                        ..ShortcutCounts::default()
+                    };
                     let first = lights.punctual.len();
                     for (k, light) in lights.area.iter().enumerate().take(64) {
                         if !light.shadows {
@@ -178,6 +200,9 @@ impl TileRegions {
                             }
                         }
                     }
+                    c.quad_samples_lit = u64::from(entry.lit.count_ones());
+                    c.quad_samples_dark = u64::from(entry.dark.count_ones());
+                    self.count(&c);
                 }
             }
             (entry.lit, entry.dark)
