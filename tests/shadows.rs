@@ -389,24 +389,56 @@ fn cornell_box_area_shadows_are_close_to_the_ray_tracer() {
     );
 }
 
-/// The area samples decided once per image tile and triangle (`shadow::region`) give the
-/// bits the per-span decisions and depth tests give: the Cornell box in `zbuffer-phong` (1
-/// and 4 spp) and `bsp-phong` with maps, rendered with the tile decisions and without.
+/// The area samples decided once per image tile and triangle (`shadow::region`, and per
+/// quarter and cell of the tile) give the bits the per-span decisions and depth tests give:
+/// the Cornell box in `zbuffer-phong` (1 and 4 spp) and `bsp-phong` with maps, rendered with
+/// the tile decisions and without. The counts add up: every (span, sample) pair asked for is
+/// decided by a quad, by the span's tiles or tested lane by lane (at least once: a span
+/// across cube faces counts per face), the quads take only pairs that the spans would
+/// otherwise decide or test (no more lane lookups with them), and none without them.
 #[test]
 fn tile_decisions_give_the_same_bits_as_per_span_ones() {
     use std::sync::atomic::Ordering;
 
+    use foley::engine::report::RenderCounts;
     use foley::engine::shadow::region::TILE_REGIONS;
-    let cornell = cornell_frame;
+    let cornell = |pipeline, size, spp, set: &[(&str, &str)]| {
+        let mut o = RenderOptions::new("cornell-box", pipeline);
+        o.width = Some(size);
+        o.height = Some(size);
+        o.spp = spp;
+        for (k, v) in set {
+            o.settings.insert((*k).into(), (*v).into());
+        }
+        let out = foley::render(&o).expect("cornell box renders");
+        let counts = out.world.resource::<RenderCounts>().clone();
+        (out.framebuffer().clone(), counts)
+    };
     for (pipeline, size, spp, set) in [
         (PHONG, 256, 1, &[][..]),
         (PHONG, 128, 4, &[][..]),
         (BSP, 128, 1, &[("shadows", "map")][..]),
     ] {
         TILE_REGIONS.store(false, Ordering::Relaxed);
-        let per_span = cornell(pipeline, size, spp, set);
+        let (per_span, off) = cornell(pipeline, size, spp, set);
         TILE_REGIONS.store(true, Ordering::Relaxed);
-        let per_tile = cornell(pipeline, size, spp, set);
+        let (per_tile, on) = cornell(pipeline, size, spp, set);
+        for c in [&off, &on] {
+            let asked = c.get("shadow_span_samples");
+            let decided = ["by_quad", "lit", "dark", "looked_up"]
+                .map(|k| c.get(&format!("shadow_span_samples_{k}")));
+            assert!(asked > 1000, "{pipeline}: {asked} pairs");
+            assert!(decided.iter().sum::<u64>() >= asked, "{decided:?} of {asked}");
+            assert!(c.get("shadow_lane_lookups") <= 8 * decided[3]);
+            assert!(c.get("shadow_lane_lookups") >= decided[3]);
+        }
+        assert_eq!(off.get("shadow_quads"), 0);
+        assert_eq!(off.get("shadow_span_samples_by_quad"), 0);
+        assert!(on.get("shadow_quads") > 0);
+        assert!(on.get("shadow_span_samples_by_quad") > 0);
+        assert_eq!(on.get("shadow_span_samples"), off.get("shadow_span_samples"));
+        let lookups = [&off, &on].map(|c| c.get("shadow_lane_lookups"));
+        assert!(lookups[1] <= lookups[0], "lane lookups without, with quads: {lookups:?}");
         let bits = |f: &foley::engine::scene::Framebuffer| -> Vec<u32> {
             f.color
                 .iter()

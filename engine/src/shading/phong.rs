@@ -181,7 +181,11 @@ fn shade_phong_span(
         Some(maps) => {
             // The samples this span's image tile decided for all of the triangle it shows.
             let decided = regions.map_or((0, 0), |r| {
-                r.decisions((world, maps, lights), (span.x[0], span.y), span.source)
+                r.decisions(
+                    (world, maps, lights),
+                    (span.x[0], span.x[span.len - 1], span.y),
+                    span.source,
+                )
             });
             let mut tally = ShortcutCounts::default();
             let sum = area_sum_shadowed_decided(

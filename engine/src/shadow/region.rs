@@ -2,7 +2,10 @@
 //! image (the rasterizer's [`TILE`] square) shows of a triangle lies in the convex quad where
 //! the tile's corners, cast from the eye, meet the triangle's plane, so the shadow map's tiles
 //! can decide each area sample for all of it at once ([`ShadowMaps::decided_for_polygon`]),
-//! and the spans inside it skip their own test. The decisions are the spans' own (the same
+//! and the spans inside it skip their own test. A sample the tile's quad leaves open (a
+//! shadow's edge or another surface within reach of part of it) is tried again on the quad
+//! of the tile's quarter (16 x 16 pixels) and of its 8 x 8 cell holding the span, each the
+//! first time a span of the triangle falls in it. The decisions are the spans' own (the same
 //! bounds over a larger hull), kept per thread for the few triangles a tile is resolving.
 
 use std::cell::{Cell, RefCell};
@@ -49,8 +52,21 @@ pub static TILE_REGIONS: AtomicBool = AtomicBool::new(true);
 /// Numbers the shading passes ([`TileRegions::pass`]).
 static PASSES: AtomicU64 = AtomicU64::new(1);
 
-/// One (tile, triangle)'s decisions: bit k of `lit` (`dark`) set where area sample k is 1 (0)
-/// at every point of the quad.
+/// Pixels across a quarter of a tile and across a cell.
+const QUARTER: u32 = TILE / 2;
+/// Pixels across a cell (a span's width: a span starting on a multiple of it fits in one).
+const CELL: u32 = TILE / 4;
+
+/// Bit k of `lit` (`dark`) set where area sample k is 1 (0) at every point of a quad.
+#[derive(Clone, Copy, Default)]
+struct Decided {
+    lit: u64,
+    dark: u64,
+}
+
+/// One (tile, triangle)'s decisions: the tile's, its quarters' and its cells' (each level
+/// only for the samples the level above left open), `quarters` and `cells` bit q set once
+/// part q is decided.
 #[derive(Clone, Copy, Default)]
 struct Entry {
     pass: u64,
@@ -59,8 +75,13 @@ struct Entry {
     /// Spans seen before deciding: a triangle showing one span in a tile is not worth a quad.
     seen: u32,
     decided: bool,
-    lit: u64,
-    dark: u64,
+    whole: Decided,
+    /// The samples casting shadows that `whole` leaves open.
+    open: u64,
+    quarters: u8,
+    quarter: [Decided; 4],
+    cells: u16,
+    cell: [Decided; 16],
 }
 
 /// Triangles kept per thread: a tile resolves row by row, its triangles interleaved.
@@ -107,17 +128,29 @@ impl TileRegions {
     /// meets it within 0.6 degrees of grazing.
     #[must_use]
     pub fn quad(&self, world: &WorldBatch, x: u32, y: u32, source: u32) -> Option<[Vec3; 4]> {
+        self.square_quad(world, (x, y), TILE, source)
+    }
+
+    /// [`Self::quad`] for the square of `side` pixels (dividing [`TILE`]) holding `(x, y)`.
+    #[must_use]
+    fn square_quad(
+        &self,
+        world: &WorldBatch,
+        (x, y): (u32, u32),
+        side: u32,
+        source: u32,
+    ) -> Option<[Vec3; 4]> {
         let [a, b, c] = world
             .triangles
             .get(source as usize)?
             .map(|i| world.positions[i as usize]);
         let n = (b - a).cross(c - a).try_normalize()?;
         let (x0, y0) = (
-            (x / TILE * TILE) as f32 - 1.0,
-            (y / TILE * TILE) as f32 - 1.0,
+            (x / side * side) as f32 - 1.0,
+            (y / side * side) as f32 - 1.0,
         );
-        let x1 = ((x / TILE + 1) * TILE).min(self.width) as f32 + 1.0;
-        let y1 = ((y / TILE + 1) * TILE).min(self.height) as f32 + 1.0;
+        let x1 = ((x / side + 1) * side).min(self.width) as f32 + 1.0;
+        let y1 = ((y / side + 1) * side).min(self.height) as f32 + 1.0;
         let (w, h) = (self.width as f32, self.height as f32);
         let mut quad = [Vec3::ZERO; 4];
         for (q, (px, py)) in quad
@@ -145,21 +178,22 @@ impl TileRegions {
         Some(quad)
     }
 
-    /// The area samples decided for every point triangle `source` shows in the tile of pixel
-    /// `(x, y)`: `(lit, dark)`, bit k for sample k (the first 64); both 0 on a triangle's first
-    /// span in the tile, or where no quad is found.
+    /// The area samples decided for every point of the span of triangle `source` on row `y`
+    /// from column `x0` to `x1` (one tile): `(lit, dark)`, bit k for sample k (the first 64),
+    /// from the tile's quad, else its quarter's, else its cell's where the span lies in one;
+    /// both 0 on a triangle's first span in the tile, or where no quad is found.
     #[must_use]
     #[inline]
     pub fn decisions(
         &self,
         (world, maps, lights): (&WorldBatch, &ShadowMaps, &SceneLights),
-        (x, y): (u32, u32),
+        (x0, x1, y): (u32, u32, u32),
         source: u32,
     ) -> (u64, u64) {
         if !self.enabled {
             return (0, 0);
         }
-        let tile = (y / TILE) * self.across + x / TILE;
+        let tile = (y / TILE) * self.across + x0 / TILE;
         CACHE.with_borrow_mut(|cache| {
             let found = cache
                 .iter_mut()
@@ -176,37 +210,80 @@ impl TileRegions {
                 };
                 return (0, 0);
             };
+            let decide = |side: u32, open: u64| {
+                let d = self.decide((world, maps, lights), (x0, y, side), source, open);
+                d.unwrap_or_default()
+            };
             if !entry.decided {
                 entry.seen += 1;
                 if entry.seen < 2 {
                     return (0, 0);
                 }
                 entry.decided = true;
-                if let Some(quad) = self.quad(world, x, y, source) {
-                    let mut c = ShortcutCounts {
-                        quads: 1,
-                        ..ShortcutCounts::default()
-                    };
-                    let first = lights.punctual.len();
-                    for (k, light) in lights.area.iter().enumerate().take(64) {
-                        if !light.shadows {
-                            continue;
-                        }
-                        if let Some(s) = maps.decided_for_polygon(first + k, &quad, source) {
-                            if s == 1.0 {
-                                entry.lit |= 1 << k;
-                            } else {
-                                entry.dark |= 1 << k;
-                            }
-                        }
-                    }
-                    c.quad_samples_lit = u64::from(entry.lit.count_ones());
-                    c.quad_samples_dark = u64::from(entry.dark.count_ones());
-                    self.count(&c);
-                }
+                let samples = lights.area.len().min(64);
+                let shadowing = lights.area[..samples]
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |m, (k, l)| m | (u64::from(l.shadows) << k));
+                entry.whole = decide(TILE, shadowing);
+                entry.open = shadowing & !(entry.whole.lit | entry.whole.dark);
             }
-            (entry.lit, entry.dark)
+            let (mut d, open) = (entry.whole, entry.open);
+            // The quarter and the cell, where the span lies in one.
+            let (qx, qy) = ((x0 % TILE) / QUARTER, (y % TILE) / QUARTER);
+            if open == 0 || qx != (x1 % TILE) / QUARTER {
+                return (d.lit, d.dark);
+            }
+            let q = (qy * 2 + qx) as usize;
+            if entry.quarters & (1 << q) == 0 {
+                entry.quarters |= 1 << q;
+                entry.quarter[q] = decide(QUARTER, open);
+            }
+            d.lit |= entry.quarter[q].lit;
+            d.dark |= entry.quarter[q].dark;
+            let open = open & !(d.lit | d.dark);
+            let (cx, cy) = ((x0 % TILE) / CELL, (y % TILE) / CELL);
+            if open == 0 || cx != (x1 % TILE) / CELL {
+                return (d.lit, d.dark);
+            }
+            let c = (cy * 4 + cx) as usize;
+            if entry.cells & (1 << c) == 0 {
+                entry.cells |= 1 << c;
+                entry.cell[c] = decide(CELL, open);
+            }
+            (d.lit | entry.cell[c].lit, d.dark | entry.cell[c].dark)
         })
+    }
+
+    /// The samples in `open` the quad of the `side`-pixel square holding `(x, y)` decides
+    /// for triangle `source` (`None`: no quad), counted.
+    fn decide(
+        &self,
+        (world, maps, lights): (&WorldBatch, &ShadowMaps, &SceneLights),
+        (x, y, side): (u32, u32, u32),
+        source: u32,
+        open: u64,
+    ) -> Option<Decided> {
+        let quad = self.square_quad(world, (x, y), side, source)?;
+        let first = lights.punctual.len();
+        let mut d = Decided::default();
+        let mut left = open;
+        while left != 0 {
+            let k = left.trailing_zeros() as usize;
+            left &= left - 1;
+            match maps.decided_for_polygon(first + k, &quad, source) {
+                Some(s) if s == 1.0 => d.lit |= 1 << k,
+                Some(_) => d.dark |= 1 << k,
+                None => {}
+            }
+        }
+        self.count(&ShortcutCounts {
+            quads: 1,
+            quad_samples_lit: u64::from(d.lit.count_ones()),
+            quad_samples_dark: u64::from(d.dark.count_ones()),
+            ..ShortcutCounts::default()
+        });
+        Some(d)
     }
 }
 
