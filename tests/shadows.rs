@@ -428,7 +428,10 @@ fn tile_decisions_give_the_same_bits_as_per_span_ones() {
             let decided = ["by_quad", "lit", "dark", "looked_up"]
                 .map(|k| c.get(&format!("shadow_span_samples_{k}")));
             assert!(asked > 1000, "{pipeline}: {asked} pairs");
-            assert!(decided.iter().sum::<u64>() >= asked, "{decided:?} of {asked}");
+            assert!(
+                decided.iter().sum::<u64>() >= asked,
+                "{decided:?} of {asked}"
+            );
             assert!(c.get("shadow_lane_lookups") <= 8 * decided[3]);
             assert!(c.get("shadow_lane_lookups") >= decided[3]);
         }
@@ -436,9 +439,15 @@ fn tile_decisions_give_the_same_bits_as_per_span_ones() {
         assert_eq!(off.get("shadow_span_samples_by_quad"), 0);
         assert!(on.get("shadow_quads") > 0);
         assert!(on.get("shadow_span_samples_by_quad") > 0);
-        assert_eq!(on.get("shadow_span_samples"), off.get("shadow_span_samples"));
+        assert_eq!(
+            on.get("shadow_span_samples"),
+            off.get("shadow_span_samples")
+        );
         let lookups = [&off, &on].map(|c| c.get("shadow_lane_lookups"));
-        assert!(lookups[1] <= lookups[0], "lane lookups without, with quads: {lookups:?}");
+        assert!(
+            lookups[1] <= lookups[0],
+            "lane lookups without, with quads: {lookups:?}"
+        );
         let bits = |f: &foley::engine::scene::Framebuffer| -> Vec<u32> {
             f.color
                 .iter()
