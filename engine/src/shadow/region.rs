@@ -272,7 +272,7 @@ impl TileRegions {
             let k = left.trailing_zeros() as usize;
             left &= left - 1;
             match maps.decided_for_polygon(first + k, &quad, source) {
-                Some(s) if s == 1.0 => d.lit |= 1 << k,
+                Some(1.0) => d.lit |= 1 << k,
                 Some(_) => d.dark |= 1 << k,
                 None => {}
             }
