@@ -196,6 +196,44 @@ fn the_cornell_box_keeps_its_energy_and_reports_the_final_pass() {
     );
 }
 
+/// Where the sight classes hold (the Cornell box: the test below), the shortcut moves the
+/// image's total light by under 0.5% (pixels between an element's sample points at a
+/// penumbra's edge take V = 1 or 0 without rays, and the rays skipped change which samples
+/// the others draw: per pixel that is noise, not a shift of the whole). It is off unless asked
+/// for; a bad value is refused, naming the key.
+#[test]
+fn the_sight_classes_keep_the_total_light_and_are_only_on_when_asked() {
+    let render = |sight: &str| {
+        let mut world = World::new();
+        load_scene(&mut world, "cornell-box").expect("built-in");
+        let mut o = options("on", &[("sight_classes", sight)]);
+        o.width = Some(48);
+        o.height = Some(48);
+        o.spp = 4;
+        render_with(world, &o)
+    };
+    let (on, off) = (image(&render("on")), image(&render("off")));
+    let total = |c: &[Vec3]| c.iter().map(|v| f64::from(v.element_sum())).sum::<f64>();
+    let (t_on, t_off) = (total(&on.color), total(&off.color));
+    let shift = (t_on - t_off).abs() / t_off;
+    println!("sight classes on against off: total light shifted by {shift:.2e}");
+    assert!(shift < 5e-3, "{shift}");
+    let lit = off.color.iter().filter(|v| v.max_element() > 0.01).count();
+    assert!(lit > 1000, "{lit} lit pixels");
+    let mut world = World::new();
+    load_scene(&mut world, "cornell-box").expect("built-in");
+    let loaded = foley::engine::io::LoadedScene::default();
+    let bad = options("on", &[("sight_classes", "sometimes")]);
+    let msg = foley::render_world(world, &loaded, &bad)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        msg.contains("sight_classes") && msg.contains("sometimes"),
+        "{msg}"
+    );
+}
+
 #[test]
 fn final_gather_takes_on_or_off() {
     let mut world = World::new();

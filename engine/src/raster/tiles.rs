@@ -1679,8 +1679,16 @@ mod tests {
             .map(|t| ViewTriangle { a: t.v, ..t })
             .collect();
         for spp in [1, 4] {
+            // A depth cue, so the span's interpolated view depth (read below) is filled.
             let p = RasterParams {
                 derivatives: Derivatives::of(0..2),
+                depth_cue: Some(DepthCue {
+                    zf: 1.0,
+                    zb: 6.0,
+                    sf: 1.0,
+                    sb: 0.2,
+                    color: Vec3::new(0.1, 0.2, 0.3),
+                }),
                 ..params(100, 100, spp)
             };
             let run = |isa: Isa| {
@@ -1704,6 +1712,8 @@ mod tests {
             };
             let (baseline, with_avx2) = (bits(run(Isa::BASELINE)), bits(run(avx2)));
             assert!(baseline.iter().filter(|c| **c != [0; 3]).count() > 5000);
+            // The view depth was interpolated (a / view_depth finite everywhere).
+            assert!(baseline.iter().all(|c| f32::from_bits(c[0]).is_finite()));
             let first = baseline.iter().zip(&with_avx2).position(|(a, b)| a != b);
             assert_eq!(first, None, "spp {spp}: first pixel that differs");
         }

@@ -93,6 +93,7 @@ pub fn list_elements_in_view(
 pub fn transform_elements_to_clip(
     view: Res<View>,
     solution: Res<RadiositySolution>,
+    radiosity: Res<RadiositySettings>,
     gather: Option<Res<FinalGather>>,
     mut batch: ResMut<ViewBatch<RADIANCE_ATTRIBUTES>>,
 ) {
@@ -105,9 +106,11 @@ pub fn transform_elements_to_clip(
             .par_iter()
             .map(|p| clip_from_world * p.extend(1.0)),
     );
-    // Without the final pass (or before it ran) every pixel is `Sight::PARTLY`.
+    // Without the final pass (or before it ran), or without `sight_classes=on`, every pixel is
+    // `Sight::PARTLY`: it casts its shadow rays.
     let sight = gather
         .as_deref()
+        .filter(|_| radiosity.sight_classes)
         .map(|g| g.vertex_sight.as_slice())
         .filter(|s| s.len() == mesh.positions.len());
     b.clip.attrs.clear();

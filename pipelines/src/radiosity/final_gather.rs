@@ -138,7 +138,7 @@ fn subsets(spp: u32) -> u32 {
 /// not at all, or partly. An element seen wholly (or hidden) at all its sample points and
 /// corners, and so are its neighbours, has its pixels lit without rays: the share there is
 /// exactly 1 (or 0) unless an occluder slips between those points, which the Cornell box's
-/// blocks and walls cannot.
+/// blocks and walls cannot but a thin pole or a slit can: so only with `sight_classes=on`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Sight {
     /// Every emitter in front was wholly seen (vacuously true with none in front).
@@ -193,8 +193,8 @@ impl Sight {
     #[must_use]
     pub fn of_class(class: f32) -> Self {
         Self {
-            wholly: class > 1.0 - 1e-3,
-            hidden: class < -1.0 + 1e-3,
+            wholly: class > 1.0 - 1e-5,
+            hidden: class < -1.0 + 1e-5,
         }
     }
 }

@@ -65,6 +65,7 @@ pub const SETTING_KEYS: &[&str] = &[
     "crease_angle",
     "progressive_images",
     "final_gather",
+    "sight_classes",
 ];
 
 /// How form factors are computed.
@@ -146,6 +147,12 @@ pub struct RadiositySettings {
     /// punctual lights is computed per pixel in the display ([`final_gather`]), and the first
     /// pass solves only for the light after its first bounce.
     pub final_gather: bool,
+    /// `sight_classes`: `on`/`off` (default off). On, with the final pass: a pixel whose
+    /// display triangle's three vertices all say their elements saw every emitter wholly (or
+    /// not at all) at the first pass's sample points and corners casts no shadow rays. Faster
+    /// (only penumbrae cast rays) but not conservative: an occluder or a slit smaller than the
+    /// spacing of those points is missed, so it is off unless asked for.
+    pub sight_classes: bool,
 }
 
 impl Default for RadiositySettings {
@@ -165,6 +172,7 @@ impl Default for RadiositySettings {
             crease_angle_deg: 30.0,
             progressive_images: None,
             final_gather: false,
+            sight_classes: false,
         }
     }
 }
@@ -323,8 +331,20 @@ impl RadiositySettings {
                 ));
             }
         };
+        let sight_classes = match settings.get("sight_classes").map(String::as_str) {
+            None | Some("off") => false,
+            Some("on") => true,
+            Some(v) => {
+                return Err(PipelineError::setting(
+                    "sight_classes",
+                    v,
+                    "expected on or off",
+                ));
+            }
+        };
         Ok(Self {
             final_gather,
+            sight_classes,
             progressive_images,
             patch_size,
             element_size,
