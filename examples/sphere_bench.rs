@@ -23,7 +23,7 @@
 //! `--set KEY=VALUE` passes a render setting (e.g. `shadow_map_size=1024`), as the CLI's `--set`.
 //! `--anchor` draws the peers' scenes instead (`examples/anchor_scenes`: `scenes.py`'s sphere and
 //! Cornell box at 1024x1024, with `llvmpipe_raster.py`'s camera, one directional light and
-//! shading), Gouraud and Phong, the frames `../shared/anchors/llvmpipe_raster.py` times.
+//! shading), Gouraud and Phong, the frames the anchor harness's `llvmpipe_raster.py` times.
 //! `--only TEXT` keeps the cases whose label contains TEXT (e.g. `"sphere-1M 1024x1024"`, to
 //! profile one case under `perf record`).
 

@@ -1,6 +1,7 @@
-//! The peers' scenes for `sphere_bench --anchor`: `../shared/anchors/scenes.py`'s 998,284-triangle
-//! UV sphere and 32-triangle Cornell box, with the camera, the one directional light and the
-//! shading constants `../shared/anchors/llvmpipe_raster.py` draws them with (and
+//! The peers' scenes for `sphere_bench --anchor`, built here with nothing read from disk: the
+//! anchor harness's `scenes.py` 998,284-triangle UV sphere and 32-triangle Cornell box, with the
+//! camera, the one directional light and the shading constants its `llvmpipe_raster.py` draws
+//! them with (and
 //! `export_gltf.py` writes as glTF: its `gltfgen` helper is not on these machines, so the
 //! scenes are built here from the same generators), so foley's frame and llvmpipe's draw the
 //! same triangles with the same light.
