@@ -36,6 +36,32 @@ pub struct ShortcutCounts {
 impl ShortcutCounts {
     const FIELDS: usize = 9;
 
+    /// No counts (the thread-local's initial value needs a `const`).
+    const ZERO: Self = Self {
+        quads: 0,
+        quad_samples_lit: 0,
+        quad_samples_dark: 0,
+        span_samples: 0,
+        by_quad: 0,
+        span_lit: 0,
+        span_dark: 0,
+        looked_up: 0,
+        lanes: 0,
+    };
+
+    /// The report's names of the fields, in [`Self::to_array`]'s order.
+    const NAMES: [&'static str; Self::FIELDS] = [
+        "shadow_quads",
+        "shadow_quad_samples_lit",
+        "shadow_quad_samples_dark",
+        "shadow_span_samples",
+        "shadow_span_samples_by_quad",
+        "shadow_span_samples_lit",
+        "shadow_span_samples_dark",
+        "shadow_span_samples_looked_up",
+        "shadow_lane_lookups",
+    ];
+
     fn to_array(self) -> [u64; Self::FIELDS] {
         [
             self.quads,
@@ -89,15 +115,9 @@ impl ShortcutCounts {
     /// `shadow_span_samples`, `shadow_span_samples_by_quad`, `shadow_span_samples_lit`,
     /// `shadow_span_samples_dark`, `shadow_span_samples_looked_up` and `shadow_lane_lookups`.
     pub fn record(&self, counts: &mut RenderCounts) {
-        counts.set("shadow_quads", self.quads);
-        counts.set("shadow_quad_samples_lit", self.quad_samples_lit);
-        counts.set("shadow_quad_samples_dark", self.quad_samples_dark);
-        counts.set("shadow_span_samples", self.span_samples);
-        counts.set("shadow_span_samples_by_quad", self.by_quad);
-        counts.set("shadow_span_samples_lit", self.span_lit);
-        counts.set("shadow_span_samples_dark", self.span_dark);
-        counts.set("shadow_span_samples_looked_up", self.looked_up);
-        counts.set("shadow_lane_lookups", self.lanes);
+        for (name, value) in Self::NAMES.into_iter().zip(self.to_array()) {
+            counts.set(name, value);
+        }
     }
 }
 
@@ -110,17 +130,7 @@ pub struct ShortcutTally {
 thread_local! {
     /// This thread's counts not yet handed over, and the pass they belong to.
     static LOCAL: RefCell<(Option<Arc<ShortcutTally>>, ShortcutCounts)> =
-        const { RefCell::new((None, ShortcutCounts {
-            quads: 0,
-            quad_samples_lit: 0,
-            quad_samples_dark: 0,
-            span_samples: 0,
-            by_quad: 0,
-            span_lit: 0,
-            span_dark: 0,
-            looked_up: 0,
-            lanes: 0,
-        })) };
+        const { RefCell::new((None, ShortcutCounts::ZERO)) };
 }
 
 impl ShortcutTally {
@@ -154,7 +164,7 @@ fn flush(owner: &mut Option<Arc<ShortcutTally>>, local: &mut ShortcutCounts) {
             sum.fetch_add(v, Ordering::Relaxed);
         }
     }
-    *local = ShortcutCounts::default();
+    *local = ShortcutCounts::ZERO;
 }
 
 #[cfg(test)]
