@@ -670,23 +670,23 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
-/// [`single::traverse`] for the closest hit, compiled for the scene's instruction set (with
-/// AVX2 the node test's eight children take one instruction per step; the same operations, so
-/// the same hits); the ray's set-up made inside, on constant axes.
+/// [`single::traverse`] on this thread's walk stack, compiled for the scene's instruction set
+/// (with AVX2 the node test's eight children take one instruction per step; the same
+/// operations, so the same hits); the ray's set-up made inside, on constant axes.
 #[inline(always)]
-fn closest_single_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     scene: &SceneBvh,
     perm: u8,
     ray: &Ray,
     skip: Option<u32>,
     tally: &mut impl Tally,
-) -> Option<Hit> {
+) -> Option<(u32, TriangleHit)> {
     single::with_stack(|stack| {
         scene.isa.run_with(
             #[inline(always)]
             |simd| {
                 let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-                let best = single::traverse::<KX, KY, KZ, false>(
+                single::traverse::<KX, KY, KZ, ANY>(
                     simd,
                     stack,
                     &scene.wide,
@@ -695,14 +695,25 @@ fn closest_single_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
                     ray,
                     skip,
                     tally,
-                );
-                best.map(|(id, h)| Hit {
-                    t: h.t,
-                    triangle: id,
-                    barycentric: h.barycentric,
-                })
+                )
             },
         )
+    })
+}
+
+/// [`single_walk`] for the closest hit.
+#[inline(always)]
+fn closest_single_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
+    scene: &SceneBvh,
+    perm: u8,
+    ray: &Ray,
+    skip: Option<u32>,
+    tally: &mut impl Tally,
+) -> Option<Hit> {
+    single_walk::<KX, KY, KZ, false>(scene, perm, ray, skip, tally).map(|(id, h)| Hit {
+        t: h.t,
+        triangle: id,
+        barycentric: h.barycentric,
     })
 }
 
@@ -724,7 +735,7 @@ fn closest_hit_deep(
     )
 }
 
-/// [`single::traverse`] for any hit, compiled for the scene's instruction set.
+/// [`single_walk`] for any hit.
 #[inline(always)]
 fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     scene: &SceneBvh,
@@ -732,25 +743,7 @@ fn any_hit_dispatch<const KX: usize, const KY: usize, const KZ: usize>(
     ray: &Ray,
     skip: Option<u32>,
 ) -> bool {
-    single::with_stack(|stack| {
-        scene.isa.run_with(
-            #[inline(always)]
-            |simd| {
-                let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-                single::traverse::<KX, KY, KZ, true>(
-                    simd,
-                    stack,
-                    &scene.wide,
-                    &scene.leaves,
-                    &pre,
-                    ray,
-                    skip,
-                    &mut (),
-                )
-                .is_some()
-            },
-        )
-    })
+    single_walk::<KX, KY, KZ, true>(scene, perm, ray, skip, &mut ()).is_some()
 }
 
 /// [`each_hit_axes`] compiled for the scene's instruction set, as [`closest_hit_dispatch`].
