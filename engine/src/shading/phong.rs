@@ -447,4 +447,4 @@ pub fn rasterize_phong_composited<const DEPTH_CUE: bool>(mut inputs: PhongInputs
 
 #[cfg(test)]
 #[path = "phong_tests.rs"]
-mod tests;
+pub(crate) mod tests;

@@ -84,8 +84,8 @@ fn world() -> WorldBatch {
     }
 }
 
-/// A point light and a directional one.
-fn punctual() -> Vec<LightSource> {
+/// A point light and a directional one (also the textured split's test lights).
+pub(crate) fn punctual() -> Vec<LightSource> {
     let light = |kind, position, frame_z: Vec3| LightSource {
         kind,
         position,

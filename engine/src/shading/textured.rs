@@ -383,15 +383,7 @@ pub fn split_illumination(
     ambient: Vec3,
     (lights, maps): (&SceneLights, Option<&ShadowMaps>),
 ) -> (Vec3, Vec3) {
-    let mut base = *model;
-    base.kd_od *= color;
-    base.ka_od *= color;
-    base.emission = Vec3::ZERO;
-    let diffuse = LocalModel {
-        ks_os: Vec3::ZERO,
-        has_specular: false,
-        ..base
-    };
+    let (base, diffuse) = split_models(model, color);
     if model.has_specular && !maps.is_some_and(ShadowMaps::is_active) && lights.area_batch.is_none()
     {
         // Unshadowed (no active map: `illuminate_scene` then) and no batched area samples: both
@@ -414,6 +406,21 @@ pub fn split_illumination(
         Vec3::ZERO
     };
     (modulated, rest)
+}
+
+/// The models [`split_illumination`] lights with: `model` times the vertex colour without
+/// L_e, and its diffuse part (no specular term).
+fn split_models(model: &LocalModel, color: Vec3) -> (LocalModel, LocalModel) {
+    let mut base = *model;
+    base.kd_od *= color;
+    base.ka_od *= color;
+    base.emission = Vec3::ZERO;
+    let diffuse = LocalModel {
+        ks_os: Vec3::ZERO,
+        has_specular: false,
+        ..base
+    };
+    (base, diffuse)
 }
 
 /// Lighting (textured Gouraud): as [`super::gouraud::light_vertices`], each vertex's light
@@ -698,40 +705,17 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
 
 #[cfg(test)]
 mod tests {
-    use glam::Mat3;
-
     use super::*;
-    use crate::lighting::{LightKind, LightSource, illuminate_scene};
-    use crate::scene::{Attenuation, Flaps, Material, SpecularModel};
+    use crate::lighting::illuminate_scene;
+    use crate::scene::{Material, SpecularModel};
 
     #[test]
     fn one_pass_split_gives_the_two_illuminations_bits() {
         // The one-pass split (unshadowed, no area batch) against what two passes give: the
         // part O_d multiplies and the rest, bit for bit, over normals turning past the
         // lights' horizons (N.L <= 0 drops a light from both parts).
-        let light = |kind, position, frame_z: Vec3| LightSource {
-            kind,
-            position,
-            frame: Mat3::from_cols(Vec3::X, Vec3::Y, frame_z),
-            intensity: Vec3::new(4.0, 3.0, 2.0),
-            attenuation: Attenuation::InverseSquare,
-            p: 0.0,
-            cos_cone: None,
-            smooth: None,
-            flaps: Flaps::default(),
-            one_sided: false,
-            shadows: false,
-            emitter: None,
-        };
         let lights = SceneLights {
-            punctual: vec![
-                light(LightKind::Point, Vec3::new(0.5, 3.0, 1.0), Vec3::Z),
-                light(
-                    LightKind::Directional,
-                    Vec3::ZERO,
-                    Vec3::new(0.3, -1.0, -0.2).normalize(),
-                ),
-            ],
+            punctual: crate::shading::phong::tests::punctual(),
             area: Vec::new(),
             area_batch: None,
             emitters: Vec::new(),
@@ -747,15 +731,7 @@ mod tests {
                 ..Material::default()
             });
             assert!(model.has_specular);
-            let mut base = model;
-            base.kd_od *= color;
-            base.ka_od *= color;
-            base.emission = Vec3::ZERO;
-            let diffuse = LocalModel {
-                ks_os: Vec3::ZERO,
-                has_specular: false,
-                ..base
-            };
+            let (base, diffuse) = split_models(&model, color);
             for k in 0..200 {
                 let a = k as f32 * 0.0314;
                 let point = SurfacePoint {
