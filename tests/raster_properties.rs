@@ -4,7 +4,7 @@
 
 use foley::engine::glam::{Mat4, Vec3};
 use foley::engine::raster::{
-    ClipBatch, DepthFromClip, Derivatives, RasterParams, ViewTriangle, Visibility,
+    ClipBatch, DepthFromClip, Derivatives, Interpolated, RasterParams, ViewTriangle, Visibility,
     clip_triangles_in_batch, map_to_viewport, rasterize,
 };
 use foley::engine::scene::{Camera, Projection};
@@ -61,6 +61,7 @@ fn render(triangles: &[[(Vec3, [f32; 3]); 3]], affine: bool) -> Vec<Vec3> {
         affine,
         depth_cue: None,
         derivatives: Derivatives::NONE,
+        interpolated: Interpolated::ALL,
         visibility: Visibility::ZBuffer,
     };
     let mut color = vec![Vec3::ZERO; (SIZE * SIZE) as usize];

@@ -101,6 +101,9 @@ pub struct WorldBatch {
     pub uvs1: Vec<Vec2>,
     /// Vertex colours (white where the mesh has none).
     pub colors: Vec<Vec3>,
+    /// No mesh has vertex colours (`colors` is all white), so shading may leave them out.
+    /// `false` claims nothing.
+    pub colors_all_white: bool,
     /// Triangles as batch vertex indices, counter-clockwise from the front.
     pub triangles: Vec<[u32; 3]>,
     /// Object of each triangle.
@@ -268,6 +271,7 @@ pub fn transform_to_world(
     b.uvs.clear();
     b.uvs1.clear();
     b.colors.clear();
+    b.colors_all_white = true;
     b.triangles.clear();
     b.triangle_object.clear();
     b.objects.clear();
@@ -328,6 +332,7 @@ pub fn transform_to_world(
         }
         if data.colors.len() == data.positions.len() {
             b.colors.extend_from_slice(&data.colors);
+            b.colors_all_white = false;
         } else {
             b.colors.resize(b.positions.len(), Vec3::ONE);
         }

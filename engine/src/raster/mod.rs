@@ -7,6 +7,7 @@
 //! normal for Phong, radiosity for its display), as euc is over its weighted-sum trait.
 
 pub mod clip;
+mod interpolated;
 pub mod painter;
 pub mod sampling;
 pub mod stages;
@@ -18,8 +19,8 @@ pub mod viewport;
 pub use clip::{ClipBatch, ClipCounts, ViewTriangle, clip_triangles_in_batch, outcode};
 pub use sampling::sample_offsets;
 pub use tiles::{
-    Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize,
-    rasterize_spans, store_lanes,
+    Derivatives, Fragment, Interpolated, LANES, RasterCounts, RasterParams, Span, Visibility,
+    rasterize, rasterize_spans, store_lanes,
 };
 pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};
 pub use viewport::{DepthFromClip, ScreenVertex, map_to_viewport};

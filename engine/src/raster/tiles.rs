@@ -16,6 +16,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::clip::ViewTriangle;
+pub use super::interpolated::Interpolated;
 use super::sampling::sample_offsets;
 use super::stream::{fence, stream_copy};
 use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
@@ -53,6 +54,9 @@ pub struct RasterParams {
     /// Which attributes also get their screen-space derivatives (the texture coordinates:
     /// computing them for the whole payload cost a textured span more than its filtering).
     pub derivatives: Derivatives,
+    /// Which attributes the spans interpolate ([`Interpolated::ALL`]: the whole payload); the
+    /// shader reads no other.
+    pub interpolated: Interpolated,
     /// Visibility: the z-buffer, or list priority (the painter's algorithm: triangles arrive back
     /// to front and each covered sample takes the latest one, no depth compared).
     pub visibility: Visibility,
@@ -957,7 +961,7 @@ where
                     .expect("a visible triangle has a setup");
                 let v = tri.v.map(|i| &vertices[i as usize]);
                 let a = tri.a.map(|i| &attrs[i as usize]);
-                Planes::new(setup, &v, &a, origin, params.affine)
+                Planes::new(setup, &v, &a, origin, params)
             });
             let (mut dx, mut dy) = ([0.0f32; LANES], [0.0f32; LANES]);
             if spp == 1 {
@@ -1292,9 +1296,9 @@ impl<const N: usize> Planes<N> {
         v: &[&ScreenVertex; 3],
         a: &[&[f32; N]; 3],
         origin: (i64, i64),
-        affine: bool,
+        params: &RasterParams,
     ) -> Self {
-        let inv_w = if affine {
+        let inv_w = if params.affine {
             [1.0; 3]
         } else {
             [v[0].inv_w, v[1].inv_w, v[2].inv_w]
@@ -1302,7 +1306,7 @@ impl<const N: usize> Planes<N> {
         let basis = setup.basis(origin);
         let mut attrs = [(0.0, 0.0, 0.0); N];
         let (mut lo, mut hi) = ([0.0; N], [0.0; N]);
-        for k in 0..N {
+        for k in (0..N).filter(|&k| params.interpolated.contains(k)) {
             let values = [a[0][k], a[1][k], a[2][k]];
             attrs[k] = basis.plane([0, 1, 2].map(|i| values[i] * inv_w[i]));
             lo[k] = values[0].min(values[1]).min(values[2]);
@@ -1318,9 +1322,9 @@ impl<const N: usize> Planes<N> {
         }
     }
 
-    /// Attributes, view depth and (for the `derivatives` range) screen-space derivatives per pixel of
-    /// `pixel` fixed-point units, at offsets (dx, dy) from the tile origin, into `span`, lane
-    /// by lane. Attributes are clamped to the corners' range: rounding can neither leave it
+    /// Attributes (those of `params.interpolated`), view depth and (for the `derivatives`
+    /// range) screen-space derivatives per pixel of `pixel` fixed-point units, at offsets
+    /// (dx, dy) from the tile origin, into `span`, lane by lane. Attributes are clamped to the corners' range: rounding can neither leave it
     /// (no negative radiance) nor disturb a constant attribute. Derivatives (of the unclamped
     /// attributes) use the quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so
     /// they stay right at edge pixels where a finite difference would step outside.
@@ -1335,6 +1339,12 @@ impl<const N: usize> Planes<N> {
         pixel: f32,
     ) {
         let derivatives = params.derivatives;
+        debug_assert!(
+            params
+                .interpolated
+                .contains_all(derivatives.first..derivatives.end),
+            "derivatives of attributes not interpolated"
+        );
         let eval = |p: (f32, f32, f32), l: usize| p.0 + p.1 * dx[l] + p.2 * dy[l];
         let mut r = [0.0f32; LANES];
         for (l, r) in r.iter_mut().enumerate() {
@@ -1343,6 +1353,9 @@ impl<const N: usize> Planes<N> {
             *r = if w > 0.0 { 1.0 / w } else { 0.0 };
         }
         for k in 0..N {
+            if !params.interpolated.contains(k) {
+                continue;
+            }
             let (lo, hi) = (self.lo[k], self.hi[k]);
             for l in 0..LANES {
                 let a = eval(self.attrs[k], l) * r[l];
@@ -1382,6 +1395,7 @@ mod tests {
             affine: false,
             depth_cue: None,
             derivatives: Derivatives::NONE,
+            interpolated: Interpolated::ALL,
             visibility: Visibility::ZBuffer,
         }
     }
@@ -1715,6 +1729,65 @@ mod tests {
             // The view depth was interpolated (a / view_depth finite everywhere).
             assert!(baseline.iter().all(|c| f32::from_bits(c[0]).is_finite()));
             let first = baseline.iter().zip(&with_avx2).position(|(a, b)| a != b);
+            assert_eq!(first, None, "spp {spp}: first pixel that differs");
+        }
+    }
+
+    #[test]
+    fn interpolating_a_subset_gives_those_attributes_bits() {
+        // Attributes 0 and 2..4 (derivatives of 2..4) of a perspective mesh at 1 and 4 spp:
+        // each pixel's values and derivatives are those of the whole payload's run.
+        let (mut verts, tris) = jittered_mesh();
+        for (i, v) in verts.iter_mut().enumerate() {
+            v.inv_w = 0.2 + (i % 7) as f32 * 0.1;
+        }
+        let attrs: Vec<[f32; 5]> = (0..verts.len())
+            .map(|i| {
+                let x = i as f32;
+                [
+                    0.01 * x,
+                    (i % 5) as f32,
+                    0.3 * x.sin(),
+                    2.0 - 0.02 * x,
+                    x.cos(),
+                ]
+            })
+            .collect();
+        let tris: Vec<ViewTriangle> = tris
+            .into_iter()
+            .map(|t| ViewTriangle { a: t.v, ..t })
+            .collect();
+        let subset = Interpolated::of(0..1).with(2..4);
+        for spp in [1, 4] {
+            let run = |interpolated: Interpolated| {
+                let p = RasterParams {
+                    derivatives: Derivatives::of(2..4),
+                    interpolated,
+                    ..params(100, 100, spp)
+                };
+                let mut out = vec![[0u32; 6]; 100 * 100 * 2];
+                let mut color = vec![Vec3::ZERO; 100 * 100];
+                let cells = std::sync::Mutex::new(&mut out);
+                rasterize(
+                    &verts,
+                    &attrs,
+                    &tris,
+                    &p,
+                    |f| {
+                        let values = [
+                            f.attrs[0], f.attrs[2], f.attrs[3], f.ddx[2], f.ddy[3], f.ddx[3],
+                        ];
+                        let at = (f.y * 100 + f.x) as usize * 2 + usize::from(f.back);
+                        cells.lock().unwrap()[at] = values.map(f32::to_bits);
+                        Vec3::ZERO
+                    },
+                    &mut color,
+                );
+                out
+            };
+            let (whole, part) = (run(Interpolated::ALL), run(subset));
+            assert!(whole.iter().filter(|c| **c != [0; 6]).count() > 5000);
+            let first = whole.iter().zip(&part).position(|(a, b)| a != b);
             assert_eq!(first, None, "spp {spp}: first pixel that differs");
         }
     }

@@ -8,7 +8,7 @@ use crate::batch::WorldBatch;
 use crate::display::overflow::{DisplayWritten, mark_display_written};
 use crate::raster::stages::ViewBatch;
 use crate::raster::tiles::{CounterFaces, rasterize_spans_and_display};
-use crate::raster::{Derivatives, RasterParams, Span, Visibility, store_lanes};
+use crate::raster::{Derivatives, Interpolated, RasterParams, Span, Visibility, store_lanes};
 use crate::report::RenderCounts;
 use crate::scene::{DepthCue, Framebuffer, Overflow, RenderSettings, View};
 
@@ -28,6 +28,7 @@ pub fn raster_params<const DEPTH_CUE: bool>(
         affine: settings.affine,
         depth_cue: if DEPTH_CUE { cue.copied() } else { None },
         derivatives: Derivatives::NONE,
+        interpolated: Interpolated::ALL,
         visibility: Visibility::ZBuffer,
     }
 }

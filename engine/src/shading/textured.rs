@@ -27,7 +27,7 @@ use crate::lighting::{
 };
 use crate::par;
 use crate::raster::stages::ViewBatch;
-use crate::raster::{Derivatives, LANES, Span, Visibility};
+use crate::raster::{Derivatives, Interpolated, LANES, Span, Visibility};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
 use crate::shadow::{
@@ -47,9 +47,16 @@ pub const DETAIL_ATTRIBUTES: usize = 16;
 /// it does not (3..6), uv set 0 (6..8), uv set 1 (8..10), object-space point (10..13).
 pub const COLOR_DETAIL_ATTRIBUTES: usize = 13;
 
-/// Where both uv sets sit in [`DETAIL_ATTRIBUTES`] and [`COLOR_DETAIL_ATTRIBUTES`] alike: the
+/// Where the uv sets sit in [`DETAIL_ATTRIBUTES`] and [`COLOR_DETAIL_ATTRIBUTES`] alike: the
 /// attributes whose screen-space derivatives span the footprint.
 const UV_ATTRIBUTES: std::ops::Range<usize> = 6..10;
+/// Set 0, then set 1, within [`UV_ATTRIBUTES`].
+const UV_SETS: [std::ops::Range<usize>; 2] = [6..8, 8..10];
+/// The Gouraud and flat payload's object-space point.
+const COLOR_OBJECT_POINT: std::ops::Range<usize> = 10..13;
+/// The Phong payload's vertex colour and object-space point.
+const DETAIL_COLOR: std::ops::Range<usize> = 10..13;
+const DETAIL_OBJECT_POINT: std::ops::Range<usize> = 13..16;
 
 /// The `--set texture_filter` setting (default anisotropic; validated by the CLI).
 #[must_use]
@@ -131,34 +138,68 @@ pub fn attach_surface_detail(
     );
 }
 
+/// Which uv sets (`[set 0, set 1]`) some map of the scene reads.
+fn uv_sets_read(world: &WorldBatch) -> [bool; 2] {
+    let mut read = [false; 2];
+    for map in world
+        .source_materials
+        .iter()
+        .flat_map(|m| m.textures.maps())
+    {
+        read[usize::from(map.tex_coord.min(1))] = true;
+    }
+    read
+}
+
+/// Whether some material has a solid texture (which reads the object-space point).
+fn any_solid(world: &WorldBatch) -> bool {
+    world
+        .source_materials
+        .iter()
+        .any(|m| m.textures.solid.is_some())
+}
+
 /// The uv attributes whose screen-space derivatives the spans need: none for point sampling
 /// (a nearest texel has no footprint) unless `per_pixel_bumps` and a bump or normal map
-/// needs the footprint for its differences; set 0 alone unless some map reads set 1 (each
+/// needs the footprint for its differences; else those of the sets some map reads (each
 /// attribute's derivatives cost the span's interpolation two more planes).
 fn footprint_derivatives(
     world: &WorldBatch,
     filter: TextureFilter,
     per_pixel_bumps: bool,
 ) -> Derivatives {
-    let textures = || world.source_materials.iter().map(|m| &m.textures);
-    let bumps = per_pixel_bumps && textures().any(SurfaceTextures::bump_mapped);
+    let bumps = per_pixel_bumps
+        && world
+            .source_materials
+            .iter()
+            .any(|m| m.textures.bump_mapped());
     if filter == TextureFilter::Nearest && !bumps {
         return Derivatives::NONE;
     }
-    let second = textures().any(|t| {
-        [&t.base_color, &t.emissive, &t.occlusion]
-            .into_iter()
-            .flatten()
-            .chain(t.bump.as_ref().map(|b| &b.map))
-            .chain(t.normal.as_ref().map(|n| &n.map))
-            .any(|m| m.tex_coord >= 1)
-    });
-    let end = if second {
-        UV_ATTRIBUTES.end
+    match uv_sets_read(world) {
+        [false, false] => Derivatives::NONE,
+        [first, second] => {
+            Derivatives::of(UV_SETS[usize::from(!first)].start..UV_SETS[usize::from(second)].end)
+        }
+    }
+}
+
+/// The attributes of the textured payloads that some material reads (the spans interpolate
+/// no other): the lighting's (Gouraud's two parts, Phong's position and normal, `0..6` in
+/// both), the uv sets the maps read, the vertex colour (Phong) unless every vertex is white,
+/// and the object-space point only for solid textures. The derivatives' range
+/// ([`footprint_derivatives`]) lies within these.
+fn detail_interpolated(world: &WorldBatch, phong: bool) -> Interpolated {
+    let [set0, set1] = uv_sets_read(world);
+    let uvs = Interpolated::of(0..6)
+        .with_if(set0, UV_SETS[0].clone())
+        .with_if(set1, UV_SETS[1].clone());
+    if phong {
+        uvs.with_if(!world.colors_all_white, DETAIL_COLOR)
+            .with_if(any_solid(world), DETAIL_OBJECT_POINT)
     } else {
-        UV_ATTRIBUTES.start + 2
-    };
-    Derivatives::of(UV_ATTRIBUTES.start..end)
+        uvs.with_if(any_solid(world), COLOR_OBJECT_POINT)
+    }
 }
 
 /// The footprints of both uv sets at every lane, the attributes starting at `at`; derivatives
@@ -224,6 +265,8 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
     params.visibility = visibility;
     let filter = texture_filter(&inputs.settings);
     params.derivatives = footprint_derivatives(&inputs.world, filter, true);
+    params.interpolated = detail_interpolated(&inputs.world, true);
+    let colored = !inputs.world.colors_all_white;
     let scale = 1.0 / (params.spp as f32).sqrt();
     let ambient = inputs.ambient.map_or(Vec3::ZERO, |a| a.0);
     let (view, world, lights, batch, counts) = (
@@ -267,7 +310,10 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                     textures,
                     filter,
                     &sets,
-                    (Some(&[a[10], a[11], a[12]]), &[a[13], a[14], a[15]]),
+                    (
+                        colored.then_some(&[a[10], a[11], a[12]]),
+                        &[a[13], a[14], a[15]],
+                    ),
                     out.len(),
                 );
                 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
@@ -660,6 +706,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
         raster_params::<DEPTH_CUE>(&inputs.view, &inputs.settings, inputs.cue.as_deref());
     let filter = texture_filter(&inputs.settings);
     params.derivatives = footprint_derivatives(&inputs.world, filter, false);
+    params.interpolated = detail_interpolated(&inputs.world, false);
     let scale = 1.0 / (params.spp as f32).sqrt();
     let (world, batch, counts) = (&*inputs.world, &*inputs.batch, &mut *inputs.counts);
     record_texture_counts(world, counts);

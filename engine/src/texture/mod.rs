@@ -122,13 +122,17 @@ impl SurfaceTextures {
         self.bump.is_some() || self.normal.is_some()
     }
 
-    /// The distinct textures, each once.
-    pub fn textures(&self) -> impl Iterator<Item = &Arc<Texture>> {
+    /// Every map that samples a texture image.
+    pub fn maps(&self) -> impl Iterator<Item = &TextureMap> {
         [&self.base_color, &self.emissive, &self.occlusion]
             .into_iter()
             .flatten()
             .chain(self.bump.as_ref().map(|b| &b.map))
             .chain(self.normal.as_ref().map(|n| &n.map))
-            .map(|m| &m.texture)
+    }
+
+    /// The textures of [`Self::maps`] (one per map: a texture two maps share comes twice).
+    pub fn textures(&self) -> impl Iterator<Item = &Arc<Texture>> {
+        self.maps().map(|m| &m.texture)
     }
 }

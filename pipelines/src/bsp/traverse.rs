@@ -287,6 +287,7 @@ mod tests {
             affine: false,
             depth_cue: None,
             derivatives: foley_engine::raster::Derivatives::NONE,
+            interpolated: foley_engine::raster::Interpolated::ALL,
             visibility: Visibility::ListPriority,
         };
         let mut color = vec![Vec3::ZERO; (w * h) as usize];

@@ -9,7 +9,9 @@ use bevy_ecs::prelude::*;
 use foley_engine::batch::WorldBatch;
 use foley_engine::raster::clip::{ClipBatch, ViewTriangle, clip_triangles_in_batch};
 use foley_engine::raster::stages::{ViewBatch, box_outside_view_volume};
-use foley_engine::raster::{Derivatives, RasterParams, Visibility, map_to_viewport, rasterize};
+use foley_engine::raster::{
+    Derivatives, Interpolated, RasterParams, Visibility, map_to_viewport, rasterize,
+};
 use foley_engine::raster::{LANES, Span};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{DepthCue, RenderSettings, View};
@@ -174,6 +176,7 @@ pub fn preview_image(
         affine: settings.affine,
         depth_cue: None,
         derivatives: Derivatives::NONE,
+        interpolated: Interpolated::ALL,
         visibility: Visibility::ZBuffer,
     };
     rasterize(
