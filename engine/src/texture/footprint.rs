@@ -105,7 +105,9 @@ pub fn sample_footprint(
     }
     // Taps along the major axis, each filtering a square of the minor side (or of
     // major / MAX_ANISOTROPY when the footprint is thinner than that).
-    let taps = tap_count(major, minor) as u32;
+    let taps = (major / minor.max(1e-6))
+        .ceil()
+        .clamp(1.0, MAX_ANISOTROPY as f32) as u32;
     let width = major / taps as f32;
     let step = axis / taps as f32;
     let half = half_box(step * size, across);
@@ -116,24 +118,6 @@ pub fn sample_footprint(
         sum += trilinear(texture, sampler, start + k as f32 * step, level, half);
     }
     sum / taps as f32
-}
-
-/// How much longer than wide a footprint may be per tap before one more tap is taken: one
-/// square tap filters a footprint up to 1.25 times longer than wide, where the next integer
-/// above the ratio gave every slightly stretched footprint two taps half as wide as its minor
-/// side (twice the lookups). Each tap's square is then `major / taps`, within 0.63..=1.25
-/// times the minor side (0.5..=1 with the plain ceiling): never sharper than before, at most
-/// a quarter blurrier across.
-pub const ANISOTROPY_SLACK: f32 = 0.25;
-
-/// Taps along an anisotropic footprint's `major` side (base-level texels, finite) with
-/// `minor` across: `ceil(major / minor - ANISOTROPY_SLACK)` within `1..=MAX_ANISOTROPY`, as f32
-/// (an integer).
-#[inline(always)]
-pub(crate) fn tap_count(major: f32, minor: f32) -> f32 {
-    (major / minor.max(1e-6) - ANISOTROPY_SLACK)
-        .ceil()
-        .clamp(1.0, MAX_ANISOTROPY as f32)
 }
 
 /// Half the sides of the box bounding the parallelogram spanned by `a` and `b` (texels).
@@ -383,31 +367,6 @@ mod tests {
         }
         assert_eq!(level_of(&t, 4.0 * 2f32.powf(0.1)), Some((2, 0.0)));
         assert_eq!(level_of(&t, 4.0 * 2f32.powf(0.9)), Some((3, 0.0)));
-    }
-
-    #[test]
-    fn taps_follow_the_ratio_past_the_slack() {
-        // Up to 1.25 times longer than wide: one tap; then one more per unit of the ratio past
-        // the slack; never more than MAX_ANISOTROPY, never none (a zero-width side too).
-        for (major, minor, taps) in [
-            (4.0, 4.0, 1.0),
-            (5.0, 4.0, 1.0),
-            (5.2, 4.0, 2.0),
-            (9.0, 4.0, 2.0),
-            (9.2, 4.0, 3.0),
-            (40.0, 1.0, 16.0),
-            (3.0, 0.0, 16.0),
-        ] {
-            assert_eq!(tap_count(major, minor), taps, "{major} x {minor}");
-        }
-        // Each tap's square (major / taps) is never narrower than with ceil(ratio) taps and at
-        // most a quarter wider than the minor side.
-        for k in 0..2000 {
-            let ratio = 1.0 + k as f32 * 0.0075;
-            let width = ratio / tap_count(ratio, 1.0);
-            assert!(width >= ratio / ratio.ceil(), "{ratio}: {width}");
-            assert!(width <= 1.25 + 1e-6, "{ratio}: {width}");
-        }
     }
 
     #[test]

@@ -11,7 +11,7 @@
 
 use glam::{Vec2, Vec4};
 
-use super::footprint::{TextureFilter, level_parts, sample_footprint, tap_count};
+use super::footprint::{MAX_ANISOTROPY, TextureFilter, level_parts, sample_footprint};
 use super::image::{MipLevel, Texture};
 use super::sampler::{Sampler, Wrap, floor, integral_to_i32};
 use super::{Footprint, TextureMap, UvTransform};
@@ -208,7 +208,13 @@ fn filter_lanes(
             // Not finite: magnified (level 0 alone, one tap at the centre).
             let finite = major.is_finite();
             let spread = finite && anisotropic && major > 1.0;
-            let n = if spread { tap_count(major, minor) } else { 1.0 };
+            let n = if spread {
+                (major / minor.max(1e-6))
+                    .ceil()
+                    .clamp(1.0, MAX_ANISOTROPY as f32)
+            } else {
+                1.0
+            };
             for c in 0..2 {
                 let step = axis[c] / n;
                 let start = f.uv[c][l] - 0.5 * axis[c] + 0.5 * step;
