@@ -20,7 +20,7 @@ use foley_engine::recipe::{Recipe, StageClock};
 use foley_engine::report::RenderCounts;
 use foley_engine::scene::{Ambient, Overflow, RenderSettings, View};
 use foley_engine::shading::phong::PHONG_ATTRIBUTES;
-use foley_engine::shadow::{ShadowMaps, ShadowMethod, ShadowSettings, ShadowVolumes};
+use foley_engine::shadow::{ShadowFilter, ShadowMaps, ShadowMethod, ShadowSettings, ShadowVolumes};
 
 /// The pipelines, by their CLI names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -200,10 +200,12 @@ pub fn configure(pipeline: PipelineName, world: &mut World) -> Result<(), Pipeli
 }
 
 /// The `--set` keys of the local pipelines' shadows: `shadows` (`map`, `volume`, `svbsp` or
-/// `off`; default `svbsp` for `bsp-phong`, `map` for the z-buffer pipelines) and `shadow_map_size` (texels across a single face, default 2048).
-pub const SHADOW_SETTING_KEYS: &[&str] = &["shadows", "shadow_map_size"];
+/// `off`; default `svbsp` for `bsp-phong`, `map` for the z-buffer pipelines), `shadow_map_size`
+/// (texels across a single face, default 2048) and `shadow_area_filter` (`nearest`, the
+/// default, or `bilinear`: how an area-light sample's map is read).
+pub const SHADOW_SETTING_KEYS: &[&str] = &["shadows", "shadow_map_size", "shadow_area_filter"];
 
-/// Reads `shadows` and `shadow_map_size` into [`ShadowSettings`].
+/// Reads `shadows`, `shadow_map_size` and `shadow_area_filter` into [`ShadowSettings`].
 fn configure_shadows(
     world: &mut World,
     s: &std::collections::BTreeMap<String, String>,
@@ -235,7 +237,16 @@ fn configure_shadows(
         |v| (ShadowSettings::MIN_MAP_SIZE..=ShadowSettings::MAX_MAP_SIZE).contains(v),
         "an integer in 16..=16384",
     )?;
-    world.insert_resource(ShadowSettings { map_size });
+    let area_filter = match s.get("shadow_area_filter") {
+        None => ShadowSettings::default().area_filter,
+        Some(v) => ShadowFilter::from_name(v).ok_or_else(|| {
+            PipelineError::setting("shadow_area_filter", v, "expected nearest or bilinear")
+        })?,
+    };
+    world.insert_resource(ShadowSettings {
+        map_size,
+        area_filter,
+    });
     Ok(())
 }
 

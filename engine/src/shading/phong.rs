@@ -329,7 +329,7 @@ pub(crate) fn area_sum_shadowed_decided(
         position,
         normal,
         #[inline(always)]
-        |k, n_dot_d, d2, s| {
+        |k, (n_dot_d, d2), weighted, s| {
             if !lights.area[k].shadows {
                 return;
             }
@@ -344,10 +344,8 @@ pub(crate) fn area_sum_shadowed_decided(
                 return;
             }
             let mut n_dot_l = [0.0f32; LANES];
-            let mut facing = 0u32;
             for l in 0..LANES {
                 n_dot_l[l] = n_dot_d[l] / d2[l].sqrt();
-                facing |= u32::from(n_dot_d[l] > 0.0) << l;
             }
             let lanes = ShadowLanes {
                 point: position,
@@ -355,7 +353,8 @@ pub(crate) fn area_sum_shadowed_decided(
                 n_dot_l: &n_dot_l,
                 source,
             };
-            maps.visibility_lanes(first + k, &lanes, facing & valid, s, tally);
+            // Only the lanes the sample lights (weight above 0) are looked up.
+            maps.visibility_lanes(first + k, &lanes, weighted & valid, s, tally);
         },
     )
 }

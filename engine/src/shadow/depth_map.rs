@@ -33,6 +33,49 @@ pub const MAX_SLOPE: f32 = 10.0;
 /// Relative depth bias for f32 rounding of the depth planes (the scene's scale drops out).
 pub(super) const RELATIVE_BIAS: f32 = 1e-5;
 
+/// How the depth test's taps are read and weighted (percentage-closer filtering, Reeves,
+/// Salesin and Cook 1987).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ShadowFilter {
+    /// The 2x2 texels around the point, weighted bilinearly (4 taps): the hard lights'
+    /// filter, so one shadow edge is not a staircase of texels.
+    #[default]
+    Bilinear,
+    /// The one texel holding the point (1 tap): an area sample's, whose hard edge is one of
+    /// the 16 the penumbra averages (their offsets blur the texels' steps as a filter would).
+    Nearest,
+}
+
+impl ShadowFilter {
+    /// How far (texels, per axis) the taps lie from the point's texel coordinates.
+    #[must_use]
+    pub fn footprint(self) -> f32 {
+        match self {
+            Self::Bilinear => 1.0,
+            Self::Nearest => 0.5,
+        }
+    }
+
+    /// The `--set shadow_area_filter=` value.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bilinear => "bilinear",
+            Self::Nearest => "nearest",
+        }
+    }
+
+    /// The filter named `s`, if known.
+    #[must_use]
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "bilinear" => Some(Self::Bilinear),
+            "nearest" => Some(Self::Nearest),
+            _ => None,
+        }
+    }
+}
+
 /// How a face maps the light's frame to its clip space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum FaceProjection {
@@ -80,6 +123,8 @@ pub struct DepthFace {
     /// The surface nearest the light per tile, and how near ([`TileOwners`]), for the
     /// shortcuts of [`DepthFace::visibility_lanes`]; `None` before drawing or for a wide face.
     pub owners: Option<TileOwners>,
+    /// How the depth test reads its taps (set before drawing: the owners' reach depends on it).
+    pub filter: ShadowFilter,
 }
 
 impl DepthFace {
@@ -101,6 +146,7 @@ impl DepthFace {
             seamless: false,
             transmittance: None,
             owners: None,
+            filter: ShadowFilter::Bilinear,
         }
     }
 
@@ -251,9 +297,9 @@ impl DepthFace {
     }
 
     /// The fraction of the light that reaches world point `p` (unit `normal` on the lit side,
-    /// `n_dot_l = N.L > 0`) past this face's occluders: 2x2 percentage-closer filtering of the
-    /// depth test, weighted bilinearly. Points outside the face, or nearer the light than its
-    /// near plane, are lit.
+    /// `n_dot_l = N.L > 0`) past this face's occluders: percentage-closer filtering of the
+    /// depth test by [`Self::filter`] (2x2 taps weighted bilinearly, or the one nearest).
+    /// Points outside the face, or nearer the light than its near plane, are lit.
     #[must_use]
     #[inline]
     pub fn visibility(&self, p: Vec3, normal: Vec3, n_dot_l: f32) -> f32 {
@@ -301,13 +347,23 @@ impl DepthFace {
         ))
     }
 
-    /// The 2x2 taps around texel coordinates `(fx, fy)` (>= -0.5), weighted bilinearly;
-    /// `tap(texel index)` is the test at one texel.
+    /// The taps around texel coordinates `(fx, fy)` (>= -0.5) by [`Self::filter`]: the 2x2
+    /// weighted bilinearly, or the one holding the point; `tap(texel index)` is the test at
+    /// one texel.
     #[inline]
     pub(super) fn filter<T>(&self, fx: f32, fy: f32, tap: impl Fn(usize) -> T) -> T
     where
         T: Copy + Add<Output = T> + Mul<f32, Output = T>,
     {
+        if self.filter == ShadowFilter::Nearest {
+            // floor(f + 1/2) by truncation (f + 1/2 >= 0).
+            let last = self.size as usize - 1;
+            let (x, y) = (
+                ((fx + 0.5) as usize).min(last),
+                ((fy + 0.5) as usize).min(last),
+            );
+            return tap(y * (last + 1) + x);
+        }
         // floor by truncation: fx, fy >= -0.5 here, so +1 keeps them positive (without SSE4.1,
         // `floor` is a call into libm, 6% of a shadowed frame).
         let (x0, y0) = ((fx + 1.0) as i32 - 1, (fy + 1.0) as i32 - 1);
@@ -411,8 +467,27 @@ impl DepthFace {
             fx[l] = ((x.clamp(-1.0, 1.0) + 1.0) * 0.5 * size - 0.5).max(-0.5);
             fy[l] = ((1.0 - y.clamp(-1.0, 1.0)) * 0.5 * size - 0.5).max(-0.5);
         }
-        // Pass 2: the depth test at the four texels around each lane's point.
         let last = self.size as usize - 1;
+        if self.filter == ShadowFilter::Nearest {
+            // Pass 2 alone: the depth test at the texel holding each lane's point.
+            for l in 0..LANES {
+                let (x, y) = (
+                    ((fx[l] + 0.5) as usize).min(last),
+                    ((fy[l] + 0.5) as usize).min(last),
+                );
+                let occluder = self.closeness[y * (last + 1) + x];
+                let v = if inside[l] && occluder > c[l] {
+                    0.0
+                } else {
+                    1.0
+                };
+                if mask & (1 << l) != 0 {
+                    s[l] = v;
+                }
+            }
+            return;
+        }
+        // Pass 2: the depth test at the four texels around each lane's point.
         let mut lit = [[0.0f32; 4]; LANES];
         for l in 0..LANES {
             // floor by truncation (fx, fy >= -0.5): without SSE4.1 `floor` is a libm call.
@@ -483,7 +558,6 @@ fn bin_by_band(
         return vec![(0..triangles.len() as u32).collect(); n];
     }
     let all = ((1u32 << n) - 1) as u8;
-    let rows = band_rows as f32;
     let masks: Vec<u8> = triangles
         .par_iter()
         .with_min_len(4096)
@@ -495,16 +569,18 @@ fn bin_by_band(
             if c[0] | c[1] | c[2] != 0 {
                 return all;
             }
-            let v = tri.map(|i| screen[i as usize]);
-            // The rows whose texel centres it can cover, a texel more each way for the
-            // vertices' rounding to the fixed-point grid.
-            let lo = v[0].y.min(v[1].y).min(v[2].y) - 1.0;
-            let hi = v[0].y.max(v[1].y).max(v[2].y) + 1.0;
-            let first = ((lo / rows) as i64).max(0);
-            let last = ((hi / rows) as i64).min(n as i64 - 1);
-            if last < first {
+            let v = tri.map(|i| &screen[i as usize]);
+            // The rows of the texel centres inside its snapped corners' box, as `fill_band`'s
+            // set-up finds them: none for most triangles of a fine mesh (smaller than a
+            // texel), which then visit no band.
+            let Some((_, [x0, y0, x1, y1])) = EdgeSetup::boxes(v, size, size) else {
+                return 0;
+            };
+            if x0 >= x1 || y0 >= y1 {
                 return 0;
             }
+            let first = (y0 as usize / band_rows).min(n - 1);
+            let last = ((y1 - 1) as usize / band_rows).min(n - 1);
             (((1u32 << (last - first + 1)) - 1) << first) as u8
         })
         .collect();
@@ -606,7 +682,11 @@ fn fill_band(
     let Some(setup) = EdgeSetup::new([&v[0], &v[1], &v[2]], size, size) else {
         return;
     };
-    let [x0, by0, x1, by1] = setup.bbox;
+    // Only the texels whose centres lie in the triangle's box can be covered.
+    let [x0, by0, x1, by1] = setup.centres;
+    if x0 >= x1 {
+        return;
+    }
     let (y0, y1) = (by0.max(y_lo), by1.min(y_hi));
     if y0 >= y1 {
         return;
@@ -701,6 +781,15 @@ mod tests {
         let mut seamless = down_face(2.0, 64);
         seamless.seamless = true;
         faces.push(seamless);
+        // Each of them read through the one nearest tap too.
+        let nearest: Vec<DepthFace> = faces
+            .iter()
+            .map(|f| DepthFace {
+                filter: ShadowFilter::Nearest,
+                ..f.clone()
+            })
+            .collect();
+        faces.extend(nearest);
         let (p, t) = quad(1.0, 0.25);
         for face in &mut faces {
             face.draw(&p, &t, |_| true);
@@ -743,6 +832,38 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The nearest filter reads the one texel holding the point: across the occluder's
+    /// shadow edge a point is 0 or 1, never between, and it is the bilinear filter's value
+    /// wherever that is 0 or 1 at the texel's centre.
+    #[test]
+    fn the_nearest_filter_reads_the_texel_holding_the_point() {
+        let mut bilinear = down_face(2.0, 64);
+        let (p, t) = quad(1.0, 0.25);
+        bilinear.draw(&p, &t, |_| true);
+        let nearest = DepthFace {
+            filter: ShadowFilter::Nearest,
+            ..bilinear.clone()
+        };
+        let (mut partial, mut steps) = (0, 0);
+        for k in 0..400 {
+            // Floor points across the shadow's edge at x = 0.5 (a texel is 1/16 m there).
+            let p = Vec3::new(0.3 + 0.4 * k as f32 / 400.0, 0.0, 0.1);
+            let (b, n) = (
+                bilinear.visibility(p, Vec3::Y, 0.95),
+                nearest.visibility(p, Vec3::Y, 0.95),
+            );
+            assert!(n == 0.0 || n == 1.0, "{n} at {p}");
+            partial += usize::from(b > 0.0 && b < 1.0);
+            if b == 0.0 || b == 1.0 {
+                assert_eq!(n, b, "at {p}");
+            }
+            steps +=
+                usize::from(k > 0 && n != nearest.visibility(p - 0.001 * Vec3::X, Vec3::Y, 0.95));
+        }
+        assert!(partial > 10, "{partial} filtered values between 0 and 1");
+        assert_eq!(steps, 1, "one step from shadowed to lit");
     }
 
     #[test]

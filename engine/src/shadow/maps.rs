@@ -364,6 +364,7 @@ pub fn draw_shadow_map(
             let opaque = |t| (own.is_none() && !transparent) || lets(t) == Some(Vec3::ZERO);
             // Only the area samples' maps are read by the batched sum's lit shortcut.
             if own.is_some() {
+                face.filter = settings.area_filter;
                 let group = |t: usize| planes.get(t).copied().unwrap_or(NO_SOURCE);
                 face.draw_recording_owners(&world.positions, &world.triangles, opaque, group);
             } else {

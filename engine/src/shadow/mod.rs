@@ -27,6 +27,7 @@ pub mod volumes;
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
+pub use depth_map::ShadowFilter;
 pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
 pub use shadow_factor::{
     Shadowing, ViewShadows, illuminate_scene_shadowed, illuminate_scene_with_shadows,
@@ -78,13 +79,15 @@ impl ShadowMethod {
     }
 }
 
-/// Shadow-map resolution (`--set shadow_map_size=N`).
+/// Shadow-map resolution and filter (`--set shadow_map_size=N`, `--set shadow_area_filter=F`).
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShadowSettings {
     /// Texels across the single face of a directional or Warn (spot) light's map. Point
     /// lights' cube faces get half of it, area-light samples' faces a quarter (16 of them share
     /// an emitter, and their penumbra is the samples' own).
     pub map_size: u32,
+    /// How an area-light sample's depth test reads its map (the other lights filter 2x2).
+    pub area_filter: ShadowFilter,
 }
 
 impl ShadowSettings {
@@ -112,6 +115,7 @@ impl Default for ShadowSettings {
     fn default() -> Self {
         Self {
             map_size: Self::DEFAULT_MAP_SIZE,
+            area_filter: ShadowFilter::Nearest,
         }
     }
 }

@@ -9,7 +9,7 @@
 //! buffer" idea of priority-based shadow buffers (Hourcade and Nicolas 1985), ids of coplanar
 //! groups ([`super::planes`]), kept per 8 x 8 tile with the least closeness and the other
 //! surfaces' greatest; a span reads the tiles its unlifted points fall in widened by how far
-//! its lanes' normal offsets and bilinear footprint can reach, bounded from the lanes' own
+//! its lanes' normal offsets and filter footprint can reach, bounded from the lanes' own
 //! angle of incidence and place in the face (a few texels under a light overhead).
 
 use glam::Vec3;
@@ -54,6 +54,8 @@ pub struct TileOwners {
     /// The face's projection scale (1 / tan of its half-angle; 0 for orthographic), for the
     /// stretch of a lift across the face ([`lift_stretch`]).
     scale: f32,
+    /// How far the face's taps read from a point ([`super::depth_map::ShadowFilter::footprint`]).
+    footprint: f32,
     /// A bound on a texel's world size per metre of depth inside a perspective face (the
     /// texel at the corner, with rounding's slack), so the end lanes need no square root.
     texel_per_depth: f32,
@@ -75,7 +77,8 @@ impl TileOwners {
     /// unlifted point (a wide perspective face).
     #[must_use]
     pub fn new(face: &DepthFace, ids: &[u32]) -> Option<Self> {
-        tap_reach(face.projection)?;
+        let footprint = face.filter.footprint();
+        tap_reach(face.projection, footprint)?;
         let size = face.size as usize;
         let t = OWNER_TILE as usize;
         let across = size.div_ceil(t);
@@ -130,15 +133,17 @@ impl TileOwners {
             across: across as u32,
             tiles,
             scale,
+            footprint,
             texel_per_depth,
         })
     }
 }
 
-/// How far (texels) the filter taps of any lane of a face can lie from its unlifted point's
-/// texel coordinates ([`reach`] at the face's corner, at any angle); `None` beyond a tile
-/// (a wide face: no shortcut, as the tiles read would grow past a tile each way).
-fn tap_reach(projection: FaceProjection) -> Option<f32> {
+/// How far (texels) the filter taps (`footprint` from the point) of any lane of a face can
+/// lie from its unlifted point's texel coordinates ([`reach`] at the face's corner, at any
+/// angle); `None` beyond a tile (a wide face: no shortcut, as the tiles read would grow past
+/// a tile each way).
+fn tap_reach(projection: FaceProjection, footprint: f32) -> Option<f32> {
     let lift = match projection {
         FaceProjection::Perspective { scale, .. } => {
             // |x/w|, |y/w| <= tan = 1 / scale inside the face: reach / w <= sqrt(1 + 2 tan^2)
@@ -148,7 +153,7 @@ fn tap_reach(projection: FaceProjection) -> Option<f32> {
         }
         FaceProjection::Orthographic { .. } => NORMAL_OFFSET_TEXELS,
     };
-    let reach = 1.25 * lift + 1.0;
+    let reach = 1.25 * lift + footprint;
     (reach <= OWNER_TILE as f32).then_some(reach)
 }
 
@@ -156,10 +161,10 @@ fn tap_reach(projection: FaceProjection) -> Option<f32> {
 /// coordinates: the normal offset, `NORMAL_OFFSET_TEXELS * max(sin theta, 1/4)` texels of the
 /// point's ray length ([`DepthFace::texel_size`]), moved through the projection's gradient
 /// (`stretch`, [`lift_stretch`]), with a quarter of slack for the lifted point's own depth,
-/// plus the bilinear footprint's one texel.
+/// plus the filter's `footprint` (one texel bilinearly, half a texel for the nearest).
 #[inline(always)]
-fn reach(sin_theta: f32, stretch: f32) -> f32 {
-    1.25 * NORMAL_OFFSET_TEXELS * sin_theta.max(0.25) * stretch + 1.0
+fn reach(sin_theta: f32, stretch: f32, footprint: f32) -> f32 {
+    1.25 * NORMAL_OFFSET_TEXELS * sin_theta.max(0.25) * stretch + footprint
 }
 
 /// The most a lift of one texel (of the ray's length) at a point with `|x/w|, |y/w| <= t`
@@ -256,7 +261,7 @@ impl DepthFace {
             t2 = t2.max(e.t2);
         }
         // The texels every tap can read, inside the face (no clamping at its edge).
-        let r = reach(sin_theta, lift_stretch(t2));
+        let r = reach(sin_theta, lift_stretch(t2), owners.footprint);
         let (lo, hi) = ((lo.0 - r, lo.1 - r), (hi.0 + r, hi.1 + r));
         let last = (self.size - 1) as f32;
         // (False for NaN too.)
@@ -377,6 +382,7 @@ mod tests {
 
     use super::*;
     use crate::raster::LANES;
+    use crate::shadow::depth_map::ShadowFilter;
 
     /// A 512^2 face 2 m above the origin looking down, 90 degrees wide.
     fn face_looking_down() -> DepthFace {
@@ -400,7 +406,19 @@ mod tests {
     /// deep inside it, never lit for a span of unknown surface or of a surface not drawn.
     #[test]
     fn the_tiles_decide_only_what_the_depth_test_says() {
+        tiles_decide_only_what_the_depth_test_says(ShadowFilter::Bilinear);
+    }
+
+    /// As [`the_tiles_decide_only_what_the_depth_test_says`] for a face read through the
+    /// nearest tap (an area sample's): its reach is half a texel shorter.
+    #[test]
+    fn the_tiles_decide_only_what_the_nearest_tap_says() {
+        tiles_decide_only_what_the_depth_test_says(ShadowFilter::Nearest);
+    }
+
+    fn tiles_decide_only_what_the_depth_test_says(filter: ShadowFilter) {
         let mut face = face_looking_down();
+        face.filter = filter;
         let square = |y: f32, h: f32| {
             [
                 Vec3::new(-h, y, -h),
@@ -528,7 +546,14 @@ mod tests {
     /// nearer the light); every answer is the filtered depth test's.
     #[test]
     fn a_surface_behind_within_reach_leaves_a_span_lit() {
+        for filter in [ShadowFilter::Bilinear, ShadowFilter::Nearest] {
+            a_surface_behind_within_reach(filter);
+        }
+    }
+
+    fn a_surface_behind_within_reach(filter: ShadowFilter) {
         let mut face = face_looking_down();
+        face.filter = filter;
         let rect = |x0: f32, x1: f32, y: f32| {
             [
                 Vec3::new(x0, y, -2.0),

@@ -29,7 +29,7 @@ pub struct ShortcutCounts {
     pub span_dark: u64,
     /// Tested lane by lane (per span and cube face).
     pub looked_up: u64,
-    /// Lanes tested: projection, bias and four texel reads each.
+    /// Lanes tested: projection, bias and one or four texel reads each ([`super::ShadowFilter`]).
     pub lanes: u64,
 }
 

@@ -76,7 +76,7 @@ impl DepthFace {
     }
 
     /// The light that reaches world point `p` past this face's occluders, per channel: as
-    /// [`DepthFace::visibility`], each of the four taps 0 behind an opaque occluder, else the
+    /// [`DepthFace::visibility`], each tap 0 behind an opaque occluder, else the
     /// transmittance product where the point lies behind the texel's nearest transparent
     /// surface, else 1.
     #[must_use]
