@@ -87,27 +87,47 @@ impl TileOwners {
             .with_min_len(64)
             .map(|i| {
                 let (tx, ty) = (i % across, i / across);
+                let rows = ty * t..((ty + 1) * t).min(size);
+                let row = |y: usize| y * size + tx * t..y * size + ((tx + 1) * t).min(size);
+                // The first surface drawn, in row order; then the bounds by selects, with no
+                // branch per texel (a moving light's faces redo this for every texel).
+                let first = rows
+                    .clone()
+                    .flat_map(|y| &ids[row(y)])
+                    .copied()
+                    .find(|&id| id != EMPTY)
+                    .unwrap_or(EMPTY);
                 let mut tile = OwnTile {
-                    first: EMPTY,
+                    first,
                     first_nearest: f32::NEG_INFINITY,
                     others_nearest: f32::NEG_INFINITY,
                     least: f32::INFINITY,
                 };
-                for y in ty * t..((ty + 1) * t).min(size) {
-                    let row = y * size + tx * t..y * size + ((tx + 1) * t).min(size);
-                    for (&id, &c) in ids[row.clone()].iter().zip(&face.closeness[row]) {
-                        tile.least = tile.least.min(c);
-                        if id == EMPTY {
-                            continue;
-                        }
-                        if tile.first == EMPTY {
-                            tile.first = id;
-                        }
-                        if id == tile.first {
-                            tile.first_nearest = tile.first_nearest.max(c);
+                for y in rows {
+                    for (&id, &c) in ids[row(y)].iter().zip(&face.closeness[row(y)]) {
+                        // (As `min` and `max`: a NaN is passed over.)
+                        tile.least = if c < tile.least { c } else { tile.least };
+                        let drawn = id != EMPTY;
+                        let own = if drawn && id == first {
+                            c
                         } else {
-                            tile.others_nearest = tile.others_nearest.max(c);
-                        }
+                            f32::NEG_INFINITY
+                        };
+                        let other = if drawn && id != first {
+                            c
+                        } else {
+                            f32::NEG_INFINITY
+                        };
+                        tile.first_nearest = if own > tile.first_nearest {
+                            own
+                        } else {
+                            tile.first_nearest
+                        };
+                        tile.others_nearest = if other > tile.others_nearest {
+                            other
+                        } else {
+                            tile.others_nearest
+                        };
                     }
                 }
                 Tile {
