@@ -130,12 +130,12 @@ impl AreaBatch {
     }
 
     /// [`Self::diffuse_sum_lanes`] with each sample's contribution scaled by S_i per lane:
-    /// `visibility(k, (n_dot_d, d2), weighted, s)` fills `s[lane]` for sample k, given per
-    /// lane `N.d` and `|d|^2` of the unnormalised direction d from the point to the sample (as
-    /// the weights use them), before the lanes' sum runs. Only the lanes in `weighted` (bit per
-    /// lane, never empty) have a weight above 0: facing the sample (`N.d > 0`) and in front of
-    /// its one-sided emitter; S_i cannot change the others, so `visibility` may skip them (`s`
-    /// holds 1 when it is called).
+    /// `visibility(k, (n_dot_d, d2, w), s)` fills `s[lane]` for sample k, given per lane `N.d`
+    /// and `|d|^2` of the unnormalised direction d from the point to the sample (as the weights
+    /// use them) and the weight `w` itself, before the lanes' sum runs; it is called only when
+    /// some lane's weight is above 0. The lanes of weight 0 (facing away, behind the sample's
+    /// one-sided emitter) are 0 whatever S_i is, so `visibility` may skip them (`s` holds 1
+    /// when it is called).
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
@@ -143,7 +143,11 @@ impl AreaBatch {
         &self,
         point: &[[f32; LANES]; 3],
         normal: &[[f32; LANES]; 3],
-        mut visibility: impl FnMut(usize, (&[f32; LANES], &[f32; LANES]), u32, &mut [f32; LANES]),
+        mut visibility: impl FnMut(
+            usize,
+            (&[f32; LANES], &[f32; LANES], &[f32; LANES]),
+            &mut [f32; LANES],
+        ),
     ) -> [[f32; LANES]; 3] {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
         let inv_min_d2 = 1.0 / min_d2;
@@ -162,12 +166,8 @@ impl AreaBatch {
                 w[l] = weight(d2[l], n_dot_d[l], b_dot_d, min_d2, inv_min_d2);
             }
             let mut s = [1.0f32; LANES];
-            let mut weighted = 0u32;
-            for (l, w) in w.iter().enumerate() {
-                weighted |= u32::from(*w > 0.0) << l;
-            }
-            if weighted != 0 {
-                visibility(k, (&n_dot_d, &d2), weighted, &mut s);
+            if w.iter().any(|w| *w > 0.0) {
+                visibility(k, (&n_dot_d, &d2, &w), &mut s);
             }
             for l in 0..LANES {
                 let w = w[l] * s[l];

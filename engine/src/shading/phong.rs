@@ -329,7 +329,7 @@ pub(crate) fn area_sum_shadowed_decided(
         position,
         normal,
         #[inline(always)]
-        |k, (n_dot_d, d2), weighted, s| {
+        |k, (n_dot_d, d2, w), s| {
             if !lights.area[k].shadows {
                 return;
             }
@@ -344,8 +344,10 @@ pub(crate) fn area_sum_shadowed_decided(
                 return;
             }
             let mut n_dot_l = [0.0f32; LANES];
+            let mut weighted = 0u32;
             for l in 0..LANES {
                 n_dot_l[l] = n_dot_d[l] / d2[l].sqrt();
+                weighted |= u32::from(w[l] > 0.0) << l;
             }
             let lanes = ShadowLanes {
                 point: position,
