@@ -273,6 +273,8 @@ def main():
         print(f"{name}: build ms Embree {np.median(builds[(name, 'embree')]):.0f}, robust "
               f"{np.median(builds[(name, 'embree-robust')]):.0f}, foley {np.median(builds[(name, 'foley')]):.0f} "
               f"(foley SAH cost {fx.get('sah_cost', 0):.1f}, {fx.get('nodes', 0)} nodes)")
+        if "phases_ms" in fx:
+            print("  foley build phases ms (last round): " + ", ".join(f"{k} {v:.0f}" for k, v in fx["phases_ms"].items()))
         for rs in dirs[name][1]:
             k = (name, "foley", rs, "single", threads[0])
             if k in extra:

@@ -121,8 +121,15 @@ pub fn run(a: &AnchorArgs) -> Result<(), String> {
     let start = Instant::now();
     let bvh = SceneBvh::build(&batch);
     let build_ms = start.elapsed().as_secs_f64() * 1e3;
+    let phases: Vec<String> = bvh
+        .build_phases
+        .named()
+        .iter()
+        .map(|(name, ms)| format!("\"{name}\": {ms:.2}"))
+        .collect();
     println!(
-        "{{\"build_ms\": {build_ms:.2}, \"triangles\": {}, \"nodes\": {}, \"depth\": {}, \"sah_cost\": {:.3}}}",
+        "{{\"build_ms\": {build_ms:.2}, \"phases_ms\": {{{}}}, \"triangles\": {}, \"nodes\": {}, \"depth\": {}, \"sah_cost\": {:.3}}}",
+        phases.join(", "),
         bvh.len(),
         bvh.nodes(),
         bvh.depth(),

@@ -21,6 +21,7 @@ use super::collapse::{collapse, levels};
 use super::detail::DetailHits;
 use super::leaf::{LeafBlock, leaf_blocks};
 use super::node::intersect_node;
+use super::phases::{BuildPhases, Laps};
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
 use super::ray::Ray;
 use super::single;
@@ -62,8 +63,10 @@ pub struct SceneBvh {
     sorted_walk: bool,
     /// Whether it fits the packet stack too.
     packet_walk: bool,
-    /// Seconds the last build took.
+    /// Seconds the last build (or refit) took.
     pub build_seconds: f64,
+    /// Where the last build's time went.
+    pub build_phases: BuildPhases,
     /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
     topology: Vec<[u32; 3]>,
     /// [`sah_proxy`] right after the build, to tell when refits have worn the tree out.
@@ -116,6 +119,8 @@ impl SceneBvh {
     #[must_use]
     pub fn build(batch: &WorldBatch) -> Self {
         let start = Instant::now();
+        let mut laps = Laps::start();
+        let mut phases = BuildPhases::default();
         // The builder reads only boxes: 32 bytes a triangle where the triangles were 48 (fresh
         // pages cost more than the copying on these machines), the same boxes Triangle gives.
         let boxes: Vec<Aabb> = batch
@@ -126,6 +131,7 @@ impl SceneBvh {
                 Triangle { v0, v1, v2 }.aabb()
             })
             .collect();
+        phases.boxes = laps.lap();
         let mut wide = Vec::new();
         let mut leaves = Vec::new();
         let (bvh, positions, triangle) = if boxes.is_empty() {
@@ -144,17 +150,23 @@ impl SceneBvh {
                 0,
             );
             drop(boxes);
+            phases.ploc = laps.lap();
             ReinsertionOptimizer::default().run(&mut bvh2, 0.02, None);
+            phases.reinsertion = laps.lap();
             let mut bvh = collapse(&bvh2, 3);
             drop(bvh2);
+            phases.collapse = laps.lap();
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
             let positions: Vec<[Vec3; 3]> = triangle
                 .par_iter()
                 .map(|&i| batch.triangles[i as usize].map(|v| batch.positions[v as usize]))
                 .collect();
+            phases.gather = laps.lap();
             let mut nodes = std::mem::take(&mut bvh.nodes);
             wide = requantise(&mut nodes, &positions);
+            phases.requantise = laps.lap();
             leaf_blocks(&mut wide, &positions, &triangle, &mut leaves);
+            phases.leaf_blocks = laps.lap();
             bvh.nodes = nodes;
             (Some(bvh), positions, triangle)
         };
@@ -162,6 +174,9 @@ impl SceneBvh {
         let depth = bvh.as_ref().map_or(0, |b| levels(&b.nodes).len());
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
         let sorted_walk = single::fits(depth, positions.len());
+        let topology = batch.triangles.clone();
+        let details = DetailHits::new(batch);
+        phases.rest = laps.lap();
         Self {
             bvh,
             wide,
@@ -172,10 +187,11 @@ impl SceneBvh {
             sorted_walk,
             packet_walk: sorted_walk && packet::fits(depth),
             build_seconds: start.elapsed().as_secs_f64(),
-            topology: batch.triangles.clone(),
+            build_phases: phases,
+            topology,
             built_cost,
             isa: Isa::detect(),
-            details: DetailHits::new(batch),
+            details,
         }
     }
 
@@ -632,7 +648,8 @@ fn sah_cost(bvh: &CwBvh) -> f64 {
 }
 
 /// One packet for the axis permutation `(KX, KY, KZ)` its rays share, [`packet::traverse`]
-/// compiled for the scene's instruction set (with AVX2 eight children per instruction).
+/// compiled for the scene's instruction set (with AVX2 eight children per instruction; a ray
+/// left alone takes the single-ray walk's movemask).
 #[inline(always)]
 fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
     scene: &SceneBvh,
@@ -640,10 +657,17 @@ fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize
     packet: &mut Packet<N>,
     visit: &mut V,
 ) {
-    scene.isa.run(
+    scene.isa.run_with(
         #[inline(always)]
-        || {
-            packet::traverse::<N, KX, KY, KZ, V>(&scene.wide, &scene.leaves, skip, packet, visit);
+        |simd| {
+            packet::traverse::<N, KX, KY, KZ, V>(
+                simd,
+                &scene.wide,
+                &scene.leaves,
+                skip,
+                packet,
+                visit,
+            );
         },
     );
 }
@@ -670,9 +694,9 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
-/// [`single::traverse`] on this thread's walk stack, compiled for the scene's instruction set
-/// (with AVX2 the node test's eight children take one instruction per step; the same
-/// operations, so the same hits); the ray's set-up made inside, on constant axes.
+/// [`single::traverse`] compiled for the scene's instruction set (with AVX2 the node test's
+/// eight children take one instruction per step; the same operations, so the same hits); the
+/// ray's set-up made inside, on constant axes.
 #[inline(always)]
 fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     scene: &SceneBvh,
@@ -681,24 +705,22 @@ fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: boo
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
-    single::with_stack(|stack| {
-        scene.isa.run_with(
-            #[inline(always)]
-            |simd| {
-                let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-                single::traverse::<KX, KY, KZ, ANY>(
-                    simd,
-                    stack,
-                    &scene.wide,
-                    &scene.leaves,
-                    &pre,
-                    ray,
-                    skip,
-                    tally,
-                )
-            },
-        )
-    })
+    scene.isa.run_with(
+        #[inline(always)]
+        |simd| {
+            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
+            single::traverse::<KX, KY, KZ, ANY>(
+                simd,
+                &scene.wide,
+                &scene.leaves,
+                &pre,
+                ray,
+                0,
+                skip,
+                tally,
+            )
+        },
+    )
 }
 
 /// [`single_walk`] for the closest hit.

@@ -12,8 +12,7 @@
 //! test are those of the other walks, so the nearest `t` is the
 //! one they find; where two triangles are hit at exactly that `t`, the order decides which.
 
-use std::cell::Cell;
-
+use arrayvec::ArrayVec;
 use glam::Vec3;
 
 use super::bvh::Tally;
@@ -26,8 +25,8 @@ use crate::simd::Avx2;
 
 /// Stack entries: at most 7 siblings wait per level (the nearest child is entered at once),
 /// so a tree of `depth` levels needs `7 depth + 1`; [`fits`] refuses deeper trees at build.
-/// A power of two, so an index masked by `STACK - 1` needs no bounds check.
-pub(crate) const STACK: usize = 512;
+/// 2 KB on the walk's frame: under a page, so a call probes no stack.
+pub(crate) const STACK: usize = 256;
 
 /// Most leaf slots an entry can name.
 const MAX_SLOTS: usize = 1 << 29;
@@ -39,54 +38,33 @@ struct Entry {
     near: f32,
 }
 
-/// A walk's stack (see [`with_stack`]).
-pub(crate) struct Stack([Cell<Entry>; STACK]);
-
-thread_local! {
-    /// Each thread's walk stack: reused by every ray, where a fresh array per ray would be
-    /// zeroed (4 KB, more than a primary ray's walk) or left uninitialised (`unsafe`). Cells,
-    /// so the walk writes it through a shared reference; a walk calls nothing that could walk
-    /// again on this thread, so no two walks ever share it.
-    static STACK_SLOTS: Stack =
-        const { Stack([const { Cell::new(Entry { item: 0, near: 0.0 }) }; STACK]) };
-}
-
-/// Runs `body` with this thread's walk stack. Called outside [`crate::simd::Isa::run_with`]:
-/// the thread-local access is not inlined, and a walk inside it would be compiled for the
-/// baseline.
-#[inline(always)]
-pub(crate) fn with_stack<R>(body: impl FnOnce(&Stack) -> R) -> R {
-    STACK_SLOTS.with(body)
-}
-
 /// Whether a tree of `depth` levels over `slots` leaf slots fits the stack and the entries.
 #[must_use]
 pub(crate) fn fits(depth: usize, slots: usize) -> bool {
     7 * depth + 8 <= STACK && slots < MAX_SLOTS
 }
 
-/// The nearest hit (batch triangle and hit) of the ray, or with `ANY` the first one found,
-/// skipping batch triangle `skip`; `simd` is the build this runs in (see
-/// [`crate::simd::Isa::run_with`]), `stack` from [`with_stack`]. The caller checks [`fits`]
-/// (at build).
+/// The nearest hit (batch triangle and hit) of the ray in the subtree of node `root` (0: the
+/// whole tree), or with `ANY` the first one found, skipping batch triangle `skip`; `simd` is
+/// the build this runs in (see [`crate::simd::Isa::run_with`]). The caller checks [`fits`] (at
+/// build), so the stack never fills.
 ///
-/// The stack is a fixed array and `sp` the number of entries on it, a local (a register),
-/// each index masked by `STACK - 1`: with [`fits`] checked the mask never changes an index (at
-/// most `7 depth + 1 < STACK` entries wait), and the compiler needs no bounds check.
+/// The stack is an `ArrayVec` on this frame: its slots are left uninitialised, so a ray pays
+/// neither zeroing nor the thread-local lookup and out-of-line call a per-thread stack took
+/// (some 60 instructions a ray).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     simd: Option<Avx2>,
-    stack: &Stack,
     nodes: &[WideNode],
     leaves: &[LeafBlock],
     pre: &RayPrecomputed,
     ray: &Ray,
+    root: u32,
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
-    const MASK: usize = STACK - 1;
-    let stack = &stack.0;
+    let mut stack = ArrayVec::<Entry, STACK>::new();
     let widen = 1.0 + 2.0 * gamma(3);
     // True reciprocals: a zero component gives an infinite one, so a ray lying in a box
     // face's plane sees that slab as unbounded (obvhs's finite 1e20 would turn the box's
@@ -97,10 +75,9 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     let inv = Vec3::ONE / ray.direction;
     let (t_min, mut t_max) = (ray.t_min, ray.t_max);
     let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
-    let mut sp = 0usize;
     let mut best = None;
     let mut current = Entry {
-        item: 0,
+        item: root,
         near: f32::NEG_INFINITY,
     };
     loop {
@@ -138,7 +115,7 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                         item: node.child[c],
                         near: near[c],
                     };
-                    let base = sp;
+                    let base = stack.len();
                     while hits != 0 {
                         let c = (hits.trailing_zeros() & 7) as usize;
                         hits &= hits - 1;
@@ -151,31 +128,31 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
                         }
                         // Insertion from the top: the run above `base` stays farthest first
                         // (an any-hit ray takes them in any order: no sort).
-                        let mut j = sp;
-                        sp += 1;
+                        let mut j = stack.len();
+                        stack.push(e);
                         if !ANY {
+                            let s = stack.as_mut_slice();
                             while j > base {
-                                let below = stack[(j - 1) & MASK].get();
+                                let below = s[j - 1];
                                 if below.near < e.near {
-                                    stack[j & MASK].set(below);
+                                    s[j] = below;
                                     j -= 1;
                                 } else {
                                     break;
                                 }
                             }
+                            s[j] = e;
                         }
-                        stack[j & MASK].set(e);
                     }
                     current = next;
                     continue;
                 }
             }
         }
-        if sp == 0 {
-            return best;
+        match stack.pop() {
+            Some(e) => current = e,
+            None => return best,
         }
-        sp -= 1;
-        current = stack[sp & MASK].get();
     }
 }
 
