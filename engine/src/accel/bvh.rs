@@ -21,8 +21,8 @@ use super::collapse::{collapse, levels};
 use super::detail::DetailHits;
 use super::leaf::{LeafBlock, leaf_blocks};
 use super::node::intersect_node;
-use super::phases::{BuildPhases, Laps};
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
+use super::phases::{BuildPhases, Laps};
 use super::ray::Ray;
 use super::single;
 use super::watertight::{
@@ -52,8 +52,9 @@ pub struct SceneBvh {
     wide: Vec<WideNode>,
     /// Each leaf child's triangles in lanes, named by the decoded nodes' leaf entries.
     leaves: Vec<LeafBlock>,
-    /// Vertices of each leaf slot's triangle.
-    positions: Vec<[Vec3; 3]>,
+    /// Each leaf slot's block and lane (`block << 2 | lane`): obvhs's walks name triangles by
+    /// slot, and the blocks hold the vertices (a slot-ordered copy took 36 bytes a triangle).
+    slots: Vec<u32>,
     /// Batch triangle of each leaf slot.
     triangle: Vec<u32>,
     /// Levels of the CWBVH (the packet traversal's stack bound).
@@ -134,8 +135,9 @@ impl SceneBvh {
         phases.boxes = laps.lap();
         let mut wide = Vec::new();
         let mut leaves = Vec::new();
-        let (bvh, positions, triangle) = if boxes.is_empty() {
-            (None, Vec::new(), Vec::new())
+        let mut slots = Vec::new();
+        let (bvh, triangle) = if boxes.is_empty() {
+            (None, Vec::new())
         } else {
             // PLOC with the smallest search distance (its fast path) and 2% reinsertion, then
             // our parallel greedy collapse to eight-wide nodes with leaves of up to three
@@ -157,31 +159,31 @@ impl SceneBvh {
             drop(bvh2);
             phases.collapse = laps.lap();
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
-            let positions: Vec<[Vec3; 3]> = triangle
-                .par_iter()
-                .map(|&i| batch.triangles[i as usize].map(|v| batch.positions[v as usize]))
-                .collect();
             phases.gather = laps.lap();
             let mut nodes = std::mem::take(&mut bvh.nodes);
-            wide = requantise(&mut nodes, &positions);
-            phases.requantise = laps.lap();
-            leaf_blocks(&mut wide, &positions, &triangle, &mut leaves);
-            phases.leaf_blocks = laps.lap();
+            {
+                let vertices = slot_vertices(batch, &triangle);
+                wide = requantise(&mut nodes, &vertices);
+                phases.requantise = laps.lap();
+                leaf_blocks(&mut wide, &vertices, &triangle, &mut leaves, &mut slots);
+                phases.leaf_blocks = laps.lap();
+            }
             bvh.nodes = nodes;
-            (Some(bvh), positions, triangle)
+            (Some(bvh), triangle)
         };
         // Breadth first (see `collapse`), so the depth is the number of level ranges.
         let depth = bvh.as_ref().map_or(0, |b| levels(&b.nodes).len());
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
-        let sorted_walk = single::fits(depth, positions.len());
-        let topology = batch.triangles.clone();
+        let sorted_walk = single::fits(depth, triangle.len());
+        // Copied on every core (fresh pages, as `wide` in `requantise`).
+        let topology: Vec<[u32; 3]> = batch.triangles.par_iter().copied().collect();
         let details = DetailHits::new(batch);
         phases.rest = laps.lap();
         Self {
             bvh,
             wide,
             leaves,
-            positions,
+            slots,
             triangle,
             depth,
             sorted_walk,
@@ -209,13 +211,9 @@ impl SceneBvh {
             return true;
         };
         let start = Instant::now();
-        let positions: Vec<[Vec3; 3]> = self
-            .triangle
-            .par_iter()
-            .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
-            .collect();
+        let vertices = slot_vertices(batch, &self.triangle);
         let mut nodes = bvh.nodes.clone();
-        let mut wide = requantise(&mut nodes, &positions);
+        let mut wide = requantise(&mut nodes, &vertices);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -224,12 +222,24 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
-        leaf_blocks(&mut wide, &positions, &self.triangle, &mut self.leaves);
+        leaf_blocks(
+            &mut wide,
+            &vertices,
+            &self.triangle,
+            &mut self.leaves,
+            &mut self.slots,
+        );
         self.wide = wide;
-        self.positions = positions;
         self.details = DetailHits::new(batch);
         self.build_seconds = start.elapsed().as_secs_f64();
         true
+    }
+
+    /// The vertices of leaf slot `slot`, from its leaf block.
+    #[inline(always)]
+    fn slot_triangle(&self, slot: usize) -> [Vec3; 3] {
+        let s = self.slots[slot];
+        self.leaves[(s >> 2) as usize].triangle((s & 3) as usize)
     }
 
     /// Traversals compiled for `isa` from now on (tests compare the builds).
@@ -459,6 +469,15 @@ impl SceneBvh {
     }
 }
 
+/// The vertices of each leaf slot, read from `batch` through the slot's batch triangle
+/// `triangle[slot]`.
+fn slot_vertices<'a>(
+    batch: &'a WorldBatch,
+    triangle: &'a [u32],
+) -> impl Fn(usize) -> [Vec3; 3] + Sync + 'a {
+    move |slot| batch.triangles[triangle[slot] as usize].map(|v| batch.positions[v as usize])
+}
+
 /// Re-quantises the child boxes of every node from their exact bounds (the nodes in breadth-first
 /// order, as [`collapse`] leaves them; each level in parallel). obvhs picks each node's scale as `2^ceil(log2(extent / 255))` in f32, and
 /// where that rounds down (coordinates on a coarse grid, e.g. a scene 10^4 from the origin)
@@ -467,10 +486,19 @@ impl SceneBvh {
 /// f64 and the quantised bounds round outwards exactly.
 ///
 /// Returns the decoded nodes the single-ray walk reads, from the same exact child bounds.
-fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode> {
+fn requantise(
+    nodes: &mut [CwBvhNode],
+    vertices: &(impl Fn(usize) -> [Vec3; 3] + Sync),
+) -> Vec<WideNode> {
     let mut bounds = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); nodes.len()];
     let empty = WideNode::new(&CwBvhNode::default(), &[(Vec3::ZERO, Vec3::ZERO); 8]);
-    let mut wide = vec![empty; nodes.len()];
+    // Filled on every core: the first write to each fresh page faults it in, and `vec!` would
+    // fault all 224 bytes a node on one.
+    let mut wide = Vec::new();
+    (0..nodes.len())
+        .into_par_iter()
+        .map(|_| empty)
+        .collect_into_vec(&mut wide);
     // Bottom up, one level at a time: a level's children all lie in the levels below it.
     for level in levels(nodes).into_iter().rev() {
         let (above, below) = bounds.split_at_mut(level.end);
@@ -490,10 +518,9 @@ fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode>
                         below[node.child_node_index(c) as usize - offset]
                     } else {
                         let (start, count) = node.child_primitives(c);
-                        positions[start as usize..(start + count) as usize]
-                            .iter()
-                            .flatten()
-                            .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+                        (start as usize..(start + count) as usize)
+                            .flat_map(vertices)
+                            .fold(*bounds, |(lo, hi), p| (lo.min(p), hi.max(p)))
                     };
                 }
                 *wide = WideNode::new(node, &child);
@@ -648,8 +675,7 @@ fn sah_cost(bvh: &CwBvh) -> f64 {
 }
 
 /// One packet for the axis permutation `(KX, KY, KZ)` its rays share, [`packet::traverse`]
-/// compiled for the scene's instruction set (with AVX2 eight children per instruction; a ray
-/// left alone takes the single-ray walk's movemask).
+/// compiled for the scene's instruction set (with AVX2 eight children per instruction).
 #[inline(always)]
 fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize, V: Visit>(
     scene: &SceneBvh,
@@ -657,17 +683,10 @@ fn packet_axes<const N: usize, const KX: usize, const KY: usize, const KZ: usize
     packet: &mut Packet<N>,
     visit: &mut V,
 ) {
-    scene.isa.run_with(
+    scene.isa.run(
         #[inline(always)]
-        |simd| {
-            packet::traverse::<N, KX, KY, KZ, V>(
-                simd,
-                &scene.wide,
-                &scene.leaves,
-                skip,
-                packet,
-                visit,
-            );
+        || {
+            packet::traverse::<N, KX, KY, KZ, V>(&scene.wide, &scene.leaves, skip, packet, visit);
         },
     );
 }
@@ -715,7 +734,6 @@ fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: boo
                 &scene.leaves,
                 &pre,
                 ray,
-                0,
                 skip,
                 tally,
             )
@@ -813,7 +831,7 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
             if skip != Some(scene.triangle[slot])
                 && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                     pre,
-                    scene.positions[slot],
+                    scene.slot_triangle(slot),
                     traverse_ray.tmax,
                 )
             {
@@ -854,7 +872,7 @@ fn each_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
                 if skip != Some(scene.triangle[slot])
                     && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                         pre,
-                        scene.positions[slot],
+                        scene.slot_triangle(slot),
                         traverse_ray.tmax,
                     )
                     && !visit(Hit {

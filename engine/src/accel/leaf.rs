@@ -207,19 +207,22 @@ fn lane_hit(
 }
 
 /// The leaf blocks of the decoded nodes `wide` (leaf entries naming leaf slots, as
-/// [`WideNode::new`] makes them), from each slot's vertices `positions` and batch triangle
-/// `triangle`, into `blocks` (its memory reused: a refit writes over the blocks it had); the
-/// entries are renamed to name their block (`LEAF | block << 2 | count`). A node's leaves are
-/// consecutive blocks, the nodes' in node order: one scan over the nodes numbers them, where
-/// numbering them in slot order took a pass over every slot and two slot-sized tables.
+/// [`WideNode::new`] makes them), from each slot's `vertices` and batch triangle `triangle`,
+/// into `blocks` (its memory reused: a refit writes over the blocks it had); the entries are
+/// renamed to name their block (`LEAF | block << 2 | count`), and `slots[s]` names slot `s`'s
+/// block and lane (`block << 2 | lane`, for walks that name triangles by slot). A node's
+/// leaves are consecutive blocks, the nodes' in node order: one scan over the nodes numbers
+/// them, where numbering them in slot order took a pass over every slot and two slot-sized
+/// tables.
 pub(crate) fn leaf_blocks(
     wide: &mut [WideNode],
-    positions: &[[Vec3; 3]],
+    vertices: &(impl Fn(usize) -> [Vec3; 3] + Sync),
     triangle: &[u32],
     blocks: &mut Vec<LeafBlock>,
+    slots: &mut Vec<u32>,
 ) {
     let mut first = Vec::with_capacity(wide.len());
-    let mut entries: Vec<u32> = Vec::with_capacity(positions.len() / 2);
+    let mut entries: Vec<u32> = Vec::with_capacity(triangle.len() / 2);
     for n in wide.iter() {
         first.push(entries.len() as u32);
         entries.extend(n.child.iter().filter(|&&c| c & LEAF != 0));
@@ -229,10 +232,22 @@ pub(crate) fn leaf_blocks(
         .with_min_len(1024)
         .map(|&c| {
             let start = ((c & !LEAF) >> 2) as usize;
-            let r = start..start + (c & 3) as usize;
-            LeafBlock::new(&positions[r.clone()], &triangle[r])
+            let count = (c & 3) as usize;
+            let mut tris = [[Vec3::ZERO; 3]; LANES];
+            for (k, t) in tris[..count].iter_mut().enumerate() {
+                *t = vertices(start + k);
+            }
+            LeafBlock::new(&tris[..count], &triangle[start..start + count])
         })
         .collect_into_vec(blocks);
+    slots.clear();
+    slots.resize(triangle.len(), 0);
+    for (block, &c) in entries.iter().enumerate() {
+        let start = ((c & !LEAF) >> 2) as usize;
+        for lane in 0..c & 3 {
+            slots[start + lane as usize] = ((block as u32) << 2) | lane;
+        }
+    }
     wide.par_iter_mut()
         .zip(first)
         .with_min_len(256)

@@ -20,10 +20,8 @@ use super::leaf::LeafBlock;
 use super::node::min;
 use super::offset::gamma;
 use super::ray::Ray;
-use super::single;
 use super::watertight::{RayPrecomputed, TriangleHit, intersect_triangle_axes, t_rounding_bound};
 use super::wide::{LEAF, WideNode};
-use crate::simd::Avx2;
 
 /// Most rays in one packet.
 pub const PACKET: usize = 8;
@@ -93,8 +91,6 @@ pub(crate) struct Packet<const N: usize> {
     /// Shears `S_x`, `S_y`, `S_z` (see [`RayPrecomputed`]).
     shear: [[f32; N]; 3],
     origin: [Vec3; N],
-    /// Directions, for a ray left alone (see [`traverse`]).
-    direction: [Vec3; N],
     inv: [Vec3; N],
     neg: [[bool; 3]; N],
     pub t_min: [f32; N],
@@ -115,7 +111,6 @@ impl<const N: usize> Packet<N> {
             o: [[0.0; N]; 3],
             shear: [[0.0; N]; 3],
             origin: [Vec3::ZERO; N],
-            direction: [Vec3::Z; N],
             inv: [Vec3::ONE; N],
             neg: [[false; 3]; N],
             t_min: [0.0; N],
@@ -134,7 +129,6 @@ impl<const N: usize> Packet<N> {
                 p.shear[a][i] = pre.shear[a];
             }
             p.origin[i] = o.origin.into();
-            p.direction[i] = r.direction;
             // True reciprocals, as the single-ray walk (`super::single`): a ray lying in a box
             // face's plane sees that slab as unbounded, not as an exit at ~0; a 0 x inf lane is
             // NaN, which the min and max turn into the ray's own interval.
@@ -180,16 +174,8 @@ impl Visit for Any {
 }
 
 /// Walks the decoded nodes `nodes` (leaves in `leaves`) with the packet for the axis permutation `(KX, KY, KZ)` shared by its rays;
-/// `skip[i]` is the batch triangle ray `i` ignores; `simd` the build this runs in (see
-/// [`crate::simd::Isa::run_with`]). The caller checks that the BVH is shallow enough for the
-/// stacks ([`fits`], [`single::fits`]).
-///
-/// A node entered by one ray alone is walked by that ray with the single-ray walk
-/// ([`single::traverse`]: one node test and movemask per node, its sorted stack, no loop over
-/// the packet's rays), from the ray's current `t_max`: incoherent rays (a diffuse bounce's)
-/// part within a few levels, and then the packet's per-ray loops were pure cost. The walk
-/// tests the same boxes and triangles with the same arithmetic, so the ray's nearest `t` is
-/// the same; its entries still on the packet's stack are culled by the shorter `t_max`.
+/// `skip[i]` is the batch triangle ray `i` ignores. The caller checks that the BVH is shallow
+/// enough for the stack ([`fits`]).
 #[inline(always)]
 pub(crate) fn traverse<
     const N: usize,
@@ -198,7 +184,6 @@ pub(crate) fn traverse<
     const KZ: usize,
     V: Visit,
 >(
-    simd: Option<Avx2>,
     nodes: &[WideNode],
     leaves: &[LeafBlock],
     skip: &[Option<u32>; N],
@@ -273,30 +258,6 @@ pub(crate) fn traverse<
                             record::<N, V>(packet, visit, r, id, h);
                         }
                     }
-                }
-                if V::ANY && packet.active == 0 {
-                    return;
-                }
-            } else if rays & (rays - 1) == 0 {
-                let r = rays.trailing_zeros() as usize;
-                let ray = Ray {
-                    origin: packet.origin[r],
-                    direction: packet.direction[r],
-                    t_min: packet.t_min[r],
-                    t_max: packet.t_max[r],
-                };
-                let (pre, item) = (&packet.pre[r], current.item);
-                let hit = if V::ANY {
-                    single::traverse::<KX, KY, KZ, true>(
-                        simd, nodes, leaves, pre, &ray, item, skip[r], &mut (),
-                    )
-                } else {
-                    single::traverse::<KX, KY, KZ, false>(
-                        simd, nodes, leaves, pre, &ray, item, skip[r], &mut (),
-                    )
-                };
-                if let Some((id, h)) = hit {
-                    record::<N, V>(packet, visit, r, id, h);
                 }
                 if V::ANY && packet.active == 0 {
                     return;

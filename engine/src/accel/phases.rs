@@ -15,7 +15,7 @@ pub struct BuildPhases {
     pub reinsertion: f64,
     /// The greedy collapse to eight-wide nodes.
     pub collapse: f64,
-    /// The leaf slots' vertices gathered in leaf order.
+    /// The leaf slots' batch triangles in leaf order.
     pub gather: f64,
     /// The quantised and decoded nodes, bottom up.
     pub requantise: f64,

@@ -44,14 +44,14 @@ pub(crate) fn fits(depth: usize, slots: usize) -> bool {
     7 * depth + 8 <= STACK && slots < MAX_SLOTS
 }
 
-/// The nearest hit (batch triangle and hit) of the ray in the subtree of node `root` (0: the
-/// whole tree), or with `ANY` the first one found, skipping batch triangle `skip`; `simd` is
-/// the build this runs in (see [`crate::simd::Isa::run_with`]). The caller checks [`fits`] (at
-/// build), so the stack never fills.
+/// The nearest hit (batch triangle and hit) of the ray, or with `ANY` the first one found,
+/// skipping batch triangle `skip`; `simd` is the build this runs in (see
+/// [`crate::simd::Isa::run_with`]). The caller checks [`fits`] (at build), so the stack never
+/// fills.
 ///
 /// The stack is an `ArrayVec` on this frame: its slots are left uninitialised, so a ray pays
 /// neither zeroing nor the thread-local lookup and out-of-line call a per-thread stack took
-/// (some 60 instructions a ray).
+/// (41 of 975 instructions a ray on the 1M sphere's primary rays, callgrind).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
@@ -60,7 +60,6 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     leaves: &[LeafBlock],
     pre: &RayPrecomputed,
     ray: &Ray,
-    root: u32,
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
@@ -77,7 +76,7 @@ pub(crate) fn traverse<const KX: usize, const KY: usize, const KZ: usize, const 
     let neg = [inv.x < 0.0, inv.y < 0.0, inv.z < 0.0];
     let mut best = None;
     let mut current = Entry {
-        item: root,
+        item: 0,
         near: f32::NEG_INFINITY,
     };
     loop {
