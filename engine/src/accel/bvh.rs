@@ -22,6 +22,7 @@ use super::detail::DetailHits;
 use super::leaf::{LeafBlock, leaf_blocks};
 use super::node::intersect_node;
 use super::packet::{self, Any, Closest, PACKET, Packet, Visit};
+use super::phases::{BuildPhases, Laps};
 use super::ray::Ray;
 use super::single;
 use super::watertight::{
@@ -51,8 +52,9 @@ pub struct SceneBvh {
     wide: Vec<WideNode>,
     /// Each leaf child's triangles in lanes, named by the decoded nodes' leaf entries.
     leaves: Vec<LeafBlock>,
-    /// Vertices of each leaf slot's triangle.
-    positions: Vec<[Vec3; 3]>,
+    /// Each leaf slot's block and lane (`block << 2 | lane`): obvhs's walks name triangles by
+    /// slot, and the blocks hold the vertices (a slot-ordered copy took 36 bytes a triangle).
+    slots: Vec<u32>,
     /// Batch triangle of each leaf slot.
     triangle: Vec<u32>,
     /// Levels of the CWBVH (the packet traversal's stack bound).
@@ -62,8 +64,10 @@ pub struct SceneBvh {
     sorted_walk: bool,
     /// Whether it fits the packet stack too.
     packet_walk: bool,
-    /// Seconds the last build took.
+    /// Seconds the last build (or refit) took.
     pub build_seconds: f64,
+    /// Where the last build's time went.
+    pub build_phases: BuildPhases,
     /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
     topology: Vec<[u32; 3]>,
     /// [`sah_proxy`] right after the build, to tell when refits have worn the tree out.
@@ -116,6 +120,8 @@ impl SceneBvh {
     #[must_use]
     pub fn build(batch: &WorldBatch) -> Self {
         let start = Instant::now();
+        let mut laps = Laps::start();
+        let mut phases = BuildPhases::default();
         // The builder reads only boxes: 32 bytes a triangle where the triangles were 48 (fresh
         // pages cost more than the copying on these machines), the same boxes Triangle gives.
         let boxes: Vec<Aabb> = batch
@@ -126,10 +132,12 @@ impl SceneBvh {
                 Triangle { v0, v1, v2 }.aabb()
             })
             .collect();
+        phases.boxes = laps.lap();
         let mut wide = Vec::new();
         let mut leaves = Vec::new();
-        let (bvh, positions, triangle) = if boxes.is_empty() {
-            (None, Vec::new(), Vec::new())
+        let mut slots = Vec::new();
+        let (bvh, triangle) = if boxes.is_empty() {
+            (None, Vec::new())
         } else {
             // PLOC with the smallest search distance (its fast path) and 2% reinsertion, then
             // our parallel greedy collapse to eight-wide nodes with leaves of up to three
@@ -144,38 +152,48 @@ impl SceneBvh {
                 0,
             );
             drop(boxes);
+            phases.ploc = laps.lap();
             ReinsertionOptimizer::default().run(&mut bvh2, 0.02, None);
+            phases.reinsertion = laps.lap();
             let mut bvh = collapse(&bvh2, 3);
             drop(bvh2);
+            phases.collapse = laps.lap();
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
-            let positions: Vec<[Vec3; 3]> = triangle
-                .par_iter()
-                .map(|&i| batch.triangles[i as usize].map(|v| batch.positions[v as usize]))
-                .collect();
+            phases.gather = laps.lap();
             let mut nodes = std::mem::take(&mut bvh.nodes);
-            wide = requantise(&mut nodes, &positions);
-            leaf_blocks(&mut wide, &positions, &triangle, &mut leaves);
+            {
+                let vertices = slot_vertices(batch, &triangle);
+                wide = requantise(&mut nodes, &vertices);
+                phases.requantise = laps.lap();
+                leaf_blocks(&mut wide, &vertices, &triangle, &mut leaves, &mut slots);
+                phases.leaf_blocks = laps.lap();
+            }
             bvh.nodes = nodes;
-            (Some(bvh), positions, triangle)
+            (Some(bvh), triangle)
         };
         // Breadth first (see `collapse`), so the depth is the number of level ranges.
         let depth = bvh.as_ref().map_or(0, |b| levels(&b.nodes).len());
         let built_cost = bvh.as_ref().map_or(0.0, sah_proxy);
-        let sorted_walk = single::fits(depth, positions.len());
+        let sorted_walk = single::fits(depth, triangle.len());
+        // Copied on every core (fresh pages, as `wide` in `requantise`).
+        let topology: Vec<[u32; 3]> = batch.triangles.par_iter().copied().collect();
+        let details = DetailHits::new(batch);
+        phases.rest = laps.lap();
         Self {
             bvh,
             wide,
             leaves,
-            positions,
+            slots,
             triangle,
             depth,
             sorted_walk,
             packet_walk: sorted_walk && packet::fits(depth),
             build_seconds: start.elapsed().as_secs_f64(),
-            topology: batch.triangles.clone(),
+            build_phases: phases,
+            topology,
             built_cost,
             isa: Isa::detect(),
-            details: DetailHits::new(batch),
+            details,
         }
     }
 
@@ -193,13 +211,9 @@ impl SceneBvh {
             return true;
         };
         let start = Instant::now();
-        let positions: Vec<[Vec3; 3]> = self
-            .triangle
-            .par_iter()
-            .map(|&t| batch.triangles[t as usize].map(|i| batch.positions[i as usize]))
-            .collect();
+        let vertices = slot_vertices(batch, &self.triangle);
         let mut nodes = bvh.nodes.clone();
-        let mut wide = requantise(&mut nodes, &positions);
+        let mut wide = requantise(&mut nodes, &vertices);
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -208,12 +222,24 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
-        leaf_blocks(&mut wide, &positions, &self.triangle, &mut self.leaves);
+        leaf_blocks(
+            &mut wide,
+            &vertices,
+            &self.triangle,
+            &mut self.leaves,
+            &mut self.slots,
+        );
         self.wide = wide;
-        self.positions = positions;
         self.details = DetailHits::new(batch);
         self.build_seconds = start.elapsed().as_secs_f64();
         true
+    }
+
+    /// The vertices of leaf slot `slot`, from its leaf block.
+    #[inline(always)]
+    fn slot_triangle(&self, slot: usize) -> [Vec3; 3] {
+        let s = self.slots[slot];
+        self.leaves[(s >> 2) as usize].triangle((s & 3) as usize)
     }
 
     /// Traversals compiled for `isa` from now on (tests compare the builds).
@@ -443,6 +469,15 @@ impl SceneBvh {
     }
 }
 
+/// The vertices of each leaf slot, read from `batch` through the slot's batch triangle
+/// `triangle[slot]`.
+fn slot_vertices<'a>(
+    batch: &'a WorldBatch,
+    triangle: &'a [u32],
+) -> impl Fn(usize) -> [Vec3; 3] + Sync + 'a {
+    move |slot| batch.triangles[triangle[slot] as usize].map(|v| batch.positions[v as usize])
+}
+
 /// Re-quantises the child boxes of every node from their exact bounds (the nodes in breadth-first
 /// order, as [`collapse`] leaves them; each level in parallel). obvhs picks each node's scale as `2^ceil(log2(extent / 255))` in f32, and
 /// where that rounds down (coordinates on a coarse grid, e.g. a scene 10^4 from the origin)
@@ -451,10 +486,19 @@ impl SceneBvh {
 /// f64 and the quantised bounds round outwards exactly.
 ///
 /// Returns the decoded nodes the single-ray walk reads, from the same exact child bounds.
-fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode> {
+fn requantise(
+    nodes: &mut [CwBvhNode],
+    vertices: &(impl Fn(usize) -> [Vec3; 3] + Sync),
+) -> Vec<WideNode> {
     let mut bounds = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); nodes.len()];
     let empty = WideNode::new(&CwBvhNode::default(), &[(Vec3::ZERO, Vec3::ZERO); 8]);
-    let mut wide = vec![empty; nodes.len()];
+    // Filled on every core: the first write to each fresh page faults it in, and `vec!` would
+    // fault all 224 bytes a node on one.
+    let mut wide = Vec::new();
+    (0..nodes.len())
+        .into_par_iter()
+        .map(|_| empty)
+        .collect_into_vec(&mut wide);
     // Bottom up, one level at a time: a level's children all lie in the levels below it.
     for level in levels(nodes).into_iter().rev() {
         let (above, below) = bounds.split_at_mut(level.end);
@@ -474,10 +518,9 @@ fn requantise(nodes: &mut [CwBvhNode], positions: &[[Vec3; 3]]) -> Vec<WideNode>
                         below[node.child_node_index(c) as usize - offset]
                     } else {
                         let (start, count) = node.child_primitives(c);
-                        positions[start as usize..(start + count) as usize]
-                            .iter()
-                            .flatten()
-                            .fold(*bounds, |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+                        (start as usize..(start + count) as usize)
+                            .flat_map(vertices)
+                            .fold(*bounds, |(lo, hi), p| (lo.min(p), hi.max(p)))
                     };
                 }
                 *wide = WideNode::new(node, &child);
@@ -670,9 +713,9 @@ fn any_packet_axes<const KX: usize, const KY: usize, const KZ: usize>(
     packet_axes::<PACKET, KX, KY, KZ, _>(scene, skip, packet, visit);
 }
 
-/// [`single::traverse`] on this thread's walk stack, compiled for the scene's instruction set
-/// (with AVX2 the node test's eight children take one instruction per step; the same
-/// operations, so the same hits); the ray's set-up made inside, on constant axes.
+/// [`single::traverse`] compiled for the scene's instruction set (with AVX2 the node test's
+/// eight children take one instruction per step; the same operations, so the same hits); the
+/// ray's set-up made inside, on constant axes.
 #[inline(always)]
 fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: bool>(
     scene: &SceneBvh,
@@ -681,24 +724,21 @@ fn single_walk<const KX: usize, const KY: usize, const KZ: usize, const ANY: boo
     skip: Option<u32>,
     tally: &mut impl Tally,
 ) -> Option<(u32, TriangleHit)> {
-    single::with_stack(|stack| {
-        scene.isa.run_with(
-            #[inline(always)]
-            |simd| {
-                let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
-                single::traverse::<KX, KY, KZ, ANY>(
-                    simd,
-                    stack,
-                    &scene.wide,
-                    &scene.leaves,
-                    &pre,
-                    ray,
-                    skip,
-                    tally,
-                )
-            },
-        )
-    })
+    scene.isa.run_with(
+        #[inline(always)]
+        |simd| {
+            let pre = RayPrecomputed::for_axes::<KX, KY, KZ>(ray, perm);
+            single::traverse::<KX, KY, KZ, ANY>(
+                simd,
+                &scene.wide,
+                &scene.leaves,
+                &pre,
+                ray,
+                skip,
+                tally,
+            )
+        },
+    )
 }
 
 /// [`single_walk`] for the closest hit.
@@ -791,7 +831,7 @@ fn closest_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
             if skip != Some(scene.triangle[slot])
                 && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                     pre,
-                    scene.positions[slot],
+                    scene.slot_triangle(slot),
                     traverse_ray.tmax,
                 )
             {
@@ -832,7 +872,7 @@ fn each_hit_axes<const KX: usize, const KY: usize, const KZ: usize>(
                 if skip != Some(scene.triangle[slot])
                     && let Some(h) = intersect_triangle_axes::<KX, KY, KZ>(
                         pre,
-                        scene.positions[slot],
+                        scene.slot_triangle(slot),
                         traverse_ray.tmax,
                     )
                     && !visit(Hit {
