@@ -44,8 +44,9 @@ pub fn clamp(c: Vec3) -> Vec3 {
 
 /// One channel of [`clamp`]: selects, and `x * 0 == 0` for finiteness (NaN at +-inf and NaN),
 /// so loops over channels vectorise.
+#[must_use]
 #[inline]
-fn clamp_channel(x: f32) -> f32 {
+pub fn clamp_channel(x: f32) -> f32 {
     let c = if x < 0.0 { 0.0 } else { x };
     let c = if c > 1.0 { 1.0 } else { c };
     if x * 0.0 == 0.0 { c } else { 0.0 }

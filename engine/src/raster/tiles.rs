@@ -17,10 +17,10 @@ use rayon::prelude::*;
 
 use super::clip::ViewTriangle;
 use super::sampling::sample_offsets;
-use super::stream::{fence, stream_copy};
+use super::stream::{fence, stream_copy, stream_copy_mapped};
 use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
 use super::viewport::ScreenVertex;
-use crate::display::overflow::apply_pointwise;
+use crate::display::overflow::{apply_pointwise, clamp_channel};
 use crate::lighting::apply_depth_cue;
 use crate::scene::{DepthCue, DetailRank, Overflow, OverflowMode};
 use crate::simd::Isa;
@@ -1020,17 +1020,25 @@ struct RowOutput<'a, 'b> {
 }
 
 impl RowOutput<'_, '_> {
-    /// Writes row `row` from `finished` and, when fused, its display values (made in
-    /// `row_display`, the same length), each once, with streaming stores.
+    /// Writes row `row` from `finished` and, when fused, its display values, each once, with
+    /// streaming stores: the clamp in the same pass as the copy, other modes made in
+    /// `row_display` (the same length) first.
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     fn store(&mut self, row: usize, finished: &[Vec3], row_display: &mut [Vec3]) {
         let start = row * self.width + self.start;
         let range = start..start + finished.len();
-        stream_copy(&mut self.pixels[range.clone()], finished);
-        if let Some((display, overflow)) = &mut self.display {
-            let written = apply_pointwise(finished, overflow, row_display);
-            debug_assert!(written, "only pointwise modes are fused");
-            stream_copy(&mut display[range], row_display);
+        let pixels = &mut self.pixels[range.clone()];
+        match &mut self.display {
+            None => stream_copy(pixels, finished),
+            Some((display, overflow)) if overflow.mode == OverflowMode::Clamp => {
+                stream_copy_mapped(pixels, &mut display[range], finished, clamp_channel);
+            }
+            Some((display, overflow)) => {
+                stream_copy(pixels, finished);
+                let written = apply_pointwise(finished, overflow, row_display);
+                debug_assert!(written, "only pointwise modes are fused");
+                stream_copy(&mut display[range], row_display);
+            }
         }
     }
 }
