@@ -159,7 +159,7 @@ impl SceneBvh {
             drop(bvh2);
             phases.collapse = laps.lap();
             let triangle: Vec<u32> = bvh.primitive_indices.clone();
-            phases.gather = laps.lap();
+            phases.slot_order = laps.lap();
             let mut nodes = std::mem::take(&mut bvh.nodes);
             {
                 let vertices = slot_vertices(batch, &triangle);

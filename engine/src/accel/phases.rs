@@ -15,8 +15,8 @@ pub struct BuildPhases {
     pub reinsertion: f64,
     /// The greedy collapse to eight-wide nodes.
     pub collapse: f64,
-    /// The leaf slots' batch triangles in leaf order.
-    pub gather: f64,
+    /// The leaf slots' batch triangle indices, copied in leaf order.
+    pub slot_order: f64,
     /// The quantised and decoded nodes, bottom up.
     pub requantise: f64,
     /// The leaf blocks.
@@ -34,7 +34,7 @@ impl BuildPhases {
             ("ploc", self.ploc),
             ("reinsertion", self.reinsertion),
             ("collapse", self.collapse),
-            ("gather", self.gather),
+            ("slot_order", self.slot_order),
             ("requantise", self.requantise),
             ("leaf_blocks", self.leaf_blocks),
             ("rest", self.rest),

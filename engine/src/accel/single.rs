@@ -25,8 +25,9 @@ use crate::simd::Avx2;
 
 /// Stack entries: at most 7 siblings wait per level (the nearest child is entered at once),
 /// so a tree of `depth` levels needs `7 depth + 1`; [`fits`] refuses deeper trees at build.
-/// 2 KB on the walk's frame: under a page, so a call probes no stack.
-pub(crate) const STACK: usize = 256;
+/// 3 KB on the walk's frame: under a page, so a call probes no stack; trees up to 53 levels
+/// (packet.rs's own bound, which also asks for this walk) take it.
+pub(crate) const STACK: usize = 384;
 
 /// Most leaf slots an entry can name.
 const MAX_SLOTS: usize = 1 << 29;

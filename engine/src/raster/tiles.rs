@@ -390,6 +390,14 @@ where
         display,
         volumes,
     } = out;
+    // Once per draw, so release builds refuse it too: a derivative of an attribute left out of
+    // the payload would be taken from zero planes.
+    assert!(
+        params
+            .interpolated
+            .contains_all(params.derivatives.first..params.derivatives.end),
+        "RasterParams: derivatives of attributes not interpolated"
+    );
     let (w, h) = (params.width, params.height);
     debug_assert_eq!(color.len(), w as usize * h as usize);
     if w == 0 || h == 0 {
