@@ -461,7 +461,9 @@ fn a_binary_against_itself_is_no_regression() {
         f("ratio_low") <= f("ratio") && f("ratio") <= f("ratio_high"),
         "{p}"
     );
-    assert!(0.5 < f("ratio") && f("ratio") < 2.0, "{p}");
+    // No bound on the ratio itself: two timings of one binary on a shared machine can differ
+    // 2x (seen in CI); the verdict, which weighs the interval, is what must hold.
+    assert!(f("ratio").is_finite() && f("ratio") > 0.0, "{p}");
     assert_ne!(p["verdict"], "regression");
     assert_eq!(report["regressions"].as_array().unwrap().len(), 0);
     assert!(!std::fs::read_dir(&out).unwrap().any(|e| {
