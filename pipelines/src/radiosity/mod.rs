@@ -320,28 +320,8 @@ impl RadiositySettings {
             }
             Some(dir) => Some(std::path::PathBuf::from(dir)),
         };
-        let final_gather = match settings.get("final_gather").map(String::as_str) {
-            None | Some("off") => false,
-            Some("on") => true,
-            Some(v) => {
-                return Err(PipelineError::setting(
-                    "final_gather",
-                    v,
-                    "expected on or off",
-                ));
-            }
-        };
-        let sight_classes = match settings.get("sight_classes").map(String::as_str) {
-            None | Some("off") => false,
-            Some("on") => true,
-            Some(v) => {
-                return Err(PipelineError::setting(
-                    "sight_classes",
-                    v,
-                    "expected on or off",
-                ));
-            }
-        };
+        let final_gather = off_or_on(settings, "final_gather")?;
+        let sight_classes = off_or_on(settings, "sight_classes")?;
         Ok(Self {
             final_gather,
             sight_classes,
@@ -359,6 +339,15 @@ impl RadiositySettings {
             ambient,
             crease_angle_deg,
         })
+    }
+}
+
+/// An `on`/`off` setting that is off when absent.
+fn off_or_on(settings: &BTreeMap<String, String>, name: &str) -> Result<bool, PipelineError> {
+    match settings.get(name).map(String::as_str) {
+        None | Some("off") => Ok(false),
+        Some("on") => Ok(true),
+        Some(v) => Err(PipelineError::setting(name, v, "expected on or off")),
     }
 }
 
