@@ -597,6 +597,8 @@ fn a_camera_move_keeps_the_bvh_a_mesh_move_refits_it_and_a_new_mesh_rebuilds_it(
     };
     let (first, rebuilt) = run(&mut world);
     assert_eq!(rebuilt, 1);
+    let built = world.resource::<SceneBvh>().build_phases;
+    assert!(built.ploc > 0.0 && built.collapse > 0.0, "{built:?}");
     let (second, rebuilt) = run(&mut world);
     assert_eq!((rebuilt, &second), (0, &first));
     let camera = world
@@ -621,6 +623,19 @@ fn a_camera_move_keeps_the_bvh_a_mesh_move_refits_it_and_a_new_mesh_rebuilds_it(
         (0, 1),
         "a small move refits"
     );
+    // The refit's phases are its own: no PLOC nor collapse ran, the nodes were requantised.
+    let phases = world.resource::<SceneBvh>().build_phases;
+    assert_eq!(
+        (
+            phases.boxes,
+            phases.ploc,
+            phases.reinsertion,
+            phases.collapse
+        ),
+        (0.0, 0.0, 0.0, 0.0),
+        "{phases:?}"
+    );
+    assert!(phases.requantise > 0.0, "{phases:?}");
     // The refitted tree finds what a fresh one does.
     let fresh = world.resource::<WorldBatch>().clone();
     let rebuilt_bvh = SceneBvh::build(&fresh);

@@ -66,7 +66,7 @@ pub struct SceneBvh {
     packet_walk: bool,
     /// Seconds the last build (or refit) took.
     pub build_seconds: f64,
-    /// Where the last build's time went.
+    /// Where the last build's (or refit's) time went.
     pub build_phases: BuildPhases,
     /// The batch's triangles (vertex indices) it was built over: a refit needs the same.
     topology: Vec<[u32; 3]>,
@@ -211,9 +211,14 @@ impl SceneBvh {
             return true;
         };
         let start = Instant::now();
+        let mut laps = Laps::start();
+        // A refit has no boxes, PLOC, reinsertion, collapse or slot order of its own: those
+        // phases read 0.
+        let mut phases = BuildPhases::default();
         let vertices = slot_vertices(batch, &self.triangle);
         let mut nodes = bvh.nodes.clone();
         let mut wide = requantise(&mut nodes, &vertices);
+        phases.requantise = laps.lap();
         let refitted = CwBvh {
             nodes,
             ..bvh.clone()
@@ -222,6 +227,7 @@ impl SceneBvh {
             return false;
         }
         *bvh = refitted;
+        phases.rest = laps.lap();
         leaf_blocks(
             &mut wide,
             &vertices,
@@ -229,8 +235,11 @@ impl SceneBvh {
             &mut self.leaves,
             &mut self.slots,
         );
+        phases.leaf_blocks = laps.lap();
         self.wide = wide;
         self.details = DetailHits::new(batch);
+        phases.rest += laps.lap();
+        self.build_phases = phases;
         self.build_seconds = start.elapsed().as_secs_f64();
         true
     }
@@ -246,6 +255,15 @@ impl SceneBvh {
     #[cfg(test)]
     pub(crate) fn set_isa(&mut self, isa: Isa) {
         self.isa = isa;
+    }
+
+    /// Whether the sorted walk (and the packet walk, which asks for it) may be taken: `false`
+    /// sends every query down the deep tree's path, as a tree too deep for the stack would
+    /// (tests compare the two walks on trees that fit).
+    #[cfg(test)]
+    pub(crate) fn set_sorted_walk(&mut self, on: bool) {
+        self.sorted_walk = on && single::fits(self.depth, self.triangle.len());
+        self.packet_walk = self.sorted_walk && packet::fits(self.depth);
     }
 
     /// Number of triangles.

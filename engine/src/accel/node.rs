@@ -42,9 +42,10 @@ pub fn child_hits(node: &CwBvhNode, ray: &Ray) -> (u32, [f32; 8]) {
         let (near, far) = if neg { (hi, lo) } else { (lo, hi) };
         (near.map(f32::from), far.map(f32::from))
     };
-    let (nx, fx) = pick(&node.child_min_x, &node.child_max_x, ray.direction.x < 0.0);
-    let (ny, fy) = pick(&node.child_min_y, &node.child_max_y, ray.direction.y < 0.0);
-    let (nz, fz) = pick(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0);
+    // By the reciprocal's sign, so a -0 component reads its planes the way -inf needs.
+    let (nx, fx) = pick(&node.child_min_x, &node.child_max_x, inv.x < 0.0);
+    let (ny, fy) = pick(&node.child_min_y, &node.child_max_y, inv.y < 0.0);
+    let (nz, fz) = pick(&node.child_min_z, &node.child_max_z, inv.z < 0.0);
     let widen = 1.0 + 2.0 * gamma(3);
     let mut near = [0f32; 8];
     let mut hit = [0u32; 8];

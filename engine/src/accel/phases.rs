@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-/// Milliseconds each phase of the last [`super::SceneBvh::build`] took (wall time).
+/// Milliseconds each phase of the last [`super::SceneBvh::build`] (or refit) took (wall time).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BuildPhases {
     /// The triangles' boxes (the PLOC builder's input).

@@ -68,28 +68,18 @@ impl Ray {
         self.origin + self.direction * t
     }
 
-    /// The obvhs form of the ray, with reciprocal directions that are never NaN: a zero
-    /// component becomes a tiny one of the same sign (obvhs's own `safe_inverse` clamps at
-    /// 1/EPSILON, which narrows slabs of nearly axis-parallel rays and can cull true hits).
+    /// The obvhs form of the ray, with true reciprocal directions, as the sorted walk takes
+    /// them: a zero component gives an infinite one, so a ray lying in a box face's plane
+    /// sees that slab as unbounded (a finite stand-in such as obvhs's `safe_inverse` makes it
+    /// an exit at ~0 and culls the box); the 0 x inf lanes are NaN, which
+    /// [`super::node::child_hits`]' min and max drop (the conservative side).
     #[must_use]
     #[inline]
     pub fn to_obvhs(&self) -> obvhs::ray::Ray {
-        let inv = |d: f32| {
-            let d = if d.abs() < 1e-20 {
-                1e-20f32.copysign(d)
-            } else {
-                d
-            };
-            1.0 / d
-        };
         obvhs::ray::Ray {
             origin: self.origin.into(),
             direction: self.direction.into(),
-            inv_direction: glam::Vec3A::new(
-                inv(self.direction.x),
-                inv(self.direction.y),
-                inv(self.direction.z),
-            ),
+            inv_direction: glam::Vec3A::ONE / glam::Vec3A::from(self.direction),
             tmin: self.t_min,
             tmax: self.t_max,
         }
@@ -125,9 +115,11 @@ mod tests {
     }
 
     #[test]
-    fn obvhs_reciprocals_are_finite() {
-        let r = Ray::new(Vec3::ZERO, Vec3::Z, 0.0, 1.0).unwrap().to_obvhs();
-        assert!(r.inv_direction.is_finite());
-        assert!(r.inv_direction.x > 1e19);
+    fn obvhs_reciprocals_are_true_ones() {
+        let r = Ray::new(Vec3::ZERO, Vec3::new(0.0, -0.0, 1.0), 0.0, 1.0).unwrap();
+        let o = r.to_obvhs();
+        assert_eq!(o.inv_direction.x, f32::INFINITY);
+        assert_eq!(o.inv_direction.y, f32::NEG_INFINITY);
+        assert_eq!(o.inv_direction.z, 1.0);
     }
 }

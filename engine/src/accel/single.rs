@@ -222,10 +222,10 @@ mod tests {
         (best, any)
     }
 
-    /// The sorted walk's closest and any hit against brute force over all triangles: the same
-    /// `t` bit for bit, a triangle really hit at that `t`, the same occlusion; on random rays
-    /// (some with a `t_min`, a `t_max` or a skip), on rays from inside through every vertex and
-    /// edge midpoint of the closed sphere, and on rays along its edges.
+    /// The sorted walk's and the deep walk's closest and any hit against brute force over all
+    /// triangles: the same `t` bit for bit, a triangle really hit at that `t`, the same
+    /// occlusion; on random rays (some with a `t_min`, a `t_max` or a skip), on rays from inside
+    /// through every vertex and edge midpoint of the closed sphere, and on rays along its edges.
     #[test]
     fn sorted_walk_matches_brute_force() {
         for (s, c) in [
@@ -234,7 +234,7 @@ mod tests {
             (1.0, Vec3::splat(1e4)),
         ] {
             let batch = scene(s, c);
-            let bvh = SceneBvh::build(&batch);
+            let mut bvh = SceneBvh::build(&batch);
             assert!(super::fits(bvh_depth(&bvh), bvh.len()));
             let mut rays: Vec<(Ray, Option<u32>)> = Vec::new();
             for i in 0..3000u64 {
@@ -263,41 +263,54 @@ mod tests {
                     }
                 }
             }
-            let mut through = 0;
-            for (ray, skip) in &rays {
-                let (want, any) = brute(&batch, ray, *skip);
-                let mut counts = TraversalCounts::default();
-                let got = bvh.closest_hit_counted(ray, *skip, &mut counts);
-                match (want, got) {
-                    (None, None) => {}
-                    (Some((t, tri)), Some(h)) => {
-                        assert_eq!(
-                            t.to_bits(),
-                            h.t.to_bits(),
-                            "{ray:?}: brute {t} {tri}, walk {h:?}"
-                        );
-                        if h.triangle != tri {
-                            let p = batch.triangles[h.triangle as usize]
-                                .map(|k| batch.positions[k as usize]);
-                            let again = intersect_triangle(&RayPrecomputed::new(ray), p, ray.t_max);
-                            assert_eq!(again.map(|g| g.t.to_bits()), Some(t.to_bits()), "{ray:?}");
+            // The sorted walk, then the deep tree's walk (obvhs's, taken when a tree is too
+            // deep for the stack) on the same tree.
+            for sorted in [true, false] {
+                bvh.set_sorted_walk(sorted);
+                let mut through = 0;
+                for (ray, skip) in &rays {
+                    let (want, any) = brute(&batch, ray, *skip);
+                    let mut counts = TraversalCounts::default();
+                    let got = bvh.closest_hit_counted(ray, *skip, &mut counts);
+                    match (want, got) {
+                        (None, None) => {}
+                        (Some((t, tri)), Some(h)) => {
+                            assert_eq!(
+                                t.to_bits(),
+                                h.t.to_bits(),
+                                "{ray:?}: brute {t} {tri}, walk {h:?}"
+                            );
+                            if h.triangle != tri {
+                                let p = batch.triangles[h.triangle as usize]
+                                    .map(|k| batch.positions[k as usize]);
+                                let again =
+                                    intersect_triangle(&RayPrecomputed::new(ray), p, ray.t_max);
+                                assert_eq!(
+                                    again.map(|g| g.t.to_bits()),
+                                    Some(t.to_bits()),
+                                    "{ray:?}"
+                                );
+                            }
+                            assert!(counts.triangles > 0 && counts.nodes > 0);
                         }
-                        assert!(counts.triangles > 0 && counts.nodes > 0);
+                        (w, g) => panic!("{ray:?} skip {skip:?}: brute {w:?}, walk {g:?}"),
                     }
-                    (w, g) => panic!("{ray:?} skip {skip:?}: brute {w:?}, walk {g:?}"),
+                    assert_eq!(bvh.occluded(ray, *skip), any, "{ray:?} skip {skip:?}");
+                    through += usize::from(skip.is_none() && ray.t_max.is_infinite() && any);
                 }
-                assert_eq!(bvh.occluded(ray, *skip), any, "{ray:?} skip {skip:?}");
-                through += usize::from(skip.is_none() && ray.t_max.is_infinite() && any);
-            }
-            // Every ray from inside the closed sphere hits it.
-            let from_inside = rays.iter().filter(|(r, _)| r.origin == inside);
-            for (r, _) in from_inside {
+                // Every ray from inside the closed sphere hits it.
+                let from_inside = rays.iter().filter(|(r, _)| r.origin == inside);
+                for (r, _) in from_inside {
+                    assert!(
+                        bvh.closest_hit(r, None).is_some(),
+                        "scale {s}, sorted {sorted}: {r:?} escaped"
+                    );
+                }
                 assert!(
-                    bvh.closest_hit(r, None).is_some(),
-                    "scale {s}: {r:?} escaped"
+                    through > rays.len() / 4,
+                    "scale {s}, sorted {sorted}: only {through} hits"
                 );
             }
-            assert!(through > rays.len() / 4, "scale {s}: only {through} hits");
         }
     }
 
