@@ -17,9 +17,10 @@ pub mod triangle;
 pub mod viewport;
 
 pub use clip::{ClipBatch, ClipCounts, ViewTriangle, clip_triangles_in_batch, outcode};
+pub use interpolated::Interpolated;
 pub use sampling::sample_offsets;
 pub use tiles::{
-    Derivatives, Fragment, Interpolated, LANES, RasterCounts, RasterParams, Span, Visibility,
+    Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility,
     rasterize, rasterize_spans, store_lanes,
 };
 pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};

@@ -1,10 +1,14 @@
-//! Writing finished pixels past the caches: the tile pass writes each pixel of the image and of
-//! its display once and never reads them again in the frame, so on x86_64 the rows go out with
-//! non-temporal stores (no read for ownership: half the memory traffic of a plain store, and
-//! the 24 MB of a 1024^2 frame do not evict the tile's working set). Elsewhere, and at the
-//! unaligned ends of a row, plain stores.
+//! Writing finished rows: the tile pass writes each pixel of the image and of its display once
+//! and never reads them again in the frame. A frame larger than the last-level cache goes out
+//! past the caches ([`past_caches`]): on x86_64 with non-temporal stores (no read for
+//! ownership: half the memory traffic of a plain store, and the frame does not evict the
+//! tile's working set); elsewhere, and at the unaligned ends of a row, plain stores. A frame
+//! that fits is written with plain stores and stays cached.
 
 use glam::Vec3;
+
+use crate::display::overflow::clamp_channel;
+use crate::simd::Avx2;
 
 /// Copies `src` into `dst` (the same length), the 16-byte-aligned middle with streaming
 /// stores. Call [`fence`] before another thread reads `dst`.
@@ -105,6 +109,155 @@ pub fn stream_copy_mapped(
     }
 }
 
+/// `src` into `dst` and its display clamp ([`clamp_channel`]) into `display`, in one pass:
+/// with `stream`, as [`stream_copy_mapped`] does (streaming stores from the rows' 16-byte
+/// boundary), else with plain stores. In the AVX2 build eight floats per instruction (the
+/// clamp spelt as the max, min and compare the scalar one compiles to, so the same bits),
+/// where the generic map ran four-wide with the stores' address arithmetic in each step.
+#[inline(always)] // into the rasterizer's AVX2 build of the tile pass
+pub fn copy_clamped(
+    avx2: Option<Avx2>,
+    stream: bool,
+    dst: &mut [Vec3],
+    display: &mut [Vec3],
+    src: &[Vec3],
+) {
+    debug_assert!(dst.len() == src.len() && display.len() == src.len());
+    #[cfg(target_arch = "x86_64")]
+    if avx2.is_some() {
+        use std::arch::x86_64::{
+            __m256, _CMP_EQ_OQ, _mm_stream_ps, _mm256_and_ps, _mm256_castps256_ps128,
+            _mm256_cmp_ps, _mm256_extractf128_ps, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps,
+            _mm256_mul_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
+        };
+        /// clamp_channel: (0 > x ? 0 : x), then (1 < c ? 1 : c), then 0 unless x * 0 == 0
+        /// (NaN and infinities): what `maxps`, `minps` and an ordered compare give.
+        #[inline(always)]
+        #[allow(unsafe_code)]
+        unsafe fn clamp(x: __m256) -> __m256 {
+            // SAFETY: called from the AVX2 build only (see the caller).
+            unsafe {
+                let (zero, one) = (_mm256_setzero_ps(), _mm256_set1_ps(1.0));
+                let c = _mm256_min_ps(one, _mm256_max_ps(zero, x));
+                _mm256_and_ps(_mm256_cmp_ps::<_CMP_EQ_OQ>(_mm256_mul_ps(x, zero), zero), c)
+            }
+        }
+        /// Both halves of `x` at `p` with streaming stores (a whole 32-byte store would need
+        /// the rows 32-byte aligned: their 16-byte ends, stored plainly into the lines the
+        /// streaming stores fill, cost more than the stores).
+        #[inline(always)]
+        #[allow(unsafe_code)]
+        unsafe fn stream8(p: *mut f32, x: __m256) {
+            // SAFETY: the caller's: the AVX2 build, `p` 16-byte aligned, eight floats to write.
+            unsafe {
+                _mm_stream_ps(p, _mm256_castps256_ps128(x));
+                _mm_stream_ps(p.add(4), _mm256_extractf128_ps::<1>(x));
+            }
+        }
+        let n = 3 * src.len().min(dst.len()).min(display.len());
+        let (d, m) = (
+            dst.as_mut_ptr().cast::<f32>(),
+            display.as_mut_ptr().cast::<f32>(),
+        );
+        let s = src.as_ptr().cast::<f32>();
+        // Streamed, the floats before `dst`'s first 16-byte boundary (at most 3) go one by one.
+        let head = if stream { d.align_offset(16).min(n) } else { 0 };
+        let alike = m.align_offset(16).min(n) == head;
+        let body = head + (n - head) / 8 * 8;
+        #[allow(unsafe_code)]
+        // SAFETY: an `Avx2` exists only where the CPU has AVX2 (`Isa::run_with`). `d`, `m` and
+        // `s` point to at least `n` floats each (`Vec3` is three f32 with no padding); `dst`
+        // and `display` are borrowed mutably, so neither overlaps the other or `src`; every
+        // index is < n (`i + 8 <= body <= n` in the loops); the streaming stores into `d` are
+        // at `head + 4j`, 16-byte aligned, and into `m` only when `m + head` is too (`alike`).
+        unsafe {
+            for i in (0..head).chain(body..n) {
+                let x = *s.add(i);
+                *d.add(i) = x;
+                *m.add(i) = clamp_channel(x);
+            }
+            let mut i = head;
+            match (stream, alike) {
+                (true, true) => {
+                    while i < body {
+                        let x = _mm256_loadu_ps(s.add(i));
+                        stream8(d.add(i), x);
+                        stream8(m.add(i), clamp(x));
+                        i += 8;
+                    }
+                }
+                (true, false) => {
+                    while i < body {
+                        let x = _mm256_loadu_ps(s.add(i));
+                        stream8(d.add(i), x);
+                        _mm256_storeu_ps(m.add(i), clamp(x));
+                        i += 8;
+                    }
+                }
+                (false, _) => {
+                    while i < body {
+                        let x = _mm256_loadu_ps(s.add(i));
+                        _mm256_storeu_ps(d.add(i), x);
+                        _mm256_storeu_ps(m.add(i), clamp(x));
+                        i += 8;
+                    }
+                }
+            }
+        }
+        return;
+    }
+    let _ = avx2;
+    if stream {
+        stream_copy_mapped(dst, display, src, clamp_channel);
+    } else {
+        dst.copy_from_slice(src);
+        for (o, c) in display.iter_mut().zip(src) {
+            *o = Vec3::from_array(c.to_array().map(clamp_channel));
+        }
+    }
+}
+
+/// Whether a frame that writes `bytes` (its image and display) should write them past the
+/// caches: when they exceed the last-level cache. A frame that fits stays there for whoever
+/// reads it next (the display, the next frame's writes): measured on a 32 MiB L3 with the
+/// 24 MiB of a 1024^2 image and display, plain stores took a quarter less CPU time than
+/// streaming ones at the same instruction count.
+#[must_use]
+pub fn past_caches(bytes: usize) -> bool {
+    bytes > last_level_cache()
+}
+
+/// The last-level cache's size in bytes (Linux: cpu0's highest cache level in sysfs, read
+/// once), 8 MiB where it cannot be read.
+fn last_level_cache() -> usize {
+    static BYTES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *BYTES.get_or_init(|| {
+        (0..8)
+            .rev()
+            .find_map(|i| {
+                let path = format!("/sys/devices/system/cpu/cpu0/cache/index{i}/size");
+                parse_cache_size(std::fs::read_to_string(path).ok()?.trim())
+            })
+            .unwrap_or(8 << 20)
+    })
+}
+
+/// A sysfs cache size: bytes, or with a `K`, `M` or `G` suffix.
+fn parse_cache_size(text: &str) -> Option<usize> {
+    let (digits, unit) = match text.char_indices().find(|(_, c)| !c.is_ascii_digit()) {
+        Some((at, _)) => text.split_at(at),
+        None => (text, ""),
+    };
+    let shift = match unit {
+        "" => 0,
+        "K" => 10,
+        "M" => 20,
+        "G" => 30,
+        _ => return None,
+    };
+    digits.parse::<usize>().ok()?.checked_mul(1 << shift)
+}
+
 /// Orders the streaming stores before whatever this thread writes next (the end of its work
 /// item, which another thread then reads the image after).
 #[inline(always)]
@@ -156,10 +309,17 @@ mod tests {
         let bits = |v: &[Vec3]| -> Vec<[u32; 3]> {
             v.iter().map(|c| c.to_array().map(f32::to_bits)).collect()
         };
-        // The two destinations aligned alike and not (offsets of one and two Vec3).
+        // The two destinations aligned alike and not (offsets of one and two Vec3): both rows
+        // carved from one buffer, 40 Vec3 (480 bytes, 30 times 16) apart, so equal offsets are
+        // aligned alike whatever the allocator gives.
         for (start, other) in [(0, 0), (1, 1), (0, 1), (3, 2)] {
             for len in 0..33 {
-                let (mut dst, mut out) = (vec![Vec3::splat(7.0); 40], vec![Vec3::splat(7.0); 40]);
+                let mut rows = vec![Vec3::splat(7.0); 80];
+                let (dst, out) = rows.split_at_mut(40);
+                let alike = |a: &[Vec3], b: &[Vec3]| {
+                    a.as_ptr().align_offset(16) == b.as_ptr().align_offset(16)
+                };
+                assert!(alike(&dst[start..], &out[start..]));
                 let (d, o) = (start..start + len, other..other + len);
                 stream_copy_mapped(&mut dst[d.clone()], &mut out[o.clone()], &src[..len], map);
                 fence();
@@ -175,8 +335,79 @@ mod tests {
                         .chain(&v[r.end..])
                         .all(|c| *c == Vec3::splat(7.0))
                 };
-                assert!(untouched(&dst, start..start + len) && untouched(&out, other..other + len));
+                assert!(untouched(dst, start..start + len) && untouched(out, other..other + len));
             }
         }
     }
+
+    #[test]
+    fn clamped_copy_gives_the_scalar_clamp_bits_in_both_builds_and_store_kinds() {
+        use crate::simd::Isa;
+        // Past 1, negative, signed zeros, NaN and infinities: every arm of the clamp.
+        let pick = [
+            0.5f32,
+            1.0,
+            1.5,
+            -0.25,
+            -0.0,
+            0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            f32::from_bits(1),
+        ];
+        let src: Vec<Vec3> = (0..60usize)
+            .map(|i| Vec3::from_array([0, 1, 2].map(|c| pick[(7 * i + 3 * c) % pick.len()])))
+            .collect();
+        let bits = |v: &[Vec3]| -> Vec<[u32; 3]> {
+            v.iter().map(|c| c.to_array().map(f32::to_bits)).collect()
+        };
+        let want: Vec<[u32; 3]> = bits(&src)
+            .iter()
+            .map(|c| c.map(|b| clamp_channel(f32::from_bits(b)).to_bits()))
+            .collect();
+        let builds = [Some(Isa::BASELINE), Isa::avx2()];
+        for (isa, stream) in builds.into_iter().flatten().flat_map(|i| [(i, true), (i, false)]) {
+            // Both rows from one buffer, 64 Vec3 (768 bytes, 24 times 32) apart: equal
+            // offsets aligned alike, others not, at every 32-byte phase.
+            for (start, other) in [(0, 0), (1, 1), (2, 2), (5, 5), (0, 1), (3, 2), (7, 4)] {
+                for len in [0, 1, 3, 8, 11, 32, 45] {
+                    let mut rows = vec![Vec3::splat(7.0); 128];
+                    let (dst, out) = rows.split_at_mut(64);
+                    let (d, o) = (start..start + len, other..other + len);
+                    isa.run_with(
+                        #[inline(always)]
+                        |avx2| {
+                            let (dst, out) = (&mut dst[d.clone()], &mut out[o.clone()]);
+                            copy_clamped(avx2, stream, dst, out, &src[..len]);
+                            fence();
+                        },
+                    );
+                    let at = format!("{isa:?} stream {stream}: {start} {other} {len}");
+                    assert_eq!(bits(&dst[d.clone()]), bits(&src[..len]), "{at}");
+                    assert_eq!(bits(&out[o.clone()]), want[..len], "{at}");
+                    let untouched = |v: &[Vec3], r: std::ops::Range<usize>| {
+                        v[..r.start]
+                            .iter()
+                            .chain(&v[r.end..])
+                            .all(|c| *c == Vec3::splat(7.0))
+                    };
+                    assert!(untouched(dst, d) && untouched(out, o), "{at}");
+                }
+            }
+        }
+    }
+
+
+    #[test]
+    fn cache_sizes_read_as_sysfs_writes_them() {
+        assert_eq!(parse_cache_size("32768K"), Some(32 << 20));
+        assert_eq!(parse_cache_size("1M"), Some(1 << 20));
+        assert_eq!(parse_cache_size("512"), Some(512));
+        assert_eq!(parse_cache_size("12x"), None);
+        assert_eq!(parse_cache_size("K"), None);
+        assert!(past_caches(usize::MAX) && !past_caches(0));
+    }
+
 }

@@ -16,15 +16,15 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::clip::ViewTriangle;
-pub use super::interpolated::Interpolated;
+use super::interpolated::Interpolated;
 use super::sampling::sample_offsets;
-use super::stream::{fence, stream_copy, stream_copy_mapped};
+use super::stream::{copy_clamped, fence, past_caches, stream_copy};
 use super::triangle::{EdgeSetup, SUBPIXEL_BITS, sample_fixed};
 use super::viewport::ScreenVertex;
-use crate::display::overflow::{apply_pointwise, clamp_channel};
+use crate::display::overflow::apply_pointwise;
 use crate::lighting::apply_depth_cue;
 use crate::scene::{DepthCue, DetailRank, Overflow, OverflowMode};
-use crate::simd::Isa;
+use crate::simd::{Avx2, Isa};
 
 /// Tile edge, pixels.
 pub const TILE: u32 = 32;
@@ -180,15 +180,23 @@ impl<const N: usize> Default for Span<N> {
 /// one fixed-size store, a shorter one lane by lane (a variable-length copy is a `memmove` call).
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 pub fn store_lanes(rgb: &[[f32; LANES]; 3], out: &mut [Vec3]) {
-    let mut lanes = [Vec3::ZERO; LANES];
-    for (l, v) in lanes.iter_mut().enumerate() {
-        *v = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
-    }
     match <&mut [Vec3; LANES]>::try_from(&mut *out) {
-        Ok(whole) => *whole = lanes,
+        Ok(whole) => {
+            // Interleaved in one flat array first: the compiler makes that a few shuffles of
+            // whole registers (built as Vec3s, the lanes went through 24 scalar moves).
+            let mut flat = [0.0f32; 3 * LANES];
+            for l in 0..LANES {
+                flat[3 * l] = rgb[0][l];
+                flat[3 * l + 1] = rgb[1][l];
+                flat[3 * l + 2] = rgb[2][l];
+            }
+            for (l, o) in whole.iter_mut().enumerate() {
+                *o = Vec3::new(flat[3 * l], flat[3 * l + 1], flat[3 * l + 2]);
+            }
+        }
         Err(_) => {
-            for (o, v) in out.iter_mut().zip(lanes) {
-                *o = v;
+            for (l, o) in out.iter_mut().enumerate() {
+                *o = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
             }
         }
     }
@@ -410,6 +418,9 @@ where
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
     let centres = params.spp <= 1;
+    // The image and its display past the caches only when they would not fit.
+    let images = 1 + usize::from(display.is_some());
+    let stream = past_caches(images * std::mem::size_of_val::<[Vec3]>(color));
     let (bins, bin_start, [degenerate, between_centres]) =
         bin_triangles(vertices, triangles, [w, h], [tiles_x, tiles_y], centres);
     let volume_bins = volumes.map(|v| {
@@ -442,10 +453,17 @@ where
     // One band of tiles per work item, written in place; scratch buffers live per worker.
     let band_len = (TILE * w) as usize;
     let band = |scratch: &mut TileScratch<N>, band: usize, pixels, display| {
-        let out = BandOutput { pixels, display };
-        isa.run(
+        isa.run_with(
             #[inline(always)]
-            || raster_band(&input, &bins, band as u32, &shade, scratch, out),
+            |avx2| {
+                let out = BandOutput {
+                    pixels,
+                    display,
+                    avx2,
+                    stream,
+                };
+                raster_band(&input, &bins, band as u32, &shade, scratch, out)
+            },
         )
     };
     let sum = |mut a: RasterCounts, b| {
@@ -499,6 +517,8 @@ where
     let BandOutput {
         pixels,
         mut display,
+        avx2,
+        stream,
     } = out;
     let mut counts = RasterCounts::default();
     let ty = band * TILE;
@@ -513,6 +533,8 @@ where
         let out = BandOutput {
             pixels: &mut *pixels,
             display: display.as_deref_mut(),
+            avx2,
+            stream,
         };
         counts += raster_tile(input, (bin, volume_bin), shade, [tx, ty], scratch, out);
     }
@@ -622,6 +644,10 @@ struct VolumeInput<'a> {
 struct BandOutput<'a> {
     pixels: &'a mut [Vec3],
     display: Option<&'a mut [Vec3]>,
+    /// In the AVX2 build of the tile pass, its token: the rows' stores use AVX2 instructions.
+    avx2: Option<Avx2>,
+    /// Write the rows past the caches ([`past_caches`]).
+    stream: bool,
 }
 
 /// A worker's per-tile buffers, reused from tile to tile (no allocation per tile).
@@ -696,13 +722,20 @@ where
     let spp = params.spp.max(1) as usize;
     let n = (tw * th) as usize * spp;
     let mut counts = RasterCounts::default();
-    let BandOutput { pixels, display } = out;
+    let BandOutput {
+        pixels,
+        display,
+        avx2,
+        stream,
+    } = out;
     let overflow = input.overflow.as_ref();
     let mut out = RowOutput {
         pixels,
         display: display.zip(overflow),
         start: tx as usize,
         width: w as usize,
+        avx2,
+        stream,
     };
     if bin.is_empty() {
         let TileScratch {
@@ -817,24 +850,29 @@ where
             let da = [setup.a[0] * one, setup.a[1] * one, setup.a[2] * one];
             // Each edge's least and greatest value over the pixel centres of x0..x1, y0..y1
             // (at corners, as E is linear): the whole rectangle is inside (no edge tests) or
-            // outside (nothing to do), else rows are solved one by one.
+            // outside (nothing to do), else rows are solved one by one against the edges that
+            // cross it (mostly one, where a large triangle's edge crosses the tile).
             let centre = |p: u32| ((p as i64) << SUBPIXEL_BITS) + one / 2;
             let (cx, cy) = ([centre(x0), centre(x1 - 1)], [centre(y0), centre(y1 - 1)]);
             // Only where rows are solved rather than stepped (not for small triangles).
             let wide = x1 - x0 > 8;
-            let (mut inside, mut outside) = (wide, false);
+            let (mut crossing, mut outside) = ([true; 3], false);
             if wide {
                 for i in 0..3 {
                     let (a, b) = (setup.a[i], setup.b[i]);
                     let lo = setup.edges_one(i, cx[usize::from(a < 0)], cy[usize::from(b < 0)]);
                     let hi = setup.edges_one(i, cx[usize::from(a >= 0)], cy[usize::from(b >= 0)]);
-                    inside &= lo >= 0;
+                    crossing[i] = lo < 0;
                     outside |= hi < 0;
                 }
             }
             if outside {
                 continue;
             }
+            let inside = wide && crossing == [false; 3];
+            // An edge the rectangle is inside of, as the constant 0 (covered everywhere).
+            let crossing_only = |v: [i64; 3]| [0, 1, 2].map(|i| if crossing[i] { v[i] } else { 0 });
+            let da_crossing = crossing_only(da);
             for y in y0..y1 {
                 let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
                 let px = ((x0 as i64) << SUBPIXEL_BITS) + one / 2;
@@ -848,7 +886,7 @@ where
                     let covered = if inside {
                         Some((0, x1 - x0))
                     } else {
-                        covered_span(e, da, x1 - x0)
+                        covered_span(crossing_only(e), da_crossing, x1 - x0)
                     };
                     let Some((k0, k1)) = covered else {
                         continue;
@@ -976,9 +1014,13 @@ where
                 let px = (((tx as usize + s) as i64) << SUBPIXEL_BITS) + one / 2;
                 let py = ((y as i64) << SUBPIXEL_BITS) + one / 2;
                 let (dx0, x0) = ((px - origin.0) as f32, tx + s as u32);
-                // Whole arrays of one expression each, so they compile to vector arithmetic.
-                dx = std::array::from_fn(|l| dx0 + LANE_INDEX[l] * step);
-                span.x = LANE_U32.map(|l| x0 + l);
+                // Plain lane loops compile to vector arithmetic (`array::from_fn` and `map`
+                // left eight scalar lanes to gather into a register).
+                #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
+                for l in 0..LANES {
+                    dx[l] = dx0 + LANE_INDEX[l] * step;
+                    span.x[l] = x0 + LANE_U32[l];
+                }
                 dy = [(py - origin.1) as f32; LANES];
             } else {
                 for l in 0..len {
@@ -990,14 +1032,21 @@ where
             }
             span.len = len;
             span.y = y;
-            span.sample = (s % spp) as u32;
+            // No division at one sample per pixel.
+            span.sample = if spp == 1 { 0 } else { (s % spp) as u32 };
             span.source = tri.source;
             span.back = tri.back;
             if counted {
                 let at = row * row_len + s;
                 span.shadowed[..len].copy_from_slice(&shadowed[at..at + len]);
             }
-            plane.eval(&dx, &dy, span, params, step);
+            // The whole payload (every pipeline but the textured ones) without a test per
+            // attribute.
+            if params.interpolated == Interpolated::ALL {
+                plane.eval::<true>(&dx, &dy, span, params, step);
+            } else {
+                plane.eval::<false>(&dx, &dy, span, params, step);
+            }
             let out = &mut colors[s..e];
             shade(span, out);
             if let Some(cue) = &params.depth_cue {
@@ -1029,27 +1078,37 @@ struct RowOutput<'a, 'b> {
     display: Option<(&'b mut [Vec3], &'b Overflow)>,
     start: usize,
     width: usize,
+    avx2: Option<Avx2>,
+    stream: bool,
 }
 
 impl RowOutput<'_, '_> {
-    /// Writes row `row` from `finished` and, when fused, its display values, each once, with
-    /// streaming stores: the clamp in the same pass as the copy, other modes made in
-    /// `row_display` (the same length) first.
+    /// Writes row `row` from `finished` and, when fused, its display values, each once
+    /// (streaming stores when `stream`): the clamp in the same pass as the copy, other modes
+    /// made in `row_display` (the same length) first.
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     fn store(&mut self, row: usize, finished: &[Vec3], row_display: &mut [Vec3]) {
         let start = row * self.width + self.start;
         let range = start..start + finished.len();
         let pixels = &mut self.pixels[range.clone()];
+        let copy = |dst: &mut [Vec3], src: &[Vec3]| {
+            if self.stream {
+                stream_copy(dst, src);
+            } else {
+                dst.copy_from_slice(src);
+            }
+        };
         match &mut self.display {
-            None => stream_copy(pixels, finished),
+            None => copy(pixels, finished),
             Some((display, overflow)) if overflow.mode == OverflowMode::Clamp => {
-                stream_copy_mapped(pixels, &mut display[range], finished, clamp_channel);
+                let display = &mut display[range];
+                copy_clamped(self.avx2, self.stream, pixels, display, finished);
             }
             Some((display, overflow)) => {
-                stream_copy(pixels, finished);
+                copy(pixels, finished);
                 let written = apply_pointwise(finished, overflow, row_display);
                 debug_assert!(written, "only pointwise modes are fused");
-                stream_copy(&mut display[range], row_display);
+                copy(&mut display[range], row_display);
             }
         }
     }
@@ -1338,15 +1397,16 @@ impl<const N: usize> Planes<N> {
         }
     }
 
-    /// Attributes (those of `params.interpolated`), view depth and (for the `derivatives`
-    /// range) screen-space derivatives per pixel of `pixel` fixed-point units, at offsets
-    /// (dx, dy) from the tile origin, into `span`, lane by lane. Attributes are clamped to the corners' range: rounding can neither leave it
+    /// Attributes (those of `params.interpolated`; `EVERY` when that is all of them), view
+    /// depth and (for the `derivatives` range) screen-space derivatives per pixel of `pixel`
+    /// fixed-point units, at offsets (dx, dy) from the tile origin, into `span`, lane by lane.
+    /// Attributes are clamped to the corners' range: rounding can neither leave it
     /// (no negative radiance) nor disturb a constant attribute. Derivatives (of the unclamped
     /// attributes) use the quotient rule on the planes, `d(A/W) = (dA - (A/W) dW) / W`, so
     /// they stay right at edge pixels where a finite difference would step outside.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
-    fn eval(
+    fn eval<const EVERY: bool>(
         &self,
         dx: &[f32; LANES],
         dy: &[f32; LANES],
@@ -1361,6 +1421,7 @@ impl<const N: usize> Planes<N> {
                 .contains_all(derivatives.first..derivatives.end),
             "derivatives of attributes not interpolated"
         );
+        debug_assert!(!EVERY || params.interpolated == Interpolated::ALL);
         let eval = |p: (f32, f32, f32), l: usize| p.0 + p.1 * dx[l] + p.2 * dy[l];
         let mut r = [0.0f32; LANES];
         for (l, r) in r.iter_mut().enumerate() {
@@ -1369,7 +1430,7 @@ impl<const N: usize> Planes<N> {
             *r = if w > 0.0 { 1.0 / w } else { 0.0 };
         }
         for k in 0..N {
-            if !params.interpolated.contains(k) {
+            if !EVERY && !params.interpolated.contains(k) {
                 continue;
             }
             let (lo, hi) = (self.lo[k], self.hi[k]);
