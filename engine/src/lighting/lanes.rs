@@ -4,7 +4,8 @@
 //!
 //! Each lane gets the bits [`super::illuminate_unshadowed`] gives its point: the same
 //! operations in the same order (glam's `dot`, `length`, `normalize_or` and `try_normalize`
-//! spelt out), the branches as selects.
+//! spelt out), the branches as selects, their conditions joined with `&` (a `&&` is a branch
+//! per lane, which keeps the lane loops from vectorising).
 
 use glam::Vec3;
 
@@ -61,7 +62,7 @@ fn incident(light: &LightSource, position: &Lanes3) -> (Lanes3, Lanes3, [f32; LA
     let d2 = dot(&offset, &offset);
     for l in 0..LANES {
         let d = d2[l].sqrt();
-        reach[l] = if d > 0.0 && d.is_finite() { 1.0 } else { 0.0 };
+        reach[l] = if (d > 0.0) & d.is_finite() { 1.0 } else { 0.0 };
         let inv = 1.0 / d;
         let f = light.attenuation.factor(d);
         for k in 0..3 {
@@ -98,7 +99,7 @@ pub fn illuminate_lanes(
         // lambert's max(N.L, 0), and a light that gives nothing is skipped (NaN too).
         let mut take = [false; LANES];
         for l in 0..LANES {
-            take[l] = reach[l] > 0.0 && n_dot_l[l] > 0.0;
+            take[l] = (reach[l] > 0.0) & (n_dot_l[l] > 0.0);
         }
         let mut spec = [0.0f32; LANES];
         if model.has_specular {
@@ -134,7 +135,7 @@ pub fn illuminate_lanes(
                     let n_dot_h = dot(normal, &h);
                     for l in 0..LANES {
                         // `rcp * 0 == 0`: finite (a form that vectorises).
-                        let ok = rcp[l] > 0.0 && rcp[l] * 0.0 == 0.0;
+                        let ok = (rcp[l] > 0.0) & (rcp[l] * 0.0 == 0.0);
                         c[l] = if ok { n_dot_h[l] } else { 0.0 };
                     }
                 }

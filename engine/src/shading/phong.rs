@@ -169,23 +169,24 @@ fn shade_phong_span(
     // Unit normals on the side seen, as `try_normalize` gives them (rcp = 1 / length).
     let side = if span.back { -1.0 } else { 1.0 };
     let mut normal = [[0.0f32; LANES]; 3];
-    let mut degenerate = 0u32;
+    let mut unit = [false; LANES];
     for l in 0..LANES {
         let (x, y, z) = (a[3][l], a[4][l], a[5][l]);
         let rcp = 1.0 / (x * x + y * y + z * z).sqrt();
-        // Not (positive and finite); `rcp * 0` is NaN at infinity (a form that vectorises).
-        degenerate |= u32::from(!(rcp > 0.0 && rcp * 0.0 == 0.0)) << l;
+        // Positive and finite; `rcp * 0` is NaN at infinity. `&`, not `&&`: a branch per lane
+        // (and a lane mask shifted together) kept the loop from vectorising.
+        unit[l] = (rcp > 0.0) & (rcp * 0.0 == 0.0);
         normal[0][l] = side * (x * rcp);
         normal[1][l] = side * (y * rcp);
         normal[2][l] = side * (z * rcp);
     }
-    let mut degenerate = degenerate & ((1 << span.len) - 1);
-    while degenerate != 0 {
-        // Interpolation cancelled the normal: the face normal, as the scalar path.
-        let l = degenerate.trailing_zeros() as usize;
-        degenerate &= degenerate - 1;
-        let n = side * unit_normal(world.face_normal(span.source));
-        (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+    // One compare of the eight flags in the common case.
+    if unit != [true; LANES] {
+        for l in (0..span.len).filter(|&l| !unit[l]) {
+            // Interpolation cancelled the normal: the face normal, as the scalar path.
+            let n = side * unit_normal(world.face_normal(span.source));
+            (normal[0][l], normal[1][l], normal[2][l]) = (n.x, n.y, n.z);
+        }
     }
     let Some(batch) = area else {
         let to_eye = to_eye_lanes(view, &position);
@@ -266,15 +267,21 @@ fn to_eye_lanes(view: &View, position: &Lanes3) -> Lanes3 {
             d[k][l] = eye[k] - position[k][l];
         }
     }
+    let (mut rcp, mut ok) = ([0.0f32; LANES], [false; LANES]);
     for l in 0..LANES {
-        let rcp = 1.0 / ((d[0][l] * d[0][l]) + (d[1][l] * d[1][l]) + (d[2][l] * d[2][l])).sqrt();
+        rcp[l] = 1.0 / ((d[0][l] * d[0][l]) + (d[1][l] * d[1][l]) + (d[2][l] * d[2][l])).sqrt();
         // `rcp * 0 == 0`: finite (a form that vectorises).
-        let ok = rcp > 0.0 && rcp * 0.0 == 0.0;
-        for k in 0..3 {
-            d[k][l] = if ok { d[k][l] * rcp } else { back[k] };
+        ok[l] = (rcp[l] > 0.0) & (rcp[l] * 0.0 == 0.0);
+    }
+    // The three selects of a lane in separate loops into a new array: under one condition in
+    // one loop body they became a branch per lane.
+    let mut v = [[0.0f32; LANES]; 3];
+    for k in 0..3 {
+        for l in 0..LANES {
+            v[k][l] = if ok[l] { d[k][l] * rcp[l] } else { back[k] };
         }
     }
-    d
+    v
 }
 
 /// The maps the batched area-light sum reads S_i from, when S_i comes from maps alone: the
