@@ -20,8 +20,8 @@ pub use clip::{ClipBatch, ClipCounts, ViewTriangle, clip_triangles_in_batch, out
 pub use interpolated::Interpolated;
 pub use sampling::sample_offsets;
 pub use tiles::{
-    Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility,
-    rasterize, rasterize_spans, store_lanes,
+    Derivatives, Fragment, LANES, RasterCounts, RasterParams, Span, Visibility, rasterize,
+    rasterize_spans, store_lanes,
 };
 pub use triangle::{EdgeSetup, PlaneBasis, SUBPIXEL_BITS};
 pub use viewport::{DepthFromClip, ScreenVertex, map_to_viewport};

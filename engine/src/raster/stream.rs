@@ -368,7 +368,11 @@ mod tests {
             .map(|c| c.map(|b| clamp_channel(f32::from_bits(b)).to_bits()))
             .collect();
         let builds = [Some(Isa::BASELINE), Isa::avx2()];
-        for (isa, stream) in builds.into_iter().flatten().flat_map(|i| [(i, true), (i, false)]) {
+        for (isa, stream) in builds
+            .into_iter()
+            .flatten()
+            .flat_map(|i| [(i, true), (i, false)])
+        {
             // Both rows from one buffer, 64 Vec3 (768 bytes, 24 times 32) apart: equal
             // offsets aligned alike, others not, at every 32-byte phase.
             for (start, other) in [(0, 0), (1, 1), (2, 2), (5, 5), (0, 1), (3, 2), (7, 4)] {
@@ -399,7 +403,6 @@ mod tests {
         }
     }
 
-
     #[test]
     fn cache_sizes_read_as_sysfs_writes_them() {
         assert_eq!(parse_cache_size("32768K"), Some(32 << 20));
@@ -409,5 +412,4 @@ mod tests {
         assert_eq!(parse_cache_size("K"), None);
         assert!(past_caches(usize::MAX) && !past_caches(0));
     }
-
 }

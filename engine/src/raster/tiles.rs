@@ -858,11 +858,11 @@ where
             let wide = x1 - x0 > 8;
             let (mut crossing, mut outside) = ([true; 3], false);
             if wide {
-                for i in 0..3 {
+                for (i, crosses) in crossing.iter_mut().enumerate() {
                     let (a, b) = (setup.a[i], setup.b[i]);
                     let lo = setup.edges_one(i, cx[usize::from(a < 0)], cy[usize::from(b < 0)]);
                     let hi = setup.edges_one(i, cx[usize::from(a >= 0)], cy[usize::from(b >= 0)]);
-                    crossing[i] = lo < 0;
+                    *crosses = lo < 0;
                     outside |= hi < 0;
                 }
             }
