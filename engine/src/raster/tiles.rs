@@ -1729,6 +1729,24 @@ mod tests {
     }
 
     #[test]
+    fn stored_lanes_are_the_channels_of_each_lane() {
+        let rgb: [[f32; LANES]; 3] =
+            std::array::from_fn(|c| std::array::from_fn(|l| (10 * c + l) as f32 - 0.5));
+        for len in 0..=LANES {
+            let mut out = vec![Vec3::splat(-9.0); LANES + 1];
+            store_lanes(&rgb, &mut out[..len]);
+            for (l, o) in out.iter().enumerate() {
+                let want = if l < len {
+                    Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l])
+                } else {
+                    Vec3::splat(-9.0)
+                };
+                assert_eq!(*o, want, "len {len}, lane {l}");
+            }
+        }
+    }
+
+    #[test]
     fn covered_span_matches_stepping() {
         let mut rng = 0x1234_5678_9abc_def0u64;
         let mut next = || {
