@@ -1733,7 +1733,7 @@ mod tests {
         let rgb: [[f32; LANES]; 3] =
             std::array::from_fn(|c| std::array::from_fn(|l| (10 * c + l) as f32 - 0.5));
         for len in 0..=LANES {
-            let mut out = vec![Vec3::splat(-9.0); LANES + 1];
+            let mut out = [Vec3::splat(-9.0); LANES + 1];
             store_lanes(&rgb, &mut out[..len]);
             for (l, o) in out.iter().enumerate() {
                 let want = if l < len {
