@@ -241,6 +241,8 @@ pub struct FinalGather {
     /// Per display vertex, how the elements around it see the emitters ([`Sight::class`]):
     /// the display interpolates it, and a pixel whose three vertices agree casts no rays.
     pub vertex_sight: Vec<f32>,
+    /// Per element, how it sees the emitters (the vertex classes are made from these).
+    pub element_sight: Vec<Sight>,
     /// Which first pass built the emitters (a process-wide count): the display threads' cached
     /// patterns are never another run's.
     generation: u64,
@@ -388,18 +390,37 @@ impl FinalGather {
 
 /// `D_e = rho_e H_e`, H averaged over the element's triangles (area-weighted; [`cell_point`]),
 /// and per display vertex the [`Sight`] class of the elements around it: each element's from
-/// its sample points and its corners.
+/// its sample points and its corners. Also each element's own [`Sight`].
 fn element_direct(
     gather: &FinalGather,
     mesh: &PatchMesh,
     reflectance: &[Vec3],
-) -> (Vec<Vec3>, Vec<f32>) {
-    let per_triangle: Vec<(u32, f32, Vec3, Sight)> = mesh
-        .triangles
+) -> (Vec<Vec3>, Vec<Sight>, Vec<f32>) {
+    let all: Vec<u32> = (0..mesh.element_count() as u32).collect();
+    let (direct, sight) = direct_of(gather, mesh, reflectance, &all);
+    let classes = vertex_classes(mesh, &sight);
+    (direct, sight, classes)
+}
+
+/// `D_e` and the [`Sight`] of each of `elements` (indices into `mesh`, in order), from their
+/// display triangles' sample points and their corners: what a split element's pieces need.
+pub(super) fn direct_of(
+    gather: &FinalGather,
+    mesh: &PatchMesh,
+    reflectance: &[Vec3],
+    elements: &[u32],
+) -> (Vec<Vec3>, Vec<Sight>) {
+    let mut slot = vec![u32::MAX; mesh.element_count()];
+    for (k, &e) in elements.iter().enumerate() {
+        slot[e as usize] = k as u32;
+    }
+    let triangles: Vec<usize> = (0..mesh.triangles.len())
+        .filter(|&t| slot[mesh.triangle_element[t] as usize] != u32::MAX)
+        .collect();
+    let per_triangle: Vec<(u32, f32, Vec3, Sight)> = triangles
         .par_iter()
-        .zip(&mesh.triangle_element)
-        .enumerate()
-        .map_init(Patterns::default, |patterns, (t, (tri, &e))| {
+        .map_init(Patterns::default, |patterns, &t| {
+            let (tri, e) = (mesh.triangles[t], mesh.triangle_element[t]);
             let p = tri.map(|i| mesh.positions[i as usize]);
             let a = triangle_area(p[0], p[1], p[2]);
             let n = mesh.element_normal(e as usize);
@@ -414,18 +435,24 @@ fn element_direct(
                 h += hx;
                 sight = sight.and(s);
             }
-            (e, a, h / (POINTS_SIDE * POINTS_SIDE) as f32, sight)
+            (slot[e as usize], a, h / (POINTS_SIDE * POINTS_SIDE) as f32, sight)
         })
         .collect();
     // The corners too: a shadow's edge may pass between an element's sample points and its
     // boundary.
-    let corner_sight: Vec<Sight> = mesh
-        .positions
+    let mut corners: Vec<u32> = elements
+        .iter()
+        .flat_map(|&e| mesh.element_corners[e as usize])
+        .filter(|&v| v != NO_CORNER)
+        .collect();
+    corners.sort_unstable();
+    corners.dedup();
+    let corner_sight: Vec<Sight> = corners
         .par_iter()
-        .enumerate()
-        .map_init(Patterns::default, |patterns, (v, &x)| {
-            let n = mesh.polygons[mesh.vertex_polygon[v] as usize].normal;
-            let seed = hash64(v as u64 ^ 0x9e37_79b9_7f4a_7c15);
+        .map_init(Patterns::default, |patterns, &v| {
+            let x = mesh.positions[v as usize];
+            let n = mesh.polygons[mesh.vertex_polygon[v as usize] as usize].normal;
+            let seed = hash64(u64::from(v) ^ 0x9e37_79b9_7f4a_7c15);
             let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
             patterns.keep_for(None);
             gather
@@ -433,33 +460,49 @@ fn element_direct(
                 .1
         })
         .collect();
-    let count = mesh.element_count();
+    let count = elements.len();
     let mut sum = vec![Vec3::ZERO; count];
     let mut weight = vec![0.0f32; count];
     let mut sight = vec![Sight::UNKNOWN; count];
-    for (e, a, h, s) in per_triangle {
-        sum[e as usize] += a * h;
-        weight[e as usize] += a;
-        sight[e as usize] = sight[e as usize].and(s);
+    for (k, a, h, s) in per_triangle {
+        sum[k as usize] += a * h;
+        weight[k as usize] += a;
+        sight[k as usize] = sight[k as usize].and(s);
     }
-    for (s, corners) in sight.iter_mut().zip(&mesh.element_corners) {
-        for &v in corners.iter().filter(|&&v| v != NO_CORNER) {
-            *s = s.and(corner_sight[v as usize]);
-        }
-    }
-    let mut around = vec![Sight::UNKNOWN; mesh.positions.len()];
-    for (s, corners) in sight.iter().zip(&mesh.element_corners) {
-        for &v in corners.iter().filter(|&&v| v != NO_CORNER) {
-            around[v as usize] = around[v as usize].and(*s);
+    for (s, &e) in sight.iter_mut().zip(elements) {
+        for &v in mesh.element_corners[e as usize]
+            .iter()
+            .filter(|&&v| v != NO_CORNER)
+        {
+            let at = corners.binary_search(&v).expect("a listed corner");
+            *s = s.and(corner_sight[at]);
         }
     }
     let direct = sum
         .iter()
         .zip(&weight)
-        .zip(reflectance)
-        .map(|((s, &w), rho)| if w > 0.0 { *rho * (*s / w) } else { Vec3::ZERO })
+        .zip(elements)
+        .map(|((s, &w), &e)| {
+            if w > 0.0 {
+                reflectance[e as usize] * (*s / w)
+            } else {
+                Vec3::ZERO
+            }
+        })
         .collect();
-    (direct, around.into_iter().map(Sight::class).collect())
+    (direct, sight)
+}
+
+/// Per display vertex, the [`Sight::class`] of the elements around it (every element having it
+/// as a corner).
+pub(super) fn vertex_classes(mesh: &PatchMesh, element_sight: &[Sight]) -> Vec<f32> {
+    let mut around = vec![Sight::UNKNOWN; mesh.positions.len()];
+    for (s, corners) in element_sight.iter().zip(&mesh.element_corners) {
+        for &v in corners.iter().filter(|&&v| v != NO_CORNER) {
+            around[v as usize] = around[v as usize].and(*s);
+        }
+    }
+    around.into_iter().map(Sight::class).collect()
 }
 
 /// The corners of a polygon of the mesh, counter-clockwise about its normal.
@@ -568,8 +611,9 @@ pub fn gather_direct_light(
                 *n = polygon.normal;
             }
         }
-        let (direct, sight) = element_direct(g, &s.mesh, &s.element_reflectance);
+        let (direct, element_sight, sight) = element_direct(g, &s.mesh, &s.element_reflectance);
         g.vertex_sight = sight;
+        g.element_sight = element_sight;
         g.element_emission = std::mem::replace(&mut s.element_emission, direct.clone());
         g.element_direct = direct;
         s.seconds.lights = start.elapsed().as_secs_f64();
@@ -582,7 +626,7 @@ pub fn gather_direct_light(
 
 /// `(x - d).max(0) + e` per entry: what the solve's `x` holds beyond the direct light `d`,
 /// with the emission `e` put back.
-fn indirect_and_emitted(x: &[Vec3], d: &[Vec3], e: &[Vec3]) -> Vec<Vec3> {
+pub(super) fn indirect_and_emitted(x: &[Vec3], d: &[Vec3], e: &[Vec3]) -> Vec<Vec3> {
     x.iter()
         .zip(d)
         .zip(e)

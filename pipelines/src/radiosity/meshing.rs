@@ -169,6 +169,9 @@ pub struct PatchMesh {
     pub split_polygons: u64,
     /// D0 contact segments found.
     pub contact_segments: u64,
+    /// What adaptive subdivision split ([`super::subdivision`]); empty for the uniform cut,
+    /// whose elements and vertices are in their polygons' grid order (`Polygon::grid`).
+    pub refinement: super::subdivision::Refinement,
 }
 
 impl PatchMesh {
@@ -612,6 +615,15 @@ pub(super) fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f32 {
 
 /// Adds an element (a quad as two display triangles, or one triangle) of patch `patch`.
 fn push_element(mesh: &mut PatchMesh, corners: [u32; 4], patch: u32) {
+    let (area, centre) = add_element(mesh, corners, patch);
+    // Patch area and centroid accumulate; the centroid is divided at the end.
+    mesh.patch_area[patch as usize] += area;
+    mesh.patch_centre[patch as usize] += centre * area;
+}
+
+/// Adds an element of patch `patch` without adding to the patch's area (a split element's
+/// pieces: the patch keeps its own); returns its area and centroid.
+pub(super) fn add_element(mesh: &mut PatchMesh, corners: [u32; 4], patch: u32) -> (f32, Vec3) {
     let e = mesh.element_area.len() as u32;
     let p = |i: u32| mesh.positions[i as usize];
     let (area, centre, tris): (f32, Vec3, &[[u32; 3]]) = if corners[3] == NO_CORNER {
@@ -644,9 +656,7 @@ fn push_element(mesh: &mut PatchMesh, corners: [u32; 4], patch: u32) {
     mesh.element_centre.push(centre);
     mesh.element_corners.push(corners);
     mesh.element_patch.push(patch);
-    // Patch area and centroid accumulate; the centroid is divided at the end.
-    mesh.patch_area[patch as usize] += area;
-    mesh.patch_centre[patch as usize] += centre * area;
+    (area, centre)
 }
 
 fn push_patch(mesh: &mut PatchMesh, polygon: u32, normal: Vec3, corners: &[Vec3]) -> u32 {

@@ -28,6 +28,7 @@ pub mod ray_cast;
 pub mod recipe;
 pub mod shot_rows;
 pub mod solve;
+pub mod subdivision;
 pub mod texture;
 pub mod vertex_radiosity;
 
@@ -66,6 +67,9 @@ pub const SETTING_KEYS: &[&str] = &[
     "progressive_images",
     "final_gather",
     "sight_classes",
+    "subdivision",
+    "subdivision_tolerance",
+    "subdivision_levels",
 ];
 
 /// How form factors are computed.
@@ -153,7 +157,22 @@ pub struct RadiositySettings {
     /// (only penumbrae cast rays) but not conservative: an occluder or a slit smaller than the
     /// spacing of those points is missed, so it is off unless asked for.
     pub sight_classes: bool,
+    /// `subdivision`: `on`/`off` (default off). On: after the first solve, the elements whose
+    /// shown radiosity differs from their display vertices' by more than
+    /// `subdivision_tolerance` times the scene's mean are split in four, their radiosity
+    /// gathered from the patches' ([`subdivision`], Cohen et al. 1986), up to
+    /// `subdivision_levels` times.
+    pub subdivision: bool,
+    /// `subdivision_tolerance`: the largest difference between an element's radiosity and its
+    /// corners' left unsplit, as a share of the mean radiosity of the non-emitting elements,
+    /// (0, 10]. Default [`DEFAULT_SUBDIVISION_TOLERANCE`].
+    pub subdivision_tolerance: f32,
+    /// `subdivision_levels`: how many times an element may be split, 1..=6. Default 2.
+    pub subdivision_levels: u32,
 }
+
+/// `subdivision_tolerance`'s default.
+pub const DEFAULT_SUBDIVISION_TOLERANCE: f32 = 0.1;
 
 impl Default for RadiositySettings {
     fn default() -> Self {
@@ -173,6 +192,9 @@ impl Default for RadiositySettings {
             progressive_images: None,
             final_gather: false,
             sight_classes: false,
+            subdivision: false,
+            subdivision_tolerance: DEFAULT_SUBDIVISION_TOLERANCE,
+            subdivision_levels: 2,
         }
     }
 }
@@ -322,7 +344,25 @@ impl RadiositySettings {
         };
         let final_gather = off_or_on(settings, "final_gather")?;
         let sight_classes = off_or_on(settings, "sight_classes")?;
+        let subdivision = off_or_on(settings, "subdivision")?;
+        let subdivision_tolerance = parse_setting(
+            settings,
+            "subdivision_tolerance",
+            d.subdivision_tolerance,
+            |t: &f32| t.is_finite() && *t > 0.0 && *t <= 10.0,
+            "a share of the mean radiosity in (0, 10]",
+        )?;
+        let subdivision_levels = parse_setting(
+            settings,
+            "subdivision_levels",
+            d.subdivision_levels,
+            |n: &u32| (1..=6).contains(n),
+            "a number of levels in 1..=6",
+        )?;
         Ok(Self {
+            subdivision,
+            subdivision_tolerance,
+            subdivision_levels,
             final_gather,
             sight_classes,
             progressive_images,
@@ -374,6 +414,8 @@ pub struct FirstPassSeconds {
     pub lights: f64,
     /// Solve.
     pub solve: f64,
+    /// Adaptive subdivision.
+    pub subdivision: f64,
 }
 
 /// The radiosity solution, the first pass's cache (DESIGN 3: `RadiositySolution`).

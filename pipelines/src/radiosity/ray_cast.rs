@@ -147,6 +147,26 @@ where
     f
 }
 
+/// One row of the ray-cast matrix, `F_ej` from element `e` to every patch, into `row` (one
+/// entry per patch): the values [`ray_cast_form_factors`] would hold for `e`.
+pub fn ray_cast_row<V>(
+    mesh: &PatchMesh,
+    e: usize,
+    samples: u32,
+    offset: f32,
+    unoccluded: &V,
+    row: &mut [f32],
+) where
+    V: Fn(Vec3, Vec3) -> bool + Sync,
+{
+    let samples = samples.max(1);
+    let n_e = mesh.element_normal(e);
+    let receivers = receiving_points(mesh, e, samples);
+    for (j, out) in row.iter_mut().enumerate() {
+        *out = element_to_patch(mesh, e, n_e, &receivers, j, samples, offset, unoccluded);
+    }
+}
+
 /// One column of the ray-cast matrix, `F_ej` for every element `e` and the one patch `j`, into
 /// `column` (one entry per element), elements in parallel: what progressive refinement needs
 /// to shoot patch j without the matrix (the values [`ray_cast_form_factors`] would hold).

@@ -59,6 +59,7 @@ use super::solve::{
     HierarchicalSystem, RadiosityEquation, ShootingSystem, Solution, Status, Step, Stopping,
     dot_row_f32, narrow, solve_gauss_seidel, solve_hierarchical, solve_jacobi, solve_progressive,
 };
+use super::subdivision::{subdivide_elements, subdivision_on};
 use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
@@ -153,7 +154,14 @@ pub fn mesh_into_patches(
     }
     counts.set("radiosity_first_pass_runs", s.runs);
     counts.set("patches", s.mesh.patch_count() as u64);
-    counts.set("elements", s.mesh.element_count() as u64);
+    // The uniform cut's count (adaptive subdivision reports its own).
+    let r = &s.mesh.refinement;
+    let elements = if r.is_empty() {
+        s.mesh.element_count()
+    } else {
+        r.meshed
+    };
+    counts.set("elements", elements as u64);
     counts.set("patches_degenerate", s.mesh.degenerate);
     counts.set("contact_segments", s.mesh.contact_segments);
     counts.set("polygons_split_at_contacts", s.mesh.split_polygons);
@@ -791,6 +799,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(StageSystems::Radiosity, receive_ambient_light);
     r.add_run_if(StageSystems::Radiosity, link_elements, hierarchical_links);
     r.add(StageSystems::Radiosity, solve_radiosity);
+    r.add_run_if(
+        StageSystems::Radiosity,
+        subdivide_elements,
+        subdivision_on,
+    );
     r.add_run_if(
         StageSystems::Radiosity,
         separate_direct_light,

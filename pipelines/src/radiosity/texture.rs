@@ -56,12 +56,7 @@ pub fn element_detail(world: &WorldBatch, mesh: &PatchMesh) -> Result<ElementDet
     let mut vertex_uv = Vec::with_capacity(mesh.positions.len());
     for (v, p) in mesh.positions.iter().enumerate() {
         let polygon = &mesh.polygons[mesh.vertex_polygon[v] as usize];
-        let t = world.triangles[polygon.source as usize];
-        let l = world.barycentric(polygon.source, *p);
-        let at = |values: &[Vec2]| {
-            l.x * values[t[0] as usize] + l.y * values[t[1] as usize] + l.z * values[t[2] as usize]
-        };
-        vertex_uv.push([at(&world.uvs), at(&world.uvs1)]);
+        vertex_uv.push(vertex_uv_at(world, mesh, v));
         colour.push(world.color_at(polygon.source, *p));
     }
     let mut element_texture = Vec::with_capacity(mesh.element_count());
@@ -126,6 +121,18 @@ pub fn element_detail(world: &WorldBatch, mesh: &PatchMesh) -> Result<ElementDet
         element_texture,
         element_reflectance,
     })
+}
+
+/// uv sets 0 and 1 at display vertex `v`, from its polygon's world triangle.
+#[must_use]
+pub fn vertex_uv_at(world: &WorldBatch, mesh: &PatchMesh, v: usize) -> [Vec2; 2] {
+    let polygon = &mesh.polygons[mesh.vertex_polygon[v] as usize];
+    let t = world.triangles[polygon.source as usize];
+    let l = world.barycentric(polygon.source, mesh.positions[v]);
+    let at = |values: &[Vec2]| {
+        l.x * values[t[0] as usize] + l.y * values[t[1] as usize] + l.z * values[t[2] as usize]
+    };
+    [at(&world.uvs), at(&world.uvs1)]
 }
 
 /// rho per patch: the area-weighted mean of its elements' (what the patch system solves with).

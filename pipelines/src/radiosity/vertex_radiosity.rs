@@ -85,13 +85,18 @@ pub fn vertex_neighbourhood(mesh: &PatchMesh, crease_angle: f32) -> VertexNeighb
     out
 }
 
-/// Radiosity at every display vertex from the element radiosities `element_b`.
+/// Radiosity at every display vertex from the element radiosities `element_b`. A mesh whose
+/// elements were split ([`super::subdivision`]) has no grids left: its vertices take the
+/// leaves' rule ([`super::subdivision::leaf_vertex_radiosities`]).
 #[must_use]
 pub fn vertex_radiosities(
     mesh: &PatchMesh,
     around: &VertexNeighbourhood,
     element_b: &[Vec3],
 ) -> Vec<Vec3> {
+    if !mesh.refinement.is_empty() {
+        return super::subdivision::leaf_vertex_radiosities(mesh, around, element_b);
+    }
     let average = |v: usize| {
         let (s, e) = around.range[v];
         if s == e {
