@@ -37,12 +37,14 @@ use super::ray_cast::ray_cast_row;
 use super::recipe::{extent, radiance_at_vertices};
 use super::solve::{Status, dot_row_f32};
 use super::texture::vertex_uv_at;
-use super::vertex_radiosity::{VertexNeighbourhood, vertex_neighbourhood, vertex_radiosities};
+use super::vertex_radiosity::{
+    VertexNeighbourhood, uniform_vertex_radiosities, vertex_neighbourhood, vertex_radiosities,
+};
 use super::{FormFactorMethod, MAX_ELEMENTS, RadiositySettings, RadiositySolution};
 
 /// What adaptive subdivision made of the uniform cut: the leaves' levels and roots, and the
 /// vertices it added.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct Refinement {
     /// Elements of the uniform cut.
     pub meshed: usize,
@@ -63,6 +65,9 @@ pub struct Refinement {
     /// Per added vertex, the ends of the edge it halves ([`NO_CORNER`] twice for a quad's
     /// centre).
     pub vertex_host: Vec<[u32; 2]>,
+    /// The uniform cut's vertex neighbourhood: where no element around a vertex was split, the
+    /// vertex keeps the chapter's rule on the grids.
+    pub uniform_around: VertexNeighbourhood,
 }
 
 impl Refinement {
@@ -104,6 +109,18 @@ pub fn leaf_vertex_radiosities(
         .collect();
     let r = &mesh.refinement;
     let first = r.first_new_vertex as usize;
+    // The grids' rule on the uniform cut, each of its elements at its pieces' mean.
+    let mut sum = vec![(Vec3::ZERO, 0.0f32); r.meshed];
+    for (e, &root) in r.element_root.iter().enumerate() {
+        let a = mesh.element_area[e];
+        sum[root as usize].0 += element_b[e] * a;
+        sum[root as usize].1 += a;
+    }
+    let uniform_b: Vec<Vec3> = sum
+        .iter()
+        .map(|(b, a)| if *a > 0.0 { *b / *a } else { Vec3::ZERO })
+        .collect();
+    let uniform = uniform_vertex_radiosities(mesh, first, &r.uniform_around, &uniform_b);
     let host = |v: usize| {
         (v >= first)
             .then(|| r.vertex_host[v - first])
@@ -116,6 +133,11 @@ pub fn leaf_vertex_radiosities(
     let mut b = average.clone();
     // Vertices are visited in the order they were made, so an edge's ends are final first.
     for v in 0..nv {
+        // No element around split: the image there is the uniform cut's.
+        if v < first && elements_at(v).iter().all(|&e| r.element_level[e as usize] == 0) {
+            b[v] = uniform[v];
+            continue;
+        }
         if around.interior[v] {
             continue;
         }
@@ -494,6 +516,7 @@ fn refine(
     let mut refinement = Refinement {
         meshed: n0,
         first_new_vertex: original.positions.len() as u32,
+        uniform_around: s.around.clone(),
         ..Refinement::default()
     };
     for _ in 0..levels {

@@ -97,6 +97,17 @@ pub fn vertex_radiosities(
     if !mesh.refinement.is_empty() {
         return super::subdivision::leaf_vertex_radiosities(mesh, around, element_b);
     }
+    uniform_vertex_radiosities(mesh, mesh.positions.len(), around, element_b)
+}
+
+/// The chapter's rules on the uniform cut: its first `vertices` vertices, `element_b` per
+/// element of its grids (`around` the cut's neighbourhood).
+pub(super) fn uniform_vertex_radiosities(
+    mesh: &PatchMesh,
+    vertices: usize,
+    around: &VertexNeighbourhood,
+    element_b: &[Vec3],
+) -> Vec<Vec3> {
     let average = |v: usize| {
         let (s, e) = around.range[v];
         if s == e {
@@ -108,7 +119,7 @@ pub fn vertex_radiosities(
             .sum();
         sum / (e - s) as f32
     };
-    let mut b: Vec<Vec3> = (0..mesh.positions.len()).map(average).collect();
+    let mut b: Vec<Vec3> = (0..vertices).map(average).collect();
     // Boundary vertices of quad grids: extrapolate from the interior vertex inward.
     for polygon in &mesh.polygons {
         let (nu, nv) = match polygon.grid {
