@@ -502,20 +502,42 @@ fn accumulate(scene: &HemicubeScene, deltas: &DeltaFormFactors, keys: &[u32], ro
 pub fn hemicube_form_factors(mesh: &PatchMesh, resolution: u32, near: f32) -> FormFactorMatrix {
     let scene = HemicubeScene::new(mesh, near);
     let deltas = DeltaFormFactors::new(resolution);
-    let mut f = FormFactorMatrix::zeros(mesh.element_count(), mesh.patch_count());
+    let receivers: Vec<Receiver> = (0..mesh.element_count())
+        .map(|e| Receiver {
+            centre: mesh.element_centre[e],
+            normal: mesh.element_normal(e),
+            patch: mesh.element_patch[e],
+        })
+        .collect();
+    hemicube_rows(&scene, &deltas, &receivers)
+}
+
+/// A differential receiving area: its point, unit normal and patch (not drawn: F_ii = 0).
+#[derive(Clone, Copy, Debug)]
+pub struct Receiver {
+    /// The point.
+    pub centre: Vec3,
+    /// Unit normal.
+    pub normal: Vec3,
+    /// Its own patch.
+    pub patch: u32,
+}
+
+/// One [`hemicube_row`] per receiver, in parallel: the rows of a matrix (the form factors, or
+/// the rows adaptive subdivision's pieces need).
+#[must_use]
+pub fn hemicube_rows(
+    scene: &HemicubeScene,
+    deltas: &DeltaFormFactors,
+    receivers: &[Receiver],
+) -> FormFactorMatrix {
+    let mut f = FormFactorMatrix::zeros(receivers.len(), scene.patches);
     let cols = f.cols.max(1);
     f.data.par_chunks_mut(cols).enumerate().for_each_init(
         HemicubeScratch::default,
         |scratch, (e, row)| {
-            hemicube_row(
-                &scene,
-                &deltas,
-                mesh.element_centre[e],
-                mesh.element_normal(e),
-                mesh.element_patch[e],
-                scratch,
-                row,
-            );
+            let r = receivers[e];
+            hemicube_row(scene, deltas, r.centre, r.normal, r.patch, scratch, row);
         },
     );
     f

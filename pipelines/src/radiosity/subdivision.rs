@@ -30,7 +30,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::final_gather::{FinalGather, direct_of, indirect_and_emitted, vertex_classes};
-use super::hemicube::{DeltaFormFactors, HemicubeScene, HemicubeScratch, hemicube_row};
+use super::hemicube::{DeltaFormFactors, HemicubeScene, Receiver, hemicube_rows};
+use super::matrix::FormFactorMatrix;
 use super::meshing::{NO_CORNER, PatchMesh, add_element};
 use super::punctual::irradiance_at;
 use super::ray_cast::ray_cast_row;
@@ -465,34 +466,32 @@ fn refine(
     };
     let np = original.patch_count();
     let gathered_at = |mesh: &PatchMesh, es: &[u32]| -> Vec<Vec3> {
-        es.par_iter()
-            .map_init(
-                || (HemicubeScratch::default(), vec![0.0f32; np]),
-                |(scratch, row), &e| {
-                    let e = e as usize;
-                    row.fill(0.0);
-                    match &scene {
-                        Some(scene) => hemicube_row(
-                            scene,
-                            &deltas,
-                            mesh.element_centre[e],
-                            mesh.element_normal(e),
-                            mesh.element_patch[e],
-                            scratch,
-                            row,
-                        ),
-                        None => ray_cast_row(
-                            mesh,
-                            e,
-                            settings.ray_samples,
-                            1e-4 * size,
-                            &visible,
-                            row,
-                        ),
-                    }
-                    dot_row_f32(row, &patch_b)
-                },
-            )
+        let rows = match &scene {
+            Some(scene) => {
+                let receivers: Vec<Receiver> = es
+                    .iter()
+                    .map(|&e| Receiver {
+                        centre: mesh.element_centre[e as usize],
+                        normal: mesh.element_normal(e as usize),
+                        patch: mesh.element_patch[e as usize],
+                    })
+                    .collect();
+                hemicube_rows(scene, &deltas, &receivers)
+            }
+            None => {
+                let mut f = FormFactorMatrix::zeros(es.len(), np);
+                f.data
+                    .par_chunks_mut(np.max(1))
+                    .zip(es)
+                    .for_each(|(row, &e)| {
+                        ray_cast_row(mesh, e as usize, settings.ray_samples, 1e-4 * size, &visible, row);
+                    });
+                f
+            }
+        };
+        (0..es.len())
+            .into_par_iter()
+            .map(|k| dot_row_f32(rows.row(k), &patch_b))
             .collect()
     };
     let irradiance = |mesh: &PatchMesh, e: usize| {
