@@ -215,7 +215,10 @@ fn a_shadow_edge_is_split_along_it_and_only_there() {
         Vec3::new(0.5, 0.5, -0.25),
     ];
     let world = || {
-        let mut world = world_of(&[(floor.clone(), material(0.5, 0.0)), (card.clone(), material(0.0, 0.0))]);
+        let mut world = world_of(&[
+            (floor.clone(), material(0.5, 0.0)),
+            (card.clone(), material(0.0, 0.0)),
+        ]);
         world.spawn((
             Transform::from_translation(Vec3::new(0.75, 50.0, 0.0)),
             PointLight {
@@ -257,13 +260,21 @@ fn a_shadow_edge_is_split_along_it_and_only_there() {
             .filter(|(l, _)| **l > 0)
             .map(|(_, root)| *root)
             .collect();
-        assert_eq!(roots.len(), 32, "split elements of the uniform cut: {roots:?}");
+        assert_eq!(
+            roots.len(),
+            32,
+            "split elements of the uniform cut: {roots:?}"
+        );
         for &e in &roots {
             let touches = uniform.mesh.element_corners[e as usize]
                 .iter()
                 .filter(|&&v| v != NO_CORNER)
                 .any(|&v| to_outline(uniform.mesh.positions[v as usize]) < 1e-5);
-            assert!(touches, "element {e} at {} was split", uniform.mesh.element_centre[e as usize]);
+            assert!(
+                touches,
+                "element {e} at {} was split",
+                uniform.mesh.element_centre[e as usize]
+            );
         }
         for e in 0..s.mesh.element_count() {
             let level = r.element_level[e];
@@ -282,7 +293,10 @@ fn a_shadow_edge_is_split_along_it_and_only_there() {
         }
         let after = count(&out, "subdivision_elements_after");
         let split = count(&out, "subdivision_elements_split");
-        assert_eq!(after, count(&out, "subdivision_elements_before") + 3 * split);
+        assert_eq!(
+            after,
+            count(&out, "subdivision_elements_before") + 3 * split
+        );
         assert_eq!(after as usize, s.mesh.element_count());
         s.mesh.validate().unwrap();
         // Pieces keep their parent's exact B: each lies wholly in the light or the shadow.
@@ -294,7 +308,10 @@ fn a_shadow_edge_is_split_along_it_and_only_there() {
             }
             let shadowed = (c.x - 0.75).abs() < 0.25 && c.z.abs() < 0.25;
             let want = if shadowed { 0.0 } else { lit };
-            assert!((b.x - want).abs() < 2e-3 * lit, "piece at {c}: {b} vs {want}");
+            assert!(
+                (b.x - want).abs() < 2e-3 * lit,
+                "piece at {c}: {b} vs {want}"
+            );
         }
     }
 }
@@ -386,10 +403,7 @@ fn bad_subdivision_settings_are_refused_by_name() {
         let e = RadiositySettings::from_settings(&settings, false)
             .expect_err(&format!("{key}={value}"))
             .to_string();
-        assert!(
-            e.contains(key) && e.contains(value),
-            "{key}={value}: {e}"
-        );
+        assert!(e.contains(key) && e.contains(value), "{key}={value}: {e}");
     }
     let ok = BTreeMap::from([
         ("subdivision".to_owned(), "on".to_owned()),

@@ -435,7 +435,12 @@ pub(super) fn direct_of(
                 h += hx;
                 sight = sight.and(s);
             }
-            (slot[e as usize], a, h / (POINTS_SIDE * POINTS_SIDE) as f32, sight)
+            (
+                slot[e as usize],
+                a,
+                h / (POINTS_SIDE * POINTS_SIDE) as f32,
+                sight,
+            )
         })
         .collect();
     // The corners too: a shadow's edge may pass between an element's sample points and its

@@ -799,11 +799,7 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
     r.add(StageSystems::Radiosity, receive_ambient_light);
     r.add_run_if(StageSystems::Radiosity, link_elements, hierarchical_links);
     r.add(StageSystems::Radiosity, solve_radiosity);
-    r.add_run_if(
-        StageSystems::Radiosity,
-        subdivide_elements,
-        subdivision_on,
-    );
+    r.add_run_if(StageSystems::Radiosity, subdivide_elements, subdivision_on);
     r.add_run_if(
         StageSystems::Radiosity,
         separate_direct_light,

@@ -135,7 +135,11 @@ pub fn leaf_vertex_radiosities(
     // Vertices are visited in the order they were made, so an edge's ends are final first.
     for v in 0..nv {
         // No element around split: the image there is the uniform cut's.
-        if v < first && elements_at(v).iter().all(|&e| r.element_level[e as usize] == 0) {
+        if v < first
+            && elements_at(v)
+                .iter()
+                .all(|&e| r.element_level[e as usize] == 0)
+        {
             b[v] = uniform[v];
             continue;
         }
@@ -145,9 +149,8 @@ pub fn leaf_vertex_radiosities(
         if let Some([x, y]) = host(v) {
             let (x, y) = (x as usize, y as usize);
             let across = elements_at(x).iter().any(|e| elements_at(y).contains(e));
-            let along = |p: usize, q: usize| {
-                on_edge[p] && host(p).is_some_and(|h| h.contains(&(q as u32)))
-            };
+            let along =
+                |p: usize, q: usize| on_edge[p] && host(p).is_some_and(|h| h.contains(&(q as u32)));
             if across || along(x, y) || along(y, x) {
                 on_edge[v] = true;
                 b[v] = 0.5 * (b[x] + b[y]);
@@ -373,10 +376,7 @@ pub fn subdivide_elements(
         r.meshed
     };
     counts.set("subdivision_elements_before", before as u64);
-    counts.set(
-        "subdivision_elements_after",
-        s.mesh.element_count() as u64,
-    );
+    counts.set("subdivision_elements_after", s.mesh.element_count() as u64);
     counts.set("subdivision_elements_split", r.split as u64);
     counts.set("subdivision_levels", u64::from(r.levels));
     counts.set("subdivision_capped", u64::from(r.capped));
@@ -427,8 +427,7 @@ fn refine(
     let visible = |a: Vec3, b: Vec3| bvh.as_ref().is_some_and(|t| t.visible(a, b));
     let matrix = &s.element_form_factors;
     let dense_rows = settings.dense() && matrix.rows == n0 && matrix.cols == original.patch_count();
-    let material_of =
-        |o: u32| &world.source_materials[world.objects[o as usize].material as usize];
+    let material_of = |o: u32| &world.source_materials[world.objects[o as usize].material as usize];
     let mut st = Elements {
         rho: s.element_reflectance.clone(),
         emission: s.element_emission.clone(),
@@ -484,7 +483,14 @@ fn refine(
                     .par_chunks_mut(np.max(1))
                     .zip(es)
                     .for_each(|(row, &e)| {
-                        ray_cast_row(mesh, e as usize, settings.ray_samples, 1e-4 * size, &visible, row);
+                        ray_cast_row(
+                            mesh,
+                            e as usize,
+                            settings.ray_samples,
+                            1e-4 * size,
+                            &visible,
+                            row,
+                        );
                     });
                 f
             }
@@ -525,13 +531,15 @@ fn refine(
             st.radiosity.clone()
         };
         let at_vertices = vertex_radiosities(&leaf, &around, &shown);
-        let (power, area) = (0..leaf.element_count())
-            .filter(|&e| !st.emitting[e])
-            .fold((0.0f64, 0.0f64), |(p, a), e| {
+        let (power, area) = (0..leaf.element_count()).filter(|&e| !st.emitting[e]).fold(
+            (0.0f64, 0.0f64),
+            |(p, a), e| {
                 let w = f64::from(leaf.element_area[e]);
                 (p + w * f64::from(shown[e].element_sum()) / 3.0, a + w)
-            });
-        let threshold = (f64::from(settings.subdivision_tolerance) * power / area.max(1e-30)) as f32;
+            },
+        );
+        let threshold =
+            (f64::from(settings.subdivision_tolerance) * power / area.max(1e-30)) as f32;
         if !(threshold > 0.0 && threshold.is_finite()) {
             break;
         }
