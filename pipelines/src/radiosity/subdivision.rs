@@ -464,41 +464,48 @@ fn refine(
         },
     };
     let np = original.patch_count();
+    // Rows in blocks of at most 16 M entries (64 MB), each dotted with the patch solution.
+    let block = (16_000_000 / np.max(1)).clamp(1, 4096);
     let gathered_at = |mesh: &PatchMesh, es: &[u32]| -> Vec<Vec3> {
-        let rows = match &scene {
-            Some(scene) => {
-                let receivers: Vec<Receiver> = es
-                    .iter()
-                    .map(|&e| Receiver {
-                        centre: mesh.element_centre[e as usize],
-                        normal: mesh.element_normal(e as usize),
-                        patch: mesh.element_patch[e as usize],
-                    })
-                    .collect();
-                hemicube_rows(scene, &deltas, &receivers)
-            }
-            None => {
-                let mut f = FormFactorMatrix::zeros(es.len(), np);
-                f.data
-                    .par_chunks_mut(np.max(1))
-                    .zip(es)
-                    .for_each(|(row, &e)| {
-                        ray_cast_row(
-                            mesh,
-                            e as usize,
-                            settings.ray_samples,
-                            1e-4 * size,
-                            &visible,
-                            row,
-                        );
-                    });
-                f
-            }
-        };
-        (0..es.len())
-            .into_par_iter()
-            .map(|k| dot_row_f32(rows.row(k), &patch_b))
-            .collect()
+        let mut out = Vec::with_capacity(es.len());
+        for es in es.chunks(block) {
+            let rows = match &scene {
+                Some(scene) => {
+                    let receivers: Vec<Receiver> = es
+                        .iter()
+                        .map(|&e| Receiver {
+                            centre: mesh.element_centre[e as usize],
+                            normal: mesh.element_normal(e as usize),
+                            patch: mesh.element_patch[e as usize],
+                        })
+                        .collect();
+                    hemicube_rows(scene, &deltas, &receivers)
+                }
+                None => {
+                    let mut f = FormFactorMatrix::zeros(es.len(), np);
+                    f.data
+                        .par_chunks_mut(np.max(1))
+                        .zip(es)
+                        .for_each(|(row, &e)| {
+                            ray_cast_row(
+                                mesh,
+                                e as usize,
+                                settings.ray_samples,
+                                1e-4 * size,
+                                &visible,
+                                row,
+                            );
+                        });
+                    f
+                }
+            };
+            out.par_extend(
+                (0..es.len())
+                    .into_par_iter()
+                    .map(|k| dot_row_f32(rows.row(k), &patch_b)),
+            );
+        }
+        out
     };
     let irradiance = |mesh: &PatchMesh, e: usize| {
         irradiance_at(
