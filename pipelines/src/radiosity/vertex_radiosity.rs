@@ -85,10 +85,26 @@ pub fn vertex_neighbourhood(mesh: &PatchMesh, crease_angle: f32) -> VertexNeighb
     out
 }
 
-/// Radiosity at every display vertex from the element radiosities `element_b`.
+/// Radiosity at every display vertex from the element radiosities `element_b`. A mesh whose
+/// elements were split ([`super::subdivision`]) has no grids left: its vertices take the
+/// leaves' rule ([`super::subdivision::leaf_vertex_radiosities`]).
 #[must_use]
 pub fn vertex_radiosities(
     mesh: &PatchMesh,
+    around: &VertexNeighbourhood,
+    element_b: &[Vec3],
+) -> Vec<Vec3> {
+    if !mesh.refinement.is_empty() {
+        return super::subdivision::leaf_vertex_radiosities(mesh, around, element_b);
+    }
+    uniform_vertex_radiosities(mesh, mesh.positions.len(), around, element_b)
+}
+
+/// The chapter's rules on the uniform cut: its first `vertices` vertices, `element_b` per
+/// element of its grids (`around` the cut's neighbourhood).
+pub(super) fn uniform_vertex_radiosities(
+    mesh: &PatchMesh,
+    vertices: usize,
     around: &VertexNeighbourhood,
     element_b: &[Vec3],
 ) -> Vec<Vec3> {
@@ -103,7 +119,7 @@ pub fn vertex_radiosities(
             .sum();
         sum / (e - s) as f32
     };
-    let mut b: Vec<Vec3> = (0..mesh.positions.len()).map(average).collect();
+    let mut b: Vec<Vec3> = (0..vertices).map(average).collect();
     // Boundary vertices of quad grids: extrapolate from the interior vertex inward.
     for polygon in &mesh.polygons {
         let (nu, nv) = match polygon.grid {
