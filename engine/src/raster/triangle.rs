@@ -61,7 +61,13 @@ fn snap_corners(v: [&ScreenVertex; 3]) -> Option<([(i64, i64); 3], i64)> {
     {
         return None;
     }
-    let p = v.map(|s| (snap(s.x), snap(s.y)));
+    // Spelled out, not `array::map`: its `try_map` was left out of line in callers' builds
+    // (the hemicube's fill paid a call and copies per triangle).
+    let p = [
+        (snap(v[0].x), snap(v[0].y)),
+        (snap(v[1].x), snap(v[1].y)),
+        (snap(v[2].x), snap(v[2].y)),
+    ];
     let area2 = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
     (area2 != 0).then_some((p, area2))
 }
@@ -101,7 +107,9 @@ fn pixel_boxes(p: &[(i64, i64); 3], width: u32, height: u32) -> Option<([i32; 4]
 impl EdgeSetup {
     /// Sets up the triangle; `None` if it covers no area (degenerate or sliver below the grid).
     #[must_use]
-    #[inline]
+    // Always: LLVM's cost model has declined it in the hemicube's fill when the pipelines
+    // crate grew (27% more instructions per form-factor row, callgrind).
+    #[inline(always)]
     pub fn new(v: [&ScreenVertex; 3], width: u32, height: u32) -> Option<Self> {
         let (mut p, mut area2) = snap_corners(v)?;
         let (bbox, centres) = pixel_boxes(&p, width, height)?;
@@ -153,7 +161,8 @@ impl EdgeSetup {
     #[must_use]
     #[inline]
     pub fn edges(&self, px: i64, py: i64) -> [i64; 3] {
-        [0, 1, 2].map(|i| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i])
+        let e = |i: usize| self.a[i] * px + self.b[i] * py + self.c[i] + self.bias[i];
+        [e(0), e(1), e(2)]
     }
 
     /// Edge `i`'s value at fixed-point `(px, py)` (bias included), as in [`Self::edges`].

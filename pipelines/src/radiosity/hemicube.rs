@@ -377,10 +377,13 @@ pub fn hemicube_row(
                     continue;
                 }
                 *transformed += 1;
-                let l = tri.corners.map(|p| {
+                // Spelled out, not `array::map` (its `try_map` closure was left out of line).
+                let local = |p: Vec3| {
                     let d = p - centre;
                     Vec3::new(d.dot(t), d.dot(b), d.dot(normal))
-                });
+                };
+                let [p0, p1, p2] = tri.corners;
+                let l = [local(p0), local(p1), local(p2)];
                 let side = facing(
                     l,
                     near,
@@ -399,10 +402,18 @@ pub fn hemicube_row(
                     faces &= faces - 1;
                     let face = FACES[f];
                     let cells = face_offset(f, r)..face_offset(f + 1, r);
-                    let corners = l.map(|x| face.clip(x, near));
+                    let corners = [
+                        face.clip(l[0], near),
+                        face.clip(l[1], near),
+                        face.clip(l[2], near),
+                    ];
                     draw(
                         corners,
-                        corners.map(outcode),
+                        [
+                            outcode(corners[0]),
+                            outcode(corners[1]),
+                            outcode(corners[2]),
+                        ],
                         face.size(r),
                         key,
                         &mut depth[cells.clone()],
@@ -585,7 +596,11 @@ fn draw(
 /// the same depth the lower key (the one an index-order pass draws first).
 #[inline]
 fn fill(corners: [Vec4; 3], w: u32, h: u32, key: u32, depth: &mut [f32], keys: &mut [u32]) {
-    let v = corners.map(|c| to_screen(c, w, h));
+    let v = [
+        to_screen(corners[0], w, h),
+        to_screen(corners[1], w, h),
+        to_screen(corners[2], w, h),
+    ];
     // Most small triangles lie between cell centres: refused before their setup (with a
     // slack above the setup's snapping to 1/4096 cell).
     let between = |a: f32, b: f32, c: f32, cells: u32| {
