@@ -148,6 +148,20 @@ impl EdgeSetup {
         pixel_boxes(&p, width, height)
     }
 
+    /// [`Self::boxes`] and the sign of the snapped corners' area (true: clockwise in the
+    /// image, y down), the orientation [`Self::new`] sets up from.
+    #[must_use]
+    #[inline]
+    pub fn oriented_boxes(
+        v: [&ScreenVertex; 3],
+        width: u32,
+        height: u32,
+    ) -> Option<(bool, [i32; 4], [i32; 4])> {
+        let (p, area2) = snap_corners(v)?;
+        let (bbox, centres) = pixel_boxes(&p, width, height)?;
+        Some((area2 > 0, bbox, centres))
+    }
+
     /// The three edge values at fixed-point sample position `(px, py)`; the sample is covered
     /// when all are >= 0 (bias included).
     #[must_use]

@@ -14,6 +14,7 @@ use std::ops::{Add, Mul};
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
+use super::filter::ShadowFilter;
 use super::owners::{EMPTY, TileOwners};
 use super::shortcut_counts::ShortcutCounts;
 use super::transmittance::TransmittanceLayer;
@@ -32,49 +33,6 @@ pub const SLOPE_BIAS_TEXELS: f32 = 1.0;
 pub const MAX_SLOPE: f32 = 10.0;
 /// Relative depth bias for f32 rounding of the depth planes (the scene's scale drops out).
 pub(super) const RELATIVE_BIAS: f32 = 1e-5;
-
-/// How the depth test's taps are read and weighted (percentage-closer filtering, Reeves,
-/// Salesin and Cook 1987).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-pub enum ShadowFilter {
-    /// The 2x2 texels around the point, weighted bilinearly (4 taps): the hard lights'
-    /// filter, so one shadow edge is not a staircase of texels.
-    #[default]
-    Bilinear,
-    /// The one texel holding the point (1 tap): an area sample's, whose hard edge is one of
-    /// the 16 the penumbra averages (their offsets blur the texels' steps as a filter would).
-    Nearest,
-}
-
-impl ShadowFilter {
-    /// How far (texels, per axis) the taps lie from the point's texel coordinates.
-    #[must_use]
-    pub fn footprint(self) -> f32 {
-        match self {
-            Self::Bilinear => 1.0,
-            Self::Nearest => 0.5,
-        }
-    }
-
-    /// The `--set shadow_area_filter=` value.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Bilinear => "bilinear",
-            Self::Nearest => "nearest",
-        }
-    }
-
-    /// The filter named `s`, if known.
-    #[must_use]
-    pub fn from_name(s: &str) -> Option<Self> {
-        match s {
-            "bilinear" => Some(Self::Bilinear),
-            "nearest" => Some(Self::Nearest),
-            _ => None,
-        }
-    }
-}
 
 /// How a face maps the light's frame to its clip space.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -202,22 +160,25 @@ impl DepthFace {
     }
 
     /// Draws the triangles `keep` accepts into the face (both sides: a surface occludes
-    /// whichever side the light sees). Rows are split into bands drawn in parallel; each
-    /// texel keeps the greatest closeness, so the result does not depend on the order.
+    /// whichever side the light sees), except the back faces (as the light sees them) of the
+    /// triangles `solid` marks: those of solids the light is outside of, whose front faces
+    /// hold the same depths ([`super::solid`]). Rows are split into bands drawn in parallel;
+    /// each texel keeps the greatest closeness, so the result does not depend on the order.
     pub fn draw(
         &mut self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
         keep: impl Fn(usize) -> bool + Sync,
+        solid: impl Fn(usize) -> bool + Sync,
     ) {
-        let projected = self.project(positions, triangles);
+        let projected = self.project(positions, triangles, (keep, solid));
         let (size, band_rows) = (self.size, self.band_rows());
         self.closeness
             .par_chunks_mut(band_rows * size as usize)
             .enumerate()
             .for_each(|(band, texels)| {
                 let rows = band_rows_range(band, band_rows, texels.len(), size);
-                projected.draw_band(triangles, &keep, rows, |o, z, _| {
+                projected.draw_band(triangles, rows, |_| (), |o, z, ()| {
                     let t = &mut texels[o];
                     if z > *t {
                         *t = z;
@@ -233,10 +194,13 @@ impl DepthFace {
         &mut self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
-        keep: impl Fn(usize) -> bool + Sync,
+        (keep, solid): (
+            impl Fn(usize) -> bool + Sync,
+            impl Fn(usize) -> bool + Sync,
+        ),
         id: impl Fn(usize) -> u32 + Sync,
     ) {
-        let projected = self.project(positions, triangles);
+        let projected = self.project(positions, triangles, (keep, solid));
         let (size, band_rows) = (self.size, self.band_rows());
         let mut ids = vec![EMPTY; self.closeness.len()];
         let chunk = band_rows * size as usize;
@@ -246,11 +210,12 @@ impl DepthFace {
             .enumerate()
             .for_each(|(band, (texels, ids))| {
                 let rows = band_rows_range(band, band_rows, texels.len(), size);
-                projected.draw_band(triangles, &keep, rows, |o, z, k| {
+                // The group once per triangle, not per texel.
+                projected.draw_band(triangles, rows, &id, |o, z, group| {
                     let t = &mut texels[o];
                     if z > *t {
                         *t = z;
-                        ids[o] = id(k);
+                        ids[o] = group;
                     }
                 });
             });
@@ -264,33 +229,48 @@ impl DepthFace {
         self.size.div_ceil(8).max(16).min(self.size) as usize
     }
 
-    /// The vertices through the face's projection, and the triangles binned by band of rows,
-    /// for [`Projected::draw_band`].
+    /// The vertices through the face's projection, and the triangles `keep` accepts binned by
+    /// band of rows, for [`Projected::draw_band`], but for the back faces of those `solid`
+    /// marks ([`Self::draw`]).
     #[must_use]
-    pub(super) fn project(&self, positions: &[Vec3], triangles: &[[u32; 3]]) -> Projected {
+    pub(super) fn project(
+        &self,
+        positions: &[Vec3],
+        triangles: &[[u32; 3]],
+        (keep, solid): (
+            impl Fn(usize) -> bool + Sync,
+            impl Fn(usize) -> bool + Sync,
+        ),
+    ) -> Projected {
         let size = self.size;
-        let clip: Vec<Vec4> = positions
+        // One pass over the vertices: clip coordinates, outcode and texel position together.
+        let vertices: Vec<FaceVertex> = positions
             .par_iter()
             .with_min_len(4096)
-            .map(|p| self.clip(self.local(*p)))
-            .collect();
-        let codes: Vec<u8> = clip
-            .par_iter()
-            .with_min_len(4096)
-            .map(|c| outcode(*c))
-            .collect();
-        let screen: Vec<ScreenVertex> = clip
-            .par_iter()
-            .with_min_len(4096)
-            .map(|c| to_screen(*c, size))
+            .map(|p| {
+                let clip = self.clip(self.local(*p));
+                FaceVertex {
+                    clip,
+                    screen: to_screen(clip, size),
+                    code: outcode(clip),
+                }
+            })
             .collect();
         let band_rows = self.band_rows();
-        let bands = bin_by_band(triangles, (&codes, &screen), band_rows, size);
+        // A triangle turned to the light (counter-clockwise seen from it) is clockwise in the
+        // face's texels (y down) when the light's frame is a rotation (det 1), else the
+        // reverse: the sign of the snapped area the rasterizer sets up from.
+        let front_clockwise = self.light_from_world.determinant() > 0.0;
+        let bands = bin_by_band(
+            triangles,
+            &vertices,
+            (keep, solid, front_clockwise),
+            band_rows,
+            size,
+        );
         Projected {
             size,
-            clip,
-            codes,
-            screen,
+            vertices,
             band_rows,
             bands,
         }
@@ -531,52 +511,70 @@ pub(super) fn band_rows_range(
     (y_lo, y_lo + (texels / size as usize) as i32)
 }
 
-/// A scene's vertices projected to one face: clip coordinates, outcodes and texel positions,
-/// and per band of rows the triangles that may cover it.
+/// A scene's vertex projected to one face.
+#[derive(Clone, Copy)]
+struct FaceVertex {
+    clip: Vec4,
+    screen: ScreenVertex,
+    code: u8,
+}
+
+/// A scene's vertices projected to one face, and per band of rows the triangles that may
+/// cover it.
 pub(super) struct Projected {
     size: u32,
-    clip: Vec<Vec4>,
-    codes: Vec<u8>,
-    screen: Vec<ScreenVertex>,
+    vertices: Vec<FaceVertex>,
     band_rows: usize,
-    /// Per band, in triangle order, the triangles not outside the face whose rows may reach
-    /// it (every band for one the face's frustum clips).
+    /// Per band, in triangle order, the triangles kept and not outside the face whose rows
+    /// may reach it (every band for one the face's frustum clips).
     bands: Vec<Vec<u32>>,
 }
 
-/// The triangles of each band of `band_rows` rows ([`Projected::bands`]): each band's draw
-/// then visits its own triangles, not all of them (a 1M-triangle cube face has 8 bands).
+/// The triangles `keep` accepts of each band of `band_rows` rows ([`Projected::bands`]): each
+/// band's draw then visits its own triangles, not all of them (a 1M-triangle cube face has 8
+/// bands).
 fn bin_by_band(
     triangles: &[[u32; 3]],
-    (codes, screen): (&[u8], &[ScreenVertex]),
+    vertices: &[FaceVertex],
+    (keep, solid, front_clockwise): (
+        impl Fn(usize) -> bool + Sync,
+        impl Fn(usize) -> bool + Sync,
+        bool,
+    ),
     band_rows: usize,
     size: u32,
 ) -> Vec<Vec<u32>> {
     let n = (size as usize).div_ceil(band_rows);
     if n > 8 {
         // (No such face: `band_rows` makes at most 8 bands.)
-        return vec![(0..triangles.len() as u32).collect(); n];
+        let kept: Vec<u32> = (0..triangles.len() as u32)
+            .filter(|k| keep(*k as usize))
+            .collect();
+        return vec![kept; n];
     }
     let all = ((1u32 << n) - 1) as u8;
     let masks: Vec<u8> = triangles
         .par_iter()
+        .enumerate()
         .with_min_len(4096)
-        .map(|tri| {
-            let c = tri.map(|i| codes[i as usize]);
-            if c[0] & c[1] & c[2] != 0 {
+        .map(|(k, tri)| {
+            let c = tri.map(|i| vertices[i as usize].code);
+            if c[0] & c[1] & c[2] != 0 || !keep(k) {
                 return 0;
             }
             if c[0] | c[1] | c[2] != 0 {
                 return all;
             }
-            let v = tri.map(|i| &screen[i as usize]);
+            let v = tri.map(|i| &vertices[i as usize].screen);
             // The rows of the texel centres inside its snapped corners' box, as `fill_band`'s
             // set-up finds them: none for most triangles of a fine mesh (smaller than a
             // texel), which then visit no band.
-            let Some((_, [x0, y0, x1, y1])) = EdgeSetup::boxes(v, size, size) else {
+            let Some((clockwise, _, [x0, y0, x1, y1])) = EdgeSetup::oriented_boxes(v, size, size)
+            else {
                 return 0;
             };
-            if x0 >= x1 || y0 >= y1 {
+            // (A clipped triangle, above, is kept whichever way it faces.)
+            if x0 >= x1 || y0 >= y1 || (clockwise != front_clockwise && solid(k)) {
                 return 0;
             }
             let first = (y0 as usize / band_rows).min(n - 1);
@@ -584,57 +582,62 @@ fn bin_by_band(
             (((1u32 << (last - first + 1)) - 1) << first) as u8
         })
         .collect();
-    (0..n)
-        .into_par_iter()
-        .map(|b| {
-            let bit = 1u8 << b;
-            let mut list = Vec::with_capacity(masks.iter().filter(|m| **m & bit != 0).count());
-            list.extend(
-                masks
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, m)| **m & bit != 0)
-                    .map(|(k, _)| k as u32),
-            );
-            list
-        })
-        .collect()
+    // One pass over the masks (most are 0: outside the face or holding no texel centre),
+    // each list sized first and filled in triangle order.
+    let mut sizes = [0usize; 8];
+    for m in &masks {
+        let mut m = *m;
+        while m != 0 {
+            sizes[m.trailing_zeros() as usize] += 1;
+            m &= m - 1;
+        }
+    }
+    let mut lists: Vec<Vec<u32>> = sizes[..n].iter().map(|s| Vec::with_capacity(*s)).collect();
+    for (k, m) in masks.iter().enumerate() {
+        let mut m = *m;
+        while m != 0 {
+            lists[m.trailing_zeros() as usize].push(k as u32);
+            m &= m - 1;
+        }
+    }
+    lists
 }
 
 impl Projected {
-    /// Rasterizes the triangles `keep` accepts over rows `y_lo..y_hi` (clipped where they
-    /// cross the face's frustum), calling `texel(offset in the band, closeness, triangle)` at
-    /// every texel centre they cover.
-    pub(super) fn draw_band(
+    /// Rasterizes the triangles kept over rows `y_lo..y_hi` (clipped where they cross the
+    /// face's frustum), calling `texel(offset in the band, closeness, tag)` at every texel
+    /// centre they cover, `tag(triangle)` taken once per triangle.
+    pub(super) fn draw_band<T: Copy>(
         &self,
         triangles: &[[u32; 3]],
-        keep: impl Fn(usize) -> bool,
         (y_lo, y_hi): (i32, i32),
-        mut texel: impl FnMut(usize, f32, usize),
+        tag: impl Fn(usize) -> T,
+        mut texel: impl FnMut(usize, f32, T),
     ) {
         let size = self.size;
         let band = y_lo as usize / self.band_rows;
         for &k in &self.bands[band] {
-            let k = k as usize;
-            let tri = &triangles[k];
-            let c = tri.map(|i| self.codes[i as usize]);
-            if c[0] & c[1] & c[2] != 0 || !keep(k) {
+            let tri = &triangles[k as usize];
+            let c = tri.map(|i| self.vertices[i as usize].code);
+            if c[0] & c[1] & c[2] != 0 {
                 continue;
             }
             if c[0] | c[1] | c[2] == 0 {
-                let v = tri.map(|i| self.screen[i as usize]);
+                let v = tri.map(|i| self.vertices[i as usize].screen);
                 let lo = v[0].y.min(v[1].y).min(v[2].y);
                 let hi = v[0].y.max(v[1].y).max(v[2].y);
                 if hi < y_lo as f32 || lo > y_hi as f32 {
                     continue;
                 }
-                fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, k));
+                let t = tag(k as usize);
+                fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, t));
             } else {
-                let corners = tri.map(|i| self.clip[i as usize]);
+                let corners = tri.map(|i| self.vertices[i as usize].clip);
                 let (poly, len) = clip_triangle_positions(corners, c[0] | c[1] | c[2]);
+                let t = tag(k as usize);
                 for j in 1..len.saturating_sub(1) {
                     let v = [poly[0], poly[j], poly[j + 1]].map(|c| to_screen(c, size));
-                    fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, k));
+                    fill_band(v, size, (y_lo, y_hi), |o, z| texel(o, z, t));
                 }
             }
         }
@@ -748,7 +751,7 @@ mod tests {
         for scale in [1e-4f32, 1.0, 1e6] {
             let mut face = down_face(2.0 * scale, 256);
             let (p, t) = quad(1.0 * scale, 0.25 * scale);
-            face.draw(&p, &t, |_| true);
+            face.draw(&p, &t, |_| true, |_| false);
             let floor = |x: f32| Vec3::new(x * scale, 0.0, 0.0);
             // Under the occluder (its shadow on the floor spans |x| < 0.5).
             assert_eq!(face.visibility(floor(0.0), Vec3::Y, 1.0), 0.0, "{scale}");
@@ -792,7 +795,7 @@ mod tests {
         faces.extend(nearest);
         let (p, t) = quad(1.0, 0.25);
         for face in &mut faces {
-            face.draw(&p, &t, |_| true);
+            face.draw(&p, &t, |_| true, |_| false);
         }
         let mut state = 12345u32;
         let mut next = || {
@@ -841,7 +844,7 @@ mod tests {
     fn the_nearest_filter_reads_the_texel_holding_the_point() {
         let mut bilinear = down_face(2.0, 64);
         let (p, t) = quad(1.0, 0.25);
-        bilinear.draw(&p, &t, |_| true);
+        bilinear.draw(&p, &t, |_| true, |_| false);
         let nearest = DepthFace {
             filter: ShadowFilter::Nearest,
             ..bilinear.clone()
@@ -873,7 +876,7 @@ mod tests {
         // normal offset carried it across the seam; the neighbour face would shadow it).
         let mut face = down_face(2.0, 64);
         let (p, t) = quad(1.0, 2.0);
-        face.draw(&p, &t, |_| true);
+        face.draw(&p, &t, |_| true, |_| false);
         let past = Vec3::new(2.02, 0.0, 0.0);
         assert_eq!(face.visibility(past, Vec3::Y, 0.7), 1.0);
         face.seamless = true;
@@ -902,22 +905,17 @@ mod tests {
             }
             triangles.push([3 * k, 3 * k + 1, 3 * k + 2]);
         }
-        face.draw(&positions, &triangles, |k| k % 7 != 0);
-        let mut projected = face.project(&positions, &triangles);
+        face.draw(&positions, &triangles, |k| k % 7 != 0, |_| false);
+        let mut projected = face.project(&positions, &triangles, (|k| k % 7 != 0, |_| false));
         assert_eq!(projected.bands.len(), 8);
         assert!(projected.bands.iter().all(|b| b.len() < triangles.len()));
-        projected.bands = vec![(0..triangles.len() as u32).collect(); 8];
+        projected.bands = vec![(0..triangles.len() as u32).filter(|k| k % 7 != 0).collect(); 8];
         let mut every = vec![f32::NEG_INFINITY; face.closeness.len()];
         for (band, texels) in every.chunks_mut(32 * 256).enumerate() {
             let rows = band_rows_range(band, 32, texels.len(), 256);
-            projected.draw_band(
-                &triangles,
-                |k| k % 7 != 0,
-                rows,
-                |o, z, _| {
-                    texels[o] = texels[o].max(z);
-                },
-            );
+            projected.draw_band(&triangles, rows, |_| (), |o, z, ()| {
+                texels[o] = texels[o].max(z);
+            });
         }
         let drawn = every.iter().filter(|c| c.is_finite()).count();
         assert!(drawn > 30_000, "{drawn} texels drawn");
@@ -932,9 +930,9 @@ mod tests {
         let (p2, t2) = quad(0.5, 0.6);
         t.extend(t2.iter().map(|tri| tri.map(|i| i + 4)));
         p.extend(p2);
-        a.draw(&p, &t, |_| true);
+        a.draw(&p, &t, |_| true, |_| false);
         let reversed: Vec<[u32; 3]> = t.iter().rev().copied().collect();
-        b.draw(&p, &reversed, |_| true);
+        b.draw(&p, &reversed, |_| true, |_| false);
         assert_eq!(a.closeness, b.closeness);
     }
 }

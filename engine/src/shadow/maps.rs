@@ -7,16 +7,18 @@ use bevy_ecs::system::SystemChangeTick;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::depth_map::{DepthFace, ShadowLanes};
+use super::depth_map::{DepthFace, FaceProjection, ShadowLanes};
 use super::fitting::{Bounds, MapFaces, MapLayout, cube_face, fit_light};
 use super::owners::NO_SOURCE;
 use super::planes::coplanar_groups;
 use super::shortcut_counts::ShortcutCounts;
+use super::solid::SolidMeshes;
 use super::{ShadowSettings, ShadowVolumes, SvbspShadows};
 use crate::batch::WorldBatch;
 use crate::lighting::{LightSource, SceneLights};
 use crate::raster::LANES;
 use crate::report::RenderCounts;
+use crate::scene::Mesh;
 
 /// The shadow map of one light.
 #[derive(Clone, Debug, PartialEq)]
@@ -320,13 +322,15 @@ pub fn scene_bounds(world: &WorldBatch) -> Bounds {
 
 /// Draws the map of `light` over `world` (`None` if it casts no shadow or there is nothing);
 /// an area sample's faces record the tile owners by `planes` (each triangle's coplanar group,
-/// [`super::planes::coplanar_groups`]).
+/// [`super::planes::coplanar_groups`]). The objects `solid` marks (per object, bounding a
+/// solid polyhedron, [`super::solid`]) are drawn without the faces they turn away from the
+/// light, when it lies outside their bounds: their front faces hold the same depths.
 #[must_use]
 pub fn draw_shadow_map(
     light: &LightSource,
     world: &WorldBatch,
     settings: &ShadowSettings,
-    planes: &[u32],
+    (planes, solid): (&[u32], &[bool]),
 ) -> Option<ShadowMap> {
     if !light.shadows {
         return None;
@@ -360,15 +364,35 @@ pub fn draw_shadow_map(
         .flatten()
         .for_each(|face: &mut DepthFace| {
             // Without transparent occluders or an own emitter every triangle is drawn, and
-            // the per-triangle material look-up (1M of them per band) is skipped.
+            // the per-triangle material look-up (1M of them per face) is skipped.
             let opaque = |t| (own.is_none() && !transparent) || lets(t) == Some(Vec3::ZERO);
+            // The solids the light is outside of (a directional light is outside all): their
+            // back faces are not drawn.
+            let directional = matches!(face.projection, FaceProjection::Orthographic { .. });
+            let origin = face.origin;
+            let culled: Vec<bool> = world
+                .objects
+                .iter()
+                .zip(solid)
+                .map(|(o, s)| {
+                    let inside = origin.cmpge(o.bounds.0).all() && origin.cmple(o.bounds.1).all();
+                    *s && (directional || !inside)
+                })
+                .collect();
+            let culls = culled.iter().any(|c| *c);
+            let solid = |t: usize| culls && culled[world.triangle_object[t] as usize];
             // Only the area samples' maps are read by the batched sum's lit shortcut.
             if own.is_some() {
                 face.filter = settings.area_filter;
                 let group = |t: usize| planes.get(t).copied().unwrap_or(NO_SOURCE);
-                face.draw_recording_owners(&world.positions, &world.triangles, opaque, group);
+                face.draw_recording_owners(
+                    &world.positions,
+                    &world.triangles,
+                    (opaque, solid),
+                    group,
+                );
             } else {
-                face.draw(&world.positions, &world.triangles, opaque);
+                face.draw(&world.positions, &world.triangles, opaque, solid);
             }
             if transparent {
                 face.draw_transmittance(&world.positions, &world.triangles, |t| {
@@ -390,6 +414,7 @@ pub fn draw_shadow_map(
 pub fn build_shadow_maps(
     (settings, ticks): (Res<ShadowSettings>, SystemChangeTick),
     (volumes, svbsp): (Option<Res<ShadowVolumes>>, Option<Res<SvbspShadows>>),
+    (meshes, mut solids): (Query<Ref<Mesh>>, Local<SolidMeshes>),
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     mut maps: ResMut<ShadowMaps>,
@@ -446,6 +471,7 @@ pub fn build_shadow_maps(
         }
         maps.maps.resize(all.len(), None);
         maps.maps.truncate(all.len());
+        let solid = solids.update(&world, &meshes);
         let (world, settings, planes) = (&*world, &*settings, &maps.planes);
         maps.maps
             .par_iter_mut()
@@ -454,7 +480,7 @@ pub fn build_shadow_maps(
             .filter(|(_, (stale, _))| **stale)
             .for_each(|((map, light), (_, wants))| {
                 *map = if *wants {
-                    draw_shadow_map(light, world, settings, planes)
+                    draw_shadow_map(light, world, settings, (planes, &solid))
                 } else {
                     None
                 }

@@ -13,6 +13,7 @@
 //! volumes treat every occluder as opaque.
 
 pub mod depth_map;
+pub mod filter;
 pub mod fitting;
 pub mod maps;
 pub mod owners;
@@ -20,6 +21,7 @@ pub mod planes;
 pub mod region;
 pub mod shadow_factor;
 pub mod shortcut_counts;
+pub mod solid;
 pub mod svbsp;
 pub mod transmittance;
 pub mod volumes;
@@ -27,7 +29,7 @@ pub mod volumes;
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
-pub use depth_map::ShadowFilter;
+pub use filter::ShadowFilter;
 pub use maps::{ShadowMap, ShadowMaps, build_shadow_maps};
 pub use shadow_factor::{
     Shadowing, ViewShadows, illuminate_scene_shadowed, illuminate_scene_with_shadows,

@@ -54,7 +54,7 @@ pub struct TileOwners {
     /// The face's projection scale (1 / tan of its half-angle; 0 for orthographic), for the
     /// stretch of a lift across the face ([`lift_stretch`]).
     scale: f32,
-    /// How far the face's taps read from a point ([`super::depth_map::ShadowFilter::footprint`]).
+    /// How far the face's taps read from a point ([`super::filter::ShadowFilter::footprint`]).
     footprint: f32,
     /// A bound on a texel's world size per metre of depth inside a perspective face (the
     /// texel at the corner, with rounding's slack), so the end lanes need no square root.
@@ -402,7 +402,7 @@ mod tests {
 
     use super::*;
     use crate::raster::LANES;
-    use crate::shadow::depth_map::ShadowFilter;
+    use crate::shadow::filter::ShadowFilter;
 
     /// A 512^2 face 2 m above the origin looking down, 90 degrees wide.
     fn face_looking_down() -> DepthFace {
@@ -451,7 +451,7 @@ mod tests {
         positions.extend(square(1.0, 0.25));
         let triangles = [[0, 2, 1], [0, 3, 2], [4, 6, 5], [4, 7, 6]];
         let group = |k: usize| if k < 2 { 0 } else { 2 };
-        face.draw_recording_owners(&positions, &triangles, |_| true, group);
+        face.draw_recording_owners(&positions, &triangles, (|_| true, |_| false), group);
         let mut state = 777u32;
         let mut next = || {
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
@@ -585,7 +585,12 @@ mod tests {
         let mut positions = rect(-2.0, 0.0, 0.0).to_vec();
         positions.extend(rect(0.0, 2.5, -0.5));
         let triangles = [[0, 2, 1], [0, 3, 2], [4, 6, 5], [4, 7, 6]];
-        face.draw_recording_owners(&positions, &triangles, |_| true, |k| (k / 2) as u32);
+        face.draw_recording_owners(
+            &positions,
+            &triangles,
+            (|_| true, |_| false),
+            |k| (k / 2) as u32,
+        );
         let mut state = 4242u32;
         let mut next = || {
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);

@@ -8,14 +8,14 @@
 //! first time a span of the triangle falls in it. The decisions are the spans' own (the same
 //! bounds over a larger hull), kept per thread for the few triangles a tile is resolving.
 
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use glam::{Mat3, Mat4, Vec3};
 
 use super::maps::ShadowMaps;
-use super::shortcut_counts::{ShortcutCounts, ShortcutTally};
+use super::shortcut_counts::{PendingCounts, ShortcutCounts, ShortcutTally};
 use crate::batch::WorldBatch;
 use crate::lighting::SceneLights;
 use crate::raster::tiles::TILE;
@@ -23,8 +23,8 @@ use crate::report::RenderCounts;
 use crate::scene::View;
 
 /// The casting of image tiles onto triangles' planes for one frame's shading pass, and the
-/// pass's counts of what the shortcuts decided.
-#[derive(Clone, Debug)]
+/// pass's counts of what the shortcuts decided (open while it lives).
+#[derive(Debug)]
 pub struct TileRegions {
     /// Rotation of `world_from_view`.
     rotation: Mat3,
@@ -64,6 +64,10 @@ struct Decided {
     dark: u64,
 }
 
+impl Decided {
+    const NONE: Self = Self { lit: 0, dark: 0 };
+}
+
 /// One (tile, triangle)'s decisions: the tile's, its quarters' and its cells' (each level
 /// only for the samples the level above left open), `quarters` and `cells` bit q set once
 /// part q is decided.
@@ -84,18 +88,50 @@ struct Entry {
     cell: [Decided; 16],
 }
 
+impl Entry {
+    /// Of no pass (passes are numbered from 1).
+    const NONE: Self = Self {
+        pass: 0,
+        tile: 0,
+        source: 0,
+        seen: 0,
+        decided: false,
+        whole: Decided::NONE,
+        open: 0,
+        quarters: 0,
+        quarter: [Decided::NONE; 4],
+        cells: 0,
+        cell: [Decided::NONE; 16],
+    };
+}
+
 /// Triangles kept per thread: a tile resolves row by row, its triangles interleaved.
 const ENTRIES: usize = 8;
 
+/// What a thread keeps between the spans it shades: the decisions of the last [`ENTRIES`]
+/// (tile, triangle) pairs and its counts not yet handed to their pass, in one thread-local
+/// so that a span reaches both through one access.
+struct ThreadRegions {
+    cache: [Entry; ENTRIES],
+    next: usize,
+    pending: PendingCounts,
+}
+
 thread_local! {
-    static CACHE: RefCell<[Entry; ENTRIES]> = RefCell::new([Entry::default(); ENTRIES]);
-    static NEXT: Cell<usize> = const { Cell::new(0) };
+    static STATE: RefCell<ThreadRegions> = const {
+        RefCell::new(ThreadRegions {
+            cache: [Entry::NONE; ENTRIES],
+            next: 0,
+            pending: PendingCounts::EMPTY,
+        })
+    };
 }
 
 impl TileRegions {
     /// For one shading pass of `view`.
     #[must_use]
     pub fn new(view: &View) -> Self {
+        let pass = PASSES.fetch_add(1, Ordering::Relaxed);
         Self {
             rotation: Mat3::from(view.world_from_view.matrix3),
             view_from_clip: view.view_from_clip,
@@ -105,21 +141,20 @@ impl TileRegions {
             width: view.width,
             height: view.height,
             across: view.width.div_ceil(TILE),
-            pass: PASSES.fetch_add(1, Ordering::Relaxed),
+            pass,
             enabled: TILE_REGIONS.load(Ordering::Relaxed),
-            tally: Arc::default(),
+            tally: ShortcutTally::open(pass),
         }
     }
 
-    /// Adds one span's counts to the pass's.
-    #[inline]
-    pub fn count(&self, c: &ShortcutCounts) {
-        ShortcutTally::add(&self.tally, c);
-    }
-
-    /// Records the pass's counts ([`ShortcutCounts::record`]); after the pass.
+    /// Records the pass's counts ([`ShortcutCounts::record`]), once every thread of the pool
+    /// it ran on (rayon's current pool) has handed over what it holds; after the pass.
     pub fn record(&self, counts: &mut RenderCounts) {
-        self.tally.finish().record(counts);
+        let flush = || STATE.with_borrow_mut(|s| s.pending.flush());
+        rayon::broadcast(|_| flush());
+        // The calling thread may have shaded too (outside the pool).
+        flush();
+        self.tally.total().record(counts);
     }
 
     /// Where the corners of the image tile holding pixel `(x, y)`, widened by a pixel each
@@ -193,76 +228,110 @@ impl TileRegions {
         if !self.enabled {
             return (0, 0);
         }
-        let tile = (y / TILE) * self.across + x0 / TILE;
-        CACHE.with_borrow_mut(|cache| {
-            let found = cache
-                .iter_mut()
-                .find(|e| e.pass == self.pass && e.tile == tile && e.source == source);
-            let Some(entry) = found else {
-                let k = NEXT.get();
-                NEXT.set((k + 1) % ENTRIES);
-                cache[k] = Entry {
-                    pass: self.pass,
-                    tile,
-                    source,
-                    seen: 1,
-                    ..Entry::default()
-                };
-                return (0, 0);
-            };
-            let decide = |side: u32, open: u64| {
-                let d = self.decide((world, maps, lights), (x0, y, side), source, open);
-                d.unwrap_or_default()
-            };
-            if !entry.decided {
-                entry.seen += 1;
-                if entry.seen < 2 {
-                    return (0, 0);
-                }
-                entry.decided = true;
-                let samples = lights.area.len().min(64);
-                let shadowing = lights.area[..samples]
-                    .iter()
-                    .enumerate()
-                    .fold(0u64, |m, (k, l)| m | (u64::from(l.shadows) << k));
-                entry.whole = decide(TILE, shadowing);
-                entry.open = shadowing & !(entry.whole.lit | entry.whole.dark);
-            }
-            let (mut d, open) = (entry.whole, entry.open);
-            // The quarter and the cell, where the span lies in one.
-            let (qx, qy) = ((x0 % TILE) / QUARTER, (y % TILE) / QUARTER);
-            if open == 0 || qx != (x1 % TILE) / QUARTER {
-                return (d.lit, d.dark);
-            }
-            let q = (qy * 2 + qx) as usize;
-            if entry.quarters & (1 << q) == 0 {
-                entry.quarters |= 1 << q;
-                entry.quarter[q] = decide(QUARTER, open);
-            }
-            d.lit |= entry.quarter[q].lit;
-            d.dark |= entry.quarter[q].dark;
-            let open = open & !(d.lit | d.dark);
-            let (cx, cy) = ((x0 % TILE) / CELL, (y % TILE) / CELL);
-            if open == 0 || cx != (x1 % TILE) / CELL {
-                return (d.lit, d.dark);
-            }
-            let c = (cy * 4 + cx) as usize;
-            if entry.cells & (1 << c) == 0 {
-                entry.cells |= 1 << c;
-                entry.cell[c] = decide(CELL, open);
-            }
-            (d.lit | entry.cell[c].lit, d.dark | entry.cell[c].dark)
+        STATE.with_borrow_mut(|state| {
+            let ThreadRegions {
+                cache,
+                next,
+                pending,
+            } = state;
+            let counts = pending.of(self.pass);
+            self.decide_span(
+                (world, maps, lights),
+                (x0, x1, y),
+                source,
+                (cache, next, counts),
+            )
         })
     }
 
+    /// Adds one span's counts to this thread's for the pass (handed over by [`Self::record`]).
+    #[inline]
+    pub fn count(&self, c: &ShortcutCounts) {
+        STATE.with_borrow_mut(|state| state.pending.of(self.pass).add(c));
+    }
+
+    /// [`Self::decisions`], from and into this thread's `cache` (`next` the entry to replace),
+    /// quads counted in `counts`.
+    #[inline]
+    fn decide_span(
+        &self,
+        (world, maps, lights): (&WorldBatch, &ShadowMaps, &SceneLights),
+        (x0, x1, y): (u32, u32, u32),
+        source: u32,
+        (cache, next, counts): (&mut [Entry; ENTRIES], &mut usize, &mut ShortcutCounts),
+    ) -> (u64, u64) {
+        let tile = (y / TILE) * self.across + x0 / TILE;
+        let found = cache
+            .iter_mut()
+            .find(|e| e.pass == self.pass && e.tile == tile && e.source == source);
+        let Some(entry) = found else {
+            cache[*next] = Entry {
+                pass: self.pass,
+                tile,
+                source,
+                seen: 1,
+                ..Entry::NONE
+            };
+            *next = (*next + 1) % ENTRIES;
+            return (0, 0);
+        };
+        let mut decide = |side: u32, open: u64| {
+            let d = self.decide((world, maps, lights), (x0, y, side), source, open, counts);
+            d.unwrap_or_default()
+        };
+        if !entry.decided {
+            entry.seen += 1;
+            if entry.seen < 2 {
+                return (0, 0);
+            }
+            entry.decided = true;
+            let samples = lights.area.len().min(64);
+            let shadowing = lights.area[..samples]
+                .iter()
+                .enumerate()
+                .fold(0u64, |m, (k, l)| m | (u64::from(l.shadows) << k));
+            // The samples whose one-sided emitter the triangle lies behind light none of its
+            // points (every weight is 0, whatever S_i): no quad needed.
+            let behind = behind_samples(world, lights, source, samples);
+            entry.whole = decide(TILE, shadowing & !behind);
+            entry.whole.lit |= shadowing & behind;
+            entry.open = shadowing & !(entry.whole.lit | entry.whole.dark);
+        }
+        let (mut d, open) = (entry.whole, entry.open);
+        // The quarter and the cell, where the span lies in one.
+        let (qx, qy) = ((x0 % TILE) / QUARTER, (y % TILE) / QUARTER);
+        if open == 0 || qx != (x1 % TILE) / QUARTER {
+            return (d.lit, d.dark);
+        }
+        let q = (qy * 2 + qx) as usize;
+        if entry.quarters & (1 << q) == 0 {
+            entry.quarters |= 1 << q;
+            entry.quarter[q] = decide(QUARTER, open);
+        }
+        d.lit |= entry.quarter[q].lit;
+        d.dark |= entry.quarter[q].dark;
+        let open = open & !(d.lit | d.dark);
+        let (cx, cy) = ((x0 % TILE) / CELL, (y % TILE) / CELL);
+        if open == 0 || cx != (x1 % TILE) / CELL {
+            return (d.lit, d.dark);
+        }
+        let c = (cy * 4 + cx) as usize;
+        if entry.cells & (1 << c) == 0 {
+            entry.cells |= 1 << c;
+            entry.cell[c] = decide(CELL, open);
+        }
+        (d.lit | entry.cell[c].lit, d.dark | entry.cell[c].dark)
+    }
+
     /// The samples in `open` the quad of the `side`-pixel square holding `(x, y)` decides
-    /// for triangle `source` (`None`: no quad), counted.
+    /// for triangle `source` (`None`: no quad), counted in `counts`.
     fn decide(
         &self,
         (world, maps, lights): (&WorldBatch, &ShadowMaps, &SceneLights),
         (x, y, side): (u32, u32, u32),
         source: u32,
         open: u64,
+        counts: &mut ShortcutCounts,
     ) -> Option<Decided> {
         let quad = self.square_quad(world, (x, y), side, source)?;
         let first = lights.punctual.len();
@@ -277,14 +346,39 @@ impl TileRegions {
                 None => {}
             }
         }
-        self.count(&ShortcutCounts {
-            quads: 1,
-            quad_samples_lit: u64::from(d.lit.count_ones()),
-            quad_samples_dark: u64::from(d.dark.count_ones()),
-            ..ShortcutCounts::default()
-        });
+        counts.quads += 1;
+        counts.quad_samples_lit += u64::from(d.lit.count_ones());
+        counts.quad_samples_dark += u64::from(d.dark.count_ones());
         Some(d)
     }
+}
+
+impl Drop for TileRegions {
+    fn drop(&mut self) {
+        ShortcutTally::close(self.pass);
+    }
+}
+
+/// Bit k set where triangle `source` lies wholly behind the plane of area sample k's one-sided
+/// emitter (of the first `samples`), by more than 1e-4 radian as seen from the sample, so
+/// that the shading points interpolated across it, rounding included, get no light from it.
+fn behind_samples(world: &WorldBatch, lights: &SceneLights, source: u32, samples: usize) -> u64 {
+    let Some(tri) = world.triangles.get(source as usize) else {
+        return 0;
+    };
+    let corners = tri.map(|i| world.positions[i as usize]);
+    lights.area[..samples]
+        .iter()
+        .enumerate()
+        .fold(0u64, |m, (k, l)| {
+            let beam = l.frame.z_axis;
+            let behind = l.one_sided
+                && corners.iter().all(|p| {
+                    let d = *p - l.position;
+                    d.dot(beam) < -1e-4 * d.length()
+                });
+            m | (u64::from(behind) << k)
+        })
 }
 
 #[cfg(test)]

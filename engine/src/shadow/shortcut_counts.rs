@@ -1,12 +1,12 @@
 //! How often the batched area-light sum's shortcuts decide S_i ([`super::region`]'s image-tile
 //! quads, [`super::owners`]' span tests) and how often the depth test runs lane by lane: the
-//! counts that show where a shadowed frame's time goes. Each thread adds into its own tally,
-//! tagged with the shading pass, and hands it to the pass when it moves to another pass or
-//! when the pass ends ([`ShortcutTally::finish`]), so counting costs no shared write per span.
+//! counts that show where a shadowed frame's time goes. Each thread adds into its own
+//! [`PendingCounts`], tagged with the shading pass, and hands them to the pass's
+//! [`ShortcutTally`] when it moves to another pass or when the pass ends, so counting costs no
+//! shared write per span.
 
-use std::cell::RefCell;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use crate::report::RenderCounts;
 
@@ -48,6 +48,20 @@ impl ShortcutCounts {
         looked_up: 0,
         lanes: 0,
     };
+
+    /// Adds `o`, field by field.
+    #[inline(always)]
+    pub fn add(&mut self, o: &Self) {
+        self.quads += o.quads;
+        self.quad_samples_lit += o.quad_samples_lit;
+        self.quad_samples_dark += o.quad_samples_dark;
+        self.span_samples += o.span_samples;
+        self.by_quad += o.by_quad;
+        self.span_lit += o.span_lit;
+        self.span_dark += o.span_dark;
+        self.looked_up += o.looked_up;
+        self.lanes += o.lanes;
+    }
 
     /// The report's names of the fields, in [`Self::to_array`]'s order.
     const NAMES: [&'static str; Self::FIELDS] = [
@@ -101,16 +115,6 @@ impl ShortcutCounts {
         }
     }
 
-    /// Adds `o`.
-    #[inline(always)]
-    pub fn add(&mut self, o: &Self) {
-        let (mut a, b) = (self.to_array(), o.to_array());
-        for (a, b) in a.iter_mut().zip(b) {
-            *a += b;
-        }
-        *self = Self::from_array(a);
-    }
-
     /// Into `counts` as `shadow_quads`, `shadow_quad_samples_lit`, `shadow_quad_samples_dark`,
     /// `shadow_span_samples`, `shadow_span_samples_by_quad`, `shadow_span_samples_lit`,
     /// `shadow_span_samples_dark`, `shadow_span_samples_looked_up` and `shadow_lane_lookups`.
@@ -127,76 +131,127 @@ pub struct ShortcutTally {
     sums: [AtomicU64; ShortcutCounts::FIELDS],
 }
 
-thread_local! {
-    /// This thread's counts not yet handed over, and the pass they belong to.
-    static LOCAL: RefCell<(Option<Arc<ShortcutTally>>, ShortcutCounts)> =
-        const { RefCell::new((None, ShortcutCounts::ZERO)) };
-}
+/// The tallies of the passes being shaded, by pass number (> 0): a thread's pending counts
+/// name their pass by number, so the thread-local holding them has nothing to drop and is
+/// reached without a state check per span.
+static OPEN: Mutex<Vec<(u64, Arc<ShortcutTally>)>> = Mutex::new(Vec::new());
 
 impl ShortcutTally {
-    /// Adds `c` to this thread's counts for the pass of `tally`.
-    #[inline]
-    pub fn add(tally: &Arc<Self>, c: &ShortcutCounts) {
-        LOCAL.with_borrow_mut(|(owner, local)| {
-            if !owner.as_ref().is_some_and(|o| Arc::ptr_eq(o, tally)) {
-                flush(owner, local);
-                *owner = Some(Arc::clone(tally));
-            }
-            local.add(c);
-        });
+    /// A new tally for pass `pass` (> 0), open to the threads' [`PendingCounts`] until
+    /// [`Self::close`].
+    #[must_use]
+    pub fn open(pass: u64) -> Arc<Self> {
+        let tally = Arc::new(Self::default());
+        lock_open().push((pass, Arc::clone(&tally)));
+        tally
     }
 
-    /// The pass's counts, once every thread of the pool it ran on (rayon's current pool) has
-    /// handed over what it holds.
+    /// Stops taking counts for pass `pass` (what a thread still holds for it is dropped).
+    pub fn close(pass: u64) {
+        lock_open().retain(|(p, _)| *p != pass);
+    }
+
+    /// Adds `c` (a thread's counts, handed over once).
+    fn add(&self, c: &ShortcutCounts) {
+        for (sum, v) in self.sums.iter().zip(c.to_array()) {
+            sum.fetch_add(v, Ordering::Relaxed);
+        }
+    }
+
+    /// The counts handed over so far (every thread's, once each has flushed its
+    /// [`PendingCounts`]).
     #[must_use]
-    pub fn finish(&self) -> ShortcutCounts {
-        rayon::broadcast(|_| LOCAL.with_borrow_mut(|(owner, local)| flush(owner, local)));
-        // The calling thread may have shaded too (outside the pool).
-        LOCAL.with_borrow_mut(|(owner, local)| flush(owner, local));
+    pub fn total(&self) -> ShortcutCounts {
         ShortcutCounts::from_array(self.sums.each_ref().map(|s| s.load(Ordering::Relaxed)))
     }
 }
 
-/// Hands `local` to the pass it belongs to and clears it.
-fn flush(owner: &mut Option<Arc<ShortcutTally>>, local: &mut ShortcutCounts) {
-    if let Some(o) = owner.take() {
-        for (sum, v) in o.sums.iter().zip(local.to_array()) {
-            sum.fetch_add(v, Ordering::Relaxed);
+/// The open tallies (a panic while holding the lock leaves them usable: plain adds).
+fn lock_open() -> std::sync::MutexGuard<'static, Vec<(u64, Arc<ShortcutTally>)>> {
+    OPEN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// One thread's counts not yet handed to their pass's [`ShortcutTally`]: the spans add into
+/// it, and it is handed over once, when the thread counts for another pass or when the pass
+/// ends, so counting costs no shared write per span.
+#[derive(Clone, Copy, Debug)]
+pub struct PendingCounts {
+    /// The pass they belong to (0: none).
+    pass: u64,
+    counts: ShortcutCounts,
+}
+
+impl PendingCounts {
+    /// Nothing pending (a thread-local's initial value needs a `const`).
+    pub const EMPTY: Self = Self {
+        pass: 0,
+        counts: ShortcutCounts::ZERO,
+    };
+
+    /// The counts to add to for pass `pass` (what was pending for another pass is handed to
+    /// it first).
+    #[inline(always)]
+    pub fn of(&mut self, pass: u64) -> &mut ShortcutCounts {
+        if self.pass != pass {
+            self.flush();
+            self.pass = pass;
         }
+        &mut self.counts
     }
-    *local = ShortcutCounts::ZERO;
+
+    /// Hands what is pending to its pass, if still open, and clears it.
+    pub fn flush(&mut self) {
+        if self.pass != 0 && self.counts != ShortcutCounts::ZERO {
+            let open = lock_open();
+            if let Some((_, tally)) = open.iter().find(|(p, _)| *p == self.pass) {
+                tally.add(&self.counts);
+            }
+        }
+        *self = Self::EMPTY;
+    }
 }
 
 #[cfg(test)]
 mod tests {
+    use std::cell::RefCell;
+
     use rayon::prelude::*;
 
     use super::*;
 
-    /// Two passes counted at once on the same threads: each gets exactly its own adds.
+    thread_local! {
+        static PENDING: RefCell<PendingCounts> = const { RefCell::new(PendingCounts::EMPTY) };
+    }
+
+    /// Two passes counted at once on the same threads, each thread's counts pending between
+    /// them: each pass gets exactly its own adds once every thread has flushed.
     #[test]
     fn each_pass_gets_its_own_counts_from_every_thread() {
-        let (a, b) = (
-            Arc::new(ShortcutTally::default()),
-            Arc::new(ShortcutTally::default()),
-        );
+        // (Pass numbers no shading pass of this process takes.)
+        let (pa, pb) = (u64::MAX - 1, u64::MAX - 2);
+        let (a, b) = (ShortcutTally::open(pa), ShortcutTally::open(pb));
         (0..10_000u64).into_par_iter().for_each(|i| {
-            let t = if i % 3 == 0 { &a } else { &b };
-            ShortcutTally::add(
-                t,
-                &ShortcutCounts {
-                    lanes: i,
-                    quads: 1,
-                    ..ShortcutCounts::default()
-                },
-            );
+            let p = if i % 3 == 0 { pa } else { pb };
+            PENDING.with_borrow_mut(|pending| {
+                let c = pending.of(p);
+                c.lanes += i;
+                c.quads += 1;
+            });
         });
-        let (ca, cb) = (a.finish(), b.finish());
+        rayon::broadcast(|_| PENDING.with_borrow_mut(PendingCounts::flush));
+        PENDING.with_borrow_mut(PendingCounts::flush);
+        ShortcutTally::close(pa);
+        ShortcutTally::close(pb);
+        let (ca, cb) = (a.total(), b.total());
         let sum = |r: u64| (0..10_000u64).filter(|i| i % 3 == r).sum::<u64>();
         assert_eq!(ca.quads, 3334);
         assert_eq!(cb.quads, 6666);
         assert_eq!(ca.lanes, sum(0));
         assert_eq!(cb.lanes, sum(1) + sum(2));
         assert_eq!(ca.span_samples + cb.span_samples, 0);
+        // A closed pass takes no more.
+        PENDING.with_borrow_mut(|pending| pending.of(pa).quads += 1);
+        PENDING.with_borrow_mut(PendingCounts::flush);
+        assert_eq!(a.total().quads, 3334);
     }
 }

@@ -43,7 +43,7 @@ impl DepthFace {
             product: vec![Vec3::ONE; n],
             nearest: vec![f32::NEG_INFINITY; n],
         };
-        let projected = self.project(positions, triangles);
+        let projected = self.project(positions, triangles, (|k| lets(k).is_some(), |_| false));
         let (size, band_rows) = (self.size, self.band_rows());
         let chunk = band_rows * size as usize;
         let touched = self
@@ -57,11 +57,11 @@ impl DepthFace {
                 let mut touched = false;
                 projected.draw_band(
                     triangles,
-                    |k| lets(k).is_some(),
                     rows,
-                    |o, z, k| {
+                    &lets,
+                    |o, z, lets| {
                         if z > opaque[o]
-                            && let Some(t) = lets(k)
+                            && let Some(t) = lets
                         {
                             product[o] *= t;
                             nearest[o] = nearest[o].max(z);
@@ -150,7 +150,7 @@ mod tests {
             _ => None,
         };
         let mut face = down_face();
-        face.draw(&positions, &triangles, |k| lets(k).is_none());
+        face.draw(&positions, &triangles, |k| lets(k).is_none(), |_| false);
         face.draw_transmittance(&positions, &triangles, lets);
         assert!(face.transmittance.is_some());
         let on = |x: f32, y: f32, z: f32| face.transmittance(Vec3::new(x, y, z), Vec3::Y, 1.0);
@@ -174,7 +174,7 @@ mod tests {
         let positions = quad(1.0, (-0.25, 0.25), (-0.25, 0.25));
         let triangles = [[0, 1, 2], [0, 2, 3]];
         let mut face = down_face();
-        face.draw(&positions, &triangles, |_| true);
+        face.draw(&positions, &triangles, |_| true, |_| false);
         face.draw_transmittance(&positions, &triangles, |_| None);
         assert!(face.transmittance.is_none());
         for x in [0.0, 0.45, 0.55] {
