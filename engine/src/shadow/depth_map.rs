@@ -178,12 +178,17 @@ impl DepthFace {
             .enumerate()
             .for_each(|(band, texels)| {
                 let rows = band_rows_range(band, band_rows, texels.len(), size);
-                projected.draw_band(triangles, rows, |_| (), |o, z, ()| {
-                    let t = &mut texels[o];
-                    if z > *t {
-                        *t = z;
-                    }
-                });
+                projected.draw_band(
+                    triangles,
+                    rows,
+                    |_| (),
+                    |o, z, ()| {
+                        let t = &mut texels[o];
+                        if z > *t {
+                            *t = z;
+                        }
+                    },
+                );
             });
     }
 
@@ -194,10 +199,7 @@ impl DepthFace {
         &mut self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
-        (keep, solid): (
-            impl Fn(usize) -> bool + Sync,
-            impl Fn(usize) -> bool + Sync,
-        ),
+        (keep, solid): (impl Fn(usize) -> bool + Sync, impl Fn(usize) -> bool + Sync),
         id: impl Fn(usize) -> u32 + Sync,
     ) {
         let projected = self.project(positions, triangles, (keep, solid));
@@ -237,10 +239,7 @@ impl DepthFace {
         &self,
         positions: &[Vec3],
         triangles: &[[u32; 3]],
-        (keep, solid): (
-            impl Fn(usize) -> bool + Sync,
-            impl Fn(usize) -> bool + Sync,
-        ),
+        (keep, solid): (impl Fn(usize) -> bool + Sync, impl Fn(usize) -> bool + Sync),
     ) -> Projected {
         let size = self.size;
         // One pass over the vertices: clip coordinates, outcode and texel position together.
@@ -913,9 +912,14 @@ mod tests {
         let mut every = vec![f32::NEG_INFINITY; face.closeness.len()];
         for (band, texels) in every.chunks_mut(32 * 256).enumerate() {
             let rows = band_rows_range(band, 32, texels.len(), 256);
-            projected.draw_band(&triangles, rows, |_| (), |o, z, ()| {
-                texels[o] = texels[o].max(z);
-            });
+            projected.draw_band(
+                &triangles,
+                rows,
+                |_| (),
+                |o, z, ()| {
+                    texels[o] = texels[o].max(z);
+                },
+            );
         }
         let drawn = every.iter().filter(|c| c.is_finite()).count();
         assert!(drawn > 30_000, "{drawn} texels drawn");

@@ -585,12 +585,9 @@ mod tests {
         let mut positions = rect(-2.0, 0.0, 0.0).to_vec();
         positions.extend(rect(0.0, 2.5, -0.5));
         let triangles = [[0, 2, 1], [0, 3, 2], [4, 6, 5], [4, 7, 6]];
-        face.draw_recording_owners(
-            &positions,
-            &triangles,
-            (|_| true, |_| false),
-            |k| (k / 2) as u32,
-        );
+        face.draw_recording_owners(&positions, &triangles, (|_| true, |_| false), |k| {
+            (k / 2) as u32
+        });
         let mut state = 4242u32;
         let mut next = || {
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);

@@ -168,7 +168,8 @@ impl ShortcutTally {
 
 /// The open tallies (a panic while holding the lock leaves them usable: plain adds).
 fn lock_open() -> std::sync::MutexGuard<'static, Vec<(u64, Arc<ShortcutTally>)>> {
-    OPEN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    OPEN.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// One thread's counts not yet handed to their pass's [`ShortcutTally`]: the spans add into

@@ -35,7 +35,10 @@ pub fn is_solid(mesh: &MeshData) -> bool {
         weld[o.3 as usize] = first;
     }
     let tris = mesh.indices.chunks_exact(3);
-    if tris.len() == 0 || !tris.remainder().is_empty() || mesh.indices.iter().any(|i| *i as usize >= n) {
+    if tris.len() == 0
+        || !tris.remainder().is_empty()
+        || mesh.indices.iter().any(|i| *i as usize >= n)
+    {
         return false;
     }
     // Directed edges a -> b as a << 32 | b: each once, and each reversed once.
@@ -52,9 +55,11 @@ pub fn is_solid(mesh: &MeshData) -> bool {
     }
     edges.par_sort_unstable();
     let once = edges.par_windows(2).all(|w| w[0] != w[1]);
-    let reversed = edges
-        .par_iter()
-        .all(|e| edges.binary_search(&((e & 0xffff_ffff) << 32 | e >> 32)).is_ok());
+    let reversed = edges.par_iter().all(|e| {
+        edges
+            .binary_search(&((e & 0xffff_ffff) << 32 | e >> 32))
+            .is_ok()
+    });
     if !once || !reversed {
         return false;
     }
@@ -125,7 +130,12 @@ mod tests {
                     scale: 1.0,
                     near: 0.05,
                 };
-                DepthFace::new(origin, Mat3::from_cols(u, v, w).transpose(), projection, 256)
+                DepthFace::new(
+                    origin,
+                    Mat3::from_cols(u, v, w).transpose(),
+                    projection,
+                    256,
+                )
             })
             .collect();
         let w = travel.normalize();
@@ -155,7 +165,10 @@ mod tests {
             t.swap(1, 2);
         }
         let triangles = |m: &MeshData| -> Vec<[u32; 3]> {
-            m.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
+            m.indices
+                .chunks_exact(3)
+                .map(|t| [t[0], t[1], t[2]])
+                .collect()
         };
         let origin = Vec3::new(0.4, 1.5, 0.3);
         let mut drawn = 0;
@@ -165,7 +178,12 @@ mod tests {
             whole.draw(&sphere.positions, &t, |_| true, |_| false);
             culled.draw(&sphere.positions, &t, |_| true, |_| true);
             assert_eq!(whole.closeness, culled.closeness);
-            reversed.draw(&inside_out.positions, &triangles(&inside_out), |_| true, |_| true);
+            reversed.draw(
+                &inside_out.positions,
+                &triangles(&inside_out),
+                |_| true,
+                |_| true,
+            );
             let covered = whole.closeness.iter().filter(|c| c.is_finite()).count();
             let farther = whole
                 .closeness
@@ -174,7 +192,10 @@ mod tests {
                 .filter(|(w, r)| w.is_finite() && *r < *w)
                 .count();
             // (Triangles the face's frustum clips are drawn either way: equal there.)
-            assert!(farther * 4 >= covered * 3, "{farther} of {covered} texels farther");
+            assert!(
+                farther * 4 >= covered * 3,
+                "{farther} of {covered} texels farther"
+            );
             drawn += covered;
         }
         assert!(drawn > 50_000, "{drawn} texels drawn");
@@ -196,5 +217,4 @@ mod tests {
         assert!(!is_solid(&open));
         assert!(!is_solid(&MeshData::default()));
     }
-
 }

@@ -55,20 +55,15 @@ impl DepthFace {
             .map(|(band, ((opaque, product), nearest))| {
                 let rows = band_rows_range(band, band_rows, opaque.len(), size);
                 let mut touched = false;
-                projected.draw_band(
-                    triangles,
-                    rows,
-                    &lets,
-                    |o, z, lets| {
-                        if z > opaque[o]
-                            && let Some(t) = lets
-                        {
-                            product[o] *= t;
-                            nearest[o] = nearest[o].max(z);
-                            touched = true;
-                        }
-                    },
-                );
+                projected.draw_band(triangles, rows, &lets, |o, z, lets| {
+                    if z > opaque[o]
+                        && let Some(t) = lets
+                    {
+                        product[o] *= t;
+                        nearest[o] = nearest[o].max(z);
+                        touched = true;
+                    }
+                });
                 touched
             })
             .reduce(|| false, |a, b| a || b);
