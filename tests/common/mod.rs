@@ -4,6 +4,7 @@
 
 pub mod data_uri;
 pub mod furnace;
+pub mod polygons;
 pub mod quad_gltf;
 
 use std::path::{Path, PathBuf};

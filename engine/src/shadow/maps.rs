@@ -368,15 +368,23 @@ pub fn draw_shadow_map(
             let opaque = |t| (own.is_none() && !transparent) || lets(t) == Some(Vec3::ZERO);
             // The solids the light is outside of (a directional light is outside all): their
             // back faces are not drawn.
-            let directional = matches!(face.projection, FaceProjection::Orthographic { .. });
+            // A point light nearer a solid's box than the near plane may see its front faces
+            // clipped away: its back faces are kept then.
+            let (directional, near) = match face.projection {
+                FaceProjection::Orthographic { .. } => (true, 0.0),
+                FaceProjection::Perspective { near, .. } => (false, near),
+            };
             let origin = face.origin;
             let culled: Vec<bool> = world
                 .objects
                 .iter()
                 .zip(solid)
                 .map(|(o, s)| {
-                    let inside = origin.cmpge(o.bounds.0).all() && origin.cmple(o.bounds.1).all();
-                    *s && (directional || !inside)
+                    let gap = (o.bounds.0 - origin)
+                        .max(origin - o.bounds.1)
+                        .max(Vec3::ZERO)
+                        .length();
+                    *s && (directional || gap > near)
                 })
                 .collect();
             let culls = culled.iter().any(|c| *c);
@@ -455,6 +463,9 @@ pub fn build_shadow_maps(
         })
         .collect();
     let (mut built, mut reused, mut faces) = (0u64, 0u64, 0u64);
+    // On every run, so a mesh edited while no map was stale is not missed (its change tick
+    // is only seen in this run).
+    let solid = solids.update(&world, &meshes);
     if stale.iter().any(|s| *s) {
         let maps = &mut *maps;
         // Only the area samples' faces record owners.
@@ -471,7 +482,6 @@ pub fn build_shadow_maps(
         }
         maps.maps.resize(all.len(), None);
         maps.maps.truncate(all.len());
-        let solid = solids.update(&world, &meshes);
         let (world, settings, planes) = (&*world, &*settings, &maps.planes);
         maps.maps
             .par_iter_mut()

@@ -333,6 +333,11 @@ impl TileRegions {
         open: u64,
         counts: &mut ShortcutCounts,
     ) -> Option<Decided> {
+        // Nothing to decide (every sample unshadowed, or its emitter behind the triangle):
+        // no quad.
+        if open == 0 {
+            return Some(Decided::default());
+        }
         let quad = self.square_quad(world, (x, y), side, source)?;
         let first = lights.punctual.len();
         let mut d = Decided::default();

@@ -4,7 +4,7 @@
 //! the faces turned away from the light never hold a texel's nearest depth and need not be
 //! drawn into its map: half a closed mesh's triangles.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
@@ -87,8 +87,8 @@ impl SolidMeshes {
     /// Brings the cache up to date with the meshes of `world`'s objects; per object, whether
     /// it bounds a solid.
     pub fn update(&mut self, world: &WorldBatch, meshes: &Query<Ref<Mesh>>) -> Vec<bool> {
-        self.solid
-            .retain(|e, _| world.objects.iter().any(|o| o.entity == *e));
+        let current: HashSet<Entity> = world.objects.iter().map(|o| o.entity).collect();
+        self.solid.retain(|e, _| current.contains(e));
         world
             .objects
             .iter()

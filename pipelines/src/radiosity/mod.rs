@@ -431,7 +431,9 @@ pub struct RadiositySolution {
     pub mesh: PatchMesh,
     /// Vertex-to-element incidence for the vertex radiosities.
     pub around: VertexNeighbourhood,
-    /// Element-to-patch form factors `F_ej`.
+    /// Element-to-patch form factors `F_ej` of the uniform cut's elements: after adaptive
+    /// subdivision its rows are still those (`mesh.refinement.meshed` of them, numbered as
+    /// before the split), not the pieces'.
     pub element_form_factors: FormFactorMatrix,
     /// Patch-to-patch form factors, when elements are finer than patches (else the element
     /// matrix is the patch matrix).
@@ -456,9 +458,11 @@ pub struct RadiositySolution {
     pub element_emission: Vec<Vec3>,
     /// E per patch (area-weighted from its elements).
     pub patch_emission: Vec<Vec3>,
-    /// Hierarchical radiosity's quadtrees (empty for the other solvers).
+    /// Hierarchical radiosity's quadtrees (empty for the other solvers), over the uniform
+    /// cut's elements (as `element_form_factors` after subdivision).
     pub hierarchy: hierarchy::ElementHierarchy,
-    /// Hierarchical radiosity's links (empty for the other solvers).
+    /// Hierarchical radiosity's links (empty for the other solvers), between the uniform cut's
+    /// elements and their quadtree nodes.
     pub links: links::Links,
     /// The patch solution.
     pub solution: Option<Solution>,
