@@ -187,6 +187,17 @@ impl PatchMesh {
         self.element_area.len()
     }
 
+    /// Number of elements of the uniform cut: [`Self::element_count`] before adaptive
+    /// subdivision, the elements it split from after.
+    #[must_use]
+    pub fn uniform_element_count(&self) -> usize {
+        if self.refinement.is_empty() {
+            self.element_count()
+        } else {
+            self.refinement.meshed
+        }
+    }
+
     /// The corners of element `e` (the fourth zero for a triangle), and whether it is one.
     #[must_use]
     pub fn element_outline(&self, e: usize) -> ([Vec3; 4], bool) {

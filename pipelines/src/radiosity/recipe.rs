@@ -155,13 +155,7 @@ pub fn mesh_into_patches(
     counts.set("radiosity_first_pass_runs", s.runs);
     counts.set("patches", s.mesh.patch_count() as u64);
     // The uniform cut's count (adaptive subdivision reports its own).
-    let r = &s.mesh.refinement;
-    let elements = if r.is_empty() {
-        s.mesh.element_count()
-    } else {
-        r.meshed
-    };
-    counts.set("elements", elements as u64);
+    counts.set("elements", s.mesh.uniform_element_count() as u64);
     counts.set("patches_degenerate", s.mesh.degenerate);
     counts.set("contact_segments", s.mesh.contact_segments);
     counts.set("polygons_split_at_contacts", s.mesh.split_polygons);

@@ -370,12 +370,10 @@ pub fn subdivide_elements(
         s.seconds.subdivision = start.elapsed().as_secs_f64();
     }
     let r = &s.mesh.refinement;
-    let before = if r.is_empty() {
-        s.mesh.element_count()
-    } else {
-        r.meshed
-    };
-    counts.set("subdivision_elements_before", before as u64);
+    counts.set(
+        "subdivision_elements_before",
+        s.mesh.uniform_element_count() as u64,
+    );
     counts.set("subdivision_elements_after", s.mesh.element_count() as u64);
     counts.set("subdivision_elements_split", r.split as u64);
     counts.set("subdivision_levels", u64::from(r.levels));
