@@ -6,33 +6,17 @@
 mod common;
 
 use bevy_ecs::prelude::*;
+use common::polygons::polygon;
 use common::*;
 use foley::RenderOptions;
 use foley::engine::batch::WorldBatch;
 use foley::engine::glam::Vec3;
-use foley::engine::scene::{Material, MeshData, Transform};
+use foley::engine::scene::{Material, Transform};
 use foley::pipelines::PipelineName;
 use foley::pipelines::radiosity::RadiositySolution;
 use foley::pipelines::radiosity::form_factor::{
     differential_area_to_disk, parallel_rectangles, perpendicular_rectangles,
 };
-
-fn polygon(corners: &[Vec3]) -> MeshData {
-    let n = (corners[1] - corners[0])
-        .cross(corners[2] - corners[0])
-        .normalize();
-    MeshData {
-        positions: corners.to_vec(),
-        normals: vec![n; corners.len()],
-        uvs: Vec::new(),
-        uvs1: Vec::new(),
-        colors: Vec::new(),
-        tangents: Vec::new(),
-        indices: (1..corners.len() as u32 - 1)
-            .flat_map(|k| [0, k, k + 1])
-            .collect(),
-    }
-}
 
 /// Receiver (first) and source polygons, each its own object.
 fn world_of(receiver: &[Vec3], source: &[Vec3]) -> World {
