@@ -28,6 +28,7 @@ pub mod ray_cast;
 pub mod recipe;
 pub mod shot_rows;
 pub mod solve;
+pub mod solver_choice;
 pub mod subdivision;
 pub mod texture;
 pub mod vertex_radiosity;
@@ -44,6 +45,10 @@ use foley_engine::scene::{GlobalTransform, Material, Mesh, RenderSettings, propa
 use glam::Vec3;
 
 use crate::{PipelineError, parse_setting};
+
+pub use self::solver_choice::{
+    DENSE_ENTRIES, HIERARCHICAL_BYTES_PER_ELEMENT, MAX_ELEMENTS, fit_solver, memory_estimate,
+};
 
 use self::matrix::{FormFactorMatrix, RowChecks};
 use self::meshing::PatchMesh;
@@ -125,6 +130,10 @@ pub struct RadiositySettings {
     /// `solver`: `gauss-seidel` (default; `progressive` with `--progressive`), `jacobi`,
     /// `progressive`, `hierarchical`.
     pub solver: SolverKind,
+    /// The solver is the default's to pick (no `solver` key, no `--progressive`): Gauss-Seidel
+    /// or hierarchical radiosity by the mesh's size ([`solver_choice::default_solver`]),
+    /// decided again each time the surfaces are meshed. False keeps `solver` as it is.
+    pub solver_auto: bool,
     /// `link_epsilon`: hierarchical radiosity's refinement threshold on the unoccluded form
     /// factor's estimate, (0, 1). Default [`DEFAULT_LINK_EPSILON`].
     pub link_epsilon: f32,
@@ -183,6 +192,7 @@ impl Default for RadiositySettings {
             hemicube_resolution: 64,
             ray_samples: 4,
             solver: SolverKind::GaussSeidel,
+            solver_auto: false,
             link_epsilon: DEFAULT_LINK_EPSILON,
             link_rays: 4,
             tolerance: 1e-3,
@@ -372,6 +382,7 @@ impl RadiositySettings {
             hemicube_resolution,
             ray_samples,
             solver,
+            solver_auto: !settings.contains_key("solver") && !progressive,
             link_epsilon,
             link_rays,
             tolerance,
@@ -528,6 +539,10 @@ pub fn configure(
         )));
     }
     let mut query = world.query::<(&Mesh, &GlobalTransform)>();
+    let triangles: usize = query
+        .iter(world)
+        .map(|(mesh, _)| mesh.0.triangle_count())
+        .sum();
     let area: f64 = query
         .iter(world)
         .map(|(mesh, global)| {
@@ -540,59 +555,30 @@ pub fn configure(
                 .sum::<f64>()
         })
         .sum();
-    let elements = area / f64::from(s.element_size()).powi(2);
-    let patches = area / f64::from(s.patch_size).powi(2);
+    // Every polygon (a triangle, or two merged into a quad) is at least one element.
+    let polygons = 0.5 * triangles as f64;
+    let elements = (area / f64::from(s.element_size()).powi(2)).max(polygons);
+    let patches = (area / f64::from(s.patch_size).powi(2)).max(polygons);
     let limit = world
         .get_resource::<MemoryLimit>()
         .copied()
         .unwrap_or_else(MemoryLimit::detect);
     let mut s = s;
-    // The rule for the default solver: Gauss-Seidel while its dense matrix fits the memory
-    // limit and has at most DENSE_ENTRIES entries, else hierarchical radiosity, whose memory
-    // is linear in its links (measured faster from about 4,000 elements on; README).
-    if !settings.contains_key("solver")
-        && s.dense()
-        && (elements * patches > DENSE_ENTRIES
-            || limit
-                .check("", memory_estimate(&s, elements, patches))
-                .is_err())
-    {
-        s.solver = SolverKind::Hierarchical;
-    }
-    let bytes = memory_estimate(&s, elements, patches);
-    let key = if s.element_size.is_some() {
-        "element_size"
-    } else {
-        "patch_size"
-    };
-    // Memory linear in the elements is not the only bound: progressive refinement's work grows
-    // with the square of the count, so a scene far past the solvers' range would run for days.
-    if elements > MAX_ELEMENTS {
+    // A first check on the estimate, before anything is meshed; `mesh_into_patches` checks
+    // again on the mesh's own counts.
+    let what = format!(
+        "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches"
+    );
+    if let Err(message) = fit_solver(&mut s, elements, patches, &limit, &what) {
+        let key = if s.element_size.is_some() {
+            "element_size"
+        } else {
+            "patch_size"
+        };
         return Err(PipelineError::setting(
             key,
             &s.element_size().to_string(),
-            format!(
-                "the scene's {area:.3e} m^2 make about {elements:.0} elements, more than the \
-                 {MAX_ELEMENTS:.0} the solvers finish in minutes: use a larger size"
-            ),
-        ));
-    }
-    if let Err(message) = limit.check(
-        &format!(
-            "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches \
-             ({})",
-            match s.solver {
-                SolverKind::Progressive => "progressive refinement",
-                SolverKind::Hierarchical => "hierarchical links",
-                _ => "dense form factors",
-            }
-        ),
-        bytes,
-    ) {
-        return Err(PipelineError::setting(
-            key,
-            &s.element_size().to_string(),
-            format!("{message}: use a larger size"),
+            message,
         ));
     }
     if let Some(dir) = &s.progressive_images {
@@ -608,45 +594,8 @@ pub fn configure(
     Ok(())
 }
 
-/// Most elements a scene may be meshed into (the solvers' work, not their memory, bounds it:
-/// 10^5 elements solve in about a minute, progressive refinement's work grows as n^2).
-pub const MAX_ELEMENTS: f64 = 250_000.0;
-
-/// Bytes the first pass of `settings` needs for `elements` elements in `patches` patches: the
-/// gathering solvers keep an element-by-patch matrix of f32 (and a patch-by-patch one when
-/// elements are finer); progressive refinement one row per shot. Both keep about 1 KB of
-/// per-element state (mesh, display vertices, radiosities, the world batch's share).
-#[must_use]
-pub fn memory_estimate(settings: &RadiositySettings, elements: f64, patches: f64) -> f64 {
-    let state = 1024.0 * elements;
-    if settings.dense() {
-        4.0 * elements * patches + 4.0 * patches * patches + state
-    } else if settings.solver == SolverKind::Hierarchical {
-        state + HIERARCHICAL_BYTES_PER_ELEMENT * elements
-    } else {
-        // Two triangles and about one vertex per element.
-        state
-            + shot_rows::shot_bytes(
-                elements,
-                2.0 * elements,
-                elements,
-                settings.hemicube_resolution,
-            )
-    }
-}
-
-/// Most entries (elements x patches) of the dense matrix the default solver builds: above, the
-/// default is hierarchical radiosity (at 4,000 elements of the Cornell box it is faster).
-pub const DENSE_ENTRIES: f64 = 16e6;
-
 /// Hierarchical radiosity's default `link_epsilon`.
 pub const DEFAULT_LINK_EPSILON: f32 = 0.003;
-
-/// Bytes per element hierarchical radiosity keeps besides the per-element state: its nodes
-/// (about 1.5 per element, 96 bytes each, and three f64 colours each while solving) and its
-/// links (12 bytes each, about 250 per element on the Cornell box at the default
-/// `link_epsilon`: 3.2 KB per element measured at 1.6 x 10^5 elements).
-pub const HIERARCHICAL_BYTES_PER_ELEMENT: f64 = 4096.0;
 
 /// Inserts the resources of `radiosity`.
 pub fn prepare_world(world: &mut World) {

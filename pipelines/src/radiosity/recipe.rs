@@ -24,6 +24,7 @@ use foley_engine::features::SceneFeatures;
 use foley_engine::io::image_io::write_png;
 use foley_engine::lighting::sources::sample_area_lights;
 use foley_engine::lighting::{SceneLights, collect_lights};
+use foley_engine::memory::MemoryLimit;
 use foley_engine::raster::stages::{
     clip_triangles, divide_and_map_to_viewport, reject_outside_view_volume, transform_to_clip,
 };
@@ -59,6 +60,7 @@ use super::solve::{
     HierarchicalSystem, RadiosityEquation, ShootingSystem, Solution, Status, Step, Stopping,
     dot_row_f32, narrow, solve_gauss_seidel, solve_hierarchical, solve_jacobi, solve_progressive,
 };
+use super::solver_choice::fit_solver;
 use super::subdivision::{subdivide_elements, subdivision_on};
 use super::texture::{element_detail, patch_reflectance};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
@@ -91,11 +93,12 @@ pub fn mesh_into_patches(
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     ambient: Option<Res<Ambient>>,
-    settings: Res<RadiositySettings>,
+    mut settings: ResMut<RadiositySettings>,
+    limit: Option<Res<MemoryLimit>>,
     mut solution: ResMut<RadiositySolution>,
     mut counts: ResMut<RenderCounts>,
 ) {
-    let key = FirstPassKey {
+    let mut key = FirstPassKey {
         settings: settings.clone(),
         lights: lights.punctual.clone(),
         ambient: ambient.map_or(Vec3::ZERO, |a| a.0),
@@ -107,9 +110,15 @@ pub fn mesh_into_patches(
         s.runs += 1;
         let start = Instant::now();
         s.mesh = mesh_surfaces(&world, settings.patch_size, settings.element_size());
+        // The solver rule again, on the mesh's own counts (the estimate `configure` judged
+        // by can be far below them); a switch of the default solver is kept in the key, so
+        // the next frame is not stale for it.
+        let limit = limit.map_or_else(MemoryLimit::detect, |l| *l);
+        let fitted = fit_mesh(&mut settings, &s.mesh, &limit);
+        key.settings.clone_from(&settings);
         s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
         let mesh = &s.mesh;
-        match element_detail(&world, mesh) {
+        match fitted.and_then(|()| element_detail(&world, mesh)) {
             Ok(detail) => {
                 let (rho, emission) = element_materials(&world, mesh, &detail.element_reflectance);
                 s.patch_reflectance = patch_reflectance(mesh, &rho);
@@ -159,6 +168,30 @@ pub fn mesh_into_patches(
     counts.set("patches_degenerate", s.mesh.degenerate);
     counts.set("contact_segments", s.mesh.contact_segments);
     counts.set("polygons_split_at_contacts", s.mesh.split_polygons);
+}
+
+/// [`fit_solver`] on `mesh`'s counts; the refusal names the size setting as `configure`'s
+/// does. `settings` is written only when the default solver changes.
+fn fit_mesh(
+    settings: &mut ResMut<RadiositySettings>,
+    mesh: &PatchMesh,
+    limit: &MemoryLimit,
+) -> Result<(), String> {
+    let (elements, patches) = (mesh.element_count(), mesh.patch_count());
+    let mut fitted = RadiositySettings::clone(settings);
+    let what = format!("the mesh of {elements} elements and {patches} patches");
+    let result = fit_solver(&mut fitted, elements as f64, patches as f64, limit, &what);
+    if fitted.solver != settings.solver {
+        settings.solver = fitted.solver;
+    }
+    result.map_err(|why| {
+        let key = if settings.element_size.is_some() {
+            "element_size"
+        } else {
+            "patch_size"
+        };
+        format!("--set {key}={}: {why}", settings.element_size())
+    })
 }
 
 /// The visibility test of the ray-cast form factors and the lights' shadows: the scene BVH
