@@ -16,13 +16,13 @@ use foley::engine::glam::{DVec3, Vec3};
 use foley::engine::io::load_scene;
 use foley::engine::report::RenderCounts;
 use foley::engine::scene::{Camera, Material, MeshData, Patch, RenderSettings, Transform, View};
+use foley::pipelines::PipelineName;
 use foley::pipelines::radiosity::matrix::FormFactorMatrix;
 use foley::pipelines::radiosity::solve::progressive::ambient_term;
 use foley::pipelines::radiosity::solve::{
     RadiosityEquation, Status, Stopping, solve_gauss_seidel, solve_jacobi, solve_progressive,
 };
 use foley::pipelines::radiosity::{RadiositySolution, SolverKind};
-use foley::pipelines::{PipelineName, build_recipe, prepare_world};
 
 /// A patch `side` square at height `h` facing the centre of an emitting wall `2 half` square
 /// in z = 0 (facing +z, E = pi L_e): the stiff case of a tiny element beside a large one.
@@ -483,14 +483,7 @@ fn a_camera_move_reruns_only_the_display_pass() {
         camera.height = 32;
     }
     world.insert_resource(RenderSettings::default());
-    let features = foley::render::features_of(&mut world);
-    let mut recipe = build_recipe(PipelineName::Radiosity, &features).expect("recipe");
-    prepare_world(&mut world);
-    foley::pipelines::configure(PipelineName::Radiosity, &mut world).expect("settings");
-    recipe
-        .schedule
-        .initialize(&mut world)
-        .expect("no ambiguities");
+    let mut recipe = radiosity_recipe(&mut world);
     let mut run = |world: &mut World| {
         recipe.run(world);
         let c = world.resource::<RenderCounts>();

@@ -7,13 +7,14 @@ mod common;
 
 use bevy_ecs::prelude::*;
 use common::polygons::{material, world_of};
+use common::radiosity_recipe;
 use foley::RenderOptions;
 use foley::engine::glam::Vec3;
 use foley::engine::memory::MemoryLimit;
 use foley::engine::report::RenderCounts;
 use foley::engine::scene::RenderSettings;
+use foley::pipelines::PipelineName;
 use foley::pipelines::radiosity::{RadiositySettings, SolverKind};
-use foley::pipelines::{PipelineName, build_recipe, prepare_world};
 
 /// A disc of radius 1 m as a fan of 40 triangles: the radii are 1 m, the rim edges 0.16 m,
 /// and the edge classes are joined through the fan, so the short edges are cut as often as
@@ -41,19 +42,12 @@ fn the_mesh_not_the_estimate_picks_the_default_solver_and_a_frame_later_nothing_
         ..RenderSettings::default()
     });
     world.insert_resource(MemoryLimit { bytes: LIMIT });
-    let features = foley::render::features_of(&mut world);
-    let mut recipe = build_recipe(PipelineName::Radiosity, &features).expect("recipe");
-    prepare_world(&mut world);
-    foley::pipelines::configure(PipelineName::Radiosity, &mut world).expect("the estimate fits");
+    let mut recipe = radiosity_recipe(&mut world);
     // The estimate alone keeps the dense default.
     assert_eq!(
         world.resource::<RadiositySettings>().solver,
         SolverKind::GaussSeidel
     );
-    recipe
-        .schedule
-        .initialize(&mut world)
-        .expect("no ambiguities");
     let mut run = |world: &mut World| {
         recipe.run(world);
         let c = world.resource::<RenderCounts>();

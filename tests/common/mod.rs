@@ -16,7 +16,7 @@ use foley::engine::io::LoadedScene;
 use foley::engine::scene::{
     Ambient, Camera, Framebuffer, Material, Mesh, MeshData, Projection, Transform,
 };
-use foley::pipelines::PipelineName;
+use foley::pipelines::{PipelineName, build_recipe, prepare_world};
 use foley::{RenderOptions, RenderOutput, render_world};
 
 /// The pipelines that are built (the z-buffer ones).
@@ -25,6 +25,17 @@ pub const ZBUFFER: [PipelineName; 3] = [
     PipelineName::ZBufferGouraud,
     PipelineName::ZBufferPhong,
 ];
+
+/// `world`'s radiosity recipe set up as a render sets it up (features, resources, settings,
+/// the schedule initialised), for tests that run its frames one by one.
+pub fn radiosity_recipe(world: &mut World) -> foley::engine::recipe::Recipe {
+    let features = foley::render::features_of(world);
+    let mut recipe = build_recipe(PipelineName::Radiosity, &features).expect("recipe");
+    prepare_world(world);
+    foley::pipelines::configure(PipelineName::Radiosity, world).expect("settings");
+    recipe.schedule.initialize(world).expect("no ambiguities");
+    recipe
+}
 
 /// Renders a hand-built `world` with `pipeline` at the camera's own size, 1 spp.
 pub fn render(world: World, pipeline: PipelineName) -> RenderOutput {
