@@ -39,8 +39,8 @@ use super::meshing::{Grid, NO_CORNER, PatchMesh, Polygon, triangle_area, triangl
 use super::punctual::irradiance_at;
 use super::recipe::extent;
 
-/// Light samples per pixel over all its image samples (each emitter's): the local pipelines'
-/// default `area_samples`.
+/// Light samples per pixel over all its image samples (each emitter's; `shadow_samples`'s
+/// default), and per sample point of an element: the local pipelines' default `area_samples`.
 pub const SAMPLES_PER_PIXEL: u32 = 16;
 
 /// Each element's triangles are sampled on a `POINTS_SIDE` x `POINTS_SIDE` grid of equal-area
@@ -64,8 +64,23 @@ struct Emitter {
     parts: Vec<(Vec<Vec3>, Vec3)>,
     /// `E = pi L_e`, W/m^2.
     exitance: Vec3,
-    /// Where its visibility is sampled ([`SAMPLES_PER_PIXEL`] points a draw).
+    /// Where its visibility is sampled from an element's points ([`SAMPLES_PER_PIXEL`]
+    /// points a draw).
     pattern: AreaEmitter,
+    /// Where it is sampled from a pixel (`shadow_samples` points a draw, over the pixel's
+    /// image samples).
+    pixel_pattern: AreaEmitter,
+}
+
+impl Emitter {
+    /// The pattern for a pixel's samples or an element's points, and its size.
+    fn pattern(&self, pixel: bool) -> &AreaEmitter {
+        if pixel {
+            &self.pixel_pattern
+        } else {
+            &self.pattern
+        }
+    }
 }
 
 impl Emitter {
@@ -122,12 +137,12 @@ fn visible_share(
     seen * stride.max(1) as f32 / all
 }
 
-/// Subsets of the pattern for `spp` image samples: the largest divisor of `spp` up to the
-/// pattern's size, so that every subset is taken equally often (each is a fixed part of the
-/// emitter: taking some more often would weight those parts more).
-fn subsets(spp: u32) -> u32 {
+/// Subsets of a pattern of `samples` for `spp` image samples: the largest divisor of `spp` up
+/// to the pattern's size, so that every subset is taken equally often (each is a fixed part of
+/// the emitter: taking some more often would weight those parts more).
+fn subsets(spp: u32, samples: u32) -> u32 {
     let spp = spp.max(1);
-    (1..=spp.min(SAMPLES_PER_PIXEL))
+    (1..=spp.min(samples.max(1)))
         .rev()
         .find(|d| spp.is_multiple_of(*d))
         .unwrap_or(1)
@@ -243,6 +258,8 @@ pub struct FinalGather {
     pub vertex_sight: Vec<f32>,
     /// Per element, how it sees the emitters (the vertex classes are made from these).
     pub element_sight: Vec<Sight>,
+    /// Shadow rays per pixel per emitter (`shadow_samples`).
+    pixel_samples: u32,
     /// Which first pass built the emitters (a process-wide count): the display threads' cached
     /// patterns are never another run's.
     generation: u64,
@@ -297,7 +314,7 @@ impl PixelLights<'_> {
                 n,
                 rotation,
                 (k % self.stride, self.stride),
-                patterns,
+                (patterns, true),
                 sight,
             )
             .0
@@ -312,14 +329,14 @@ impl FinalGather {
     /// `rotation`): noise-free wherever an emitter is wholly seen or hidden, even beside its
     /// edge (a closed room's walls), consistent in penumbrae. Where the point is `known` to
     /// see every emitter wholly (or none), V is 1 (or 0) without rays; the returned [`Sight`]
-    /// is what this point's shares were.
+    /// is what this point's shares were. `pixel`: the pixels' patterns, else the elements'.
     fn irradiance(
         &self,
         p: Vec3,
         n: Vec3,
         rotation: (f32, f32),
         subset: (u32, u32),
-        patterns: &mut Patterns,
+        (patterns, pixel): (&mut Patterns, bool),
         known: Sight,
     ) -> (Vec3, Sight) {
         let mut sight = Sight::UNKNOWN;
@@ -344,18 +361,22 @@ impl FinalGather {
             let share = if known.wholly {
                 1.0
             } else {
+                let source = emitter.pattern(pixel);
+                let count = if pixel {
+                    self.pixel_samples
+                } else {
+                    SAMPLES_PER_PIXEL
+                } as usize;
                 if pattern.is_empty() {
-                    emitter
-                        .pattern
-                        .sample_subset_into(rotation, (0, 1), pattern);
+                    source.sample_subset_into(rotation, (0, 1), pattern);
                 }
                 let (first, stride) = subset;
-                let sides = pattern.len() / SAMPLES_PER_PIXEL as usize;
+                let sides = pattern.len() / count;
                 if stride <= 1 {
                     visible_share(from, n, pattern, (pattern, 1), &visible)
                 } else {
                     part.clear();
-                    if sides > 0 && pattern.len() == sides * SAMPLES_PER_PIXEL as usize {
+                    if sides > 0 && pattern.len() == sides * count {
                         // Subset `first` is the pattern's samples first, first + stride, ...
                         // (`sample_subset_into`'s; visible_share reads only their places).
                         part.extend(
@@ -366,7 +387,7 @@ impl FinalGather {
                                 .flatten(),
                         );
                     } else {
-                        emitter.pattern.sample_subset_into(rotation, subset, part);
+                        source.sample_subset_into(rotation, subset, part);
                     }
                     visible_share(from, n, pattern, (part, stride), &visible)
                 }
@@ -383,7 +404,7 @@ impl FinalGather {
         self.bvh.as_ref()?;
         Some(PixelLights {
             gather: self,
-            stride: subsets(spp),
+            stride: subsets(spp, self.pixel_samples),
         })
     }
 }
@@ -431,7 +452,7 @@ pub(super) fn direct_of(
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
                 patterns.keep_for(None);
-                let (hx, s) = gather.irradiance(x, n, rotation, (0, 1), patterns, Sight::PARTLY);
+                let (hx, s) = gather.irradiance(x, n, rotation, (0, 1), (patterns, false), Sight::PARTLY);
                 h += hx;
                 sight = sight.and(s);
             }
@@ -461,7 +482,7 @@ pub(super) fn direct_of(
             let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
             patterns.keep_for(None);
             gather
-                .irradiance(x, n, rotation, (0, 1), patterns, Sight::PARTLY)
+                .irradiance(x, n, rotation, (0, 1), (patterns, false), Sight::PARTLY)
                 .1
         })
         .collect();
@@ -527,7 +548,7 @@ fn outline(mesh: &PatchMesh, polygon: &Polygon) -> Vec<Vec3> {
 /// triangles (counter-clockwise from the side that emits) for its samples, and for its
 /// analytic factor the outlines of the polygons wholly in it (a lamp's one quad, not its
 /// elements' triangles: the factor is evaluated per image sample).
-fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
+fn emitters_of(mesh: &PatchMesh, emission: &[Vec3], pixel_samples: u32) -> Vec<Emitter> {
     // One emitter per object and exitance: two lamps of one object keep their own colours.
     type Key = (u32, [u32; 3]);
     type Parts = (Vec<[Vec3; 3]>, Vec3, f32, BTreeMap<u32, Vec<[Vec3; 3]>>);
@@ -557,14 +578,17 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
         .filter(|(_, _, area, _)| *area > 0.0)
         .map(|(triangles, power, area, polygons)| {
             let exitance = power / area;
-            let pattern = AreaEmitter::new(
-                triangles,
-                exitance * std::f32::consts::FRAC_1_PI,
-                (false, false),
-                true,
-                SAMPLES_PER_PIXEL,
-                None,
-            );
+            let pattern_of = |samples| {
+                AreaEmitter::new(
+                    triangles.clone(),
+                    exitance * std::f32::consts::FRAC_1_PI,
+                    (false, false),
+                    true,
+                    samples,
+                    None,
+                )
+            };
+            let (pattern, pixel_pattern) = (pattern_of(SAMPLES_PER_PIXEL), pattern_of(pixel_samples));
             let mut parts = Vec::new();
             for (polygon, tris) in polygons {
                 let whole = &mesh.polygons[polygon as usize];
@@ -581,6 +605,7 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
                 parts,
                 exitance,
                 pattern,
+                pixel_pattern,
             }
         })
         .collect()
@@ -590,6 +615,7 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3]) -> Vec<Emitter> {
 /// radiosity `D_e` from every light (emitters and punctual lights) becomes the emission to
 /// distribute, and `E` is kept aside for the display. Reports `final_gather_direct_microseconds`.
 pub fn gather_direct_light(
+    settings: Res<RadiositySettings>,
     world: Res<WorldBatch>,
     lights: Res<SceneLights>,
     mut solution: ResMut<RadiositySolution>,
@@ -603,7 +629,8 @@ pub fn gather_direct_light(
         let g = &mut *gather;
         g.bvh = Some(SceneBvh::build(&world));
         g.punctual = lights.punctual.clone();
-        g.emitters = emitters_of(&s.mesh, &s.element_emission);
+        g.pixel_samples = settings.shadow_samples;
+        g.emitters = emitters_of(&s.mesh, &s.element_emission, g.pixel_samples);
         static GENERATION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         g.generation = GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         g.offset = 1e-4 * size;
@@ -781,7 +808,7 @@ mod tests {
             (32, 16),
             (64, 16),
         ] {
-            let d = subsets(spp);
+            let d = subsets(spp, SAMPLES_PER_PIXEL);
             assert_eq!(d, want, "spp {spp}");
             assert!(spp.max(1).is_multiple_of(d), "spp {spp}: {d} subsets");
         }

@@ -30,6 +30,7 @@ pub mod shot_rows;
 pub mod solve;
 pub mod subdivision;
 pub mod texture;
+pub mod vertex_gather;
 pub mod vertex_radiosity;
 
 use std::collections::BTreeMap;
@@ -67,6 +68,9 @@ pub const SETTING_KEYS: &[&str] = &[
     "progressive_images",
     "final_gather",
     "sight_classes",
+    "shadow_samples",
+    "vertex_gather",
+    "vertex_gather_inset",
     "subdivision",
     "subdivision_tolerance",
     "subdivision_levels",
@@ -157,6 +161,19 @@ pub struct RadiositySettings {
     /// (only penumbrae cast rays) but not conservative: an occluder or a slit smaller than the
     /// spacing of those points is missed, so it is off unless asked for.
     pub sight_classes: bool,
+    /// `shadow_samples`: with the final pass, the shadow rays per pixel per emitter, shared
+    /// out over the pixel's image samples, 1..=4096 (default [`final_gather::SAMPLES_PER_PIXEL`]).
+    /// With `sight_classes=on` only the pixels not known wholly lit or hidden (the penumbrae)
+    /// cast them, so raising it costs only there.
+    pub shadow_samples: u32,
+    /// `vertex_gather`: `off` (default), `boundary` or `all`. With the final pass: the display
+    /// vertices on a surface's boundary (where the chapter extrapolates), or all of them, have
+    /// their indirect light gathered at the vertex by a hemicube over it ([`vertex_gather`])
+    /// instead of averaged and extrapolated from their elements.
+    pub vertex_gather: vertex_gather::VertexGather,
+    /// `vertex_gather_inset`: where a vertex gathers, as a share of the way from it to the
+    /// centroid of its elements, (0, 1]. Default [`vertex_gather::DEFAULT_INSET`].
+    pub vertex_gather_inset: f32,
     /// `subdivision`: `on`/`off` (default off). On: after the first solve, the elements whose
     /// shown radiosity differs from their display vertices' by more than
     /// `subdivision_tolerance` times the scene's mean are split in four, their radiosity
@@ -192,6 +209,9 @@ impl Default for RadiositySettings {
             progressive_images: None,
             final_gather: false,
             sight_classes: false,
+            shadow_samples: final_gather::SAMPLES_PER_PIXEL,
+            vertex_gather: vertex_gather::VertexGather::Off,
+            vertex_gather_inset: vertex_gather::DEFAULT_INSET,
             subdivision: false,
             subdivision_tolerance: DEFAULT_SUBDIVISION_TOLERANCE,
             subdivision_levels: 2,
@@ -344,7 +364,33 @@ impl RadiositySettings {
         };
         let final_gather = off_or_on(settings, "final_gather")?;
         let sight_classes = off_or_on(settings, "sight_classes")?;
+        let shadow_samples = parse_setting(
+            settings,
+            "shadow_samples",
+            d.shadow_samples,
+            |n: &u32| (1..=4096).contains(n),
+            "a number of shadow rays per pixel in 1..=4096",
+        )?;
         let subdivision = off_or_on(settings, "subdivision")?;
+        let vertex_gather = match settings.get("vertex_gather").map(String::as_str) {
+            None | Some("off") => vertex_gather::VertexGather::Off,
+            Some("boundary") => vertex_gather::VertexGather::Boundary,
+            Some("all") => vertex_gather::VertexGather::All,
+            Some(v) => {
+                return Err(PipelineError::setting(
+                    "vertex_gather",
+                    v,
+                    "expected off, boundary or all",
+                ));
+            }
+        };
+        let vertex_gather_inset = parse_setting(
+            settings,
+            "vertex_gather_inset",
+            d.vertex_gather_inset,
+            |t: &f32| t.is_finite() && *t > 0.0 && *t <= 1.0,
+            "a share of the way to the elements' centroid in (0, 1]",
+        )?;
         let subdivision_tolerance = parse_setting(
             settings,
             "subdivision_tolerance",
@@ -365,6 +411,9 @@ impl RadiositySettings {
             subdivision_levels,
             final_gather,
             sight_classes,
+            shadow_samples,
+            vertex_gather,
+            vertex_gather_inset,
             progressive_images,
             patch_size,
             element_size,
@@ -416,6 +465,10 @@ pub struct FirstPassSeconds {
     pub solve: f64,
     /// Adaptive subdivision.
     pub subdivision: f64,
+    /// The indirect light gathered at the vertices.
+    pub vertex_gather: f64,
+    /// Its gather points (hemicubes).
+    pub vertex_gather_points: u64,
 }
 
 /// The radiosity solution, the first pass's cache (DESIGN 3: `RadiositySolution`).

@@ -45,6 +45,7 @@ use super::display::{
     transform_elements_to_clip,
 };
 use super::final_gather::{final_gather_on, gather_direct_light, separate_direct_light};
+use super::vertex_gather::{gather_indirect_at_vertices, vertex_gather_on};
 use super::hemicube::hemicube_form_factors;
 use super::hierarchy::ElementHierarchy;
 use super::links::{LinkSettings, refine_links};
@@ -798,6 +799,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         StageSystems::Radiosity,
         separate_direct_light,
         final_gather_on,
+    );
+    r.add_run_if(
+        StageSystems::Radiosity,
+        gather_indirect_at_vertices,
+        vertex_gather_on,
     );
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
