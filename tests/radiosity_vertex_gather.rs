@@ -85,7 +85,10 @@ fn the_cornell_box_keeps_its_light_with_either_setting() {
         let ratio = total(&out) / t;
         // The gather darkens the creases and the contact shadows the extrapolation lit (a few
         // per cent of the indirect light); more shadow rays only lower the noise.
-        assert!((ratio - 1.0).abs() < 0.03, "{extra:?}: total / base {ratio}");
+        assert!(
+            (ratio - 1.0).abs() < 0.03,
+            "{extra:?}: total / base {ratio}"
+        );
         assert!(
             image(&out)
                 .color
@@ -118,6 +121,9 @@ fn bad_values_are_refused_naming_the_key_and_value() {
             .err()
             .expect("refused")
             .to_string();
-        assert!(msg.contains(key) && msg.contains(value), "{key}={value}: {msg}");
+        assert!(
+            msg.contains(key) && msg.contains(value),
+            "{key}={value}: {msg}"
+        );
     }
 }

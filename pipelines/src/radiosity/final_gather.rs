@@ -452,7 +452,8 @@ pub(super) fn direct_of(
                 let seed = hash64(((t as u64) << 8) | k as u64);
                 let rotation = (unit(seed), unit(hash64(seed ^ 0x5bd1_e995)));
                 patterns.keep_for(None);
-                let (hx, s) = gather.irradiance(x, n, rotation, (0, 1), (patterns, false), Sight::PARTLY);
+                let (hx, s) =
+                    gather.irradiance(x, n, rotation, (0, 1), (patterns, false), Sight::PARTLY);
                 h += hx;
                 sight = sight.and(s);
             }
@@ -588,7 +589,8 @@ fn emitters_of(mesh: &PatchMesh, emission: &[Vec3], pixel_samples: u32) -> Vec<E
                     None,
                 )
             };
-            let (pattern, pixel_pattern) = (pattern_of(SAMPLES_PER_PIXEL), pattern_of(pixel_samples));
+            let (pattern, pixel_pattern) =
+                (pattern_of(SAMPLES_PER_PIXEL), pattern_of(pixel_samples));
             let mut parts = Vec::new();
             for (polygon, tris) in polygons {
                 let whole = &mesh.polygons[polygon as usize];

@@ -45,7 +45,6 @@ use super::display::{
     transform_elements_to_clip,
 };
 use super::final_gather::{final_gather_on, gather_direct_light, separate_direct_light};
-use super::vertex_gather::{gather_indirect_at_vertices, vertex_gather_on};
 use super::hemicube::hemicube_form_factors;
 use super::hierarchy::ElementHierarchy;
 use super::links::{LinkSettings, refine_links};
@@ -62,6 +61,7 @@ use super::solve::{
 };
 use super::subdivision::{subdivide_elements, subdivision_on};
 use super::texture::{element_detail, patch_reflectance};
+use super::vertex_gather::{gather_indirect_at_vertices, vertex_gather_on};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
 

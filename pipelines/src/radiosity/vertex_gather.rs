@@ -141,7 +141,12 @@ pub fn gather_at_vertices(
     let irradiance: Vec<Vec3> = points
         .par_iter()
         .map_init(
-            || (HemicubeScratch::default(), vec![0.0f32; mesh.element_count()]),
+            || {
+                (
+                    HemicubeScratch::default(),
+                    vec![0.0f32; mesh.element_count()],
+                )
+            },
             |(scratch, row), &(x, n)| {
                 row.fill(0.0);
                 // Its own polygon lies in the tangent plane and is not drawn.
@@ -301,7 +306,8 @@ mod tests {
             .collect();
         let chapter = vertex_radiosities(&m, &around, &element_light);
         for v in 0..m.positions.len() {
-            let (x, n) = gather_point(&m, &around, v, (DEFAULT_INSET, PULL * size)).expect("a point");
+            let (x, n) =
+                gather_point(&m, &around, v, (DEFAULT_INSET, PULL * size)).expect("a point");
             let want: f32 = walls
                 .iter()
                 .enumerate()
