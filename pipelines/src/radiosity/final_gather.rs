@@ -73,7 +73,7 @@ struct Emitter {
 }
 
 impl Emitter {
-    /// The pattern for a pixel's samples or an element's points, and its size.
+    /// The pattern for a pixel's image samples, or else for an element's points.
     fn pattern(&self, pixel: bool) -> &AreaEmitter {
         if pixel {
             &self.pixel_pattern
@@ -81,9 +81,7 @@ impl Emitter {
             &self.pattern
         }
     }
-}
 
-impl Emitter {
     /// Its form factor from the differential area at `x` (unit normal `n`), unoccluded.
     fn form_factor(&self, x: Vec3, n: Vec3) -> f32 {
         self.parts

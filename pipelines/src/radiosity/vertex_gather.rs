@@ -1,4 +1,5 @@
-//! Radiosity gathered at the display vertices (`--set vertex_gather=on`, with the final pass):
+//! Radiosity gathered at the display vertices (`--set vertex_gather=boundary` or `all`, with the
+//! final pass):
 //! the indirect light each vertex shows is gathered there, `X_v = rho_v sum_e F_ve X'_e`, from
 //! a hemicube over the vertex whose cells record elements, instead of averaged from the
 //! elements around it and extrapolated at the surface's boundary (FvDFH 16.13.1's
@@ -28,8 +29,8 @@ use super::{RadiositySettings, RadiositySolution};
 
 /// The least a vertex's gather point moves into its elements, as a share of the scene's
 /// extent: a point on a crease lies in the plane of the wall beside it, which its hemicube
-/// would see edge-on (the limit from inside the surface sees that wall fill a quarter of the
-/// sphere).
+/// would see edge-on (the limit from inside the surface sees that wall fill half of its
+/// hemisphere).
 const PULL: f32 = 1e-3;
 
 /// `vertex_gather_inset`'s default: a fifth of the way to the elements' centroid. A vertex's
