@@ -285,8 +285,8 @@ mod tests {
             &|_| true,
             (64, DEFAULT_INSET),
         );
-        // Vertices at one point of one wall share their gather point.
-        assert!(points < m.positions.len(), "{points} points");
+        // One polygon a wall: no two vertices share a gather point.
+        assert_eq!(points, m.positions.len());
         let size = extent(&m);
         let (mut worst, mut worst_chapter) = (0.0f32, 0.0f32);
         // The chapter's rule from the elements' own gathered light (what the display showed).
