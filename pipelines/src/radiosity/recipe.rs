@@ -63,6 +63,7 @@ use super::solve::{
 use super::solver_choice::fit_solver;
 use super::subdivision::{subdivide_elements, subdivision_on};
 use super::texture::{element_detail, patch_reflectance};
+use super::vertex_gather::{gather_indirect_at_vertices, vertex_gather_on};
 use super::vertex_radiosity::{vertex_neighbourhood, vertex_radiosities};
 use super::{FirstPassKey, FormFactorMethod, RadiositySettings, RadiositySolution, SolverKind};
 
@@ -831,6 +832,11 @@ pub fn recipe(features: &SceneFeatures) -> Recipe {
         StageSystems::Radiosity,
         separate_direct_light,
         final_gather_on,
+    );
+    r.add_run_if(
+        StageSystems::Radiosity,
+        gather_indirect_at_vertices,
+        vertex_gather_on,
     );
     r.add(StageSystems::Radiosity, publish_patches);
     // 3. Trivial accept/reject over the elements.
