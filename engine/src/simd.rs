@@ -80,7 +80,7 @@ impl Isa {
 /// code holding one may use AVX2 intrinsics (see [`mask_le8`]). A body given `None` runs in
 /// the baseline build; after inlining, the `Option` is a constant in each build, so the test
 /// of it costs nothing.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Avx2 {
     _cpu_has_it: (),
 }
@@ -136,6 +136,62 @@ pub(crate) fn mask_le8(avx2: Option<Avx2>, a: &[f32; 8], b: &[f32; 8]) -> u32 {
     half(0) | (half(4) << 4)
 }
 
+/// `a * b + c` per lane, the product rounded then the sum (no FMA: the bits of the plain
+/// loop). With AVX2 one multiply and one add on registers; the plain loop over the arrays
+/// is what the baseline build gets (in the AVX2 build LLVM's SLP vectorizer turned it into
+/// a transpose of single floats).
+#[inline(always)]
+#[must_use]
+pub(crate) fn mul_add8(avx2: Option<Avx2>, a: &[f32; 8], b: &[f32; 8], c: &[f32; 8]) -> [f32; 8] {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if avx2.is_some() {
+        use std::arch::x86_64::{_mm256_add_ps, _mm256_loadu_ps, _mm256_mul_ps, _mm256_storeu_ps};
+        let mut out = [0.0; 8];
+        // SAFETY: an `Avx2` exists only where the CPU has AVX2 (`Isa::run_with`); the loads
+        // and the store touch exactly the eight-float arrays.
+        unsafe {
+            let (a, b, c) = (
+                _mm256_loadu_ps(a.as_ptr()),
+                _mm256_loadu_ps(b.as_ptr()),
+                _mm256_loadu_ps(c.as_ptr()),
+            );
+            _mm256_storeu_ps(out.as_mut_ptr(), _mm256_add_ps(_mm256_mul_ps(a, b), c));
+        }
+        return out;
+    }
+    let _ = avx2;
+    let mut out = [0.0; 8];
+    for (o, ((a, b), c)) in out.iter_mut().zip(a.iter().zip(b).zip(c)) {
+        *o = a * b + c;
+    }
+    out
+}
+
+/// `a * b` per lane, as [`mul_add8`].
+#[inline(always)]
+#[must_use]
+pub(crate) fn mul8(avx2: Option<Avx2>, a: &[f32; 8], b: &[f32; 8]) -> [f32; 8] {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    if avx2.is_some() {
+        use std::arch::x86_64::{_mm256_loadu_ps, _mm256_mul_ps, _mm256_storeu_ps};
+        let mut out = [0.0; 8];
+        // SAFETY: as in `mul_add8`.
+        unsafe {
+            let (a, b) = (_mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()));
+            _mm256_storeu_ps(out.as_mut_ptr(), _mm256_mul_ps(a, b));
+        }
+        return out;
+    }
+    let _ = avx2;
+    let mut out = [0.0; 8];
+    for (o, (a, b)) in out.iter_mut().zip(a.iter().zip(b)) {
+        *o = a * b;
+    }
+    out
+}
+
 impl Default for Isa {
     /// [`Isa::detect`].
     fn default() -> Self {
@@ -185,6 +241,21 @@ mod tests {
             }
         }
         assert!(Isa::BASELINE.run_with(|t| t.is_none()));
+    }
+
+    /// Both builds of the lane products give the plain expressions' bits.
+    #[test]
+    fn lane_products_are_the_plain_expressions() {
+        let lane =
+            |k: u32| std::array::from_fn::<f32, 8, _>(|l| (k * 8 + l as u32) as f32 * 0.37 - 9.0);
+        let (a, b, c) = (lane(0), lane(1), lane(2));
+        let want_fma = std::array::from_fn::<f32, 8, _>(|l| a[l] * b[l] + c[l]);
+        let want_mul = std::array::from_fn::<f32, 8, _>(|l| a[l] * b[l]);
+        for isa in [Some(Isa::BASELINE), Isa::avx2()].into_iter().flatten() {
+            let (fma, mul) = isa.run_with(|t| (mul_add8(t, &a, &b, &c), mul8(t, &a, &b)));
+            assert_eq!(fma.map(f32::to_bits), want_fma.map(f32::to_bits), "{isa:?}");
+            assert_eq!(mul.map(f32::to_bits), want_mul.map(f32::to_bits), "{isa:?}");
+        }
     }
 
     #[test]

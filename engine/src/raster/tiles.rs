@@ -156,6 +156,9 @@ pub struct Span<const N: usize> {
     /// Per lane, bit k set when the sample lies inside light k's shadow volumes (0 without
     /// [`CounterFaces`]).
     pub shadowed: [u64; LANES],
+    /// In the tile pass's AVX2 build, its token: span shaders may use AVX2 intrinsics (the
+    /// texture filter does).
+    pub(crate) simd: Option<Avx2>,
 }
 
 impl<const N: usize> Default for Span<N> {
@@ -172,6 +175,7 @@ impl<const N: usize> Default for Span<N> {
             source: 0,
             back: false,
             shadowed: [0; LANES],
+            simd: None,
         }
     }
 }
@@ -767,6 +771,7 @@ where
         shadowed,
         span,
     } = scratch;
+    span.simd = avx2;
     samples.clear();
     if spp > 1 {
         for y in ty..ty + th {

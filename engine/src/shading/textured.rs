@@ -27,13 +27,14 @@ use crate::lighting::{
 };
 use crate::par;
 use crate::raster::stages::ViewBatch;
-use crate::raster::{Derivatives, Interpolated, LANES, Span, Visibility};
+use crate::raster::{Derivatives, Interpolated, LANES, Span, Visibility, store_lanes};
 use crate::report::RenderCounts;
 use crate::scene::{Ambient, DepthCue, GlobalTransform, RenderSettings, View};
 use crate::shadow::{
     ShadowMaps, ShadowVolumes, SvbspShadows, ViewShadows, illuminate_scene_shadowed,
     illuminate_scene_with_shadows,
 };
+use crate::simd::mul_add8;
 use crate::texture::{
     Footprint, FootprintLanes, SurfaceTextures, TextureFilter, modulated_model, modulation_lanes,
     perturbed_normal,
@@ -307,6 +308,7 @@ fn rasterize_phong_textured_with<const DEPTH_CUE: bool>(
                 let mut normal = [[0.0f32; LANES]; 3];
                 let sets = footprint_lanes(span, UV_ATTRIBUTES.start, scale);
                 let factors = modulation_lanes(
+                    span.simd,
                     textures,
                     filter,
                     &sets,
@@ -726,6 +728,7 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                 }
                 let a = &span.attrs;
                 let f = modulation_lanes(
+                    span.simd,
                     textures,
                     filter,
                     &footprint_lanes(span, UV_ATTRIBUTES.start, scale),
@@ -735,15 +738,11 @@ pub fn rasterize_colors_textured<const DEPTH_CUE: bool>(mut inputs: ColorDetailI
                 // d O_d + s + L_e per channel across the lanes, then one colour a lane.
                 let e = model.emission.to_array();
                 let mut rgb = [[0.0f32; LANES]; 3];
-                #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
                 for c in 0..3 {
-                    for l in 0..LANES {
-                        rgb[c][l] = a[c][l] * f.od[c][l] + a[3 + c][l] + e[c] * f.emission[c][l];
-                    }
+                    let lit = mul_add8(span.simd, &a[c], &f.od[c], &a[3 + c]);
+                    rgb[c] = mul_add8(span.simd, &f.emission[c], &[e[c]; LANES], &lit);
                 }
-                for (l, o) in out.iter_mut().enumerate() {
-                    *o = Vec3::new(rgb[0][l], rgb[1][l], rgb[2][l]);
-                }
+                store_lanes(&rgb, out);
             },
             None,
         ),

@@ -13,6 +13,7 @@ use super::lanes::Lanes;
 use super::{Footprint, FootprintLanes, SurfaceTextures, TextureFilter};
 use crate::lighting::LocalModel;
 use crate::raster::LANES;
+use crate::simd::{Avx2, mul8};
 
 /// What a pipeline knows at a shaded point for its surface detail.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -97,12 +98,14 @@ impl ModulationLanes {
 
 /// [`modulation`] at the first `len` lanes of a rasterizer span: the maps filtered for all
 /// lanes at once ([`super::lanes`]), `color` (white when `None`) and `object_point` giving the
-/// vertex colour and object-space point per channel and lane. The same values as
-/// [`modulation`] lane by lane (lanes past `len` are unspecified).
+/// vertex colour and object-space point per channel and lane, `simd` the tile pass's build
+/// ([`crate::raster::Span`]'s token). The same values as [`modulation`] lane by lane (lanes
+/// past `len` are unspecified).
 #[must_use]
 #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-pub fn modulation_lanes(
+pub(crate) fn modulation_lanes(
+    simd: Option<Avx2>,
     textures: &SurfaceTextures,
     filter: TextureFilter,
     sets: &[FootprintLanes; 2],
@@ -115,11 +118,9 @@ pub fn modulation_lanes(
         emission: [[1.0; LANES]; 3],
     };
     if let Some(map) = &textures.base_color {
-        let c = map.sample_lanes(filter, sets, len);
+        let c = map.sample_lanes(simd, filter, sets, len);
         for k in 0..3 {
-            for l in 0..LANES {
-                out.od[k][l] *= c[k][l];
-            }
+            out.od[k] = mul8(simd, &out.od[k], &c[k]);
         }
     }
     if let Some(solid) = &textures.solid {
@@ -131,13 +132,13 @@ pub fn modulation_lanes(
         }
     }
     if let Some(map) = &textures.occlusion {
-        let c = map.sample_lanes(filter, sets, len);
+        let c = map.sample_lanes(simd, filter, sets, len);
         for l in 0..LANES {
             out.ambient[l] = 1.0 + textures.occlusion_strength * (c[0][l] - 1.0);
         }
     }
     if let Some(map) = &textures.emissive {
-        out.emission = map.sample_lanes(filter, sets, len);
+        out.emission = map.sample_lanes(simd, filter, sets, len);
     }
     out
 }

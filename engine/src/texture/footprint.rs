@@ -165,8 +165,13 @@ fn log2_approx(x: f32) -> f32 {
     let bits = x.to_bits();
     let exponent = ((bits >> 23) & 0xff) as i32 - 127;
     let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
-    exponent as f32 + m * (1.420_864_5 + m * (-0.577_250_65 + m * 0.156_386_1))
+    let [c1, c2, c3] = LOG2_CUBIC;
+    exponent as f32 + m * (c1 + m * (c2 + m * c3))
 }
+
+/// [`log2_approx`]'s cubic in the mantissa `m - 1`, lowest power first (shared with the AVX2
+/// filter, which evaluates it in the same order).
+pub(crate) const LOG2_CUBIC: [f32; 3] = [1.420_864_5, -0.577_250_65, 0.156_386_1];
 
 /// Trilinear lookup at the levels [`level_of`] chose (bounded by a box of half-sides `half`
 /// texels, used when magnified).

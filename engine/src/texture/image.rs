@@ -9,7 +9,9 @@
 //! code 188, not code 128), on one level at a time in f32. Each level keeps its 8-bit codes
 //! and, for the filters, a 16-bit linear copy from the same f32 values (8 bytes a texel: one
 //! load and four conversions per texel where the codes took a load and three table look-ups;
-//! the README's speed section has the benchmark that shows it pays).
+//! the README's speed section has the benchmark that shows it pays). The copies of all levels
+//! are one array, so the rasterizer's AVX2 filter gathers any lane's texel at any level by
+//! one 32-bit index from one base.
 
 use glam::Vec4;
 
@@ -25,9 +27,8 @@ pub struct MipLevel {
     pub height: u32,
     /// `width * height` RGBA codes in the texture's [`TexelEncoding`].
     pub texels: Vec<[u8; 4]>,
-    /// The same texels in linear light as 16-bit unorms, the copy the filters read: one load
-    /// gives a texel's four channels with no table look-up per channel (8 bytes a texel).
-    pub linear: Vec<[u16; 4]>,
+    /// Where the level's texels begin in [`Texture::linear`].
+    pub start: usize,
 }
 
 impl MipLevel {
@@ -37,14 +38,6 @@ impl MipLevel {
     pub fn texel(&self, x: u32, y: u32) -> [u8; 4] {
         debug_assert!(x < self.width && y < self.height);
         self.texels[(y * self.width + x) as usize]
-    }
-
-    /// Texel `i` (row-major) of the linear copy as linear RGBA.
-    #[must_use]
-    #[inline(always)]
-    pub fn filtered(&self, i: usize) -> Vec4 {
-        let [r, g, b, a] = self.linear[i];
-        Vec4::new(f32::from(r), f32::from(g), f32::from(b), f32::from(a)) * (1.0 / 65535.0)
     }
 }
 
@@ -57,6 +50,12 @@ pub struct Texture {
     pub encoding: TexelEncoding,
     /// Level 0 (full size) down to 1x1.
     pub levels: Vec<MipLevel>,
+    /// Every level's texels in linear light as 16-bit unorms, level after level (each from
+    /// [`MipLevel::start`]), the copy the filters read: one load gives a texel's four channels
+    /// with no table look-up per channel (8 bytes a texel).
+    pub linear: Vec<[u16; 4]>,
+    /// [`MipLevel::start`] of each level as `i32`, the table the AVX2 filter gathers from.
+    pub starts: Vec<i32>,
 }
 
 impl Texture {
@@ -64,7 +63,7 @@ impl Texture {
     /// builds the whole mip chain.
     ///
     /// # Panics
-    /// If a side is 0 or the texel count does not match.
+    /// If a side is 0, the texel count does not match or the chain holds 2^31 texels or more.
     #[must_use]
     pub fn from_rgba8(
         name: impl Into<String>,
@@ -78,11 +77,12 @@ impl Texture {
         let table = encoding.table();
         // The level being reduced, linear RGBA in f32 (one level at a time, then dropped).
         let mut linear: Vec<Vec4> = texels.iter().map(|c| decode(table, *c)).collect();
+        let mut chain: Vec<[u16; 4]> = linear.iter().map(|v| unorm16(*v)).collect();
         let mut levels = vec![MipLevel {
             width,
             height,
             texels,
-            linear: linear.iter().map(|v| unorm16(*v)).collect(),
+            start: 0,
         }];
         let (mut w, mut h) = (width, height);
         while w > 1 || h > 1 {
@@ -92,16 +92,33 @@ impl Texture {
                 width: nw,
                 height: nh,
                 texels: linear.iter().map(|v| encode(encoding, *v)).collect(),
-                // From the f32 reduction itself, not the rounded codes.
-                linear: linear.iter().map(|v| unorm16(*v)).collect(),
+                start: chain.len(),
             });
+            // From the f32 reduction itself, not the rounded codes.
+            chain.extend(linear.iter().map(|v| unorm16(*v)));
             (w, h) = (nw, nh);
         }
+        // Under 2^27 texels (the loader's 64 Mi limit and its mips): every index fits an i32.
+        let starts = levels
+            .iter()
+            .map(|l| i32::try_from(l.start).expect("a texture's texel count fits an i32"))
+            .collect();
+        i32::try_from(chain.len()).expect("a texture's texel count fits an i32");
         Self {
             name: name.into(),
             encoding,
             levels,
+            linear: chain,
+            starts,
         }
+    }
+
+    /// Texel `i` (row-major) of `level`'s linear copy as linear RGBA.
+    #[must_use]
+    #[inline(always)]
+    pub fn filtered(&self, level: &MipLevel, i: usize) -> Vec4 {
+        let [r, g, b, a] = self.linear[level.start + i];
+        Vec4::new(f32::from(r), f32::from(g), f32::from(b), f32::from(a)) * (1.0 / 65535.0)
     }
 
     /// Level-0 width and height, texels.
@@ -113,10 +130,8 @@ impl Texture {
     /// Bytes the texels of every level take: the 8-bit codes and the 16-bit linear copy.
     #[must_use]
     pub fn bytes(&self) -> u64 {
-        self.levels
-            .iter()
-            .map(|l| 4 * l.texels.len() as u64 + 8 * l.linear.len() as u64)
-            .sum()
+        let codes: u64 = self.levels.iter().map(|l| 4 * l.texels.len() as u64).sum();
+        codes + 8 * self.linear.len() as u64
     }
 
     /// Texel (x, y) of `level` decoded to linear RGBA.
@@ -276,14 +291,14 @@ mod tests {
             let texels: Vec<[u8; 4]> = (0..=255u8).map(|c| [c, 255 - c, c / 2, c]).collect();
             let t = Texture::from_rgba8("codes", 256, 1, texels.clone(), encoding);
             for (i, c) in texels.iter().enumerate() {
-                let (got, want) = (t.levels[0].filtered(i), decode(encoding.table(), *c));
+                let (got, want) = (t.filtered(&t.levels[0], i), decode(encoding.table(), *c));
                 let err = (got - want).abs().max_element();
                 assert!(
                     err <= 0.5 / 65535.0 + 1e-7,
                     "{encoding:?} code {c:?}: {err}"
                 );
                 if encoding == TexelEncoding::Linear {
-                    assert_eq!(t.levels[0].linear[i][0], u16::from(c[0]) * 257);
+                    assert_eq!(t.linear[i][0], u16::from(c[0]) * 257);
                 }
             }
         }

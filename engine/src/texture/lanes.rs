@@ -16,6 +16,7 @@ use super::image::{MipLevel, Texture};
 use super::sampler::{Sampler, Wrap, floor, integral_to_i32};
 use super::{Footprint, TextureMap, UvTransform};
 use crate::raster::LANES;
+use crate::simd::Avx2;
 
 /// Lanes of one `[f32; LANES]` per quantity.
 pub type Lanes = [f32; LANES];
@@ -46,12 +47,14 @@ impl FootprintLanes {
 
 impl TextureMap {
     /// [`TextureMap::sample`] at the first `len` lanes of `sets`, linear RGB per lane (lanes
-    /// past `len` are unspecified).
+    /// past `len` are unspecified). In the tile pass's AVX2 build (`simd`) the bilinear,
+    /// trilinear and anisotropic filters run as explicit AVX2 ([`super::lanes_avx2`]).
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
-    pub fn sample_lanes(
+    pub(crate) fn sample_lanes(
         &self,
+        simd: Option<Avx2>,
         filter: TextureFilter,
         sets: &[FootprintLanes; 2],
         len: usize,
@@ -67,6 +70,17 @@ impl TextureMap {
             };
             return nearest_lanes(&self.texture, &self.sampler, &uv);
         }
+        // The AVX2 filter transforms the uvs in its registers (a copy of the lanes chosen by
+        // reference here was compiled to a select per float).
+        #[cfg(target_arch = "x86_64")]
+        if let Some(cpu) = simd.filter(|_| !self.sampler.mag_nearest) {
+            let transform = (!identity).then_some(&self.transform);
+            let (texture, sampler) = (&self.texture, &self.sampler);
+            return super::lanes_avx2::filter_lanes(
+                cpu, texture, sampler, transform, filter, set, len,
+            );
+        }
+        let _ = simd;
         let transformed;
         let f = if identity {
             set
@@ -254,9 +268,9 @@ fn filter_lanes(
             u[l] = taps.start[0][l] + kf * taps.step[0][l];
             v[l] = taps.start[1][l] + kf * taps.step[1][l];
         }
-        let mut c = bilinear_lanes(sampler, &finer, (&u, &v), small);
+        let mut c = bilinear_lanes(texture, sampler, &finer, (&u, &v), small);
         if any_coarser {
-            let d = bilinear_lanes(sampler, &coarser, (&u, &v), small);
+            let d = bilinear_lanes(texture, sampler, &coarser, (&u, &v), small);
             for l in 0..LANES {
                 let t = taps.weight[l];
                 c[l] = if t > 0.0 { c[l].lerp(d[l], t) } else { c[l] };
@@ -280,6 +294,7 @@ fn filter_lanes(
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
 fn bilinear_lanes(
+    texture: &Texture,
     sampler: &Sampler,
     levels: &[&MipLevel; LANES],
     (u, v): (&Lanes, &Lanes),
@@ -325,12 +340,12 @@ fn bilinear_lanes(
     for l in 0..LANES {
         let level = levels[l];
         let (a, b) = (x0[l] as usize, x1[l] as usize);
-        let top = level
-            .filtered(r0[l] + a)
-            .lerp(level.filtered(r0[l] + b), fx[l]);
-        let bottom = level
-            .filtered(r1[l] + a)
-            .lerp(level.filtered(r1[l] + b), fx[l]);
+        let top = texture
+            .filtered(level, r0[l] + a)
+            .lerp(texture.filtered(level, r0[l] + b), fx[l]);
+        let bottom = texture
+            .filtered(level, r1[l] + a)
+            .lerp(texture.filtered(level, r1[l] + b), fx[l]);
         out[l] = top.lerp(bottom, fy[l]);
     }
     out
@@ -410,6 +425,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
+    use crate::simd::Isa;
     use crate::texture::TexelEncoding;
 
     /// A `w x h` texture of pseudo-random codes.
@@ -432,8 +448,14 @@ mod tests {
     #[allow(clippy::needless_range_loop)] // lanes index several arrays alike
     fn lanes_give_the_scalar_bits() {
         // Footprints from magnified to 40 texels long, at every orientation, centres far
-        // outside [0, 1]: each lane equals TextureMap::sample exactly, for every filter, wrap
-        // and a transform, on odd sizes and at both encodings.
+        // outside [0, 1], now and then a NaN or infinite uv or derivative: each lane equals
+        // TextureMap::sample exactly, for every filter, wrap and a transform, on odd sizes and
+        // at both encodings, in the baseline build and (where the CPU has it) the AVX2 one.
+        let builds: Vec<Isa> = [Some(Isa::BASELINE), Isa::avx2()]
+            .into_iter()
+            .flatten()
+            .collect();
+        let builds = &builds[..];
         let mut s = 12345u32;
         let mut next = move || {
             s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
@@ -471,19 +493,32 @@ mod tests {
                                 set.ddx[1][l] = size * angle.sin();
                                 set.ddy[0][l] = -thin * size * angle.sin();
                                 set.ddy[1][l] = thin * size * angle.cos();
+                                let odd = [f32::NAN, f32::INFINITY, -f32::INFINITY];
+                                match (next() * 64.0) as u32 {
+                                    0 => set.uv[0][l] = odd[l % 3],
+                                    1 => set.ddx[1][l] = odd[l % 3],
+                                    2 => set.ddy[0][l] = odd[l % 3],
+                                    _ => {}
+                                }
                             }
                             let sets = [set, FootprintLanes::default()];
                             let len = 1 + (next() * LANES as f32) as usize % LANES;
-                            let lanes = map.sample_lanes(filter, &sets, len);
-                            for l in 0..len {
-                                let one = map.sample(filter, &[set.lane(l), Footprint::default()]);
-                                let got = [lanes[0][l], lanes[1][l], lanes[2][l]];
-                                assert_eq!(
-                                    got.map(f32::to_bits),
-                                    one.truncate().to_array().map(f32::to_bits),
-                                    "{filter:?} {wrap:?} {w}x{h} lane {l}: {:?}",
-                                    set.lane(l)
-                                );
+                            for isa in builds {
+                                let lanes = isa.run_with(|simd| {
+                                    assert_eq!(simd.is_some(), isa.is_avx2());
+                                    map.sample_lanes(simd, filter, &sets, len)
+                                });
+                                for l in 0..len {
+                                    let one =
+                                        map.sample(filter, &[set.lane(l), Footprint::default()]);
+                                    let got = [lanes[0][l], lanes[1][l], lanes[2][l]];
+                                    assert_eq!(
+                                        got.map(f32::to_bits),
+                                        one.truncate().to_array().map(f32::to_bits),
+                                        "{isa:?} {filter:?} {wrap:?} {w}x{h} lane {l}: {:?}",
+                                        set.lane(l)
+                                    );
+                                }
                             }
                         }
                     }

@@ -12,6 +12,8 @@ pub mod encoding;
 pub mod footprint;
 pub mod image;
 pub mod lanes;
+#[cfg(target_arch = "x86_64")]
+mod lanes_avx2;
 pub mod sampler;
 pub mod solid;
 pub mod transform;
@@ -21,9 +23,9 @@ use std::sync::Arc;
 use glam::Vec4;
 
 pub use bump::{BumpMap, NormalMap, TangentFrame, perturbed_normal};
+pub(crate) use detail::modulation_lanes;
 pub use detail::{
-    Modulation, ModulationLanes, SurfaceSample, modulated_model, modulation, modulation_lanes,
-    textured_model,
+    Modulation, ModulationLanes, SurfaceSample, modulated_model, modulation, textured_model,
 };
 pub use encoding::TexelEncoding;
 pub use footprint::{Footprint, TextureFilter, sample_footprint};

@@ -140,8 +140,12 @@ impl Sampler {
             self.wrap_t.texel(y0 + 1, l.height) as usize * l.width as usize,
         );
         // The linear copy: one load per texel (the lane path reads it alike, same bits).
-        let top = l.filtered(ya + xa).lerp(l.filtered(ya + xb), fx);
-        let bottom = l.filtered(yb + xa).lerp(l.filtered(yb + xb), fx);
+        let top = texture
+            .filtered(l, ya + xa)
+            .lerp(texture.filtered(l, ya + xb), fx);
+        let bottom = texture
+            .filtered(l, yb + xa)
+            .lerp(texture.filtered(l, yb + xb), fx);
         top.lerp(bottom, fy)
     }
 }
