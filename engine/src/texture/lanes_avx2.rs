@@ -247,6 +247,7 @@ fn fetch(texture: &Texture, last: __m256i, index: __m256i) -> Rgb {
 /// [`super::sampler::Sampler::bilinear`] of each lane at its level, `(u, v)` already reduced.
 #[target_feature(enable = "avx2")]
 #[inline]
+#[allow(clippy::needless_range_loop)] // channels index several arrays alike
 fn bilinear(
     texture: &Texture,
     sampler: &Sampler,
@@ -286,6 +287,7 @@ fn bilinear(
 
 /// The filter, compiled for AVX2.
 #[target_feature(enable = "avx2")]
+#[allow(clippy::needless_range_loop)] // channels and axes index several arrays alike
 fn filter_avx2(
     texture: &Texture,
     sampler: &Sampler,
