@@ -1,6 +1,7 @@
-//! Area-light samples laid out for the hot loop: structure-of-arrays, one lane per sample, so
-//! the diffuse sum over a Cornell-box emitter's samples compiles to straight-line SIMD-friendly
-//! arithmetic instead of a match per light.
+//! Area-light samples laid out for the hot loop: one plain record per sample (position, beam,
+//! intensity), its values broadcast across the lanes of pixels, so the diffuse sum over a
+//! Cornell-box emitter's samples compiles to straight-line SIMD arithmetic instead of a match
+//! per light.
 
 use glam::Vec3;
 
@@ -13,17 +14,23 @@ use crate::scene::{Attenuation, Flaps};
 /// `f_att = 1/d^2` (every sample `sample_area_lights` makes), in arrays.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AreaBatch {
-    px: Vec<f32>,
-    py: Vec<f32>,
-    pz: Vec<f32>,
-    bx: Vec<f32>,
-    by: Vec<f32>,
-    bz: Vec<f32>,
-    ir: Vec<f32>,
-    ig: Vec<f32>,
-    ib: Vec<f32>,
+    samples: Vec<BatchSample>,
     /// Any sample casts shadows (then callers needing S_i use the general path).
     pub shadows: bool,
+    /// Bit k set where sample k (of the first 64) casts shadows.
+    shadowing: u64,
+}
+
+/// One sample as the sums read it (a record, so a sample's nine values take one bounds
+/// check).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct BatchSample {
+    /// Position.
+    p: [f32; 3],
+    /// The beam (the emitter's normal).
+    b: [f32; 3],
+    /// `I_p` per channel.
+    i: [f32; 3],
 }
 
 impl AreaBatch {
@@ -43,18 +50,16 @@ impl AreaBatch {
             return None;
         }
         let mut b = Self::default();
-        for l in samples {
-            let beam = l.frame.z_axis;
-            b.px.push(l.position.x);
-            b.py.push(l.position.y);
-            b.pz.push(l.position.z);
-            b.bx.push(beam.x);
-            b.by.push(beam.y);
-            b.bz.push(beam.z);
-            b.ir.push(l.intensity.x);
-            b.ig.push(l.intensity.y);
-            b.ib.push(l.intensity.z);
+        for (k, l) in samples.iter().enumerate() {
+            b.samples.push(BatchSample {
+                p: l.position.to_array(),
+                b: l.frame.z_axis.to_array(),
+                i: l.intensity.to_array(),
+            });
             b.shadows |= l.shadows;
+            if k < 64 {
+                b.shadowing |= u64::from(l.shadows) << k;
+            }
         }
         Some(b)
     }
@@ -62,13 +67,13 @@ impl AreaBatch {
     /// Number of samples.
     #[must_use]
     pub fn len(&self) -> usize {
-        self.px.len()
+        self.samples.len()
     }
 
     /// Whether there is no sample.
     #[must_use]
     pub fn is_empty(&self) -> bool {
-        self.px.is_empty()
+        self.samples.is_empty()
     }
 
     /// `sum_i f_att,i I_p,i cos(gamma_i) max(N.L_i, 0)` at `point` with unit `normal`: the
@@ -79,20 +84,16 @@ impl AreaBatch {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
         let inv_min_d2 = 1.0 / min_d2;
         let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
-        for k in 0..self.px.len() {
-            let (dx, dy, dz) = (
-                self.px[k] - point.x,
-                self.py[k] - point.y,
-                self.pz[k] - point.z,
-            );
+        for smp in &self.samples {
+            let (dx, dy, dz) = (smp.p[0] - point.x, smp.p[1] - point.y, smp.p[2] - point.z);
             let d2 = dx * dx + dy * dy + dz * dz;
             let n_dot_d = normal.x * dx + normal.y * dy + normal.z * dz;
             // cos(gamma) |d|: the beam against the direction from the sample to the point.
-            let b_dot_d = -(self.bx[k] * dx + self.by[k] * dy + self.bz[k] * dz);
+            let b_dot_d = -(smp.b[0] * dx + smp.b[1] * dy + smp.b[2] * dz);
             let w = weight(d2, n_dot_d, b_dot_d, min_d2, inv_min_d2);
-            r += self.ir[k] * w;
-            g += self.ig[k] * w;
-            b += self.ib[k] * w;
+            r += smp.i[0] * w;
+            g += smp.i[1] * w;
+            b += smp.i[2] * w;
         }
         Vec3::new(r, g, b)
     }
@@ -111,10 +112,8 @@ impl AreaBatch {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
         let inv_min_d2 = 1.0 / min_d2;
         let mut sum = [[0.0f32; LANES]; 3];
-        for k in 0..self.px.len() {
-            let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
-            let (bx, by, bz) = (self.bx[k], self.by[k], self.bz[k]);
-            let (ir, ig, ib) = (self.ir[k], self.ig[k], self.ib[k]);
+        for smp in &self.samples {
+            let ([px, py, pz], [bx, by, bz], [ir, ig, ib]) = (smp.p, smp.b, smp.i);
             for l in 0..LANES {
                 let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
                 let d2 = dx * dx + dy * dy + dz * dz;
@@ -129,13 +128,20 @@ impl AreaBatch {
         sum
     }
 
-    /// [`Self::diffuse_sum_lanes`] with each sample's contribution scaled by S_i per lane:
-    /// `visibility(k, (n_dot_d, d2, w), s)` fills `s[lane]` for sample k, given per lane `N.d`
-    /// and `|d|^2` of the unnormalised direction d from the point to the sample (as the weights
-    /// use them) and the weight `w` itself, before the lanes' sum runs; it is called only when
-    /// some lane's weight is above 0. The lanes of weight 0 (facing away, behind the sample's
-    /// one-sided emitter) are 0 whatever S_i is, so `visibility` may skip them (`s` holds 1
-    /// when it is called).
+    /// [`Self::diffuse_sum_lanes`] with each sample's contribution scaled by S_i per lane,
+    /// with the samples whose S_i is known for every lane in `(known, dark)` (bit k of the
+    /// first 64: sample k is 1 at every lane, or 0 where `dark` has it too): for the others,
+    /// `visibility(k, (n_dot_d, d2, w), s)` fills `s[lane]`, given per lane `N.d` and `|d|^2`
+    /// of the unnormalised direction d from the point to the sample (as the weights use them)
+    /// and the weight `w` itself; it is called only when some lane's weight is above 0. The
+    /// lanes of weight 0 (facing away, behind the sample's one-sided emitter) are 0 whatever
+    /// S_i is, so `visibility` may skip them (`s` holds 1 when it is called). Returns the sum
+    /// and the samples (of the first 64) with a lane's weight above 0.
+    ///
+    /// In three passes over blocks of [`BLOCK`] samples: the weights, then S_i where it is not
+    /// known, then the sum, so that the first and the last run as straight-line vector
+    /// arithmetic with no call between the samples (the same arithmetic per lane as a single
+    /// loop, so the same bits).
     #[must_use]
     #[inline(always)] // into the rasterizer's AVX2 build of the tile pass
     #[allow(clippy::needless_range_loop)] // lane loops index several arrays alike
@@ -143,42 +149,72 @@ impl AreaBatch {
         &self,
         point: &[[f32; LANES]; 3],
         normal: &[[f32; LANES]; 3],
+        (known, dark): (u64, u64),
         mut visibility: impl FnMut(
             usize,
             (&[f32; LANES], &[f32; LANES], &[f32; LANES]),
             &mut [f32; LANES],
         ),
-    ) -> [[f32; LANES]; 3] {
+    ) -> ([[f32; LANES]; 3], u64) {
         let min_d2 = Attenuation::MIN_DISTANCE * Attenuation::MIN_DISTANCE;
         let inv_min_d2 = 1.0 / min_d2;
         let mut sum = [[0.0f32; LANES]; 3];
-        for k in 0..self.px.len() {
-            let (px, py, pz) = (self.px[k], self.py[k], self.pz[k]);
-            let (bx, by, bz) = (self.bx[k], self.by[k], self.bz[k]);
-            let (ir, ig, ib) = (self.ir[k], self.ig[k], self.ib[k]);
-            let (mut n_dot_d, mut d2) = ([0.0f32; LANES], [0.0f32; LANES]);
-            let mut w = [0.0f32; LANES];
-            for l in 0..LANES {
-                let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
-                d2[l] = dx * dx + dy * dy + dz * dz;
-                n_dot_d[l] = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
-                let b_dot_d = -(bx * dx + by * dy + bz * dz);
-                w[l] = weight(d2[l], n_dot_d[l], b_dot_d, min_d2, inv_min_d2);
+        let mut weighted = 0u64;
+        for (b, block) in self.samples.chunks(BLOCK).enumerate() {
+            let (mut n_dot_d, mut d2) = ([[0.0f32; LANES]; BLOCK], [[0.0f32; LANES]; BLOCK]);
+            let mut w = [[0.0f32; LANES]; BLOCK];
+            let rows = w.iter_mut().zip(n_dot_d.iter_mut().zip(&mut d2));
+            for (smp, (w, (n_dot_d, d2))) in block.iter().zip(rows) {
+                let ([px, py, pz], [bx, by, bz]) = (smp.p, smp.b);
+                for l in 0..LANES {
+                    let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
+                    d2[l] = dx * dx + dy * dy + dz * dz;
+                    n_dot_d[l] = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
+                    let b_dot_d = -(bx * dx + by * dy + bz * dz);
+                    w[l] = weight(d2[l], n_dot_d[l], b_dot_d, min_d2, inv_min_d2);
+                }
             }
-            let mut s = [1.0f32; LANES];
-            if w.iter().any(|w| *w > 0.0) {
-                visibility(k, (&n_dot_d, &d2, &w), &mut s);
+            let mut s = [[1.0f32; LANES]; BLOCK];
+            let rows = w.iter().zip(n_dot_d.iter().zip(&d2)).zip(&mut s);
+            for (j, ((w, (n_dot_d, d2)), s)) in rows.take(block.len()).enumerate() {
+                if !w.iter().any(|w| *w > 0.0) {
+                    continue;
+                }
+                let k = b * BLOCK + j;
+                let bit = if k < 64 { 1u64 << k } else { 0 };
+                weighted |= bit;
+                if known & bit != 0 {
+                    if dark & bit != 0 {
+                        *s = [0.0; LANES];
+                    }
+                    continue;
+                }
+                visibility(k, (n_dot_d, d2, w), s);
             }
-            for l in 0..LANES {
-                let w = w[l] * s[l];
-                sum[0][l] += ir * w;
-                sum[1][l] += ig * w;
-                sum[2][l] += ib * w;
+            for (smp, (w, s)) in block.iter().zip(w.iter().zip(&s)) {
+                let [ir, ig, ib] = smp.i;
+                for l in 0..LANES {
+                    let w = w[l] * s[l];
+                    sum[0][l] += ir * w;
+                    sum[1][l] += ig * w;
+                    sum[2][l] += ib * w;
+                }
             }
         }
-        sum
+        (sum, weighted)
+    }
+
+    /// Bit k set where sample k (of the first 64) casts shadows.
+    #[must_use]
+    #[inline]
+    pub fn shadowing(&self) -> u64 {
+        self.shadowing
     }
 }
+
+/// Samples per block of [`AreaBatch::diffuse_sum_lanes_shadowed`]: an emitter's default 16,
+/// whose weights (three 512-byte arrays) stay in the first-level cache between the passes.
+const BLOCK: usize = 16;
 
 /// One sample's `cos(theta) cos(gamma) f_att` from the squared distance `d2`, `N.d` and
 /// `-B.d` (d from the point to the sample, B the beam): `(N.d / d^2)(-B.d) / max(d^2, d_min^2)`,

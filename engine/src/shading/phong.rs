@@ -332,24 +332,20 @@ pub(crate) fn area_sum_shadowed_decided(
 ) -> [[f32; LANES]; 3] {
     let first = lights.punctual.len();
     let valid = (1u32 << len) - 1;
-    batch.diffuse_sum_lanes_shadowed(
+    // The samples without shadows are 1 at every lane, as are those the quads decided lit.
+    let shadowing = batch.shadowing();
+    let decided = (lit | dark) & shadowing;
+    let (sum, weighted) = batch.diffuse_sum_lanes_shadowed(
         position,
         normal,
+        (decided | !shadowing, dark & shadowing),
         #[inline(always)]
         |k, (n_dot_d, d2, w), s| {
+            // (Only past the first 64 samples, whose bits the masks have no room for.)
             if !lights.area[k].shadows {
                 return;
             }
             tally.span_samples += 1;
-            if k < 64 && lit & (1 << k) != 0 {
-                tally.by_quad += 1;
-                return;
-            }
-            if k < 64 && dark & (1 << k) != 0 {
-                tally.by_quad += 1;
-                *s = [0.0; LANES];
-                return;
-            }
             let mut n_dot_l = [0.0f32; LANES];
             let mut weighted = 0u32;
             for l in 0..LANES {
@@ -365,7 +361,12 @@ pub(crate) fn area_sum_shadowed_decided(
             // Only the lanes the sample lights (weight above 0) are looked up.
             maps.visibility_lanes(first + k, &lanes, weighted & valid, s, tally);
         },
-    )
+    );
+    // The pairs the quads decided (the closure counted the others).
+    let by_quad = u64::from((weighted & decided).count_ones());
+    tally.span_samples += by_quad;
+    tally.by_quad += by_quad;
+    sum
 }
 
 /// The illumination equation at a Phong fragment (black on the back of a one-sided surface),

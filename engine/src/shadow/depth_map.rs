@@ -448,21 +448,30 @@ impl DepthFace {
         }
         let last = self.size as usize - 1;
         if self.filter == ShadowFilter::Nearest {
-            // Pass 2 alone: the depth test at the texel holding each lane's point.
+            // Pass 2 alone: the depth test at the texel holding each lane's point; the texel
+            // indices and the test across the lanes at once, only the reads lane by lane.
+            // floor(f + 1/2) by truncation (0 <= f + 1/2 <= 16384, the largest face) in i32,
+            // which converts eight lanes in one instruction (`as usize` took a dozen a lane).
+            let top = last as i32;
+            let mut at = [0u32; LANES];
             for l in 0..LANES {
                 let (x, y) = (
-                    ((fx[l] + 0.5) as usize).min(last),
-                    ((fy[l] + 0.5) as usize).min(last),
+                    ((fx[l] + 0.5) as i32).min(top),
+                    ((fy[l] + 0.5) as i32).min(top),
                 );
-                let occluder = self.closeness[y * (last + 1) + x];
-                let v = if inside[l] && occluder > c[l] {
+                at[l] = (y * (top + 1) + x) as u32;
+            }
+            let mut occluder = [0.0f32; LANES];
+            for l in 0..LANES {
+                occluder[l] = self.closeness[at[l] as usize];
+            }
+            for l in 0..LANES {
+                let v = if inside[l] & (occluder[l] > c[l]) {
                     0.0
                 } else {
                     1.0
                 };
-                if mask & (1 << l) != 0 {
-                    s[l] = v;
-                }
+                s[l] = if (mask >> l) & 1 != 0 { v } else { s[l] };
             }
             return;
         }

@@ -232,9 +232,12 @@ impl DepthFace {
         // The largest sin theta of the lanes looked up, from their least N.L.
         let mut n_dot_l = f32::INFINITY;
         for (l, d) in lanes.n_dot_l.iter().enumerate() {
-            if mask & (1 << l) != 0 {
-                n_dot_l = n_dot_l.min(*d);
-            }
+            // A select, not a branch per lane.
+            n_dot_l = n_dot_l.min(if (mask >> l) & 1 != 0 {
+                *d
+            } else {
+                f32::INFINITY
+            });
         }
         let sin_theta = (1.0 - n_dot_l * n_dot_l).max(0.0).sqrt();
         // (NaN, from a NaN N.L, fails every test below: no decision.)
@@ -293,12 +296,10 @@ impl DepthFace {
         let (y0, y1) = ((lo.1 / t) as u32, (hi.1 / t) as u32);
         // The nearest texel of another surface and the least closeness over the taps.
         let (mut other, mut least) = (f32::NEG_INFINITY, f32::INFINITY);
-        let mut ty = y0;
-        while ty <= y1 {
+        for ty in y0..=y1 {
+            // A row's tiles as one slice: one bounds check a row, not one a tile.
             let row = (ty * owners.across) as usize;
-            let mut tx = x0;
-            while tx <= x1 {
-                let tile = &owners.tiles[row + tx as usize];
+            for tile in &owners.tiles[row + x0 as usize..=row + x1 as usize] {
                 // (A span of unknown surface matches only an empty tile, whose `nearest` is
                 // -inf as well.)
                 other = other.max(if tile.owner == source {
@@ -307,9 +308,7 @@ impl DepthFace {
                     tile.nearest
                 });
                 least = least.min(tile.least);
-                tx += 1;
             }
-            ty += 1;
         }
         // Only its own surface (or nothing) within reach: a plane cannot shadow itself.
         if other == f32::NEG_INFINITY {

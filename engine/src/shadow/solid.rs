@@ -14,7 +14,8 @@ use crate::batch::WorldBatch;
 use crate::scene::{Mesh, MeshData};
 
 /// Whether `mesh` bounds a solid: closed (each directed edge once, its reverse once, no
-/// triangle with two corners welded together) and wound outward (positive signed volume).
+/// triangle with two corners welded together) and wound outward (positive signed volume of
+/// every connected shell).
 /// Positions are welded by their exact values (`-0` as `0`).
 #[must_use]
 pub fn is_solid(mesh: &MeshData) -> bool {
@@ -63,16 +64,51 @@ pub fn is_solid(mesh: &MeshData) -> bool {
     if !once || !reversed {
         return false;
     }
-    // Outward: the signed volume sum of (a . (b x c)) / 6 is positive.
-    let volume: f64 = mesh
+    // Outward, shell by shell: the signed volume sum of (a . (b x c)) / 6 over each connected
+    // component is positive (one sum for the whole mesh would let a small inside-out shell
+    // pass inside a larger outward one).
+    let volumes: Vec<f64> = mesh
         .indices
         .par_chunks_exact(3)
         .map(|t| {
             let [a, b, c] = [t[0], t[1], t[2]].map(|i| mesh.positions[i as usize].as_dvec3());
             a.dot(b.cross(c))
         })
-        .sum();
-    volume > 0.0
+        .collect();
+    let shell = shells(&weld, &mesh.indices);
+    let mut volume = vec![0.0f64; n];
+    for (t, v) in mesh.indices.chunks_exact(3).zip(volumes) {
+        volume[shell[weld[t[0] as usize] as usize] as usize] += v;
+    }
+    mesh.indices
+        .chunks_exact(3)
+        .all(|t| volume[shell[weld[t[0] as usize] as usize] as usize] > 0.0)
+}
+
+/// Per welded vertex (`weld`, a vertex's representative), the representative of its connected
+/// component through the triangles of `indices` (union-find, paths halved).
+fn shells(weld: &[u32], indices: &[u32]) -> Vec<u32> {
+    let mut parent: Vec<u32> = (0..weld.len() as u32).collect();
+    let find = |parent: &mut [u32], mut x: u32| {
+        while parent[x as usize] != x {
+            let up = parent[parent[x as usize] as usize];
+            parent[x as usize] = up;
+            x = up;
+        }
+        x
+    };
+    for t in indices.chunks_exact(3) {
+        let a = find(&mut parent, weld[t[0] as usize]);
+        for &i in &t[1..] {
+            let b = find(&mut parent, weld[i as usize]);
+            if a != b {
+                parent[b as usize] = a;
+            }
+        }
+    }
+    (0..weld.len() as u32)
+        .map(|x| find(&mut parent, x))
+        .collect()
 }
 
 /// Which meshes bound a solid, by entity, recomputed only for meshes that changed (bevy's
@@ -216,5 +252,30 @@ mod tests {
         open.indices.truncate(open.indices.len() - 3);
         assert!(!is_solid(&open));
         assert!(!is_solid(&MeshData::default()));
+    }
+
+    /// Two shells in one mesh: an outward sphere with a small sphere inside it turned inside
+    /// out is not solid (its whole signed volume is positive, the small shell's is not); with
+    /// the small one outward too it is.
+    #[test]
+    fn every_shell_must_be_wound_outward() {
+        let outer = uv_sphere(1.5, 24, 32);
+        let with_inner = |inward: bool| {
+            let mut inner = uv_sphere(0.2, 12, 16);
+            if inward {
+                for t in inner.indices.chunks_exact_mut(3) {
+                    t.swap(1, 2);
+                }
+            }
+            let mut mesh = outer.clone();
+            let base = mesh.positions.len() as u32;
+            mesh.positions.extend(&inner.positions);
+            mesh.normals.extend(&inner.normals);
+            mesh.uvs.extend(&inner.uvs);
+            mesh.indices.extend(inner.indices.iter().map(|i| i + base));
+            mesh
+        };
+        assert!(is_solid(&with_inner(false)));
+        assert!(!is_solid(&with_inner(true)));
     }
 }
