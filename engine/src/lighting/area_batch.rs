@@ -163,36 +163,47 @@ impl AreaBatch {
         for (b, block) in self.samples.chunks(BLOCK).enumerate() {
             let (mut n_dot_d, mut d2) = ([[0.0f32; LANES]; BLOCK], [[0.0f32; LANES]; BLOCK]);
             let mut w = [[0.0f32; LANES]; BLOCK];
-            let rows = w.iter_mut().zip(n_dot_d.iter_mut().zip(&mut d2));
-            for (smp, (w, (n_dot_d, d2))) in block.iter().zip(rows) {
+            // Bit j: some lane's weight of the block's sample j is above 0.
+            let mut lit = 0u32;
+            for (j, smp) in block.iter().enumerate().take(BLOCK) {
                 let ([px, py, pz], [bx, by, bz]) = (smp.p, smp.b);
+                let (w, n_dot_d, d2) = (&mut w[j], &mut n_dot_d[j], &mut d2[j]);
+                let mut any = false;
                 for l in 0..LANES {
                     let (dx, dy, dz) = (px - point[0][l], py - point[1][l], pz - point[2][l]);
                     d2[l] = dx * dx + dy * dy + dz * dz;
                     n_dot_d[l] = normal[0][l] * dx + normal[1][l] * dy + normal[2][l] * dz;
                     let b_dot_d = -(bx * dx + by * dy + bz * dz);
                     w[l] = weight(d2[l], n_dot_d[l], b_dot_d, min_d2, inv_min_d2);
+                    // `|`, not `||`: a compare of the lanes at once.
+                    any |= w[l] > 0.0;
                 }
+                lit |= u32::from(any) << j;
             }
+            // S_i of the weighed samples: the decided ones from the masks, the others asked.
             let mut s = [[1.0f32; LANES]; BLOCK];
-            let rows = w.iter().zip(n_dot_d.iter().zip(&d2)).zip(&mut s);
-            for (j, ((w, (n_dot_d, d2)), s)) in rows.take(block.len()).enumerate() {
-                if !w.iter().any(|w| *w > 0.0) {
-                    continue;
-                }
-                let k = b * BLOCK + j;
-                let bit = if k < 64 { 1u64 << k } else { 0 };
-                weighted |= bit;
-                if known & bit != 0 {
-                    if dark & bit != 0 {
-                        *s = [0.0; LANES];
+            let (known, dark) = if b * BLOCK < 64 {
+                ((known >> (b * BLOCK)) as u32, (dark >> (b * BLOCK)) as u32)
+            } else {
+                (0, 0)
+            };
+            let first = if b * BLOCK < 64 { lit } else { 0 };
+            weighted |= u64::from(first) << (b * BLOCK).min(63);
+            let mut left = lit;
+            while left != 0 {
+                let j = left.trailing_zeros() as usize;
+                left &= left - 1;
+                if known & (1 << j) != 0 {
+                    if dark & (1 << j) != 0 {
+                        s[j] = [0.0; LANES];
                     }
                     continue;
                 }
-                visibility(k, (n_dot_d, d2, w), s);
+                visibility(b * BLOCK + j, (&n_dot_d[j], &d2[j], &w[j]), &mut s[j]);
             }
-            for (smp, (w, s)) in block.iter().zip(w.iter().zip(&s)) {
+            for (j, smp) in block.iter().enumerate().take(BLOCK) {
                 let [ir, ig, ib] = smp.i;
+                let (w, s) = (&w[j], &s[j]);
                 for l in 0..LANES {
                     let w = w[l] * s[l];
                     sum[0][l] += ir * w;
@@ -312,6 +323,63 @@ mod tests {
             );
             assert_eq!([lanes[0][0], lanes[1][0], lanes[2][0]], sum.to_array());
         }
+    }
+
+    /// The shadowed sum in blocks (20 samples: two blocks) gives the plain sum's bits where
+    /// S_i is 1, and the sum without the samples decided dark; `visibility` is asked only for
+    /// the undecided samples some lane weighs, and the weighed samples come back as a mask.
+    #[test]
+    fn the_shadowed_sum_gives_the_plain_sums_bits() {
+        let make = |ks: &mut dyn Iterator<Item = usize>| -> Vec<LightSource> {
+            ks.map(|k| {
+                // Samples 3 and 17 face away from every point (up): no lane weighs them.
+                let beam = if k == 3 || k == 17 {
+                    Vec3::Y
+                } else {
+                    Vec3::NEG_Y
+                };
+                let position = Vec3::new(0.15 * k as f32 - 1.4, 2.0, 0.05 * k as f32);
+                sample(position, beam, Vec3::new(1.0, 0.5, 0.25) * (1.0 + k as f32))
+            })
+            .collect()
+        };
+        let all = AreaBatch::from_samples(&make(&mut (0..20))).expect("plain samples");
+        let (mut point, mut normal) = ([[0.0f32; LANES]; 3], [[0.0f32; LANES]; 3]);
+        for l in 0..LANES {
+            let p = Vec3::new(0.3 * l as f32 - 1.0, 0.05 * l as f32, 0.2);
+            let n = Vec3::new(0.05 * l as f32, 1.0, -0.1).normalize();
+            for axis in 0..3 {
+                point[axis][l] = p[axis];
+                normal[axis][l] = n[axis];
+            }
+        }
+        let plain = all.diffuse_sum_lanes(&point, &normal);
+        let mut asked = Vec::new();
+        let (lit, weighted) = all.diffuse_sum_lanes_shadowed(&point, &normal, (0, 0), |k, _, _| {
+            asked.push(k);
+        });
+        assert_eq!(lit, plain);
+        let facing: Vec<usize> = (0..20).filter(|k| *k != 3 && *k != 17).collect();
+        assert_eq!(asked, facing);
+        assert_eq!(weighted, facing.iter().fold(0u64, |m, k| m | 1 << k));
+        // Samples 1 and 18 decided dark, 2 and 19 decided lit, 5 left dark by `visibility`.
+        let (known, dark) = (0b11 << 1 | 0b11 << 18, 1 << 1 | 1 << 18);
+        let mut asked = Vec::new();
+        let (shadowed, _) =
+            all.diffuse_sum_lanes_shadowed(&point, &normal, (known, dark), |k, _, s| {
+                asked.push(k);
+                if k == 5 {
+                    *s = [0.0; LANES];
+                }
+            });
+        let rest = AreaBatch::from_samples(&make(&mut (0..20).filter(|k| ![1, 5, 18].contains(k))))
+            .expect("plain samples");
+        assert_eq!(shadowed, rest.diffuse_sum_lanes(&point, &normal));
+        let undecided: Vec<usize> = facing
+            .into_iter()
+            .filter(|k| ![1, 2, 18, 19].contains(k))
+            .collect();
+        assert_eq!(asked, undecided);
     }
 
     #[test]
