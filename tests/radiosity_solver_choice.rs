@@ -1,7 +1,7 @@
 //! The default solver is picked, and an asked-for one refused, on the mesh's own counts, not
 //! only on `configure`'s estimate from the surface area: a connected triangle mesh is cut to
 //! its longest edge's count, so the estimate can be many times too low (the Khronos Duck:
-//! about 2,100 estimated, 15,727 meshed, a 1.9 GiB dense matrix).
+//! 2,106 estimated, 15,727 meshed, 1.8 GiB of dense matrices).
 
 mod common;
 
@@ -66,7 +66,7 @@ fn the_mesh_not_the_estimate_picks_the_default_solver_and_a_frame_later_nothing_
             .refused
     );
     assert_eq!((ran, runs), (1, 1));
-    // 30x the estimate: the dense matrix (8 n^2 bytes) would not fit the limit.
+    // 30x the estimate: over the dense entry cap (16 x 10^6), and 8 n^2 bytes over the limit.
     assert!(8 * elements * elements > LIMIT, "{elements}");
     assert_eq!(solver, SolverKind::Hierarchical);
     // The switch is in the first pass's key: the next frame is not stale for it.

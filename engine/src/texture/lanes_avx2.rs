@@ -40,7 +40,20 @@ pub(super) fn filter_lanes(
     f: &FootprintLanes,
     len: usize,
 ) -> [Lanes; 3] {
-    // SAFETY: an `Avx2` exists only where the CPU has AVX2 (`Isa::run_with`).
+    // The gathers' bounds rest on these (`Texture::from_rgba8` makes them so, but the fields
+    // are public): a hand-built texture that breaks them panics here instead of reading
+    // outside `starts` or `linear`.
+    assert!(
+        !texture.levels.is_empty()
+            && texture.starts.len() == texture.levels.len()
+            && !texture.linear.is_empty(),
+        "texture: {} levels, {} level starts and {} linear texels do not agree",
+        texture.levels.len(),
+        texture.starts.len(),
+        texture.linear.len()
+    );
+    // SAFETY: an `Avx2` exists only where the CPU has AVX2 (`Isa::run_with`); the assertion
+    // above is what `filter_avx2`'s gathers need of `texture`.
     unsafe { filter_avx2(texture, sampler, transform, filter, f, len) }
 }
 
@@ -205,7 +218,8 @@ impl Levels {
         let side =
             |n: u32| _mm256_max_epi32(_mm256_srlv_epi32(_mm256_set1_epi32(n as i32), level), one);
         let (width, height) = (side(w), side(h));
-        // SAFETY: `level` is clamped into 0..levels.len() by the caller, the length of `starts`.
+        // SAFETY: `level` is clamped into 0..levels.len() by the caller, the length of `starts`
+        // (asserted in `filter_lanes`).
         let start = unsafe { _mm256_i32gather_epi32::<4>(texture.starts.as_ptr(), level) };
         Self {
             width,

@@ -171,7 +171,9 @@ pub struct RadiositySettings {
     /// spacing of those points is missed, so it is off unless asked for.
     pub sight_classes: bool,
     /// `shadow_samples`: with the final pass, the shadow rays per pixel per emitter, shared
-    /// out over the pixel's image samples, 1..=4096 (default [`final_gather::SAMPLES_PER_PIXEL`]).
+    /// out over the pixel's image samples, 1..=4096 (default [`final_gather::SAMPLES_PER_PIXEL`]);
+    /// exactly that many when spp is at most it, else spp / d times as many, d the largest
+    /// divisor of spp up to it (the pattern's subsets are taken equally often).
     /// With `sight_classes=on` only the pixels not known wholly lit or hidden (the penumbrae)
     /// cast them, so raising it costs only there.
     pub shadow_samples: u32,
@@ -622,7 +624,13 @@ pub fn configure(
     let what = format!(
         "the scene's {area:.3e} m^2 in about {elements:.0} elements and {patches:.0} patches"
     );
-    if let Err(message) = fit_solver(&mut s, elements, patches, &limit, &what) {
+    // Past the polygons' floor, no size makes fewer elements.
+    let hint = if polygons >= area / f64::from(s.element_size()).powi(2) {
+        format!("no size makes fewer elements than the scene's {triangles} triangles give")
+    } else {
+        "use a larger size".to_owned()
+    };
+    if let Err(message) = fit_solver(&mut s, elements, patches, &limit, &what, &hint) {
         let key = if s.element_size.is_some() {
             "element_size"
         } else {

@@ -181,7 +181,14 @@ fn fit_mesh(
     let (elements, patches) = (mesh.element_count(), mesh.patch_count());
     let mut fitted = RadiositySettings::clone(settings);
     let what = format!("the mesh of {elements} elements and {patches} patches");
-    let result = fit_solver(&mut fitted, elements as f64, patches as f64, limit, &what);
+    let result = fit_solver(
+        &mut fitted,
+        elements as f64,
+        patches as f64,
+        limit,
+        &what,
+        "use a larger size",
+    );
     if fitted.solver != settings.solver {
         settings.solver = fitted.solver;
     }

@@ -3,8 +3,9 @@
 //! surface area (before anything is meshed, so a scene far too fine is refused at once), and
 //! by [`super::recipe::mesh_into_patches`] on the mesh's own counts. The estimate alone can be
 //! far off: every polygon is at least one element, and a connected triangle mesh is cut to its
-//! longest edge's count (the Khronos Duck, 3.5 m^2 of 4,212 triangles, is estimated at about
-//! 90 elements and meshed into 15,727 at the default size, whose dense matrix is 1 GB).
+//! longest edge's count (the Khronos Duck, 3.5 m^2 of 4,212 triangles, is about 90 elements
+//! by its area, at least 2,106 by its triangles, and meshed into 15,727 at the default size,
+//! whose dense matrices take 1.8 GiB).
 
 use foley_engine::memory::MemoryLimit;
 
@@ -76,24 +77,22 @@ pub fn default_solver(
 
 /// Applies the rule to `settings` for `elements` and `patches` (`what` names them in the
 /// message): the default solver when none was asked for ([`RadiositySettings::solver_auto`]),
-/// then the refusals. The message ends with what to change.
+/// then the refusals, whose message ends with `hint`, what to change.
 pub fn fit_solver(
     settings: &mut RadiositySettings,
     elements: f64,
     patches: f64,
     limit: &MemoryLimit,
     what: &str,
+    hint: &str,
 ) -> Result<(), String> {
     if settings.solver_auto {
-        let solver = default_solver(settings, elements, patches, limit);
-        if settings.solver != solver {
-            settings.solver = solver;
-        }
+        settings.solver = default_solver(settings, elements, patches, limit);
     }
     if elements > MAX_ELEMENTS {
         return Err(format!(
             "{what}: more than the {MAX_ELEMENTS:.0} elements the solvers finish in minutes: \
-             use a larger size"
+             {hint}"
         ));
     }
     let solver = match settings.solver {
@@ -106,7 +105,7 @@ pub fn fit_solver(
             &format!("{what} ({solver})"),
             memory_estimate(settings, elements, patches),
         )
-        .map_err(|message| format!("{message}: use a larger size"))
+        .map_err(|message| format!("{message}: {hint}"))
 }
 
 #[cfg(test)]
@@ -114,6 +113,7 @@ mod tests {
     use super::*;
 
     const GIB: u64 = 1 << 30;
+    const HINT: &str = "use a larger size";
 
     #[test]
     fn the_default_is_dense_up_to_the_entry_cap_then_hierarchical() {
@@ -122,13 +122,17 @@ mod tests {
             ..RadiositySettings::default()
         };
         let limit = MemoryLimit { bytes: 8 * GIB };
-        fit_solver(&mut s, 4000.0, 4000.0, &limit, "x").expect("fits");
+        fit_solver(&mut s, 4000.0, 4000.0, &limit, "x", HINT).expect("fits");
         assert_eq!(s.solver, SolverKind::GaussSeidel);
-        fit_solver(&mut s, 15_727.0, 15_727.0, &limit, "x").expect("fits");
+        fit_solver(&mut s, 15_727.0, 15_727.0, &limit, "x", HINT).expect("fits");
         assert_eq!(s.solver, SolverKind::Hierarchical);
         // Back to dense when the mesh becomes coarse again.
-        fit_solver(&mut s, 1100.0, 1100.0, &limit, "x").expect("fits");
+        fit_solver(&mut s, 1100.0, 1100.0, &limit, "x", HINT).expect("fits");
         assert_eq!(s.solver, SolverKind::GaussSeidel);
+        // Under the entry cap (9 x 10^6) but not under the memory limit (8 n^2 = 72 MB).
+        let small = MemoryLimit { bytes: 64 << 20 };
+        fit_solver(&mut s, 3000.0, 3000.0, &small, "x", HINT).expect("the links fit");
+        assert_eq!(s.solver, SolverKind::Hierarchical);
     }
 
     #[test]
@@ -138,8 +142,8 @@ mod tests {
             ..RadiositySettings::default()
         };
         let limit = MemoryLimit { bytes: 64 << 20 };
-        fit_solver(&mut s, 1000.0, 1000.0, &limit, "x").expect("4 MB fit");
-        let err = fit_solver(&mut s, 15_727.0, 15_727.0, &limit, "the mesh")
+        fit_solver(&mut s, 1000.0, 1000.0, &limit, "x", HINT).expect("4 MB fit");
+        let err = fit_solver(&mut s, 15_727.0, 15_727.0, &limit, "the mesh", HINT)
             .expect_err("2 GB do not fit 64 MB");
         assert_eq!(s.solver, SolverKind::Jacobi);
         assert!(
@@ -147,7 +151,7 @@ mod tests {
                 && err.ends_with("use a larger size"),
             "{err}"
         );
-        let err = fit_solver(&mut s, 3e5, 3e5, &limit, "the mesh").expect_err("cap");
+        let err = fit_solver(&mut s, 3e5, 3e5, &limit, "the mesh", HINT).expect_err("cap");
         assert!(err.contains("250000 elements"), "{err}");
     }
 }
