@@ -260,12 +260,9 @@ mod tests {
         walls
     }
 
-    #[test]
-    fn a_vertex_gathers_the_closed_form_of_the_walls_it_sees() {
-        // Inside a unit cube whose walls send 1, 2, ..., 6 (each its own object, so every edge
-        // is a crease), the light gathered at each vertex is sum_w F_xw B_w, F Lambert's closed
-        // form from the gather point: at the creases and corners too, where the chapter's
-        // extrapolation from the elements cannot know the walls beside it.
+    /// The cube's walls meshed at 0.25 m (each its own object), with their vertices'
+    /// neighbourhoods.
+    fn cube_mesh() -> (Vec<([Vec3; 4], Vec3)>, PatchMesh, VertexNeighbourhood) {
         let walls = cube_walls();
         let objects: Vec<Vec<[Vec3; 3]>> = walls
             .iter()
@@ -273,6 +270,16 @@ mod tests {
             .collect();
         let m = mesh_surfaces(&batch(&objects), 0.25, 0.25);
         let around = vertex_neighbourhood(&m, 0.5);
+        (walls, m, around)
+    }
+
+    #[test]
+    fn a_vertex_gathers_the_closed_form_of_the_walls_it_sees() {
+        // Inside a unit cube whose walls send 1, 2, ..., 6 (each its own object, so every edge
+        // is a crease), the light gathered at each vertex is sum_w F_xw B_w, F Lambert's closed
+        // form from the gather point: at the creases and corners too, where the chapter's
+        // extrapolation from the elements cannot know the walls beside it.
+        let (walls, m, around) = cube_mesh();
         let sends = |k: usize| 1.0 + k as f32;
         let leaving: Vec<Vec3> = (0..m.element_count())
             .map(|e| Vec3::splat(sends(m.patch_object(m.element_patch[e] as usize) as usize)))
@@ -328,13 +335,7 @@ mod tests {
 
     #[test]
     fn a_gather_point_moves_into_its_elements() {
-        let walls = cube_walls();
-        let objects: Vec<Vec<[Vec3; 3]>> = walls
-            .iter()
-            .map(|(q, _)| vec![[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        let m = mesh_surfaces(&batch(&objects), 0.25, 0.25);
-        let around = vertex_neighbourhood(&m, 0.5);
+        let (_, m, around) = cube_mesh();
         for v in 0..m.positions.len() {
             let (x, n) = gather_point(&m, &around, v, (0.1, 1e-3)).expect("a point");
             let p = m.positions[v];
