@@ -232,6 +232,17 @@ impl Default for RadiositySettings {
 }
 
 impl RadiositySettings {
+    /// The `--set` key that sets [`Self::element_size`]: what a refusal of the mesh's size
+    /// names.
+    #[must_use]
+    pub fn size_key(&self) -> &'static str {
+        if self.element_size.is_some() {
+            "element_size"
+        } else {
+            "patch_size"
+        }
+    }
+
     /// The element size in effect.
     #[must_use]
     pub fn element_size(&self) -> f32 {
@@ -631,13 +642,8 @@ pub fn configure(
         "use a larger size".to_owned()
     };
     if let Err(message) = fit_solver(&mut s, elements, patches, &limit, &what, &hint) {
-        let key = if s.element_size.is_some() {
-            "element_size"
-        } else {
-            "patch_size"
-        };
         return Err(PipelineError::setting(
-            key,
+            s.size_key(),
             &s.element_size().to_string(),
             message,
         ));

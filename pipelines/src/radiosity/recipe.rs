@@ -39,6 +39,8 @@ use foley_engine::stage::StageSystems::{self, *};
 use glam::Vec3;
 use rayon::prelude::*;
 
+use crate::PipelineError;
+
 use super::ambient::{reflected_ambient_light, reflected_ambient_light_seen};
 use super::detail_cover::element_materials;
 use super::display::{
@@ -117,7 +119,11 @@ pub fn mesh_into_patches(
         let limit = limit.map_or_else(MemoryLimit::detect, |l| *l);
         let fitted = fit_mesh(&mut settings, &s.mesh, &limit);
         key.settings.clone_from(&settings);
-        s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
+        // A refused mesh is not drawn: its neighbourhoods are not needed (the refusal below
+        // resets them).
+        if fitted.is_ok() {
+            s.around = vertex_neighbourhood(&s.mesh, settings.crease_angle_deg.to_radians());
+        }
         let mesh = &s.mesh;
         match fitted.and_then(|()| element_detail(&world, mesh)) {
             Ok(detail) => {
@@ -193,12 +199,12 @@ fn fit_mesh(
         settings.solver = fitted.solver;
     }
     result.map_err(|why| {
-        let key = if settings.element_size.is_some() {
-            "element_size"
-        } else {
-            "patch_size"
-        };
-        format!("--set {key}={}: {why}", settings.element_size())
+        PipelineError::setting(
+            settings.size_key(),
+            &settings.element_size().to_string(),
+            why,
+        )
+        .to_string()
     })
 }
 

@@ -188,20 +188,16 @@ pub fn gather_indirect_at_vertices(
     let shown = s.vertex_radiance.len() == s.mesh.positions.len();
     if s.stale && shown && sizes.iter().all(|&k| k == n) {
         let start = std::time::Instant::now();
+        let less = |a: &[Vec3], b: &[Vec3]| -> Vec<Vec3> {
+            a.iter()
+                .zip(b)
+                .map(|(a, b)| (*a - *b).max(Vec3::ZERO))
+                .collect()
+        };
         // After `separate_direct_light` the elements hold B = E + X'.
-        let leaving: Vec<Vec3> = s
-            .element_radiosity
-            .iter()
-            .zip(&gather.element_emission)
-            .map(|(b, e)| (*b - *e).max(Vec3::ZERO))
-            .collect();
+        let leaving = less(&s.element_radiosity, &gather.element_emission);
         // The solve's emission was D plus the ambient light reflected.
-        let ambient: Vec<Vec3> = s
-            .element_emission
-            .iter()
-            .zip(&gather.element_direct)
-            .map(|(x, d)| (*x - *d).max(Vec3::ZERO))
-            .collect();
+        let ambient = less(&s.element_emission, &gather.element_direct);
         let all = settings.vertex_gather == VertexGather::All;
         let interior = &s.around.interior;
         let (gathered, points) = gather_at_vertices(
